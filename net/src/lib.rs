@@ -1,0 +1,17 @@
+//! The wire: one serde type tree for everything that crosses a socket, and
+//! its two encodings (compact binary for native clients, JSON for browsers).
+//!
+//! Both directions are here: [`ClientMsg`] (participant to host) and
+//! [`ServerMsg`] (host to participant). The first message of every
+//! connection is a [`Hello`] carrying [`PROTOCOL_VERSION`]; a host that
+//! speaks another version answers with [`RejectReason::ProtocolMismatch`]
+//! naming both. Decoders in [`codec`] bound every size, tell unknown message
+//! kinds from malformed ones and refuse non-finite numbers, so that a
+//! session can answer bad input with an [`ErrorMsg`] instead of panicking.
+//! This crate knows no sockets and no actors (../shared/DESIGN.md, "Wire").
+
+pub mod codec;
+pub mod proto;
+
+pub use codec::{DecodeError, EncodeError, Frame, Limits, OwnedFrame, WireMessage, decode, encode};
+pub use proto::*;

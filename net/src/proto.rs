@@ -1,0 +1,268 @@
+//! The message types. Variant order is part of the binary encoding: append
+//! new variants at the end, never reorder, and keep `Hello` first forever so
+//! that any version can read another's version number.
+
+use serde::{Deserialize, Serialize};
+use world::{AvatarId, AvatarState};
+
+/// The protocol this build speaks. Bump it when a message changes shape.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Longest display name, in characters.
+pub const MAX_NAME_CHARS: usize = 64;
+
+/// How a connection encodes its control messages, chosen in the hello.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Encoding {
+    /// postcard in binary WebSocket frames (native clients).
+    Binary,
+    /// JSON in text WebSocket frames (browsers).
+    Json,
+}
+
+impl std::fmt::Display for Encoding {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Encoding::Binary => "binary",
+            Encoding::Json => "json",
+        })
+    }
+}
+
+/// Participant to host.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClientMsg {
+    /// Must be first, and only once.
+    Hello(Hello),
+    /// The pilot's latest avatar state.
+    State(AvatarState),
+    Ping(Ping),
+    Pong(Pong),
+    /// Leaving on purpose; the host tells the others and closes.
+    Leave(Leave),
+}
+
+/// Host to participant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ServerMsg {
+    Welcome(Welcome),
+    /// The hello was refused; the host closes the connection after this.
+    Reject(Reject),
+    MemberJoined(Member),
+    MemberLeft(MemberLeft),
+    /// Another member's avatar state, relayed.
+    State(PeerState),
+    Ping(Ping),
+    Pong(Pong),
+    /// Something the participant sent was wrong; the session goes on unless
+    /// the code is [`ErrorCode::TooManyErrors`].
+    Error(ErrorMsg),
+    /// The host is going away (shutdown); the connection closes after this.
+    Closing(Closing),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hello {
+    /// Kept first: see the module docs.
+    pub protocol: u16,
+    pub name: String,
+    pub token: Option<String>,
+    pub encoding: Encoding,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Welcome {
+    pub protocol: u16,
+    /// The avatar this connection pilots.
+    pub you: AvatarId,
+    /// The name the host accepted (trimmed).
+    pub name: String,
+    /// Every other member, with their latest state.
+    pub members: Vec<Member>,
+    /// Send something at least this often or be dropped after
+    /// `timeout_ms`.
+    pub heartbeat_ms: u32,
+    pub timeout_ms: u32,
+    /// Largest control message the host accepts, bytes.
+    pub max_message_bytes: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    pub id: AvatarId,
+    pub name: String,
+    /// `None` until the member's pilot has sent its first state.
+    pub state: Option<AvatarState>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MemberLeft {
+    pub id: AvatarId,
+    pub reason: LeaveReason,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LeaveReason {
+    /// Said goodbye (leave message or WebSocket close).
+    Left,
+    /// The connection dropped without a goodbye.
+    Disconnected,
+    /// Heard nothing for longer than the heartbeat timeout.
+    TimedOut,
+    /// Closed by the host for repeated bad input.
+    Expelled,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PeerState {
+    pub id: AvatarId,
+    pub state: AvatarState,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Ping {
+    pub nonce: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Pong {
+    pub nonce: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Leave {
+    pub reason: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Closing {
+    pub reason: String,
+}
+
+/// A refused hello: the typed reason, and the same in words for people.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reject {
+    pub reason: RejectReason,
+    pub message: String,
+}
+
+impl Reject {
+    #[must_use]
+    pub fn new(reason: RejectReason) -> Self {
+        let message = reason.to_string();
+        Self { reason, message }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum RejectReason {
+    #[error(
+        "protocol version mismatch: this host speaks version {ours}, the client version {theirs}; use matching livingspace builds"
+    )]
+    ProtocolMismatch { ours: u16, theirs: u16 },
+    #[error("wrong token: ask the host for the session's token and pass it with --token")]
+    BadToken,
+    #[error("the zone is full ({capacity} members); try again when someone leaves")]
+    ZoneFull { capacity: u32 },
+    #[error("bad name: {0}")]
+    BadName(NameProblem),
+    #[error("the host is shutting down")]
+    ShuttingDown,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum NameProblem {
+    #[error("the name is empty; pick a name with --name")]
+    Empty,
+    #[error("the name has {chars} characters, more than the limit of {max}; pick a shorter one")]
+    TooLong { chars: u32, max: u32 },
+    #[error("the name holds control characters; use printable text")]
+    ControlCharacters,
+    #[error("'{0}' is already taken in this zone; pick another name")]
+    Taken(String),
+}
+
+/// Trims a requested name and checks it against the protocol's rules
+/// (uniqueness is the zone's to check).
+pub fn check_name(name: &str) -> Result<&str, NameProblem> {
+    let name = name.trim();
+    let chars = name.chars().count();
+    if chars == 0 {
+        Err(NameProblem::Empty)
+    } else if chars > MAX_NAME_CHARS {
+        Err(NameProblem::TooLong {
+            chars: u32::try_from(chars).unwrap_or(u32::MAX),
+            max: MAX_NAME_CHARS as u32,
+        })
+    } else if name.chars().any(char::is_control) {
+        Err(NameProblem::ControlCharacters)
+    } else {
+        Ok(name)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorMsg {
+    pub code: ErrorCode,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum ErrorCode {
+    /// Not decodable as a message of this protocol.
+    Malformed,
+    /// Decodable envelope, but a message kind this protocol does not have.
+    UnknownKind,
+    /// A binary frame on a JSON session or a text frame on a binary one.
+    WrongFrameType,
+    /// Larger than the host's limit.
+    TooLarge,
+    /// A NaN or infinity where a number belongs.
+    NonFinite,
+    /// A number out of its range (position beyond the world, and so on).
+    BadValue,
+    /// A second hello on a joined session.
+    DuplicateHello,
+    /// A message other than hello before the hello.
+    NotJoined,
+    /// Too much bad input: the host closes the session.
+    TooManyErrors,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_trimmed_and_checked() {
+        assert_eq!(check_name("  Ada "), Ok("Ada"));
+        assert_eq!(check_name("   "), Err(NameProblem::Empty));
+        assert!(matches!(
+            check_name(&"x".repeat(65)),
+            Err(NameProblem::TooLong { chars: 65, max: 64 })
+        ));
+        assert_eq!(check_name(&"é".repeat(64)).map(str::len), Ok(128));
+        assert_eq!(check_name("a\u{7}b"), Err(NameProblem::ControlCharacters));
+    }
+
+    #[test]
+    fn rejects_read_as_sentences_naming_both_versions() {
+        let r = Reject::new(RejectReason::ProtocolMismatch { ours: 1, theirs: 7 });
+        assert!(r.message.contains("version 1") && r.message.contains("version 7"));
+        assert!(
+            Reject::new(RejectReason::BadToken)
+                .message
+                .contains("--token")
+        );
+    }
+}

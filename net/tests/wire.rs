@@ -1,0 +1,373 @@
+//! Every message round-trips through both encodings; every decoder refuses
+//! hostile input with the error a session must send back.
+
+use glam::{Quat, Vec3};
+use net::codec::{FRAME_CONTROL, hello_version, is_foreign_hello};
+use net::*;
+use proptest::prelude::*;
+use world::{AvatarState, MotionState};
+
+fn finite() -> impl Strategy<Value = f32> {
+    -1000.0f32..1000.0
+}
+
+fn vec3() -> impl Strategy<Value = Vec3> {
+    (finite(), finite(), finite()).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+fn small_vec3() -> impl Strategy<Value = Vec3> {
+    (-50.0f32..50.0, -50.0f32..50.0, -50.0f32..50.0).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+fn state() -> impl Strategy<Value = AvatarState> {
+    (
+        any::<u64>(),
+        vec3(),
+        (-3.2f32..3.2, -1.5f32..1.5),
+        small_vec3(),
+        small_vec3(),
+        -50.0f32..50.0,
+        prop_oneof![
+            Just(MotionState::Still),
+            Just(MotionState::Walking),
+            Just(MotionState::Turning)
+        ],
+    )
+        .prop_map(
+            |(time_us, pos_world, (yaw, pitch), v, w, curvature, motion)| AvatarState {
+                time_us,
+                pos_world,
+                orientation: Quat::from_rotation_y(yaw) * Quat::from_rotation_x(pitch),
+                velocity_world: v,
+                angular_velocity_world: w,
+                curvature,
+                motion,
+            },
+        )
+}
+
+fn text() -> impl Strategy<Value = String> {
+    "\\PC{0,40}"
+}
+
+fn encoding() -> impl Strategy<Value = Encoding> {
+    prop_oneof![Just(Encoding::Binary), Just(Encoding::Json)]
+}
+
+fn member() -> impl Strategy<Value = Member> {
+    (any::<u64>(), text(), proptest::option::of(state())).prop_map(|(id, name, state)| Member {
+        id,
+        name,
+        state,
+    })
+}
+
+fn reject_reason() -> impl Strategy<Value = RejectReason> {
+    prop_oneof![
+        (any::<u16>(), any::<u16>())
+            .prop_map(|(ours, theirs)| RejectReason::ProtocolMismatch { ours, theirs }),
+        Just(RejectReason::BadToken),
+        any::<u32>().prop_map(|capacity| RejectReason::ZoneFull { capacity }),
+        Just(RejectReason::BadName(NameProblem::Empty)),
+        (any::<u32>(), any::<u32>())
+            .prop_map(|(chars, max)| RejectReason::BadName(NameProblem::TooLong { chars, max })),
+        Just(RejectReason::BadName(NameProblem::ControlCharacters)),
+        text().prop_map(|n| RejectReason::BadName(NameProblem::Taken(n))),
+        Just(RejectReason::ShuttingDown),
+    ]
+}
+
+fn leave_reason() -> impl Strategy<Value = LeaveReason> {
+    prop_oneof![
+        Just(LeaveReason::Left),
+        Just(LeaveReason::Disconnected),
+        Just(LeaveReason::TimedOut),
+        Just(LeaveReason::Expelled),
+    ]
+}
+
+fn error_code() -> impl Strategy<Value = ErrorCode> {
+    prop_oneof![
+        Just(ErrorCode::Malformed),
+        Just(ErrorCode::UnknownKind),
+        Just(ErrorCode::WrongFrameType),
+        Just(ErrorCode::TooLarge),
+        Just(ErrorCode::NonFinite),
+        Just(ErrorCode::BadValue),
+        Just(ErrorCode::DuplicateHello),
+        Just(ErrorCode::NotJoined),
+        Just(ErrorCode::TooManyErrors),
+    ]
+}
+
+fn client_msg() -> impl Strategy<Value = ClientMsg> {
+    prop_oneof![
+        (
+            any::<u16>(),
+            text(),
+            proptest::option::of(text()),
+            encoding()
+        )
+            .prop_map(|(protocol, name, token, encoding)| ClientMsg::Hello(Hello {
+                protocol,
+                name,
+                token,
+                encoding
+            })),
+        state().prop_map(ClientMsg::State),
+        any::<u64>().prop_map(|nonce| ClientMsg::Ping(Ping { nonce })),
+        any::<u64>().prop_map(|nonce| ClientMsg::Pong(Pong { nonce })),
+        text().prop_map(|reason| ClientMsg::Leave(Leave { reason })),
+    ]
+}
+
+fn server_msg() -> impl Strategy<Value = ServerMsg> {
+    prop_oneof![
+        (
+            any::<u16>(),
+            any::<u64>(),
+            text(),
+            proptest::collection::vec(member(), 0..5),
+            any::<u32>(),
+            any::<u32>(),
+            any::<u32>()
+        )
+            .prop_map(|(protocol, you, name, members, hb, to, max)| {
+                ServerMsg::Welcome(Welcome {
+                    protocol,
+                    you,
+                    name,
+                    members,
+                    heartbeat_ms: hb,
+                    timeout_ms: to,
+                    max_message_bytes: max,
+                })
+            }),
+        reject_reason().prop_map(|r| ServerMsg::Reject(Reject::new(r))),
+        member().prop_map(ServerMsg::MemberJoined),
+        (any::<u64>(), leave_reason())
+            .prop_map(|(id, reason)| ServerMsg::MemberLeft(MemberLeft { id, reason })),
+        (any::<u64>(), state()).prop_map(|(id, state)| ServerMsg::State(PeerState { id, state })),
+        any::<u64>().prop_map(|nonce| ServerMsg::Ping(Ping { nonce })),
+        any::<u64>().prop_map(|nonce| ServerMsg::Pong(Pong { nonce })),
+        (error_code(), text())
+            .prop_map(|(code, message)| ServerMsg::Error(ErrorMsg { code, message })),
+        text().prop_map(|reason| ServerMsg::Closing(Closing { reason })),
+    ]
+}
+
+fn round_trip<T: WireMessage + PartialEq + std::fmt::Debug>(msg: &T) {
+    for enc in [Encoding::Binary, Encoding::Json] {
+        let frame = encode(msg, enc).unwrap();
+        let back: T = decode(frame.as_frame(), Some(enc), &Limits::default()).unwrap();
+        assert_eq!(&back, msg, "{enc}");
+    }
+}
+
+proptest! {
+    #[test]
+    fn client_messages_round_trip_both_encodings(msg in client_msg()) {
+        round_trip(&msg);
+    }
+
+    #[test]
+    fn server_messages_round_trip_both_encodings(msg in server_msg()) {
+        round_trip(&msg);
+    }
+
+    #[test]
+    fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
+        let _ = decode::<ClientMsg>(Frame::Binary(&bytes), None, &Limits::default());
+        let mut framed = vec![FRAME_CONTROL];
+        framed.extend_from_slice(&bytes);
+        let _ = decode::<ClientMsg>(Frame::Binary(&framed), None, &Limits::default());
+        let _ = hello_version(Frame::Binary(&framed));
+    }
+
+    #[test]
+    fn arbitrary_text_never_panics(s in "\\PC{0,200}") {
+        let _ = decode::<ClientMsg>(Frame::Text(&s), None, &Limits::default());
+        let _ = hello_version(Frame::Text(&s));
+    }
+}
+
+#[test]
+fn kinds_match_variant_order_in_both_encodings() {
+    let samples = [
+        ClientMsg::Hello(Hello {
+            protocol: 1,
+            name: "a".into(),
+            token: None,
+            encoding: Encoding::Json,
+        }),
+        ClientMsg::State(AvatarState::default()),
+        ClientMsg::Ping(Ping { nonce: 1 }),
+        ClientMsg::Pong(Pong { nonce: 1 }),
+        ClientMsg::Leave(Leave { reason: "x".into() }),
+    ];
+    assert_eq!(samples.len(), ClientMsg::KINDS.len());
+    for (i, msg) in samples.iter().enumerate() {
+        let OwnedFrame::Text(json) = encode(msg, Encoding::Json).unwrap() else {
+            panic!()
+        };
+        let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        assert!(v.get(ClientMsg::KINDS[i]).is_some(), "{json}");
+        let OwnedFrame::Binary(bin) = encode(msg, Encoding::Binary).unwrap() else {
+            panic!()
+        };
+        assert_eq!(bin[0], FRAME_CONTROL);
+        assert_eq!(bin[1] as usize, i);
+    }
+}
+
+fn client_err(frame: Frame<'_>, expected: Option<Encoding>) -> DecodeError {
+    decode::<ClientMsg>(frame, expected, &Limits::default()).unwrap_err()
+}
+
+#[test]
+fn over_size_frames_are_refused_before_decoding() {
+    let big = "x".repeat(70_000);
+    let e = client_err(Frame::Text(&big), None);
+    assert_eq!(e.code(), ErrorCode::TooLarge);
+    assert!(
+        e.to_string()
+            .contains("70000 bytes exceeds the limit of 65536")
+    );
+    let limits = Limits {
+        max_message_bytes: 10,
+    };
+    let ping = encode(&ClientMsg::Ping(Ping { nonce: u64::MAX }), Encoding::Json).unwrap();
+    assert!(matches!(
+        decode::<ClientMsg>(ping.as_frame(), None, &limits),
+        Err(DecodeError::TooLarge { limit: 10, .. })
+    ));
+}
+
+#[test]
+fn unknown_kinds_are_told_from_malformed() {
+    let e = client_err(Frame::Text(r#"{"teleport":{"to":[0,0,0]}}"#), None);
+    assert_eq!(e.code(), ErrorCode::UnknownKind);
+    assert!(e.to_string().contains("'teleport'"));
+    assert!(e.to_string().contains("hello, state"));
+
+    let e = client_err(Frame::Binary(&[FRAME_CONTROL, 42]), None);
+    assert_eq!(e.code(), ErrorCode::UnknownKind);
+
+    for bad in [
+        "{",
+        "[1,2]",
+        "null",
+        r#"{"ping":{}}"#,
+        r#"{"ping":{"nonce":1},"pong":{}}"#,
+    ] {
+        assert_eq!(
+            client_err(Frame::Text(bad), None).code(),
+            ErrorCode::Malformed,
+            "{bad}"
+        );
+    }
+    assert_eq!(
+        client_err(Frame::Binary(&[FRAME_CONTROL, 2]), None).code(),
+        ErrorCode::Malformed
+    );
+    assert_eq!(
+        client_err(Frame::Binary(&[]), None).code(),
+        ErrorCode::Malformed
+    );
+    let e = client_err(Frame::Binary(&[0x99, 0]), None);
+    assert!(e.to_string().contains("0x99"), "{e}");
+    // Trailing bytes after a complete message are not ignored.
+    let OwnedFrame::Binary(mut b) =
+        encode(&ClientMsg::Ping(Ping { nonce: 3 }), Encoding::Binary).unwrap()
+    else {
+        panic!()
+    };
+    b.push(0);
+    assert_eq!(
+        client_err(Frame::Binary(&b), None).code(),
+        ErrorCode::Malformed
+    );
+}
+
+#[test]
+fn frame_type_must_match_the_session() {
+    let ping = encode(&ClientMsg::Ping(Ping { nonce: 1 }), Encoding::Binary).unwrap();
+    let e = client_err(ping.as_frame(), Some(Encoding::Json));
+    assert_eq!(e.code(), ErrorCode::WrongFrameType);
+    assert!(
+        e.to_string().contains("binary frame on a json session"),
+        "{e}"
+    );
+    let e = client_err(
+        Frame::Text(r#"{"ping":{"nonce":1}}"#),
+        Some(Encoding::Binary),
+    );
+    assert!(e.to_string().contains("send binary frames"), "{e}");
+}
+
+fn state_with(f: impl FnOnce(&mut AvatarState)) -> ClientMsg {
+    let mut s = AvatarState::default();
+    f(&mut s);
+    ClientMsg::State(s)
+}
+
+#[test]
+fn non_finite_numbers_are_refused_in_both_encodings() {
+    // Binary can carry a NaN directly.
+    let nan = state_with(|s| s.velocity_world.x = f32::NAN);
+    let f = encode(&nan, Encoding::Binary).unwrap();
+    let e = client_err(f.as_frame(), None);
+    assert_eq!(
+        e,
+        DecodeError::NonFinite {
+            field: "velocity_world"
+        }
+    );
+    // JSON has no NaN, but an f32 overflows to infinity.
+    let json = r#"{"state":{"time_us":0,"pos_world":[1e39,0,0],"orientation":[0,0,0,1],"velocity_world":[0,0,0],"angular_velocity_world":[0,0,0],"curvature":0,"motion":"still"}}"#;
+    let e = client_err(Frame::Text(json), None);
+    assert_eq!(e, DecodeError::NonFinite { field: "pos_world" });
+}
+
+#[test]
+fn out_of_range_values_are_refused() {
+    for (msg, field) in [
+        (state_with(|s| s.pos_world.z = 2e5), "pos_world"),
+        (
+            state_with(|s| s.orientation = Quat::from_xyzw(0.0, 0.0, 0.0, 2.0)),
+            "orientation",
+        ),
+        (state_with(|s| s.velocity_world.x = 500.0), "velocity_world"),
+        (
+            state_with(|s| s.angular_velocity_world.y = 500.0),
+            "angular_velocity_world",
+        ),
+        (state_with(|s| s.curvature = 1e6), "curvature"),
+    ] {
+        let f = encode(&msg, Encoding::Json).unwrap();
+        match client_err(f.as_frame(), None) {
+            DecodeError::BadValue { field: got, .. } => assert_eq!(got, field),
+            e => panic!("{field}: {e:?}"),
+        }
+    }
+}
+
+#[test]
+fn hello_version_is_read_from_any_hello() {
+    let hello = ClientMsg::Hello(Hello {
+        protocol: 9,
+        name: "x".into(),
+        token: None,
+        encoding: Encoding::Binary,
+    });
+    for enc in [Encoding::Binary, Encoding::Json] {
+        let f = encode(&hello, enc).unwrap();
+        assert_eq!(hello_version(f.as_frame()), Some(9));
+        assert_eq!(is_foreign_hello(f.as_frame()), Some(9));
+    }
+    // A future hello with other fields still names its version.
+    let future = r#"{"hello":{"protocol":12,"nickname":"x","avatar":"..."}}"#;
+    assert_eq!(is_foreign_hello(Frame::Text(future)), Some(12));
+    let ping = encode(&ClientMsg::Ping(Ping { nonce: 0 }), Encoding::Binary).unwrap();
+    assert_eq!(hello_version(ping.as_frame()), None);
+}

@@ -1,0 +1,16 @@
+//! The pure domain of livingspace: the values every other crate shares.
+//!
+//! No I/O, no async: this crate is plain synchronous Rust with unit tests
+//! beside the code (see ../shared/DESIGN.md, "Workspace").
+//!
+//! Axis convention, once for the whole project: metres, Y up. An avatar at
+//! rest faces +Z with +X to its left (the H-Anim convention); its heading is
+//! the yaw about +Y that turns +Z onto the direction it faces.
+
+pub mod drive;
+pub mod sample;
+pub mod state;
+
+pub use drive::{Driver, DriverParseError, Viewpoint};
+pub use sample::Sampler;
+pub use state::{AvatarId, AvatarState, MotionState, heading_of, yaw_quat};
