@@ -1,1 +1,313 @@
-fn main() {}
+//! `livingspace`: host a conferencing session, join one, or run the demo.
+//!
+//! A thin shell over the crates: it parses arguments, starts an actix system
+//! and calls into `actors`. `anyhow` lives here and nowhere else.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use actors::{ClientEvent, Host, HostConfig, JoinOptions, Report, SessionConfig};
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use net::Limits;
+use world::{Driver, Viewpoint};
+
+#[derive(Parser)]
+#[command(
+    name = "livingspace",
+    version,
+    about = "A shared 3D world for meetings: host a session, join one, or watch the demo"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Host a conferencing session.
+    Host(HostArgs),
+    /// Join a session as a participant.
+    Join(JoinArgs),
+    /// Run a host and a few simulated participants in one process.
+    Demo(DemoArgs),
+}
+
+#[derive(Args)]
+struct HostArgs {
+    /// Address to listen on (`127.0.0.1:0` picks a free port).
+    #[arg(long, default_value = "127.0.0.1:7878")]
+    bind: SocketAddr,
+    /// Shared secret participants must give with --token.
+    #[arg(long)]
+    token: Option<String>,
+    /// Directory for the host's store (kept in memory when absent).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Most participants at once.
+    #[arg(long, default_value_t = 256)]
+    capacity: usize,
+    /// Largest control message accepted, bytes.
+    #[arg(long, default_value_t = net::codec::DEFAULT_MAX_MESSAGE_BYTES)]
+    max_message_bytes: usize,
+    /// Drop a participant heard from for this many seconds.
+    #[arg(long, default_value_t = 5.0)]
+    heartbeat_timeout: f64,
+}
+
+#[derive(Args)]
+struct JoinArgs {
+    /// The host's WebSocket endpoint, e.g. ws://127.0.0.1:7878/ws.
+    url: String,
+    /// Your name, as the others see it (1 to 64 characters, unique).
+    #[arg(long)]
+    name: String,
+    /// The session's token, if the host set one.
+    #[arg(long)]
+    token: Option<String>,
+    /// How to move: still, line:SPEED, circle:RADIUS:SPEED (metres, m/s).
+    #[arg(long, default_value = "still")]
+    drive: Driver,
+    /// Where to start: X,Z[,HEADING_DEGREES] on the floor.
+    #[arg(long, value_parser = parse_start, default_value = "0,0")]
+    start: Viewpoint,
+    /// Leave after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Write a JSON report here on exit (see docs/report.md).
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    /// How many simulated participants walk about.
+    #[arg(long, default_value_t = 4)]
+    bots: usize,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:7878")]
+    bind: SocketAddr,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+fn parse_start(s: &str) -> Result<Viewpoint, String> {
+    let parts: Vec<f32> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f32>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("'{s}' is not X,Z or X,Z,HEADING (numbers)"))?;
+    match parts[..] {
+        [x, z] => Ok(Viewpoint::new(glam::Vec3::new(x, 0.0, z), 0.0)),
+        [x, z, h] => Ok(Viewpoint::new(glam::Vec3::new(x, 0.0, z), h.to_radians())),
+        _ => Err(format!("'{s}' is not X,Z or X,Z,HEADING")),
+    }
+}
+
+fn seconds(s: f64, what: &str) -> Result<Duration> {
+    Duration::try_from_secs_f64(s)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .with_context(|| format!("{what} must be a positive number of seconds, not {s}"))
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "warn,actors=info,livingspace=info".into()),
+        )
+        .init();
+    actix_rt::System::new().block_on(async move {
+        match cli.cmd {
+            Cmd::Host(a) => host(a).await,
+            Cmd::Join(a) => join(a).await,
+            Cmd::Demo(a) => demo(a).await,
+        }
+    })
+}
+
+/// Resolves on Ctrl-C (or SIGTERM on Unix).
+async fn interrupted() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
+
+/// Resolves after `d`, or never.
+async fn after(d: Option<Duration>) {
+    match d {
+        Some(d) => tokio::time::sleep(d).await,
+        None => std::future::pending().await,
+    }
+}
+
+async fn host(a: HostArgs) -> Result<()> {
+    let mut session = SessionConfig {
+        limits: Limits {
+            max_message_bytes: a.max_message_bytes,
+        },
+        ..SessionConfig::default()
+    };
+    session.timeout = seconds(a.heartbeat_timeout, "--heartbeat-timeout")?;
+    session.heartbeat = session.timeout.min(Duration::from_secs(1)) / 2;
+    if a.capacity == 0 {
+        bail!("--capacity must be at least 1");
+    }
+    let host = Host::start(HostConfig {
+        bind: a.bind,
+        token: a.token,
+        data: a.data,
+        capacity: a.capacity,
+        session,
+    })
+    .await?;
+    announce(&host);
+    interrupted().await;
+    println!("shutting down");
+    host.shutdown("the host was stopped").await;
+    Ok(())
+}
+
+fn announce(host: &Host) {
+    println!(
+        "livingspace host listening on {} (viewer: {})",
+        host.ws_url(),
+        host.viewer_url()
+    );
+}
+
+/// Waits for the client's connection to end, printing who comes and goes.
+async fn watch(handle: &mut actors::ClientHandle) -> String {
+    loop {
+        match handle.next_event(Duration::from_secs(3600)).await {
+            Some(ClientEvent::Closed { reason }) => return reason,
+            Some(ClientEvent::MemberJoined { id, name }) => println!("{name} joined (avatar {id})"),
+            Some(ClientEvent::MemberLeft { id, reason }) => {
+                let name = handle
+                    .report()
+                    .peers
+                    .into_iter()
+                    .find(|p| p.id == id)
+                    .map_or_else(|| format!("avatar {id}"), |p| p.name);
+                println!("{name} left ({reason:?})");
+            }
+            Some(ClientEvent::Error(e)) => eprintln!("host says: {}", e.message),
+            None => {}
+        }
+    }
+}
+
+async fn join(a: JoinArgs) -> Result<()> {
+    let duration = a.duration.map(|d| seconds(d, "--duration")).transpose()?;
+    let mut opts = JoinOptions::new(a.url, a.name);
+    opts.token = a.token;
+    opts.driver = a.drive;
+    opts.start = a.start;
+    let mut handle = actors::join(opts).await?;
+    let w = handle.welcome();
+    println!(
+        "joined {} as {} (avatar {}); {} other(s) here",
+        handle.report().host,
+        w.name,
+        w.you,
+        w.members.len()
+    );
+    let report = tokio::select! {
+        reason = watch(&mut handle) => {
+            println!("connection ended: {reason}");
+            handle.report()
+        }
+        () = after(duration) => handle.leave("duration over").await,
+        () = interrupted() => handle.leave("interrupted").await,
+    };
+    write_report(&report, a.report.as_deref())?;
+    println!(
+        "sent {} updates, received {} from {} peer(s)",
+        report.updates_sent,
+        report.updates_received,
+        report.peers.len()
+    );
+    Ok(())
+}
+
+fn write_report(report: &Report, path: Option<&std::path::Path>) -> Result<()> {
+    let Some(path) = path else { return Ok(()) };
+    let json = serde_json::to_string_pretty(report)?;
+    std::fs::write(path, json + "\n")
+        .with_context(|| format!("cannot write the report to {}", path.display()))
+}
+
+const BOT_NAMES: [&str; 8] = [
+    "Ada", "Brian", "Chen", "Dana", "Emeka", "Fatima", "Goran", "Hana",
+];
+
+async fn demo(a: DemoArgs) -> Result<()> {
+    let duration = a.duration.map(|d| seconds(d, "--duration")).transpose()?;
+    let host = Host::start(HostConfig {
+        bind: a.bind,
+        ..HostConfig::default()
+    })
+    .await?;
+    announce(&host);
+    let mut bots = Vec::new();
+    for i in 0..a.bots {
+        let name = BOT_NAMES
+            .get(i)
+            .map_or_else(|| format!("bot-{}", i + 1), |n| (*n).to_string());
+        let mut opts = JoinOptions::new(host.ws_url(), name.clone());
+        let f = i as f32;
+        let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+        opts.driver = Driver::Circle {
+            radius: sign * (1.5 + 0.5 * (f % 4.0)),
+            speed: 0.6 + 0.15 * (f % 5.0),
+        };
+        let angle = f * std::f32::consts::TAU / a.bots.max(1) as f32;
+        opts.start = Viewpoint::new(
+            glam::Vec3::new(3.0 * angle.cos(), 0.0, 3.0 * angle.sin()),
+            angle,
+        );
+        println!("{name} walks {}", opts.driver);
+        bots.push(actors::join(opts).await?);
+    }
+    println!("open {} to look in; Ctrl-C stops", host.viewer_url());
+    let status = async {
+        let mut tick = tokio::time::interval(Duration::from_secs(5));
+        tick.tick().await;
+        loop {
+            tick.tick().await;
+            if let Ok(s) = host.stats().await {
+                println!(
+                    "{} in the zone, {} states relayed",
+                    s.members.len(),
+                    s.states_relayed
+                );
+            }
+        }
+    };
+    tokio::select! {
+        () = status => {}
+        () = after(duration) => {}
+        () = interrupted() => {}
+    }
+    for bot in bots {
+        bot.leave("demo over").await;
+    }
+    host.shutdown("the demo is over").await;
+    println!("demo over");
+    Ok(())
+}

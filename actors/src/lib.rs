@@ -1,1 +1,16 @@
-//! actors
+//! The actors of livingspace, on actix and tokio: the host side (a Session
+//! per connection, the Zone) and the participant side (a Client owning the
+//! connection, a Pilot sampling the viewpoint). Actor shells stay thin: the
+//! rules live in plain code (`roster`, and the `world` crate).
+
+pub mod client;
+pub mod host;
+pub mod pilot;
+pub mod roster;
+pub mod session;
+pub mod store;
+pub mod zone;
+
+pub use client::{ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, join};
+pub use host::{Host, HostConfig, HostError};
+pub use session::SessionConfig;

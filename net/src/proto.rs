@@ -174,6 +174,8 @@ pub enum RejectReason {
     BadName(NameProblem),
     #[error("the host is shutting down")]
     ShuttingDown,
+    #[error("the host could not admit you: {0}; tell the host's operator")]
+    HostFailure(String),
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]

@@ -74,6 +74,7 @@ fn reject_reason() -> impl Strategy<Value = RejectReason> {
         Just(RejectReason::BadName(NameProblem::ControlCharacters)),
         text().prop_map(|n| RejectReason::BadName(NameProblem::Taken(n))),
         Just(RejectReason::ShuttingDown),
+        text().prop_map(RejectReason::HostFailure),
     ]
 }
 

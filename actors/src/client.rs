@@ -1,0 +1,661 @@
+//! The participant side of a connection: [`join`] says hello, waits for the
+//! welcome, then starts a Client actor that owns the connection and a Pilot
+//! that feeds it avatar states. The same code runs `livingspace join`, the
+//! demo's bots and the integration tests' clients.
+//!
+//! The [`Report`] is the JSON that `join --report` writes (documented in
+//! docs/report.md); the client keeps it current as it goes, so it can be
+//! read at any time, including after the connection is gone.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use actix::prelude::*;
+use futures_util::{SinkExt, StreamExt};
+use net::{
+    ClientMsg, Encoding, ErrorMsg, Frame, Hello, Leave, LeaveReason, Limits, OwnedFrame,
+    PROTOCOL_VERSION, Ping, Pong, Reject, ServerMsg, Welcome, decode, encode,
+};
+use serde::Serialize;
+use tokio::sync::mpsc;
+use tokio_tungstenite::tungstenite::{self, Message};
+use world::{AvatarId, Driver, Viewpoint};
+
+use crate::pilot::{Pilot, PilotState};
+
+/// How to join, and how to move once in.
+#[derive(Debug, Clone)]
+pub struct JoinOptions {
+    /// `ws://HOST:PORT/ws` (an `http://` URL or one without `/ws` is
+    /// accepted and mended).
+    pub url: String,
+    pub name: String,
+    pub token: Option<String>,
+    pub driver: Driver,
+    pub start: Viewpoint,
+    /// Driver sampling rate, Hz.
+    pub sample_hz: f32,
+    /// Update rate, Hz (fixed until dead reckoning lands).
+    pub send_hz: f32,
+    /// Give up on the connection and welcome after this long.
+    pub connect_timeout: Duration,
+    /// Overrides the protocol version in the hello (tests of the version
+    /// check; leave `None`).
+    pub protocol_override: Option<u16>,
+}
+
+impl JoinOptions {
+    #[must_use]
+    pub fn new(url: impl Into<String>, name: impl Into<String>) -> Self {
+        Self {
+            url: url.into(),
+            name: name.into(),
+            token: None,
+            driver: Driver::Still,
+            start: Viewpoint::new(glam::Vec3::ZERO, 0.0),
+            sample_hz: 60.0,
+            send_hz: 10.0,
+            connect_timeout: Duration::from_secs(10),
+            protocol_override: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum JoinError {
+    #[error("bad host URL '{url}': {why}")]
+    Url { url: String, why: String },
+    #[error("cannot connect to {url}: {source} (is `livingspace host` running there?)")]
+    Connect {
+        url: String,
+        source: Box<tungstenite::Error>,
+    },
+    #[error("the host refused to let us in: {}", .0.message)]
+    Rejected(Reject),
+    #[error("no welcome from {url} within {secs} s")]
+    Timeout { url: String, secs: u64 },
+    #[error("the host broke the protocol: {0}")]
+    Protocol(String),
+    #[error("the connection closed before the welcome")]
+    Closed,
+}
+
+/// Something a test or a UI may want to react to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClientEvent {
+    MemberJoined {
+        id: AvatarId,
+        name: String,
+    },
+    MemberLeft {
+        id: AvatarId,
+        reason: LeaveReason,
+    },
+    Error(ErrorMsg),
+    /// The connection is over; why, in words.
+    Closed {
+        reason: String,
+    },
+}
+
+/// What one participant saw of another.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PeerReport {
+    pub id: AvatarId,
+    pub name: String,
+    pub updates_received: u64,
+    /// Last known root position `[x, y, z]`, metres; `null` before any state.
+    pub last_position: Option<[f32; 3]>,
+    /// Still in the zone when the report was taken.
+    pub present: bool,
+    /// Why it left, when it did.
+    pub left: Option<LeaveReason>,
+}
+
+/// The report `join --report FILE` writes (docs/report.md).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Report {
+    pub id: AvatarId,
+    pub name: String,
+    pub host: String,
+    pub protocol: u16,
+    pub duration_s: f64,
+    pub updates_sent: u64,
+    pub updates_received: u64,
+    pub bytes_sent: u64,
+    pub bytes_received: u64,
+    pub peers: Vec<PeerReport>,
+    pub errors: Vec<String>,
+    /// Why the connection ended (`null` while it is open).
+    pub closed: Option<String>,
+}
+
+#[derive(Debug)]
+struct Tally {
+    started: Instant,
+    report: Report,
+    peers: BTreeMap<AvatarId, PeerReport>,
+}
+
+type Shared = Arc<Mutex<Tally>>;
+
+fn tally(shared: &Shared) -> std::sync::MutexGuard<'_, Tally> {
+    // A panic while holding this lock cannot leave the counters
+    // inconsistent in a way worth refusing to report, so take it anyway.
+    shared
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn mend_url(url: &str) -> Result<String, JoinError> {
+    let bad = |why: &str| JoinError::Url {
+        url: url.to_string(),
+        why: why.to_string(),
+    };
+    let rest = if let Some(r) = url.strip_prefix("ws://") {
+        r
+    } else if let Some(r) = url.strip_prefix("http://") {
+        r
+    } else if url.starts_with("wss://") || url.starts_with("https://") {
+        return Err(bad(
+            "TLS is not supported yet; use ws:// (or put a TLS proxy in front of the host)",
+        ));
+    } else if url.contains("://") {
+        return Err(bad("use a ws:// URL such as ws://127.0.0.1:7878/ws"));
+    } else {
+        url
+    };
+    let (authority, path) = rest.split_once('/').unwrap_or((rest, ""));
+    if authority.is_empty() {
+        return Err(bad("no host in the URL; use ws://HOST:PORT/ws"));
+    }
+    let path = if path.is_empty() { "ws" } else { path };
+    Ok(format!("ws://{authority}/{path}"))
+}
+
+enum WriterCmd {
+    Send(Message),
+    /// Stop everything but keep the TCP connection open (a simulated kill).
+    Freeze,
+}
+
+/// Joins a host and starts piloting. Must run inside an actix system.
+pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
+    let url = mend_url(&opts.url)?;
+    let secs = opts.connect_timeout.as_secs();
+    let timeout = |url: &str| JoinError::Timeout {
+        url: url.to_string(),
+        secs,
+    };
+    let (mut ws, _) =
+        tokio::time::timeout(opts.connect_timeout, tokio_tungstenite::connect_async(&url))
+            .await
+            .map_err(|_| timeout(&url))?
+            .map_err(|e| JoinError::Connect {
+                url: url.clone(),
+                source: Box::new(e),
+            })?;
+    let hello = ClientMsg::Hello(Hello {
+        protocol: opts.protocol_override.unwrap_or(PROTOCOL_VERSION),
+        name: opts.name.clone(),
+        token: opts.token.clone(),
+        encoding: Encoding::Binary,
+    });
+    let mut bytes_sent = 0u64;
+    let mut bytes_received = 0u64;
+    let frame = encode(&hello, Encoding::Binary).map_err(|e| JoinError::Protocol(e.to_string()))?;
+    bytes_sent += frame.len() as u64;
+    ws.send(to_message(frame))
+        .await
+        .map_err(|e| JoinError::Connect {
+            url: url.clone(),
+            source: Box::new(e),
+        })?;
+    let limits = Limits {
+        max_message_bytes: usize::MAX,
+    };
+    let welcome = tokio::time::timeout(opts.connect_timeout, async {
+        while let Some(msg) = ws.next().await {
+            let msg = msg.map_err(|e| JoinError::Protocol(e.to_string()))?;
+            let Message::Binary(b) = msg else {
+                if let Message::Close(_) = msg {
+                    return Err(JoinError::Closed);
+                }
+                continue;
+            };
+            bytes_received += b.len() as u64;
+            match decode::<ServerMsg>(Frame::Binary(&b), Some(Encoding::Binary), &limits) {
+                Ok(ServerMsg::Welcome(w)) => return Ok(w),
+                Ok(ServerMsg::Reject(r)) => return Err(JoinError::Rejected(r)),
+                Ok(ServerMsg::Error(e)) => {
+                    return Err(JoinError::Protocol(format!(
+                        "the host answered the hello with an error: {}",
+                        e.message
+                    )));
+                }
+                Ok(_) => continue,
+                Err(e) => return Err(JoinError::Protocol(e.to_string())),
+            }
+        }
+        Err(JoinError::Closed)
+    })
+    .await
+    .map_err(|_| timeout(&url))??;
+
+    let peers = welcome
+        .members
+        .iter()
+        .map(|m| {
+            (
+                m.id,
+                PeerReport {
+                    id: m.id,
+                    name: m.name.clone(),
+                    updates_received: 0,
+                    last_position: m.state.map(|s| s.pos_world.to_array()),
+                    present: true,
+                    left: None,
+                },
+            )
+        })
+        .collect();
+    let shared: Shared = Arc::new(Mutex::new(Tally {
+        started: Instant::now(),
+        report: Report {
+            id: welcome.you,
+            name: welcome.name.clone(),
+            host: url.clone(),
+            protocol: welcome.protocol,
+            duration_s: 0.0,
+            updates_sent: 0,
+            updates_received: 0,
+            bytes_sent,
+            bytes_received,
+            peers: Vec::new(),
+            errors: Vec::new(),
+            closed: None,
+        },
+        peers,
+    }));
+
+    let (sink, stream) = ws.split();
+    let (out_tx, out_rx) = mpsc::unbounded_channel();
+    let writer = tokio::spawn(write_loop(sink, out_rx));
+    let (ev_tx, ev_rx) = mpsc::unbounded_channel();
+    let heartbeat = Duration::from_millis(u64::from(welcome.heartbeat_ms.max(100)));
+    let host_timeout = Duration::from_millis(u64::from(welcome.timeout_ms.max(500)));
+    let client = Client {
+        out: Some(out_tx),
+        shared: shared.clone(),
+        events: ev_tx,
+        last_heard: Instant::now(),
+        heartbeat,
+        host_timeout,
+        nonce: 0,
+    };
+    let arbiter = Arbiter::current();
+    let addr = Client::start_in_arbiter(&arbiter, move |ctx| {
+        ctx.add_stream(stream);
+        client
+    });
+    let recipient = addr.clone().recipient();
+    let (driver, start, sample_hz, send_hz) =
+        (opts.driver, opts.start, opts.sample_hz, opts.send_hz);
+    Pilot::start_in_arbiter(&arbiter, move |_| {
+        Pilot::new(driver, start, sample_hz, send_hz, recipient)
+    });
+    Ok(ClientHandle {
+        addr,
+        welcome,
+        shared,
+        events: ev_rx,
+        writer: Some(writer),
+    })
+}
+
+fn to_message(frame: OwnedFrame) -> Message {
+    match frame {
+        OwnedFrame::Text(t) => Message::Text(t.into()),
+        OwnedFrame::Binary(b) => Message::Binary(b.into()),
+    }
+}
+
+async fn write_loop<S>(mut sink: S, mut rx: mpsc::UnboundedReceiver<WriterCmd>)
+where
+    S: futures_util::Sink<Message> + Unpin,
+{
+    while let Some(cmd) = rx.recv().await {
+        match cmd {
+            WriterCmd::Send(msg) => {
+                if sink.send(msg).await.is_err() {
+                    return;
+                }
+            }
+            WriterCmd::Freeze => {
+                // Hold the socket open and silent for as long as the runtime
+                // lives: to the host this looks like a cut network.
+                std::future::pending::<()>().await;
+            }
+        }
+    }
+    let _ = sink.close().await;
+}
+
+/// A joined participant.
+pub struct ClientHandle {
+    addr: Addr<Client>,
+    welcome: Welcome,
+    shared: Shared,
+    events: mpsc::UnboundedReceiver<ClientEvent>,
+    writer: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl ClientHandle {
+    #[must_use]
+    pub fn id(&self) -> AvatarId {
+        self.welcome.you
+    }
+
+    /// The welcome as the host sent it (the zone's snapshot at join).
+    #[must_use]
+    pub fn welcome(&self) -> &Welcome {
+        &self.welcome
+    }
+
+    /// The report as of now.
+    #[must_use]
+    pub fn report(&self) -> Report {
+        snapshot(&self.shared)
+    }
+
+    /// The next event, or `None` after `within` or once the client is gone.
+    pub async fn next_event(&mut self, within: Duration) -> Option<ClientEvent> {
+        tokio::time::timeout(within, self.events.recv())
+            .await
+            .ok()
+            .flatten()
+    }
+
+    /// Waits up to `within` for an event that `pred` accepts, skipping others.
+    pub async fn wait_for(
+        &mut self,
+        within: Duration,
+        mut pred: impl FnMut(&ClientEvent) -> bool,
+    ) -> Option<ClientEvent> {
+        let deadline = tokio::time::Instant::now() + within;
+        loop {
+            let ev = tokio::time::timeout_at(deadline, self.events.recv())
+                .await
+                .ok()??;
+            if pred(&ev) {
+                return Some(ev);
+            }
+        }
+    }
+
+    /// Says goodbye, waits (up to two seconds) for it to be written, and
+    /// returns the final report.
+    pub async fn leave(mut self, reason: &str) -> Report {
+        let _ = self
+            .addr
+            .send(LeaveNow {
+                reason: reason.to_string(),
+            })
+            .await;
+        if let Some(writer) = self.writer.take() {
+            let _ = tokio::time::timeout(Duration::from_secs(2), writer).await;
+        }
+        snapshot(&self.shared)
+    }
+
+    /// Simulates a killed process or a cut cable: the client stops at once,
+    /// says nothing, and leaves the TCP connection open, so the host hears
+    /// only silence.
+    pub fn vanish(self) {
+        self.addr.do_send(Vanish);
+    }
+}
+
+fn snapshot(shared: &Shared) -> Report {
+    let t = tally(shared);
+    let mut r = t.report.clone();
+    if r.closed.is_none() {
+        r.duration_s = t.started.elapsed().as_secs_f64();
+    }
+    r.peers = t.peers.values().cloned().collect();
+    r
+}
+
+#[derive(Message)]
+#[rtype(result = "()")]
+struct LeaveNow {
+    reason: String,
+}
+
+#[derive(Message)]
+#[rtype(result = "()")]
+struct Vanish;
+
+struct Client {
+    out: Option<mpsc::UnboundedSender<WriterCmd>>,
+    shared: Shared,
+    events: mpsc::UnboundedSender<ClientEvent>,
+    last_heard: Instant,
+    heartbeat: Duration,
+    host_timeout: Duration,
+    nonce: u64,
+}
+
+impl Client {
+    fn send(&mut self, msg: &ClientMsg) -> bool {
+        let Some(out) = &self.out else { return false };
+        match encode(msg, Encoding::Binary) {
+            Ok(frame) => {
+                let n = frame.len() as u64;
+                if out.send(WriterCmd::Send(to_message(frame))).is_ok() {
+                    tally(&self.shared).report.bytes_sent += n;
+                    return true;
+                }
+                false
+            }
+            Err(e) => {
+                self.error(format!("cannot encode: {e}"));
+                false
+            }
+        }
+    }
+
+    fn error(&mut self, what: String) {
+        tracing::warn!(error = %what, "client error");
+        tally(&self.shared).report.errors.push(what);
+    }
+
+    /// Ends the connection: records why, closes the socket, stops.
+    fn finish(&mut self, reason: String, ctx: &mut Context<Self>) {
+        {
+            let mut t = tally(&self.shared);
+            if t.report.closed.is_none() {
+                t.report.duration_s = t.started.elapsed().as_secs_f64();
+                t.report.closed = Some(reason.clone());
+            }
+        }
+        if let Some(out) = self.out.take() {
+            let _ = out.send(WriterCmd::Send(Message::Close(None)));
+        }
+        let _ = self.events.send(ClientEvent::Closed { reason });
+        ctx.stop();
+    }
+
+    fn on_server(&mut self, msg: ServerMsg, ctx: &mut Context<Self>) {
+        match msg {
+            ServerMsg::State(p) => {
+                let mut t = tally(&self.shared);
+                t.report.updates_received += 1;
+                match t.peers.get_mut(&p.id) {
+                    Some(peer) => {
+                        peer.updates_received += 1;
+                        peer.last_position = Some(p.state.pos_world.to_array());
+                    }
+                    None => {
+                        drop(t);
+                        self.error(format!("state for avatar {} which never joined", p.id));
+                    }
+                }
+            }
+            ServerMsg::MemberJoined(m) => {
+                tally(&self.shared).peers.insert(
+                    m.id,
+                    PeerReport {
+                        id: m.id,
+                        name: m.name.clone(),
+                        updates_received: 0,
+                        last_position: m.state.map(|s| s.pos_world.to_array()),
+                        present: true,
+                        left: None,
+                    },
+                );
+                let _ = self.events.send(ClientEvent::MemberJoined {
+                    id: m.id,
+                    name: m.name,
+                });
+            }
+            ServerMsg::MemberLeft(l) => {
+                if let Some(p) = tally(&self.shared).peers.get_mut(&l.id) {
+                    p.present = false;
+                    p.left = Some(l.reason);
+                }
+                let _ = self.events.send(ClientEvent::MemberLeft {
+                    id: l.id,
+                    reason: l.reason,
+                });
+            }
+            ServerMsg::Ping(p) => {
+                self.send(&ClientMsg::Pong(Pong { nonce: p.nonce }));
+            }
+            ServerMsg::Pong(_) => {}
+            ServerMsg::Error(e) => {
+                self.error(format!("host error ({:?}): {}", e.code, e.message));
+                let _ = self.events.send(ClientEvent::Error(e));
+            }
+            ServerMsg::Closing(c) => {
+                self.finish(format!("host closing: {}", c.reason), ctx);
+            }
+            ServerMsg::Welcome(_) | ServerMsg::Reject(_) => {
+                self.error("the host sent a second welcome or reject".into());
+            }
+        }
+    }
+}
+
+impl Actor for Client {
+    type Context = Context<Self>;
+
+    /// Pings the host every heartbeat; gives up on a silent host.
+    fn started(&mut self, ctx: &mut Self::Context) {
+        ctx.run_interval(self.heartbeat, |act, ctx| {
+            if act.last_heard.elapsed() > act.host_timeout {
+                let secs = act.host_timeout.as_secs_f32();
+                act.error(format!("heard nothing from the host for {secs:.1} s"));
+                act.finish("host timed out".into(), ctx);
+                return;
+            }
+            act.nonce += 1;
+            let nonce = act.nonce;
+            act.send(&ClientMsg::Ping(Ping { nonce }));
+        });
+    }
+}
+
+impl Handler<PilotState> for Client {
+    type Result = ();
+
+    fn handle(&mut self, msg: PilotState, _ctx: &mut Self::Context) {
+        if self.send(&ClientMsg::State(msg.0)) {
+            tally(&self.shared).report.updates_sent += 1;
+        }
+    }
+}
+
+impl Handler<LeaveNow> for Client {
+    type Result = ();
+
+    fn handle(&mut self, msg: LeaveNow, ctx: &mut Self::Context) {
+        self.send(&ClientMsg::Leave(Leave {
+            reason: msg.reason.clone(),
+        }));
+        self.finish(format!("left: {}", msg.reason), ctx);
+    }
+}
+
+impl Handler<Vanish> for Client {
+    type Result = ();
+
+    fn handle(&mut self, _msg: Vanish, ctx: &mut Self::Context) {
+        if let Some(out) = self.out.take() {
+            let _ = out.send(WriterCmd::Freeze);
+        }
+        tally(&self.shared).report.closed = Some("vanished".into());
+        ctx.stop();
+    }
+}
+
+impl StreamHandler<Result<Message, tungstenite::Error>> for Client {
+    fn handle(&mut self, item: Result<Message, tungstenite::Error>, ctx: &mut Self::Context) {
+        self.last_heard = Instant::now();
+        let limits = Limits {
+            max_message_bytes: usize::MAX,
+        };
+        let frame = match &item {
+            Ok(Message::Binary(b)) => Frame::Binary(b),
+            Ok(Message::Text(t)) => Frame::Text(t.as_str()),
+            Ok(Message::Close(c)) => {
+                let why = c
+                    .as_ref()
+                    .map(|c| c.reason.to_string())
+                    .filter(|r| !r.is_empty())
+                    .unwrap_or_else(|| "no reason given".into());
+                return self.finish(format!("host closed the connection: {why}"), ctx);
+            }
+            Ok(_) => return,
+            Err(e) => {
+                self.error(format!("connection error: {e}"));
+                return self.finish("connection lost".into(), ctx);
+            }
+        };
+        tally(&self.shared).report.bytes_received += frame.len() as u64;
+        match decode::<ServerMsg>(frame, Some(Encoding::Binary), &limits) {
+            Ok(msg) => self.on_server(msg, ctx),
+            Err(e) => self.error(format!("bad message from the host: {e}")),
+        }
+    }
+
+    fn finished(&mut self, ctx: &mut Self::Context) {
+        if self.out.is_some() {
+            self.error("the connection ended without a close".into());
+            self.finish("connection lost".into(), ctx);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls_are_mended_or_refused() {
+        assert_eq!(mend_url("ws://h:1/ws").unwrap(), "ws://h:1/ws");
+        assert_eq!(mend_url("http://h:1/").unwrap(), "ws://h:1/ws");
+        assert_eq!(mend_url("h:1").unwrap(), "ws://h:1/ws");
+        assert_eq!(mend_url("ws://h:1/custom").unwrap(), "ws://h:1/custom");
+        assert!(
+            mend_url("wss://h/ws")
+                .unwrap_err()
+                .to_string()
+                .contains("TLS")
+        );
+        assert!(mend_url("ftp://h/ws").is_err());
+        assert!(mend_url("ws:///ws").is_err());
+    }
+}

@@ -1,0 +1,266 @@
+//! The host process's front door: one TCP port serving the viewer page and
+//! the WebSocket endpoint (axum), with a Session actor per connection and
+//! the Zone behind them (../shared/DESIGN.md, "Processes").
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use actix::prelude::*;
+use axum::Router;
+use axum::extract::ws::{WebSocket, WebSocketUpgrade};
+use axum::extract::{ConnectInfo, State};
+use axum::response::{Html, IntoResponse};
+use axum::routing::get;
+use futures_util::{SinkExt, StreamExt};
+use net::Limits;
+use tokio::sync::{mpsc, oneshot};
+
+use crate::session::{Session, SessionConfig};
+use crate::store::{Store, StoreError};
+use crate::zone::{Close, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
+
+/// Everything `livingspace host` can be told.
+#[derive(Debug, Clone)]
+pub struct HostConfig {
+    pub bind: SocketAddr,
+    /// Shared secret every hello must carry, if set.
+    pub token: Option<String>,
+    /// Directory of the embedded store; in memory when `None`.
+    pub data: Option<PathBuf>,
+    /// Most members in the zone at once.
+    pub capacity: usize,
+    pub session: SessionConfig,
+}
+
+impl Default for HostConfig {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], 7878)),
+            token: None,
+            data: None,
+            capacity: 256,
+            session: SessionConfig::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum HostError {
+    #[error(
+        "cannot listen on {addr}: {source} (is another host running there? try --bind 127.0.0.1:0 for a free port)"
+    )]
+    Bind {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("the zone is not answering: {0}")]
+    Zone(#[from] MailboxError),
+}
+
+#[derive(Clone)]
+struct App {
+    zone: Addr<Zone>,
+    arbiter: ArbiterHandle,
+    session: Arc<SessionConfig>,
+    /// Held by every writer task, so shutdown can wait for them to flush.
+    writers: Arc<()>,
+}
+
+/// A running host. Dropping it without [`Host::shutdown`] leaves the server
+/// running until the actix system stops.
+pub struct Host {
+    addr: SocketAddr,
+    zone: Addr<Zone>,
+    stop: Option<oneshot::Sender<()>>,
+    server: tokio::task::JoinHandle<std::io::Result<()>>,
+    writers: Arc<()>,
+}
+
+impl Host {
+    /// Binds, opens the store and starts serving. Must run inside an actix
+    /// system (`actix_rt::System` or `#[actix_rt::test]`).
+    pub async fn start(cfg: HostConfig) -> Result<Host, HostError> {
+        let store = Store::open(cfg.data.as_deref())?;
+        let listener = tokio::net::TcpListener::bind(cfg.bind)
+            .await
+            .map_err(|source| HostError::Bind {
+                addr: cfg.bind,
+                source,
+            })?;
+        let addr = listener.local_addr().map_err(|source| HostError::Bind {
+            addr: cfg.bind,
+            source,
+        })?;
+        let s = &cfg.session;
+        let zone = Zone::new(
+            ZoneConfig {
+                token: cfg.token.clone(),
+                capacity: cfg.capacity,
+                heartbeat_ms: millis(s.heartbeat),
+                timeout_ms: millis(s.timeout),
+                max_message_bytes: u32::try_from(s.limits.max_message_bytes).unwrap_or(u32::MAX),
+            },
+            store,
+        )
+        .start();
+        let writers = Arc::new(());
+        let app = App {
+            zone: zone.clone(),
+            arbiter: Arbiter::current(),
+            session: Arc::new(cfg.session.clone()),
+            writers: writers.clone(),
+        };
+        let router = Router::new()
+            .route("/", get(viewer_page))
+            .route("/ws", get(ws_upgrade))
+            .with_state(app);
+        let (stop, stopped) = oneshot::channel::<()>();
+        let server = tokio::spawn(async move {
+            axum::serve(
+                listener,
+                router.into_make_service_with_connect_info::<SocketAddr>(),
+            )
+            .with_graceful_shutdown(async move {
+                let _ = stopped.await;
+            })
+            .await
+        });
+        tracing::info!(%addr, "host listening");
+        Ok(Host {
+            addr,
+            zone,
+            stop: Some(stop),
+            server,
+            writers,
+        })
+    }
+
+    #[must_use]
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The WebSocket endpoint participants join.
+    #[must_use]
+    pub fn ws_url(&self) -> String {
+        format!("ws://{}/ws", self.addr)
+    }
+
+    /// The viewer page.
+    #[must_use]
+    pub fn viewer_url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+
+    #[must_use]
+    pub fn zone(&self) -> &Addr<Zone> {
+        &self.zone
+    }
+
+    pub async fn stats(&self) -> Result<ZoneStats, HostError> {
+        Ok(self.zone.send(GetStats).await?)
+    }
+
+    /// Tells every member why the host is going, closes their connections
+    /// (waiting up to two seconds for the goodbyes to be written) and stops
+    /// serving.
+    pub async fn shutdown(mut self, reason: &str) {
+        let told = self
+            .zone
+            .send(Shutdown {
+                reason: reason.to_string(),
+            })
+            .await
+            .unwrap_or(0);
+        tracing::info!(members = told, "host shutting down");
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+        while Arc::strong_count(&self.writers) > 1 && tokio::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.server).await;
+        let _ = self.zone.send(Close).await;
+    }
+}
+
+fn millis(d: Duration) -> u32 {
+    u32::try_from(d.as_millis()).unwrap_or(u32::MAX)
+}
+
+/// Largest WebSocket message the socket layer buffers at all. Frames above
+/// the session limit but below this get an error reply naming the limit;
+/// beyond this the connection is cut, since buffering it would be the attack.
+fn socket_cap(limits: &Limits) -> usize {
+    limits.max_message_bytes.saturating_mul(16).max(1 << 20)
+}
+
+async fn ws_upgrade(
+    State(app): State<App>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    ws: WebSocketUpgrade,
+) -> impl IntoResponse {
+    let cap = socket_cap(&app.session.limits);
+    ws.max_message_size(cap)
+        .max_frame_size(cap)
+        .on_upgrade(move |socket| serve_socket(app, peer, socket))
+}
+
+async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
+    let (mut sink, stream) = socket.split();
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    let token = app.writers.clone();
+    tokio::spawn(async move {
+        let _token = token;
+        while let Some(msg) = rx.recv().await {
+            if sink.send(msg).await.is_err() {
+                break;
+            }
+        }
+        let _ = sink.close().await;
+    });
+    let App {
+        zone,
+        arbiter,
+        session,
+        ..
+    } = app;
+    // Sessions run on the host's arbiter; this task is a plain tokio task.
+    Session::start_in_arbiter(&arbiter, move |ctx| {
+        ctx.add_stream(stream);
+        Session::new(zone, session, tx, peer)
+    });
+}
+
+async fn viewer_page(State(app): State<App>) -> Html<String> {
+    let stats = app.zone.send(GetStats).await.unwrap_or_default();
+    let mut members = String::new();
+    for m in &stats.members {
+        let pos = m
+            .state
+            .map(|s| format!(" at ({:.1}, {:.1})", s.pos_world.x, s.pos_world.z))
+            .unwrap_or_default();
+        members.push_str(&format!("<li>{}{}</li>", escape_html(&m.name), pos));
+    }
+    Html(format!(
+        "<!doctype html><meta charset=utf-8><title>livingspace</title>\
+         <h1>livingspace</h1><p>This host is running. The 3D viewer is not built yet; \
+         participants join with <code>livingspace join ws://HOST/ws --name NAME</code>.</p>\
+         <h2>{} in the zone</h2><ul>{}</ul>",
+        stats.members.len(),
+        members
+    ))
+}
+
+fn escape_html(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}

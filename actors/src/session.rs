@@ -1,0 +1,351 @@
+//! The Session actor: one per WebSocket connection on the host.
+//!
+//! It turns frames into typed messages for the Zone and the Zone's messages
+//! into frames. Every inbound byte is hostile: each bad frame is answered
+//! with an [`ErrorMsg`] naming the problem, and a session that keeps sending
+//! bad frames (more than `max_strikes` within `strike_window`) is closed.
+//! Reading is the actor's stream; writing goes through a channel to a
+//! writer task, so a slow socket never blocks the actor.
+
+use std::collections::VecDeque;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use actix::prelude::*;
+use axum::extract::ws::{CloseFrame, Message};
+use net::codec::is_foreign_hello;
+use net::{
+    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, LeaveReason, Limits, OwnedFrame, Pong, Reject,
+    RejectReason, ServerMsg, WireMessage, decode, encode,
+};
+use tokio::sync::mpsc;
+use world::AvatarId;
+
+use crate::zone::{Join, Leave, Outbound, UpdateState, Zone};
+
+/// WebSocket close codes we use (RFC 6455 §7.4.1).
+pub mod close_code {
+    pub const NORMAL: u16 = 1000;
+    pub const GOING_AWAY: u16 = 1001;
+    pub const POLICY: u16 = 1008;
+    /// Private range: heard nothing within the heartbeat timeout.
+    pub const TIMEOUT: u16 = 4000;
+    /// Private range: hello refused (the reject message says why).
+    pub const REJECTED: u16 = 4001;
+}
+
+/// Limits and timing of every session on a host.
+#[derive(Debug, Clone)]
+pub struct SessionConfig {
+    pub limits: Limits,
+    /// How often the host pings a quiet client.
+    pub heartbeat: Duration,
+    /// Silence after which a session is dropped (before or after hello).
+    pub timeout: Duration,
+    /// Bad frames tolerated within `strike_window` before closing.
+    pub max_strikes: usize,
+    pub strike_window: Duration,
+}
+
+impl Default for SessionConfig {
+    fn default() -> Self {
+        Self {
+            limits: Limits::default(),
+            heartbeat: Duration::from_secs(1),
+            timeout: Duration::from_secs(5),
+            max_strikes: 10,
+            strike_window: Duration::from_secs(10),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    AwaitingHello,
+    Joined(AvatarId),
+    Closed,
+}
+
+pub struct Session {
+    zone: Addr<Zone>,
+    cfg: Arc<SessionConfig>,
+    out: Option<mpsc::UnboundedSender<Message>>,
+    peer: SocketAddr,
+    phase: Phase,
+    encoding: Option<Encoding>,
+    last_heard: Instant,
+    strikes: VecDeque<Instant>,
+    leave_reason: LeaveReason,
+    nonce: u64,
+}
+
+impl Session {
+    #[must_use]
+    pub fn new(
+        zone: Addr<Zone>,
+        cfg: Arc<SessionConfig>,
+        out: mpsc::UnboundedSender<Message>,
+        peer: SocketAddr,
+    ) -> Self {
+        Self {
+            zone,
+            cfg,
+            out: Some(out),
+            peer,
+            phase: Phase::AwaitingHello,
+            encoding: None,
+            last_heard: Instant::now(),
+            strikes: VecDeque::new(),
+            leave_reason: LeaveReason::Disconnected,
+            nonce: 0,
+        }
+    }
+
+    fn send_raw(&self, msg: Message) {
+        if let Some(out) = &self.out {
+            // A closed channel means the writer is gone: the stream ends
+            // and the actor stops on its own.
+            let _ = out.send(msg);
+        }
+    }
+
+    fn send(&self, msg: &ServerMsg, encoding: Encoding) {
+        match encode(msg, encoding) {
+            Ok(OwnedFrame::Text(t)) => self.send_raw(Message::Text(t.into())),
+            Ok(OwnedFrame::Binary(b)) => self.send_raw(Message::Binary(b.into())),
+            Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
+        }
+    }
+
+    /// Sends a close frame and nothing after it.
+    fn close(&mut self, code: u16, reason: &str, ctx: &mut Context<Self>) {
+        // Close reasons are limited to 123 bytes by the protocol.
+        let mut reason = reason.to_string();
+        while reason.len() > 123 {
+            reason.pop();
+        }
+        self.send_raw(Message::Close(Some(CloseFrame {
+            code,
+            reason: reason.into(),
+        })));
+        self.out = None;
+        ctx.stop();
+    }
+
+    fn reply_error(
+        &mut self,
+        code: ErrorCode,
+        message: String,
+        enc: Encoding,
+        ctx: &mut Context<Self>,
+    ) {
+        tracing::debug!(peer = %self.peer, ?code, %message, "bad input");
+        self.send(&ServerMsg::Error(ErrorMsg { code, message }), enc);
+        let now = Instant::now();
+        self.strikes.push_back(now);
+        while self
+            .strikes
+            .front()
+            .is_some_and(|t| now.duration_since(*t) > self.cfg.strike_window)
+        {
+            self.strikes.pop_front();
+        }
+        if self.strikes.len() > self.cfg.max_strikes {
+            let message = format!(
+                "more than {} bad messages within {} s; closing this session",
+                self.cfg.max_strikes,
+                self.cfg.strike_window.as_secs()
+            );
+            tracing::warn!(peer = %self.peer, "expelling a session for bad input");
+            self.send(
+                &ServerMsg::Error(ErrorMsg {
+                    code: ErrorCode::TooManyErrors,
+                    message: message.clone(),
+                }),
+                enc,
+            );
+            self.leave_reason = LeaveReason::Expelled;
+            self.close(close_code::POLICY, &message, ctx);
+        }
+    }
+
+    fn reject(&mut self, reason: RejectReason, enc: Encoding, ctx: &mut Context<Self>) {
+        let reject = Reject::new(reason);
+        tracing::info!(peer = %self.peer, reason = %reject.message, "hello rejected");
+        self.send(&ServerMsg::Reject(reject.clone()), enc);
+        self.phase = Phase::Closed;
+        self.close(close_code::REJECTED, &reject.message, ctx);
+    }
+
+    fn on_frame(&mut self, frame: Frame<'_>, ctx: &mut Context<Self>) {
+        self.last_heard = Instant::now();
+        match self.phase {
+            Phase::AwaitingHello => self.before_hello(frame, ctx),
+            Phase::Joined(id) => self.joined(id, frame, ctx),
+            Phase::Closed => {}
+        }
+    }
+
+    fn before_hello(&mut self, frame: Frame<'_>, ctx: &mut Context<Self>) {
+        let enc = frame.encoding();
+        if let Some(theirs) = is_foreign_hello(frame) {
+            return self.reject(
+                RejectReason::ProtocolMismatch {
+                    ours: net::PROTOCOL_VERSION,
+                    theirs,
+                },
+                enc,
+                ctx,
+            );
+        }
+        let hello = match decode::<ClientMsg>(frame, None, &self.cfg.limits) {
+            Ok(ClientMsg::Hello(h)) => h,
+            Ok(other) => {
+                let kind = kind_of(&other);
+                return self.reply_error(
+                    ErrorCode::NotJoined,
+                    format!("'{kind}' before hello: send a hello first"),
+                    enc,
+                    ctx,
+                );
+            }
+            Err(e) => return self.reply_error(e.code(), e.to_string(), enc, ctx),
+        };
+        if hello.encoding != enc {
+            return self.reply_error(
+                ErrorCode::WrongFrameType,
+                format!(
+                    "the hello chose encoding {} but came in a {} frame: JSON goes in text frames, binary in binary frames",
+                    hello.encoding,
+                    if enc == Encoding::Json { "text" } else { "binary" }
+                ),
+                enc,
+                ctx,
+            );
+        }
+        self.encoding = Some(enc);
+        let join = Join {
+            hello,
+            out: ctx.address().recipient(),
+        };
+        // `wait` holds back every other frame until the zone has answered,
+        // so a state sent right after the hello is not taken for one sent
+        // before it.
+        ctx.wait(
+            self.zone
+                .send(join)
+                .into_actor(self)
+                .map(move |res, act, ctx| match res {
+                    Ok(Ok(welcome)) => {
+                        act.phase = Phase::Joined(welcome.you);
+                        act.send(&ServerMsg::Welcome(welcome), enc);
+                    }
+                    Ok(Err(reject)) => act.reject(reject.reason, enc, ctx),
+                    Err(e) => act.reject(RejectReason::HostFailure(e.to_string()), enc, ctx),
+                }),
+        );
+    }
+
+    fn joined(&mut self, id: AvatarId, frame: Frame<'_>, ctx: &mut Context<Self>) {
+        let enc = self.encoding.unwrap_or(Encoding::Binary);
+        match decode::<ClientMsg>(frame, self.encoding, &self.cfg.limits) {
+            Ok(ClientMsg::Hello(_)) => self.reply_error(
+                ErrorCode::DuplicateHello,
+                format!("already joined as avatar {id}: a session says hello once"),
+                enc,
+                ctx,
+            ),
+            Ok(ClientMsg::State(state)) => self.zone.do_send(UpdateState { id, state }),
+            Ok(ClientMsg::Ping(p)) => self.send(&ServerMsg::Pong(Pong { nonce: p.nonce }), enc),
+            Ok(ClientMsg::Pong(_)) => {}
+            Ok(ClientMsg::Leave(l)) => {
+                tracing::debug!(id, reason = %l.reason, "leave");
+                self.leave_reason = LeaveReason::Left;
+                self.close(close_code::NORMAL, "goodbye", ctx);
+            }
+            Err(e) => self.reply_error(e.code(), e.to_string(), enc, ctx),
+        }
+    }
+}
+
+fn kind_of(msg: &ClientMsg) -> &'static str {
+    let i = match msg {
+        ClientMsg::Hello(_) => 0,
+        ClientMsg::State(_) => 1,
+        ClientMsg::Ping(_) => 2,
+        ClientMsg::Pong(_) => 3,
+        ClientMsg::Leave(_) => 4,
+    };
+    ClientMsg::KINDS[i]
+}
+
+impl Actor for Session {
+    type Context = Context<Self>;
+
+    /// Starts the heartbeat: ping a quiet client, drop a silent one.
+    fn started(&mut self, ctx: &mut Self::Context) {
+        ctx.run_interval(self.cfg.heartbeat, |act, ctx| {
+            if act.last_heard.elapsed() > act.cfg.timeout {
+                tracing::info!(peer = %act.peer, "heartbeat timeout");
+                act.leave_reason = LeaveReason::TimedOut;
+                act.close(
+                    close_code::TIMEOUT,
+                    "heard nothing within the heartbeat timeout",
+                    ctx,
+                );
+            } else if let (Phase::Joined(_), Some(enc)) = (act.phase, act.encoding) {
+                act.nonce += 1;
+                act.send(&ServerMsg::Ping(net::Ping { nonce: act.nonce }), enc);
+            }
+        });
+    }
+
+    /// Tells the zone this member is gone, with the reason recorded.
+    fn stopped(&mut self, _ctx: &mut Self::Context) {
+        if let Phase::Joined(id) = self.phase {
+            self.zone.do_send(Leave {
+                id,
+                reason: self.leave_reason,
+            });
+        }
+        self.phase = Phase::Closed;
+    }
+}
+
+impl StreamHandler<Result<Message, axum::Error>> for Session {
+    fn handle(&mut self, item: Result<Message, axum::Error>, ctx: &mut Self::Context) {
+        match item {
+            Ok(Message::Text(t)) => self.on_frame(Frame::Text(t.as_str()), ctx),
+            Ok(Message::Binary(b)) => self.on_frame(Frame::Binary(&b), ctx),
+            Ok(Message::Ping(_) | Message::Pong(_)) => self.last_heard = Instant::now(),
+            Ok(Message::Close(_)) => {
+                if matches!(self.phase, Phase::Joined(_)) {
+                    self.leave_reason = LeaveReason::Left;
+                }
+                self.close(close_code::NORMAL, "goodbye", ctx);
+            }
+            Err(e) => {
+                tracing::info!(peer = %self.peer, error = %e, "connection error");
+                // The socket may still take a close frame that says why.
+                self.close(close_code::POLICY, &e.to_string(), ctx);
+            }
+        }
+    }
+}
+
+impl Handler<Outbound> for Session {
+    type Result = ();
+
+    fn handle(&mut self, msg: Outbound, ctx: &mut Self::Context) {
+        let Some(enc) = self.encoding else { return };
+        match msg {
+            Outbound::Msg(m) => self.send(&m, enc),
+            Outbound::Close(closing) => {
+                let reason = closing.reason.clone();
+                self.send(&ServerMsg::Closing(closing), enc);
+                self.close(close_code::GOING_AWAY, &reason, ctx);
+            }
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! The Zone actor: membership and the relay of avatar state.
+//!
+//! One per host for now. It owns the [`Roster`] and the [`Store`], admits
+//! or rejects hellos, tells everyone of joins and departures, and relays
+//! each member's state to the others. Members are reached only through
+//! `Recipient<Outbound>`, so a member need not be a local session (the
+//! cluster issue relies on this).
+
+use std::sync::Arc;
+
+use actix::prelude::*;
+use net::{
+    Closing, LeaveReason, Member, MemberLeft, PROTOCOL_VERSION, PeerState, Reject, RejectReason,
+    ServerMsg, Welcome,
+};
+use world::{AvatarId, AvatarState};
+
+use crate::roster::Roster;
+use crate::store::Store;
+
+/// What the zone sends a member.
+#[derive(Message, Debug, Clone)]
+#[rtype(result = "()")]
+pub enum Outbound {
+    /// Deliver this message.
+    Msg(Arc<ServerMsg>),
+    /// Deliver this closing notice, then close the connection.
+    Close(Closing),
+}
+
+/// A session's hello, for admission.
+#[derive(Message)]
+#[rtype(result = "Result<Welcome, Reject>")]
+pub struct Join {
+    pub hello: net::Hello,
+    pub out: Recipient<Outbound>,
+}
+
+/// A member is gone.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Leave {
+    pub id: AvatarId,
+    pub reason: LeaveReason,
+}
+
+/// A member's pilot sent a new state.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct UpdateState {
+    pub id: AvatarId,
+    pub state: AvatarState,
+}
+
+/// Tell every member the host is going away, and admit nobody new.
+/// Answers with the number of members told.
+#[derive(Message, Debug)]
+#[rtype(result = "usize")]
+pub struct Shutdown {
+    pub reason: String,
+}
+
+/// Release the store and stop: the last step of a host's shutdown, so
+/// that the `--data` directory is free once [`crate::Host::shutdown`]
+/// returns.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Close;
+
+/// Figures for status lines and the placeholder page.
+#[derive(Message, Debug)]
+#[rtype(result = "ZoneStats")]
+pub struct GetStats;
+
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ZoneStats {
+    pub members: Vec<Member>,
+    pub joins: u64,
+    pub states_relayed: u64,
+}
+
+/// Timing and limits the zone announces in every welcome.
+#[derive(Debug, Clone)]
+pub struct ZoneConfig {
+    pub token: Option<String>,
+    pub capacity: usize,
+    pub heartbeat_ms: u32,
+    pub timeout_ms: u32,
+    pub max_message_bytes: u32,
+}
+
+pub struct Zone {
+    cfg: ZoneConfig,
+    /// `None` once closed.
+    store: Option<Store>,
+    roster: Roster<Recipient<Outbound>>,
+    closing: bool,
+    joins: u64,
+    states_relayed: u64,
+}
+
+impl Zone {
+    #[must_use]
+    pub fn new(cfg: ZoneConfig, store: Store) -> Self {
+        let roster = Roster::new(cfg.capacity, cfg.token.clone());
+        Self {
+            cfg,
+            store: Some(store),
+            roster,
+            closing: false,
+            joins: 0,
+            states_relayed: 0,
+        }
+    }
+
+    fn broadcast_except(&self, id: AvatarId, msg: ServerMsg) -> u64 {
+        let msg = Outbound::Msg(Arc::new(msg));
+        let mut n = 0;
+        for out in self.roster.others(id) {
+            out.do_send(msg.clone());
+            n += 1;
+        }
+        n
+    }
+}
+
+impl Actor for Zone {
+    type Context = Context<Self>;
+}
+
+impl Handler<Join> for Zone {
+    type Result = Result<Welcome, Reject>;
+
+    /// Admits the member, tells the others, and answers with the welcome
+    /// holding everyone else's latest state.
+    fn handle(&mut self, msg: Join, _ctx: &mut Self::Context) -> Self::Result {
+        if self.closing {
+            return Err(Reject::new(RejectReason::ShuttingDown));
+        }
+        let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
+        let store = self
+            .store
+            .as_ref()
+            .ok_or_else(|| Reject::new(RejectReason::ShuttingDown))?;
+        let id = store.next_avatar_id().map_err(|e| {
+            tracing::error!(error = %e, "cannot allocate an avatar id");
+            Reject::new(RejectReason::HostFailure(e.to_string()))
+        })?;
+        let members = self.roster.snapshot_except(id);
+        let member = self.roster.insert(id, name.clone(), msg.out);
+        self.joins += 1;
+        tracing::info!(id, name = %name, members = self.roster.len(), "member joined");
+        self.broadcast_except(id, ServerMsg::MemberJoined(member));
+        Ok(Welcome {
+            protocol: PROTOCOL_VERSION,
+            you: id,
+            name,
+            members,
+            heartbeat_ms: self.cfg.heartbeat_ms,
+            timeout_ms: self.cfg.timeout_ms,
+            max_message_bytes: self.cfg.max_message_bytes,
+        })
+    }
+}
+
+impl Handler<Leave> for Zone {
+    type Result = ();
+
+    /// Removes the member (once) and tells the others why it left.
+    fn handle(&mut self, msg: Leave, _ctx: &mut Self::Context) {
+        if let Some(entry) = self.roster.remove(msg.id) {
+            tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
+            self.broadcast_except(
+                msg.id,
+                ServerMsg::MemberLeft(MemberLeft {
+                    id: msg.id,
+                    reason: msg.reason,
+                }),
+            );
+        }
+    }
+}
+
+impl Handler<UpdateState> for Zone {
+    type Result = ();
+
+    /// Keeps the latest state for late joiners and relays it to the others.
+    fn handle(&mut self, msg: UpdateState, _ctx: &mut Self::Context) {
+        if self.roster.update(msg.id, msg.state) {
+            self.states_relayed += self.broadcast_except(
+                msg.id,
+                ServerMsg::State(PeerState {
+                    id: msg.id,
+                    state: msg.state,
+                }),
+            );
+        }
+    }
+}
+
+impl Handler<Shutdown> for Zone {
+    type Result = usize;
+
+    fn handle(&mut self, msg: Shutdown, _ctx: &mut Self::Context) -> usize {
+        self.closing = true;
+        let notice = Closing { reason: msg.reason };
+        for out in self.roster.handles() {
+            out.do_send(Outbound::Close(notice.clone()));
+        }
+        self.roster.len()
+    }
+}
+
+impl Handler<Close> for Zone {
+    type Result = ();
+
+    fn handle(&mut self, _msg: Close, ctx: &mut Self::Context) {
+        self.closing = true;
+        self.store = None;
+        ctx.stop();
+    }
+}
+
+impl Handler<GetStats> for Zone {
+    type Result = MessageResult<GetStats>;
+
+    fn handle(&mut self, _msg: GetStats, _ctx: &mut Self::Context) -> Self::Result {
+        MessageResult(ZoneStats {
+            members: self.roster.snapshot_except(0),
+            joins: self.joins,
+            states_relayed: self.states_relayed,
+        })
+    }
+}

@@ -1,0 +1,215 @@
+//! End to end through the built binary: `livingspace host` on port 0, real
+//! `livingspace join` processes with reports, Ctrl-C, and the demo.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+const BIN: &str = env!("CARGO_BIN_EXE_livingspace");
+
+struct Proc {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+}
+
+impl Proc {
+    fn spawn(args: &[&str]) -> Proc {
+        let mut child = Command::new(BIN)
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("the binary runs");
+        let (tx, lines) = mpsc::channel();
+        let out = child.stdout.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        Proc { child, lines }
+    }
+
+    /// The first stdout line that contains `what`, within `secs`.
+    fn line_with(&self, what: &str, secs: u64) -> String {
+        let deadline = std::time::Instant::now() + Duration::from_secs(secs);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(l) if l.contains(what) => return l,
+                Ok(_) => {}
+                Err(_) => panic!("no line with '{what}' within {secs} s"),
+            }
+        }
+    }
+
+    fn wait(mut self, secs: u64) -> (std::process::ExitStatus, String) {
+        let deadline = std::time::Instant::now() + Duration::from_secs(secs);
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                let mut err = String::new();
+                use std::io::Read;
+                let _ = self.child.stderr.take().unwrap().read_to_string(&mut err);
+                return (status, err);
+            }
+            if std::time::Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!("process did not exit within {secs} s");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn interrupt(&self) {
+        let ok = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+    }
+}
+
+fn start_host(extra: &[&str]) -> (Proc, String) {
+    let mut args = vec!["host", "--bind", "127.0.0.1:0"];
+    args.extend_from_slice(extra);
+    let host = Proc::spawn(&args);
+    let line = host.line_with("listening on", 20);
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("ws://"))
+        .expect("the line names the ws URL")
+        .to_string();
+    assert!(!url.ends_with(":0/ws"), "the real port is printed: {line}");
+    assert!(line.contains("http://"), "the viewer is printed: {line}");
+    (host, url)
+}
+
+#[test]
+fn two_joins_report_each_other_and_the_host_stops_cleanly() {
+    let (host, url) = start_host(&[]);
+    let dir = tempfile::tempdir().unwrap();
+    let ra = dir.path().join("ada.json");
+    let rb = dir.path().join("bob.json");
+    let a = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "ada",
+        "--drive",
+        "circle:2:1",
+        "--duration",
+        "3",
+        "--report",
+        ra.to_str().unwrap(),
+    ]);
+    let b = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "bob",
+        "--drive",
+        "line:0.5",
+        "--duration",
+        "3",
+        "--report",
+        rb.to_str().unwrap(),
+    ]);
+    for p in [a, b] {
+        let (status, err) = p.wait(20);
+        assert!(status.success(), "join failed: {err}");
+    }
+    for (path, me, other) in [(&ra, "ada", "bob"), (&rb, "bob", "ada")] {
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        assert_eq!(report["name"], me);
+        assert!(report["id"].as_u64().unwrap() > 0);
+        let d = report["duration_s"].as_f64().unwrap();
+        assert!((2.9..6.0).contains(&d), "{d}");
+        assert!(report["updates_sent"].as_u64().unwrap() >= 10, "{report}");
+        assert!(report["bytes_sent"].as_u64().unwrap() > 0);
+        assert!(report["bytes_received"].as_u64().unwrap() > 0);
+        assert_eq!(report["errors"].as_array().unwrap().len(), 0, "{report}");
+        let peers = report["peers"].as_array().unwrap();
+        let peer = peers
+            .iter()
+            .find(|p| p["name"] == other)
+            .unwrap_or_else(|| panic!("{me} saw {other}: {report}"));
+        assert!(peer["updates_received"].as_u64().unwrap() >= 5, "{report}");
+        assert_eq!(peer["last_position"].as_array().unwrap().len(), 3);
+    }
+    host.interrupt();
+    let out = host.line_with("shutting down", 10);
+    assert!(!out.is_empty());
+    let (status, err) = host.wait(10);
+    assert!(status.success(), "host exit: {err}");
+}
+
+#[test]
+fn a_wrong_token_fails_the_join_with_the_reason() {
+    let (_host, url) = start_host(&["--token", "letmein"]);
+    let p = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "eve",
+        "--token",
+        "nope",
+        "--duration",
+        "1",
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(!status.success());
+    assert!(err.contains("wrong token"), "{err}");
+}
+
+#[test]
+fn bad_arguments_say_what_to_fix() {
+    let p = Proc::spawn(&[
+        "join",
+        "ws://127.0.0.1:1/ws",
+        "--name",
+        "x",
+        "--drive",
+        "jog:3",
+    ]);
+    let (status, err) = p.wait(10);
+    assert!(!status.success());
+    assert!(err.contains("unknown driver 'jog:3'"), "{err}");
+    let p = Proc::spawn(&[
+        "join",
+        "ws://127.0.0.1:1/ws",
+        "--name",
+        "x",
+        "--duration",
+        "1",
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(!status.success());
+    assert!(err.contains("cannot connect"), "{err}");
+}
+
+#[test]
+fn the_demo_runs_bots_and_stops() {
+    let demo = Proc::spawn(&[
+        "demo",
+        "--bots",
+        "3",
+        "--bind",
+        "127.0.0.1:0",
+        "--duration",
+        "2",
+    ]);
+    demo.line_with("listening on", 20);
+    demo.line_with("open http://", 10);
+    demo.line_with("demo over", 20);
+    let (status, err) = demo.wait(10);
+    assert!(status.success(), "{err}");
+}
