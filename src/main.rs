@@ -274,7 +274,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
         let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
         opts.driver = Driver::Circle {
             radius: sign * (1.5 + 0.5 * (f % 4.0)),
-            speed: 0.6 + 0.15 * (f % 5.0),
+            speed: (60.0 + 15.0 * (f % 5.0)).round() / 100.0,
         };
         let angle = f * std::f32::consts::TAU / a.bots.max(1) as f32;
         opts.start = Viewpoint::new(

@@ -10,6 +10,7 @@
 pub mod drive;
 pub mod sample;
 pub mod state;
+pub mod testdata;
 
 pub use drive::{Driver, DriverParseError, Viewpoint};
 pub use sample::Sampler;
