@@ -177,7 +177,7 @@ async fn non_finite_numbers_are_refused() {
     expect_error(&mut bin, ErrorCode::NonFinite, "'orientation'").await;
 
     let mut json = Raw::joined(&host, Encoding::Json, "json").await;
-    json.text(r#"{"state":{"time_us":0,"pos_world":[0,0,0],"orientation":[0,0,0,1],"velocity_world":[1e39,0,0],"angular_velocity_world":[0,0,0],"curvature":0,"motion":"still"}}"#).await;
+    json.text(r#"{"state":{"time_us":0,"pos_world":[0,0,0],"orientation":[0,0,0,1],"velocity_world":[1e39,0,0],"acceleration_world":[0,0,0],"angular_velocity_world":[0,0,0],"curvature":0,"motion":"still","gait":null,"gait_cleared":false}}"#).await;
     expect_error(&mut json, ErrorCode::NonFinite, "'velocity_world'").await;
     json.still_served().await;
     bin.still_served().await;

@@ -27,6 +27,12 @@ pub const MAX_SPEED: f32 = 100.0;
 pub const MAX_TURN_RATE: f32 = 100.0;
 /// Tightest path curvature accepted, 1/m.
 pub const MAX_CURVATURE: f32 = 1_000.0;
+/// Largest acceleration an avatar may claim, m/s².
+pub const MAX_ACCELERATION: f32 = 1_000.0;
+/// Stride periods a gait may have, seconds.
+pub const GAIT_PERIOD_S: std::ops::RangeInclusive<f32> = 0.2..=5.0;
+/// Largest sway a gait may forecast (radians of yaw, metres of offset).
+pub const MAX_SWAY: f32 = 1.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {
@@ -323,6 +329,23 @@ fn check_state(state: &world::AvatarState) -> Result<(), DecodeError> {
     }
     if state.curvature.abs() > MAX_CURVATURE {
         return bad("curvature", format!("curvatures above {MAX_CURVATURE} 1/m"));
+    }
+    if state.acceleration_world.length() > MAX_ACCELERATION {
+        return bad(
+            "acceleration_world",
+            format!("accelerations above {MAX_ACCELERATION} m/s²"),
+        );
+    }
+    if let Some(g) = &state.gait {
+        if !GAIT_PERIOD_S.contains(&g.period_s) {
+            return bad(
+                "gait",
+                format!("a stride period of {} s; use 0.2 to 5 s", g.period_s),
+            );
+        }
+        if g.floats().skip(1).any(|x| x.abs() > MAX_SWAY) {
+            return bad("gait", format!("sway coefficients above {MAX_SWAY}"));
+        }
     }
     Ok(())
 }

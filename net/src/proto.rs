@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Longest display name, in characters.
 pub const MAX_NAME_CHARS: usize = 64;

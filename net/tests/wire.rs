@@ -5,7 +5,7 @@ use glam::{Quat, Vec3};
 use net::codec::{FRAME_CONTROL, hello_version, is_foreign_hello};
 use net::*;
 use proptest::prelude::*;
-use world::{AvatarState, MotionState};
+use world::{AvatarState, Gait, MotionState};
 
 fn finite() -> impl Strategy<Value = f32> {
     -1000.0f32..1000.0
@@ -19,29 +19,51 @@ fn small_vec3() -> impl Strategy<Value = Vec3> {
     (-50.0f32..50.0, -50.0f32..50.0, -50.0f32..50.0).prop_map(|(x, y, z)| Vec3::new(x, y, z))
 }
 
+fn four() -> impl Strategy<Value = [f32; 4]> {
+    [-0.5f32..0.5, -0.5f32..0.5, -0.5f32..0.5, -0.5f32..0.5]
+}
+
+fn gait() -> impl Strategy<Value = Gait> {
+    (any::<u64>(), 0.3f32..3.0, four(), [four(), four(), four()]).prop_map(
+        |(t_ref_us, period_s, yaw, sway)| Gait {
+            t_ref_us,
+            period_s,
+            yaw,
+            sway,
+        },
+    )
+}
+
 fn state() -> impl Strategy<Value = AvatarState> {
     (
-        any::<u64>(),
-        vec3(),
-        (-3.2f32..3.2, -1.5f32..1.5),
-        small_vec3(),
-        small_vec3(),
-        -50.0f32..50.0,
+        (any::<u64>(), vec3(), (-3.2f32..3.2, -1.5f32..1.5)),
+        (small_vec3(), small_vec3(), small_vec3(), -50.0f32..50.0),
         prop_oneof![
             Just(MotionState::Still),
             Just(MotionState::Walking),
             Just(MotionState::Turning)
         ],
+        (proptest::option::of(gait()), any::<bool>()),
     )
         .prop_map(
-            |(time_us, pos_world, (yaw, pitch), v, w, curvature, motion)| AvatarState {
-                time_us,
-                pos_world,
-                orientation: Quat::from_rotation_y(yaw) * Quat::from_rotation_x(pitch),
-                velocity_world: v,
-                angular_velocity_world: w,
-                curvature,
+            |(
+                (time_us, pos_world, (yaw, pitch)),
+                (v, a, w, curvature),
                 motion,
+                (gait, gait_cleared),
+            )| {
+                AvatarState {
+                    time_us,
+                    pos_world,
+                    orientation: Quat::from_rotation_y(yaw) * Quat::from_rotation_x(pitch),
+                    velocity_world: v,
+                    acceleration_world: a,
+                    angular_velocity_world: w,
+                    curvature,
+                    motion,
+                    gait,
+                    gait_cleared,
+                }
             },
         )
 }
@@ -325,7 +347,7 @@ fn non_finite_numbers_are_refused_in_both_encodings() {
         }
     );
     // JSON has no NaN, but an f32 overflows to infinity.
-    let json = r#"{"state":{"time_us":0,"pos_world":[1e39,0,0],"orientation":[0,0,0,1],"velocity_world":[0,0,0],"angular_velocity_world":[0,0,0],"curvature":0,"motion":"still"}}"#;
+    let json = r#"{"state":{"time_us":0,"pos_world":[1e39,0,0],"orientation":[0,0,0,1],"velocity_world":[0,0,0],"acceleration_world":[0,0,0],"angular_velocity_world":[0,0,0],"curvature":0,"motion":"still","gait":null,"gait_cleared":false}}"#;
     let e = client_err(Frame::Text(json), None);
     assert_eq!(e, DecodeError::NonFinite { field: "pos_world" });
 }
@@ -344,6 +366,32 @@ fn out_of_range_values_are_refused() {
             "angular_velocity_world",
         ),
         (state_with(|s| s.curvature = 1e6), "curvature"),
+        (
+            state_with(|s| s.acceleration_world.y = 1e4),
+            "acceleration_world",
+        ),
+        (
+            state_with(|s| {
+                s.gait = Some(Gait {
+                    t_ref_us: 0,
+                    period_s: 0.0,
+                    yaw: [0.0; 4],
+                    sway: [[0.0; 4]; 3],
+                })
+            }),
+            "gait",
+        ),
+        (
+            state_with(|s| {
+                s.gait = Some(Gait {
+                    t_ref_us: 0,
+                    period_s: 1.0,
+                    yaw: [9.0, 0.0, 0.0, 0.0],
+                    sway: [[0.0; 4]; 3],
+                })
+            }),
+            "gait",
+        ),
     ] {
         let f = encode(&msg, Encoding::Json).unwrap();
         match client_err(f.as_frame(), None) {

@@ -9,10 +9,11 @@
 
 pub mod body;
 pub mod drive;
+pub mod reckon;
 pub mod sample;
 pub mod state;
 pub mod testdata;
 
 pub use drive::{Driver, DriverParseError, Viewpoint};
 pub use sample::Sampler;
-pub use state::{AvatarId, AvatarState, MotionState, heading_of, yaw_quat};
+pub use state::{AvatarId, AvatarState, Gait, MotionState, heading_of, yaw_quat};

@@ -73,9 +73,12 @@ impl Sampler {
             pos_world: vp.pos_world,
             orientation: yaw_quat(vp.heading),
             velocity_world,
+            acceleration_world: Vec3::ZERO,
             angular_velocity_world: Vec3::Y * yaw_rate,
             curvature,
             motion,
+            gait: None,
+            gait_cleared: false,
         };
         self.state
     }

@@ -34,11 +34,74 @@ pub struct AvatarState {
     pub orientation: Quat,
     /// Linear velocity, world frame, m/s.
     pub velocity_world: Vec3,
+    /// Linear acceleration, world frame, m/s² (for the quadratic models).
+    #[serde(default)]
+    pub acceleration_world: Vec3,
     /// Angular velocity, world frame, rad/s (axis × rate).
     pub angular_velocity_world: Vec3,
     /// Signed path curvature in the floor plane, 1/m (positive turns left).
     pub curvature: f32,
     pub motion: MotionState,
+    /// The stride the drones should forecast, when the pilot sends one;
+    /// `None` keeps the drones' last gait (or none, when not walking).
+    #[serde(default)]
+    pub gait: Option<Gait>,
+    /// True when `gait` is absent because the avatar stopped striding (as
+    /// opposed to "unchanged since the last update").
+    pub gait_cleared: bool,
+}
+
+/// The periodic part of a walk — the sway of hips and facing with every
+/// stride — as the pilot measured it, so drones can forecast it instead of
+/// being corrected for it (issue 4: a 3° threshold chasing the sway is what
+/// makes DIS models send 5–7 updates a second).
+///
+/// Each series is a Fourier pair per harmonic of the stride frequency
+/// `f = 1 / period_s`: `[cos f, sin f, cos 2f, sin 2f]`, with phase zero at
+/// `t_ref_us` (sender time). Offsets are in the walking frame (rotated with
+/// the locomotion heading), so the forecast turns with the walker.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gait {
+    pub t_ref_us: u64,
+    pub period_s: f32,
+    /// Heading sway, radians.
+    pub yaw: [f32; 4],
+    /// Root offset sway, metres: lateral (+X, the walker's left), vertical,
+    /// forward.
+    pub sway: [[f32; 4]; 3],
+}
+
+impl Gait {
+    /// The harmonic basis at sender time `t_us`: `[cos, sin, cos 2, sin 2]`.
+    #[must_use]
+    pub fn basis(&self, t_us: u64) -> [f32; 4] {
+        let dt = (t_us as f64 - self.t_ref_us as f64) * 1e-6;
+        let w = std::f64::consts::TAU * dt / f64::from(self.period_s);
+        [
+            w.cos() as f32,
+            w.sin() as f32,
+            (2.0 * w).cos() as f32,
+            (2.0 * w).sin() as f32,
+        ]
+    }
+
+    /// Heading sway (radians) and root offset (walking frame) at `t_us`.
+    #[must_use]
+    pub fn at(&self, t_us: u64) -> (f32, Vec3) {
+        let b = self.basis(t_us);
+        let dot = |c: &[f32; 4]| c.iter().zip(b).map(|(c, b)| c * b).sum::<f32>();
+        (
+            dot(&self.yaw),
+            Vec3::new(dot(&self.sway[0]), dot(&self.sway[1]), dot(&self.sway[2])),
+        )
+    }
+
+    /// Every float, for validation of hostile input.
+    pub fn floats(&self) -> impl Iterator<Item = f32> + '_ {
+        std::iter::once(self.period_s)
+            .chain(self.yaw)
+            .chain(self.sway.iter().flatten().copied())
+    }
 }
 
 impl Default for AvatarState {
@@ -48,9 +111,12 @@ impl Default for AvatarState {
             pos_world: Vec3::ZERO,
             orientation: Quat::IDENTITY,
             velocity_world: Vec3::ZERO,
+            acceleration_world: Vec3::ZERO,
             angular_velocity_world: Vec3::ZERO,
             curvature: 0.0,
             motion: MotionState::Still,
+            gait: None,
+            gait_cleared: false,
         }
     }
 }
@@ -61,16 +127,20 @@ impl AvatarState {
         let p = self.pos_world;
         let q = self.orientation;
         let v = self.velocity_world;
+        let a = self.acceleration_world;
         let w = self.angular_velocity_world;
-        [
+        let fixed = [
             ("pos_world", [p.x, p.y, p.z, 0.0]),
             ("orientation", [q.x, q.y, q.z, q.w]),
             ("velocity_world", [v.x, v.y, v.z, 0.0]),
+            ("acceleration_world", [a.x, a.y, a.z, 0.0]),
             ("angular_velocity_world", [w.x, w.y, w.z, 0.0]),
             ("curvature", [self.curvature, 0.0, 0.0, 0.0]),
         ]
         .into_iter()
-        .flat_map(|(name, xs)| xs.into_iter().map(move |x| (name, x)))
+        .flat_map(|(name, xs)| xs.into_iter().map(move |x| (name, x)));
+        let gait: Vec<f32> = self.gait.iter().flat_map(Gait::floats).collect();
+        fixed.chain(gait.into_iter().map(|x| ("gait", x)))
     }
 
     /// The avatar's heading (yaw about +Y, radians, 0 faces +Z).
@@ -112,6 +182,6 @@ mod tests {
         let bad: Vec<_> = s.floats().filter(|(_, x)| !x.is_finite()).collect();
         assert_eq!(bad.len(), 1);
         assert_eq!(bad[0].0, "velocity_world");
-        assert_eq!(AvatarState::default().floats().count(), 20);
+        assert_eq!(AvatarState::default().floats().count(), 24);
     }
 }

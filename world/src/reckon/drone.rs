@@ -1,0 +1,290 @@
+//! The drone: predicts a remote avatar every frame from its latest update,
+//! in the sender's time base, and glides onto each new update instead of
+//! jumping (the paper left this undone).
+//!
+//! Clock: the sender's time is estimated from the smallest observed
+//! `receipt − send` (which is the clock offset plus the fastest delivery)
+//! and the one-way latency (half the round trip, when pings measure it).
+//! The estimate slews at a bounded rate, so a new minimum never makes the
+//! avatar jump.
+//!
+//! Convergence: when an update arrives, the difference between what the
+//! drone was showing and what the new update predicts for the same instant
+//! becomes an offset, position and velocity both (`o₀ + o₁·τ`), that decays
+//! to zero as `(1 − τ/T)²`. The drawn path stays continuous and so does its
+//! velocity, but for the deliberate pull `2·o₀/T` towards the new
+//! prediction: the error starts shrinking at once (a smoothstep would let
+//! it linger), and `T` — at least `blend_s`, default 250 ms, longer for big
+//! corrections — keeps that pull under about 0.8 cm per 60 Hz frame.
+
+use std::collections::VecDeque;
+
+use glam::Vec3;
+
+use super::predict::{Model, predict};
+use crate::sample::wrap_angle;
+use crate::state::{AvatarState, Gait};
+
+/// Shortest glide onto a new update, seconds.
+pub const DEFAULT_BLEND_S: f64 = 0.25;
+/// Seconds of glide per metre of correction: the pull is `2·o₀/T`, so
+/// 4.2 s/m keeps its change per 60 Hz frame under 0.8 cm.
+const BLEND_S_PER_M: f64 = 4.2;
+/// Half-width of the difference that measures velocities, seconds.
+const EPS_S: f64 = 0.004;
+/// Longest glide, seconds.
+const MAX_BLEND_S: f64 = 1.5;
+/// How fast the clock estimate may change, seconds per second.
+const CLOCK_SLEW: f64 = 0.05;
+/// Updates over which the smallest delay is taken.
+const DELAY_WINDOW: usize = 64;
+
+#[derive(Debug, Clone, Default)]
+struct Clock {
+    delays: VecDeque<f64>,
+    rtts: VecDeque<f64>,
+    /// Offset applied at `since` (local − sender, seconds), moving towards
+    /// `target` at [`CLOCK_SLEW`].
+    applied: f64,
+    target: f64,
+    since: f64,
+    ready: bool,
+}
+
+impl Clock {
+    fn offset(&self, local_s: f64) -> f64 {
+        let step = CLOCK_SLEW * (local_s - self.since).max(0.0);
+        self.applied + (self.target - self.applied).clamp(-step, step)
+    }
+
+    fn latency(&self) -> f64 {
+        let mut r: Vec<f64> = self.rtts.iter().copied().collect();
+        if r.is_empty() {
+            return 0.0;
+        }
+        r.sort_by(f64::total_cmp);
+        r[r.len() / 2] / 2.0
+    }
+
+    fn retarget(&mut self, local_s: f64) {
+        let min = self.delays.iter().copied().fold(f64::INFINITY, f64::min);
+        let target = min - self.latency();
+        if self.ready {
+            self.applied = self.offset(local_s);
+            self.since = local_s;
+            self.target = target;
+        } else {
+            self.applied = target;
+            self.target = target;
+            self.since = local_s;
+            self.ready = true;
+        }
+    }
+
+    fn observe(&mut self, delay_s: f64, local_s: f64) {
+        self.delays.push_back(delay_s);
+        if self.delays.len() > DELAY_WINDOW {
+            self.delays.pop_front();
+        }
+        self.retarget(local_s);
+    }
+
+    fn observe_rtt(&mut self, rtt_s: f64, local_s: f64) {
+        self.rtts.push_back(rtt_s.max(0.0));
+        if self.rtts.len() > 9 {
+            self.rtts.pop_front();
+        }
+        if self.ready {
+            self.retarget(local_s);
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Drone {
+    model: Model,
+    state: Option<AvatarState>,
+    gait: Option<Gait>,
+    clock: Clock,
+    offset_pos: Vec3,
+    offset_heading: f32,
+    /// Velocity parts of the offset, per second.
+    offset_vel: Vec3,
+    offset_yaw_rate: f32,
+    blend_start: f64,
+    blend_dur: f64,
+    pub blend_s: f64,
+}
+
+/// `(pos, heading)` of `f` differentiated at `t`.
+fn rate(f: impl Fn(f64) -> Option<(Vec3, f32)>, t: f64) -> Option<(Vec3, f32)> {
+    let (a, ha) = f(t - EPS_S)?;
+    let (b, hb) = f(t + EPS_S)?;
+    let k = (1.0 / (2.0 * EPS_S)) as f32;
+    Some(((b - a) * k, wrap_angle(hb - ha) * k))
+}
+
+impl Drone {
+    #[must_use]
+    pub fn new(model: Model) -> Self {
+        Self {
+            model,
+            state: None,
+            gait: None,
+            clock: Clock::default(),
+            offset_pos: Vec3::ZERO,
+            offset_heading: 0.0,
+            offset_vel: Vec3::ZERO,
+            offset_yaw_rate: 0.0,
+            blend_start: 0.0,
+            blend_dur: DEFAULT_BLEND_S,
+            blend_s: DEFAULT_BLEND_S,
+        }
+    }
+
+    /// The latest update applied.
+    #[must_use]
+    pub fn state(&self) -> Option<&AvatarState> {
+        self.state.as_ref()
+    }
+
+    /// The sender's clock as this drone estimates it at `local_s`, µs.
+    #[must_use]
+    pub fn sender_time_us(&self, local_s: f64) -> u64 {
+        ((local_s - self.clock.offset(local_s)).max(0.0) * 1e6).round() as u64
+    }
+
+    /// A round trip to the sender measured (by pings), seconds.
+    pub fn observe_rtt(&mut self, rtt_s: f64, local_s: f64) {
+        self.clock.observe_rtt(rtt_s, local_s);
+    }
+
+    /// The latest update's prediction at `local_s`, without the glide.
+    #[must_use]
+    pub fn predicted(&self, local_s: f64) -> Option<(Vec3, f32)> {
+        let s = self.state.as_ref()?;
+        Some(predict(
+            self.model,
+            s,
+            self.gait.as_ref(),
+            self.sender_time_us(local_s),
+        ))
+    }
+
+    /// Applies an update received at local time `local_s`; false when it is
+    /// older than the one held (reordered) and so ignored.
+    pub fn receive(&mut self, s: AvatarState, local_s: f64) -> bool {
+        if self.state.is_some_and(|old| s.time_us <= old.time_us) {
+            return false;
+        }
+        let before = self.pose(local_s);
+        let before_rate = rate(|t| self.pose(t), local_s);
+        self.clock
+            .observe(local_s - s.time_us as f64 * 1e-6, local_s);
+        if let Some(g) = s.gait {
+            self.gait = Some(g);
+        } else if s.gait_cleared {
+            self.gait = None;
+        }
+        self.state = Some(s);
+        let after = self.predicted(local_s);
+        let after_rate = rate(|t| self.predicted(t), local_s);
+        self.blend_start = local_s;
+        match (before, after, before_rate, after_rate) {
+            (Some((bp, bh)), Some((ap, ah)), Some((bv, bw)), Some((av, aw))) => {
+                self.offset_pos = bp - ap;
+                self.offset_heading = wrap_angle(bh - ah);
+                self.offset_vel = bv - av;
+                // Headings converge without carrying the old turn rate: a
+                // kink in turning is not seen the way a kink in walking is.
+                let _ = (bw, aw);
+                self.offset_yaw_rate = 0.0;
+                let by_size = f64::from(self.offset_pos.length()) * BLEND_S_PER_M;
+                self.blend_dur = self.blend_s.max(by_size).min(MAX_BLEND_S);
+            }
+            _ => {
+                self.offset_pos = Vec3::ZERO;
+                self.offset_heading = 0.0;
+                self.offset_vel = Vec3::ZERO;
+                self.offset_yaw_rate = 0.0;
+            }
+        }
+        true
+    }
+
+    /// Where to draw the avatar at local time `local_s`: root position and
+    /// heading (radians).
+    #[must_use]
+    pub fn pose(&self, local_s: f64) -> Option<(Vec3, f32)> {
+        let (p, h) = self.predicted(local_s)?;
+        let tau = (local_s - self.blend_start).max(0.0);
+        let u = (tau / self.blend_dur).min(1.0);
+        let w = ((1.0 - u) * (1.0 - u)) as f32;
+        let tau = tau as f32;
+        Some((
+            p + (self.offset_pos + self.offset_vel * tau) * w,
+            h + (self.offset_heading + self.offset_yaw_rate * tau) * w,
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::state::yaw_quat;
+
+    fn walking(t_us: u64, z: f32) -> AvatarState {
+        AvatarState {
+            time_us: t_us,
+            pos_world: Vec3::new(0.0, 0.0, z),
+            velocity_world: Vec3::Z,
+            orientation: yaw_quat(0.0),
+            ..AvatarState::default()
+        }
+    }
+
+    #[test]
+    fn predicts_in_the_senders_time_base() {
+        // The sender's clock is 100 s behind ours; delivery takes 50 ms.
+        let mut d = Drone::new(Model::Fpw);
+        assert!(d.receive(walking(1_000_000, 0.0), 101.05));
+        d.observe_rtt(0.1, 101.05);
+        // The clock slews onto the latency: give it time.
+        let (p, _) = d.pose(103.05).unwrap();
+        // Sender time then is 3.05 s: 2.05 m walked since the update.
+        assert!((p.z - 2.05).abs() < 0.01, "{p}");
+        assert!(
+            !d.receive(walking(500_000, 9.0), 103.1),
+            "older updates are ignored"
+        );
+    }
+
+    #[test]
+    fn corrections_glide_without_jumps() {
+        let mut d = Drone::new(Model::Fpw);
+        d.receive(walking(0, 0.0), 0.0);
+        // At 1 s the sender says it is 30 cm behind the prediction.
+        let mut prev: Option<Vec3> = None;
+        let mut prev_step: Option<Vec3> = None;
+        let mut worst = 0.0f32;
+        for k in 0..180 {
+            let t = k as f64 / 60.0;
+            if k == 60 {
+                d.receive(walking(1_000_000, 0.7), t);
+            }
+            let (p, _) = d.pose(t).unwrap();
+            if let Some(q) = prev {
+                let step = p - q;
+                if let Some(s) = prev_step {
+                    worst = worst.max((step - s).length());
+                }
+                prev_step = Some(step);
+            }
+            prev = Some(p);
+        }
+        assert!(worst < 0.01, "a frame jumped {worst} m");
+        // And it has converged onto the new line.
+        let (p, _) = d.pose(3.0).unwrap();
+        assert!((p.z - 2.7).abs() < 1e-3, "{p}");
+    }
+}

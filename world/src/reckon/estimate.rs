@@ -1,0 +1,400 @@
+//! The pilot's estimator: robust derivatives and the stride from viewpoint
+//! samples that come at any rate.
+//!
+//! Derivatives come from a least-squares quadratic over a short window
+//! (noisy one-frame differences cost updates). The stride comes from a
+//! joint fit over the last stride and a quarter of a trend (quadratic) plus
+//! the first two harmonics of the stride frequency, for the heading and each
+//! axis of the root; the stride period is the one whose fit leaves the least
+//! residual, measured in units of the update thresholds. Evaluated at the
+//! newest sample the fit has no lag: the trend is the locomotion, the
+//! harmonics are the sway (see [`crate::state::Gait`]).
+
+use std::collections::VecDeque;
+
+use glam::{DVec3, Vec3};
+
+use super::lsq::Normal;
+use crate::state::Gait;
+
+/// One viewpoint sample: sender time, root position, facing (yaw).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub t_s: f64,
+    pub pos: Vec3,
+    pub heading: f32,
+}
+
+/// Derivatives at the newest sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Kinematics {
+    pub t_s: f64,
+    pub pos: Vec3,
+    pub vel: Vec3,
+    pub acc: Vec3,
+    /// Unwrapped heading, radians.
+    pub heading: f64,
+    pub yaw_rate: f32,
+    pub yaw_acc: f32,
+}
+
+/// A fitted stride: the locomotion at the newest sample and the sway.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaitFit {
+    /// The trend: the walker without its sway.
+    pub loco: Kinematics,
+    pub gait: Gait,
+}
+
+/// Shortest stride period searched, seconds (a fast walk is about 0.9 s).
+pub const MIN_PERIOD_S: f64 = 0.8;
+/// Longest stride period searched, seconds (a slow stroll is about 1.5 s).
+pub const MAX_PERIOD_S: f64 = 1.6;
+/// How much history the estimator keeps, seconds.
+const KEEP_S: f64 = 3.0;
+/// How often the stride period is searched again, seconds.
+const RESEARCH_S: f64 = 0.5;
+/// Sway smaller than this is no sway (radians, metres).
+const MIN_YAW_SWAY: f64 = 0.3 * std::f64::consts::PI / 180.0;
+const MIN_POS_SWAY: f64 = 0.004;
+
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    t: f64,
+    pos: DVec3,
+    heading: f64,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Estimator {
+    hist: VecDeque<Row>,
+    period: Option<f64>,
+    searched_at: f64,
+}
+
+/// The fit's weights: how many radians and metres are worth one unit of
+/// misfit (the default update thresholds, 3° and 5 cm).
+const YAW_UNIT: f64 = 3.0 * std::f64::consts::PI / 180.0;
+const POS_UNIT: f64 = 0.05;
+
+impl Estimator {
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Takes a sample; samples not newer than the last are ignored.
+    pub fn push(&mut self, s: Sample) {
+        let heading = match self.hist.back() {
+            Some(last) if s.t_s <= last.t => return,
+            Some(last) => {
+                last.heading
+                    + f64::from(crate::sample::wrap_angle(
+                        s.heading - last.heading.rem_euclid(std::f64::consts::TAU) as f32,
+                    ))
+            }
+            None => f64::from(s.heading),
+        };
+        self.hist.push_back(Row {
+            t: s.t_s,
+            pos: s.pos.as_dvec3(),
+            heading,
+        });
+        while self.hist.front().is_some_and(|r| s.t_s - r.t > KEEP_S) {
+            self.hist.pop_front();
+        }
+    }
+
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.hist.len()
+    }
+
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.hist.is_empty()
+    }
+
+    /// Horizontal speed over the newest sample interval (for start/stop,
+    /// which must be seen within one sample).
+    #[must_use]
+    pub fn step_velocity(&self) -> Option<Vec3> {
+        let n = self.hist.len();
+        if n < 2 {
+            return None;
+        }
+        let (a, b) = (self.hist[n - 2], self.hist[n - 1]);
+        Some(((b.pos - a.pos) / (b.t - a.t)).as_vec3())
+    }
+
+    /// Quadratic least-squares derivatives over the last `window_s`.
+    #[must_use]
+    pub fn kinematics(&self, window_s: f64) -> Option<Kinematics> {
+        let last = *self.hist.back()?;
+        let rows: Vec<&Row> = self
+            .hist
+            .iter()
+            .rev()
+            .take_while(|r| last.t - r.t <= window_s + 1e-9)
+            .collect();
+        if rows.len() < 2 {
+            return Some(Kinematics {
+                t_s: last.t,
+                pos: last.pos.as_vec3(),
+                heading: last.heading,
+                ..Kinematics::default()
+            });
+        }
+        // A quadratic needs a few samples; with fewer, a line.
+        let fit = |y: &dyn Fn(&Row) -> f64| -> Option<[f64; 3]> {
+            if rows.len() >= 4 {
+                let mut n = Normal::<3>::default();
+                for r in &rows {
+                    let tau = r.t - last.t;
+                    n.add(&[1.0, tau, tau * tau], y(r), 1.0);
+                }
+                n.solve(1e-12)
+            } else {
+                let mut n = Normal::<2>::default();
+                for r in &rows {
+                    n.add(&[1.0, r.t - last.t], y(r), 1.0);
+                }
+                n.solve(1e-12).map(|[a, b]| [a, b, 0.0])
+            }
+        };
+        let x = fit(&|r| r.pos.x)?;
+        let y = fit(&|r| r.pos.y)?;
+        let z = fit(&|r| r.pos.z)?;
+        let h = fit(&|r| r.heading)?;
+        Some(Kinematics {
+            t_s: last.t,
+            pos: DVec3::new(x[0], y[0], z[0]).as_vec3(),
+            vel: DVec3::new(x[1], y[1], z[1]).as_vec3(),
+            acc: DVec3::new(2.0 * x[2], 2.0 * y[2], 2.0 * z[2]).as_vec3(),
+            heading: h[0],
+            yaw_rate: h[1] as f32,
+            yaw_acc: (2.0 * h[2]) as f32,
+        })
+    }
+
+    /// The stride fit at the newest sample, if the walker sways periodically.
+    pub fn gait(&mut self) -> Option<GaitFit> {
+        let last = *self.hist.back()?;
+        if self
+            .hist
+            .front()
+            .is_none_or(|f| last.t - f.t < 1.25 * MIN_PERIOD_S)
+        {
+            return None;
+        }
+        if self.period.is_none() || last.t - self.searched_at >= RESEARCH_S {
+            self.searched_at = last.t;
+            self.period = self.search_period();
+        }
+        let period = self.period?;
+        let (fit, _) = self.fit(period)?;
+        let amp = |c: &[f64; 7]| (c[3].hypot(c[4])).max(c[5].hypot(c[6]));
+        let swaying =
+            amp(&fit[3]) >= MIN_YAW_SWAY || fit[..3].iter().any(|c| amp(c) >= MIN_POS_SWAY);
+        if !swaying {
+            return None;
+        }
+        let h = fit[3][0];
+        // Rotate the world-frame position harmonics into the walking frame
+        // at the newest sample: +X the walker's left, +Z its front.
+        let left = DVec3::new(h.cos(), 0.0, -h.sin());
+        let fwd = DVec3::new(h.sin(), 0.0, h.cos());
+        let mut sway = [[0.0f32; 4]; 3];
+        for k in 0..4 {
+            let v = DVec3::new(fit[0][3 + k], fit[1][3 + k], fit[2][3 + k]);
+            sway[0][k] = v.dot(left) as f32;
+            sway[1][k] = v.y as f32;
+            sway[2][k] = v.dot(fwd) as f32;
+        }
+        let yaw = [fit[3][3], fit[3][4], fit[3][5], fit[3][6]].map(|c| c as f32);
+        Some(GaitFit {
+            loco: Kinematics {
+                t_s: last.t,
+                pos: DVec3::new(fit[0][0], fit[1][0], fit[2][0]).as_vec3(),
+                vel: DVec3::new(fit[0][1], fit[1][1], fit[2][1]).as_vec3(),
+                acc: DVec3::new(2.0 * fit[0][2], 2.0 * fit[1][2], 2.0 * fit[2][2]).as_vec3(),
+                heading: h,
+                yaw_rate: fit[3][1] as f32,
+                yaw_acc: (2.0 * fit[3][2]) as f32,
+            },
+            gait: Gait {
+                t_ref_us: (last.t * 1e6).round() as u64,
+                period_s: period as f32,
+                yaw,
+                sway,
+            },
+        })
+    }
+
+    /// Trend plus two harmonics over the last 1.25 strides, for x, y, z and
+    /// heading; with the misfit in threshold units (mean square).
+    fn fit(&self, period: f64) -> Option<([[f64; 7]; 4], f64)> {
+        let last = self.hist.back()?;
+        let window = 1.25 * period;
+        let w = std::f64::consts::TAU / period;
+        let mut ns = [
+            Normal::<7>::default(),
+            Normal::default(),
+            Normal::default(),
+            Normal::default(),
+        ];
+        let rows: Vec<&Row> = self
+            .hist
+            .iter()
+            .rev()
+            .take_while(|r| last.t - r.t <= window)
+            .collect();
+        if rows.len() < 14 {
+            return None;
+        }
+        let basis = |tau: f64| {
+            [
+                1.0,
+                tau,
+                tau * tau,
+                (w * tau).cos(),
+                (w * tau).sin(),
+                (2.0 * w * tau).cos(),
+                (2.0 * w * tau).sin(),
+            ]
+        };
+        for r in &rows {
+            let b = basis(r.t - last.t);
+            for (n, y) in ns.iter_mut().zip([r.pos.x, r.pos.y, r.pos.z, r.heading]) {
+                n.add(&b, y, 1.0);
+            }
+        }
+        let mut c = [[0.0; 7]; 4];
+        for (ci, n) in c.iter_mut().zip(&ns) {
+            *ci = n.solve(1e-10)?;
+        }
+        let mut misfit = 0.0;
+        for r in &rows {
+            let b = basis(r.t - last.t);
+            let at = |c: &[f64; 7]| c.iter().zip(b).map(|(c, b)| c * b).sum::<f64>();
+            let dp = DVec3::new(
+                r.pos.x - at(&c[0]),
+                r.pos.y - at(&c[1]),
+                r.pos.z - at(&c[2]),
+            );
+            let dh = r.heading - at(&c[3]);
+            misfit += (dp.length() / POS_UNIT).powi(2) + (dh / YAW_UNIT).powi(2);
+        }
+        Some((c, misfit / rows.len() as f64))
+    }
+
+    fn search_period(&self) -> Option<f64> {
+        let mut best: Option<(f64, f64)> = None;
+        let mut p = MIN_PERIOD_S;
+        while p <= MAX_PERIOD_S + 1e-9 {
+            let span = self.hist.back()?.t - self.hist.front()?.t;
+            if span >= 1.25 * p
+                && let Some((_, m)) = self.fit(p)
+                && best.is_none_or(|(_, b)| m < b)
+            {
+                best = Some((p, m));
+            }
+            p += 0.02;
+        }
+        best.map(|(p, _)| p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn feed(e: &mut Estimator, f: impl Fn(f64) -> (Vec3, f32), secs: f64) {
+        let mut t = 0.0;
+        while t <= secs + 1e-9 {
+            let (pos, heading) = f(t);
+            e.push(Sample {
+                t_s: t,
+                pos,
+                heading,
+            });
+            t += 1.0 / 60.0;
+        }
+    }
+
+    #[test]
+    fn quadratic_motion_gives_exact_derivatives() {
+        let mut e = Estimator::new();
+        feed(
+            &mut e,
+            |t| {
+                (
+                    Vec3::new(t as f32 * 1.2, 0.9, (0.5 * t * t) as f32),
+                    0.3 * t as f32,
+                )
+            },
+            2.0,
+        );
+        let k = e.kinematics(0.2).unwrap();
+        assert!((k.vel - Vec3::new(1.2, 0.0, 2.0)).length() < 1e-3, "{k:?}");
+        assert!((k.acc - Vec3::new(0.0, 0.0, 1.0)).length() < 1e-2, "{k:?}");
+        assert!((k.yaw_rate - 0.3).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_swaying_walk_is_split_into_trend_and_sway() {
+        let period = 1.1;
+        let w = std::f64::consts::TAU / period;
+        let mut e = Estimator::new();
+        feed(
+            &mut e,
+            |t| {
+                let yaw = 0.1 * (w * t).sin();
+                let lat = 0.025 * (w * t).cos();
+                let bob = 0.02 * (2.0 * w * t).cos();
+                (
+                    Vec3::new(lat as f32, (0.95 + bob) as f32, (1.3 * t) as f32),
+                    yaw as f32,
+                )
+            },
+            3.0,
+        );
+        let g = e.gait().expect("a gait");
+        assert!(
+            (f64::from(g.gait.period_s) - period).abs() < 0.03,
+            "{:?}",
+            g.gait
+        );
+        assert!((g.loco.vel.z - 1.3).abs() < 0.02, "{:?}", g.loco);
+        assert!(g.loco.heading.abs() < 0.01);
+        // The forecast half a stride ahead matches the generator.
+        let t = 3.0 + period / 2.0;
+        let (yaw, off) = g.gait.at((t * 1e6) as u64);
+        assert!((f64::from(yaw) - 0.1 * (w * t).sin()).abs() < 0.01, "{yaw}");
+        assert!(
+            (f64::from(off.x) - 0.025 * (w * t).cos()).abs() < 0.003,
+            "{off}"
+        );
+        assert!(
+            (f64::from(off.y) - 0.02 * (2.0 * w * t).cos()).abs() < 0.003,
+            "{off}"
+        );
+    }
+
+    #[test]
+    fn a_smooth_circle_has_no_gait() {
+        let mut e = Estimator::new();
+        feed(
+            &mut e,
+            |t| {
+                let a = t * 0.5;
+                (
+                    Vec3::new(2.0 * a.cos() as f32, 0.0, 2.0 * a.sin() as f32),
+                    -a as f32,
+                )
+            },
+            3.0,
+        );
+        assert!(e.gait().is_none());
+    }
+}

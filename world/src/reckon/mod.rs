@@ -1,0 +1,21 @@
+//! Dead reckoning (the paper's §3): the pilot predicts exactly as the drones
+//! do and sends only when the prediction drifts, when motion starts or
+//! stops, or on a heartbeat; drones predict every frame and glide onto new
+//! updates.
+//!
+//! - [`estimate`]: robust derivatives and the stride from samples.
+//! - [`predict`]: the models (hold, DIS FPW/RPW/RVW, the paper's circle, ours).
+//! - [`pilot`]: the update policy.
+//! - [`drone`]: clock estimation and convergence.
+//! - [`sim`]: a pilot, a link and a drone run over a trajectory, measured.
+
+pub mod drone;
+pub mod estimate;
+mod lsq;
+pub mod pilot;
+pub mod predict;
+pub mod sim;
+
+pub use drone::Drone;
+pub use pilot::{PilotReckoner, Policy, Reason, Update};
+pub use predict::{Model, predict};

@@ -1,0 +1,444 @@
+//! The pilot's update policy: predict exactly as the drones do, and send
+//! only when that prediction drifts past a threshold, when motion starts or
+//! stops, or on a heartbeat (the paper's §3; DIS's thresholds).
+
+use glam::Vec3;
+
+use super::estimate::{Estimator, Sample};
+use super::predict::{Model, frame, predict};
+use crate::sample::wrap_angle;
+use crate::state::{AvatarState, Gait, MotionState, yaw_quat};
+
+/// Thresholds and heartbeat, per zone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Policy {
+    pub pos_threshold_m: f32,
+    pub deg_threshold: f32,
+    pub heartbeat_s: f32,
+}
+
+impl Default for Policy {
+    /// 5 cm, 3°, and DIS's heartbeat for life forms, 5 s.
+    fn default() -> Self {
+        Self {
+            pos_threshold_m: 0.05,
+            deg_threshold: 3.0,
+            heartbeat_s: 5.0,
+        }
+    }
+}
+
+/// Speed over one sample above which a standing avatar has started, m/s.
+pub const START_SPEED: f32 = 0.15;
+/// Speed over one sample below which a moving avatar has stopped, m/s.
+pub const STOP_SPEED: f32 = 0.08;
+/// Turn rate above which a standing avatar is turning, rad/s.
+pub const TURN_RATE: f32 = 0.3;
+/// Samples the first update waits for.
+const FIRST_AFTER_SAMPLES: usize = 3;
+/// Window of the derivative fit the DIS models and the circle use, s.
+pub const DERIVATIVE_WINDOW_S: f64 = 0.2;
+/// A gait forecast that stays within these of the drones' current one over
+/// the next stride is not worth resending (radians, metres).
+const GAIT_YAW_TOLERANCE: f32 = 0.75 * std::f32::consts::PI / 180.0;
+const GAIT_POS_TOLERANCE: f32 = 0.01;
+
+/// Why an update was sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    First,
+    Start,
+    Stop,
+    Threshold,
+    Heartbeat,
+    /// Direct control: the input changed.
+    Input,
+}
+
+impl Reason {
+    /// Start and stop go ahead of everything else.
+    #[must_use]
+    pub fn urgent(self) -> bool {
+        matches!(self, Reason::Start | Reason::Stop | Reason::First)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Update {
+    pub state: AvatarState,
+    pub reason: Reason,
+}
+
+/// One avatar's pilot-side dead reckoning.
+#[derive(Debug, Clone)]
+pub struct PilotReckoner {
+    model: Model,
+    policy: Policy,
+    est: Estimator,
+    sent: Option<AvatarState>,
+    /// The gait the drones hold (the last one sent and not cleared).
+    drone_gait: Option<Gait>,
+    moving: bool,
+    last_sent_us: u64,
+    last_sample: Option<(u64, Vec3, f32)>,
+    /// Direct control's last input: body-frame velocity and turn rate.
+    last_input: Option<(Vec3, f32)>,
+}
+
+fn us_to_s(t_us: u64) -> f64 {
+    t_us as f64 * 1e-6
+}
+
+/// Signed path curvature from velocity and acceleration (positive turns
+/// left), 1/m, bounded.
+#[must_use]
+pub fn curvature(v: Vec3, a: Vec3) -> f32 {
+    let flat = Vec3::new(v.x, 0.0, v.z);
+    let speed = flat.length();
+    if speed < STOP_SPEED {
+        return 0.0;
+    }
+    (flat.cross(Vec3::new(a.x, 0.0, a.z)).y / speed.powi(3)).clamp(-100.0, 100.0)
+}
+
+impl PilotReckoner {
+    #[must_use]
+    pub fn new(model: Model, policy: Policy) -> Self {
+        Self {
+            model,
+            policy,
+            est: Estimator::new(),
+            sent: None,
+            drone_gait: None,
+            moving: false,
+            last_sent_us: 0,
+            last_sample: None,
+            last_input: None,
+        }
+    }
+
+    #[must_use]
+    pub fn model(&self) -> Model {
+        self.model
+    }
+
+    /// What every drone predicts for sender time `t_us`: the target the
+    /// drones glide onto (the glide itself shortens each correction but
+    /// never lengthens the time the prediction is wrong, so the policy
+    /// watches the prediction, as DIS does).
+    #[must_use]
+    pub fn predicted(&self, t_us: u64) -> Option<(Vec3, f32)> {
+        let s = self.sent.as_ref()?;
+        Some(predict(self.model, s, self.drone_gait.as_ref(), t_us))
+    }
+
+    /// The last update sent.
+    #[must_use]
+    pub fn last_sent(&self) -> Option<&AvatarState> {
+        self.sent.as_ref()
+    }
+
+    fn drift(&self, t_us: u64, pos: Vec3, heading: f32) -> Option<Reason> {
+        let Some((p, h)) = self.predicted(t_us) else {
+            return Some(Reason::First);
+        };
+        let deg = wrap_angle(h - heading).abs().to_degrees();
+        if (p - pos).length() > self.policy.pos_threshold_m || deg > self.policy.deg_threshold {
+            return Some(Reason::Threshold);
+        }
+        (us_to_s(t_us - self.last_sent_us.min(t_us)) >= f64::from(self.policy.heartbeat_s))
+            .then_some(Reason::Heartbeat)
+    }
+
+    fn commit(&mut self, state: AvatarState, reason: Reason) -> Update {
+        if let Some(g) = state.gait {
+            self.drone_gait = Some(g);
+        } else if state.gait_cleared {
+            self.drone_gait = None;
+        }
+        self.sent = Some(state);
+        self.last_sent_us = state.time_us;
+        Update { state, reason }
+    }
+
+    /// A viewpoint sample from a driver or tracker, at any rate.
+    pub fn sample(&mut self, t_us: u64, pos: Vec3, heading: f32) -> Option<Update> {
+        if self.last_sample.is_some_and(|(t, _, _)| t_us <= t) {
+            return None;
+        }
+        self.last_sample = Some((t_us, pos, heading));
+        self.est.push(Sample {
+            t_s: us_to_s(t_us),
+            pos,
+            heading,
+        });
+        let step = self.est.step_velocity().unwrap_or(Vec3::ZERO);
+        let step_speed = Vec3::new(step.x, 0.0, step.z).length();
+        if self.sent.is_none() {
+            // The first update waits for a few samples, so that it carries
+            // a velocity: an avatar that joins walking is seen walking.
+            if self.est.len() < FIRST_AFTER_SAMPLES {
+                return None;
+            }
+            self.moving = step_speed > START_SPEED;
+            let state = self.estimate(t_us, pos, heading);
+            return Some(self.commit(state, Reason::First));
+        }
+        if !self.moving && step_speed > START_SPEED {
+            self.moving = true;
+            let state = self.still(t_us, pos, heading, step, MotionState::Walking);
+            return Some(self.commit(state, Reason::Start));
+        }
+        if self.moving && step_speed < STOP_SPEED {
+            self.moving = false;
+            let state = self.still(t_us, pos, heading, Vec3::ZERO, MotionState::Still);
+            return Some(self.commit(state, Reason::Stop));
+        }
+        let reason = self.drift(t_us, pos, heading)?;
+        let state = self.estimate(t_us, pos, heading);
+        Some(self.commit(state, reason))
+    }
+
+    /// Samples have ceased (the driver or tracker went quiet): a moving
+    /// avatar is stopped where it was last seen.
+    pub fn samples_ceased(&mut self, t_us: u64) -> Option<Update> {
+        let (_, pos, heading) = self.last_sample?;
+        if !self.moving {
+            return None;
+        }
+        self.moving = false;
+        let state = self.still(t_us, pos, heading, Vec3::ZERO, MotionState::Still);
+        Some(self.commit(state, Reason::Stop))
+    }
+
+    /// Direct control (keys, bots): velocity and turn rate are known
+    /// exactly, so the circle is exact between input changes and the pilot
+    /// sends on those (and heartbeats) only.
+    pub fn direct(
+        &mut self,
+        t_us: u64,
+        pos: Vec3,
+        heading: f32,
+        velocity: Vec3,
+        yaw_rate: f32,
+    ) -> Option<Update> {
+        let flat = Vec3::new(velocity.x, 0.0, velocity.z);
+        let speed = flat.length();
+        let moving = speed >= STOP_SPEED;
+        // Inputs are compared in the body frame: walking a circle keeps
+        // the same input while the world velocity turns.
+        let input = (yaw_quat(-heading) * velocity, yaw_rate);
+        let changed = self
+            .last_input
+            .is_none_or(|(v, w)| (v - input.0).length() > 1e-4 || (w - input.1).abs() > 1e-4);
+        self.last_input = Some(input);
+        let reason = if moving != self.moving {
+            if moving { Reason::Start } else { Reason::Stop }
+        } else if changed && self.sent.is_some() {
+            Reason::Input
+        } else {
+            self.drift(t_us, pos, heading)?
+        };
+        self.moving = moving;
+        self.last_sample = Some((t_us, pos, heading));
+        let motion = if moving {
+            MotionState::Walking
+        } else if yaw_rate.abs() >= TURN_RATE {
+            MotionState::Turning
+        } else {
+            MotionState::Still
+        };
+        let state = AvatarState {
+            time_us: t_us,
+            pos_world: pos,
+            orientation: yaw_quat(heading),
+            velocity_world: velocity,
+            acceleration_world: Vec3::ZERO,
+            angular_velocity_world: Vec3::Y * yaw_rate,
+            curvature: if moving { yaw_rate / speed } else { 0.0 },
+            motion,
+            gait: None,
+            gait_cleared: self.drone_gait.is_some(),
+        };
+        Some(self.commit(state, reason))
+    }
+
+    /// A start or stop state: the sample itself, moving at `v`.
+    fn still(
+        &self,
+        t_us: u64,
+        pos: Vec3,
+        heading: f32,
+        v: Vec3,
+        motion: MotionState,
+    ) -> AvatarState {
+        AvatarState {
+            time_us: t_us,
+            pos_world: pos,
+            orientation: yaw_quat(heading),
+            velocity_world: v,
+            acceleration_world: Vec3::ZERO,
+            angular_velocity_world: Vec3::ZERO,
+            curvature: 0.0,
+            motion,
+            gait: None,
+            gait_cleared: self.drone_gait.is_some(),
+        }
+    }
+
+    /// The state to send now, for this pilot's model.
+    fn estimate(&mut self, t_us: u64, pos: Vec3, heading: f32) -> AvatarState {
+        let kin = self.est.kinematics(DERIVATIVE_WINDOW_S).unwrap_or_default();
+        let motion = if self.moving {
+            MotionState::Walking
+        } else if kin.yaw_rate.abs() >= TURN_RATE {
+            MotionState::Turning
+        } else {
+            MotionState::Still
+        };
+        let plain = AvatarState {
+            time_us: t_us,
+            pos_world: pos,
+            orientation: yaw_quat(heading),
+            velocity_world: if self.moving { kin.vel } else { Vec3::ZERO },
+            acceleration_world: if self.moving { kin.acc } else { Vec3::ZERO },
+            angular_velocity_world: Vec3::Y * kin.yaw_rate,
+            curvature: curvature(kin.vel, kin.acc),
+            motion,
+            gait: None,
+            gait_cleared: self.drone_gait.is_some(),
+        };
+        if self.model != Model::Ours || !self.moving {
+            return plain;
+        }
+        let Some(fit) = self.est.gait() else {
+            return plain;
+        };
+        let (gait, send) = match self.drone_gait {
+            Some(old) if same_forecast(&old, &fit.gait, t_us) => (old, None),
+            _ => (fit.gait, Some(fit.gait)),
+        };
+        // The base is what is left of the sample once the sway the drones
+        // will add is taken off, so the prediction starts exactly on it.
+        let (yaw, off) = gait.at(t_us);
+        let base_heading = heading - yaw;
+        let (left, fwd) = frame(base_heading);
+        let base_pos = pos - left * off.x - Vec3::Y * off.y - fwd * off.z;
+        AvatarState {
+            pos_world: base_pos,
+            orientation: yaw_quat(base_heading),
+            velocity_world: fit.loco.vel,
+            acceleration_world: fit.loco.acc,
+            angular_velocity_world: Vec3::Y * fit.loco.yaw_rate,
+            curvature: curvature(fit.loco.vel, fit.loco.acc),
+            gait: send,
+            gait_cleared: false,
+            ..plain
+        }
+    }
+}
+
+/// True when two gaits forecast the same sway, within tolerance, over the
+/// next stride.
+fn same_forecast(a: &Gait, b: &Gait, t_us: u64) -> bool {
+    let stride_us = f64::from(b.period_s) * 1e6;
+    (0..12).all(|k| {
+        let t = t_us + (stride_us * f64::from(k) / 12.0) as u64;
+        let (ya, oa) = a.at(t);
+        let (yb, ob) = b.at(t);
+        (ya - yb).abs() <= GAIT_YAW_TOLERANCE && (oa - ob).length() <= GAIT_POS_TOLERANCE
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(p: &mut PilotReckoner, secs: f64, f: impl Fn(f64) -> (Vec3, f32)) -> Vec<(f64, Reason)> {
+        let mut sent = Vec::new();
+        let mut k = 0u64;
+        loop {
+            let t = k as f64 / 60.0;
+            if t > secs {
+                return sent;
+            }
+            let (pos, h) = f(t);
+            if let Some(u) = p.sample((t * 1e6) as u64, pos, h) {
+                sent.push((t, u.reason));
+            }
+            k += 1;
+        }
+    }
+
+    #[test]
+    fn a_circle_needs_only_heartbeats() {
+        for model in [Model::Circle, Model::Ours] {
+            let mut p = PilotReckoner::new(model, Policy::default());
+            let sent = run(&mut p, 20.0, |t| {
+                let a = t * 0.6;
+                (
+                    Vec3::new(2.0 - 2.0 * a.cos() as f32, 0.0, 2.0 * a.sin() as f32),
+                    a as f32,
+                )
+            });
+            // The start, the state right after it, then heartbeats only.
+            let late: Vec<_> = sent.iter().filter(|(t, _)| *t > 1.0).collect();
+            assert!(
+                late.iter().all(|(_, r)| *r == Reason::Heartbeat),
+                "{model}: {sent:?}"
+            );
+            assert!(late.len() <= 4, "{model}: {sent:?}");
+        }
+    }
+
+    #[test]
+    fn stop_and_start_are_sent_within_one_sample() {
+        let mut p = PilotReckoner::new(Model::Ours, Policy::default());
+        let sent = run(&mut p, 6.0, |t| {
+            let walk = (t - 2.0).clamp(0.0, 2.0);
+            (Vec3::new(0.0, 0.0, 1.2 * walk as f32), 0.0)
+        });
+        let start = sent
+            .iter()
+            .find(|(_, r)| *r == Reason::Start)
+            .expect("a start");
+        let stop = sent
+            .iter()
+            .find(|(_, r)| *r == Reason::Stop)
+            .expect("a stop");
+        assert!(
+            start.0 > 2.0 && start.0 <= 2.0 + 1.0 / 60.0 + 1e-9,
+            "{sent:?}"
+        );
+        assert!(
+            stop.0 > 4.0 && stop.0 <= 4.0 + 1.0 / 60.0 + 1e-9,
+            "{sent:?}"
+        );
+    }
+
+    #[test]
+    fn direct_control_sends_on_input_changes_only() {
+        let mut p = PilotReckoner::new(Model::Circle, Policy::default());
+        let mut sent = Vec::new();
+        for k in 0..600u64 {
+            let t = k as f32 / 60.0;
+            // Straight on for 5 s, then a left turn at 0.5 rad/s.
+            let (pos, h, v, w) = if t < 5.0 {
+                (Vec3::Z * t, 0.0, Vec3::Z, 0.0)
+            } else {
+                let dt = t - 5.0;
+                let v = Vec3::new((0.5 * dt).sin(), 0.0, (0.5 * dt).cos());
+                (
+                    super::super::predict::along_circle(Vec3::Z * 5.0, Vec3::Z, 0.5, dt),
+                    0.5 * dt,
+                    v,
+                    0.5,
+                )
+            };
+            if let Some(u) = p.direct(k * 16_667, pos, h, v, w) {
+                sent.push(u.reason);
+            }
+        }
+        assert_eq!(sent, [Reason::Start, Reason::Input]);
+    }
+}
