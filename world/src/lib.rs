@@ -8,6 +8,7 @@
 //! the yaw about +Y that turns +Z onto the direction it faces.
 
 pub mod body;
+pub mod bvh;
 pub mod drive;
 pub mod sample;
 pub mod state;
