@@ -10,6 +10,7 @@
 pub mod body;
 pub mod bvh;
 pub mod drive;
+pub mod ik;
 pub mod sample;
 pub mod state;
 pub mod testdata;
