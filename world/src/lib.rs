@@ -7,6 +7,7 @@
 //! rest faces +Z with +X to its left (the H-Anim convention); its heading is
 //! the yaw about +Y that turns +Z onto the direction it faces.
 
+pub mod anim;
 pub mod body;
 pub mod bvh;
 pub mod drive;

@@ -316,6 +316,22 @@ impl Clip {
         self.hips
     }
 
+    /// One leg's joints, hip first, following first children down to the
+    /// toes (`[hip, knee, ankle, toe, …]` on the shared files).
+    #[must_use]
+    pub fn leg_chain(&self, left: bool) -> Vec<usize> {
+        let Some((l, r)) = self.hips else {
+            return Vec::new();
+        };
+        let mut chain = vec![if left { l } else { r }];
+        while let Some(k) =
+            (0..self.joints.len()).find(|&k| self.joints[k].parent == chain.last().copied())
+        {
+            chain.push(k);
+        }
+        chain
+    }
+
     /// The raw values of one frame (file units, degrees).
     #[must_use]
     pub fn frame_values(&self, frame: usize) -> &[f32] {
