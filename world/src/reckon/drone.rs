@@ -189,7 +189,6 @@ impl Drone {
         self.state = Some(s);
         let after = self.predicted(local_s);
         let after_rate = rate(|t| self.predicted(t), local_s);
-        self.blend_start = local_s;
         match (before, after, before_rate, after_rate) {
             (Some((bp, bh)), Some((ap, ah)), Some((bv, bw)), Some((av, aw))) => {
                 self.offset_pos = bp - ap;
@@ -200,13 +199,20 @@ impl Drone {
                 let _ = (bw, aw);
                 self.offset_yaw_rate = 0.0;
                 let by_size = f64::from(self.offset_pos.length()) * BLEND_S_PER_M;
-                self.blend_dur = self.blend_s.max(by_size).min(MAX_BLEND_S);
+                // An update during a glide keeps the glide's schedule (else
+                // updates every frame would restart it forever and the drone
+                // would never converge), unless the new offset needs longer.
+                let left = self.blend_dur - (local_s - self.blend_start);
+                let base = if left > 0.0 { left } else { self.blend_s };
+                self.blend_dur = base.max(by_size).min(MAX_BLEND_S);
+                self.blend_start = local_s;
             }
             _ => {
                 self.offset_pos = Vec3::ZERO;
                 self.offset_heading = 0.0;
                 self.offset_vel = Vec3::ZERO;
                 self.offset_yaw_rate = 0.0;
+                self.blend_start = local_s;
             }
         }
         true

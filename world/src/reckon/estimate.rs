@@ -3,12 +3,15 @@
 //!
 //! Derivatives come from a least-squares quadratic over a short window
 //! (noisy one-frame differences cost updates). The stride comes from a
-//! joint fit over the last stride and a quarter of a trend (quadratic) plus
-//! the first two harmonics of the stride frequency, for the heading and each
-//! axis of the root; the stride period is the one whose fit leaves the least
-//! residual, measured in units of the update thresholds. Evaluated at the
-//! newest sample the fit has no lag: the trend is the locomotion, the
-//! harmonics are the sway (see [`crate::state::Gait`]).
+//! joint fit over the last stride of a trend (quadratic) plus the first two
+//! harmonics of the stride frequency, for the heading and each axis of the
+//! root. The stride period starts from how people walk — the cadence the
+//! mocap relation of [`crate::anim::gait::MOCAP`] gives at this speed for a
+//! leg as long as the root is high — and is refined to the period, within
+//! ±15% of that, whose fit leaves the least residual (measured in units of
+//! the update thresholds). Evaluated at the newest sample the fit has no
+//! lag: the trend is the locomotion, the harmonics are the sway (see
+//! [`crate::state::Gait`]).
 
 use std::collections::VecDeque;
 
@@ -46,12 +49,18 @@ pub struct GaitFit {
     pub gait: Gait,
 }
 
-/// Shortest stride period searched, seconds (a fast walk is about 0.9 s).
-pub const MIN_PERIOD_S: f64 = 0.8;
-/// Longest stride period searched, seconds (a slow stroll is about 1.5 s).
-pub const MAX_PERIOD_S: f64 = 1.6;
+/// Slowest walk that gets a gait, m/s.
+pub const MIN_GAIT_SPEED: f32 = 0.3;
+/// Stride periods searched, around the mocap relation's, seconds.
+pub const MIN_PERIOD_S: f64 = 0.6;
+pub const MAX_PERIOD_S: f64 = 2.0;
+/// Largest mean-square misfit (in threshold units) a gait may leave: its
+/// residual must stay within about half the thresholds.
+const MAX_GAIT_MISFIT: f64 = 0.25;
+/// Strides the gait fit spans (fewer while history is short).
+const FIT_STRIDES: f64 = 2.0;
 /// How much history the estimator keeps, seconds.
-const KEEP_S: f64 = 3.0;
+const KEEP_S: f64 = 4.5;
 /// How often the stride period is searched again, seconds.
 const RESEARCH_S: f64 = 0.5;
 /// Sway smaller than this is no sway (radians, metres).
@@ -113,6 +122,13 @@ impl Estimator {
     #[must_use]
     pub fn is_empty(&self) -> bool {
         self.hist.is_empty()
+    }
+
+    /// Seconds between the last two samples.
+    #[must_use]
+    pub fn last_interval_s(&self) -> Option<f64> {
+        let n = self.hist.len();
+        (n >= 2).then(|| self.hist[n - 1].t - self.hist[n - 2].t)
     }
 
     /// Horizontal speed over the newest sample interval (for start/stop,
@@ -180,19 +196,29 @@ impl Estimator {
     /// The stride fit at the newest sample, if the walker sways periodically.
     pub fn gait(&mut self) -> Option<GaitFit> {
         let last = *self.hist.back()?;
-        if self
-            .hist
-            .front()
-            .is_none_or(|f| last.t - f.t < 1.25 * MIN_PERIOD_S)
-        {
+        let kin = self.kinematics(0.5)?;
+        let speed = Vec3::new(kin.vel.x, 0.0, kin.vel.z).length();
+        if speed < MIN_GAIT_SPEED {
+            self.period = None;
+            return None;
+        }
+        let leg = kin.pos.y.clamp(0.4, 1.3);
+        let steps_per_min = crate::anim::gait::MOCAP.cadence_steps_per_min(speed, leg);
+        let prior = (120.0 / f64::from(steps_per_min)).clamp(MIN_PERIOD_S, MAX_PERIOD_S);
+        if self.hist.front().is_none_or(|f| last.t - f.t < prior) {
             return None;
         }
         if self.period.is_none() || last.t - self.searched_at >= RESEARCH_S {
             self.searched_at = last.t;
-            self.period = self.search_period();
+            self.period = self.search_period(prior);
         }
         let period = self.period?;
-        let (fit, _) = self.fit(period)?;
+        let (fit, misfit) = self.fit(period)?;
+        // A walk that does not repeat (turning, stopping, fidgeting) has no
+        // sway worth forecasting: leave it to the circle.
+        if misfit > MAX_GAIT_MISFIT {
+            return None;
+        }
         let amp = |c: &[f64; 7]| (c[3].hypot(c[4])).max(c[5].hypot(c[6]));
         let swaying =
             amp(&fit[3]) >= MIN_YAW_SWAY || fit[..3].iter().any(|c| amp(c) >= MIN_POS_SWAY);
@@ -231,11 +257,11 @@ impl Estimator {
         })
     }
 
-    /// Trend plus two harmonics over the last 1.25 strides, for x, y, z and
+    /// Trend plus two harmonics over the last stride, for x, y, z and
     /// heading; with the misfit in threshold units (mean square).
     fn fit(&self, period: f64) -> Option<([[f64; 7]; 4], f64)> {
         let last = self.hist.back()?;
-        let window = 1.25 * period;
+        let window = FIT_STRIDES * period;
         let w = std::f64::consts::TAU / period;
         let mut ns = [
             Normal::<7>::default(),
@@ -288,18 +314,18 @@ impl Estimator {
         Some((c, misfit / rows.len() as f64))
     }
 
-    fn search_period(&self) -> Option<f64> {
+    /// The period within ±15% of `prior` whose fit leaves least misfit.
+    fn search_period(&self, prior: f64) -> Option<f64> {
+        let span = self.hist.back()?.t - self.hist.front()?.t;
         let mut best: Option<(f64, f64)> = None;
-        let mut p = MIN_PERIOD_S;
-        while p <= MAX_PERIOD_S + 1e-9 {
-            let span = self.hist.back()?.t - self.hist.front()?.t;
-            if span >= 1.25 * p
+        for k in -15..=15 {
+            let p = prior * (1.0 + f64::from(k) * 0.01);
+            if span >= p
                 && let Some((_, m)) = self.fit(p)
                 && best.is_none_or(|(_, b)| m < b)
             {
                 best = Some((p, m));
             }
-            p += 0.02;
         }
         best.map(|(p, _)| p)
     }

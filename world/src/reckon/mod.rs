@@ -8,6 +8,7 @@
 //! - [`pilot`]: the update policy.
 //! - [`drone`]: clock estimation and convergence.
 //! - [`sim`]: a pilot, a link and a drone run over a trajectory, measured.
+//! - [`trajectory`]: motion capture and generated paths to run it on.
 
 pub mod drone;
 pub mod estimate;
@@ -15,6 +16,7 @@ mod lsq;
 pub mod pilot;
 pub mod predict;
 pub mod sim;
+pub mod trajectory;
 
 pub use drone::Drone;
 pub use pilot::{PilotReckoner, Policy, Reason, Update};

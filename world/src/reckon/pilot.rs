@@ -142,12 +142,33 @@ impl PilotReckoner {
         let Some((p, h)) = self.predicted(t_us) else {
             return Some(Reason::First);
         };
-        let deg = wrap_angle(h - heading).abs().to_degrees();
-        if (p - pos).length() > self.policy.pos_threshold_m || deg > self.policy.deg_threshold {
+        let over = |p: Vec3, h: f32, pos: Vec3, heading: f32| {
+            (p - pos).length() > self.policy.pos_threshold_m
+                || wrap_angle(h - heading).abs().to_degrees() > self.policy.deg_threshold
+        };
+        if over(p, h, pos, heading) {
             return Some(Reason::Threshold);
+        }
+        // Send a sample early rather than a sample late: if the drift will
+        // pass the threshold by the next sample (the walker carried on at
+        // its current rates), send now, so the drones never show it.
+        if let (Some(kin), Some(dt_us)) = (
+            self.est.kinematics(DERIVATIVE_WINDOW_S),
+            self.sample_interval_us(),
+        ) && let Some((pn, hn)) = self.predicted(t_us + dt_us)
+        {
+            let dt = dt_us as f32 * 1e-6;
+            if over(pn, hn, pos + kin.vel * dt, heading + kin.yaw_rate * dt) {
+                return Some(Reason::Threshold);
+            }
         }
         (us_to_s(t_us - self.last_sent_us.min(t_us)) >= f64::from(self.policy.heartbeat_s))
             .then_some(Reason::Heartbeat)
+    }
+
+    /// The interval between the last two samples, µs.
+    fn sample_interval_us(&self) -> Option<u64> {
+        self.est.last_interval_s().map(|s| (s * 1e6).round() as u64)
     }
 
     fn commit(&mut self, state: AvatarState, reason: Reason) -> Update {
