@@ -11,6 +11,7 @@ use actors::{ClientEvent, Host, HostConfig, JoinOptions, Report, SessionConfig};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use net::Limits;
+use world::reckon::Policy;
 use world::{Driver, Viewpoint};
 
 #[derive(Parser)]
@@ -32,6 +33,38 @@ enum Cmd {
     Join(JoinArgs),
     /// Run a host and a few simulated participants in one process.
     Demo(DemoArgs),
+    /// Measure dead reckoning on a trajectory: updates sent and the drones'
+    /// error, per prediction model.
+    Reckon(ReckonArgs),
+}
+
+#[derive(Args)]
+struct ReckonArgs {
+    /// A BVH file (its root's path and facing), or synthetic:circle:R:SPEED,
+    /// synthetic:line:SPEED, synthetic:stopstart, synthetic:walk:SPEED.
+    #[arg(long)]
+    trajectory: String,
+    /// all, or one of hold, fpw, rpw, rvw, circle, ours.
+    #[arg(long, default_value = "all")]
+    model: String,
+    #[arg(long, default_value_t = 0.05)]
+    pos_threshold: f32,
+    #[arg(long, default_value_t = 3.0)]
+    deg_threshold: f32,
+    #[arg(long, default_value_t = 5.0)]
+    heartbeat: f32,
+    /// One-way latency of the simulated link, ms.
+    #[arg(long, default_value_t = 0.0)]
+    latency_ms: f64,
+    /// Jitter (± uniform) of the simulated link, ms.
+    #[arg(long, default_value_t = 0.0)]
+    jitter_ms: f64,
+    /// Probability that an update is lost, 0 to 1.
+    #[arg(long, default_value_t = 0.0)]
+    loss: f64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -54,6 +87,15 @@ struct HostArgs {
     /// Drop a participant heard from for this many seconds.
     #[arg(long, default_value_t = 5.0)]
     heartbeat_timeout: f64,
+    /// Dead reckoning: position drift that makes a pilot send, metres.
+    #[arg(long, default_value_t = 0.05)]
+    pos_threshold: f32,
+    /// Dead reckoning: heading drift that makes a pilot send, degrees.
+    #[arg(long, default_value_t = 3.0)]
+    deg_threshold: f32,
+    /// Dead reckoning: a pilot sends at least this often, seconds.
+    #[arg(long, default_value_t = 5.0)]
+    heartbeat: f32,
 }
 
 #[derive(Args)]
@@ -106,6 +148,23 @@ fn parse_start(s: &str) -> Result<Viewpoint, String> {
     }
 }
 
+fn reckon_policy(pos: f32, deg: f32, heartbeat: f32) -> Result<Policy> {
+    for (v, what) in [
+        (pos, "--pos-threshold"),
+        (deg, "--deg-threshold"),
+        (heartbeat, "--heartbeat"),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{what} must be a positive number, not {v}");
+        }
+    }
+    Ok(Policy {
+        pos_threshold_m: pos,
+        deg_threshold: deg,
+        heartbeat_s: heartbeat,
+    })
+}
+
 fn seconds(s: f64, what: &str) -> Result<Duration> {
     Duration::try_from_secs_f64(s)
         .ok()
@@ -128,6 +187,7 @@ fn main() -> Result<()> {
             Cmd::Host(a) => host(a).await,
             Cmd::Join(a) => join(a).await,
             Cmd::Demo(a) => demo(a).await,
+            Cmd::Reckon(a) => reckon(&a),
         }
     })
 }
@@ -168,11 +228,13 @@ async fn host(a: HostArgs) -> Result<()> {
     if a.capacity == 0 {
         bail!("--capacity must be at least 1");
     }
+    let reckoning = reckon_policy(a.pos_threshold, a.deg_threshold, a.heartbeat)?;
     let host = Host::start(HostConfig {
         bind: a.bind,
         token: a.token,
         data: a.data,
         capacity: a.capacity,
+        reckoning,
         session,
     })
     .await?;
@@ -309,5 +371,73 @@ async fn demo(a: DemoArgs) -> Result<()> {
     }
     host.shutdown("the demo is over").await;
     println!("demo over");
+    Ok(())
+}
+
+fn reckon(a: &ReckonArgs) -> Result<()> {
+    use world::reckon::Model;
+    use world::reckon::sim::{Link, Trajectory, simulate};
+    let policy = reckon_policy(a.pos_threshold, a.deg_threshold, a.heartbeat)?;
+    if !(0.0..=1.0).contains(&a.loss) || a.latency_ms < 0.0 || a.jitter_ms < 0.0 {
+        bail!("--loss must lie in 0..1 and --latency-ms, --jitter-ms must not be negative");
+    }
+    let traj = match a.trajectory.strip_prefix("synthetic:") {
+        Some(spec) => Trajectory::synthetic(spec).map_err(anyhow::Error::msg)?,
+        None => {
+            let clip = world::bvh::Clip::load(
+                std::path::Path::new(&a.trajectory),
+                world::bvh::Units::Auto,
+            )
+            .with_context(|| format!("cannot read the trajectory {}", a.trajectory))?;
+            Trajectory::from_clip(&clip, 60.0)
+        }
+    };
+    let models: Vec<Model> = if a.model == "all" {
+        Model::ALL.to_vec()
+    } else {
+        vec![a.model.parse().map_err(anyhow::Error::msg)?]
+    };
+    let link = Link {
+        latency_s: a.latency_ms / 1000.0,
+        jitter_s: a.jitter_ms / 1000.0,
+        loss: a.loss,
+        ..Link::default()
+    };
+    let results: Vec<_> = models
+        .into_iter()
+        .map(|m| simulate(&traj, m, policy, link, &actors::wire_len))
+        .collect();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&results)?);
+        return Ok(());
+    }
+    println!(
+        "{:7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "model",
+        "upd/s",
+        "bytes/s",
+        "pos95 m",
+        "posmax m",
+        "head95 °",
+        "headmax °",
+        "loco95 m",
+        "lhead95 °",
+        "jump m"
+    );
+    for m in &results {
+        println!(
+            "{:7} {:9.2} {:9.0} {:9.3} {:9.3} {:9.2} {:9.2} {:9.3} {:9.2} {:9.4}",
+            m.model,
+            m.updates_per_s,
+            m.bytes_per_s,
+            m.pos_err_p95_m,
+            m.pos_err_max_m,
+            m.heading_err_p95_deg,
+            m.heading_err_max_deg,
+            m.loco_err_p95_m,
+            m.loco_heading_err_p95_deg,
+            m.max_jump_per_frame_m
+        );
+    }
     Ok(())
 }

@@ -133,7 +133,9 @@ fn two_joins_report_each_other_and_the_host_stops_cleanly() {
         assert!(report["id"].as_u64().unwrap() > 0);
         let d = report["duration_s"].as_f64().unwrap();
         assert!((2.9..6.0).contains(&d), "{d}");
-        assert!(report["updates_sent"].as_u64().unwrap() >= 10, "{report}");
+        // Dead reckoning: a scripted walk is sent when it starts, then on
+        // heartbeats (5 s) only; what the others see is checked below.
+        assert!(report["updates_sent"].as_u64().unwrap() >= 1, "{report}");
         assert!(report["bytes_sent"].as_u64().unwrap() > 0);
         assert!(report["bytes_received"].as_u64().unwrap() > 0);
         assert_eq!(report["errors"].as_array().unwrap().len(), 0, "{report}");
@@ -142,8 +144,12 @@ fn two_joins_report_each_other_and_the_host_stops_cleanly() {
             .iter()
             .find(|p| p["name"] == other)
             .unwrap_or_else(|| panic!("{me} saw {other}: {report}"));
-        assert!(peer["updates_received"].as_u64().unwrap() >= 5, "{report}");
+        assert!(peer["updates_received"].as_u64().unwrap() >= 1, "{report}");
         assert_eq!(peer["last_position"].as_array().unwrap().len(), 3);
+        // The host's drone of this walker, echoed back, matched the truth.
+        let drone = &report["drone_error"];
+        assert!(drone["echoes"].as_u64().unwrap() >= 2, "{report}");
+        assert!(drone["pos_p95_m"].as_f64().unwrap() < 0.05, "{report}");
     }
     host.interrupt();
     let out = host.line_with("shutting down", 10);

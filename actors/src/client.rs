@@ -22,7 +22,7 @@ use tokio::sync::mpsc;
 use tokio_tungstenite::tungstenite::{self, Message};
 use world::{AvatarId, Driver, Viewpoint};
 
-use crate::pilot::{Pilot, PilotState};
+use crate::pilot::{DroneError, Echo, Pilot, PilotState};
 
 /// How to join, and how to move once in.
 #[derive(Debug, Clone)]
@@ -36,8 +36,6 @@ pub struct JoinOptions {
     pub start: Viewpoint,
     /// Driver sampling rate, Hz.
     pub sample_hz: f32,
-    /// Update rate, Hz (fixed until dead reckoning lands).
-    pub send_hz: f32,
     /// Give up on the connection and welcome after this long.
     pub connect_timeout: Duration,
     /// Overrides the protocol version in the hello (tests of the version
@@ -55,7 +53,6 @@ impl JoinOptions {
             driver: Driver::Still,
             start: Viewpoint::new(glam::Vec3::ZERO, 0.0),
             sample_hz: 60.0,
-            send_hz: 10.0,
             connect_timeout: Duration::from_secs(10),
             protocol_override: None,
         }
@@ -123,6 +120,8 @@ pub struct Report {
     pub protocol: u16,
     pub duration_s: f64,
     pub updates_sent: u64,
+    /// Updates sent per second of connection (dead reckoning's figure).
+    pub updates_per_s: f64,
     pub updates_received: u64,
     pub bytes_sent: u64,
     pub bytes_received: u64,
@@ -130,6 +129,27 @@ pub struct Report {
     pub errors: Vec<String>,
     /// Why the connection ended (`null` while it is open).
     pub closed: Option<String>,
+    /// How far the host's drone of this avatar was from the truth, from
+    /// the host's echoes (`null` before the first).
+    pub drone_error: Option<DroneErrorReport>,
+}
+
+/// The host's drone of this avatar against where the pilot really was.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct DroneErrorReport {
+    pub echoes: u64,
+    pub pos_p95_m: f32,
+    pub pos_max_m: f32,
+    pub heading_p95_deg: f32,
+    pub heading_max_deg: f32,
+}
+
+fn p95(xs: &[f32]) -> f32 {
+    let mut v = xs.to_vec();
+    v.sort_by(f32::total_cmp);
+    v.get(((v.len().saturating_sub(1)) as f32 * 0.95).round() as usize)
+        .copied()
+        .unwrap_or(0.0)
 }
 
 #[derive(Debug)]
@@ -137,6 +157,8 @@ struct Tally {
     started: Instant,
     report: Report,
     peers: BTreeMap<AvatarId, PeerReport>,
+    /// (position m, heading °) errors of the host's drone, per echo.
+    drone_errors: Vec<(f32, f32)>,
 }
 
 type Shared = Arc<Mutex<Tally>>;
@@ -270,14 +292,17 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             protocol: welcome.protocol,
             duration_s: 0.0,
             updates_sent: 0,
+            updates_per_s: 0.0,
             updates_received: 0,
             bytes_sent,
             bytes_received,
             peers: Vec::new(),
             errors: Vec::new(),
             closed: None,
+            drone_error: None,
         },
         peers,
+        drone_errors: Vec::new(),
     }));
 
     let (sink, stream) = ws.split();
@@ -286,25 +311,31 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let (ev_tx, ev_rx) = mpsc::unbounded_channel();
     let heartbeat = Duration::from_millis(u64::from(welcome.heartbeat_ms.max(100)));
     let host_timeout = Duration::from_millis(u64::from(welcome.timeout_ms.max(500)));
-    let client = Client {
-        out: Some(out_tx),
-        shared: shared.clone(),
-        events: ev_tx,
-        last_heard: Instant::now(),
-        heartbeat,
-        host_timeout,
-        nonce: 0,
-    };
-    let arbiter = Arbiter::current();
-    let addr = Client::start_in_arbiter(&arbiter, move |ctx| {
+    let policy = welcome.reckoning;
+    let (driver, start, sample_hz) = (opts.driver.clone(), opts.start, opts.sample_hz);
+    let tally = shared.clone();
+    let addr = Client::start_in_arbiter(&Arbiter::current(), move |ctx| {
         ctx.add_stream(stream);
-        client
-    });
-    let recipient = addr.clone().recipient();
-    let (driver, start, sample_hz, send_hz) =
-        (opts.driver, opts.start, opts.sample_hz, opts.send_hz);
-    Pilot::start_in_arbiter(&arbiter, move |_| {
-        Pilot::new(driver, start, sample_hz, send_hz, recipient)
+        let me = ctx.address();
+        let pilot = Pilot::new(
+            driver,
+            start,
+            sample_hz,
+            policy,
+            me.clone().recipient(),
+            me.recipient(),
+        )
+        .start();
+        Client {
+            out: Some(out_tx),
+            shared: tally,
+            events: ev_tx,
+            last_heard: Instant::now(),
+            heartbeat,
+            host_timeout,
+            nonce: 0,
+            pilot: pilot.recipient(),
+        }
     });
     Ok(ClientHandle {
         addr,
@@ -425,6 +456,18 @@ fn snapshot(shared: &Shared) -> Report {
         r.duration_s = t.started.elapsed().as_secs_f64();
     }
     r.peers = t.peers.values().cloned().collect();
+    r.updates_per_s = r.updates_sent as f64 / r.duration_s.max(1e-9);
+    if !t.drone_errors.is_empty() {
+        let pos: Vec<f32> = t.drone_errors.iter().map(|e| e.0).collect();
+        let head: Vec<f32> = t.drone_errors.iter().map(|e| e.1).collect();
+        r.drone_error = Some(DroneErrorReport {
+            echoes: pos.len() as u64,
+            pos_p95_m: p95(&pos),
+            pos_max_m: pos.iter().copied().fold(0.0, f32::max),
+            heading_p95_deg: p95(&head),
+            heading_max_deg: head.iter().copied().fold(0.0, f32::max),
+        });
+    }
     r
 }
 
@@ -446,6 +489,7 @@ struct Client {
     heartbeat: Duration,
     host_timeout: Duration,
     nonce: u64,
+    pilot: Recipient<Echo>,
 }
 
 impl Client {
@@ -542,6 +586,9 @@ impl Client {
             ServerMsg::Closing(c) => {
                 self.finish(format!("host closing: {}", c.reason), ctx);
             }
+            ServerMsg::DroneEcho(e) => {
+                let _ = self.pilot.try_send(Echo(e));
+            }
             ServerMsg::Welcome(_) | ServerMsg::Reject(_) => {
                 self.error("the host sent a second welcome or reject".into());
             }
@@ -575,6 +622,16 @@ impl Handler<PilotState> for Client {
         if self.send(&ClientMsg::State(msg.0)) {
             tally(&self.shared).report.updates_sent += 1;
         }
+    }
+}
+
+impl Handler<DroneError> for Client {
+    type Result = ();
+
+    fn handle(&mut self, msg: DroneError, _ctx: &mut Self::Context) {
+        tally(&self.shared)
+            .drone_errors
+            .push((msg.pos_m, msg.heading_deg));
     }
 }
 

@@ -31,6 +31,8 @@ pub struct HostConfig {
     pub data: Option<PathBuf>,
     /// Most members in the zone at once.
     pub capacity: usize,
+    /// The zone's dead-reckoning thresholds and heartbeat.
+    pub reckoning: world::reckon::Policy,
     pub session: SessionConfig,
 }
 
@@ -41,6 +43,7 @@ impl Default for HostConfig {
             token: None,
             data: None,
             capacity: 256,
+            reckoning: world::reckon::Policy::default(),
             session: SessionConfig::default(),
         }
     }
@@ -104,6 +107,7 @@ impl Host {
                 heartbeat_ms: millis(s.heartbeat),
                 timeout_ms: millis(s.timeout),
                 max_message_bytes: u32::try_from(s.limits.max_message_bytes).unwrap_or(u32::MAX),
+                reckoning: cfg.reckoning,
             },
             store,
         )

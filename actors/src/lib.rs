@@ -14,3 +14,11 @@ pub mod zone;
 pub use client::{ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, join};
 pub use host::{Host, HostConfig, HostError};
 pub use session::SessionConfig;
+
+/// The wire size of one avatar update as a native client sends it (binary
+/// encoding, with its frame header): what dead reckoning's byte figures
+/// count.
+#[must_use]
+pub fn wire_len(state: &world::AvatarState) -> usize {
+    net::encode(&net::ClientMsg::State(*state), net::Encoding::Binary).map_or(0, |f| f.len())
+}

@@ -1,76 +1,95 @@
-//! The Pilot actor: samples the participant's viewpoint (a driver) and hands
-//! avatar states to the Client to send.
+//! The Pilot actor: samples the participant's viewpoint (a driver) at 60 Hz
+//! and runs dead reckoning on it (`world::reckon`): it sends the Client an
+//! update only when the shared prediction drifts past the zone's
+//! thresholds, when motion starts or stops, or on a heartbeat.
 //!
-//! For now it sends at a fixed modest rate, plus at once whenever the motion
-//! state changes; the dead-reckoning issue replaces the rate with the
-//! threshold policy of `world::reckon`.
+//! Scripted drivers that know their own velocity and turn rate (still,
+//! line, circle) are direct control: the pilot sends on input changes only
+//! and the drones are exact between. Recorded motion (BVH) is sampled and
+//! estimated, with the stride forecast (`ours`).
+//!
+//! The pilot also checks the host's echo of its drone against the truth at
+//! the same instant of the pilot's clock: that is what the others see.
 
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
-use world::{AvatarState, Driver, Sampler, Viewpoint};
+use net::DroneEcho;
+use world::reckon::{Model, PilotReckoner, Policy};
+use world::sample::wrap_angle;
+use world::{AvatarState, Driver, Viewpoint};
 
 /// A state the pilot wants sent.
 #[derive(Message, Debug, Clone, Copy)]
 #[rtype(result = "()")]
 pub struct PilotState(pub AvatarState);
 
+/// The host's drone of this avatar, to be compared with the truth.
+#[derive(Message, Debug, Clone, Copy)]
+#[rtype(result = "()")]
+pub struct Echo(pub DroneEcho);
+
+/// How far the host's drone was from the truth at one echo.
+#[derive(Message, Debug, Clone, Copy)]
+#[rtype(result = "()")]
+pub struct DroneError {
+    pub pos_m: f32,
+    pub heading_deg: f32,
+}
+
 pub struct Pilot {
     driver: Driver,
     start: Viewpoint,
-    sampler: Sampler,
+    reckoner: PilotReckoner,
     t0: Instant,
     sample_every: Duration,
-    send_every: Duration,
-    last_sent: Option<(Instant, world::MotionState)>,
-    samples: u64,
     client: Recipient<PilotState>,
+    errors: Recipient<DroneError>,
 }
 
 impl Pilot {
-    /// `sample_hz` is the driver's sampling rate, `send_hz` the update rate.
+    /// `sample_hz` is the driver's sampling rate; `policy` the zone's.
     #[must_use]
     pub fn new(
         driver: Driver,
         start: Viewpoint,
         sample_hz: f32,
-        send_hz: f32,
+        policy: Policy,
         client: Recipient<PilotState>,
+        errors: Recipient<DroneError>,
     ) -> Self {
+        let model = if driver.rates_at(start, 0.0).is_some() {
+            Model::Circle
+        } else {
+            Model::Ours
+        };
         Self {
             driver,
             start,
-            sampler: Sampler::new(),
+            reckoner: PilotReckoner::new(model, policy),
             t0: Instant::now(),
             sample_every: Duration::from_secs_f32(1.0 / sample_hz.max(1.0)),
-            send_every: Duration::from_secs_f32(1.0 / send_hz.max(0.1)),
-            last_sent: None,
-            samples: 0,
             client,
+            errors,
         }
     }
 
     fn tick(&mut self, ctx: &mut Context<Self>) {
-        let now = Instant::now();
-        let t = now.duration_since(self.t0);
+        let t = self.t0.elapsed();
         let time_us = u64::try_from(t.as_micros()).unwrap_or(u64::MAX);
-        let vp = self.driver.viewpoint_at(self.start, t.as_secs_f32());
-        let state = self.sampler.sample(time_us, vp);
-        let due = match self.last_sent {
-            None => true,
-            Some((at, motion)) => {
-                motion != state.motion || now.duration_since(at) >= self.send_every
-            }
+        let t_s = t.as_secs_f32();
+        let vp = self.driver.viewpoint_at(self.start, t_s);
+        let update = match self.driver.rates_at(self.start, t_s) {
+            Some((v, w)) => self
+                .reckoner
+                .direct(time_us, vp.pos_world, vp.heading, v, w),
+            None => self.reckoner.sample(time_us, vp.pos_world, vp.heading),
         };
-        self.samples += 1;
-        // The very first sample has no velocity yet; wait for the second.
-        if due && self.samples >= 2 {
-            if self.client.try_send(PilotState(state)).is_err() {
-                // The client is gone (or hopelessly behind): stop sampling.
-                ctx.stop();
-                return;
-            }
-            self.last_sent = Some((now, state.motion));
+        if let Some(u) = update
+            && self.client.try_send(PilotState(u.state)).is_err()
+        {
+            // The client is gone (or hopelessly behind): stop sampling.
+            ctx.stop();
         }
     }
 }
@@ -81,5 +100,22 @@ impl Actor for Pilot {
     fn started(&mut self, ctx: &mut Self::Context) {
         self.t0 = Instant::now();
         ctx.run_interval(self.sample_every, Self::tick);
+    }
+}
+
+impl Handler<Echo> for Pilot {
+    type Result = ();
+
+    /// Compares the host's drone with where the driver really had the
+    /// viewpoint at the echo's instant.
+    fn handle(&mut self, msg: Echo, _ctx: &mut Self::Context) {
+        let e = msg.0;
+        let truth = self
+            .driver
+            .viewpoint_at(self.start, e.time_us as f32 * 1e-6);
+        let _ = self.errors.try_send(DroneError {
+            pos_m: (e.pos_world - truth.pos_world).length(),
+            heading_deg: wrap_angle(e.heading - truth.heading).abs().to_degrees(),
+        });
     }
 }

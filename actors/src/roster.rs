@@ -129,6 +129,12 @@ impl<H> Roster<H> {
             .map(|(_, m)| &m.handle)
     }
 
+    /// The handle of one member.
+    #[must_use]
+    pub fn handle(&self, id: AvatarId) -> Option<&H> {
+        self.members.get(&id).map(|m| &m.handle)
+    }
+
     pub fn handles(&self) -> impl Iterator<Item = &H> {
         self.members.values().map(|m| &m.handle)
     }

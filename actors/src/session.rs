@@ -22,7 +22,7 @@ use net::{
 use tokio::sync::mpsc;
 use world::AvatarId;
 
-use crate::zone::{Join, Leave, Outbound, UpdateState, Zone};
+use crate::zone::{Join, Leave, Outbound, Rtt, UpdateState, Zone};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {
@@ -78,6 +78,8 @@ pub struct Session {
     strikes: VecDeque<Instant>,
     leave_reason: LeaveReason,
     nonce: u64,
+    /// The last ping sent and when, for round-trip times.
+    ping_sent: Option<(u64, Instant)>,
 }
 
 impl Session {
@@ -99,6 +101,7 @@ impl Session {
             strikes: VecDeque::new(),
             leave_reason: LeaveReason::Disconnected,
             nonce: 0,
+            ping_sent: None,
         }
     }
 
@@ -258,7 +261,17 @@ impl Session {
             ),
             Ok(ClientMsg::State(state)) => self.zone.do_send(UpdateState { id, state }),
             Ok(ClientMsg::Ping(p)) => self.send(&ServerMsg::Pong(Pong { nonce: p.nonce }), enc),
-            Ok(ClientMsg::Pong(_)) => {}
+            Ok(ClientMsg::Pong(p)) => {
+                if let Some((nonce, at)) = self.ping_sent
+                    && nonce == p.nonce
+                {
+                    self.ping_sent = None;
+                    self.zone.do_send(Rtt {
+                        id,
+                        rtt_s: at.elapsed().as_secs_f64(),
+                    });
+                }
+            }
             Ok(ClientMsg::Leave(l)) => {
                 tracing::debug!(id, reason = %l.reason, "leave");
                 self.leave_reason = LeaveReason::Left;
@@ -296,6 +309,7 @@ impl Actor for Session {
                 );
             } else if let (Phase::Joined(_), Some(enc)) = (act.phase, act.encoding) {
                 act.nonce += 1;
+                act.ping_sent = Some((act.nonce, Instant::now()));
                 act.send(&ServerMsg::Ping(net::Ping { nonce: act.nonce }), enc);
             }
         });

@@ -2,17 +2,23 @@
 //!
 //! One per host for now. It owns the [`Roster`] and the [`Store`], admits
 //! or rejects hellos, tells everyone of joins and departures, and relays
-//! each member's state to the others. Members are reached only through
+//! each member's state to the others. It also runs a drone of every member
+//! (dead reckoning, `world::reckon`), the host's view of where each avatar
+//! is between updates, and once a second tells each member where its own
+//! drone stands, so a pilot can measure what the others see. Members are reached only through
 //! `Recipient<Outbound>`, so a member need not be a local session (the
 //! cluster issue relies on this).
 
+use std::collections::HashMap;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use net::{
-    Closing, LeaveReason, Member, MemberLeft, PROTOCOL_VERSION, PeerState, Reject, RejectReason,
-    ServerMsg, Welcome,
+    Closing, DroneEcho, LeaveReason, Member, MemberLeft, PROTOCOL_VERSION, PeerState, Reject,
+    RejectReason, ServerMsg, Welcome,
 };
+use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
 
 use crate::roster::Roster;
@@ -67,6 +73,14 @@ pub struct Shutdown {
 #[rtype(result = "()")]
 pub struct Close;
 
+/// A round trip to a member measured (by the session's pings).
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Rtt {
+    pub id: AvatarId,
+    pub rtt_s: f64,
+}
+
 /// Figures for status lines and the placeholder page.
 #[derive(Message, Debug)]
 #[rtype(result = "ZoneStats")]
@@ -87,7 +101,11 @@ pub struct ZoneConfig {
     pub heartbeat_ms: u32,
     pub timeout_ms: u32,
     pub max_message_bytes: u32,
+    pub reckoning: Policy,
 }
+
+/// How often each member hears where the host's drone of it stands.
+const ECHO_EVERY: Duration = Duration::from_secs(1);
 
 pub struct Zone {
     cfg: ZoneConfig,
@@ -97,6 +115,8 @@ pub struct Zone {
     closing: bool,
     joins: u64,
     states_relayed: u64,
+    drones: HashMap<AvatarId, Drone>,
+    t0: Instant,
 }
 
 impl Zone {
@@ -110,6 +130,29 @@ impl Zone {
             closing: false,
             joins: 0,
             states_relayed: 0,
+            drones: HashMap::new(),
+            t0: Instant::now(),
+        }
+    }
+
+    fn now_s(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+
+    /// Tells each member where the host's drone of it stands.
+    fn echo(&mut self) {
+        let now = self.now_s();
+        for (id, drone) in &self.drones {
+            let (Some((pos_world, heading)), Some(out)) =
+                (drone.pose(now), self.roster.handle(*id))
+            else {
+                continue;
+            };
+            out.do_send(Outbound::Msg(Arc::new(ServerMsg::DroneEcho(DroneEcho {
+                time_us: drone.sender_time_us(now),
+                pos_world,
+                heading,
+            }))));
         }
     }
 
@@ -126,6 +169,10 @@ impl Zone {
 
 impl Actor for Zone {
     type Context = Context<Self>;
+
+    fn started(&mut self, ctx: &mut Self::Context) {
+        ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
+    }
 }
 
 impl Handler<Join> for Zone {
@@ -159,6 +206,7 @@ impl Handler<Join> for Zone {
             heartbeat_ms: self.cfg.heartbeat_ms,
             timeout_ms: self.cfg.timeout_ms,
             max_message_bytes: self.cfg.max_message_bytes,
+            reckoning: self.cfg.reckoning,
         })
     }
 }
@@ -168,6 +216,7 @@ impl Handler<Leave> for Zone {
 
     /// Removes the member (once) and tells the others why it left.
     fn handle(&mut self, msg: Leave, _ctx: &mut Self::Context) {
+        self.drones.remove(&msg.id);
         if let Some(entry) = self.roster.remove(msg.id) {
             tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
             self.broadcast_except(
@@ -187,6 +236,11 @@ impl Handler<UpdateState> for Zone {
     /// Keeps the latest state for late joiners and relays it to the others.
     fn handle(&mut self, msg: UpdateState, _ctx: &mut Self::Context) {
         if self.roster.update(msg.id, msg.state) {
+            let now = self.now_s();
+            self.drones
+                .entry(msg.id)
+                .or_insert_with(|| Drone::new(Model::Ours))
+                .receive(msg.state, now);
             self.states_relayed += self.broadcast_except(
                 msg.id,
                 ServerMsg::State(PeerState {
@@ -194,6 +248,17 @@ impl Handler<UpdateState> for Zone {
                     state: msg.state,
                 }),
             );
+        }
+    }
+}
+
+impl Handler<Rtt> for Zone {
+    type Result = ();
+
+    fn handle(&mut self, msg: Rtt, _ctx: &mut Self::Context) {
+        let now = self.now_s();
+        if let Some(d) = self.drones.get_mut(&msg.id) {
+            d.observe_rtt(msg.rtt_s, now);
         }
     }
 }

@@ -337,13 +337,18 @@ fn check_state(state: &world::AvatarState) -> Result<(), DecodeError> {
         );
     }
     if let Some(g) = &state.gait {
-        if !GAIT_PERIOD_S.contains(&g.period_s) {
+        if !GAIT_PERIOD_S.contains(&g.period_s()) {
             return bad(
                 "gait",
-                format!("a stride period of {} s; use 0.2 to 5 s", g.period_s),
+                format!("a stride period of {} s; use 0.2 to 5 s", g.period_s()),
             );
         }
-        if g.floats().skip(1).any(|x| x.abs() > MAX_SWAY) {
+        let unit = world::GAIT_UNIT;
+        if g.yaw
+            .iter()
+            .chain(g.sway.iter().flatten())
+            .any(|x| (f32::from(*x) * unit).abs() > MAX_SWAY)
+        {
             return bad("gait", format!("sway coefficients above {MAX_SWAY}"));
         }
     }
@@ -374,6 +379,7 @@ impl WireMessage for ServerMsg {
         "pong",
         "error",
         "closing",
+        "drone_echo",
     ];
 
     fn validate(&self) -> Result<(), DecodeError> {
@@ -391,6 +397,16 @@ impl WireMessage for ServerMsg {
             | ServerMsg::Pong(_)
             | ServerMsg::Error(_)
             | ServerMsg::Closing(_) => Ok(()),
+            ServerMsg::DroneEcho(e) => {
+                let p = e.pos_world;
+                if [p.x, p.y, p.z, e.heading].iter().all(|x| x.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(DecodeError::NonFinite {
+                        field: "drone_echo",
+                    })
+                }
+            }
         }
     }
 }

@@ -3,6 +3,7 @@
 //! that any version can read another's version number.
 
 use serde::{Deserialize, Serialize};
+use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
@@ -62,6 +63,20 @@ pub enum ServerMsg {
     Error(ErrorMsg),
     /// The host is going away (shutdown); the connection closes after this.
     Closing(Closing),
+    /// Where the host's drone of your avatar is, so you can measure what
+    /// the others see.
+    DroneEcho(DroneEcho),
+}
+
+/// The host's drone of the receiver's own avatar at one instant, in the
+/// receiver's (the pilot's) time base.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DroneEcho {
+    /// The pilot's clock at that instant, as the host's drone estimates it.
+    pub time_us: u64,
+    pub pos_world: glam::Vec3,
+    /// Heading, radians.
+    pub heading: f32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -88,6 +103,9 @@ pub struct Welcome {
     pub timeout_ms: u32,
     /// Largest control message the host accepts, bytes.
     pub max_message_bytes: u32,
+    /// The zone's dead-reckoning thresholds and heartbeat: pilots send an
+    /// update only when the shared prediction drifts past them.
+    pub reckoning: Policy,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -24,14 +24,8 @@ fn four() -> impl Strategy<Value = [f32; 4]> {
 }
 
 fn gait() -> impl Strategy<Value = Gait> {
-    (any::<u64>(), 0.3f32..3.0, four(), [four(), four(), four()]).prop_map(
-        |(t_ref_us, period_s, yaw, sway)| Gait {
-            t_ref_us,
-            period_s,
-            yaw,
-            sway,
-        },
-    )
+    (any::<u64>(), 0.3f32..3.0, four(), [four(), four(), four()])
+        .prop_map(|(t_ref_us, period_s, yaw, sway)| Gait::new(t_ref_us, period_s, yaw, sway))
 }
 
 fn state() -> impl Strategy<Value = AvatarState> {
@@ -164,6 +158,7 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                     heartbeat_ms: hb,
                     timeout_ms: to,
                     max_message_bytes: max,
+                    reckoning: world::reckon::Policy::default(),
                 })
             }),
         reject_reason().prop_map(|r| ServerMsg::Reject(Reject::new(r))),
@@ -176,6 +171,13 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
         (error_code(), text())
             .prop_map(|(code, message)| ServerMsg::Error(ErrorMsg { code, message })),
         text().prop_map(|reason| ServerMsg::Closing(Closing { reason })),
+        (any::<u64>(), vec3(), -10.0f32..10.0).prop_map(|(time_us, pos_world, heading)| {
+            ServerMsg::DroneEcho(DroneEcho {
+                time_us,
+                pos_world,
+                heading,
+            })
+        }),
     ]
 }
 
@@ -371,25 +373,11 @@ fn out_of_range_values_are_refused() {
             "acceleration_world",
         ),
         (
-            state_with(|s| {
-                s.gait = Some(Gait {
-                    t_ref_us: 0,
-                    period_s: 0.0,
-                    yaw: [0.0; 4],
-                    sway: [[0.0; 4]; 3],
-                })
-            }),
+            state_with(|s| s.gait = Some(Gait::new(0, 0.0, [0.0; 4], [[0.0; 4]; 3]))),
             "gait",
         ),
         (
-            state_with(|s| {
-                s.gait = Some(Gait {
-                    t_ref_us: 0,
-                    period_s: 1.0,
-                    yaw: [9.0, 0.0, 0.0, 0.0],
-                    sway: [[0.0; 4]; 3],
-                })
-            }),
+            state_with(|s| s.gait = Some(Gait::new(0, 1.0, [2.0, 0.0, 0.0, 0.0], [[0.0; 4]; 3]))),
             "gait",
         ),
     ] {

@@ -14,10 +14,16 @@ use world::{Driver, Viewpoint};
 
 pub const SOON: Duration = Duration::from_secs(3);
 
-/// A host on a free port with short, test-sized heartbeats.
+/// A host on a free port with short, test-sized heartbeats: sessions time
+/// out after a second, and pilots send a dead-reckoning heartbeat ten times
+/// a second, so that a test sees states flow without waiting 5 s.
 pub async fn host_with(f: impl FnOnce(&mut HostConfig)) -> Host {
     let mut cfg = HostConfig {
         bind: "127.0.0.1:0".parse().unwrap(),
+        reckoning: world::reckon::Policy {
+            heartbeat_s: 0.1,
+            ..world::reckon::Policy::default()
+        },
         session: SessionConfig {
             heartbeat: Duration::from_millis(200),
             timeout: Duration::from_secs(1),
@@ -34,9 +40,7 @@ pub async fn host() -> Host {
 }
 
 pub fn opts(host: &Host, name: &str) -> JoinOptions {
-    let mut o = JoinOptions::new(host.ws_url(), name);
-    o.send_hz = 20.0;
-    o
+    JoinOptions::new(host.ws_url(), name)
 }
 
 pub async fn client(host: &Host, name: &str) -> ClientHandle {

@@ -5,9 +5,13 @@
 //! (see [`crate::state`]), exactly as it would from a tracker.
 
 use std::fmt;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::Arc;
 
 use glam::Vec3;
+
+use crate::reckon::trajectory::Trajectory;
 
 /// Fastest scripted walk we accept, m/s (a brisk run is about 5).
 pub const MAX_DRIVE_SPEED: f32 = 10.0;
@@ -38,10 +42,27 @@ impl Viewpoint {
     pub fn left(&self) -> Vec3 {
         Vec3::new(self.heading.cos(), 0.0, -self.heading.sin())
     }
+
+    /// A world point in this viewpoint's frame (+X left, +Z ahead).
+    #[must_use]
+    pub fn to_local(&self, p_world: Vec3) -> Vec3 {
+        let d = p_world - self.pos_world;
+        Vec3::new(d.dot(self.left()), d.y, d.dot(self.forward()))
+    }
+
+    /// `local` (a viewpoint in this one's frame) in the world.
+    #[must_use]
+    pub fn compose(&self, local: Viewpoint) -> Viewpoint {
+        let p = self.pos_world
+            + self.left() * local.pos_world.x
+            + Vec3::Y * local.pos_world.y
+            + self.forward() * local.pos_world.z;
+        Viewpoint::new(p, self.heading + local.heading)
+    }
 }
 
 /// A scripted motion, as named on the command line.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Driver {
     /// Stand where you start.
     Still,
@@ -50,13 +71,99 @@ pub enum Driver {
     /// Walk a circle of `radius` metres at `speed` m/s, starting on it; a
     /// positive radius turns left, a negative one right.
     Circle { radius: f32, speed: f32 },
+    /// Walk the root trajectory of a BVH clip (resampled at 60 Hz), looped:
+    /// each pass starts where the last one ended, facing the way it faced.
+    Bvh { path: PathBuf, clip: Arc<ClipPath> },
+}
+
+/// A clip's root trajectory relative to its first sample (start at the
+/// origin facing +Z), and the transform one pass makes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClipPath {
+    traj: Trajectory,
+    /// Where one pass ends, relative to where it started.
+    end: Viewpoint,
+}
+
+impl ClipPath {
+    #[must_use]
+    pub fn new(traj: &Trajectory) -> Option<Self> {
+        let first = *traj.samples.first()?;
+        let origin = Viewpoint::new(Vec3::new(first.pos.x, 0.0, first.pos.z), first.heading);
+        let samples = traj
+            .samples
+            .iter()
+            .map(|s| {
+                let rel = origin.to_local(Vec3::new(s.pos.x, 0.0, s.pos.z));
+                crate::reckon::estimate::Sample {
+                    t_s: s.t_s,
+                    pos: rel,
+                    heading: s.heading - first.heading,
+                }
+            })
+            .collect::<Vec<_>>();
+        let last = *samples.last()?;
+        Some(Self {
+            end: Viewpoint::new(last.pos, last.heading),
+            traj: Trajectory { samples },
+        })
+    }
+
+    #[must_use]
+    pub fn duration_s(&self) -> f64 {
+        self.traj.duration_s()
+    }
+
+    /// The viewpoint `t_s` after starting at `start`, looping.
+    fn at(&self, start: Viewpoint, t_s: f32) -> Viewpoint {
+        let d = self.duration_s().max(1.0 / 60.0);
+        let t = f64::from(t_s.max(0.0));
+        let passes = (t / d).floor() as u32;
+        let mut base = start;
+        for _ in 0..passes.min(10_000) {
+            base = base.compose(self.end);
+        }
+        let within = t - f64::from(passes) * d;
+        let k = ((within * 60.0).round() as usize).min(self.traj.samples.len() - 1);
+        let s = self.traj.samples[k];
+        base.compose(Viewpoint::new(s.pos, s.heading))
+    }
 }
 
 impl Driver {
+    /// Loads a BVH clip as a driver.
+    pub fn bvh(path: &Path) -> Result<Driver, DriverParseError> {
+        let clip = crate::bvh::Clip::load(path, crate::bvh::Units::Auto)
+            .map_err(|e| DriverParseError::Bvh(format!("{}: {e}", path.display())))?;
+        let traj = Trajectory::from_clip(&clip, 60.0);
+        let clip = ClipPath::new(&traj)
+            .ok_or_else(|| DriverParseError::Bvh(format!("{}: no frames", path.display())))?;
+        Ok(Driver::Bvh {
+            path: path.to_path_buf(),
+            clip: Arc::new(clip),
+        })
+    }
+
+    /// Velocity (world) and turn rate at `t_s`, where the driver knows them
+    /// exactly (direct control); `None` for recorded motion.
+    #[must_use]
+    pub fn rates_at(&self, start: Viewpoint, t_s: f32) -> Option<(Vec3, f32)> {
+        match *self {
+            Driver::Still => Some((Vec3::ZERO, 0.0)),
+            Driver::Line { speed } => Some((start.forward() * speed, 0.0)),
+            Driver::Circle { radius, speed } => {
+                let vp = self.viewpoint_at(start, t_s);
+                Some((vp.forward() * speed, speed / radius))
+            }
+            Driver::Bvh { .. } => None,
+        }
+    }
+
     /// The viewpoint `t_s` seconds after starting at `start`.
     #[must_use]
     pub fn viewpoint_at(&self, start: Viewpoint, t_s: f32) -> Viewpoint {
         match *self {
+            Driver::Bvh { ref clip, .. } => clip.at(start, t_s),
             Driver::Still => start,
             Driver::Line { speed } => Viewpoint::new(
                 start.pos_world + start.forward() * speed * t_s,
@@ -78,6 +185,7 @@ impl fmt::Display for Driver {
             Driver::Still => write!(f, "still"),
             Driver::Line { speed } => write!(f, "line:{speed}"),
             Driver::Circle { radius, speed } => write!(f, "circle:{radius}:{speed}"),
+            Driver::Bvh { path, .. } => write!(f, "bvh:{}", path.display()),
         }
     }
 }
@@ -86,7 +194,7 @@ impl fmt::Display for Driver {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum DriverParseError {
-    #[error("unknown driver '{0}': use still, line:SPEED or circle:RADIUS:SPEED")]
+    #[error("unknown driver '{0}': use still, line:SPEED, circle:RADIUS:SPEED or bvh:FILE")]
     Unknown(String),
     #[error("driver '{text}' needs {want} parameter(s) after the name: {usage}")]
     Arity {
@@ -102,6 +210,8 @@ pub enum DriverParseError {
         "circle radius must not be zero (use a positive radius to turn left, negative to turn right)"
     )]
     ZeroRadius,
+    #[error("cannot drive from the BVH clip {0}")]
+    Bvh(String),
 }
 
 fn number(s: &str) -> Result<f32, DriverParseError> {
@@ -129,6 +239,9 @@ impl FromStr for Driver {
             want,
             usage,
         };
+        if let Some(path) = text.trim().strip_prefix("bvh:") {
+            return Driver::bvh(Path::new(path));
+        }
         match parts[0].to_ascii_lowercase().as_str() {
             "still" if parts.len() == 1 => Ok(Driver::Still),
             "still" => Err(arity(0, "still")),
@@ -181,7 +294,7 @@ mod tests {
             ),
         ] {
             let d: Driver = text.parse().unwrap();
-            assert_eq!(d, want);
+            assert_eq!(d, want.clone());
             assert_eq!(d.to_string().parse::<Driver>().unwrap(), d);
         }
     }
@@ -196,6 +309,33 @@ mod tests {
         assert!(err("line:NaN").contains("not a finite number"));
         assert!(err("line:40").contains("out of range"));
         assert!(err("circle:0:1").contains("zero"));
+    }
+
+    #[test]
+    fn a_bvh_clip_loops_onward() {
+        let Some(path) = crate::testdata::require("bvh/cmu_02_01_walk.bvh") else {
+            return;
+        };
+        let d = Driver::bvh(&path).unwrap();
+        let Driver::Bvh { ref clip, .. } = d else {
+            panic!()
+        };
+        let dur = clip.duration_s() as f32;
+        let start = Viewpoint::new(Vec3::new(1.0, 0.0, 1.0), 0.0);
+        assert!(close(d.viewpoint_at(start, 0.0).pos_world, start.pos_world));
+        // A straight walk of about 3.6 m: the second pass goes on ahead.
+        let one = d.viewpoint_at(start, dur - 0.01).pos_world;
+        let two = d.viewpoint_at(start, 2.0 * dur - 0.01).pos_world;
+        assert!((one - start.pos_world).length() > 3.0, "{one}");
+        assert!((two - start.pos_world).length() > 6.0, "{two}");
+        assert!(d.rates_at(start, 1.0).is_none());
+        assert!(
+            "bvh:/no/such.bvh"
+                .parse::<Driver>()
+                .unwrap_err()
+                .to_string()
+                .contains("/no/such.bvh")
+        );
     }
 
     #[test]

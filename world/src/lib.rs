@@ -19,4 +19,4 @@ pub mod testdata;
 
 pub use drive::{Driver, DriverParseError, Viewpoint};
 pub use sample::Sampler;
-pub use state::{AvatarId, AvatarState, Gait, MotionState, heading_of, yaw_quat};
+pub use state::{AvatarId, AvatarState, GAIT_UNIT, Gait, MotionState, heading_of, yaw_quat};

@@ -63,20 +63,47 @@ pub struct AvatarState {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Gait {
     pub t_ref_us: u64,
-    pub period_s: f32,
-    /// Heading sway, radians.
-    pub yaw: [f32; 4],
-    /// Root offset sway, metres: lateral (+X, the walker's left), vertical,
-    /// forward.
-    pub sway: [[f32; 4]; 3],
+    /// Stride period, milliseconds.
+    pub period_ms: u16,
+    /// Heading sway, in units of [`GAIT_UNIT`] radians (fixed point keeps
+    /// an update small: the wire carries each as a varint of 1–3 bytes).
+    pub yaw: [i16; 4],
+    /// Root offset sway in units of [`GAIT_UNIT`] metres: lateral (+X, the
+    /// walker's left), vertical, forward.
+    pub sway: [[i16; 4]; 3],
+}
+
+/// The fixed-point unit of a gait's coefficients: 0.1 mm, or 0.0057°.
+pub const GAIT_UNIT: f32 = 1e-4;
+
+fn fixed(x: f32) -> i16 {
+    (x / GAIT_UNIT)
+        .round()
+        .clamp(f32::from(i16::MIN), f32::from(i16::MAX)) as i16
 }
 
 impl Gait {
+    /// Quantises a measured gait to what the wire carries.
+    #[must_use]
+    pub fn new(t_ref_us: u64, period_s: f32, yaw: [f32; 4], sway: [[f32; 4]; 3]) -> Self {
+        Self {
+            t_ref_us,
+            period_ms: (period_s * 1000.0).round().clamp(1.0, f32::from(u16::MAX)) as u16,
+            yaw: yaw.map(fixed),
+            sway: sway.map(|s| s.map(fixed)),
+        }
+    }
+
+    #[must_use]
+    pub fn period_s(&self) -> f32 {
+        f32::from(self.period_ms) / 1000.0
+    }
+
     /// The harmonic basis at sender time `t_us`: `[cos, sin, cos 2, sin 2]`.
     #[must_use]
     pub fn basis(&self, t_us: u64) -> [f32; 4] {
         let dt = (t_us as f64 - self.t_ref_us as f64) * 1e-6;
-        let w = std::f64::consts::TAU * dt / f64::from(self.period_s);
+        let w = std::f64::consts::TAU * dt / f64::from(self.period_s().max(1e-3));
         [
             w.cos() as f32,
             w.sin() as f32,
@@ -89,18 +116,12 @@ impl Gait {
     #[must_use]
     pub fn at(&self, t_us: u64) -> (f32, Vec3) {
         let b = self.basis(t_us);
-        let dot = |c: &[f32; 4]| c.iter().zip(b).map(|(c, b)| c * b).sum::<f32>();
+        let dot =
+            |c: &[i16; 4]| c.iter().zip(b).map(|(c, b)| f32::from(*c) * b).sum::<f32>() * GAIT_UNIT;
         (
             dot(&self.yaw),
             Vec3::new(dot(&self.sway[0]), dot(&self.sway[1]), dot(&self.sway[2])),
         )
-    }
-
-    /// Every float, for validation of hostile input.
-    pub fn floats(&self) -> impl Iterator<Item = f32> + '_ {
-        std::iter::once(self.period_s)
-            .chain(self.yaw)
-            .chain(self.sway.iter().flatten().copied())
     }
 }
 
@@ -129,7 +150,7 @@ impl AvatarState {
         let v = self.velocity_world;
         let a = self.acceleration_world;
         let w = self.angular_velocity_world;
-        let fixed = [
+        [
             ("pos_world", [p.x, p.y, p.z, 0.0]),
             ("orientation", [q.x, q.y, q.z, q.w]),
             ("velocity_world", [v.x, v.y, v.z, 0.0]),
@@ -138,9 +159,7 @@ impl AvatarState {
             ("curvature", [self.curvature, 0.0, 0.0, 0.0]),
         ]
         .into_iter()
-        .flat_map(|(name, xs)| xs.into_iter().map(move |x| (name, x)));
-        let gait: Vec<f32> = self.gait.iter().flat_map(Gait::floats).collect();
-        fixed.chain(gait.into_iter().map(|x| ("gait", x)))
+        .flat_map(|(name, xs)| xs.into_iter().map(move |x| (name, x)))
     }
 
     /// The avatar's heading (yaw about +Y, radians, 0 faces +Z).

@@ -248,12 +248,7 @@ impl Estimator {
                 yaw_rate: fit[3][1] as f32,
                 yaw_acc: (2.0 * fit[3][2]) as f32,
             },
-            gait: Gait {
-                t_ref_us: (last.t * 1e6).round() as u64,
-                period_s: period as f32,
-                yaw,
-                sway,
-            },
+            gait: Gait::new((last.t * 1e6).round() as u64, period as f32, yaw, sway),
         })
     }
 
@@ -387,7 +382,7 @@ mod tests {
         );
         let g = e.gait().expect("a gait");
         assert!(
-            (f64::from(g.gait.period_s) - period).abs() < 0.03,
+            (f64::from(g.gait.period_s()) - period).abs() < 0.03,
             "{:?}",
             g.gait
         );

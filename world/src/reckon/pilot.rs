@@ -9,8 +9,8 @@ use super::predict::{Model, frame, predict};
 use crate::sample::wrap_angle;
 use crate::state::{AvatarState, Gait, MotionState, yaw_quat};
 
-/// Thresholds and heartbeat, per zone.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Thresholds and heartbeat, per zone (the welcome carries them).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Policy {
     pub pos_threshold_m: f32,
     pub deg_threshold: f32,
@@ -40,8 +40,8 @@ const FIRST_AFTER_SAMPLES: usize = 3;
 pub const DERIVATIVE_WINDOW_S: f64 = 0.2;
 /// A gait forecast that stays within these of the drones' current one over
 /// the next stride is not worth resending (radians, metres).
-const GAIT_YAW_TOLERANCE: f32 = 0.75 * std::f32::consts::PI / 180.0;
-const GAIT_POS_TOLERANCE: f32 = 0.01;
+const GAIT_YAW_TOLERANCE: f32 = 1.5 * std::f32::consts::PI / 180.0;
+const GAIT_POS_TOLERANCE: f32 = 0.02;
 
 /// Why an update was sent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -362,7 +362,7 @@ impl PilotReckoner {
 /// True when two gaits forecast the same sway, within tolerance, over the
 /// next stride.
 fn same_forecast(a: &Gait, b: &Gait, t_us: u64) -> bool {
-    let stride_us = f64::from(b.period_s) * 1e6;
+    let stride_us = f64::from(b.period_s()) * 1e6;
     (0..12).all(|k| {
         let t = t_us + (stride_us * f64::from(k) / 12.0) as u64;
         let (ya, oa) = a.at(t);

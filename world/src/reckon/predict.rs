@@ -182,12 +182,12 @@ mod tests {
     fn ours_adds_the_sway_in_the_walking_frame() {
         let mut s = state(Vec3::ZERO, 0.0, 0.0);
         s.orientation = yaw_quat(std::f32::consts::FRAC_PI_2); // facing +X, left is -Z
-        let g = Gait {
-            t_ref_us: 1_000_000,
-            period_s: 1.0,
-            yaw: [0.1, 0.0, 0.0, 0.0],
-            sway: [[0.03, 0.0, 0.0, 0.0], [0.0; 4], [0.0; 4]],
-        };
+        let g = Gait::new(
+            1_000_000,
+            1.0,
+            [0.1, 0.0, 0.0, 0.0],
+            [[0.03, 0.0, 0.0, 0.0], [0.0; 4], [0.0; 4]],
+        );
         let (p, h) = predict(Model::Ours, &s, Some(&g), 1_000_000);
         assert!((p - Vec3::new(0.0, 0.0, -0.03)).length() < 1e-5, "{p}");
         assert!((h - std::f32::consts::FRAC_PI_2 - 0.1).abs() < 1e-5);

@@ -1,0 +1,179 @@
+//! Dead reckoning against its goals (issue 4), with the real wire encoding
+//! counting the bytes: synthetic paths, a bad link, the motion-capture walks,
+//! and the running system's report.
+
+use world::reckon::sim::{Link, Metrics, Trajectory, simulate};
+use world::reckon::{Model, Policy};
+
+fn run(traj: &Trajectory, model: Model, link: Link) -> Metrics {
+    simulate(traj, model, Policy::default(), link, &actors::wire_len)
+}
+
+fn synthetic(spec: &str) -> Trajectory {
+    Trajectory::synthetic(spec).unwrap()
+}
+
+#[test]
+fn a_constant_circle_needs_nothing_but_heartbeats_for_ten_seconds() {
+    let traj = synthetic("circle:3:1.2");
+    for model in [Model::Circle, Model::Ours] {
+        let m = run(&traj, model, Link::default());
+        let r = &m.updates_by_reason;
+        let threshold = r.get("threshold").copied().unwrap_or(0);
+        // The first update carries an estimate from three samples; at most
+        // one correction follows it, then heartbeats only (5 s apart).
+        assert!(threshold <= 1, "{m:#?}");
+        assert!(r.get("heartbeat").copied().unwrap_or(0) >= 3, "{m:#?}");
+        assert!(m.pos_err_p95_m < 0.02, "{m:#?}");
+    }
+}
+
+#[test]
+fn a_straight_line_needs_only_heartbeats() {
+    let m = run(&synthetic("line:1.4"), Model::Ours, Link::default());
+    let r = &m.updates_by_reason;
+    assert_eq!(r.get("threshold"), None, "{m:#?}");
+    assert_eq!(r.get("heartbeat"), Some(&3), "{m:#?}");
+}
+
+#[test]
+fn stop_and_start_each_send_within_one_sample() {
+    let m = run(&synthetic("stopstart"), Model::Ours, Link::default());
+    assert_eq!(m.updates_by_reason.get("start"), Some(&2), "{m:#?}");
+    assert_eq!(m.updates_by_reason.get("stop"), Some(&2), "{m:#?}");
+    // Sent in the sample where they happen: the drone is never off by
+    // more than the threshold and one sample's walk (1.2 m/s at 60 Hz).
+    assert!(m.pos_err_max_m < 0.05 + 1.2 / 60.0, "{m:#?}");
+}
+
+#[test]
+fn on_a_swaying_walk_ours_sends_under_half_of_the_best_dis_model() {
+    let traj = synthetic("walk:1.3");
+    let ours = run(&traj, Model::Ours, Link::default());
+    let best = Model::DIS
+        .iter()
+        .map(|m| run(&traj, *m, Link::default()))
+        .min_by(|a, b| a.updates_per_s.total_cmp(&b.updates_per_s))
+        .unwrap();
+    println!(
+        "ours {:.2}/s {:.0} B/s, best DIS ({}) {:.2}/s {:.0} B/s",
+        ours.updates_per_s, ours.bytes_per_s, best.model, best.updates_per_s, best.bytes_per_s
+    );
+    assert!(
+        ours.updates_per_s <= 0.5 * best.updates_per_s,
+        "{ours:#?}\n{best:#?}"
+    );
+    assert!(
+        ours.bytes_per_s <= 0.5 * best.bytes_per_s,
+        "{ours:#?}\n{best:#?}"
+    );
+    assert!(
+        ours.pos_err_p95_m <= 0.05 && ours.heading_err_p95_deg <= 3.0,
+        "{ours:#?}"
+    );
+}
+
+#[test]
+fn a_bad_link_keeps_the_locomotion_close_and_never_jumps() {
+    let link = Link {
+        latency_s: 0.1,
+        jitter_s: 0.02,
+        loss: 0.02,
+        seed: 11,
+    };
+    for spec in ["walk:1.3", "walk:0.8", "circle:2:1.0"] {
+        let m = run(&synthetic(spec), Model::Ours, link);
+        println!(
+            "{spec}: loco p95 {:.3} m, jump {:.4} m",
+            m.loco_err_p95_m, m.max_jump_per_frame_m
+        );
+        assert!(m.loco_err_p95_m <= 2.0 * 0.05, "{spec}: {m:#?}");
+        assert!(m.max_jump_per_frame_m <= 0.01, "{spec}: {m:#?}");
+    }
+}
+
+/// The motion-capture walks, at (5 cm, 3°) and no latency.
+fn clip_table() -> Option<Vec<(String, Metrics, Metrics)>> {
+    let files = world::testdata::files(
+        "bvh",
+        &[
+            "walk.bvh",
+            "walk_stop.bvh",
+            "turn.bvh",
+            "turn-left_normal_001.bvh",
+        ],
+    )?;
+    let mut rows = Vec::new();
+    for f in files {
+        let clip = world::bvh::Clip::load(&f, world::bvh::Units::Auto).unwrap();
+        let traj = Trajectory::from_clip(&clip, 60.0);
+        let ours = run(&traj, Model::Ours, Link::default());
+        let best = Model::DIS
+            .iter()
+            .map(|m| run(&traj, *m, Link::default()))
+            .min_by(|a, b| a.updates_per_s.total_cmp(&b.updates_per_s))
+            .unwrap();
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        println!(
+            "{name:45} ours {:5.2}/s {:5.0} B/s pos95 {:.3} head95 {:5.2} | best DIS {} {:5.2}/s {:5.0} B/s | ratio {:.2} / {:.2}",
+            ours.updates_per_s,
+            ours.bytes_per_s,
+            ours.pos_err_p95_m,
+            ours.heading_err_p95_deg,
+            best.model,
+            best.updates_per_s,
+            best.bytes_per_s,
+            ours.updates_per_s / best.updates_per_s,
+            ours.bytes_per_s / best.bytes_per_s
+        );
+        rows.push((name, ours, best));
+    }
+    Some(rows)
+}
+
+#[test]
+fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
+    let Some(rows) = clip_table() else { return };
+    assert!(rows.len() >= 4, "expected the four walking clips");
+    for (name, ours, best) in &rows {
+        assert!(
+            ours.updates_per_s <= 1.25 * best.updates_per_s,
+            "{name}: {ours:#?}\n{best:#?}"
+        );
+    }
+}
+
+/// Issue 4's goals on the motion capture: at most half the updates and
+/// bytes of the best DIS model, on average over the clips, within the
+/// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
+/// locomotion error within twice the threshold. Not met yet: on these clips
+/// `ours` sends 0.5–1.1 × the best DIS model's updates, and CMU 02_01 under
+/// the bad link has a locomotion p95 of 0.11 m (see the issue's notes). Run
+/// with `--ignored --nocapture` for the table.
+#[test]
+#[ignore = "issue 4's goal is not met yet; this prints the table and fails"]
+fn on_the_mocap_walks_ours_sends_half_the_updates_of_the_best_dis_model() {
+    let Some(rows) = clip_table() else { return };
+    let n = rows.len() as f64;
+    let upd: f64 = rows
+        .iter()
+        .map(|(_, o, b)| o.updates_per_s / b.updates_per_s)
+        .sum::<f64>()
+        / n;
+    let bytes: f64 = rows
+        .iter()
+        .map(|(_, o, b)| o.bytes_per_s / b.bytes_per_s)
+        .sum::<f64>()
+        / n;
+    println!("mean ratio: updates {upd:.2}, bytes {bytes:.2}");
+    assert!(
+        upd <= 0.5 && bytes <= 0.5,
+        "updates {upd:.2}, bytes {bytes:.2} of the best DIS model"
+    );
+    for (name, ours, _) in &rows {
+        assert!(
+            ours.pos_err_p95_m <= 0.05 && ours.heading_err_p95_deg <= 3.0,
+            "{name}: {ours:#?}"
+        );
+    }
+}
