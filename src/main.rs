@@ -62,6 +62,13 @@ struct ReckonArgs {
     /// Probability that an update is lost, 0 to 1.
     #[arg(long, default_value_t = 0.0)]
     loss: f64,
+    /// Seed of the simulated link's randomness (runs repeat exactly).
+    #[arg(long, default_value_t = 0x5eed)]
+    seed: u64,
+    /// Loop a BVH clip for this long, as `join --drive bvh:FILE` does
+    /// (each pass starting where the last ended).
+    #[arg(long)]
+    seconds: Option<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -383,14 +390,17 @@ fn reckon(a: &ReckonArgs) -> Result<()> {
     }
     let traj = match a.trajectory.strip_prefix("synthetic:") {
         Some(spec) => Trajectory::synthetic(spec).map_err(anyhow::Error::msg)?,
-        None => {
-            let clip = world::bvh::Clip::load(
-                std::path::Path::new(&a.trajectory),
-                world::bvh::Units::Auto,
-            )
-            .with_context(|| format!("cannot read the trajectory {}", a.trajectory))?;
-            Trajectory::from_clip(&clip, 60.0)
-        }
+        None => match a.seconds {
+            Some(secs) => looped(&a.trajectory, secs)?,
+            None => {
+                let clip = world::bvh::Clip::load(
+                    std::path::Path::new(&a.trajectory),
+                    world::bvh::Units::Auto,
+                )
+                .with_context(|| format!("cannot read the trajectory {}", a.trajectory))?;
+                Trajectory::from_clip(&clip, 60.0)
+            }
+        },
     };
     let models: Vec<Model> = if a.model == "all" {
         Model::ALL.to_vec()
@@ -401,7 +411,7 @@ fn reckon(a: &ReckonArgs) -> Result<()> {
         latency_s: a.latency_ms / 1000.0,
         jitter_s: a.jitter_ms / 1000.0,
         loss: a.loss,
-        ..Link::default()
+        seed: a.seed,
     };
     let results: Vec<_> = models
         .into_iter()
@@ -440,4 +450,24 @@ fn reckon(a: &ReckonArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// A BVH clip looped for `secs` at 60 Hz, exactly as `join --drive bvh:`
+/// walks it.
+fn looped(path: &str, secs: f64) -> Result<world::reckon::sim::Trajectory> {
+    let driver = Driver::bvh(std::path::Path::new(path))?;
+    let start = Viewpoint::new(glam::Vec3::ZERO, 0.0);
+    let n = (secs * 60.0).max(1.0) as u64;
+    let samples = (0..=n)
+        .map(|k| {
+            let t = k as f64 / 60.0;
+            let vp = driver.viewpoint_at(start, t as f32);
+            world::reckon::estimate::Sample {
+                t_s: t,
+                pos: vp.pos_world,
+                heading: vp.heading,
+            }
+        })
+        .collect();
+    Ok(world::reckon::sim::Trajectory { samples })
 }

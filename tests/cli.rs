@@ -219,3 +219,61 @@ fn the_demo_runs_bots_and_stops() {
     let (status, err) = demo.wait(10);
     assert!(status.success(), "{err}");
 }
+
+#[test]
+fn a_bvh_walk_in_the_running_system_sends_at_the_tools_rate() {
+    let Some(clip) = world::testdata::require("bvh/cmu_02_01_walk.bvh") else {
+        return;
+    };
+    let clip = clip.to_str().unwrap().to_string();
+    let tool = Command::new(BIN)
+        .args([
+            "reckon",
+            "--trajectory",
+            &clip,
+            "--seconds",
+            "30",
+            "--model",
+            "ours",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        tool.status.success(),
+        "{}",
+        String::from_utf8_lossy(&tool.stderr)
+    );
+    let table: serde_json::Value = serde_json::from_slice(&tool.stdout).unwrap();
+    let tool_rate = table[0]["updates_per_s"].as_f64().unwrap();
+
+    let (_host, url) = start_host(&[]);
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("walker.json");
+    let drive = format!("bvh:{clip}");
+    let p = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "walker",
+        "--drive",
+        &drive,
+        "--duration",
+        "30",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let (status, err) = p.wait(60);
+    assert!(status.success(), "{err}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let rate = r["updates_per_s"].as_f64().unwrap();
+    println!("join {rate:.2} updates/s, the tool {tool_rate:.2}");
+    assert!(
+        (rate - tool_rate).abs() <= 0.3 * tool_rate,
+        "join {rate:.2}/s, tool {tool_rate:.2}/s: {r}"
+    );
+    // What the others saw, by the host's drone: within the thresholds'
+    // neighbourhood (the echo includes the link's real timing).
+    assert!(r["drone_error"]["pos_p95_m"].as_f64().unwrap() < 0.1, "{r}");
+}

@@ -75,20 +75,30 @@ fn on_a_swaying_walk_ours_sends_under_half_of_the_best_dis_model() {
 
 #[test]
 fn a_bad_link_keeps_the_locomotion_close_and_never_jumps() {
-    let link = Link {
-        latency_s: 0.1,
-        jitter_s: 0.02,
-        loss: 0.02,
-        seed: 11,
-    };
-    for spec in ["walk:1.3", "walk:0.8", "circle:2:1.0"] {
-        let m = run(&synthetic(spec), Model::Ours, link);
-        println!(
-            "{spec}: loco p95 {:.3} m, jump {:.4} m",
-            m.loco_err_p95_m, m.max_jump_per_frame_m
-        );
-        assert!(m.loco_err_p95_m <= 2.0 * 0.05, "{spec}: {m:#?}");
-        assert!(m.max_jump_per_frame_m <= 0.01, "{spec}: {m:#?}");
+    // Several seeds: which updates the link loses matters (a lost one is
+    // repaired from the host's echo within about a second).
+    for seed in [0x5eed, 1, 2, 3, 4, 5] {
+        let link = Link {
+            latency_s: 0.1,
+            jitter_s: 0.02,
+            loss: 0.02,
+            seed,
+        };
+        for spec in ["walk:1.3", "walk:0.8", "circle:2:1.0"] {
+            let m = run(&synthetic(spec), Model::Ours, link);
+            println!(
+                "{spec} seed {seed}: loco p95 {:.3} m, jump {:.4} m",
+                m.loco_err_p95_m, m.max_jump_per_frame_m
+            );
+            assert!(
+                m.loco_err_p95_m <= 2.0 * 0.05,
+                "{spec}, seed {seed}: {m:#?}"
+            );
+            assert!(
+                m.max_jump_per_frame_m <= 0.01,
+                "{spec}, seed {seed}: {m:#?}"
+            );
+        }
     }
 }
 
@@ -147,7 +157,7 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// bytes of the best DIS model, on average over the clips, within the
 /// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
 /// locomotion error within twice the threshold. Not met yet: on these clips
-/// `ours` sends 0.5–1.1 × the best DIS model's updates, and CMU 02_01 under
+/// `ours` sends 0.54–1.14 × the best DIS model's updates (0.92 on average), and CMU 02_01 under
 /// the bad link has a locomotion p95 of 0.11 m (see the notes). Run
 /// with `--ignored --nocapture` for the table.
 #[test]

@@ -9,7 +9,9 @@
 //! estimated, with the stride forecast (`ours`).
 //!
 //! The pilot also checks the host's echo of its drone against the truth at
-//! the same instant of the pilot's clock: that is what the others see.
+//! the same instant of the pilot's clock (that is what the others see, and
+//! goes into the report), and against what the drones should be showing
+//! (a difference means an update went missing, and is repaired at once).
 
 use std::time::{Duration, Instant};
 
@@ -108,8 +110,15 @@ impl Handler<Echo> for Pilot {
 
     /// Compares the host's drone with where the driver really had the
     /// viewpoint at the echo's instant.
-    fn handle(&mut self, msg: Echo, _ctx: &mut Self::Context) {
+    fn handle(&mut self, msg: Echo, ctx: &mut Self::Context) {
         let e = msg.0;
+        // An echo that disagrees with what the drones should show means an
+        // update went missing: repair it.
+        if let Some(u) = self.reckoner.echo(e.time_us, e.pos_world, e.heading)
+            && self.client.try_send(PilotState(u.state)).is_err()
+        {
+            ctx.stop();
+        }
         let truth = self
             .driver
             .viewpoint_at(self.start, e.time_us as f32 * 1e-6);

@@ -123,10 +123,16 @@ impl ClipPath {
         for _ in 0..passes.min(10_000) {
             base = base.compose(self.end);
         }
+        // Between samples, interpolate: a pilot's timer never ticks exactly
+        // on the clip's frames, and a repeated frame would look like a stop.
         let within = t - f64::from(passes) * d;
-        let k = ((within * 60.0).round() as usize).min(self.traj.samples.len() - 1);
-        let s = self.traj.samples[k];
-        base.compose(Viewpoint::new(s.pos, s.heading))
+        let n = self.traj.samples.len();
+        let x = within * 60.0;
+        let k = (x.floor() as usize).min(n - 1);
+        let (a, b) = (self.traj.samples[k], self.traj.samples[(k + 1).min(n - 1)]);
+        let u = (x - k as f64).clamp(0.0, 1.0) as f32;
+        let heading = a.heading + crate::sample::wrap_angle(b.heading - a.heading) * u;
+        base.compose(Viewpoint::new(a.pos.lerp(b.pos, u), heading))
     }
 }
 

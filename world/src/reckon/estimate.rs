@@ -49,6 +49,8 @@ pub struct GaitFit {
     pub gait: Gait,
 }
 
+/// Hip height assumed when the samples do not show it, metres.
+const TYPICAL_LEG_M: f32 = 0.9;
 /// Slowest walk that gets a gait, m/s.
 pub const MIN_GAIT_SPEED: f32 = 0.3;
 /// Stride periods searched, around the mocap relation's, seconds.
@@ -63,9 +65,8 @@ const FIT_STRIDES: f64 = 2.0;
 const KEEP_S: f64 = 4.5;
 /// How often the stride period is searched again, seconds.
 const RESEARCH_S: f64 = 0.5;
-/// Sway smaller than this is no sway (radians, metres).
-const MIN_YAW_SWAY: f64 = 0.3 * std::f64::consts::PI / 180.0;
-const MIN_POS_SWAY: f64 = 0.004;
+/// Yaw sway smaller than this is no stride (radians): people sway 5–20°.
+const MIN_YAW_SWAY: f64 = 1.0 * std::f64::consts::PI / 180.0;
 
 #[derive(Debug, Clone, Copy)]
 struct Row {
@@ -202,7 +203,14 @@ impl Estimator {
             self.period = None;
             return None;
         }
-        let leg = kin.pos.y.clamp(0.4, 1.3);
+        // The root's height is the leg length when the samples are of the
+        // hips; samples on the floor (a driver's viewpoint) get a typical
+        // adult's.
+        let leg = if (0.5..1.3).contains(&kin.pos.y) {
+            kin.pos.y
+        } else {
+            TYPICAL_LEG_M
+        };
         let steps_per_min = crate::anim::gait::MOCAP.cadence_steps_per_min(speed, leg);
         let prior = (120.0 / f64::from(steps_per_min)).clamp(MIN_PERIOD_S, MAX_PERIOD_S);
         if self.hist.front().is_none_or(|f| last.t - f.t < prior) {
@@ -220,8 +228,10 @@ impl Estimator {
             return None;
         }
         let amp = |c: &[f64; 7]| (c[3].hypot(c[4])).max(c[5].hypot(c[6]));
-        let swaying =
-            amp(&fit[3]) >= MIN_YAW_SWAY || fit[..3].iter().any(|c| amp(c) >= MIN_POS_SWAY);
+        // A stride shows in the facing first: a path that only bends (a
+        // circle) leaves position residue a trend cannot follow, which is
+        // not sway.
+        let swaying = amp(&fit[3]) >= MIN_YAW_SWAY;
         if !swaying {
             return None;
         }

@@ -4,6 +4,7 @@
 
 use glam::Vec3;
 
+use super::drone::Drone;
 use super::estimate::{Estimator, Sample};
 use super::predict::{Model, frame, predict};
 use crate::sample::wrap_angle;
@@ -53,6 +54,9 @@ pub enum Reason {
     Heartbeat,
     /// Direct control: the input changed.
     Input,
+    /// The host's echo showed the drones holding something else (an update
+    /// was lost).
+    Repair,
 }
 
 impl Reason {
@@ -81,6 +85,9 @@ pub struct PilotReckoner {
     moving: bool,
     last_sent_us: u64,
     last_sample: Option<(u64, Vec3, f32)>,
+    /// A drone in the pilot's own clock that gets every update: what the
+    /// host's echo should show.
+    mirror: Drone,
     /// Direct control's last input: body-frame velocity and turn rate.
     last_input: Option<(Vec3, f32)>,
 }
@@ -114,6 +121,7 @@ impl PilotReckoner {
             last_sent_us: 0,
             last_sample: None,
             last_input: None,
+            mirror: Drone::new(model),
         }
     }
 
@@ -178,6 +186,7 @@ impl PilotReckoner {
             self.drone_gait = None;
         }
         self.sent = Some(state);
+        self.mirror.receive(state, us_to_s(state.time_us));
         self.last_sent_us = state.time_us;
         Update { state, reason }
     }
@@ -218,6 +227,30 @@ impl PilotReckoner {
         let reason = self.drift(t_us, pos, heading)?;
         let state = self.estimate(t_us, pos, heading);
         Some(self.commit(state, reason))
+    }
+
+    /// The host's drone of this avatar stood at (`pos`, `heading`) at
+    /// sender time `t_us`. If that is not what the pilot believes the
+    /// drones show (an update was lost), a fresh update repairs it.
+    pub fn echo(&mut self, t_us: u64, pos: Vec3, heading: f32) -> Option<Update> {
+        // What a drone that got every update shows then, glide included.
+        let (p, h) = self.mirror.pose(us_to_s(t_us))?;
+        let (now, npos, nh) = self.last_sample?;
+        let off = (p - pos).length() > self.policy.pos_threshold_m
+            || wrap_angle(h - heading).abs().to_degrees() > self.policy.deg_threshold;
+        if !off || self.moving_changed_since(t_us) {
+            return None;
+        }
+        // The drones may lack the last gait too: send it again.
+        self.drone_gait = None;
+        let state = self.estimate(now, npos, nh);
+        Some(self.commit(state, Reason::Repair))
+    }
+
+    /// True when an update newer than `t_us` has been sent (the echo is
+    /// older than what the drones now hold).
+    fn moving_changed_since(&self, t_us: u64) -> bool {
+        self.last_sent_us > t_us
     }
 
     /// Samples have ceased (the driver or tracker went quiet): a moving

@@ -99,7 +99,11 @@ pub fn simulate(
     let loco = traj.lowpass(0.5);
     let mut pilot = PilotReckoner::new(model, policy);
     let mut drone = Drone::new(model);
-    let mut rng = Rng(link.seed | 1);
+    // splitmix64 of the seed: every seed its own stream, never zero.
+    let mut z = link.seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    let mut rng = Rng((z ^ (z >> 31)) | 1);
     let mut in_flight: Vec<(f64, AvatarState)> = Vec::new();
     let mut reasons = BTreeMap::new();
     let (mut updates, mut bytes) = (0u64, 0u64);
@@ -108,6 +112,8 @@ pub fn simulate(
     let mut last_draw: Option<Vec3> = None;
     let mut last_step: Option<Vec3> = None;
     let mut next_ping = 0.0;
+    let mut next_echo = 1.0;
+    let mut echoes: Vec<(f64, u64, Vec3, f32)> = Vec::new();
     for (k, s) in traj.samples.iter().enumerate() {
         let t = s.t_s;
         let t_us = (t * 1e6).round() as u64;
@@ -120,6 +126,30 @@ pub fn simulate(
             if rng.next_f64() >= link.loss {
                 let jitter = link.jitter_s * (2.0 * rng.next_f64() - 1.0);
                 in_flight.push(((t + link.latency_s + jitter).max(t), u.state));
+            }
+        }
+        // Once a second the host tells the pilot where its drone stands
+        // (over the same link, so echoes are late and may be lost too).
+        if t >= next_echo {
+            next_echo += 1.0;
+            let local = t + CLOCK_OFFSET_S;
+            if let Some((p, h)) = drone.pose(local)
+                && rng.next_f64() >= link.loss
+            {
+                let sender_t = drone.sender_time_us(local);
+                echoes.push((t + link.latency_s, sender_t, p, h));
+            }
+        }
+        while echoes.first().is_some_and(|e| e.0 <= t) {
+            let (_, at_us, p, h) = echoes.remove(0);
+            if let Some(u) = pilot.echo(at_us, p, h) {
+                updates += 1;
+                bytes += encoded_len(&u.state) as u64;
+                *reasons.entry("repair".to_string()).or_insert(0) += 1;
+                if rng.next_f64() >= link.loss {
+                    let jitter = link.jitter_s * (2.0 * rng.next_f64() - 1.0);
+                    in_flight.push(((t + link.latency_s + jitter).max(t), u.state));
+                }
             }
         }
         if t >= next_ping {
