@@ -148,8 +148,10 @@ pub fn aim(from: DVec3, from_side: DVec3, to: DVec3, to_side: DVec3) -> DQuat {
 
 /// World rotations (from rest) of the two bones of a solved chain: the upper
 /// carries `rest_mid − rest_root` onto `mid − root`, the lower carries
-/// `rest_end − rest_mid` onto `end − mid`; both carry the rest bend plane
-/// (which holds `rest_pole`) onto the solved one (which holds `pole`).
+/// `rest_end − rest_mid` onto `end − mid`; both carry the rest bend plane's
+/// normal (root→end × `rest_pole`) onto the solved one (root→target ×
+/// `pole`), so the middle joint turns as a hinge and neither bone twists
+/// however far it swings.
 #[must_use]
 pub fn bone_rotations(
     rest: [DVec3; 3],
@@ -158,13 +160,16 @@ pub fn bone_rotations(
     root: DVec3,
     pole: DVec3,
 ) -> (DQuat, DQuat) {
+    let normal = |axis: DVec3, pole: DVec3| {
+        axis.cross(pole)
+            .try_normalize()
+            .unwrap_or_else(|| any_perpendicular(axis))
+    };
+    let n_rest = normal(rest[2] - rest[0], rest_pole);
+    let n_new = normal(solved.end - root, pole);
     let (ru, rl) = (rest[1] - rest[0], rest[2] - rest[1]);
     let (u, l) = (solved.mid - root, solved.end - solved.mid);
-    // The side each bone carries is the pole's, so a straight rest limb
-    // (where u × l vanishes) still has a defined bend plane.
-    let upper = aim(ru, rest_pole, u, pole);
-    let lower = aim(rl, rest_pole, l, pole);
-    (upper, lower)
+    (aim(ru, n_rest, u, n_new), aim(rl, n_rest, l, n_new))
 }
 
 #[cfg(test)]

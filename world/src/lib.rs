@@ -12,6 +12,7 @@ pub mod body;
 pub mod bvh;
 pub mod drive;
 pub mod ik;
+pub mod objects;
 pub mod reckon;
 pub mod sample;
 pub mod state;

@@ -1,0 +1,479 @@
+//! One body's motion over time: a base (stand, walk, turn, sit) with an
+//! upper-body gesture and the head layered over it.
+//!
+//! Layers blend with short cross-fades ([`FADE`]): a gesture fades in over
+//! the base and out again, and a new gesture starts from whatever the arm
+//! was doing. Gestures keep their own clocks, so a wave started while
+//! walking goes on after the walk stops until it completes (the paper's
+//! behaviour). A motion the body cannot do — no legs to walk on, no arm to
+//! wave with, no neck or head to nod — is refused with the parts it lacks.
+
+use glam::Vec3;
+
+use super::gesture::{self, NOD_SECONDS, WAVE_SECONDS};
+use super::locomotion::Locomotion;
+use super::pose::{AnimError, Pose, Rig, World};
+use super::sit::{self, Sitting};
+use crate::body::{Part, Side};
+use crate::bvh::wrap_pi;
+use crate::objects::Chair;
+
+/// Cross-fade time between layers, s.
+pub const FADE: f32 = 0.3;
+
+/// What the upper body is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GestureKind {
+    Wave,
+    /// Point at a world point.
+    Point {
+        target: Vec3,
+    },
+    /// Press a world point on a surface with this outward normal.
+    Press {
+        point: Vec3,
+        normal: Vec3,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Gesture {
+    kind: GestureKind,
+    side: Side,
+    t: f32,
+    /// When it began fading out (relative to `t`), if it has.
+    ending: Option<f32>,
+}
+
+impl Gesture {
+    fn weight(&self) -> f32 {
+        let fade_in = smooth(self.t / FADE);
+        let fade_out = self
+            .ending
+            .map_or(1.0, |e| 1.0 - smooth((self.t - e) / FADE));
+        fade_in.min(fade_out)
+    }
+
+    fn done(&self) -> bool {
+        self.ending.is_some_and(|e| self.t - e >= FADE)
+    }
+}
+
+fn smooth(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// A body in motion.
+#[derive(Debug, Clone)]
+pub struct Character {
+    rig: Rig,
+    loco: Locomotion,
+    sitting: Option<Sitting>,
+    gesture: Option<Gesture>,
+    /// The arm pose a new gesture fades in from.
+    arm_from: Option<(Side, Pose, f32)>,
+    look: (f32, f32),
+    look_now: (f32, f32),
+    nod_t: Option<f32>,
+    last: Pose,
+    beam: Option<(Vec3, Vec3)>,
+    palm_reached: Option<(Vec3, bool)>,
+}
+
+impl Character {
+    /// A body standing at the origin facing +Z.
+    ///
+    /// # Errors
+    ///
+    /// As [`Rig::new`].
+    pub fn new(body: crate::body::Body) -> Result<Character, AnimError> {
+        let rig = Rig::new(body)?;
+        let loco = Locomotion::new(&rig, Vec3::ZERO, 0.0);
+        let last = rig.rest_pose();
+        Ok(Character {
+            rig,
+            loco,
+            sitting: None,
+            gesture: None,
+            arm_from: None,
+            look: (0.0, 0.0),
+            look_now: (0.0, 0.0),
+            nod_t: None,
+            last,
+            beam: None,
+            palm_reached: None,
+        })
+    }
+
+    #[must_use]
+    pub fn rig(&self) -> &Rig {
+        &self.rig
+    }
+
+    /// Stands the body at `root` (floor) facing `heading`, feet under it.
+    /// Only for setting a scene up: it jumps.
+    pub fn place(&mut self, root: Vec3, heading: f32) {
+        self.loco = Locomotion::new(&self.rig, root, heading);
+        self.sitting = None;
+    }
+
+    fn legs(&self, motion: &'static str) -> Result<(), AnimError> {
+        let missing = self.rig.body.missing_for_walking();
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(AnimError::MissingLimb { motion, missing })
+        }
+    }
+
+    fn on_feet(&self, motion: &'static str) -> Result<(), AnimError> {
+        if self.sitting.is_some() {
+            return Err(AnimError::Refused {
+                motion,
+                reason: "the body is sitting: stand up first".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Walk at `velocity` (world, m/s; zero stops).
+    ///
+    /// # Errors
+    ///
+    /// When the body lacks legs or is sitting.
+    pub fn walk(&mut self, velocity: Vec3) -> Result<(), AnimError> {
+        self.legs("walk")?;
+        self.on_feet("walk")?;
+        if !velocity.is_finite() {
+            return Err(AnimError::Refused {
+                motion: "walk",
+                reason: "the velocity is not finite".into(),
+            });
+        }
+        self.loco.set_velocity(velocity);
+        Ok(())
+    }
+
+    /// Turn at `rate` rad/s (positive left; zero stops).
+    ///
+    /// # Errors
+    ///
+    /// When the body lacks legs or is sitting.
+    pub fn turn(&mut self, rate: f32) -> Result<(), AnimError> {
+        self.legs("turn")?;
+        self.on_feet("turn")?;
+        self.loco.set_turn_rate(rate);
+        Ok(())
+    }
+
+    /// Sit on `chair`: the body must stand still at the chair's front
+    /// ([`sit::plan`]), facing away from it.
+    ///
+    /// # Errors
+    ///
+    /// When the chair is invalid, the body lacks legs, or is not standing
+    /// still where the chair wants it (walk there first).
+    pub fn sit(&mut self, chair: &Chair) -> Result<(), AnimError> {
+        self.legs("sit")?;
+        chair.validate().map_err(|e| AnimError::Refused {
+            motion: "sit",
+            reason: e.to_string(),
+        })?;
+        if self.sitting.is_some() {
+            return Err(AnimError::Refused {
+                motion: "sit",
+                reason: "already sitting".into(),
+            });
+        }
+        let plan = sit::plan(&self.rig, chair);
+        let off = (self.loco.root - plan.stand_root).length();
+        let yaw = wrap_pi(self.loco.heading - plan.heading).abs();
+        if off > 0.05 || yaw > 0.1 || !self.loco.settled(&self.rig) {
+            return Err(AnimError::Refused {
+                motion: "sit",
+                reason: format!(
+                    "stand still at the chair's front first ({off:.2} m and {:.0}° off)",
+                    yaw.to_degrees()
+                ),
+            });
+        }
+        self.sitting = Some(Sitting::new(&self.rig, *chair));
+        Ok(())
+    }
+
+    /// Stand up from the chair.
+    ///
+    /// # Errors
+    ///
+    /// When not sitting.
+    pub fn stand_up(&mut self) -> Result<(), AnimError> {
+        match &mut self.sitting {
+            Some(s) => {
+                s.down = false;
+                Ok(())
+            }
+            None => Err(AnimError::Refused {
+                motion: "stand up",
+                reason: "not sitting".into(),
+            }),
+        }
+    }
+
+    /// The arm to use: `side` if given and whole, else the other one whole.
+    fn arm(&self, motion: &'static str, prefer: Side) -> Result<Side, AnimError> {
+        let other = match prefer {
+            Side::Left => Side::Right,
+            Side::Right => Side::Left,
+        };
+        for s in [prefer, other] {
+            if self.rig.body.missing_for_arm(s).is_empty() {
+                return Ok(s);
+            }
+        }
+        Err(AnimError::MissingLimb {
+            motion,
+            missing: self.rig.body.missing_for_arm(prefer),
+        })
+    }
+
+    fn start_gesture(&mut self, kind: GestureKind, side: Side) {
+        // The new gesture fades in from what the arm was doing. (A gesture
+        // on the other arm hands that arm back to the base at once.)
+        self.arm_from = Some((side, self.last, 0.0));
+        self.gesture = Some(Gesture {
+            kind,
+            side,
+            t: 0.0,
+            ending: None,
+        });
+        self.beam = None;
+        self.palm_reached = None;
+    }
+
+    /// Wave (the right hand unless it lacks one); it ends by itself.
+    ///
+    /// # Errors
+    ///
+    /// When the body has no whole arm.
+    pub fn wave(&mut self) -> Result<(), AnimError> {
+        let side = self.arm("wave", Side::Right)?;
+        self.start_gesture(GestureKind::Wave, side);
+        Ok(())
+    }
+
+    /// Point at `target` (world) with the arm on its side; held until
+    /// [`Character::release`].
+    ///
+    /// # Errors
+    ///
+    /// When the body has no whole arm or the target is not finite.
+    pub fn point(&mut self, target: Vec3) -> Result<(), AnimError> {
+        let side = self.arm("point", self.side_toward(target, "point")?)?;
+        self.start_gesture(GestureKind::Point { target }, side);
+        Ok(())
+    }
+
+    /// Press `point` (world) on a surface with outward `normal`; held until
+    /// [`Character::release`].
+    ///
+    /// # Errors
+    ///
+    /// When the body has no whole arm or the input is not finite.
+    pub fn press(&mut self, point: Vec3, normal: Vec3) -> Result<(), AnimError> {
+        if !normal.is_finite() || normal.length() < 1e-6 {
+            return Err(AnimError::Refused {
+                motion: "press",
+                reason: "the surface normal is zero or not finite".into(),
+            });
+        }
+        let side = self.arm("press", self.side_toward(point, "press")?)?;
+        self.start_gesture(GestureKind::Press { point, normal }, side);
+        Ok(())
+    }
+
+    fn side_toward(&self, target: Vec3, motion: &'static str) -> Result<Side, AnimError> {
+        if !target.is_finite() {
+            return Err(AnimError::Refused {
+                motion,
+                reason: "the target is not finite".into(),
+            });
+        }
+        let w = self.rig.world(&self.last);
+        let left = w.rot(Part::Pelvis) * Vec3::X;
+        Ok(if (target - w.pos(Part::Pelvis)).dot(left) >= 0.0 {
+            Side::Left
+        } else {
+            Side::Right
+        })
+    }
+
+    /// Ends a held gesture (point, press) with a fade.
+    pub fn release(&mut self) {
+        if let Some(g) = &mut self.gesture
+            && g.ending.is_none()
+        {
+            g.ending = Some(g.t);
+        }
+    }
+
+    fn head(&self, motion: &'static str) -> Result<(), AnimError> {
+        if self.rig.has(Part::Neck) || self.rig.has(Part::Head) {
+            Ok(())
+        } else {
+            Err(AnimError::MissingLimb {
+                motion,
+                missing: vec![Part::Neck, Part::Head],
+            })
+        }
+    }
+
+    /// Nod twice.
+    ///
+    /// # Errors
+    ///
+    /// When the body has neither neck nor head.
+    pub fn nod(&mut self) -> Result<(), AnimError> {
+        self.head("nod")?;
+        self.nod_t = Some(0.0);
+        Ok(())
+    }
+
+    /// Look `yaw` to the left and `pitch` up (radians, each within ±80°);
+    /// the body stays as it is. (0, 0) looks ahead again.
+    ///
+    /// # Errors
+    ///
+    /// When the body has neither neck nor head, or the angles are wild.
+    pub fn look(&mut self, yaw: f32, pitch: f32) -> Result<(), AnimError> {
+        self.head("look")?;
+        let lim = 80f32.to_radians();
+        if !(yaw.is_finite() && pitch.is_finite()) || yaw.abs() > lim || pitch.abs() > lim {
+            return Err(AnimError::Refused {
+                motion: "look",
+                reason: format!("yaw and pitch must be within ±80°, not {yaw} and {pitch} rad"),
+            });
+        }
+        self.look = (yaw, pitch);
+        Ok(())
+    }
+
+    /// The pointing beam (origin at the hand tip, unit direction), while
+    /// pointing.
+    #[must_use]
+    pub fn beam(&self) -> Option<(Vec3, Vec3)> {
+        self.beam
+    }
+
+    /// The palm centre reached while pressing, and whether the arm reached.
+    #[must_use]
+    pub fn palm_reached(&self) -> Option<(Vec3, bool)> {
+        self.palm_reached
+    }
+
+    #[must_use]
+    pub fn locomotion(&self) -> &Locomotion {
+        &self.loco
+    }
+
+    #[must_use]
+    pub fn sitting(&self) -> Option<&Sitting> {
+        self.sitting.as_ref()
+    }
+
+    /// Whether a gesture is still under way.
+    #[must_use]
+    pub fn gesturing(&self) -> bool {
+        self.gesture.is_some()
+    }
+
+    /// Advances by `dt` seconds and gives the pose.
+    pub fn advance(&mut self, dt: f32) -> Pose {
+        let dt = if dt.is_finite() {
+            dt.clamp(0.0, 0.1)
+        } else {
+            0.0
+        };
+        let rig = &self.rig;
+        let mut pose = rig.rest_pose();
+        // Base.
+        match &mut self.sitting {
+            Some(s) => {
+                s.advance(dt);
+                s.pose(rig, &mut pose);
+                if s.stood_up() {
+                    self.sitting = None;
+                }
+            }
+            None => self.loco.advance(rig, dt, &mut pose),
+        }
+        // Upper body.
+        if let Some(g) = &mut self.gesture {
+            g.t += dt;
+            if matches!(g.kind, GestureKind::Wave)
+                && g.ending.is_none()
+                && g.t >= WAVE_SECONDS - FADE
+            {
+                g.ending = Some(g.t);
+            }
+            let g = *g;
+            let (target, beam, palm) = match g.kind {
+                GestureKind::Wave => (gesture::wave(rig, &pose, g.side, g.t), None, None),
+                GestureKind::Point { target } => {
+                    let (p, beam) = gesture::point(rig, &pose, g.side, target);
+                    (p, Some(beam), None)
+                }
+                GestureKind::Press { point, normal } => {
+                    let (p, palm, reached) = gesture::press(rig, &pose, g.side, point, normal);
+                    (p, None, Some((palm, reached)))
+                }
+            };
+            let parts = gesture::arm_parts(g.side);
+            let w = g.weight();
+            if let Some((side, from, t)) = &mut self.arm_from {
+                *t += dt;
+                if *side == g.side && *t < FADE {
+                    pose.overlay(from, &parts, 1.0 - smooth(*t / FADE));
+                }
+            }
+            pose.overlay(&target, &parts, w);
+            let full = w >= 1.0;
+            self.beam = if full { beam } else { None };
+            self.palm_reached = if full { palm } else { None };
+            if g.done() {
+                self.gesture = None;
+                self.arm_from = None;
+                self.beam = None;
+                self.palm_reached = None;
+            }
+        }
+        // Head: the look eases toward its target; a nod dips over it.
+        let k = 1.0 - (-dt / (FADE / 3.0)).exp();
+        self.look_now.0 += (self.look.0 - self.look_now.0) * k;
+        self.look_now.1 += (self.look.1 - self.look_now.1) * k;
+        let nod = match &mut self.nod_t {
+            Some(t) => {
+                *t += dt;
+                let a = gesture::nod_angle(*t);
+                if *t >= NOD_SECONDS {
+                    self.nod_t = None;
+                }
+                a
+            }
+            None => 0.0,
+        };
+        for (part, q) in gesture::head_rotations(rig, self.look_now.0, self.look_now.1, nod) {
+            if rig.has(part) {
+                pose.set(part, pose.get(part) * q);
+            }
+        }
+        self.last = pose;
+        pose
+    }
+
+    /// Forward kinematics of the last pose.
+    #[must_use]
+    pub fn world(&self) -> World {
+        self.rig.world(&self.last)
+    }
+}

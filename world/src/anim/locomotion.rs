@@ -1,0 +1,461 @@
+//! The base layer on its feet: stand, walk by velocity, turn on the spot.
+//!
+//! Feet are planted or swinging. A planted foot does not move (foot lock):
+//! its print is fixed when it lands, and the leg reaches it by IK from the
+//! hip. Walking runs a stride cycle whose step length and cadence come from
+//! the gait relation (`gait::MOCAP`) and the body's leg length; each swing
+//! lands where the hip will be at that foot's mid-stance, so the feet keep
+//! up with the body at any velocity and heading rate, forward, backward or
+//! sideways (sideways steps are capped by the hip width so the feet never
+//! cross, and backward steps are shorter, as people take them).
+//!
+//! Turning on the spot follows the paper's two phases (§2.2): first the body
+//! turns over planted feet, twisting at the hips; when the twist passes
+//! 20°, the feet step round to the new heading one after the other, the
+//! one on the turning side first. Standing still, a foot away from its rest
+//! print steps back under its hip the same way.
+//!
+//! The pelvis rises and falls because it must: its height is the highest
+//! that every planted (and landing) foot can still reach with a leg at 98%
+//! of its length, capped at standing height, so it rides highest at
+//! mid-stance and dips in double support, like an inverted pendulum.
+
+use glam::{Quat, Vec3};
+
+use super::gait::MOCAP;
+use super::limb;
+use super::pose::{Pose, Rig};
+use crate::body::{Part, Side};
+use crate::bvh::wrap_pi;
+use crate::state::yaw_quat;
+
+const SIDES: [Side; 2] = [Side::Left, Side::Right];
+/// Largest change of speed, m/s².
+const ACCEL: f32 = 1.5;
+/// Twist between body and a foot that starts phase 2 of a turn.
+const TURN_TWIST: f32 = 0.35;
+/// Error of a foot against its rest print that makes a standing body step.
+const SETTLE_DIST: f32 = 0.015;
+const SETTLE_YAW: f32 = 0.05;
+/// Duration of a step taken standing (turning or settling), s.
+const SPOT_STEP: f32 = 0.4;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Swing {
+    from: Vec3,
+    from_yaw: f32,
+    /// Progress 0..1 (for spot steps; the stride phase drives walking ones).
+    u: f32,
+    /// Landing print and yaw, updated while in flight.
+    to: Vec3,
+    to_yaw: f32,
+    /// Seconds until it lands.
+    left: f32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Foot {
+    /// The floor point under the ankle (y = 0) while planted.
+    print: Vec3,
+    yaw: f32,
+    swing: Option<Swing>,
+}
+
+/// Stance and swing of a foot at this frame, for measurements and tests.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootState {
+    pub planted: bool,
+    /// The print (planted) or the landing target (swinging), on the floor.
+    pub print: Vec3,
+}
+
+/// Feet, root and pelvis of a body that stands, walks or turns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Locomotion {
+    /// The body's floor origin (between the feet at rest), world.
+    pub root: Vec3,
+    /// Facing, yaw about +Y (the project's convention).
+    pub heading: f32,
+    /// Current horizontal velocity, world, m/s.
+    pub velocity: Vec3,
+    target_velocity: Vec3,
+    /// Heading rate, rad/s (positive turns left).
+    pub turn_rate: f32,
+    /// Stride phase 0..1 of the left foot (the right is half a cycle on).
+    phase: f32,
+    walking: bool,
+    feet: [Foot; 2],
+    /// Whether a leg fell short of its foot in the last pose.
+    reach_missed: bool,
+    pelvis_y: Option<f32>,
+    last_dt: f32,
+}
+
+impl Locomotion {
+    /// Standing at `root` (on the floor) facing `heading`.
+    #[must_use]
+    pub fn new(rig: &Rig, root: Vec3, heading: f32) -> Locomotion {
+        let mut l = Locomotion {
+            root: Vec3::new(root.x, 0.0, root.z),
+            heading,
+            velocity: Vec3::ZERO,
+            target_velocity: Vec3::ZERO,
+            turn_rate: 0.0,
+            phase: 0.0,
+            walking: false,
+            feet: [Foot {
+                print: Vec3::ZERO,
+                yaw: heading,
+                swing: None,
+            }; 2],
+            reach_missed: false,
+            pelvis_y: None,
+            last_dt: 0.0,
+        };
+        for (i, side) in SIDES.into_iter().enumerate() {
+            l.feet[i].print = l.rest_print(rig, side, l.root, heading);
+        }
+        l
+    }
+
+    /// Walk at `velocity` (world, horizontal part used), m/s.
+    pub fn set_velocity(&mut self, velocity: Vec3) {
+        let v = Vec3::new(velocity.x, 0.0, velocity.z);
+        self.target_velocity = if v.is_finite() { v } else { Vec3::ZERO };
+    }
+
+    /// Turn at `rate` rad/s (positive: left).
+    pub fn set_turn_rate(&mut self, rate: f32) {
+        self.turn_rate = if rate.is_finite() { rate } else { 0.0 };
+    }
+
+    /// Both feet planted at their rest prints and no motion asked.
+    #[must_use]
+    pub fn settled(&self, rig: &Rig) -> bool {
+        self.target_velocity == Vec3::ZERO
+            && self.velocity == Vec3::ZERO
+            && self.turn_rate == 0.0
+            && SIDES.iter().enumerate().all(|(i, &s)| {
+                self.feet[i].swing.is_none() && !self.needs_step(rig, i, s, SETTLE_YAW)
+            })
+    }
+
+    #[must_use]
+    pub fn foot(&self, side: Side) -> FootState {
+        let f = &self.feet[usize::from(side == Side::Right)];
+        FootState {
+            planted: f.swing.is_none(),
+            print: f.swing.map_or(f.print, |s| s.to),
+        }
+    }
+
+    /// Whether the legs could not reach their feet in the last pose.
+    #[must_use]
+    pub fn reach_missed(&self) -> bool {
+        self.reach_missed
+    }
+
+    fn rest_print(&self, rig: &Rig, side: Side, root: Vec3, heading: f32) -> Vec3 {
+        let a = rig.rest(Part::leg(side)[2]);
+        root + yaw_quat(heading) * Vec3::new(a.x, 0.0, a.z)
+    }
+
+    /// Stepping sideways, each foot lands half a side-step further out, so
+    /// the feet close to a hip width apart and never cross.
+    fn spread(&self, rig: &Rig, side: Side, heading: f32) -> Vec3 {
+        let v = self.velocity.length();
+        if v < 1e-3 {
+            return Vec3::ZERO;
+        }
+        let left = yaw_quat(heading) * Vec3::X;
+        let lateral = (self.velocity / v).dot(left).abs();
+        let (s, _) = self.stride(rig);
+        let out = if side == Side::Left { left } else { -left };
+        out * (0.5 * s * lateral)
+    }
+
+    fn needs_step(&self, rig: &Rig, i: usize, side: Side, yaw_tol: f32) -> bool {
+        let want = self.rest_print(rig, side, self.root, self.heading);
+        let f = &self.feet[i];
+        (f.print - want).length() > SETTLE_DIST || wrap_pi(f.yaw - self.heading).abs() > yaw_tol
+    }
+
+    /// Step length (m) and stride period (s) at the current velocity.
+    fn stride(&self, rig: &Rig) -> (f32, f32) {
+        let v = self.velocity.length();
+        let leg = rig.measures.leg_length;
+        let mut s = MOCAP.step_length(v, leg);
+        if v > 1e-3 {
+            let fwd = yaw_quat(self.heading) * Vec3::Z;
+            let dir = self.velocity / v;
+            let along = dir.dot(fwd);
+            if along < 0.0 {
+                // People step shorter backwards (about 85% at the same speed).
+                s *= 1.0 + 0.15 * along;
+            }
+            // Sideways steps are side-steps: no longer than a quarter leg.
+            let lateral = (1.0 - along * along).max(0.0).sqrt();
+            let cap = 0.25 * leg;
+            if lateral * s > cap {
+                s = cap / lateral;
+            }
+        }
+        // Slow walking: steps no slower than 0.9 s each (the relation asks
+        // 0.79 s at 0.5 m/s; slower than that, steps shorten instead).
+        let t_step = if v > 1e-3 { (s / v).min(0.9) } else { 0.9 };
+        (s, 2.0 * t_step)
+    }
+
+    /// Fraction of the stride a foot is planted: about 0.62 when strolling,
+    /// 0.56 at 2 m/s (Perry, "Gait Analysis", 1992: 60% at normal speed).
+    fn duty(&self) -> f32 {
+        (0.64 - 0.04 * self.velocity.length()).clamp(0.55, 0.64)
+    }
+
+    /// Advances by `dt` seconds and poses the pelvis and legs in `pose`
+    /// (which holds the upper body's locals already, or rest).
+    pub fn advance(&mut self, rig: &Rig, dt: f32, pose: &mut Pose) {
+        let dt = dt.clamp(0.0, 0.1);
+        self.last_dt = dt;
+        let walk_ok = rig.body.missing_for_walking().is_empty();
+        let mut target = if walk_ok {
+            self.target_velocity
+        } else {
+            Vec3::ZERO
+        };
+        // Start walking only from planted feet (a spot step finishes first).
+        if !self.walking && self.feet.iter().any(|f| f.swing.is_some()) {
+            target = Vec3::ZERO;
+        }
+        let dv = target - self.velocity;
+        let max = ACCEL * dt;
+        self.velocity += if dv.length() > max {
+            dv.normalize() * max
+        } else {
+            dv
+        };
+        if self.velocity.length() < 0.02 && target == Vec3::ZERO {
+            self.velocity = Vec3::ZERO;
+        }
+        self.root += self.velocity * dt;
+        self.heading += self.turn_rate * dt;
+
+        let moving = self.velocity != Vec3::ZERO;
+        if moving && !self.walking {
+            // One foot lifts at once, the other is mid-stance: the right
+            // first when stepping off to the right (so the trailing foot
+            // never swings across), else the left.
+            self.walking = true;
+            let left = yaw_quat(self.heading) * Vec3::X;
+            let rightward = self.velocity.normalize_or_zero().dot(left) < -0.3;
+            self.phase = (self.duty() - if rightward { 0.5 } else { 0.0 }).rem_euclid(1.0);
+        }
+        if self.walking {
+            self.advance_gait(rig, dt);
+            let swinging = self.feet.iter().any(|f| f.swing.is_some());
+            if !moving && !swinging {
+                self.walking = false;
+            }
+        } else if walk_ok {
+            self.advance_spot(rig, dt);
+        }
+        self.pose_legs(rig, pose);
+    }
+
+    fn advance_gait(&mut self, rig: &Rig, dt: f32) {
+        let (_, period) = self.stride(rig);
+        let duty = self.duty();
+        self.phase = (self.phase + dt / period).rem_euclid(1.0);
+        let moving = self.velocity != Vec3::ZERO;
+        for (i, side) in SIDES.into_iter().enumerate() {
+            let psi = (self.phase + 0.5 * i as f32).rem_euclid(1.0);
+            let in_swing = psi >= duty;
+            let other_planted = self.feet[1 - i].swing.is_none();
+            // Landing target: the floor under this hip at this foot's next
+            // mid-stance (or its rest print if the body has stopped).
+            let ahead = ((1.0 - psi) + duty / 2.0) * period;
+            let heading = self.heading + self.turn_rate * ahead;
+            let root = self.root + self.velocity * ahead;
+            let to = self.rest_print(rig, side, root, heading) + self.spread(rig, side, heading);
+            let foot = &mut self.feet[i];
+            match (&mut foot.swing, in_swing) {
+                (None, true) => {
+                    // Lift unless stopping and already where it belongs.
+                    let at_rest = (foot.print - to).length() < SETTLE_DIST
+                        && wrap_pi(foot.yaw - heading).abs() < SETTLE_YAW;
+                    if other_planted && (moving || !at_rest) && psi < duty + 0.1 {
+                        foot.swing = Some(Swing {
+                            from: foot.print,
+                            from_yaw: foot.yaw,
+                            u: 0.0,
+                            to,
+                            to_yaw: heading,
+                            left: (1.0 - psi) * period,
+                        });
+                    }
+                }
+                (Some(s), true) => {
+                    s.u = (psi - duty) / (1.0 - duty);
+                    s.to = to;
+                    s.to_yaw = heading;
+                    s.left = (1.0 - psi) * period;
+                }
+                (Some(s), false) => {
+                    foot.print = s.to;
+                    foot.yaw = s.to_yaw;
+                    foot.swing = None;
+                }
+                (None, false) => {}
+            }
+        }
+    }
+
+    fn advance_spot(&mut self, rig: &Rig, dt: f32) {
+        let turning = self.turn_rate != 0.0;
+        let yaw_tol = if turning { TURN_TWIST } else { SETTLE_YAW };
+        for (i, side) in SIDES.into_iter().enumerate() {
+            if let Some(s) = &mut self.feet[i].swing {
+                s.u = (s.u + dt / SPOT_STEP).min(1.0);
+                let ahead = (1.0 - s.u) * SPOT_STEP;
+                let heading = self.heading + self.turn_rate * ahead;
+                s.to = {
+                    let a = rig.rest(Part::leg(side)[2]);
+                    self.root + yaw_quat(heading) * Vec3::new(a.x, 0.0, a.z)
+                };
+                s.to_yaw = heading;
+                s.left = ahead;
+                if s.u >= 1.0 {
+                    let s = *s;
+                    self.feet[i].print = s.to;
+                    self.feet[i].yaw = s.to_yaw;
+                    self.feet[i].swing = None;
+                }
+            }
+        }
+        if self.feet.iter().any(|f| f.swing.is_some()) {
+            return;
+        }
+        // Phase 2 of a turn (or settling): the foot on the turning side
+        // first, else the one further off.
+        let order: [usize; 2] = if self.turn_rate < 0.0 { [1, 0] } else { [0, 1] };
+        for i in order {
+            let side = SIDES[i];
+            if self.needs_step(rig, i, side, yaw_tol) {
+                let f = self.feet[i];
+                self.feet[i].swing = Some(Swing {
+                    from: f.print,
+                    from_yaw: f.yaw,
+                    u: 0.0,
+                    to: f.print,
+                    to_yaw: f.yaw,
+                    left: SPOT_STEP,
+                });
+                break;
+            }
+        }
+    }
+
+    /// Where each ankle goes now, and the foot's world rotation.
+    fn ankle_targets(&self, rig: &Rig) -> [(Vec3, Quat); 2] {
+        let leg = rig.measures.leg_length;
+        let mut out = [(Vec3::ZERO, Quat::IDENTITY); 2];
+        for (i, side) in SIDES.into_iter().enumerate() {
+            let ankle_h = rig.rest(Part::leg(side)[2]).y;
+            let f = &self.feet[i];
+            out[i] = match f.swing {
+                None => (f.print + Vec3::Y * ankle_h, yaw_quat(f.yaw)),
+                Some(s) => {
+                    // Lift first, travel, then set down: the horizontal move
+                    // runs over the middle 80% of the swing.
+                    let h = ((s.u - 0.1) / 0.8).clamp(0.0, 1.0);
+                    let h = h * h * (3.0 - 2.0 * h);
+                    let lift = 0.06 * leg * (std::f32::consts::PI * s.u).sin();
+                    let p = s.from.lerp(s.to, h) + Vec3::Y * (ankle_h + lift);
+                    let yaw = s.from_yaw + wrap_pi(s.to_yaw - s.from_yaw) * h;
+
+                    (p, yaw_quat(yaw))
+                }
+            };
+        }
+        out
+    }
+
+    fn pose_legs(&mut self, rig: &Rig, pose: &mut Pose) {
+        let targets = self.ankle_targets(rig);
+        let fwd = yaw_quat(self.heading) * Vec3::Z;
+        // Which foot leads, −1..1, for pelvic rotation and arm swing.
+        let (s, _) = self.stride(rig);
+        let lead = ((targets[0].0 - targets[1].0).dot(fwd) / s.max(0.3)).clamp(-1.0, 1.0);
+        let amp = 0.05 * (self.velocity.length() / 1.4).min(1.5);
+        // The leading leg's hip goes forward: a left lead turns the pelvis
+        // right (negative yaw), by up to about 4°.
+        let twist = -amp * lead;
+        let pelvis_rot = yaw_quat(self.heading + twist);
+        let rest_pelvis = rig.rest(Part::Pelvis);
+        let mut pelvis =
+            self.root + yaw_quat(self.heading) * Vec3::new(rest_pelvis.x, 0.0, rest_pelvis.z);
+        // The highest pelvis every planted or landing foot can reach.
+        let mut y = rest_pelvis.y;
+        for (i, side) in SIDES.into_iter().enumerate() {
+            let [hip, knee, ankle, _] = Part::leg(side);
+            let reach = 0.98
+                * ((rig.rest(knee) - rig.rest(hip)).length()
+                    + (rig.rest(ankle) - rig.rest(knee)).length());
+            let hip_off = rig.rest(hip) - rest_pelvis;
+            let hip_xz = pelvis + pelvis_rot * Vec3::new(hip_off.x, 0.0, hip_off.z);
+            let ankle_h = rig.rest(ankle).y;
+            let limit = |print: Vec3, hip: Vec3| {
+                let d = Vec3::new(print.x - hip.x, 0.0, print.z - hip.z).length();
+                ankle_h + (reach * reach - d * d).max(0.0).sqrt() - hip_off.y
+            };
+            let f = &self.feet[i];
+            let lim = match f.swing {
+                None => limit(f.print, hip_xz),
+                // A swinging foot only asks to be reachable where it will
+                // land (the hip will have moved on by then), its pull
+                // growing as it nears the floor so the pelvis never drops
+                // at a touchdown.
+                // Near the floor (leaving it or landing) it must also reach
+                // where it is now.
+                Some(s) => {
+                    let hip_then = hip_xz + self.velocity * s.left;
+                    let landing = (1.0 - s.u) * (1.0 - s.u) * 0.3;
+                    let near_floor = (4.0 * s.u * (1.0 - s.u)).powi(2) * 0.3;
+                    let (now, _) = targets[i];
+                    let lift = now.y - ankle_h;
+                    (limit(s.to, hip_then) + landing).min(limit(now, hip_xz) + lift + near_floor)
+                }
+            };
+            y = y.min(lim);
+        }
+        // Down at once when a foot needs it; up no faster than 0.5 m/s, so
+        // a foot leaving the floor behind does not jolt the pelvis upward.
+        if let Some(prev) = self.pelvis_y {
+            y = y.min(prev + 0.5 * self.last_dt);
+        }
+        self.pelvis_y = Some(y);
+        pelvis.y = y;
+        pose.root_pos = pelvis;
+        pose.root_rot = pelvis_rot;
+        // Shoulders turn back against the pelvis; the arms swing against
+        // the legs (the left arm forward with the right foot).
+        pose.set(Part::UpperBack, Quat::from_rotation_y(-1.2 * twist));
+        let swing = 0.45 * (s / 0.75).min(1.3) * (self.velocity.length() / 1.0).min(1.0);
+        // Forward flexion of a hanging arm is a negative turn about +X.
+        for (side, sign) in [(Side::Left, 1.0f32), (Side::Right, -1.0)] {
+            let [sh, el, _, _] = Part::arm(side);
+            pose.set(sh, Quat::from_rotation_x(sign * swing * lead));
+            pose.set(el, Quat::from_rotation_x(-0.15 - 0.25 * swing));
+        }
+        // A swinging foot that falls short only lifts a little early; a
+        // planted one that does would slide, and is reported.
+        self.reach_missed = false;
+        for (i, side) in SIDES.into_iter().enumerate() {
+            let (p, r) = targets[i];
+            let ok = limb::leg_to(rig, pose, side, p, r);
+            if !ok && self.feet[i].swing.is_none() {
+                self.reach_missed = true;
+            }
+        }
+    }
+}
