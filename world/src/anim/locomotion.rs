@@ -174,10 +174,14 @@ impl Locomotion {
         out * (0.5 * s * lateral)
     }
 
+    /// Whether foot `i` is off its rest print by more than the tolerance: a
+    /// yaw of `yaw_tol`, or the distance a foot that far round would be.
     fn needs_step(&self, rig: &Rig, i: usize, side: Side, yaw_tol: f32) -> bool {
         let want = self.rest_print(rig, side, self.root, self.heading);
         let f = &self.feet[i];
-        (f.print - want).length() > SETTLE_DIST || wrap_pi(f.yaw - self.heading).abs() > yaw_tol
+        let a = rig.rest(Part::leg(side)[2]);
+        let dist_tol = SETTLE_DIST + a.x.hypot(a.z) * yaw_tol;
+        (f.print - want).length() > dist_tol || wrap_pi(f.yaw - self.heading).abs() > yaw_tol
     }
 
     /// Step length (m) and stride period (s) at the current velocity.

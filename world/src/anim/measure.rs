@@ -29,7 +29,8 @@ pub struct Measurements {
     pub steps: usize,
     /// Point: the beam's distance from the target; press: the palm's.
     pub target_error_m: Option<f32>,
-    /// Sit: the pelvis's distance from where the seat puts it.
+    /// Sit: how far the seat bones (a tenth of a leg under the posed hip
+    /// joints) are from the centre of the seat's top, m.
     pub pelvis_seat_error_m: Option<f32>,
     /// Why a motion was refused or fell short, if it did.
     pub notes: Vec<String>,

@@ -168,7 +168,12 @@ pub fn render(body: Body, spec: &Spec) -> Result<Rendered, AnimError> {
                 .last()
                 .copied()
                 .unwrap_or_else(|| rig.world(&rig.rest_pose()));
-            seat_error = Some((w.pos(Part::Pelvis) - plan.pelvis_seated).length());
+            // Where the seat bones are, from the posed hips: a tenth of a
+            // leg below their midpoint, along the pelvis's down; the error
+            // is their distance from the centre of the seat's top.
+            let hips = (w.pos(Part::LHip) + w.pos(Part::RHip)) * 0.5;
+            let bones = hips - w.rot(Part::Pelvis) * Vec3::Y * (0.1 * rig.measures.leg_length);
+            seat_error = Some((bones - chair.seat_top_world()).length());
             if spec.motion == Motion::Stand {
                 ch.stand_up()?;
                 run(&mut ch, sit::SIT_SECONDS + 0.5, &mut poses, &mut worlds);

@@ -30,16 +30,28 @@ pub struct SitPlan {
     pub pelvis_seated: Vec3,
 }
 
-/// Where `rig` stands and sits for `chair`. The pelvis joint sits above the
-/// seat's top by its height over the hip joints plus a tenth of a leg (the
-/// hip joints' height over the seat bones), over the seat's centre.
+/// How far a seated body leans back against a backrest, rad.
+fn recline(chair: &Chair) -> f32 {
+    if chair.back.is_some() { 0.1 } else { 0.0 }
+}
+
+/// The seat bones (ischial tuberosities) relative to the pelvis joint at
+/// rest: a tenth of a leg below the midpoint of the hip joints.
+#[must_use]
+pub fn seat_bones(rig: &Rig) -> Vec3 {
+    let hips = (rig.rest(Part::LHip) + rig.rest(Part::RHip)) * 0.5;
+    hips - rig.rest(Part::Pelvis) - Vec3::Y * (0.1 * rig.measures.leg_length)
+}
+
+/// Where `rig` stands and sits for `chair`: seated, the seat bones rest on
+/// the centre of the seat's top with the pelvis leaning back against the
+/// backrest, if any.
 #[must_use]
 pub fn plan(rig: &Rig, chair: &Chair) -> SitPlan {
     let heading = chair.heading();
     let fwd = chair.facing_world();
-    let hip_y = rig.rest(Part::LHip).y.max(rig.rest(Part::RHip).y);
-    let above = (rig.rest(Part::Pelvis).y - hip_y) + 0.1 * rig.measures.leg_length;
-    let pelvis_seated = chair.seat_top_world() + Vec3::Y * above;
+    let seated_rot = yaw_quat(heading) * Quat::from_rotation_x(-recline(chair));
+    let pelvis_seated = chair.seat_top_world() - seated_rot * seat_bones(rig);
     // The feet a thigh's length in front of the seated hips: shins about
     // upright when seated.
     let stand = pelvis_seated + fwd * (0.95 * rig.measures.thigh);
@@ -116,11 +128,7 @@ impl Sitting {
         // The trunk hinges forward mid-way (up to about 35°), and leans back
         // 6° against a backrest once seated.
         let hinge = 0.6 * (std::f32::consts::PI * e).sin();
-        let recline = if self.chair.back.is_some() {
-            -0.1 * e
-        } else {
-            0.0
-        };
+        let recline = -recline(&self.chair) * e;
         pose.root_pos = p;
         pose.root_rot = rot * Quat::from_rotation_x(0.5 * hinge + recline);
         pose.set(Part::LowerBack, Quat::from_rotation_x(0.25 * hinge));

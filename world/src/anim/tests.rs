@@ -95,3 +95,324 @@ fn backwards_and_sideways_step_with_planted_feet() {
         }
     }
 }
+
+#[test]
+fn press_reaches_and_point_aims_within_a_centimetre() {
+    for (name, body) in bodies() {
+        let rig = super::Rig::new(body.clone()).expect("rig");
+        let sh = rig.rest(Part::RShoulder);
+        let m = rig.measures;
+        let arm = m.upper_arm + m.forearm;
+        // Reachable presses in front, to the side and low; points far off.
+        let presses = [
+            sh + Vec3::new(0.0, 0.0, 0.7 * arm),
+            sh + Vec3::new(-0.3 * arm, 0.2, 0.5 * arm),
+            sh + Vec3::new(0.1, -0.3 * arm, 0.5 * arm),
+        ];
+        for target in presses {
+            let spec = Spec {
+                motion: Motion::Press,
+                target: Some(target),
+                ..Spec::default()
+            };
+            let r = render::render(body.clone(), &spec).expect("press");
+            let e = r.measurements.target_error_m.expect("error");
+            eprintln!("{name}: press {target} error {:.4} m", e);
+            assert!(e <= 0.01, "{name}: press {target} missed by {e} m");
+            assert!(
+                r.measurements.notes.is_empty(),
+                "{:?}",
+                r.measurements.notes
+            );
+            assert!(r.measurements.foot_slide_mm_max <= 2.0);
+        }
+        for target in [
+            Vec3::new(-1.0, 2.0, 3.0),
+            Vec3::new(1.5, 0.5, 2.0),
+            Vec3::new(0.0, 1.2, 4.0),
+            Vec3::new(-3.0, 1.0, 0.5),
+        ] {
+            let spec = Spec {
+                motion: Motion::Point,
+                target: Some(target),
+                ..Spec::default()
+            };
+            let r = render::render(body.clone(), &spec).expect("point");
+            let e = r.measurements.target_error_m.expect("error");
+            eprintln!("{name}: point {target} beam misses by {:.5} m", e);
+            assert!(e <= 0.01, "{name}: beam misses {target} by {e} m");
+        }
+    }
+}
+
+#[test]
+fn an_unreachable_press_reaches_toward_it_and_says_so() {
+    let spec = Spec {
+        motion: Motion::Press,
+        target: Some(Vec3::new(0.0, 1.3, 2.0)),
+        ..Spec::default()
+    };
+    let r = render::render(reference_body(1.75), &spec).expect("press");
+    assert!(!r.measurements.notes.is_empty());
+    let e = r.measurements.target_error_m.expect("error");
+    assert!(e > 0.5 && e.is_finite(), "{e}");
+}
+
+#[test]
+fn sitting_lands_the_pelvis_on_seats_from_40_to_55_cm() {
+    for (name, body) in bodies() {
+        for seat in [0.40f32, 0.45, 0.50, 0.55] {
+            for arms in [false, true] {
+                let spec = Spec {
+                    motion: Motion::Sit,
+                    seat_height: seat,
+                    chair_arms: arms,
+                    ..Spec::default()
+                };
+                let r = render::render(body.clone(), &spec).expect("sits");
+                let e = r.measurements.pelvis_seat_error_m.expect("seat error");
+                eprintln!(
+                    "{name}: seat {seat} arms {arms}: pelvis {e:.4} m off, slide {:.3} mm",
+                    r.measurements.foot_slide_mm_max
+                );
+                assert!(e <= 0.02, "{name} seat {seat}: pelvis {e} m off the seat");
+                assert!(r.measurements.foot_slide_mm_max <= 2.0);
+                assert!(r.measurements.foot_below_floor_mm_max <= 1.0);
+                let w = r.rig.world(r.poses.last().expect("poses"));
+                // Facing away from the backrest, upright-ish.
+                let fwd = w.rot(Part::UpperBack) * Vec3::Z;
+                assert!(fwd.z > 0.9, "{name}: faces {fwd}");
+                if arms {
+                    let chair = crate::objects::Chair::office(seat, true);
+                    for (i, side) in [crate::body::Side::Left, crate::body::Side::Right]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let (palm, _) = super::gesture::palm(&r.rig, &w, side);
+                        let top = chair.arm_top_world(i).expect("arm");
+                        assert!(
+                            (palm - top).length() < 0.03,
+                            "{name}: hand {palm} vs arm rest {top}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn standing_up_returns_to_the_feet() {
+    let body = reference_body(1.75);
+    let spec = Spec {
+        motion: Motion::Stand,
+        ..Spec::default()
+    };
+    let r = render::render(body, &spec).expect("stands");
+    assert!(r.measurements.foot_slide_mm_max <= 2.0);
+    let w = r.rig.world(r.poses.last().expect("poses"));
+    let rest_y = r.rig.rest(Part::Pelvis).y;
+    assert!(
+        (w.pos(Part::Pelvis).y - rest_y).abs() < 0.02,
+        "pelvis at {}",
+        w.pos(Part::Pelvis).y
+    );
+}
+
+/// The highest and lowest any sole point goes, and its horizontal travel,
+/// over a motion that should leave the feet alone (mm).
+fn feet_still(r: &render::Rendered) -> (f32, f32, f32) {
+    let first = r.rig.world(&r.poses[0]);
+    let mut hi = 0.0f32;
+    let mut lo = 0.0f32;
+    let mut travel = 0.0f32;
+    for p in &r.poses {
+        let w = r.rig.world(p);
+        for side in [crate::body::Side::Left, crate::body::Side::Right] {
+            let a = r.rig.sole_points(&first, side);
+            for (k, s) in r.rig.sole_points(&w, side).into_iter().enumerate() {
+                hi = hi.max(s.y * 1000.0);
+                lo = lo.min(s.y * 1000.0);
+                travel = travel.max((s - a[k]).with_y(0.0).length() * 1000.0);
+            }
+        }
+    }
+    (hi, lo, travel)
+}
+
+#[test]
+fn looking_up_and_down_40_degrees_keeps_both_feet_on_the_floor() {
+    for (name, body) in bodies() {
+        for pitch in [40.0f32, -40.0] {
+            let mut ch = super::Character::new(body.clone()).expect("character");
+            ch.look(0.0, pitch.to_radians()).expect("look");
+            let rig = ch.rig().clone();
+            let poses: Vec<_> = (0..120).map(|_| ch.advance(1.0 / 60.0)).collect();
+            let r = render::Rendered {
+                rig,
+                poses,
+                measurements: Default::default(),
+            };
+            let (hi, lo, travel) = feet_still(&r);
+            assert!(
+                hi <= 1.0 && lo >= -1.0 && travel <= 1.0,
+                "{name} pitch {pitch}: {hi} {lo} {travel}"
+            );
+            // The head really turned: the face points up or down by about
+            // the asked angle.
+            let w = r.rig.world(r.poses.last().expect("poses"));
+            let face = w.rot(Part::Head) * Vec3::Z;
+            let got = face.y.asin().to_degrees();
+            assert!(
+                (got - pitch).abs() < 2.0,
+                "{name}: face pitched {got}° for {pitch}°"
+            );
+        }
+    }
+}
+
+#[test]
+fn turning_on_the_spot_twists_first_then_steps() {
+    let spec = Spec {
+        motion: Motion::Turn,
+        turn_rate_deg: 90.0,
+        seconds: Some(4.0),
+        ..Spec::default()
+    };
+    let r = render::render(reference_body(1.75), &spec).expect("turns");
+    let m = &r.measurements;
+    assert!(m.foot_slide_mm_max <= 2.0, "slide {}", m.foot_slide_mm_max);
+    assert!(m.foot_below_floor_mm_max <= 1.0);
+    // Phase 1: for the first 0.2 s (18° of turn) the feet do not move while
+    // the pelvis turns.
+    let first = r.rig.world(&r.poses[0]);
+    let at = r.rig.world(&r.poses[12]);
+    assert!((at.pos(Part::LAnkle) - first.pos(Part::LAnkle)).length() < 1e-3);
+    assert!((at.pos(Part::RAnkle) - first.pos(Part::RAnkle)).length() < 1e-3);
+    let yaw = crate::state::heading_of(at.rot(Part::Pelvis));
+    assert!(yaw > 0.15, "pelvis yaw {yaw}");
+    // Phase 2 followed: 4 s at 90°/s is a full turn, and the feet came round.
+    let end = r.rig.world(r.poses.last().expect("poses"));
+    let feet_yaw = crate::state::heading_of(end.rot(Part::LAnkle));
+    let body_yaw = crate::state::heading_of(end.rot(Part::Pelvis));
+    assert!(
+        crate::bvh::wrap_pi(feet_yaw - body_yaw).abs() < 0.1,
+        "feet {feet_yaw} body {body_yaw}"
+    );
+}
+
+#[test]
+fn a_wave_begun_walking_goes_on_after_the_walk_stops() {
+    let mut ch = super::Character::new(reference_body(1.75)).expect("character");
+    ch.walk(Vec3::Z * 1.2).expect("walk");
+    for _ in 0..120 {
+        ch.advance(1.0 / 60.0);
+    }
+    ch.wave().expect("wave");
+    for _ in 0..30 {
+        ch.advance(1.0 / 60.0);
+    }
+    ch.walk(Vec3::ZERO).expect("stop");
+    // Stopped within about two seconds; the wave (3 s) is still going.
+    for _ in 0..90 {
+        ch.advance(1.0 / 60.0);
+    }
+    assert!(ch.gesturing(), "the wave ended with the walk");
+    let w = ch.world();
+    assert!(
+        w.pos(Part::RWrist).y > w.pos(Part::RShoulder).y,
+        "the hand is up"
+    );
+    for _ in 0..80 {
+        ch.advance(1.0 / 60.0);
+    }
+    assert!(!ch.gesturing(), "the wave completes");
+    let w = ch.world();
+    assert!(
+        w.pos(Part::RWrist).y < w.pos(Part::RElbow).y,
+        "the arm is down again"
+    );
+}
+
+#[test]
+fn motions_the_body_cannot_do_are_refused_with_the_missing_parts() {
+    use super::AnimError;
+    let mut no_arms = reference_body(1.7);
+    for p in [Part::LWrist, Part::RWrist, Part::LHandTip, Part::RHandTip] {
+        no_arms.rest.remove(&p);
+    }
+    let mut ch = super::Character::new(no_arms).expect("character");
+    for r in [ch.wave(), ch.point(Vec3::Z), ch.press(Vec3::Z, Vec3::NEG_Z)] {
+        assert!(
+            matches!(r, Err(AnimError::MissingLimb { ref missing, .. }) if missing.contains(&Part::RWrist) || missing.contains(&Part::LWrist)),
+            "{r:?}"
+        );
+    }
+    // It can still walk and nod.
+    ch.walk(Vec3::Z).expect("walks");
+    ch.nod().expect("nods");
+    let mut no_legs = reference_body(1.7);
+    for p in [
+        Part::LKnee,
+        Part::RKnee,
+        Part::LAnkle,
+        Part::RAnkle,
+        Part::LToes,
+        Part::RToes,
+    ] {
+        no_legs.rest.remove(&p);
+    }
+    let mut ch = super::Character::new(no_legs).expect("character");
+    let e = ch.walk(Vec3::Z).expect_err("no legs");
+    assert!(e.to_string().contains("LKnee"), "{e}");
+    assert!(ch.turn(1.0).is_err());
+    assert!(ch.sit(&crate::objects::Chair::office(0.45, false)).is_err());
+    ch.wave().expect("waves");
+    for _ in 0..200 {
+        let p = ch.advance(1.0 / 60.0);
+        assert!(p.root_pos.is_finite());
+    }
+    let mut headless = reference_body(1.7);
+    headless.rest.remove(&Part::Neck);
+    headless.rest.remove(&Part::Head);
+    let mut ch = super::Character::new(headless).expect("character");
+    assert!(ch.nod().is_err() && ch.look(0.1, 0.1).is_err());
+    // Wild input is refused, not obeyed.
+    let mut ch = super::Character::new(reference_body(1.7)).expect("character");
+    assert!(ch.walk(Vec3::NAN).is_err());
+    assert!(ch.look(3.0, 0.0).is_err());
+    assert!(ch.press(Vec3::Z, Vec3::ZERO).is_err());
+    assert!(ch.point(Vec3::INFINITY).is_err());
+    assert!(
+        ch.sit(&crate::objects::Chair::office(0.45, false)).is_err(),
+        "not at the chair"
+    );
+    assert!(ch.stand_up().is_err());
+}
+
+#[test]
+fn rendered_bvh_reads_back_with_our_reader() {
+    let spec = Spec {
+        motion: Motion::Walk,
+        speed: 1.4,
+        seconds: Some(3.0),
+        ..Spec::default()
+    };
+    let r = render::render(reference_body(1.75), &spec).expect("walks");
+    let text = r.clip().to_bvh();
+    let clip = crate::bvh::Clip::parse(text.as_bytes(), crate::bvh::Units::Auto).expect("reads");
+    assert_eq!(clip.frame_count(), r.poses.len());
+    let tr = clip.root_trajectory();
+    // 3 s from standing at 1.5 m/s² to 1.4 m/s: about 3.55 m.
+    let d = tr.last().expect("frames").1.z - tr[0].1.z;
+    assert!((3.3..3.8).contains(&d), "travelled {d}");
+    assert!(tr.iter().all(|t| t.2.abs() < 0.2), "heading stays ahead");
+    for f in [0, 50, 170] {
+        let w = r.rig.world(&r.poses[f]);
+        let got = clip.joint_world_positions(f);
+        for p in r.rig.parts() {
+            let j = clip.joint(super::pose::part_name(p)).expect("joint");
+            assert!((got[j] - w.pos(p)).length() < 2e-4, "frame {f} {p:?}");
+        }
+    }
+}
