@@ -3,6 +3,8 @@
 //! A thin shell over the crates: it parses arguments, starts an actix system
 //! and calls into `actors`. `anyhow` lives here and nowhere else.
 
+mod animate;
+
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -36,6 +38,8 @@ enum Cmd {
     /// Measure dead reckoning on a trajectory: updates sent and the drones'
     /// error, per prediction model.
     Reckon(ReckonArgs),
+    /// Render a motion of an avatar to BVH and measure it.
+    Animate(animate::AnimateArgs),
 }
 
 #[derive(Args)]
@@ -195,6 +199,7 @@ fn main() -> Result<()> {
             Cmd::Join(a) => join(a).await,
             Cmd::Demo(a) => demo(a).await,
             Cmd::Reckon(a) => reckon(&a),
+            Cmd::Animate(a) => animate::run(a),
         }
     })
 }
