@@ -8,12 +8,26 @@ use super::reference::reference_body;
 use super::render::{self, Motion, Spec};
 use crate::body::{Body, Part};
 
-/// Bodies to test on: a short, a middling and a tall adult.
+/// Bodies to test on: a short, a middling and a tall adult, and one with
+/// only the 17 joints of a VRML-era LOA 1 humanoid like Nancy (no upper
+/// back, toes or finger tips: the parts motion must do without).
 fn bodies() -> Vec<(String, Body)> {
-    [1.55f32, 1.75, 1.95]
+    let mut out: Vec<(String, Body)> = [1.55f32, 1.75, 1.95]
         .into_iter()
         .map(|h| (format!("reference {h} m"), reference_body(h)))
-        .collect()
+        .collect();
+    let mut sparse = reference_body(1.65);
+    for p in [
+        Part::UpperBack,
+        Part::LToes,
+        Part::RToes,
+        Part::LHandTip,
+        Part::RHandTip,
+    ] {
+        sparse.rest.remove(&p);
+    }
+    out.push(("sparse LOA 1, 1.65 m".into(), sparse));
+    out
 }
 
 #[test]
