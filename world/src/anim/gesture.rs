@@ -33,6 +33,8 @@ pub fn arm_parts(side: Side) -> [Part; 4] {
 }
 
 /// A hand's rest direction (wrist to hand tip) and palm normal, body frame.
+/// The palm faces the body's midline (a hanging arm's palm faces the
+/// thigh); a hand held out sideways at rest (a T-pose) has it face down.
 fn hand_rest(rig: &Rig, side: Side) -> (Vec3, Vec3) {
     let [_, el, wr, tip] = Part::arm(side);
     let dir = if rig.has(tip) {
@@ -40,7 +42,15 @@ fn hand_rest(rig: &Rig, side: Side) -> (Vec3, Vec3) {
     } else {
         (rig.rest(wr) - rig.rest(el)).normalize_or(-Vec3::Y) * (0.1 * rig.measures.leg_length)
     };
-    (dir, Vec3::X * -side_sign(side))
+    let d = dir.normalize_or(-Vec3::Y);
+    let inward = Vec3::X * -side_sign(side);
+    let n = inward - d * inward.dot(d);
+    let n = if n.length() > 0.3 {
+        n.normalize()
+    } else {
+        (-Vec3::Y - d * -d.y).normalize_or(Vec3::Z)
+    };
+    (dir, n)
 }
 
 /// The palm's centre relative to the wrist at rest: 45% along the hand and

@@ -139,6 +139,15 @@ fn press_reaches_and_point_aims_within_a_centimetre() {
                 r.measurements.notes
             );
             assert!(r.measurements.foot_slide_mm_max <= 2.0);
+            // The palm lies against the wall (which faces −Z).
+            let w = r.rig.world(r.poses.last().expect("poses"));
+            let side = if target.x > 0.0 {
+                crate::body::Side::Left
+            } else {
+                crate::body::Side::Right
+            };
+            let (_, n) = super::gesture::palm(&r.rig, &w, side);
+            assert!(n.dot(Vec3::Z) > 0.99, "{name}: palm normal {n}");
         }
         for target in [
             Vec3::new(-1.0, 2.0, 3.0),
@@ -429,4 +438,77 @@ fn rendered_bvh_reads_back_with_our_reader() {
             assert!((got[j] - w.pos(p)).length() < 2e-4, "frame {f} {p:?}");
         }
     }
+}
+
+#[test]
+fn a_curving_walk_and_a_stop_keep_the_feet_planted() {
+    let body = reference_body(1.75);
+    let mut ch = super::Character::new(body).expect("character");
+    let rig = ch.rig().clone();
+    // A left-hand curve: 1.2 m/s turning 30°/s (a circle of 2.3 m radius),
+    // the velocity following the heading.
+    ch.turn(30f32.to_radians()).expect("turn");
+    let mut worlds = Vec::new();
+    for f in 0..(12 * 60) {
+        let h = ch.locomotion().heading;
+        let v = if f < 8 * 60 { 1.2 } else { 0.0 };
+        if f == 8 * 60 {
+            ch.turn(0.0).expect("stop turning");
+        }
+        ch.walk(crate::state::yaw_quat(h) * Vec3::Z * v)
+            .expect("walk");
+        let p = ch.advance(1.0 / 60.0);
+        worlds.push(rig.world(&p));
+    }
+    let m = super::measure::feet(&rig, &worlds, 1.0 / 60.0);
+    assert!(m.foot_slide_mm_max <= 2.0, "slide {}", m.foot_slide_mm_max);
+    assert!(m.foot_below_floor_mm_max <= 1.0);
+    // Stopped and settled: both feet under the hips, facing ahead.
+    assert!(ch.locomotion().settled(&rig), "not settled after stopping");
+    let w = worlds.last().expect("frames");
+    let heading = ch.locomotion().heading;
+    for ankle in [Part::LAnkle, Part::RAnkle] {
+        let yaw = crate::state::heading_of(w.rot(ankle));
+        assert!(crate::bvh::wrap_pi(yaw - heading).abs() < 0.06);
+    }
+    // It went round: 8 s at 30°/s is 240°.
+    assert!(
+        (heading.to_degrees() - 240.0).abs() < 2.0,
+        "{}",
+        heading.to_degrees()
+    );
+}
+
+#[test]
+fn a_t_pose_body_presses_and_points_as_well() {
+    // Arms held out sideways at rest, as some avatar files have them.
+    let mut body = reference_body(1.75);
+    for side in [crate::body::Side::Left, crate::body::Side::Right] {
+        let [sh, el, wr, tip] = Part::arm(side);
+        let s = body.rest[&sh];
+        let out = Vec3::X * s.x.signum();
+        body.rest.insert(el, s + out * 0.33);
+        body.rest.insert(wr, s + out * 0.585);
+        body.rest.insert(tip, s + out * 0.775);
+    }
+    let rig = super::Rig::new(body.clone()).expect("rig");
+    let sh = rig.rest(Part::RShoulder);
+    let spec = Spec {
+        motion: Motion::Press,
+        target: Some(sh + Vec3::new(0.0, 0.0, 0.45)),
+        ..Spec::default()
+    };
+    let r = render::render(body.clone(), &spec).expect("press");
+    assert!(r.measurements.target_error_m.expect("error") <= 0.01);
+    // The palm faces the wall (its normal against the surface's).
+    let w = r.rig.world(r.poses.last().expect("poses"));
+    let (_, n) = super::gesture::palm(&r.rig, &w, crate::body::Side::Right);
+    assert!(n.dot(Vec3::Z) > 0.99, "palm normal {n}");
+    let spec = Spec {
+        motion: Motion::Point,
+        target: Some(Vec3::new(-1.0, 2.0, 3.0)),
+        ..Spec::default()
+    };
+    let r = render::render(body, &spec).expect("point");
+    assert!(r.measurements.target_error_m.expect("error") <= 0.01);
 }
