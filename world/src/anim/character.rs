@@ -430,14 +430,26 @@ impl Character {
             };
             let parts = gesture::arm_parts(g.side);
             let w = g.weight();
+            // Fading in: straight from what the arm was doing to the
+            // gesture (one slerp, so it cannot swing the long way round);
+            // after that, the gesture over the base by its weight.
+            let mut from_last = None;
             if let Some((side, from, t)) = &mut self.arm_from {
                 *t += dt;
                 if *side == g.side && *t < FADE {
-                    pose.overlay(from, &parts, 1.0 - smooth(*t / FADE));
+                    from_last = Some((*from, smooth(*t / FADE)));
                 }
             }
-            pose.overlay(&target, &parts, w);
-            let full = w >= 1.0;
+            match from_last {
+                Some((mut from, s)) => {
+                    from.overlay(&target, &parts, s);
+                    for p in parts {
+                        pose.set(p, from.get(p));
+                    }
+                }
+                None => pose.overlay(&target, &parts, w),
+            }
+            let full = w >= 1.0 && from_last.is_none();
             self.beam = if full { beam } else { None };
             self.palm_reached = if full { palm } else { None };
             if g.done() {

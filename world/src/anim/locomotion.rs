@@ -454,8 +454,24 @@ impl Locomotion {
         // A swinging foot that falls short only lifts a little early; a
         // planted one that does would slide, and is reported.
         self.reach_missed = false;
+        let w = rig.world(pose);
         for (i, side) in SIDES.into_iter().enumerate() {
-            let (p, r) = targets[i];
+            let (mut p, r) = targets[i];
+            if self.feet[i].swing.is_some() {
+                // A swinging foot out of a bent leg's reach (just after
+                // toe-off, behind the hip) rises until it is in reach, so
+                // the knee flexes through the swing instead of snapping
+                // straight.
+                let [hip, knee, ankle, _] = Part::leg(side);
+                let reach = 0.96
+                    * ((rig.rest(knee) - rig.rest(hip)).length()
+                        + (rig.rest(ankle) - rig.rest(knee)).length());
+                let h = w.pos(hip);
+                let d = Vec3::new(p.x - h.x, 0.0, p.z - h.z).length();
+                if d < reach {
+                    p.y = p.y.max(h.y - (reach * reach - d * d).sqrt());
+                }
+            }
             let ok = limb::leg_to(rig, pose, side, p, r);
             if !ok && self.feet[i].swing.is_none() {
                 self.reach_missed = true;

@@ -512,3 +512,53 @@ fn a_t_pose_body_presses_and_points_as_well() {
     let r = render::render(body, &spec).expect("point");
     assert!(r.measurements.target_error_m.expect("error") <= 0.01);
 }
+
+#[test]
+fn layers_cross_fade_without_jumps() {
+    // Walk, wave on the way, stop, point, press, release, nod and look:
+    // no joint may jump — turn by more than 20° between two frames at 60
+    // fps (the fastest fades swing an arm at about 800°/s) — nor the pelvis
+    // by more than 5 cm.
+    let mut ch = super::Character::new(reference_body(1.75)).expect("character");
+    let dt = 1.0 / 60.0;
+    let mut last: Option<super::Pose> = None;
+    let mut worst = (0.0f32, 0.0f32);
+    for f in 0..(14 * 60) {
+        match f {
+            0 => ch.walk(Vec3::Z * 1.3).expect("walk"),
+            60 => ch.wave().expect("wave"),
+            150 => ch.walk(Vec3::ZERO).expect("stop"),
+            420 => ch.point(Vec3::new(-2.0, 2.0, 3.0)).expect("point"),
+            510 => ch
+                .press(Vec3::new(-0.2, 1.3, 0.75), Vec3::NEG_Z)
+                .expect("press"),
+            600 => ch.release(),
+            620 => ch.nod().expect("nod"),
+            650 => ch.look(0.6, 0.3).expect("look"),
+            _ => {}
+        }
+        let p = ch.advance(dt);
+        if let Some(q) = last {
+            for i in 0..super::pose::PARTS {
+                let a = p.local[i].angle_between(q.local[i]);
+                if a > 0.2 {
+                    eprintln!(
+                        "frame {f}: {:?} turned {:.1}°",
+                        Part::ALL[i],
+                        a.to_degrees()
+                    );
+                }
+                worst.0 = worst.0.max(a);
+            }
+            worst.0 = worst.0.max(p.root_rot.angle_between(q.root_rot));
+            worst.1 = worst.1.max((p.root_pos - q.root_pos).length());
+        }
+        last = Some(p);
+    }
+    assert!(
+        worst.0 < 20f32.to_radians(),
+        "a joint turned {}° in a frame",
+        worst.0.to_degrees()
+    );
+    assert!(worst.1 < 0.05, "the pelvis jumped {} m", worst.1);
+}
