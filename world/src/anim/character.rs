@@ -77,6 +77,8 @@ pub struct Character {
     look_now: (f32, f32),
     nod_t: Option<f32>,
     last: Pose,
+    /// A chair being walked to, to sit on once there.
+    approach: Option<Chair>,
     beam: Option<(Vec3, Vec3)>,
     palm_reached: Option<(Vec3, bool)>,
 }
@@ -101,6 +103,7 @@ impl Character {
             look_now: (0.0, 0.0),
             nod_t: None,
             last,
+            approach: None,
             beam: None,
             palm_reached: None,
         })
@@ -151,6 +154,7 @@ impl Character {
                 reason: "the velocity is not finite".into(),
             });
         }
+        self.approach = None;
         self.loco.set_velocity(velocity);
         Ok(())
     }
@@ -163,6 +167,7 @@ impl Character {
     pub fn turn(&mut self, rate: f32) -> Result<(), AnimError> {
         self.legs("turn")?;
         self.on_feet("turn")?;
+        self.approach = None;
         self.loco.set_turn_rate(rate);
         Ok(())
     }
@@ -200,6 +205,58 @@ impl Character {
         }
         self.sitting = Some(Sitting::new(&self.rig, *chair));
         Ok(())
+    }
+
+    /// Walk to `chair`'s front, turn to face away from it, and sit: what a
+    /// drone told "sitting on chair X" does from wherever it stands.
+    ///
+    /// # Errors
+    ///
+    /// As [`Character::sit`], except for where the body stands.
+    pub fn go_sit(&mut self, chair: &Chair) -> Result<(), AnimError> {
+        self.legs("sit")?;
+        self.on_feet("sit")?;
+        chair.validate().map_err(|e| AnimError::Refused {
+            motion: "sit",
+            reason: e.to_string(),
+        })?;
+        self.approach = Some(*chair);
+        Ok(())
+    }
+
+    /// Steers toward the chair being approached; sits once there.
+    fn steer(&mut self) {
+        let Some(chair) = self.approach else { return };
+        let plan = sit::plan(&self.rig, &chair);
+        let to = plan.stand_root - self.loco.root;
+        let dist = to.length();
+        let heading = self.loco.heading;
+        let yaw_err = |h: f32| wrap_pi(h - heading);
+        let rate = |err: f32| (3.0 * err).clamp(-1.6, 1.6);
+        if dist > 0.03 {
+            // Walk there, facing the way (backing up if it is close behind),
+            // slowing down on arrival.
+            let speed = (1.2 * dist).min(1.2);
+            let dir = to / dist;
+            let face = if dist < 0.5 {
+                plan.heading
+            } else {
+                dir.x.atan2(dir.z)
+            };
+            self.loco.set_velocity(dir * speed);
+            self.loco.set_turn_rate(rate(yaw_err(face)));
+        } else {
+            self.loco.set_velocity(Vec3::ZERO);
+            let err = yaw_err(plan.heading);
+            self.loco
+                .set_turn_rate(if err.abs() > 0.03 { rate(err) } else { 0.0 });
+            if err.abs() <= 0.05 && self.loco.velocity == Vec3::ZERO {
+                self.loco.set_turn_rate(0.0);
+                if self.loco.settled(&self.rig) && self.sit(&chair).is_ok() {
+                    self.approach = None;
+                }
+            }
+        }
     }
 
     /// Stand up from the chair.
@@ -394,6 +451,7 @@ impl Character {
         } else {
             0.0
         };
+        self.steer();
         let rig = &self.rig;
         let mut pose = rig.rest_pose();
         // Base.

@@ -562,3 +562,40 @@ fn layers_cross_fade_without_jumps() {
     );
     assert!(worst.1 < 0.05, "the pelvis jumped {} m", worst.1);
 }
+
+#[test]
+fn go_sit_walks_to_the_chair_turns_and_sits() {
+    use crate::objects::Chair;
+    let body = reference_body(1.75);
+    for (start, heading) in [
+        (Vec3::new(3.0, 0.0, 2.0), 2.0f32),
+        (Vec3::new(-1.0, 0.0, -3.0), -0.5),
+    ] {
+        let mut ch = super::Character::new(body.clone()).expect("character");
+        ch.place(start, heading);
+        let mut chair = Chair::office(0.47, true);
+        chair.position = Vec3::new(0.5, 0.0, 0.3);
+        chair.orientation = glam::Quat::from_rotation_y(2.5);
+        ch.go_sit(&chair).expect("go sit");
+        let rig = ch.rig().clone();
+        let mut worlds = Vec::new();
+        let mut seated_at = None;
+        for f in 0..(25 * 60) {
+            let p = ch.advance(1.0 / 60.0);
+            worlds.push(rig.world(&p));
+            if seated_at.is_none() && ch.sitting().is_some_and(super::sit::Sitting::seated) {
+                seated_at = Some(f as f32 / 60.0);
+            }
+        }
+        let t = seated_at
+            .unwrap_or_else(|| panic!("from {start}: never sat ({:?})", ch.locomotion().root));
+        eprintln!("from {start}: seated after {t:.1} s");
+        let m = super::measure::feet(&rig, &worlds, 1.0 / 60.0);
+        assert!(m.foot_slide_mm_max <= 2.0, "slide {}", m.foot_slide_mm_max);
+        assert!(m.foot_below_floor_mm_max <= 1.0);
+        let w = worlds.last().expect("frames");
+        let bones = w.pos(Part::Pelvis) + w.rot(Part::Pelvis) * super::sit::seat_bones(&rig);
+        let e = (bones - chair.seat_top_world()).length();
+        assert!(e <= 0.02, "seat bones {e} m off");
+    }
+}
