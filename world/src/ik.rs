@@ -44,8 +44,17 @@ pub fn leg_sagittal(z: f64, y: f64, ab: f64, bc: f64) -> LegAngles {
     let d = d_true.clamp(lo, hi);
     let reached = d_true >= lo - 1e-12 && d_true <= hi + 1e-12;
     let line = if d_true > 0.0 { z.atan2(-y) } else { 0.0 };
-    let alpha = acos_clamped((ab * ab + d * d - bc * bc) / (2.0 * ab * d.max(f64::MIN_POSITIVE)));
-    let beta = acos_clamped((ab * ab + bc * bc - d * d) / (2.0 * ab * bc));
+    // A bone of zero length (a degenerate file) leaves a straight leg.
+    let alpha = if ab * d > 1e-12 {
+        acos_clamped((ab * ab + d * d - bc * bc) / (2.0 * ab * d))
+    } else {
+        0.0
+    };
+    let beta = if ab * bc > 1e-12 {
+        acos_clamped((ab * ab + bc * bc - d * d) / (2.0 * ab * bc))
+    } else {
+        std::f64::consts::PI
+    };
     let hip = line + alpha;
     let knee = std::f64::consts::PI - beta;
     LegAngles {
@@ -100,7 +109,7 @@ pub fn two_bone(root: DVec3, a: f64, b: f64, target: DVec3, pole: DVec3) -> TwoB
     let (lo, hi) = ((a - b).abs(), a + b);
     let reached = d_true >= lo - 1e-12 && d_true <= hi + 1e-12;
     let d = d_true.clamp(lo, hi);
-    let cos_a = if d > 0.0 {
+    let cos_a = if a * d > 1e-12 {
         ((a * a + d * d - b * b) / (2.0 * a * d)).clamp(-1.0, 1.0)
     } else {
         1.0
@@ -108,7 +117,7 @@ pub fn two_bone(root: DVec3, a: f64, b: f64, target: DVec3, pole: DVec3) -> TwoB
     // Heron's form: exactly 0 at both ends of the reach, where
     // √(1 − cos²) would turn rounding into a crooked "straight" limb.
     let area16 = (a + b + d) * (-a + b + d) * (a - b + d) * (a + b - d);
-    let sin_a = if d > 0.0 {
+    let sin_a = if a * d > 1e-12 {
         (area16.max(0.0).sqrt() / (2.0 * a * d)).min(1.0)
     } else {
         0.0
@@ -270,6 +279,28 @@ mod tests {
         assert!(s.mid.is_finite() && s.end.is_finite());
         let p = leg_sagittal(0.0, 0.0, 0.4, 0.4);
         assert!(p.hip.is_finite() && p.knee.is_finite());
+        // Bones of zero length (a degenerate avatar file).
+        for (a, b) in [(0.0, 0.4), (0.4, 0.0), (0.0, 0.0)] {
+            let s = two_bone(DVec3::ZERO, a, b, DVec3::new(0.1, -0.3, 0.2), DVec3::Z);
+            assert!(s.mid.is_finite() && s.end.is_finite(), "{a} {b}: {s:?}");
+            let p = leg_sagittal(0.2, -0.3, a, b);
+            assert!(
+                p.hip.is_finite() && p.knee.is_finite() && p.ankle.is_finite(),
+                "{a} {b}: {p:?}"
+            );
+            let q = bone_rotations(
+                [
+                    DVec3::ZERO,
+                    DVec3::new(0.0, -a, 0.0),
+                    DVec3::new(0.0, -a - b, 0.0),
+                ],
+                DVec3::Z,
+                &s,
+                DVec3::ZERO,
+                DVec3::Z,
+            );
+            assert!(q.0.is_finite() && q.1.is_finite(), "{a} {b}");
+        }
         // Straight down, straight leg.
         let p = leg_sagittal(0.0, -0.8, 0.4, 0.4);
         assert!(p.reached && p.hip.abs() < 1e-6 && p.knee.abs() < 1e-6);

@@ -599,3 +599,65 @@ fn go_sit_walks_to_the_chair_turns_and_sits() {
         assert!(e <= 0.02, "seat bones {e} m off");
     }
 }
+
+mod hostile {
+    use glam::Vec3;
+    use proptest::prelude::*;
+
+    use crate::anim::Character;
+    use crate::anim::reference::reference_body;
+    use crate::body::Part;
+    use crate::objects::Chair;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// Odd bodies (parts missing, joints moved, bones of zero length)
+        /// and any sequence of commands: refusals are fine, panics and
+        /// non-finite poses are not.
+        #[test]
+        fn odd_bodies_and_commands_never_panic_or_go_non_finite(
+            drop in prop::collection::vec(any::<bool>(), 21),
+            jitter in prop::collection::vec(prop::array::uniform3(-0.3f32..0.3), 21),
+            collapse in 0usize..6,
+            cmds in prop::collection::vec((0u8..10, -3.0f32..3.0, -3.0f32..3.0), 1..8),
+        ) {
+            let mut body = reference_body(1.7);
+            for (i, p) in Part::ALL.into_iter().enumerate().skip(1) {
+                if drop[i] {
+                    body.rest.remove(&p);
+                } else if let Some(v) = body.rest.get_mut(&p) {
+                    *v += Vec3::from_array(jitter[i]);
+                }
+            }
+            // One limb bone of zero length.
+            let c = [Part::LKnee, Part::RAnkle, Part::LElbow, Part::RWrist, Part::LAnkle, Part::RKnee][collapse];
+            if let Some(parent) = body.parent(c) {
+                let at = body.rest[&parent];
+                if body.rest.contains_key(&c) {
+                    body.rest.insert(c, at);
+                }
+            }
+            let Ok(mut ch) = Character::new(body) else { return Ok(()); };
+            for (k, a, b) in cmds {
+                let _ = match k {
+                    0 => ch.walk(Vec3::new(a, 0.0, b)),
+                    1 => ch.turn(a),
+                    2 => ch.wave(),
+                    3 => ch.point(Vec3::new(a, 1.0 + b, 2.0)),
+                    4 => ch.press(Vec3::new(a * 0.2, 1.2, 0.4), Vec3::new(0.0, b, -1.0)),
+                    5 => ch.look(a * 0.4, b * 0.4),
+                    6 => ch.nod(),
+                    7 => ch.go_sit(&Chair::office(0.45, a > 0.0)),
+                    8 => ch.stand_up(),
+                    _ => { ch.release(); Ok(()) }
+                };
+                for _ in 0..40 {
+                    let p = ch.advance(1.0 / 30.0);
+                    prop_assert!(p.root_pos.is_finite() && p.root_rot.is_finite());
+                    prop_assert!(p.local.iter().all(|q| q.is_finite()));
+                }
+            }
+        }
+    }
+}
