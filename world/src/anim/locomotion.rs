@@ -18,7 +18,12 @@
 //! The pelvis rises and falls because it must: its height is the highest
 //! that every planted (and landing) foot can still reach with a leg at 98%
 //! of its length, capped at standing height, so it rides highest at
-//! mid-stance and dips in double support, like an inverted pendulum.
+//! mid-stance and dips in double support, like an inverted pendulum. Late
+//! in each stance the heel rises and the foot turns about its ball
+//! (toe-off), which lets the trailing leg reach a little further. There is
+//! no heel strike: feet land flat, so at 2 m/s, where steps are 0.9 m, the
+//! pelvis rides 7–19 cm below standing height (people keep it higher with
+//! the lever of the heel).
 
 use glam::{Quat, Vec3};
 
@@ -44,6 +49,9 @@ const SPOT_STEP: f32 = 0.4;
 struct Swing {
     from: Vec3,
     from_yaw: f32,
+    /// The ankle and the heel-rise pitch at lift-off.
+    from_ankle: Vec3,
+    from_pitch: f32,
     /// Progress 0..1 (for spot steps; the stride phase drives walking ones).
     u: f32,
     /// Landing print and yaw, updated while in flight.
@@ -58,6 +66,8 @@ struct Foot {
     /// The floor point under the ankle (y = 0) while planted.
     print: Vec3,
     yaw: f32,
+    /// Heel rise while planted, rad (the foot turning about its ball).
+    pitch: f32,
     swing: Option<Swing>,
 }
 
@@ -106,6 +116,7 @@ impl Locomotion {
             feet: [Foot {
                 print: Vec3::ZERO,
                 yaw: heading,
+                pitch: 0.0,
                 swing: None,
             }; 2],
             reach_missed: false,
@@ -210,6 +221,27 @@ impl Locomotion {
         (s, 2.0 * t_step)
     }
 
+    /// Heel rise of a planted foot at stance phase `psi`: over the last 30%
+    /// of the stance the heel lifts and the foot turns about its ball, up
+    /// to about 0.3 rad per m/s (toe-off), so the trailing leg reaches
+    /// further and the pelvis need not dip as far.
+    fn roll(&self, psi: f32, duty: f32) -> f32 {
+        let start = 0.7 * duty;
+        let x = ((psi - start) / (duty - start)).clamp(0.0, 1.0);
+        (0.3 * self.velocity.length()).min(0.6) * x * x * (3.0 - 2.0 * x)
+    }
+
+    /// The ankle of a planted foot whose heel has risen by `pitch`: the
+    /// ball stays where it is on the floor.
+    fn planted_ankle(rig: &Rig, side: Side, f: &Foot, pitch: f32) -> (Vec3, Quat) {
+        let ankle_h = rig.rest(Part::leg(side)[2]).y;
+        let ball = rig.sole(side)[1];
+        let flat = yaw_quat(f.yaw);
+        let rot = flat * Quat::from_rotation_x(pitch);
+        let ball_world = f.print + Vec3::Y * ankle_h + flat * ball;
+        (ball_world - rot * ball, rot)
+    }
+
     /// Fraction of the stride a foot is planted: about 0.62 when strolling,
     /// 0.56 at 2 m/s (Perry, "Gait Analysis", 1992: 60% at normal speed).
     fn duty(&self) -> f32 {
@@ -288,9 +320,12 @@ impl Locomotion {
                     let at_rest = (foot.print - to).length() < SETTLE_DIST
                         && wrap_pi(foot.yaw - heading).abs() < SETTLE_YAW;
                     if other_planted && (moving || !at_rest) && psi < duty + 0.1 {
+                        let (from_ankle, _) = Self::planted_ankle(rig, side, foot, foot.pitch);
                         foot.swing = Some(Swing {
                             from: foot.print,
                             from_yaw: foot.yaw,
+                            from_ankle,
+                            from_pitch: foot.pitch,
                             u: 0.0,
                             to,
                             to_yaw: heading,
@@ -307,14 +342,23 @@ impl Locomotion {
                 (Some(s), false) => {
                     foot.print = s.to;
                     foot.yaw = s.to_yaw;
+                    foot.pitch = 0.0;
                     foot.swing = None;
                 }
                 (None, false) => {}
+            }
+            if self.feet[i].swing.is_none() {
+                let r = self.roll(psi.min(duty), duty);
+                self.feet[i].pitch = r;
             }
         }
     }
 
     fn advance_spot(&mut self, rig: &Rig, dt: f32) {
+        // A heel still risen from walking comes down (the ball stays put).
+        for f in &mut self.feet {
+            f.pitch = (f.pitch - 2.0 * dt).max(0.0);
+        }
         let turning = self.turn_rate != 0.0;
         let yaw_tol = if turning { TURN_TWIST } else { SETTLE_YAW };
         for (i, side) in SIDES.into_iter().enumerate() {
@@ -346,9 +390,12 @@ impl Locomotion {
             let side = SIDES[i];
             if self.needs_step(rig, i, side, yaw_tol) {
                 let f = self.feet[i];
+                let (from_ankle, _) = Self::planted_ankle(rig, side, &f, f.pitch);
                 self.feet[i].swing = Some(Swing {
                     from: f.print,
                     from_yaw: f.yaw,
+                    from_ankle,
+                    from_pitch: f.pitch,
                     u: 0.0,
                     to: f.print,
                     to_yaw: f.yaw,
@@ -367,17 +414,24 @@ impl Locomotion {
             let ankle_h = rig.rest(Part::leg(side)[2]).y;
             let f = &self.feet[i];
             out[i] = match f.swing {
-                None => (f.print + Vec3::Y * ankle_h, yaw_quat(f.yaw)),
+                None => Self::planted_ankle(rig, side, f, f.pitch),
                 Some(s) => {
                     // Lift first, travel, then set down: the horizontal move
-                    // runs over the middle 80% of the swing.
-                    let h = ((s.u - 0.1) / 0.8).clamp(0.0, 1.0);
-                    let h = h * h * (3.0 - 2.0 * h);
+                    // runs over the middle 80% of the swing, from where the
+                    // ankle was at toe-off; the foot levels out over the
+                    // first half.
+                    let smooth = |x: f32| {
+                        let x = x.clamp(0.0, 1.0);
+                        x * x * (3.0 - 2.0 * x)
+                    };
+                    let h = smooth((s.u - 0.1) / 0.8);
                     let lift = 0.06 * leg * (std::f32::consts::PI * s.u).sin();
-                    let p = s.from.lerp(s.to, h) + Vec3::Y * (ankle_h + lift);
+                    let start = Vec3::new(s.from_ankle.x, 0.0, s.from_ankle.z);
+                    let base_y = s.from_ankle.y + (ankle_h - s.from_ankle.y) * smooth(s.u / 0.6);
+                    let p = start.lerp(s.to, h) + Vec3::Y * (base_y + lift);
                     let yaw = s.from_yaw + wrap_pi(s.to_yaw - s.from_yaw) * h;
-
-                    (p, yaw_quat(yaw))
+                    let pitch = s.from_pitch * (1.0 - smooth(s.u / 0.5));
+                    (p, yaw_quat(yaw) * Quat::from_rotation_x(pitch))
                 }
             };
         }
@@ -414,7 +468,11 @@ impl Locomotion {
             };
             let f = &self.feet[i];
             let lim = match f.swing {
-                None => limit(f.print, hip_xz),
+                // A planted foot's ankle may have risen with its heel.
+                None => {
+                    let (a, _) = targets[i];
+                    limit(a, hip_xz) + (a.y - ankle_h)
+                }
                 // A swinging foot only asks to be reachable where it will
                 // land (the hip will have moved on by then), its pull
                 // growing as it nears the floor so the pelvis never drops
