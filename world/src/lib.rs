@@ -15,6 +15,7 @@ pub mod ik;
 pub mod objects;
 pub mod reckon;
 pub mod sample;
+pub mod scene;
 pub mod state;
 pub mod testdata;
 

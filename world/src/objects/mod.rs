@@ -1,6 +1,14 @@
 //! Shared objects and their affordances: what an avatar can do with a thing
-//! (sit on a chair; later slideboards and sensors).
+//! (sit on a chair, advance and draw on a slideboard, touch a sensor), and
+//! the rules by which the zone applies intents to them.
 
 pub mod chair;
+pub mod room;
+pub mod slideboard;
 
 pub use chair::{Box3, Chair, ChairError};
+pub use room::{Actor, Applied, Change, Gesture, Intent, Refusal, Room, SlideTo};
+pub use slideboard::{Slide, Slideboard, Stroke};
+
+#[cfg(test)]
+mod rules_tests;

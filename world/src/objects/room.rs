@@ -1,0 +1,567 @@
+//! The zone's contents and their rules: chairs, tables, slideboards and
+//! buttons, who sits where, and every object's version.
+//!
+//! Clients send intents, never state. [`Room::apply`] validates an intent
+//! against the rules — the object exists, the chair is free, the sensor is
+//! in range of the actor's (predicted) position, strokes are bounded — and
+//! applies it, bumping the object's version, or refuses it with a reason a
+//! person can read. The Zone actor calls it in one total order and persists
+//! the result; this module knows no actors and no store.
+
+use std::collections::BTreeMap;
+
+use glam::{Quat, Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::chair::Chair;
+use super::slideboard::{
+    BoardAction, MAX_STROKE_POINTS, MAX_STROKES_PER_SLIDE, STROKE_WIDTH, Slideboard, Stroke,
+};
+use crate::state::AvatarId;
+
+/// A table: a box standing on the floor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Table {
+    pub position: Vec3,
+    pub orientation: Quat,
+    /// Width (x), height (y), depth (z), metres.
+    pub size: Vec3,
+}
+
+/// A free-standing button: a sensor and nothing else.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Button {
+    pub position: Vec3,
+    /// The way its face points (unit).
+    pub normal: Vec3,
+    /// How far away it may be touched (pointed at), metres.
+    pub range_m: f32,
+    pub label: String,
+    /// Times it has been pressed.
+    pub presses: u64,
+}
+
+/// The floor area of the zone, x and z, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    pub min: Vec2,
+    pub max: Vec2,
+    pub floor: f32,
+}
+
+impl Bounds {
+    #[must_use]
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.x >= self.min.x && p.x <= self.max.x && p.z >= self.min.y && p.z <= self.max.y
+    }
+}
+
+/// How far a touched point may lie from a sensor's centre, metres.
+pub const SENSOR_RADIUS_M: f32 = 0.15;
+
+/// Who acts, from where: the avatar's root as the zone predicts it now,
+/// and its arm (for reach).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actor {
+    pub id: AvatarId,
+    pub pos_world: Vec3,
+    pub heading: f32,
+    /// Shoulder height above the avatar's root, metres.
+    pub shoulder_height: f32,
+    /// Shoulder to fingertip, metres.
+    pub reach_m: f32,
+}
+
+impl Actor {
+    /// An actor of average build (shoulders 1.42 m up, 0.72 m of arm).
+    #[must_use]
+    pub fn average(id: AvatarId, pos_world: Vec3, heading: f32) -> Self {
+        Self {
+            id,
+            pos_world,
+            heading,
+            shoulder_height: 1.42,
+            reach_m: 0.72,
+        }
+    }
+
+    #[must_use]
+    pub fn shoulder_world(&self) -> Vec3 {
+        self.pos_world + Vec3::Y * self.shoulder_height
+    }
+}
+
+/// Which slide to show.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SlideTo {
+    Next,
+    Prev,
+    Index(u32),
+}
+
+/// What a client asks of the room.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Intent {
+    Slide {
+        board: String,
+        to: SlideTo,
+    },
+    Stroke {
+        board: String,
+        points: Vec<Vec2>,
+        colour: [u8; 3],
+        width: f32,
+    },
+    ClearStrokes {
+        board: String,
+    },
+    /// Sit on this chair, or on the nearest free one within 3 m.
+    Sit {
+        chair: Option<String>,
+    },
+    Stand,
+    /// Touch a sensor (`board.next`, `board.prev`, `board.clear`, or a
+    /// button's id) at a point, with the surface normal there.
+    Touch {
+        sensor: String,
+        point: Vec3,
+        normal: Vec3,
+    },
+}
+
+/// What an applied intent changed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Change {
+    Slide {
+        board: String,
+        index: u32,
+    },
+    Stroke {
+        board: String,
+        slide: u32,
+        stroke: Stroke,
+    },
+    Cleared {
+        board: String,
+        slide: u32,
+    },
+    Sat {
+        chair: String,
+        who: AvatarId,
+    },
+    Stood {
+        chair: String,
+        who: AvatarId,
+    },
+    Pressed {
+        button: String,
+        presses: u64,
+    },
+}
+
+/// How the actor's avatar shows what it did, for every member's drone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Gesture {
+    /// Within reach: the hand to the point, palm against the normal.
+    Press {
+        point: Vec3,
+        normal: Vec3,
+    },
+    /// In range, out of reach: the arm aims, a beam from the hand to here.
+    Point {
+        target: Vec3,
+    },
+    Sit {
+        chair: String,
+    },
+    Stand {
+        chair: String,
+    },
+}
+
+/// An intent the room applied.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Applied {
+    pub actor: AvatarId,
+    /// The object that changed, and its version after the change.
+    pub object: String,
+    pub version: u64,
+    pub change: Change,
+    pub gesture: Option<Gesture>,
+}
+
+/// Why an intent was refused; the room is unchanged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Refusal {
+    #[error("there is no {kind} called '{id}' in this room")]
+    Unknown { kind: String, id: String },
+    #[error("'{sensor}' is {distance:.1} m away, beyond its range of {range:.1} m; walk closer")]
+    OutOfRange {
+        sensor: String,
+        distance: f32,
+        range: f32,
+    },
+    #[error("the point touched is {off:.2} m from '{sensor}'; touch the sensor itself")]
+    OffSensor { sensor: String, off: f32 },
+    #[error("chair '{chair}' is taken")]
+    Taken { chair: String, by: AvatarId },
+    #[error("already sitting on '{chair}'; stand first")]
+    AlreadySitting { chair: String },
+    #[error("not sitting")]
+    NotSitting,
+    #[error("no free chair within {within_m} m")]
+    NoFreeChair { within_m: f32 },
+    #[error("the board has {count} slides; slide {index} does not exist")]
+    NoSuchSlide { index: u32, count: u32 },
+    #[error("a stroke of {points} points is over the limit of {max}; split it")]
+    StrokeTooLong { points: usize, max: usize },
+    #[error("the slide holds {max} strokes already; clear it first")]
+    TooManyStrokes { max: usize },
+    #[error("bad stroke: {0}")]
+    BadStroke(String),
+    #[error("'{0}' is not a finite number")]
+    NonFinite(String),
+}
+
+/// How far "sit" looks for the nearest free chair, metres.
+pub const SIT_SEARCH_M: f32 = 3.0;
+
+/// Everything in a zone, and its shared state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Room {
+    pub name: String,
+    pub bounds: Bounds,
+    pub chairs: BTreeMap<String, Chair>,
+    pub tables: BTreeMap<String, Table>,
+    pub boards: BTreeMap<String, Slideboard>,
+    pub buttons: BTreeMap<String, Button>,
+    /// Chair → who sits on it.
+    pub seated: BTreeMap<String, AvatarId>,
+    /// Every object's version (0 until it first changes).
+    pub versions: BTreeMap<String, u64>,
+}
+
+/// A sensor, resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sensor {
+    pub id: String,
+    pub position: Vec3,
+    pub normal: Vec3,
+    pub range_m: f32,
+}
+
+fn finite(name: &str, xs: &[f32]) -> Result<(), Refusal> {
+    if xs.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Refusal::NonFinite(name.to_string()))
+    }
+}
+
+impl Room {
+    /// The chair an avatar sits on.
+    #[must_use]
+    pub fn seat_of(&self, who: AvatarId) -> Option<&str> {
+        self.seated
+            .iter()
+            .find(|(_, w)| **w == who)
+            .map(|(c, _)| c.as_str())
+    }
+
+    /// The nearest free chair within `within_m` of `pos` (the paper's open
+    /// problem: finding an object to use among many).
+    #[must_use]
+    pub fn nearest_free_chair(&self, pos: Vec3, within_m: f32) -> Option<&str> {
+        self.chairs
+            .iter()
+            .filter(|(id, _)| !self.seated.contains_key(*id))
+            .map(|(id, c)| (id, flat_distance(c.position, pos)))
+            .filter(|(_, d)| *d <= within_m)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, _)| id.as_str())
+    }
+
+    /// Every sensor in the room.
+    #[must_use]
+    pub fn sensors(&self) -> Vec<Sensor> {
+        let mut out = Vec::new();
+        for (id, b) in &self.boards {
+            for a in BoardAction::ALL {
+                out.push(Sensor {
+                    id: format!("{id}.{}", a.name()),
+                    position: b.button_world(a),
+                    normal: b.normal_world(),
+                    range_m: b.button_range,
+                });
+            }
+        }
+        for (id, b) in &self.buttons {
+            out.push(Sensor {
+                id: id.clone(),
+                position: b.position,
+                normal: b.normal,
+                range_m: b.range_m,
+            });
+        }
+        out
+    }
+
+    #[must_use]
+    pub fn sensor(&self, id: &str) -> Option<Sensor> {
+        self.sensors().into_iter().find(|s| s.id == id)
+    }
+
+    /// Sensors an actor can press from where it stands (within arm's reach).
+    #[must_use]
+    pub fn sensors_within_reach(&self, actor: &Actor) -> Vec<Sensor> {
+        self.sensors()
+            .into_iter()
+            .filter(|s| (s.position - actor.shoulder_world()).length() <= actor.reach_m)
+            .collect()
+    }
+
+    fn bump(&mut self, object: &str) -> u64 {
+        let v = self.versions.entry(object.to_string()).or_insert(0);
+        *v += 1;
+        *v
+    }
+
+    fn board_mut(&mut self, id: &str) -> Result<&mut Slideboard, Refusal> {
+        self.boards.get_mut(id).ok_or_else(|| Refusal::Unknown {
+            kind: "slideboard".into(),
+            id: id.to_string(),
+        })
+    }
+
+    /// Validates and applies one intent by `actor`.
+    pub fn apply(&mut self, actor: &Actor, intent: &Intent) -> Result<Applied, Refusal> {
+        let (object, change, gesture) = match intent {
+            Intent::Slide { board, to } => (board.clone(), self.slide(board, *to)?, None),
+            Intent::Stroke {
+                board,
+                points,
+                colour,
+                width,
+            } => {
+                let stroke = Stroke {
+                    author: actor.id,
+                    points: points.clone(),
+                    colour: *colour,
+                    width: *width,
+                };
+                (board.clone(), self.stroke(board, stroke)?, None)
+            }
+            Intent::ClearStrokes { board } => (board.clone(), self.clear(board)?, None),
+            Intent::Sit { chair } => {
+                if let Some(on) = self.seat_of(actor.id) {
+                    return Err(Refusal::AlreadySitting { chair: on.into() });
+                }
+                let chair = match chair {
+                    Some(c) => {
+                        if !self.chairs.contains_key(c) {
+                            return Err(Refusal::Unknown {
+                                kind: "chair".into(),
+                                id: c.clone(),
+                            });
+                        }
+                        c.clone()
+                    }
+                    None => self
+                        .nearest_free_chair(actor.pos_world, SIT_SEARCH_M)
+                        .ok_or(Refusal::NoFreeChair {
+                            within_m: SIT_SEARCH_M,
+                        })?
+                        .to_string(),
+                };
+                if let Some(by) = self.seated.get(&chair) {
+                    return Err(Refusal::Taken { chair, by: *by });
+                }
+                self.seated.insert(chair.clone(), actor.id);
+                let gesture = Gesture::Sit {
+                    chair: chair.clone(),
+                };
+                let change = Change::Sat {
+                    chair: chair.clone(),
+                    who: actor.id,
+                };
+                (chair, change, Some(gesture))
+            }
+            Intent::Stand => {
+                let chair = self
+                    .seat_of(actor.id)
+                    .ok_or(Refusal::NotSitting)?
+                    .to_string();
+                self.seated.remove(&chair);
+                let change = Change::Stood {
+                    chair: chair.clone(),
+                    who: actor.id,
+                };
+                let gesture = Gesture::Stand {
+                    chair: chair.clone(),
+                };
+                (chair, change, Some(gesture))
+            }
+            Intent::Touch {
+                sensor,
+                point,
+                normal,
+            } => self.touch(actor, sensor, *point, *normal)?,
+        };
+        let version = self.bump(&object);
+        Ok(Applied {
+            actor: actor.id,
+            object,
+            version,
+            change,
+            gesture,
+        })
+    }
+
+    fn slide(&mut self, board: &str, to: SlideTo) -> Result<Change, Refusal> {
+        let b = self.board_mut(board)?;
+        let count = b.slide_count();
+        let index = match to {
+            SlideTo::Next => (b.current + 1).min(count.saturating_sub(1)),
+            SlideTo::Prev => b.current.saturating_sub(1),
+            SlideTo::Index(i) if (i as usize) < count => i as usize,
+            SlideTo::Index(index) => {
+                return Err(Refusal::NoSuchSlide {
+                    index,
+                    count: count as u32,
+                });
+            }
+        };
+        b.current = index;
+        Ok(Change::Slide {
+            board: board.to_string(),
+            index: index as u32,
+        })
+    }
+
+    fn stroke(&mut self, board: &str, stroke: Stroke) -> Result<Change, Refusal> {
+        if stroke.points.len() > MAX_STROKE_POINTS {
+            return Err(Refusal::StrokeTooLong {
+                points: stroke.points.len(),
+                max: MAX_STROKE_POINTS,
+            });
+        }
+        if stroke.points.len() < 2 {
+            return Err(Refusal::BadStroke(
+                "a stroke needs at least two points".into(),
+            ));
+        }
+        let flat: Vec<f32> = stroke.points.iter().flat_map(|p| [p.x, p.y]).collect();
+        finite("stroke points", &flat)?;
+        finite("stroke width", &[stroke.width])?;
+        if flat.iter().any(|x| !(0.0..=1.0).contains(x)) {
+            return Err(Refusal::BadStroke(
+                "points are board coordinates, each between 0 and 1".into(),
+            ));
+        }
+        if !STROKE_WIDTH.contains(&stroke.width) {
+            return Err(Refusal::BadStroke(format!(
+                "width {} is outside {}..{}",
+                stroke.width,
+                STROKE_WIDTH.start(),
+                STROKE_WIDTH.end()
+            )));
+        }
+        let b = self.board_mut(board)?;
+        let slide = b.current;
+        let strokes = &mut b.strokes[slide];
+        if strokes.len() >= MAX_STROKES_PER_SLIDE {
+            return Err(Refusal::TooManyStrokes {
+                max: MAX_STROKES_PER_SLIDE,
+            });
+        }
+        strokes.push(stroke.clone());
+        Ok(Change::Stroke {
+            board: board.to_string(),
+            slide: slide as u32,
+            stroke,
+        })
+    }
+
+    fn clear(&mut self, board: &str) -> Result<Change, Refusal> {
+        let b = self.board_mut(board)?;
+        let slide = b.current;
+        b.strokes[slide].clear();
+        Ok(Change::Cleared {
+            board: board.to_string(),
+            slide: slide as u32,
+        })
+    }
+
+    fn touch(
+        &mut self,
+        actor: &Actor,
+        sensor: &str,
+        point: Vec3,
+        normal: Vec3,
+    ) -> Result<(String, Change, Option<Gesture>), Refusal> {
+        finite("touch point", &point.to_array())?;
+        finite("touch normal", &normal.to_array())?;
+        let s = self.sensor(sensor).ok_or_else(|| Refusal::Unknown {
+            kind: "sensor".into(),
+            id: sensor.to_string(),
+        })?;
+        let off = (point - s.position).length();
+        if off > SENSOR_RADIUS_M {
+            return Err(Refusal::OffSensor {
+                sensor: sensor.to_string(),
+                off,
+            });
+        }
+        let distance = (point - actor.shoulder_world()).length();
+        let gesture = if distance <= actor.reach_m {
+            Gesture::Press {
+                point,
+                normal: normal.try_normalize().unwrap_or(s.normal),
+            }
+        } else if flat_distance(point, actor.pos_world) <= s.range_m {
+            Gesture::Point { target: point }
+        } else {
+            return Err(Refusal::OutOfRange {
+                sensor: sensor.to_string(),
+                distance: flat_distance(point, actor.pos_world),
+                range: s.range_m,
+            });
+        };
+        let (object, change) = match sensor.split_once('.') {
+            Some((board, action)) if self.boards.contains_key(board) => {
+                let change = match action {
+                    "next" => self.slide(board, SlideTo::Next)?,
+                    "prev" => self.slide(board, SlideTo::Prev)?,
+                    _ => self.clear(board)?,
+                };
+                (board.to_string(), change)
+            }
+            _ => {
+                let b = self
+                    .buttons
+                    .get_mut(sensor)
+                    .ok_or_else(|| Refusal::Unknown {
+                        kind: "sensor".into(),
+                        id: sensor.to_string(),
+                    })?;
+                b.presses += 1;
+                let change = Change::Pressed {
+                    button: sensor.to_string(),
+                    presses: b.presses,
+                };
+                (sensor.to_string(), change)
+            }
+        };
+        Ok((object, change, Some(gesture)))
+    }
+}
+
+fn flat_distance(a: Vec3, b: Vec3) -> f32 {
+    Vec2::new(a.x - b.x, a.z - b.z).length()
+}

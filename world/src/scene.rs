@@ -1,0 +1,330 @@
+//! The world file (TOML): a zone's bounds and the objects in it, and the
+//! built-in conference room.
+//!
+//! A bad file is refused with the file, the line and what is wrong, before
+//! a host starts serving. Format (all optional but the name):
+//!
+//! ```toml
+//! name = "Room"
+//! [bounds]            # min = [x, z], max = [x, z], floor = y
+//! [[chair]]           # id, position, heading_deg, scale, seat_height, arms
+//! [[table]]           # id, position, heading_deg, size = [w, h, d]
+//! [[slideboard]]      # id, position, heading_deg, size = [w, h], bottom, button_range
+//! [[slideboard.slide]]# title, bullets = [...], image
+//! [[button]]          # id, position, normal, range, label
+//! ```
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+
+use glam::{Quat, Vec2, Vec3};
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::objects::chair::Chair;
+use crate::objects::room::{Bounds, Button, Room, Table};
+use crate::objects::slideboard::{Slide, Slideboard};
+
+/// The conference room a host serves when given no world file.
+pub const CONFERENCE_ROOM: &str = include_str!("../assets/conference_room.toml");
+
+/// A world file that cannot be used: where, and what is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}{}: {message}", .line.map(|l| format!(":{l}")).unwrap_or_default())]
+pub struct SceneError {
+    pub file: String,
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileRoom {
+    name: String,
+    #[serde(default)]
+    bounds: Option<FileBounds>,
+    #[serde(default)]
+    chair: Vec<FileChair>,
+    #[serde(default)]
+    table: Vec<FileTable>,
+    #[serde(default)]
+    slideboard: Vec<FileBoard>,
+    #[serde(default)]
+    button: Vec<FileButton>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileBounds {
+    min: [f32; 2],
+    max: [f32; 2],
+    #[serde(default)]
+    floor: f32,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileChair {
+    id: Spanned<String>,
+    position: [f32; 3],
+    #[serde(default)]
+    heading_deg: f32,
+    #[serde(default = "one")]
+    scale: f32,
+    #[serde(default = "seat_height")]
+    seat_height: f32,
+    #[serde(default = "yes")]
+    arms: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileTable {
+    id: Spanned<String>,
+    position: [f32; 3],
+    #[serde(default)]
+    heading_deg: f32,
+    size: [f32; 3],
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileBoard {
+    id: Spanned<String>,
+    position: [f32; 3],
+    #[serde(default)]
+    heading_deg: f32,
+    size: [f32; 2],
+    #[serde(default = "board_bottom")]
+    bottom: f32,
+    #[serde(default = "board_range")]
+    button_range: f32,
+    #[serde(default)]
+    slide: Vec<Slide>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileButton {
+    id: Spanned<String>,
+    position: [f32; 3],
+    normal: [f32; 3],
+    range: f32,
+    #[serde(default)]
+    label: String,
+}
+
+fn one() -> f32 {
+    1.0
+}
+fn yes() -> bool {
+    true
+}
+fn seat_height() -> f32 {
+    0.45
+}
+fn board_bottom() -> f32 {
+    0.8
+}
+fn board_range() -> f32 {
+    6.0
+}
+
+fn line_of(text: &str, span: Range<usize>) -> usize {
+    text[..span.start.min(text.len())].matches('\n').count() + 1
+}
+
+/// Parses a world file's text; `file` names it in errors.
+pub fn parse(text: &str, file: &str) -> Result<Room, SceneError> {
+    let raw: FileRoom = toml::from_str(text).map_err(|e| SceneError {
+        file: file.to_string(),
+        line: e.span().map(|s| line_of(text, s)),
+        message: e.message().to_string(),
+    })?;
+    let err = |span: Option<Range<usize>>, message: String| SceneError {
+        file: file.to_string(),
+        line: span.map(|s| line_of(text, s)),
+        message,
+    };
+    let bounds = raw.bounds.map_or(
+        Bounds {
+            min: Vec2::splat(-10.0),
+            max: Vec2::splat(10.0),
+            floor: 0.0,
+        },
+        |b| Bounds {
+            min: Vec2::from(b.min),
+            max: Vec2::from(b.max),
+            floor: b.floor,
+        },
+    );
+    if !(bounds.min.x < bounds.max.x && bounds.min.y < bounds.max.y) {
+        return Err(err(
+            None,
+            "bounds: min must be below max on both axes".into(),
+        ));
+    }
+    let mut ids: BTreeMap<String, Range<usize>> = BTreeMap::new();
+    let mut claim = |id: &Spanned<String>| -> Result<String, SceneError> {
+        let name = id.get_ref().clone();
+        if name.is_empty() || name.contains('.') || name.chars().any(char::is_whitespace) {
+            return Err(err(
+                Some(id.span()),
+                format!("id '{name}' must be a non-empty word without dots or spaces"),
+            ));
+        }
+        if let Some(first) = ids.get(&name) {
+            return Err(err(
+                Some(id.span()),
+                format!(
+                    "id '{name}' is used twice (first on line {})",
+                    line_of(text, first.clone())
+                ),
+            ));
+        }
+        ids.insert(name.clone(), id.span());
+        Ok(name)
+    };
+    let inside = |what: &str, id: &Spanned<String>, p: [f32; 3]| -> Result<Vec3, SceneError> {
+        let v = Vec3::from(p);
+        if !v.is_finite() {
+            return Err(err(
+                Some(id.span()),
+                format!("{what} '{}' has a non-finite position", id.get_ref()),
+            ));
+        }
+        if !bounds.contains(v) {
+            return Err(err(
+                Some(id.span()),
+                format!(
+                    "{what} '{}' at {v} lies outside the room's bounds",
+                    id.get_ref()
+                ),
+            ));
+        }
+        Ok(v)
+    };
+    let yaw = |deg: f32| Quat::from_rotation_y(deg.to_radians());
+
+    let mut room = Room {
+        name: raw.name,
+        bounds,
+        chairs: BTreeMap::new(),
+        tables: BTreeMap::new(),
+        boards: BTreeMap::new(),
+        buttons: BTreeMap::new(),
+        seated: BTreeMap::new(),
+        versions: BTreeMap::new(),
+    };
+    for c in raw.chair {
+        let position = inside("chair", &c.id, c.position)?;
+        let id = claim(&c.id)?;
+        if !(0.2..=1.0).contains(&c.seat_height) {
+            return Err(err(
+                Some(c.id.span()),
+                format!(
+                    "chair '{id}': seat_height {} m is not between 0.2 and 1.0",
+                    c.seat_height
+                ),
+            ));
+        }
+        let mut chair = Chair::office(c.seat_height, c.arms);
+        chair.position = position;
+        chair.orientation = yaw(c.heading_deg);
+        chair.scale = c.scale;
+        chair
+            .validate()
+            .map_err(|e| err(Some(c.id.span()), format!("chair '{id}': {e}")))?;
+        room.chairs.insert(id, chair);
+    }
+    for t in raw.table {
+        let position = inside("table", &t.id, t.position)?;
+        let id = claim(&t.id)?;
+        if t.size.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+            return Err(err(
+                Some(t.id.span()),
+                format!("table '{id}': sizes must be positive"),
+            ));
+        }
+        room.tables.insert(
+            id,
+            Table {
+                position,
+                orientation: yaw(t.heading_deg),
+                size: Vec3::from(t.size),
+            },
+        );
+    }
+    for b in raw.slideboard {
+        let position = inside("slideboard", &b.id, b.position)?;
+        let id = claim(&b.id)?;
+        if b.slide.is_empty() {
+            return Err(err(
+                Some(b.id.span()),
+                format!("slideboard '{id}' has no slides; add [[slideboard.slide]] tables"),
+            ));
+        }
+        if b.size.iter().any(|x| !(x.is_finite() && *x > 0.0))
+            || !(b.button_range.is_finite() && b.button_range > 0.0)
+        {
+            return Err(err(
+                Some(b.id.span()),
+                format!("slideboard '{id}': size and button_range must be positive"),
+            ));
+        }
+        let mut board = Slideboard::new(
+            position,
+            yaw(b.heading_deg),
+            Vec2::from(b.size),
+            b.bottom,
+            b.slide,
+        );
+        board.button_range = b.button_range;
+        room.boards.insert(id, board);
+    }
+    for b in raw.button {
+        let position = inside("button", &b.id, b.position)?;
+        let id = claim(&b.id)?;
+        let normal = Vec3::from(b.normal).try_normalize().ok_or_else(|| {
+            err(
+                Some(b.id.span()),
+                format!("button '{id}': normal must be a non-zero vector"),
+            )
+        })?;
+        if !(b.range.is_finite() && b.range > 0.0) {
+            return Err(err(
+                Some(b.id.span()),
+                format!("button '{id}': range must be positive"),
+            ));
+        }
+        room.buttons.insert(
+            id,
+            Button {
+                position,
+                normal,
+                range_m: b.range,
+                label: b.label,
+                presses: 0,
+            },
+        );
+    }
+    Ok(room)
+}
+
+/// Reads a world file.
+pub fn load(path: &std::path::Path) -> Result<Room, SceneError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+        file: file.clone(),
+        line: None,
+        message: format!("cannot read it: {e}"),
+    })?;
+    parse(&text, &file)
+}
+
+/// The built-in conference room.
+#[must_use]
+pub fn conference_room() -> Room {
+    // The asset is ours and tested; a failure here is a build defect.
+    parse(CONFERENCE_ROOM, "conference_room.toml").expect("the built-in room parses")
+}
