@@ -11,6 +11,7 @@ pub mod anim;
 pub mod body;
 pub mod bvh;
 pub mod drive;
+pub mod hanim;
 pub mod ik;
 pub mod reckon;
 pub mod sample;

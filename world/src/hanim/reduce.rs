@@ -1,0 +1,785 @@
+//! From a scene graph to an [`Avatar`]: find the first humanoid, walk its
+//! skeleton into joints, sites and viewpoints at rest, put it in the avatar
+//! frame (facing +Z, Y up, soles on y = 0), choose the joint that serves
+//! each [`Part`], and find the eye height.
+//!
+//! Rest positions come from each Joint's `center`, offset by its own and
+//! its ancestors' `translation` (files place joints either way); a Joint's
+//! `rotation` is a pose, not the rest shape (JoeHAnimKick's joints are
+//! rotated into a kick), so it is left out, with a warning. Plain
+//! Transforms between joints are structure and apply in full.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+use glam::{Affine3A, Mat3, Vec3};
+
+use super::names::{self, candidates, normalise, side_of, swap_side};
+use super::scene::{Node, NodeRef, Protos, Scene};
+use super::{Avatar, Format, Humanoid, Joint, LoadError, Site, View};
+use crate::body::{Body, EyeSource, Part};
+
+/// More joints and sites than this is not a human skeleton.
+pub const MAX_JOINTS: usize = 4096;
+
+/// Standing heights accepted, metres (children to giants; the real files
+/// are 1.4–2.1 m).
+pub const MIN_HEIGHT_M: f32 = 0.3;
+pub const MAX_HEIGHT_M: f32 = 4.0;
+
+// Anthropometric ratios to standing height H (Winter, "Biomechanics and
+// Motor Control of Human Movement", segment-length figure after Drillis and
+// Contini): eyes 0.936 H, hip joint about 0.53 H, ankle 0.039 H, hand
+// (wrist to fingertip) 0.108 H. The eyes sit about 2% above the skullbase
+// joint (Joe's eyeball joints: 1.8%).
+const EYE_OVER_SKULLBASE: f32 = 1.02;
+const EYE_RATIO: f32 = 0.936;
+const HIP_RATIO: f32 = 0.53;
+const ANKLE_RATIO: f32 = 0.039;
+const HAND_RATIO: f32 = 0.108;
+/// Ankle to the ball of the foot, horizontally.
+const BALL_RATIO: f32 = 0.065;
+
+fn kind_base(kind: &str) -> &str {
+    kind.strip_prefix("HAnim").unwrap_or(kind)
+}
+
+struct RawJoint {
+    name: Option<String>,
+    def: Option<String>,
+    parent: Option<usize>,
+    pos: Vec3,
+    line: u32,
+}
+
+struct RawSite {
+    name: String,
+    def: Option<String>,
+    joint: Option<usize>,
+    pos: Vec3,
+}
+
+struct Walk<'a> {
+    protos: &'a Protos,
+    joints: Vec<RawJoint>,
+    sites: Vec<RawSite>,
+    views: Vec<View>,
+    visited: HashSet<*const Node>,
+    posed: Vec<String>,
+    placeholders: usize,
+}
+
+impl Walk<'_> {
+    fn count(&self) -> Result<(), LoadError> {
+        if self.joints.len() + self.sites.len() > MAX_JOINTS {
+            return Err(LoadError::TooManyJoints { limit: MAX_JOINTS });
+        }
+        Ok(())
+    }
+
+    fn walk(
+        &mut self,
+        n: &NodeRef,
+        frame: Affine3A,
+        joint: Option<usize>,
+    ) -> Result<(), LoadError> {
+        // A node reached twice through USE is read once: that keeps the walk
+        // linear however the file shares nodes.
+        if !self.visited.insert(std::rc::Rc::as_ptr(n)) {
+            return Ok(());
+        }
+        let p = self.protos;
+        match kind_base(&n.kind) {
+            "Joint" => {
+                if n.is_empty() {
+                    self.placeholders += 1;
+                    return Ok(());
+                }
+                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
+                let c = n.vec3(p, "center")?.unwrap_or(Vec3::ZERO);
+                let jframe = frame * Affine3A::from_translation(t);
+                let name = n.string(p, "name").filter(|s| !s.trim().is_empty());
+                if let Some(r) = n.rotation(p, "rotation")?
+                    && r.to_axis_angle().1.abs() > 1e-3
+                {
+                    self.posed
+                        .push(name.clone().or(n.def.clone()).unwrap_or_default());
+                }
+                self.joints.push(RawJoint {
+                    name,
+                    def: n.def.clone(),
+                    parent: joint,
+                    pos: jframe.transform_point3(c),
+                    line: n.line,
+                });
+                self.count()?;
+                let me = Some(self.joints.len() - 1);
+                for (_, c) in n.all_children() {
+                    self.walk(c, jframe, me)?;
+                }
+            }
+            "Site" => {
+                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
+                let name = n
+                    .string(p, "name")
+                    .filter(|s| !s.trim().is_empty())
+                    .or(n.def.clone())
+                    .unwrap_or_default();
+                self.sites.push(RawSite {
+                    name,
+                    def: n.def.clone(),
+                    joint,
+                    pos: frame.transform_point3(t),
+                });
+                self.count()?;
+                let sframe = frame * n.transform(p)?;
+                for (_, c) in n.all_children() {
+                    self.walk(c, sframe, joint)?;
+                }
+            }
+            "Viewpoint" => {
+                let pos = n.vec3(p, "position")?.unwrap_or(Vec3::new(0.0, 0.0, 10.0));
+                self.views.push(View {
+                    def: n.def.clone(),
+                    description: n.string(p, "description").unwrap_or_default(),
+                    rest: frame.transform_point3(pos),
+                });
+            }
+            // Another humanoid inside this one, or morph targets: not ours.
+            "Humanoid" | "Displacer" => {}
+            kind => {
+                let f = if kind == "Transform" {
+                    frame * n.transform(p)?
+                } else {
+                    frame
+                };
+                for (_, c) in n.all_children() {
+                    self.walk(c, f, joint)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The first humanoid in document order, and how many empty placeholder
+/// `Joint {}` nodes the file holds anywhere.
+fn find_humanoid(scene: &Scene) -> (Option<NodeRef>, usize) {
+    let mut seen = HashSet::new();
+    let mut stack: Vec<NodeRef> = scene.roots.iter().rev().cloned().collect();
+    let mut found = None;
+    let mut empty = 0;
+    while let Some(n) = stack.pop() {
+        if !seen.insert(std::rc::Rc::as_ptr(&n)) {
+            continue;
+        }
+        match kind_base(&n.kind) {
+            "Humanoid" if found.is_none() => found = Some(n.clone()),
+            "Joint" if n.is_empty() => empty += 1,
+            _ => {}
+        }
+        let kids: Vec<NodeRef> = n.all_children().map(|(_, c)| c.clone()).collect();
+        stack.extend(kids.into_iter().rev());
+    }
+    (found, empty)
+}
+
+fn fmt_v(v: Vec3) -> String {
+    format!("({:.3}, {:.3}, {:.3})", v.x, v.y, v.z)
+}
+
+fn mean(v: &[Vec3]) -> Option<Vec3> {
+    if v.is_empty() {
+        None
+    } else {
+        Some(v.iter().copied().sum::<Vec3>() / v.len() as f32)
+    }
+}
+
+/// Parses the paper's `eyeHeight=x` info string.
+fn info_eye_height(info: &[String]) -> Option<(f32, String)> {
+    info.iter().find_map(|s| {
+        let (k, v) = s.split_once('=')?;
+        if k.trim().eq_ignore_ascii_case("eyeheight") {
+            Some((v.trim().parse::<f32>().unwrap_or(f32::NAN), s.clone()))
+        } else {
+            None
+        }
+    })
+}
+
+pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<Avatar, LoadError> {
+    let (found, placeholders_in_file) = find_humanoid(scene);
+    let h = found.ok_or_else(|| LoadError::NoHumanoid {
+        format: format.to_string(),
+    })?;
+    let p = &scene.protos;
+    let mut warnings = Vec::new();
+
+    let mut w = Walk {
+        protos: p,
+        joints: Vec::new(),
+        sites: Vec::new(),
+        views: Vec::new(),
+        visited: HashSet::new(),
+        posed: Vec::new(),
+        placeholders: 0,
+    };
+    w.visited.insert(std::rc::Rc::as_ptr(&h));
+    // The skeleton first (H-Anim 1 `humanoidBody`, H-Anim 2 `skeleton`, X3D
+    // children), then the lists, whose entries are mostly USEs of the
+    // skeleton's nodes; a joint only listed there becomes a root.
+    for field in [
+        "humanoidBody",
+        "skeleton",
+        "children",
+        "viewpoints",
+        "sites",
+        "joints",
+        "segments",
+    ] {
+        for c in h.nodes(p, field) {
+            w.walk(c, Affine3A::IDENTITY, None)?;
+        }
+    }
+    let hname = h
+        .string(p, "name")
+        .filter(|s| !s.is_empty())
+        .or(h.def.clone())
+        .unwrap_or_else(|| name_hint.to_string());
+    if w.joints.is_empty() {
+        return Err(LoadError::NoJoints {
+            name: hname,
+            line: h.line,
+        });
+    }
+    if placeholders_in_file > 0 {
+        warnings.push(format!(
+            "{placeholders_in_file} empty placeholder Joint nodes (no name, no centre) are ignored"
+        ));
+    }
+    if !w.posed.is_empty() {
+        warnings.push(format!(
+            "{} joints are rotated (the file is posed: {}); the rest pose is taken from the joint \
+             centres, without those rotations",
+            w.posed.len(),
+            w.posed
+                .iter()
+                .take(6)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
+                + if w.posed.len() > 6 { ", …" } else { "" }
+        ));
+    }
+
+    // Names → roles, trusting the tree where a name contradicts it.
+    let mut roles: Vec<String> = Vec::with_capacity(w.joints.len());
+    let mut file_names: Vec<String> = Vec::with_capacity(w.joints.len());
+    for j in &w.joints {
+        let from_name = j.name.as_deref().map(normalise);
+        let from_def = j.def.as_deref().map(normalise);
+        let role = match (&from_name, &from_def) {
+            (Some(n), _) if names::is_standard(n) => n.clone(),
+            (_, Some(d)) if names::is_standard(d) => d.clone(),
+            (Some(n), _) => n.clone(),
+            (None, Some(d)) => d.clone(),
+            (None, None) => format!("joint_line_{}", j.line),
+        };
+        let mut shown = j
+            .name
+            .clone()
+            .or(j.def.clone())
+            .unwrap_or_else(|| role.clone());
+        if let (Some(n), Some(d)) = (&from_name, &from_def)
+            && n != d
+            && j.name.is_some()
+        {
+            shown = format!("{shown} (DEF {})", j.def.clone().unwrap_or_default());
+        }
+        file_names.push(shown);
+        roles.push(role);
+    }
+    for i in 0..w.joints.len() {
+        let Some(mine) = side_of(&roles[i]) else {
+            continue;
+        };
+        let mut a = w.joints[i].parent;
+        while let Some(k) = a {
+            if let Some(theirs) = side_of(&roles[k]) {
+                if theirs != mine {
+                    let fixed = swap_side(&roles[i]);
+                    warnings.push(format!(
+                        "joint {}(line {}) is named {:?} but sits under {} ({:?}): taken as {}, \
+                         trusting the tree",
+                        w.joints[i]
+                            .def
+                            .as_ref()
+                            .map(|d| format!("DEF {d} "))
+                            .unwrap_or_default(),
+                        w.joints[i].line,
+                        file_names[i],
+                        roles[k],
+                        file_names[k],
+                        fixed
+                    ));
+                    roles[i] = fixed;
+                }
+                break;
+            }
+            a = w.joints[k].parent;
+        }
+    }
+    let mut by_role: HashMap<String, usize> = HashMap::new();
+    let mut nonstandard = Vec::new();
+    for (i, r) in roles.iter().enumerate() {
+        if let Some(&first) = by_role.get(r) {
+            warnings.push(format!(
+                "two joints are taken as {r} (lines {} and {}): the first serves",
+                w.joints[first].line, w.joints[i].line
+            ));
+        } else {
+            by_role.insert(r.clone(), i);
+        }
+        if !names::is_standard(r) {
+            nonstandard.push(file_names[i].clone());
+        }
+    }
+    if !nonstandard.is_empty() {
+        warnings.push(format!(
+            "{} joints have no standard H-Anim name and serve no part: {}",
+            nonstandard.len(),
+            nonstandard.join(", ")
+        ));
+    }
+    let site_roles: Vec<String> = w.sites.iter().map(|s| normalise(&s.name)).collect();
+
+    // The Humanoid's own scale and rotation apply; its translation only
+    // places it in a world.
+    let scale = h.vec3(p, "scale")?.unwrap_or(Vec3::ONE);
+    if scale.min_element() <= 0.0 {
+        return Err(LoadError::BadValue {
+            field: format!("{}.scale", h.kind),
+            line: h.line,
+            message: format!("{} must be positive in every axis", fmt_v(scale)),
+        });
+    }
+    if (scale - Vec3::ONE).abs().max_element() > 1e-6 {
+        warnings.push(format!("the Humanoid's scale {} is applied", fmt_v(scale)));
+    }
+    let mut xf = h.transform(p)?;
+    xf.translation = glam::Vec3A::ZERO;
+    let mut jpos: Vec<Vec3> = w
+        .joints
+        .iter()
+        .map(|j| xf.transform_point3(j.pos))
+        .collect();
+    let mut spos: Vec<Vec3> = w.sites.iter().map(|s| xf.transform_point3(s.pos)).collect();
+    let mut vpos: Vec<Vec3> = w
+        .views
+        .iter()
+        .map(|v| xf.transform_point3(v.rest))
+        .collect();
+
+    // Which joint (or site) serves each part.
+    let mut served: BTreeMap<Part, (String, Vec3)> = BTreeMap::new();
+    let mut serving_joint: BTreeMap<Part, usize> = BTreeMap::new();
+    let mut serving_site: BTreeMap<Part, usize> = BTreeMap::new();
+    for part in Part::ALL {
+        for c in candidates(part) {
+            if let Some(&i) = by_role.get(&c) {
+                serving_joint.insert(part, i);
+                served.insert(part, (file_names[i].clone(), jpos[i]));
+                break;
+            }
+            if let Some(i) = site_roles.iter().position(|r| *r == c) {
+                serving_site.insert(part, i);
+                served.insert(part, (w.sites[i].name.clone(), spos[i]));
+                break;
+            }
+        }
+    }
+    let at = |served: &BTreeMap<Part, (String, Vec3)>, q: Part| served.get(&q).map(|x| x.1);
+    let avg = |served: &BTreeMap<Part, (String, Vec3)>, qs: &[Part]| {
+        mean(&qs.iter().filter_map(|q| at(served, *q)).collect::<Vec<_>>())
+    };
+
+    // Facing: up from the feet to the head, left from the right side to the
+    // left; forward = left × up. Turn the figure to the avatar frame.
+    use Part::*;
+    let top = at(&served, Head)
+        .or(at(&served, Neck))
+        .or(at(&served, UpperBack))
+        .or(avg(&served, &[LShoulder, RShoulder]));
+    let bottom = avg(&served, &[LAnkle, RAnkle])
+        .or(avg(&served, &[LKnee, RKnee]))
+        .or(avg(&served, &[LHip, RHip]));
+    let pairs = [
+        (LHip, RHip),
+        (LShoulder, RShoulder),
+        (LKnee, RKnee),
+        (LAnkle, RAnkle),
+        (LElbow, RElbow),
+    ];
+    let lr: Vec<Vec3> = pairs
+        .iter()
+        .filter_map(|(l, r)| Some(at(&served, *l)? - at(&served, *r)?))
+        .collect();
+    let mut turned = Mat3::IDENTITY;
+    match (top, bottom, mean(&lr)) {
+        (Some(t), Some(b), Some(left)) if (t - b).length() > 1e-4 && left.length() > 1e-5 => {
+            let up = (t - b).normalize();
+            let left = (left - up * left.dot(up)).normalize_or_zero();
+            if left != Vec3::ZERO {
+                let fwd = left.cross(up);
+                let basis = Mat3::from_cols(left, up, fwd);
+                let r = basis.transpose();
+                let angle = glam::Quat::from_mat3(&r).to_axis_angle().1.abs();
+                if angle > 10f32.to_radians() {
+                    warnings.push(format!(
+                        "the humanoid faces {} with up {} (not +Z with Y up): turned by {:.0}° into \
+                         the avatar frame",
+                        fmt_v(fwd),
+                        fmt_v(up),
+                        angle.to_degrees()
+                    ));
+                    turned = r;
+                }
+            }
+        }
+        _ => warnings.push(
+            "cannot tell which way the humanoid faces (no head above paired legs or arms); \
+             taken as it stands"
+                .into(),
+        ),
+    }
+    let apply = |v: &mut Vec<Vec3>, m: Mat3, d: Vec3| {
+        for x in v.iter_mut() {
+            *x = m * *x + d;
+        }
+    };
+    let shift_all = |m: Mat3,
+                     d: Vec3,
+                     jpos: &mut Vec<Vec3>,
+                     spos: &mut Vec<Vec3>,
+                     vpos: &mut Vec<Vec3>,
+                     served: &mut BTreeMap<Part, (String, Vec3)>| {
+        apply(jpos, m, d);
+        apply(spos, m, d);
+        apply(vpos, m, d);
+        for x in served.values_mut() {
+            x.1 = m * x.1 + d;
+        }
+    };
+    if turned != Mat3::IDENTITY {
+        shift_all(
+            turned,
+            Vec3::ZERO,
+            &mut jpos,
+            &mut spos,
+            &mut vpos,
+            &mut served,
+        );
+    }
+    // Toes behind the ankles after that: the file's left and right are
+    // probably swapped.
+    let toe_dir: Vec<f32> = [(LAnkle, LToes), (RAnkle, RToes)]
+        .iter()
+        .filter_map(|(a, t)| Some(at(&served, *t)?.z - at(&served, *a)?.z))
+        .collect();
+    if !toe_dir.is_empty() && toe_dir.iter().all(|d| *d < -0.01) {
+        warnings.push(
+            "the toes are behind the ankles: the file's left and right may be swapped".into(),
+        );
+    }
+
+    // The floor: soles on y = 0, origin between the feet.
+    let hip_y = avg(&served, &[LHip, RHip]).map(|v| v.y);
+    let ankles = avg(&served, &[LAnkle, RAnkle]);
+    // Points of the foot below the ankle (toe joints, foot sites).
+    let lowest_foot = [LToes, RToes]
+        .iter()
+        .filter_map(|q| at(&served, *q).map(|v| v.y))
+        .chain(
+            site_roles
+                .iter()
+                .zip(&spos)
+                .filter(|(r, _)| {
+                    r.contains("foot")
+                        || r.contains("toe")
+                        || r.contains("middistal")
+                        || r.contains("metatars")
+                })
+                .map(|(_, v)| v.y),
+        )
+        .fold(f32::INFINITY, f32::min);
+    let floor = match ankles {
+        Some(a) => {
+            let leg = hip_y.map_or(0.0, |hy| hy - a.y);
+            // Ankle above the sole, from the leg's length (ankle 0.039 H,
+            // hip 0.53 H); 7 cm without hips.
+            let ankle_h = if leg > 0.0 {
+                leg * ANKLE_RATIO / (HIP_RATIO - ANKLE_RATIO)
+            } else {
+                0.07
+            };
+            let on_floor = (0.02..=0.16).contains(&a.y)
+                && (lowest_foot.is_infinite() || (-0.02..=0.05).contains(&lowest_foot));
+            if on_floor {
+                0.0
+            } else {
+                let f = a.y - ankle_h;
+                warnings.push(format!(
+                    "the feet are not on y = 0 (ankles at y = {:.3} m): moved {:.3} m so the soles \
+                     are on the floor",
+                    a.y, -f
+                ));
+                f
+            }
+        }
+        None => {
+            let low = jpos.iter().map(|v| v.y).fold(f32::INFINITY, f32::min);
+            warnings.push(format!(
+                "no ankles: the lowest joint (y = {low:.3} m) is taken as the floor"
+            ));
+            low
+        }
+    };
+    let centre = ankles.or(at(&served, Pelvis)).unwrap_or(Vec3::ZERO);
+    let d = Vec3::new(-centre.x, -floor, -centre.z);
+    shift_all(
+        Mat3::IDENTITY,
+        d,
+        &mut jpos,
+        &mut spos,
+        &mut vpos,
+        &mut served,
+    );
+
+    // Eye height: info, eye viewpoints, eye sites or joints, estimate.
+    let is_eye = |r: &str| r.contains("eye") && !r.contains("brow");
+    let eye_views: Vec<Vec3> = w
+        .views
+        .iter()
+        .zip(&vpos)
+        .filter(|(v, _)| {
+            is_eye(&v.def.clone().unwrap_or_default().to_ascii_lowercase())
+                || is_eye(&v.description.to_ascii_lowercase())
+        })
+        .map(|(_, p)| *p)
+        .collect();
+    let eye_points: Vec<Vec3> = site_roles
+        .iter()
+        .zip(&spos)
+        .filter(|(r, _)| is_eye(r))
+        .map(|(_, p)| *p)
+        .chain(
+            roles
+                .iter()
+                .zip(&jpos)
+                .filter(|(r, _)| is_eye(r))
+                .map(|(_, p)| *p),
+        )
+        .collect();
+    let info = h.strings(p, "info");
+    let mut eye: Option<(f32, EyeSource)> = None;
+    if let Some((e, s)) = info_eye_height(&info) {
+        let e = e * scale.y;
+        let above_hips = hip_y.is_none_or(|hy| e > hy - floor);
+        if e.is_finite() && (MIN_HEIGHT_M..=MAX_HEIGHT_M).contains(&e) && above_hips {
+            eye = Some((e, EyeSource::Info));
+        } else {
+            warnings.push(format!(
+                "the info string {s:?} is not a plausible eye height: ignored"
+            ));
+        }
+    }
+    if eye.is_none()
+        && let Some(v) = mean(&eye_views)
+    {
+        eye = Some((v.y, EyeSource::Viewpoint));
+    }
+    if eye.is_none()
+        && let Some(v) = mean(&eye_points)
+    {
+        eye = Some((v.y, EyeSource::Site));
+    }
+    let eye = match eye {
+        Some(e) => e,
+        None => {
+            let est = at(&served, Head)
+                .map(|v| v.y * EYE_OVER_SKULLBASE)
+                .or_else(|| Some(avg(&served, &[LHip, RHip])?.y / HIP_RATIO * EYE_RATIO));
+            match est {
+                Some(e) => (e, EyeSource::Estimated),
+                None => {
+                    return Err(LoadError::ImplausibleSize {
+                        height_m: 0.0,
+                        min_m: MIN_HEIGHT_M,
+                        max_m: MAX_HEIGHT_M,
+                        hint: "the humanoid has neither a head (skullbase) nor hips to measure it \
+                               by, and no eyeHeight= info string"
+                            .into(),
+                    });
+                }
+            }
+        }
+    };
+
+    // Parts the file lacks but motion wants, estimated from the rest.
+    let height_est = avg(&served, &[LHip, RHip])
+        .map(|v| v.y / HIP_RATIO)
+        .unwrap_or(eye.0 / EYE_RATIO);
+    let mut rest: BTreeMap<Part, Vec3> = served.iter().map(|(k, v)| (*k, v.1)).collect();
+    let mut estimated: BTreeMap<Part, String> = BTreeMap::new();
+    for (ankle, toes, tip_names) in [
+        (LAnkle, LToes, ["l_forefoot_tip", "l_middistal_tip"]),
+        (RAnkle, RToes, ["r_forefoot_tip", "r_middistal_tip"]),
+    ] {
+        if rest.contains_key(&toes) {
+            continue;
+        }
+        let Some(a) = rest.get(&ankle).copied() else {
+            continue;
+        };
+        let tip = site_roles
+            .iter()
+            .position(|r| tip_names.contains(&r.as_str()))
+            .map(|i| spos[i]);
+        let ball = match tip {
+            Some(t) => {
+                estimated.insert(
+                    toes,
+                    format!(
+                        "three quarters of the way from the ankle to site {}",
+                        tip_names[0]
+                    ),
+                );
+                let h = a.lerp(t, 0.75);
+                Vec3::new(h.x, a.y * 0.3, h.z)
+            }
+            None => {
+                estimated.insert(toes, "from the ankle and the body's height".into());
+                Vec3::new(a.x, a.y * 0.3, a.z + BALL_RATIO * height_est)
+            }
+        };
+        rest.insert(toes, ball);
+    }
+    for (elbow, wrist, tip) in [(LElbow, LWrist, LHandTip), (RElbow, RWrist, RHandTip)] {
+        if rest.contains_key(&tip) {
+            continue;
+        }
+        let (Some(e), Some(wr)) = (rest.get(&elbow).copied(), rest.get(&wrist).copied()) else {
+            continue;
+        };
+        let dir = (wr - e).normalize_or(Vec3::NEG_Y);
+        rest.insert(tip, wr + dir * HAND_RATIO * height_est);
+        estimated.insert(tip, "along the forearm, from the body's height".into());
+    }
+    let body = Body {
+        rest,
+        served_by: served.iter().map(|(k, v)| (*k, v.0.clone())).collect(),
+        eye_height: eye.0,
+        eye_source: eye.1,
+    };
+    let m = body.measures();
+    if !(MIN_HEIGHT_M..=MAX_HEIGHT_M).contains(&m.standing_height) || !m.standing_height.is_finite()
+    {
+        return Err(LoadError::ImplausibleSize {
+            height_m: m.standing_height,
+            min_m: MIN_HEIGHT_M,
+            max_m: MAX_HEIGHT_M,
+            hint:
+                "if the file is in centimetres or inches, set the Humanoid's scale (0.01, 0.0254)"
+                    .into(),
+        });
+    }
+    if !(1.4..=2.1).contains(&m.standing_height) {
+        warnings.push(format!(
+            "standing {:.2} m tall, outside the adult range 1.4–2.1 m: check the Humanoid's scale",
+            m.standing_height
+        ));
+    }
+    let missing = body.missing_for_walking();
+    if !missing.is_empty() {
+        warnings.push(format!(
+            "cannot walk: no joint found for {}",
+            missing
+                .iter()
+                .map(|q| format!("{q:?} (looked for {})", candidates(*q).join(" or ")))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+
+    let present: HashSet<String> = by_role.keys().cloned().collect();
+    let (loa, loa_missing) = names::level_of_articulation(&present);
+    let anatomical = roles.iter().any(|r| {
+        r.contains("talocrural")
+            || r.contains("radiocarpal")
+            || r.contains("carpal_")
+            || r.contains("tarsal_")
+            || r.contains("phalangeal")
+    });
+    let version = h.string(p, "version").unwrap_or_default();
+    let hanim_version = if version.trim().is_empty() {
+        format!(
+            "unspecified (names as H-Anim {})",
+            if anatomical { "2" } else { "1" }
+        )
+    } else {
+        version
+    };
+
+    let joints: Vec<Joint> = w
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| Joint {
+            name: file_names[i].clone(),
+            def: j.def.clone(),
+            role: roles[i].clone(),
+            parent: j.parent,
+            rest: jpos[i],
+            line: j.line,
+        })
+        .collect();
+    let sites: Vec<Site> = w
+        .sites
+        .iter()
+        .enumerate()
+        .map(|(i, s)| Site {
+            name: s.name.clone(),
+            def: s.def.clone(),
+            role: site_roles[i].clone(),
+            joint: s.joint,
+            rest: spos[i],
+        })
+        .collect();
+    let viewpoints: Vec<View> = w
+        .views
+        .iter()
+        .zip(&vpos)
+        .map(|(v, p)| View {
+            rest: *p,
+            ..v.clone()
+        })
+        .collect();
+    Ok(Avatar {
+        humanoid: Humanoid {
+            name: hname,
+            version: hanim_version,
+            info,
+            scale,
+            joints,
+            sites,
+            viewpoints,
+            line: h.line,
+        },
+        body,
+        warnings,
+        format,
+        loa,
+        loa_missing,
+        estimated,
+    })
+}

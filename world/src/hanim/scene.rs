@@ -1,0 +1,281 @@
+//! The scene graph both readers produce: nodes with named fields, shared
+//! through DEF/USE, untyped until the humanoid reader asks for a field as a
+//! vector, a rotation or a string.
+//!
+//! VRML97 fields arrive as typed tokens; X3D attributes arrive as raw text
+//! and are parsed when read. Either way a field that is not what it should
+//! be is a [`LoadError::BadValue`] naming the field and line.
+
+use std::collections::HashMap;
+use std::rc::Rc;
+
+use glam::{Affine3A, Quat, Vec3};
+
+use super::LoadError;
+
+pub type NodeRef = Rc<Node>;
+
+/// One node: its type name (`Joint`, `HAnimJoint`, `Transform`, a PROTO
+/// name…), its DEF name, where it starts, and its fields in file order.
+#[derive(Debug, Default)]
+pub struct Node {
+    pub kind: String,
+    pub def: Option<String>,
+    pub line: u32,
+    pub fields: Vec<(String, Value)>,
+}
+
+#[derive(Debug, Clone)]
+pub enum Value {
+    Nums(Vec<f64>),
+    Strs(Vec<String>),
+    Bools(Vec<bool>),
+    /// SFNode or MFNode (NULL is an empty list).
+    Nodes(Vec<NodeRef>),
+    /// `IS name` inside a PROTO body.
+    Is(String),
+    /// An empty list `[ ]`, of any type.
+    Empty,
+    /// An X3D attribute, parsed when read.
+    Raw(String),
+}
+
+/// The PROTO and EXTERNPROTO interfaces a VRML file declares: their field
+/// defaults stand in for fields an instance leaves out.
+#[derive(Debug, Default)]
+pub struct Protos {
+    pub defaults: HashMap<String, Vec<(String, Value)>>,
+}
+
+/// A parsed file: the top-level nodes in order, and the declared PROTOs.
+#[derive(Debug, Default)]
+pub struct Scene {
+    pub roots: Vec<NodeRef>,
+    pub protos: Protos,
+}
+
+fn parse_nums(raw: &str) -> Option<Vec<f64>> {
+    raw.split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|t| !t.is_empty())
+        .map(|t| t.parse::<f64>().ok())
+        .collect()
+}
+
+/// An X3D MFString: `"a" "b"`, with `\"` escapes; a bare word is one string.
+pub fn parse_mfstring(raw: &str) -> Vec<String> {
+    let t = raw.trim();
+    if !t.starts_with('"') {
+        return if t.is_empty() {
+            Vec::new()
+        } else {
+            vec![t.to_string()]
+        };
+    }
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut inside = false;
+    let mut chars = t.chars();
+    while let Some(c) = chars.next() {
+        match (inside, c) {
+            (false, '"') => inside = true,
+            (true, '"') => {
+                out.push(std::mem::take(&mut cur));
+                inside = false;
+            }
+            (true, '\\') => {
+                if let Some(n) = chars.next() {
+                    cur.push(n);
+                }
+            }
+            (true, c) => cur.push(c),
+            (false, _) => {}
+        }
+    }
+    if inside {
+        out.push(cur);
+    }
+    out
+}
+
+impl Node {
+    /// The field's value: the node's own (the last if repeated), else the
+    /// PROTO's declared default.
+    pub fn get<'a>(&'a self, protos: &'a Protos, name: &str) -> Option<&'a Value> {
+        self.fields
+            .iter()
+            .rev()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
+            .or_else(|| {
+                protos
+                    .defaults
+                    .get(&self.kind)?
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map(|(_, v)| v)
+            })
+    }
+
+    fn numbers(&self, protos: &Protos, name: &str) -> Result<Option<Vec<f64>>, LoadError> {
+        let bad = |message: String| LoadError::BadValue {
+            field: format!("{}.{name}", self.kind),
+            line: self.line,
+            message,
+        };
+        let nums = match self.get(protos, name) {
+            None | Some(Value::Is(_)) | Some(Value::Empty) => return Ok(None),
+            Some(Value::Nums(v)) => v.clone(),
+            Some(Value::Raw(r)) => {
+                parse_nums(r).ok_or_else(|| bad(format!("{r:?} is not a list of numbers")))?
+            }
+            Some(other) => return Err(bad(format!("expected numbers, found {other:?}"))),
+        };
+        if let Some(x) = nums.iter().find(|x| !x.is_finite()) {
+            return Err(bad(format!("{x} is not a finite number")));
+        }
+        Ok(Some(nums))
+    }
+
+    fn fixed(&self, protos: &Protos, name: &str, n: usize) -> Result<Option<Vec<f32>>, LoadError> {
+        let Some(v) = self.numbers(protos, name)? else {
+            return Ok(None);
+        };
+        if v.len() != n {
+            return Err(LoadError::BadValue {
+                field: format!("{}.{name}", self.kind),
+                line: self.line,
+                message: format!("expected {n} numbers, found {}", v.len()),
+            });
+        }
+        let out: Vec<f32> = v.iter().map(|x| *x as f32).collect();
+        if out.iter().any(|x| !x.is_finite()) {
+            return Err(LoadError::BadValue {
+                field: format!("{}.{name}", self.kind),
+                line: self.line,
+                message: "a number is too large for single precision".into(),
+            });
+        }
+        Ok(Some(out))
+    }
+
+    /// An SFVec3f field, or `None` when absent.
+    pub fn vec3(&self, protos: &Protos, name: &str) -> Result<Option<Vec3>, LoadError> {
+        Ok(self
+            .fixed(protos, name, 3)?
+            .map(|v| Vec3::new(v[0], v[1], v[2])))
+    }
+
+    /// An SFRotation field (axis, angle) as a quaternion; a zero axis is no
+    /// rotation.
+    pub fn rotation(&self, protos: &Protos, name: &str) -> Result<Option<Quat>, LoadError> {
+        Ok(self.fixed(protos, name, 4)?.map(|v| {
+            let axis = Vec3::new(v[0], v[1], v[2]);
+            if axis.length_squared() < 1e-12 {
+                Quat::IDENTITY
+            } else {
+                Quat::from_axis_angle(axis.normalize(), v[3])
+            }
+        }))
+    }
+
+    /// An SFString (the first string of an MFString).
+    pub fn string(&self, protos: &Protos, name: &str) -> Option<String> {
+        match self.get(protos, name)? {
+            Value::Strs(v) => v.first().cloned(),
+            Value::Raw(r) => Some(r.clone()),
+            _ => None,
+        }
+    }
+
+    /// An MFString.
+    pub fn strings(&self, protos: &Protos, name: &str) -> Vec<String> {
+        match self.get(protos, name) {
+            Some(Value::Strs(v)) => v.clone(),
+            Some(Value::Raw(r)) => parse_mfstring(r),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The nodes of an SFNode / MFNode field.
+    pub fn nodes<'a>(&'a self, protos: &'a Protos, name: &str) -> &'a [NodeRef] {
+        match self.get(protos, name) {
+            Some(Value::Nodes(v)) => v,
+            _ => &[],
+        }
+    }
+
+    /// Every node held by any field, in file order.
+    pub fn all_children(&self) -> impl Iterator<Item = (&str, &NodeRef)> {
+        self.fields.iter().flat_map(|(n, v)| {
+            let list: &[NodeRef] = match v {
+                Value::Nodes(v) => v,
+                _ => &[],
+            };
+            list.iter().map(move |c| (n.as_str(), c))
+        })
+    }
+
+    /// The VRML Transform of this node's translation, rotation, scale,
+    /// scaleOrientation and center fields: T·C·R·SR·S·SR⁻¹·C⁻¹.
+    pub fn transform(&self, protos: &Protos) -> Result<Affine3A, LoadError> {
+        let t = self.vec3(protos, "translation")?.unwrap_or(Vec3::ZERO);
+        let c = self.vec3(protos, "center")?.unwrap_or(Vec3::ZERO);
+        let r = self.rotation(protos, "rotation")?.unwrap_or(Quat::IDENTITY);
+        let s = self.vec3(protos, "scale")?.unwrap_or(Vec3::ONE);
+        let so = self
+            .rotation(protos, "scaleOrientation")?
+            .unwrap_or(Quat::IDENTITY);
+        Ok(Affine3A::from_translation(t + c)
+            * Affine3A::from_quat(r * so)
+            * Affine3A::from_scale(s)
+            * Affine3A::from_quat(so.inverse())
+            * Affine3A::from_translation(-c))
+    }
+
+    /// True when the node has no fields at all (`Joint {}`).
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.fields.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mfstrings_and_numbers_from_attributes() {
+        assert_eq!(
+            parse_mfstring(r#""a b" "c\"d""#),
+            vec!["a b".to_string(), "c\"d".to_string()]
+        );
+        assert_eq!(parse_mfstring("plain"), vec!["plain".to_string()]);
+        assert_eq!(parse_nums(".1, 2 -3e1"), Some(vec![0.1, 2.0, -30.0]));
+        assert_eq!(parse_nums("1 x"), None);
+    }
+
+    #[test]
+    fn transform_applies_center_and_scale() {
+        let n = Node {
+            kind: "Transform".into(),
+            fields: vec![
+                ("translation".into(), Value::Raw("1 0 0".into())),
+                ("scale".into(), Value::Raw("2 2 2".into())),
+                ("center".into(), Value::Raw("0 1 0".into())),
+            ],
+            ..Node::default()
+        };
+        let m = n.transform(&Protos::default()).unwrap();
+        let p = m.transform_point3(Vec3::new(0.0, 2.0, 0.0));
+        assert!((p - Vec3::new(1.0, 3.0, 0.0)).length() < 1e-6, "{p}");
+        let bad = Node {
+            kind: "Joint".into(),
+            fields: vec![("center".into(), Value::Nums(vec![1.0, f64::INFINITY, 0.0]))],
+            ..Node::default()
+        };
+        assert!(matches!(
+            bad.vec3(&Protos::default(), "center"),
+            Err(LoadError::BadValue { .. })
+        ));
+    }
+}
