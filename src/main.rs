@@ -36,6 +36,23 @@ enum Cmd {
     /// Measure dead reckoning on a trajectory: updates sent and the drones'
     /// error, per prediction model.
     Reckon(ReckonArgs),
+    /// Tools for H-Anim avatar files.
+    #[command(subcommand)]
+    Avatar(AvatarCmd),
+}
+
+#[derive(Subcommand)]
+enum AvatarCmd {
+    /// What an H-Anim file holds: format, joints, the joint serving each body
+    /// part, lengths, eye height, warnings.
+    Inspect {
+        /// A VRML97 (.wrl, .wrz, .wrl.gz) or X3D (.x3d) file, or `default`
+        /// for the built-in avatar.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
@@ -181,6 +198,9 @@ fn seconds(s: f64, what: &str) -> Result<Duration> {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    if let Cmd::Avatar(a) = &cli.cmd {
+        return avatar(a);
+    }
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
@@ -195,8 +215,30 @@ fn main() -> Result<()> {
             Cmd::Join(a) => join(a).await,
             Cmd::Demo(a) => demo(a).await,
             Cmd::Reckon(a) => reckon(&a),
+            Cmd::Avatar(_) => unreachable!("handled before the runtime starts"),
         }
     })
+}
+
+fn avatar(cmd: &AvatarCmd) -> Result<()> {
+    match cmd {
+        AvatarCmd::Inspect { file, json } => {
+            let (shown, avatar) = if file.as_os_str() == "default" {
+                ("default".to_string(), world::hanim::default_avatar())
+            } else {
+                let a = world::hanim::load_file(file)
+                    .with_context(|| format!("cannot load {} as an avatar", file.display()))?;
+                (file.display().to_string(), a)
+            };
+            let report = world::hanim::Report::new(&shown, &avatar);
+            if *json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+            Ok(())
+        }
+    }
 }
 
 /// Resolves on Ctrl-C (or SIGTERM on Unix).

@@ -13,6 +13,7 @@
 mod error;
 pub mod names;
 mod reduce;
+mod report;
 pub mod scene;
 pub mod vrml;
 pub mod x3d;
@@ -27,6 +28,7 @@ use serde::Serialize;
 use crate::body::{Body, Measures, Part};
 pub use error::LoadError;
 pub use reduce::{MAX_HEIGHT_M, MAX_JOINTS, MIN_HEIGHT_M};
+pub use report::{PartLine, Report};
 
 /// Largest avatar file accepted, before and after decompression.
 pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;

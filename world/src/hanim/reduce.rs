@@ -317,7 +317,10 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
                             .map(|d| format!("DEF {d} "))
                             .unwrap_or_default(),
                         w.joints[i].line,
-                        file_names[i],
+                        w.joints[i]
+                            .name
+                            .clone()
+                            .unwrap_or_else(|| file_names[i].clone()),
                         roles[k],
                         file_names[k],
                         fixed
@@ -529,9 +532,11 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             } else {
                 let f = a.y - ankle_h;
                 warnings.push(format!(
-                    "the feet are not on y = 0 (ankles at y = {:.3} m): moved {:.3} m so the soles \
+                    "the feet are not on y = 0 (ankles at y = {:.3} m): {} {:.3} m so the soles \
                      are on the floor",
-                    a.y, -f
+                    a.y,
+                    if f > 0.0 { "lowered by" } else { "raised by" },
+                    f.abs()
                 ));
                 f
             }
