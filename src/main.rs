@@ -144,6 +144,10 @@ struct JoinArgs {
     /// Write a JSON report here on exit (see docs/report.md).
     #[arg(long)]
     report: Option<PathBuf>,
+    /// The H-Anim avatar to wear (VRML97 .wrl/.wrz or X3D .x3d, at most
+    /// 256 KiB); without it you wear the host's default avatar.
+    #[arg(long)]
+    avatar: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -218,6 +222,30 @@ fn main() -> Result<()> {
             Cmd::Avatar(_) => unreachable!("handled before the runtime starts"),
         }
     })
+}
+
+/// Reads and checks an avatar file before it is sent, so a bad one is
+/// reported here, with the loader's reason, rather than by the host.
+fn avatar_file(path: &std::path::Path) -> Result<Vec<u8>> {
+    let avatar =
+        world::hanim::load_file(path).with_context(|| format!("cannot wear {}", path.display()))?;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if bytes.len() > net::MAX_AVATAR_BYTES {
+        bail!(
+            "{} is {} bytes, over the {}-byte limit for an avatar sent at join; gzip it (.wrz) or drop its animations",
+            path.display(),
+            bytes.len(),
+            net::MAX_AVATAR_BYTES
+        );
+    }
+    println!(
+        "wearing {} ({}, {:.2} m, {} warnings)",
+        path.display(),
+        avatar.humanoid.name,
+        avatar.measures().standing_height,
+        avatar.warnings.len()
+    );
+    Ok(bytes)
 }
 
 fn avatar(cmd: &AvatarCmd) -> Result<()> {
@@ -329,6 +357,9 @@ async fn join(a: JoinArgs) -> Result<()> {
     opts.token = a.token;
     opts.driver = a.drive;
     opts.start = a.start;
+    if let Some(path) = &a.avatar {
+        opts.avatar = Some(avatar_file(path)?);
+    }
     let mut handle = actors::join(opts).await?;
     let w = handle.welcome();
     println!(

@@ -277,3 +277,65 @@ fn a_bvh_walk_in_the_running_system_sends_at_the_tools_rate() {
     // neighbourhood (the echo includes the link's real timing).
     assert!(r["drone_error"]["pos_p95_m"].as_f64().unwrap() < 0.1, "{r}");
 }
+
+#[test]
+fn join_with_an_avatar_wears_it_and_a_bad_one_fails_before_connecting() {
+    let (_host, url) = start_host(&[]);
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("me.x3d");
+    std::fs::write(&file, world::hanim::DEFAULT_AVATAR_X3D).unwrap();
+    let report = dir.path().join("bob.json");
+    let a = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "ada",
+        "--avatar",
+        file.to_str().unwrap(),
+        "--duration",
+        "3",
+    ]);
+    a.line_with("wearing", 10);
+    a.line_with("joined", 10);
+    let b = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "bob",
+        "--duration",
+        "1",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let (status, err) = b.wait(20);
+    assert!(status.success(), "bob failed: {err}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let ada = r["peers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "ada")
+        .expect("bob saw ada");
+    let hash = ada["avatar"].as_str().expect("ada's avatar hash");
+    assert_eq!(hash.len(), 64);
+    let (status, _) = a.wait(20);
+    assert!(status.success());
+
+    let bad = dir.path().join("bad.wrl");
+    std::fs::write(&bad, "#VRML V2.0 utf8\nDEF H Humanoid {\n").unwrap();
+    let c = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "cy",
+        "--avatar",
+        bad.to_str().unwrap(),
+    ]);
+    let (status, err) = c.wait(20);
+    assert!(!status.success());
+    assert!(
+        err.contains("cannot wear") && err.contains("truncated"),
+        "{err}"
+    );
+}

@@ -41,6 +41,9 @@ pub struct JoinOptions {
     /// Overrides the protocol version in the hello (tests of the version
     /// check; leave `None`).
     pub protocol_override: Option<u16>,
+    /// The avatar file to wear, sent in the hello (`None`: the host's
+    /// default avatar).
+    pub avatar: Option<Vec<u8>>,
 }
 
 impl JoinOptions {
@@ -55,6 +58,7 @@ impl JoinOptions {
             sample_hz: 60.0,
             connect_timeout: Duration::from_secs(10),
             protocol_override: None,
+            avatar: None,
         }
     }
 }
@@ -109,6 +113,9 @@ pub struct PeerReport {
     pub present: bool,
     /// Why it left, when it did.
     pub left: Option<LeaveReason>,
+    /// Content hash of the avatar it wears (`GET /avatars/HASH`); `null`
+    /// for the host's default avatar.
+    pub avatar: Option<String>,
 }
 
 /// The report `join --report FILE` writes (docs/report.md).
@@ -224,6 +231,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
         name: opts.name.clone(),
         token: opts.token.clone(),
         encoding: Encoding::Binary,
+        avatar: opts.avatar.clone(),
     });
     let mut bytes_sent = 0u64;
     let mut bytes_received = 0u64;
@@ -279,6 +287,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
                     last_position: m.state.map(|s| s.pos_world.to_array()),
                     present: true,
                     left: None,
+                    avatar: m.avatar.clone(),
                 },
             )
         })
@@ -558,6 +567,7 @@ impl Client {
                         last_position: m.state.map(|s| s.pos_world.to_array()),
                         present: true,
                         left: None,
+                        avatar: m.avatar.clone(),
                     },
                 );
                 let _ = self.events.send(ClientEvent::MemberJoined {

@@ -10,8 +10,9 @@ use std::time::Duration;
 use actix::prelude::*;
 use axum::Router;
 use axum::extract::ws::{WebSocket, WebSocketUpgrade};
-use axum::extract::{ConnectInfo, State};
-use axum::response::{Html, IntoResponse};
+use axum::extract::{ConnectInfo, Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use futures_util::{SinkExt, StreamExt};
 use net::Limits;
@@ -19,7 +20,7 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::session::{Session, SessionConfig};
 use crate::store::{Store, StoreError};
-use crate::zone::{Close, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
+use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
 
 /// Everything `livingspace host` can be told.
 #[derive(Debug, Clone)]
@@ -122,6 +123,7 @@ impl Host {
         let router = Router::new()
             .route("/", get(viewer_page))
             .route("/ws", get(ws_upgrade))
+            .route("/avatars/{hash}", get(avatar_file))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
         let server = tokio::spawn(async move {
@@ -202,7 +204,11 @@ fn millis(d: Duration) -> u32 {
 /// the session limit but below this get an error reply naming the limit;
 /// beyond this the connection is cut, since buffering it would be the attack.
 fn socket_cap(limits: &Limits) -> usize {
-    limits.max_message_bytes.saturating_mul(16).max(1 << 20)
+    limits
+        .max_message_bytes
+        .saturating_mul(16)
+        .max(1 << 20)
+        .max(net::MAX_HELLO_BYTES)
 }
 
 async fn ws_upgrade(
@@ -240,6 +246,33 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
         ctx.add_stream(stream);
         Session::new(zone, session, tx, peer)
     });
+}
+
+/// `GET /avatars/HASH`: an avatar file the zone accepted, by content hash.
+async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Response {
+    if !crate::avatars::is_hash(&hash) {
+        return (
+            StatusCode::BAD_REQUEST,
+            "an avatar is named by the 64 hex digits of its SHA-256\n",
+        )
+            .into_response();
+    }
+    match app.zone.send(GetAvatar { hash }).await {
+        Ok(Some(bytes)) => (
+            [
+                (header::CONTENT_TYPE, crate::avatars::media_type(&bytes)),
+                (header::CACHE_CONTROL, "public, max-age=31536000, immutable"),
+            ],
+            bytes,
+        )
+            .into_response(),
+        Ok(None) => (StatusCode::NOT_FOUND, "no avatar with that hash here\n").into_response(),
+        Err(e) => (
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("the zone is not answering: {e}\n"),
+        )
+            .into_response(),
+    }
 }
 
 async fn viewer_page(State(app): State<App>) -> Html<String> {

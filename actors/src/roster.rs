@@ -4,14 +4,20 @@
 //! recipient in the host, anything in tests).
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use net::{Hello, Member, NameProblem, PROTOCOL_VERSION, RejectReason, check_name};
+use world::body::Body;
 use world::{AvatarId, AvatarState};
 
 #[derive(Debug)]
 pub struct Entry<H> {
     pub name: String,
     pub state: Option<AvatarState>,
+    /// Content hash of the avatar file worn; `None` for the default.
+    pub avatar: Option<String>,
+    /// The member's body at rest, for the host's drone of it.
+    pub body: Arc<Body>,
     pub handle: H,
 }
 
@@ -75,21 +81,37 @@ impl<H> Roster<H> {
     }
 
     /// Adds an admitted member; returns its public view for the others.
-    pub fn insert(&mut self, id: AvatarId, name: String, handle: H) -> Member {
+    pub fn insert(
+        &mut self,
+        id: AvatarId,
+        name: String,
+        avatar: Option<String>,
+        body: Arc<Body>,
+        handle: H,
+    ) -> Member {
         let member = Member {
             id,
             name: name.clone(),
             state: None,
+            avatar: avatar.clone(),
         };
         self.members.insert(
             id,
             Entry {
                 name,
                 state: None,
+                avatar,
+                body,
                 handle,
             },
         );
         member
+    }
+
+    /// The body a member wears.
+    #[must_use]
+    pub fn body(&self, id: AvatarId) -> Option<Arc<Body>> {
+        self.members.get(&id).map(|m| m.body.clone())
     }
 
     pub fn remove(&mut self, id: AvatarId) -> Option<Entry<H>> {
@@ -117,6 +139,7 @@ impl<H> Roster<H> {
                 id: *other,
                 name: m.name.clone(),
                 state: m.state,
+                avatar: m.avatar.clone(),
             })
             .collect()
     }
@@ -159,12 +182,17 @@ mod tests {
     use super::*;
     use net::Encoding;
 
+    fn body() -> Arc<Body> {
+        Arc::new(world::hanim::default_avatar().body)
+    }
+
     fn hello(name: &str, token: Option<&str>) -> Hello {
         Hello {
             protocol: PROTOCOL_VERSION,
             name: name.into(),
             token: token.map(Into::into),
             encoding: Encoding::Binary,
+            avatar: None,
         }
     }
 
@@ -181,7 +209,7 @@ mod tests {
             Err(RejectReason::BadToken)
         );
         assert_eq!(r.admit(&hello(" ada ", Some("s3cret"))), Ok("ada".into()));
-        r.insert(1, "ada".into(), ());
+        r.insert(1, "ada".into(), None, body(), ());
         assert_eq!(
             r.admit(&hello("ADA", Some("s3cret"))),
             Err(RejectReason::BadName(NameProblem::Taken("ADA".into())))
@@ -190,7 +218,7 @@ mod tests {
             r.admit(&hello("", Some("s3cret"))),
             Err(RejectReason::BadName(NameProblem::Empty))
         ));
-        r.insert(2, "bob".into(), ());
+        r.insert(2, "bob".into(), None, body(), ());
         assert_eq!(
             r.admit(&hello("cy", Some("s3cret"))),
             Err(RejectReason::ZoneFull { capacity: 2 })
@@ -206,9 +234,9 @@ mod tests {
     #[test]
     fn snapshot_holds_everyone_else_with_states() {
         let mut r: Roster<u8> = Roster::new(8, None);
-        r.insert(1, "a".into(), 10);
-        r.insert(2, "b".into(), 20);
-        r.insert(3, "c".into(), 30);
+        r.insert(1, "a".into(), None, body(), 10);
+        r.insert(2, "b".into(), None, body(), 20);
+        r.insert(3, "c".into(), None, body(), 30);
         let s = AvatarState {
             time_us: 5,
             ..AvatarState::default()

@@ -202,7 +202,12 @@ impl Session {
                 ctx,
             );
         }
-        let hello = match decode::<ClientMsg>(frame, None, &self.cfg.limits) {
+        // A hello may carry an avatar file: it gets a larger allowance than
+        // other control messages (docs/protocol.md, "Avatars").
+        let hello_limits = net::Limits {
+            max_message_bytes: self.cfg.limits.max_message_bytes.max(net::MAX_HELLO_BYTES),
+        };
+        let hello = match decode::<ClientMsg>(frame, None, &hello_limits) {
             Ok(ClientMsg::Hello(h)) => h,
             Ok(other) => {
                 let kind = kind_of(&other);

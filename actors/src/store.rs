@@ -11,6 +11,8 @@ use world::AvatarId;
 
 const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
 const NEXT_AVATAR_ID: &str = "next_avatar_id";
+/// Accepted avatar files by content hash (hex SHA-256).
+const AVATARS: TableDefinition<&str, &[u8]> = TableDefinition::new("avatars");
 
 /// File name of the database inside the `--data` directory.
 pub const DB_FILE: &str = "livingspace.redb";
@@ -92,6 +94,30 @@ impl Store {
         Ok(id)
     }
 
+    /// Keeps an accepted avatar file under its content hash (once: the same
+    /// hash is the same file).
+    pub fn put_avatar(&self, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        let tx = self.db.begin_write().map_err(db_err)?;
+        {
+            let mut t = tx.open_table(AVATARS).map_err(db_err)?;
+            if t.get(hash).map_err(db_err)?.is_none() {
+                t.insert(hash, bytes).map_err(db_err)?;
+            }
+        }
+        tx.commit().map_err(db_err)?;
+        Ok(())
+    }
+
+    /// An avatar file by content hash.
+    pub fn avatar(&self, hash: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        let tx = self.db.begin_read().map_err(db_err)?;
+        match tx.open_table(AVATARS) {
+            Ok(t) => Ok(t.get(hash).map_err(db_err)?.map(|g| g.value().to_vec())),
+            Err(redb::TableError::TableDoesNotExist(_)) => Ok(None),
+            Err(e) => Err(db_err(e)),
+        }
+    }
+
     /// The id the next join will get (for reports; allocates nothing).
     pub fn peek_next_avatar_id(&self) -> Result<AvatarId, StoreError> {
         let tx = self.db.begin_read().map_err(db_err)?;
@@ -122,6 +148,19 @@ mod tests {
         let s = Store::open(Some(dir.path())).unwrap();
         assert_eq!(s.next_avatar_id().unwrap(), 4);
         assert!(s.path().unwrap().ends_with(DB_FILE));
+    }
+
+    #[test]
+    fn avatars_are_kept_by_hash_across_a_restart() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(Some(dir.path())).unwrap();
+            assert_eq!(s.avatar("abc").unwrap(), None);
+            s.put_avatar("abc", b"file").unwrap();
+            s.put_avatar("abc", b"file").unwrap();
+        }
+        let s = Store::open(Some(dir.path())).unwrap();
+        assert_eq!(s.avatar("abc").unwrap().as_deref(), Some(&b"file"[..]));
     }
 
     #[test]

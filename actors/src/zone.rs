@@ -21,6 +21,7 @@ use net::{
 use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
 
+use crate::avatars;
 use crate::roster::Roster;
 use crate::store::Store;
 
@@ -40,6 +41,20 @@ pub enum Outbound {
 pub struct Join {
     pub hello: net::Hello,
     pub out: Recipient<Outbound>,
+}
+
+/// An accepted avatar file by content hash (for `GET /avatars/HASH`).
+#[derive(Message, Debug)]
+#[rtype(result = "Option<Vec<u8>>")]
+pub struct GetAvatar {
+    pub hash: String,
+}
+
+/// The body a member wears (the default avatar's when it brought none).
+#[derive(Message, Debug)]
+#[rtype(result = "Option<std::sync::Arc<world::body::Body>>")]
+pub struct GetBody {
+    pub id: AvatarId,
 }
 
 /// A member is gone.
@@ -117,6 +132,8 @@ pub struct Zone {
     states_relayed: u64,
     drones: HashMap<AvatarId, Drone>,
     t0: Instant,
+    /// Worn by members who bring no avatar.
+    default_body: Arc<world::body::Body>,
 }
 
 impl Zone {
@@ -132,6 +149,7 @@ impl Zone {
             states_relayed: 0,
             drones: HashMap::new(),
             t0: Instant::now(),
+            default_body: Arc::new(world::hanim::default_avatar().body),
         }
     }
 
@@ -184,7 +202,22 @@ impl Handler<Join> for Zone {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
+        // The token, capacity and name first: nobody gets a file parsed
+        // before they may join.
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
+        let worn = match &msg.hello.avatar {
+            None => None,
+            Some(bytes) => {
+                let accepted = avatars::check(bytes).map_err(|why| {
+                    tracing::info!(name = %name, %why, "avatar refused");
+                    Reject::new(RejectReason::BadAvatar(why))
+                })?;
+                for w in &accepted.warnings {
+                    tracing::debug!(name = %name, warning = %w, "avatar");
+                }
+                Some((accepted, bytes))
+            }
+        };
         let store = self
             .store
             .as_ref()
@@ -193,10 +226,22 @@ impl Handler<Join> for Zone {
             tracing::error!(error = %e, "cannot allocate an avatar id");
             Reject::new(RejectReason::HostFailure(e.to_string()))
         })?;
+        let (hash, body) = match worn {
+            Some((accepted, bytes)) => {
+                store.put_avatar(&accepted.hash, bytes).map_err(|e| {
+                    tracing::error!(error = %e, "cannot keep an avatar file");
+                    Reject::new(RejectReason::HostFailure(e.to_string()))
+                })?;
+                (Some(accepted.hash), accepted.body)
+            }
+            None => (None, self.default_body.clone()),
+        };
         let members = self.roster.snapshot_except(id);
-        let member = self.roster.insert(id, name.clone(), msg.out);
+        let member = self
+            .roster
+            .insert(id, name.clone(), hash.clone(), body, msg.out);
         self.joins += 1;
-        tracing::info!(id, name = %name, members = self.roster.len(), "member joined");
+        tracing::info!(id, name = %name, avatar = hash.as_deref().unwrap_or("default"), members = self.roster.len(), "member joined");
         self.broadcast_except(id, ServerMsg::MemberJoined(member));
         Ok(Welcome {
             protocol: PROTOCOL_VERSION,
@@ -295,5 +340,29 @@ impl Handler<GetStats> for Zone {
             joins: self.joins,
             states_relayed: self.states_relayed,
         })
+    }
+}
+
+impl Handler<GetAvatar> for Zone {
+    type Result = Option<Vec<u8>>;
+
+    /// The file from the store; `None` when unknown (or the store failed,
+    /// which is logged).
+    fn handle(&mut self, msg: GetAvatar, _ctx: &mut Self::Context) -> Self::Result {
+        match self.store.as_ref()?.avatar(&msg.hash) {
+            Ok(v) => v,
+            Err(e) => {
+                tracing::error!(error = %e, "cannot read an avatar file");
+                None
+            }
+        }
+    }
+}
+
+impl Handler<GetBody> for Zone {
+    type Result = Option<Arc<world::body::Body>>;
+
+    fn handle(&mut self, msg: GetBody, _ctx: &mut Self::Context) -> Self::Result {
+        self.roster.body(msg.id)
     }
 }

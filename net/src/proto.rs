@@ -7,7 +7,17 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
+
+/// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
+/// 40–150 KB (gzip makes them a third of that); the host refuses more with
+/// [`RejectReason::BadAvatar`].
+pub const MAX_AVATAR_BYTES: usize = 256 * 1024;
+
+/// Largest hello frame the host reads, whatever the control-message limit:
+/// room for an avatar of [`MAX_AVATAR_BYTES`] in JSON, which writes each byte
+/// as up to four characters (`255,`), plus the rest of the hello.
+pub const MAX_HELLO_BYTES: usize = 4 * MAX_AVATAR_BYTES + 64 * 1024;
 
 /// Longest display name, in characters.
 pub const MAX_NAME_CHARS: usize = 64;
@@ -86,6 +96,11 @@ pub struct Hello {
     pub name: String,
     pub token: Option<String>,
     pub encoding: Encoding,
+    /// The H-Anim avatar file this participant wears (VRML97, gzipped
+    /// VRML97 or X3D, at most [`MAX_AVATAR_BYTES`]); `None` wears the
+    /// host's default avatar. JSON: an array of byte values, or absent.
+    #[serde(default)]
+    pub avatar: Option<Vec<u8>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,6 +129,10 @@ pub struct Member {
     pub name: String,
     /// `None` until the member's pilot has sent its first state.
     pub state: Option<AvatarState>,
+    /// The SHA-256 (hex) of the avatar file this member wears, served at
+    /// `GET /avatars/HASH`; `None` for the default avatar.
+    #[serde(default)]
+    pub avatar: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -194,6 +213,10 @@ pub enum RejectReason {
     ShuttingDown,
     #[error("the host could not admit you: {0}; tell the host's operator")]
     HostFailure(String),
+    #[error(
+        "your avatar file was refused: {0}; check it with `livingspace avatar inspect FILE`, or join without --avatar"
+    )]
+    BadAvatar(String),
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]

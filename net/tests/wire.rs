@@ -71,11 +71,18 @@ fn encoding() -> impl Strategy<Value = Encoding> {
 }
 
 fn member() -> impl Strategy<Value = Member> {
-    (any::<u64>(), text(), proptest::option::of(state())).prop_map(|(id, name, state)| Member {
-        id,
-        name,
-        state,
-    })
+    (
+        any::<u64>(),
+        text(),
+        proptest::option::of(state()),
+        proptest::option::of("[0-9a-f]{64}"),
+    )
+        .prop_map(|(id, name, state, avatar)| Member {
+            id,
+            name,
+            state,
+            avatar,
+        })
 }
 
 fn reject_reason() -> impl Strategy<Value = RejectReason> {
@@ -91,6 +98,7 @@ fn reject_reason() -> impl Strategy<Value = RejectReason> {
         text().prop_map(|n| RejectReason::BadName(NameProblem::Taken(n))),
         Just(RejectReason::ShuttingDown),
         text().prop_map(RejectReason::HostFailure),
+        text().prop_map(RejectReason::BadAvatar),
     ]
 }
 
@@ -123,14 +131,18 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
             any::<u16>(),
             text(),
             proptest::option::of(text()),
-            encoding()
+            encoding(),
+            proptest::option::of(proptest::collection::vec(any::<u8>(), 0..64)),
         )
-            .prop_map(|(protocol, name, token, encoding)| ClientMsg::Hello(Hello {
-                protocol,
-                name,
-                token,
-                encoding
-            })),
+            .prop_map(
+                |(protocol, name, token, encoding, avatar)| ClientMsg::Hello(Hello {
+                    protocol,
+                    name,
+                    token,
+                    encoding,
+                    avatar,
+                })
+            ),
         state().prop_map(ClientMsg::State),
         any::<u64>().prop_map(|nonce| ClientMsg::Ping(Ping { nonce })),
         any::<u64>().prop_map(|nonce| ClientMsg::Pong(Pong { nonce })),
@@ -224,6 +236,7 @@ fn kinds_match_variant_order_in_both_encodings() {
             name: "a".into(),
             token: None,
             encoding: Encoding::Json,
+            avatar: None,
         }),
         ClientMsg::State(AvatarState::default()),
         ClientMsg::Ping(Ping { nonce: 1 }),
@@ -396,6 +409,7 @@ fn hello_version_is_read_from_any_hello() {
         name: "x".into(),
         token: None,
         encoding: Encoding::Binary,
+        avatar: None,
     });
     for enc in [Encoding::Binary, Encoding::Json] {
         let f = encode(&hello, enc).unwrap();

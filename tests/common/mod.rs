@@ -103,6 +103,9 @@ pub struct Raw {
     pub encoding: Encoding,
 }
 
+// One value at a time in a test: boxing the message would only make every
+// match on it noisier.
+#[allow(clippy::large_enum_variant)]
 pub enum Recv {
     Msg(ServerMsg),
     Closed(Option<String>),
@@ -210,5 +213,6 @@ pub fn hello(name: &str, encoding: Encoding) -> Hello {
         name: name.into(),
         token: None,
         encoding,
+        avatar: None,
     }
 }
