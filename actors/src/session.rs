@@ -22,7 +22,8 @@ use net::{
 use tokio::sync::mpsc;
 use world::AvatarId;
 
-use crate::zone::{Join, Leave, Outbound, Rtt, UpdateState, Zone};
+use crate::avatars;
+use crate::zone::{Admissible, Join, Leave, Outbound, Rtt, UpdateState, Zone};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {
@@ -233,24 +234,49 @@ impl Session {
             );
         }
         self.encoding = Some(enc);
-        let join = Join {
-            hello,
-            out: ctx.address().recipient(),
+        let out = ctx.address().recipient();
+        let zone = self.zone.clone();
+        // An avatar is parsed on the blocking pool, after the zone has said
+        // the hello would be admitted, so neither a stranger's file nor a
+        // slow parse holds up the zone; the zone checks the hello again when
+        // the member joins, since someone may have taken the name meanwhile.
+        let admit = async move {
+            let checked = match &hello.avatar {
+                None => None,
+                Some(bytes) => {
+                    let mut bare = hello.clone();
+                    bare.avatar = None;
+                    zone.send(Admissible { hello: bare })
+                        .await
+                        .map_err(|e| Reject::new(RejectReason::HostFailure(e.to_string())))??;
+                    let bytes = bytes.clone();
+                    let checked = tokio::task::spawn_blocking(move || avatars::check(&bytes))
+                        .await
+                        .map_err(|e| Reject::new(RejectReason::HostFailure(e.to_string())))?
+                        .map_err(|why| Reject::new(RejectReason::BadAvatar(why)))?;
+                    Some(checked)
+                }
+            };
+            zone.send(Join {
+                hello,
+                out,
+                checked,
+            })
+            .await
+            .map_err(|e| Reject::new(RejectReason::HostFailure(e.to_string())))?
         };
         // `wait` holds back every other frame until the zone has answered,
         // so a state sent right after the hello is not taken for one sent
         // before it.
         ctx.wait(
-            self.zone
-                .send(join)
+            admit
                 .into_actor(self)
-                .map(move |res, act, ctx| match res {
-                    Ok(Ok(welcome)) => {
+                .map(move |res: Result<_, Reject>, act, ctx| match res {
+                    Ok(welcome) => {
                         act.phase = Phase::Joined(welcome.you);
                         act.send(&ServerMsg::Welcome(welcome), enc);
                     }
-                    Ok(Err(reject)) => act.reject(reject.reason, enc, ctx),
-                    Err(e) => act.reject(RejectReason::HostFailure(e.to_string()), enc, ctx),
+                    Err(reject) => act.reject(reject.reason, enc, ctx),
                 }),
         );
     }

@@ -41,6 +41,19 @@ pub enum Outbound {
 pub struct Join {
     pub hello: net::Hello,
     pub out: Recipient<Outbound>,
+    /// The hello's avatar, already checked off the zone's thread (see
+    /// [`Admissible`]); when `None` and the hello carries one, the zone
+    /// checks it itself.
+    pub checked: Option<avatars::Accepted>,
+}
+
+/// Would this hello be admitted now (token, capacity, name)? Asked before
+/// an avatar file is parsed, so that no one gets a file parsed before they
+/// may join, and the parse runs off the zone's thread.
+#[derive(Message)]
+#[rtype(result = "Result<(), Reject>")]
+pub struct Admissible {
+    pub hello: net::Hello,
 }
 
 /// An accepted avatar file by content hash (for `GET /avatars/HASH`).
@@ -205,9 +218,10 @@ impl Handler<Join> for Zone {
         // The token, capacity and name first: nobody gets a file parsed
         // before they may join.
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
-        let worn = match &msg.hello.avatar {
-            None => None,
-            Some(bytes) => {
+        let worn = match (&msg.hello.avatar, msg.checked) {
+            (None, _) => None,
+            (Some(bytes), Some(accepted)) => Some((accepted, bytes)),
+            (Some(bytes), None) => {
                 let accepted = avatars::check(bytes).map_err(|why| {
                     tracing::info!(name = %name, %why, "avatar refused");
                     Reject::new(RejectReason::BadAvatar(why))
@@ -340,6 +354,20 @@ impl Handler<GetStats> for Zone {
             joins: self.joins,
             states_relayed: self.states_relayed,
         })
+    }
+}
+
+impl Handler<Admissible> for Zone {
+    type Result = Result<(), Reject>;
+
+    fn handle(&mut self, msg: Admissible, _ctx: &mut Self::Context) -> Self::Result {
+        if self.closing {
+            return Err(Reject::new(RejectReason::ShuttingDown));
+        }
+        self.roster
+            .admit(&msg.hello)
+            .map(|_| ())
+            .map_err(Reject::new)
     }
 }
 

@@ -23,7 +23,15 @@ pub struct Node {
     pub def: Option<String>,
     pub line: u32,
     pub fields: Vec<(String, Value)>,
+    /// Longest chain of nodes below and including this one, through USEs.
+    pub depth: u32,
 }
+
+/// Deepest node graph accepted. Text nesting is bounded by the readers;
+/// this bounds what USE can build from it (a DEF'd deep subtree used inside
+/// another, again and again), so walking or dropping a graph never runs
+/// out of stack.
+pub const MAX_GRAPH_DEPTH: u32 = 1000;
 
 #[derive(Debug, Clone)]
 pub enum Value {
@@ -98,6 +106,42 @@ pub fn parse_mfstring(raw: &str) -> Vec<String> {
 }
 
 impl Node {
+    /// A node whose depth is computed from its children.
+    ///
+    /// # Errors
+    ///
+    /// [`LoadError::TooDeep`] beyond [`MAX_GRAPH_DEPTH`].
+    pub fn new(
+        kind: String,
+        def: Option<String>,
+        line: u32,
+        fields: Vec<(String, Value)>,
+    ) -> Result<Node, LoadError> {
+        let below = fields
+            .iter()
+            .flat_map(|(_, v)| match v {
+                Value::Nodes(v) => v.as_slice(),
+                _ => &[],
+            })
+            .map(|c| c.depth)
+            .max()
+            .unwrap_or(0);
+        let depth = below + 1;
+        if depth > MAX_GRAPH_DEPTH {
+            return Err(LoadError::TooDeep {
+                line,
+                limit: MAX_GRAPH_DEPTH as usize,
+            });
+        }
+        Ok(Node {
+            kind,
+            def,
+            line,
+            fields,
+            depth,
+        })
+    }
+
     /// The field's value: the node's own (the last if repeated), else the
     /// PROTO's declared default.
     pub fn get<'a>(&'a self, protos: &'a Protos, name: &str) -> Option<&'a Value> {

@@ -503,12 +503,7 @@ impl<'a> Parser<'a> {
             }
         }
         self.depth -= 1;
-        Ok(Rc::new(Node {
-            kind,
-            def,
-            line,
-            fields,
-        }))
+        Ok(Rc::new(Node::new(kind, def, line, fields)?))
     }
 
     fn value(&mut self, field: &str, inside: &str) -> Result<Value, LoadError> {
@@ -692,6 +687,22 @@ mod tests {
         assert!(matches!(e, LoadError::TooDeep { .. }), "{e}");
         let e = parse("Group { children 1.2.3 }").unwrap_err();
         assert!(matches!(e, LoadError::Syntax { line: 1, .. }), "{e}");
+    }
+
+    #[test]
+    fn use_cannot_build_a_graph_deeper_than_the_limit() {
+        // Each DEF nests the previous one 90 deep: shallow text, a deep graph.
+        let mut text = String::from("#VRML V2.0 utf8\nDEF d0 Group {}\n");
+        for i in 1..20 {
+            text += &format!(
+                "DEF d{i} {} USE d{} {}\n",
+                "Group { children [ ".repeat(90),
+                i - 1,
+                "] } ".repeat(90)
+            );
+        }
+        let e = parse(&text).unwrap_err();
+        assert!(matches!(e, LoadError::TooDeep { limit: 1000, .. }), "{e}");
     }
 
     #[test]

@@ -95,12 +95,7 @@ impl<'a> Reader<'a> {
             self.defining.pop();
         }
         res?;
-        let node = Rc::new(Node {
-            kind,
-            def: def.clone(),
-            line,
-            fields,
-        });
+        let node = Rc::new(Node::new(kind, def.clone(), line, fields)?);
         if let Some(d) = def {
             self.defs.insert(d, node.clone());
         }
