@@ -15,6 +15,7 @@ pub mod names;
 mod reduce;
 mod report;
 pub mod scene;
+mod skeleton;
 pub mod vrml;
 pub mod x3d;
 
@@ -27,8 +28,9 @@ use serde::Serialize;
 
 use crate::body::{Body, Measures, Part};
 pub use error::LoadError;
-pub use reduce::{MAX_HEIGHT_M, MAX_JOINTS, MIN_HEIGHT_M};
+pub use reduce::{MAX_HEIGHT_M, MIN_HEIGHT_M};
 pub use report::{PartLine, Report};
+pub use skeleton::MAX_JOINTS;
 
 /// Largest avatar file accepted, before and after decompression.
 pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;

@@ -1,25 +1,17 @@
-//! From a scene graph to an [`Avatar`]: find the first humanoid, walk its
-//! skeleton into joints, sites and viewpoints at rest, put it in the avatar
-//! frame (facing +Z, Y up, soles on y = 0), choose the joint that serves
-//! each [`Part`], and find the eye height.
-//!
-//! Rest positions come from each Joint's `center`, offset by its own and
-//! its ancestors' `translation` (files place joints either way); a Joint's
-//! `rotation` is a pose, not the rest shape (JoeHAnimKick's joints are
-//! rotated into a kick), so it is left out, with a warning. Plain
-//! Transforms between joints are structure and apply in full.
+//! From a scene graph to an [`Avatar`]: read the first humanoid's skeleton
+//! ([`skeleton`]), put it in the avatar frame (facing +Z, Y up, soles on
+//! y = 0), choose the joint that serves each [`Part`], estimate what the
+//! file lacks, and find the eye height.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashSet};
 
-use glam::{Affine3A, Mat3, Vec3};
+use glam::{Mat3, Vec3};
 
-use super::names::{self, candidates, normalise, side_of, swap_side};
-use super::scene::{Node, NodeRef, Protos, Scene};
+use super::names::{self, candidates, normalise};
+use super::scene::Scene;
+use super::skeleton::{self, find_humanoid};
 use super::{Avatar, Format, Humanoid, Joint, LoadError, Site, View};
 use crate::body::{Body, EyeSource, Part};
-
-/// More joints and sites than this is not a human skeleton.
-pub const MAX_JOINTS: usize = 4096;
 
 /// Standing heights accepted, metres (children to giants; the real files
 /// are 1.4–2.1 m).
@@ -38,150 +30,6 @@ const ANKLE_RATIO: f32 = 0.039;
 const HAND_RATIO: f32 = 0.108;
 /// Ankle to the ball of the foot, horizontally.
 const BALL_RATIO: f32 = 0.065;
-
-fn kind_base(kind: &str) -> &str {
-    kind.strip_prefix("HAnim").unwrap_or(kind)
-}
-
-struct RawJoint {
-    name: Option<String>,
-    def: Option<String>,
-    parent: Option<usize>,
-    pos: Vec3,
-    line: u32,
-}
-
-struct RawSite {
-    name: String,
-    def: Option<String>,
-    joint: Option<usize>,
-    pos: Vec3,
-}
-
-struct Walk<'a> {
-    protos: &'a Protos,
-    joints: Vec<RawJoint>,
-    sites: Vec<RawSite>,
-    views: Vec<View>,
-    visited: HashSet<*const Node>,
-    posed: Vec<String>,
-    placeholders: usize,
-}
-
-impl Walk<'_> {
-    fn count(&self) -> Result<(), LoadError> {
-        if self.joints.len() + self.sites.len() > MAX_JOINTS {
-            return Err(LoadError::TooManyJoints { limit: MAX_JOINTS });
-        }
-        Ok(())
-    }
-
-    fn walk(
-        &mut self,
-        n: &NodeRef,
-        frame: Affine3A,
-        joint: Option<usize>,
-    ) -> Result<(), LoadError> {
-        // A node reached twice through USE is read once: that keeps the walk
-        // linear however the file shares nodes.
-        if !self.visited.insert(std::rc::Rc::as_ptr(n)) {
-            return Ok(());
-        }
-        let p = self.protos;
-        match kind_base(&n.kind) {
-            "Joint" => {
-                if n.is_empty() {
-                    self.placeholders += 1;
-                    return Ok(());
-                }
-                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
-                let c = n.vec3(p, "center")?.unwrap_or(Vec3::ZERO);
-                let jframe = frame * Affine3A::from_translation(t);
-                let name = n.string(p, "name").filter(|s| !s.trim().is_empty());
-                if let Some(r) = n.rotation(p, "rotation")?
-                    && r.to_axis_angle().1.abs() > 1e-3
-                {
-                    self.posed
-                        .push(name.clone().or(n.def.clone()).unwrap_or_default());
-                }
-                self.joints.push(RawJoint {
-                    name,
-                    def: n.def.clone(),
-                    parent: joint,
-                    pos: jframe.transform_point3(c),
-                    line: n.line,
-                });
-                self.count()?;
-                let me = Some(self.joints.len() - 1);
-                for (_, c) in n.all_children() {
-                    self.walk(c, jframe, me)?;
-                }
-            }
-            "Site" => {
-                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
-                let name = n
-                    .string(p, "name")
-                    .filter(|s| !s.trim().is_empty())
-                    .or(n.def.clone())
-                    .unwrap_or_default();
-                self.sites.push(RawSite {
-                    name,
-                    def: n.def.clone(),
-                    joint,
-                    pos: frame.transform_point3(t),
-                });
-                self.count()?;
-                let sframe = frame * n.transform(p)?;
-                for (_, c) in n.all_children() {
-                    self.walk(c, sframe, joint)?;
-                }
-            }
-            "Viewpoint" => {
-                let pos = n.vec3(p, "position")?.unwrap_or(Vec3::new(0.0, 0.0, 10.0));
-                self.views.push(View {
-                    def: n.def.clone(),
-                    description: n.string(p, "description").unwrap_or_default(),
-                    rest: frame.transform_point3(pos),
-                });
-            }
-            // Another humanoid inside this one, or morph targets: not ours.
-            "Humanoid" | "Displacer" => {}
-            kind => {
-                let f = if kind == "Transform" {
-                    frame * n.transform(p)?
-                } else {
-                    frame
-                };
-                for (_, c) in n.all_children() {
-                    self.walk(c, f, joint)?;
-                }
-            }
-        }
-        Ok(())
-    }
-}
-
-/// The first humanoid in document order, and how many empty placeholder
-/// `Joint {}` nodes the file holds anywhere.
-fn find_humanoid(scene: &Scene) -> (Option<NodeRef>, usize) {
-    let mut seen = HashSet::new();
-    let mut stack: Vec<NodeRef> = scene.roots.iter().rev().cloned().collect();
-    let mut found = None;
-    let mut empty = 0;
-    while let Some(n) = stack.pop() {
-        if !seen.insert(std::rc::Rc::as_ptr(&n)) {
-            continue;
-        }
-        match kind_base(&n.kind) {
-            "Humanoid" if found.is_none() => found = Some(n.clone()),
-            "Joint" if n.is_empty() => empty += 1,
-            _ => {}
-        }
-        let kids: Vec<NodeRef> = n.all_children().map(|(_, c)| c.clone()).collect();
-        stack.extend(kids.into_iter().rev());
-    }
-    (found, empty)
-}
 
 fn fmt_v(v: Vec3) -> String {
     format!("({:.3}, {:.3}, {:.3})", v.x, v.y, v.z)
@@ -215,32 +63,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     let p = &scene.protos;
     let mut warnings = Vec::new();
 
-    let mut w = Walk {
-        protos: p,
-        joints: Vec::new(),
-        sites: Vec::new(),
-        views: Vec::new(),
-        visited: HashSet::new(),
-        posed: Vec::new(),
-        placeholders: 0,
-    };
-    w.visited.insert(std::rc::Rc::as_ptr(&h));
-    // The skeleton first (H-Anim 1 `humanoidBody`, H-Anim 2 `skeleton`, X3D
-    // children), then the lists, whose entries are mostly USEs of the
-    // skeleton's nodes; a joint only listed there becomes a root.
-    for field in [
-        "humanoidBody",
-        "skeleton",
-        "children",
-        "viewpoints",
-        "sites",
-        "joints",
-        "segments",
-    ] {
-        for c in h.nodes(p, field) {
-            w.walk(c, Affine3A::IDENTITY, None)?;
-        }
-    }
+    let w = skeleton::read(p, &h)?;
     let hname = h
         .string(p, "name")
         .filter(|s| !s.is_empty())
@@ -272,88 +95,11 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         ));
     }
 
-    // Names → roles, trusting the tree where a name contradicts it.
-    let mut roles: Vec<String> = Vec::with_capacity(w.joints.len());
-    let mut file_names: Vec<String> = Vec::with_capacity(w.joints.len());
-    for j in &w.joints {
-        let from_name = j.name.as_deref().map(normalise);
-        let from_def = j.def.as_deref().map(normalise);
-        let role = match (&from_name, &from_def) {
-            (Some(n), _) if names::is_standard(n) => n.clone(),
-            (_, Some(d)) if names::is_standard(d) => d.clone(),
-            (Some(n), _) => n.clone(),
-            (None, Some(d)) => d.clone(),
-            (None, None) => format!("joint_line_{}", j.line),
-        };
-        let mut shown = j
-            .name
-            .clone()
-            .or(j.def.clone())
-            .unwrap_or_else(|| role.clone());
-        if let (Some(n), Some(d)) = (&from_name, &from_def)
-            && n != d
-            && j.name.is_some()
-        {
-            shown = format!("{shown} (DEF {})", j.def.clone().unwrap_or_default());
-        }
-        file_names.push(shown);
-        roles.push(role);
-    }
-    for i in 0..w.joints.len() {
-        let Some(mine) = side_of(&roles[i]) else {
-            continue;
-        };
-        let mut a = w.joints[i].parent;
-        while let Some(k) = a {
-            if let Some(theirs) = side_of(&roles[k]) {
-                if theirs != mine {
-                    let fixed = swap_side(&roles[i]);
-                    warnings.push(format!(
-                        "joint {}(line {}) is named {:?} but sits under {} ({:?}): taken as {}, \
-                         trusting the tree",
-                        w.joints[i]
-                            .def
-                            .as_ref()
-                            .map(|d| format!("DEF {d} "))
-                            .unwrap_or_default(),
-                        w.joints[i].line,
-                        w.joints[i]
-                            .name
-                            .clone()
-                            .unwrap_or_else(|| file_names[i].clone()),
-                        roles[k],
-                        file_names[k],
-                        fixed
-                    ));
-                    roles[i] = fixed;
-                }
-                break;
-            }
-            a = w.joints[k].parent;
-        }
-    }
-    let mut by_role: HashMap<String, usize> = HashMap::new();
-    let mut nonstandard = Vec::new();
-    for (i, r) in roles.iter().enumerate() {
-        if let Some(&first) = by_role.get(r) {
-            warnings.push(format!(
-                "two joints are taken as {r} (lines {} and {}): the first serves",
-                w.joints[first].line, w.joints[i].line
-            ));
-        } else {
-            by_role.insert(r.clone(), i);
-        }
-        if !names::is_standard(r) {
-            nonstandard.push(file_names[i].clone());
-        }
-    }
-    if !nonstandard.is_empty() {
-        warnings.push(format!(
-            "{} joints have no standard H-Anim name and serve no part: {}",
-            nonstandard.len(),
-            nonstandard.join(", ")
-        ));
-    }
+    let skeleton::Roles {
+        roles,
+        file_names,
+        by_role,
+    } = skeleton::roles(&w.joints, &mut warnings);
     let site_roles: Vec<String> = w.sites.iter().map(|s| normalise(&s.name)).collect();
 
     // The Humanoid's own scale and rotation apply; its translation only

@@ -1,0 +1,298 @@
+//! Reading a humanoid's skeleton from the scene graph: the first humanoid,
+//! its joints, sites and viewpoints at rest (in the humanoid's own frame),
+//! and the standard name each joint is taken as.
+//!
+//! Rest positions come from each Joint's `center`, offset by its own and
+//! its ancestors' `translation` (files place joints either way); a Joint's
+//! `rotation` is a pose, not the rest shape (JoeHAnimKick's joints are
+//! rotated into a kick), so it is left out, with a warning. Plain
+//! Transforms between joints are structure and apply in full.
+
+use std::collections::{HashMap, HashSet};
+
+use glam::{Affine3A, Vec3};
+
+use super::LoadError;
+use super::View;
+use super::names::{self, normalise, side_of, swap_side};
+use super::scene::{Node, NodeRef, Protos, Scene};
+
+/// More joints and sites than this is not a human skeleton.
+pub const MAX_JOINTS: usize = 4096;
+
+pub(super) fn kind_base(kind: &str) -> &str {
+    kind.strip_prefix("HAnim").unwrap_or(kind)
+}
+
+pub(super) struct RawJoint {
+    pub(super) name: Option<String>,
+    pub(super) def: Option<String>,
+    pub(super) parent: Option<usize>,
+    pub(super) pos: Vec3,
+    pub(super) line: u32,
+}
+
+pub(super) struct RawSite {
+    pub(super) name: String,
+    pub(super) def: Option<String>,
+    pub(super) joint: Option<usize>,
+    pub(super) pos: Vec3,
+}
+
+pub(super) struct Walk<'a> {
+    pub(super) protos: &'a Protos,
+    pub(super) joints: Vec<RawJoint>,
+    pub(super) sites: Vec<RawSite>,
+    pub(super) views: Vec<View>,
+    pub(super) visited: HashSet<*const Node>,
+    pub(super) posed: Vec<String>,
+    pub(super) placeholders: usize,
+}
+
+impl Walk<'_> {
+    fn count(&self) -> Result<(), LoadError> {
+        if self.joints.len() + self.sites.len() > MAX_JOINTS {
+            return Err(LoadError::TooManyJoints { limit: MAX_JOINTS });
+        }
+        Ok(())
+    }
+
+    fn walk(
+        &mut self,
+        n: &NodeRef,
+        frame: Affine3A,
+        joint: Option<usize>,
+    ) -> Result<(), LoadError> {
+        // A node reached twice through USE is read once: that keeps the walk
+        // linear however the file shares nodes.
+        if !self.visited.insert(std::rc::Rc::as_ptr(n)) {
+            return Ok(());
+        }
+        let p = self.protos;
+        match kind_base(&n.kind) {
+            "Joint" => {
+                if n.is_empty() {
+                    self.placeholders += 1;
+                    return Ok(());
+                }
+                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
+                let c = n.vec3(p, "center")?.unwrap_or(Vec3::ZERO);
+                let jframe = frame * Affine3A::from_translation(t);
+                let name = n.string(p, "name").filter(|s| !s.trim().is_empty());
+                if let Some(r) = n.rotation(p, "rotation")?
+                    && r.to_axis_angle().1.abs() > 1e-3
+                {
+                    self.posed
+                        .push(name.clone().or(n.def.clone()).unwrap_or_default());
+                }
+                self.joints.push(RawJoint {
+                    name,
+                    def: n.def.clone(),
+                    parent: joint,
+                    pos: jframe.transform_point3(c),
+                    line: n.line,
+                });
+                self.count()?;
+                let me = Some(self.joints.len() - 1);
+                for (_, c) in n.all_children() {
+                    self.walk(c, jframe, me)?;
+                }
+            }
+            "Site" => {
+                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
+                let name = n
+                    .string(p, "name")
+                    .filter(|s| !s.trim().is_empty())
+                    .or(n.def.clone())
+                    .unwrap_or_default();
+                self.sites.push(RawSite {
+                    name,
+                    def: n.def.clone(),
+                    joint,
+                    pos: frame.transform_point3(t),
+                });
+                self.count()?;
+                let sframe = frame * n.transform(p)?;
+                for (_, c) in n.all_children() {
+                    self.walk(c, sframe, joint)?;
+                }
+            }
+            "Viewpoint" => {
+                let pos = n.vec3(p, "position")?.unwrap_or(Vec3::new(0.0, 0.0, 10.0));
+                self.views.push(View {
+                    def: n.def.clone(),
+                    description: n.string(p, "description").unwrap_or_default(),
+                    rest: frame.transform_point3(pos),
+                });
+            }
+            // Another humanoid inside this one, or morph targets: not ours.
+            "Humanoid" | "Displacer" => {}
+            kind => {
+                let f = if kind == "Transform" {
+                    frame * n.transform(p)?
+                } else {
+                    frame
+                };
+                for (_, c) in n.all_children() {
+                    self.walk(c, f, joint)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The first humanoid in document order, and how many empty placeholder
+/// `Joint {}` nodes the file holds anywhere.
+pub(super) fn find_humanoid(scene: &Scene) -> (Option<NodeRef>, usize) {
+    let mut seen = HashSet::new();
+    let mut stack: Vec<NodeRef> = scene.roots.iter().rev().cloned().collect();
+    let mut found = None;
+    let mut empty = 0;
+    while let Some(n) = stack.pop() {
+        if !seen.insert(std::rc::Rc::as_ptr(&n)) {
+            continue;
+        }
+        match kind_base(&n.kind) {
+            "Humanoid" if found.is_none() => found = Some(n.clone()),
+            "Joint" if n.is_empty() => empty += 1,
+            _ => {}
+        }
+        let kids: Vec<NodeRef> = n.all_children().map(|(_, c)| c.clone()).collect();
+        stack.extend(kids.into_iter().rev());
+    }
+    (found, empty)
+}
+
+/// Walks the humanoid `h` into joints, sites and viewpoints.
+pub(super) fn read<'a>(protos: &'a Protos, h: &NodeRef) -> Result<Walk<'a>, LoadError> {
+    let p = protos;
+    let mut w = Walk {
+        protos: p,
+        joints: Vec::new(),
+        sites: Vec::new(),
+        views: Vec::new(),
+        visited: HashSet::new(),
+        posed: Vec::new(),
+        placeholders: 0,
+    };
+    w.visited.insert(std::rc::Rc::as_ptr(h));
+    // The skeleton first (H-Anim 1 `humanoidBody`, H-Anim 2 `skeleton`, X3D
+    // children), then the lists, whose entries are mostly USEs of the
+    // skeleton's nodes; a joint only listed there becomes a root.
+    for field in [
+        "humanoidBody",
+        "skeleton",
+        "children",
+        "viewpoints",
+        "sites",
+        "joints",
+        "segments",
+    ] {
+        for c in h.nodes(p, field) {
+            w.walk(c, Affine3A::IDENTITY, None)?;
+        }
+    }
+    Ok(w)
+}
+
+/// What each joint is taken as, and how the file names it.
+pub(super) struct Roles {
+    /// Normalised standard name (or the file's own), per joint.
+    pub roles: Vec<String>,
+    /// The file's name, with its DEF where that says something else.
+    pub file_names: Vec<String>,
+    /// The first joint of each role.
+    pub by_role: HashMap<String, usize>,
+}
+
+/// Names each joint, trusting the tree where a name contradicts it.
+pub(super) fn roles(joints: &[RawJoint], warnings: &mut Vec<String>) -> Roles {
+    // Names → roles, trusting the tree where a name contradicts it.
+    let mut roles: Vec<String> = Vec::with_capacity(joints.len());
+    let mut file_names: Vec<String> = Vec::with_capacity(joints.len());
+    for j in joints {
+        let from_name = j.name.as_deref().map(normalise);
+        let from_def = j.def.as_deref().map(normalise);
+        let role = match (&from_name, &from_def) {
+            (Some(n), _) if names::is_standard(n) => n.clone(),
+            (_, Some(d)) if names::is_standard(d) => d.clone(),
+            (Some(n), _) => n.clone(),
+            (None, Some(d)) => d.clone(),
+            (None, None) => format!("joint_line_{}", j.line),
+        };
+        let mut shown = j
+            .name
+            .clone()
+            .or(j.def.clone())
+            .unwrap_or_else(|| role.clone());
+        if let (Some(n), Some(d)) = (&from_name, &from_def)
+            && n != d
+            && j.name.is_some()
+        {
+            shown = format!("{shown} (DEF {})", j.def.clone().unwrap_or_default());
+        }
+        file_names.push(shown);
+        roles.push(role);
+    }
+    for i in 0..joints.len() {
+        let Some(mine) = side_of(&roles[i]) else {
+            continue;
+        };
+        let mut a = joints[i].parent;
+        while let Some(k) = a {
+            if let Some(theirs) = side_of(&roles[k]) {
+                if theirs != mine {
+                    let fixed = swap_side(&roles[i]);
+                    warnings.push(format!(
+                        "joint {}(line {}) is named {:?} but sits under {} ({:?}): taken as {}, \
+                         trusting the tree",
+                        joints[i]
+                            .def
+                            .as_ref()
+                            .map(|d| format!("DEF {d} "))
+                            .unwrap_or_default(),
+                        joints[i].line,
+                        joints[i]
+                            .name
+                            .clone()
+                            .unwrap_or_else(|| file_names[i].clone()),
+                        roles[k],
+                        file_names[k],
+                        fixed
+                    ));
+                    roles[i] = fixed;
+                }
+                break;
+            }
+            a = joints[k].parent;
+        }
+    }
+    let mut by_role: HashMap<String, usize> = HashMap::new();
+    let mut nonstandard = Vec::new();
+    for (i, r) in roles.iter().enumerate() {
+        if let Some(&first) = by_role.get(r) {
+            warnings.push(format!(
+                "two joints are taken as {r} (lines {} and {}): the first serves",
+                joints[first].line, joints[i].line
+            ));
+        } else {
+            by_role.insert(r.clone(), i);
+        }
+        if !names::is_standard(r) {
+            nonstandard.push(file_names[i].clone());
+        }
+    }
+    if !nonstandard.is_empty() {
+        warnings.push(format!(
+            "{} joints have no standard H-Anim name and serve no part: {}",
+            nonstandard.len(),
+            nonstandard.join(", ")
+        ));
+    }
+    Roles {
+        roles,
+        file_names,
+        by_role,
+    }
+}
