@@ -56,8 +56,9 @@ fn info_eye_height(info: &[String]) -> Option<(f32, String)> {
 }
 
 pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<Avatar, LoadError> {
-    let (found, placeholders_in_file) = find_humanoid(scene);
-    let h = found.ok_or_else(|| LoadError::NoHumanoid {
+    let found = find_humanoid(scene);
+    let placeholders_in_file = found.placeholders;
+    let h = found.humanoid.ok_or_else(|| LoadError::NoHumanoid {
         format: format.to_string(),
     })?;
     let p = &scene.protos;
@@ -74,6 +75,12 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             name: hname,
             line: h.line,
         });
+    }
+    if found.humanoids > 1 {
+        warnings.push(format!(
+            "the file holds {} humanoids; the first ({hname}, line {}) is used",
+            found.humanoids, h.line
+        ));
     }
     if placeholders_in_file > 0 {
         warnings.push(format!(

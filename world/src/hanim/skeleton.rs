@@ -142,26 +142,44 @@ impl Walk<'_> {
     }
 }
 
-/// The first humanoid in document order, and how many empty placeholder
-/// `Joint {}` nodes the file holds anywhere.
-pub(super) fn find_humanoid(scene: &Scene) -> (Option<NodeRef>, usize) {
+/// What a first look through the whole file finds.
+pub(super) struct Found {
+    /// The first humanoid in document order.
+    pub humanoid: Option<NodeRef>,
+    /// How many humanoids there are.
+    pub humanoids: usize,
+    /// Empty placeholder `Joint {}` nodes anywhere.
+    pub placeholders: usize,
+}
+
+pub(super) fn find_humanoid(scene: &Scene) -> Found {
     let mut seen = HashSet::new();
     let mut stack: Vec<NodeRef> = scene.roots.iter().rev().cloned().collect();
     let mut found = None;
+    let mut humanoids = 0;
     let mut empty = 0;
     while let Some(n) = stack.pop() {
         if !seen.insert(std::rc::Rc::as_ptr(&n)) {
             continue;
         }
         match kind_base(&n.kind) {
-            "Humanoid" if found.is_none() => found = Some(n.clone()),
+            "Humanoid" => {
+                humanoids += 1;
+                if found.is_none() {
+                    found = Some(n.clone());
+                }
+            }
             "Joint" if n.is_empty() => empty += 1,
             _ => {}
         }
         let kids: Vec<NodeRef> = n.all_children().map(|(_, c)| c.clone()).collect();
         stack.extend(kids.into_iter().rev());
     }
-    (found, empty)
+    Found {
+        humanoid: found,
+        humanoids,
+        placeholders: empty,
+    }
 }
 
 /// Walks the humanoid `h` into joints, sites and viewpoints.

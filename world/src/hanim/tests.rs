@@ -368,6 +368,27 @@ fn vrml_humanoid_with_info_eye_height_and_externprotos() {
     assert_eq!(a.body.eye_source, EyeSource::Info);
     assert!((a.body.eye_height - 1.5).abs() < 1e-6);
     assert_eq!(a.body.served_by[&Part::Pelvis], "hanim_HumanoidRoot");
+    assert!(has_warning(&a, "2 humanoids"), "{:?}", a.warnings);
+}
+
+#[test]
+fn x3d_classic_encoding_reads_with_the_vrml_reader() {
+    let text = "#X3D V3.3 utf8\nPROFILE Immersive\nCOMPONENT HAnim:1\nMETA \"title\" \"t\"\n\
+        DEF H HAnimHumanoid { name \"c\" version \"2.0\" skeleton [\n\
+          DEF R HAnimJoint { name \"humanoid_root\" center 0 0.95 0 children [\n\
+            HAnimJoint { name \"l_hip\" center 0.1 0.9 0 children HAnimJoint { name \"l_knee\" center 0.1 0.5 0\n\
+              children HAnimJoint { name \"l_talocrural\" center 0.1 0.08 0 } } }\n\
+            HAnimJoint { name \"r_hip\" center -0.1 0.9 0 children HAnimJoint { name \"r_knee\" center -0.1 0.5 0\n\
+              children HAnimJoint { name \"r_talocrural\" center -0.1 0.08 0 } } }\n\
+            HAnimJoint { name \"skullbase\" center 0 1.6 0 children\n\
+              HAnimSite { name \"l_eyeball_site\" translation 0.03 1.63 0.08 } } ] } ]\n\
+          joints [ USE R ] }\n";
+    let a = parse(text.as_bytes(), "c").unwrap();
+    assert_eq!(a.format, Format::X3dClassic);
+    assert_eq!(a.body.eye_source, EyeSource::Site);
+    assert!((a.body.eye_height - 1.63).abs() < 1e-5);
+    assert!(a.can_walk());
+    assert_eq!(a.humanoid.version, "2.0");
 }
 
 #[test]
