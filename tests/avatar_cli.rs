@@ -44,7 +44,7 @@ fn inspect_prints_parts_lengths_eye_height_and_warnings() {
         "{out}"
     );
     assert!(out.contains("trusting the tree"), "{out}");
-    assert!(out.contains("estimated from the head joints"), "{out}");
+    assert!(out.contains("estimated from the head"), "{out}");
 }
 
 #[test]

@@ -364,8 +364,16 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     let eye = match eye {
         Some(e) => e,
         None => {
-            let est = at(&served, Head)
-                .map(|v| v.y * EYE_OVER_SKULLBASE)
+            // The crown (a skull_tip site) gives the height itself; else
+            // the skullbase joint, else the hips.
+            let crown = site_roles
+                .iter()
+                .position(|r| r == "skull_tip" || r == "vertex")
+                .map(|i| spos[i].y)
+                .filter(|y| at(&served, Head).is_none_or(|hd| *y > hd.y));
+            let est = crown
+                .map(|y| y * EYE_RATIO)
+                .or_else(|| at(&served, Head).map(|v| v.y * EYE_OVER_SKULLBASE))
                 .or_else(|| Some(avg(&served, &[LHip, RHip])?.y / HIP_RATIO * EYE_RATIO));
             match est {
                 Some(e) => (e, EyeSource::Estimated),

@@ -140,7 +140,9 @@ impl fmt::Display for Report {
             EyeSource::Info => "from the eyeHeight= info string",
             EyeSource::Viewpoint => "from the eye viewpoints",
             EyeSource::Site => "from the eye sites or joints",
-            EyeSource::Estimated => "estimated from the head joints",
+            EyeSource::Estimated => {
+                "estimated from the head: a skull_tip site, else the skullbase joint"
+            }
         };
         writeln!(f, "  eye height: {:.3} m ({src})", self.eye_height_m)?;
         if self.can_walk {

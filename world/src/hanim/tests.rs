@@ -146,6 +146,14 @@ fn boxman_r_knee_named_l_knee_is_taken_by_the_tree() {
     assert_eq!(a.body.served_by[&Part::LToes], "l_midtarsal");
     assert_eq!(a.humanoid.version, "2.0");
     assert_eq!(a.humanoid.sites.len(), 5);
+    // Eyes estimated from its skull_tip site: the standing height comes out
+    // at that site's height (1.777 m) within a centimetre.
+    assert_eq!(a.body.eye_source, EyeSource::Estimated);
+    assert!(
+        (a.measures().standing_height - 1.777).abs() < 0.01,
+        "{:?}",
+        a.measures()
+    );
 }
 
 #[test]
