@@ -190,6 +190,12 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
                 let basis = Mat3::from_cols(left, up, fwd);
                 let r = basis.transpose();
                 let angle = glam::Quat::from_mat3(&r).to_axis_angle().1.abs();
+                // The smaller way round: a quarter turn, not three quarters.
+                let angle = if angle > std::f32::consts::PI {
+                    std::f32::consts::TAU - angle
+                } else {
+                    angle
+                };
                 if angle > 10f32.to_radians() {
                     warnings.push(format!(
                         "the humanoid faces {} with up {} (not +Z with Y up): turned by {:.0}° into \

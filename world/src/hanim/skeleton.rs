@@ -80,7 +80,7 @@ impl Walk<'_> {
                 let jframe = frame * Affine3A::from_translation(t);
                 let name = n.string(p, "name").filter(|s| !s.trim().is_empty());
                 if let Some(r) = n.rotation(p, "rotation")?
-                    && r.to_axis_angle().1.abs() > 1e-3
+                    && 2.0 * r.w.abs().min(1.0).acos() > 1e-3
                 {
                     self.posed
                         .push(name.clone().or(n.def.clone()).unwrap_or_default());

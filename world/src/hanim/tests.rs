@@ -205,12 +205,18 @@ fn x3d(wrap: &str, body: &str) -> Vec<u8> {
 }
 
 fn skeleton(offset: Vec3, mirror: bool, names2: bool) -> String {
+    skeleton_with(offset, mirror, names2, false)
+}
+
+/// `zup`: modelled Z-up facing −Y, as Blender does.
+fn skeleton_with(offset: Vec3, mirror: bool, names2: bool, zup: bool) -> String {
     let m = |v: Vec3| {
         let v = if mirror {
             Vec3::new(-v.x, v.y, -v.z)
         } else {
             v
         };
+        let v = if zup { Vec3::new(v.x, -v.z, v.y) } else { v };
         let v = v + offset;
         format!("{} {} {}", v.x, v.y, v.z)
     };
@@ -265,6 +271,21 @@ fn oddities_are_fixed_and_said() {
     // Facing −Z (turned half a turn): turned back, with a warning.
     let a = parse(&x3d("", &skeleton(Vec3::ZERO, true, false)), "t").unwrap();
     assert!(has_warning(&a, "turned by 180"), "{:?}", a.warnings);
+    for (p, v) in &base.body.rest {
+        assert!(
+            (a.body.rest[p] - *v).length() < 1e-4,
+            "{p:?}: {} vs {v}",
+            a.body.rest[p]
+        );
+    }
+
+    // Modelled Z-up: stood up, with a warning.
+    let a = parse(
+        &x3d("", &skeleton_with(Vec3::ZERO, false, false, true)),
+        "t",
+    )
+    .unwrap();
+    assert!(has_warning(&a, "turned by 90"), "{:?}", a.warnings);
     for (p, v) in &base.body.rest {
         assert!(
             (a.body.rest[p] - *v).length() < 1e-4,
