@@ -181,7 +181,12 @@ async fn non_finite_numbers_are_refused() {
     expect_error(&mut json, ErrorCode::NonFinite, "'velocity_world'").await;
     json.still_served().await;
     bin.still_served().await;
-    // The refused states reached nobody.
+    // The refused states reached nobody. (Wait for the observer to have
+    // heard of bin at all: on a loaded machine its member_joined can trail.)
+    until(&obs, "the observer to know bin", |r| {
+        r.peers.iter().any(|p| p.name == "bin")
+    })
+    .await;
     let report = obs.report();
     let bin_peer = report.peers.iter().find(|p| p.name == "bin").unwrap();
     assert_eq!(bin_peer.updates_received, 0);
