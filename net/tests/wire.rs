@@ -422,3 +422,15 @@ fn hello_version_is_read_from_any_hello() {
     let ping = encode(&ClientMsg::Ping(Ping { nonce: 0 }), Encoding::Binary).unwrap();
     assert_eq!(hello_version(ping.as_frame()), None);
 }
+
+#[test]
+fn a_json_hello_may_leave_the_avatar_out() {
+    let text = format!(
+        r#"{{"hello":{{"protocol":{PROTOCOL_VERSION},"name":"a","token":null,"encoding":"json"}}}}"#
+    );
+    let msg: ClientMsg = decode(Frame::Text(&text), None, &Limits::default()).unwrap();
+    let ClientMsg::Hello(h) = msg else {
+        panic!("not a hello")
+    };
+    assert_eq!(h.avatar, None);
+}
