@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, HashSet};
 
 use glam::{Mat3, Vec3};
 
-use super::names::{self, candidates, normalise};
+use super::names::{self, candidates, normalise, swap_side};
 use super::scene::Scene;
 use super::skeleton::{self, find_humanoid};
 use super::{Avatar, Format, Humanoid, Joint, LoadError, Site, View};
@@ -103,11 +103,11 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     }
 
     let skeleton::Roles {
-        roles,
+        mut roles,
         file_names,
         by_role,
     } = skeleton::roles(&w.joints, &mut warnings);
-    let site_roles: Vec<String> = w.sites.iter().map(|s| normalise(&s.name)).collect();
+    let mut site_roles: Vec<String> = w.sites.iter().map(|s| normalise(&s.name)).collect();
 
     // The Humanoid's own scale and rotation apply; its translation only
     // places it in a world.
@@ -138,17 +138,13 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
 
     // Which joint (or site) serves each part.
     let mut served: BTreeMap<Part, (String, Vec3)> = BTreeMap::new();
-    let mut serving_joint: BTreeMap<Part, usize> = BTreeMap::new();
-    let mut serving_site: BTreeMap<Part, usize> = BTreeMap::new();
     for part in Part::ALL {
         for c in candidates(part) {
             if let Some(&i) = by_role.get(&c) {
-                serving_joint.insert(part, i);
                 served.insert(part, (file_names[i].clone(), jpos[i]));
                 break;
             }
             if let Some(i) = site_roles.iter().position(|r| *r == c) {
-                serving_site.insert(part, i);
                 served.insert(part, (w.sites[i].name.clone(), spos[i]));
                 break;
             }
@@ -181,6 +177,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         .filter_map(|(l, r)| Some(at(&served, *l)? - at(&served, *r)?))
         .collect();
     let mut turned = Mat3::IDENTITY;
+    let mut turn_warning = None;
     match (top, bottom, mean(&lr)) {
         (Some(t), Some(b), Some(left)) if (t - b).length() > 1e-4 && left.length() > 1e-5 => {
             let up = (t - b).normalize();
@@ -197,6 +194,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
                     angle
                 };
                 if angle > 10f32.to_radians() {
+                    turn_warning = Some(warnings.len());
                     warnings.push(format!(
                         "the humanoid faces {} with up {} (not +Z with Y up): turned by {:.0}° into \
                          the avatar frame",
@@ -242,16 +240,39 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             &mut served,
         );
     }
-    // Toes behind the ankles after that: the file's left and right are
-    // probably swapped.
+    // Both feet pointing backwards after that: the file's left and right
+    // are swapped (the figure faced the way its names said it did not).
+    // Turn it back and take each side's joints as the other side's.
     let toe_dir: Vec<f32> = [(LAnkle, LToes), (RAnkle, RToes)]
         .iter()
         .filter_map(|(a, t)| Some(at(&served, *t)?.z - at(&served, *a)?.z))
         .collect();
-    if !toe_dir.is_empty() && toe_dir.iter().all(|d| *d < -0.01) {
+    if toe_dir.len() == 2 && toe_dir.iter().all(|d| *d < -0.01) {
         warnings.push(
-            "the toes are behind the ankles: the file's left and right may be swapped".into(),
+            "the toes point backwards: the file's left and right are swapped (l_ joints on the \
+             avatar's right); each side is taken as the other"
+                .into(),
         );
+        let half = Mat3::from_rotation_y(std::f32::consts::PI);
+        // A half turn undone is no turn: that warning would only confuse.
+        let net = glam::Quat::from_mat3(&(half * turned));
+        if let Some(i) = turn_warning
+            && net.w.abs() > 5f32.to_radians().cos()
+        {
+            warnings.remove(i);
+        }
+        shift_all(
+            half,
+            Vec3::ZERO,
+            &mut jpos,
+            &mut spos,
+            &mut vpos,
+            &mut served,
+        );
+        served = served.into_iter().map(|(k, v)| (mirror(k), v)).collect();
+        for r in roles.iter_mut().chain(site_roles.iter_mut()) {
+            *r = swap_side(r);
+        }
     }
 
     // The floor: soles on y = 0, origin between the feet.
@@ -554,4 +575,28 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         loa_missing,
         estimated,
     })
+}
+
+/// The same part on the other side.
+fn mirror(p: Part) -> Part {
+    use Part::*;
+    match p {
+        LHip => RHip,
+        LKnee => RKnee,
+        LAnkle => RAnkle,
+        LToes => RToes,
+        LShoulder => RShoulder,
+        LElbow => RElbow,
+        LWrist => RWrist,
+        LHandTip => RHandTip,
+        RHip => LHip,
+        RKnee => LKnee,
+        RAnkle => LAnkle,
+        RToes => LToes,
+        RShoulder => LShoulder,
+        RElbow => LElbow,
+        RWrist => LWrist,
+        RHandTip => LHandTip,
+        other => other,
+    }
 }

@@ -294,6 +294,27 @@ fn oddities_are_fixed_and_said() {
         );
     }
 
+    // Left and right swapped (every l_ joint on the avatar's right): taken
+    // the other way round, with a warning.
+    let swapped = skeleton(Vec3::ZERO, false, false)
+        .replace("name='l_", "name='x_")
+        .replace("name='r_", "name='l_")
+        .replace("name='x_", "name='r_");
+    let a = parse(&x3d("", &swapped), "t").unwrap();
+    assert!(
+        has_warning(&a, "left and right are swapped"),
+        "{:?}",
+        a.warnings
+    );
+    for (p, v) in &base.body.rest {
+        assert!(
+            (a.body.rest[p] - *v).length() < 1e-4,
+            "{p:?}: {} vs {v}",
+            a.body.rest[p]
+        );
+    }
+    assert_eq!(a.body.served_by[&Part::LKnee], "r_knee");
+
     // Feet 1 m above the floor and off to the side: moved, with a warning.
     let a = parse(
         &x3d("", &skeleton(Vec3::new(0.3, 1.0, -2.0), false, false)),
