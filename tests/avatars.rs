@@ -81,6 +81,11 @@ async fn a_chosen_avatar_is_checked_kept_served_and_announced() {
     assert!(status.contains("404"), "{status}");
     let (status, _, _) = get(&host, "/avatars/..%2Fetc%2Fpasswd").await;
     assert!(status.contains("400"), "{status}");
+    // The host's page links each member's avatar.
+    let (_, _, page) = get(&host, "/").await;
+    let page = String::from_utf8_lossy(&page);
+    assert!(page.contains(&format!("/avatars/{hash}")), "{page}");
+    assert!(page.contains("(default avatar)"), "{page}");
 
     // The host keeps each member's body: ada's own, bob the default.
     let ada_body = host

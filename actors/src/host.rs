@@ -283,7 +283,16 @@ async fn viewer_page(State(app): State<App>) -> Html<String> {
             .state
             .map(|s| format!(" at ({:.1}, {:.1})", s.pos_world.x, s.pos_world.z))
             .unwrap_or_default();
-        members.push_str(&format!("<li>{}{}</li>", escape_html(&m.name), pos));
+        let avatar = m.avatar.as_ref().map_or_else(
+            || " (default avatar)".to_string(),
+            |h| format!(" (<a href=\"/avatars/{h}\">avatar</a>)"),
+        );
+        members.push_str(&format!(
+            "<li>{}{}{}</li>",
+            escape_html(&m.name),
+            pos,
+            avatar
+        ));
     }
     Html(format!(
         "<!doctype html><meta charset=utf-8><title>livingspace</title>\
