@@ -150,6 +150,27 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             }
         }
     }
+    // Where the back lacks LOA 1's joints, say which serve instead: motion
+    // bends the back at whatever joint serves each part.
+    let unusual: Vec<String> = [
+        (Part::Pelvis, "sacroiliac"),
+        (Part::LowerBack, "vl5"),
+        (Part::Neck, "vc4"),
+    ]
+    .iter()
+    .filter_map(|(part, want)| {
+        let i = *by_role.get(
+            candidates(*part)
+                .iter()
+                .find(|c| by_role.contains_key(*c))?,
+        )?;
+        (!by_role.contains_key(*want))
+            .then(|| format!("{part:?} by {} (LOA 1 has {want})", roles[i]))
+    })
+    .collect();
+    if !unusual.is_empty() {
+        warnings.push(format!("the spine is not LOA 1's: {}", unusual.join(", ")));
+    }
     let at = |served: &BTreeMap<Part, (String, Vec3)>, q: Part| served.get(&q).map(|x| x.1);
     let avg = |served: &BTreeMap<Part, (String, Vec3)>, qs: &[Part]| {
         mean(&qs.iter().filter_map(|q| at(served, *q)).collect::<Vec<_>>())

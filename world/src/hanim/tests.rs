@@ -116,6 +116,11 @@ fn nancy_serves_the_back_with_what_it_has() {
         a.loa_missing
     );
     assert!(a.estimated.contains_key(&Part::LToes) && a.estimated.contains_key(&Part::LHandTip));
+    assert!(
+        has_warning(&a, "LowerBack by vl1 (LOA 1 has vl5)"),
+        "{:?}",
+        a.warnings
+    );
 }
 
 #[test]
@@ -174,6 +179,7 @@ fn joe_is_posed_and_loa3() {
     );
     assert_eq!(a.body.served_by[&Part::LowerBack], "vl5");
     assert_eq!(a.body.served_by[&Part::UpperBack], "vt12");
+    assert!(!has_warning(&a, "spine"), "{:?}", a.warnings);
     assert!(a.humanoid.version.starts_with("unspecified"));
 }
 
