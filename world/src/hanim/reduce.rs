@@ -109,8 +109,9 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     } = skeleton::roles(&w.joints, &mut warnings);
     let mut site_roles: Vec<String> = w.sites.iter().map(|s| normalise(&s.name)).collect();
 
-    // The Humanoid's own scale and rotation apply; its translation only
-    // places it in a world.
+    // The Humanoid's whole transform applies (a file may translate it to
+    // put the feet on the floor); where it merely places the figure in a
+    // world, the re-centring below undoes that.
     let scale = h.vec3(p, "scale")?.unwrap_or(Vec3::ONE);
     if scale.min_element() <= 0.0 {
         return Err(LoadError::BadValue {
@@ -122,8 +123,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     if (scale - Vec3::ONE).abs().max_element() > 1e-6 {
         warnings.push(format!("the Humanoid's scale {} is applied", fmt_v(scale)));
     }
-    let mut xf = h.transform(p)?;
-    xf.translation = glam::Vec3A::ZERO;
+    let xf = h.transform(p)?;
     let mut jpos: Vec<Vec3> = w
         .joints
         .iter()

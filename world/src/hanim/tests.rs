@@ -340,6 +340,22 @@ fn oddities_are_fixed_and_said() {
     let a = parse(&x3d("scale='0.01 0.01 0.01'", &cm), "t").unwrap();
     assert!(has_warning(&a, "scale"), "{:?}", a.warnings);
     assert!((a.measures().standing_height - h).abs() < 1e-3);
+    // Scaled about a centre and translated so that the feet stay on the
+    // floor (y' = 1.5 (y − 0.9) + 0.9 + 0.45 = 1.5 y): no floor fix needed.
+    let a = parse(
+        &x3d(
+            "scale='1.5 1.5 1.5' center='0 0.9 0' translation='0 0.45 0'",
+            &skeleton(Vec3::ZERO, false, false),
+        ),
+        "t",
+    )
+    .unwrap();
+    assert!(!has_warning(&a, "not on y = 0"), "{:?}", a.warnings);
+    assert!(
+        (a.measures().standing_height - 1.5 * h).abs() < 1e-3,
+        "{:?}",
+        a.measures()
+    );
     // Without the scale it is refused with the fix.
     let e = parse(&x3d("", &cm), "t").unwrap_err();
     assert!(
