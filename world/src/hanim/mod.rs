@@ -41,6 +41,7 @@ pub const DEFAULT_AVATAR_X3D: &[u8] = include_bytes!("../../assets/default_avata
 
 /// How the file was written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[non_exhaustive]
 #[serde(rename_all = "snake_case")]
 pub enum Format {
     Vrml97,
