@@ -210,6 +210,9 @@ pub fn candidates(part: Part) -> Vec<String> {
         LHandTip | RHandTip => (
             left(&[
                 "l_hand_tip",
+                // H-Anim 2 landmark: the tip of the middle finger.
+                "l_dactylion_pt",
+                "l_dactylion",
                 "l_middle_distal_tip",
                 "l_index_distal_tip",
                 "l_middle3",

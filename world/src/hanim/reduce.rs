@@ -362,7 +362,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     );
 
     // Eye height: info, eye viewpoints, eye sites or joints, estimate.
-    let is_eye = |r: &str| r.contains("eye") && !r.contains("brow");
+    let is_eye = |r: &str| (r.contains("eye") && !r.contains("brow")) || r.contains("pupil");
     let eye_views: Vec<Vec3> = w
         .views
         .iter()
@@ -416,7 +416,12 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             // the skullbase joint, else the hips.
             let crown = site_roles
                 .iter()
-                .position(|r| r == "skull_tip" || r == "vertex")
+                .position(|r| {
+                    matches!(
+                        r.as_str(),
+                        "skull_tip" | "vertex" | "skull_vertex_pt" | "skull_vertex"
+                    )
+                })
                 .map(|i| spos[i].y)
                 .filter(|y| at(&served, Head).is_none_or(|hd| *y > hd.y));
             let est = crown
