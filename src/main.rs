@@ -40,6 +40,23 @@ enum Cmd {
     Reckon(ReckonArgs),
     /// Render a motion of an avatar to BVH and measure it.
     Animate(animate::AnimateArgs),
+    /// Tools for H-Anim avatar files.
+    #[command(subcommand)]
+    Avatar(AvatarCmd),
+}
+
+#[derive(Subcommand)]
+enum AvatarCmd {
+    /// What an H-Anim file holds: format, joints, the joint serving each body
+    /// part, lengths, eye height, warnings.
+    Inspect {
+        /// A VRML97 (.wrl, .wrz, .wrl.gz) or X3D (.x3d) file, or `default`
+        /// for the built-in avatar.
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
@@ -131,6 +148,10 @@ struct JoinArgs {
     /// Write a JSON report here on exit (see docs/report.md).
     #[arg(long)]
     report: Option<PathBuf>,
+    /// The H-Anim avatar to wear (VRML97 .wrl/.wrz or X3D .x3d, at most
+    /// 256 KiB); without it you wear the host's default avatar.
+    #[arg(long)]
+    avatar: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -185,6 +206,9 @@ fn seconds(s: f64, what: &str) -> Result<Duration> {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    if let Cmd::Avatar(a) = &cli.cmd {
+        return avatar(a);
+    }
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
@@ -200,8 +224,54 @@ fn main() -> Result<()> {
             Cmd::Demo(a) => demo(a).await,
             Cmd::Reckon(a) => reckon(&a),
             Cmd::Animate(a) => animate::run(a),
+            Cmd::Avatar(_) => unreachable!("handled before the runtime starts"),
         }
     })
+}
+
+/// Reads and checks an avatar file before it is sent, so a bad one is
+/// reported here, with the loader's reason, rather than by the host.
+fn avatar_file(path: &std::path::Path) -> Result<Vec<u8>> {
+    let avatar =
+        world::hanim::load_file(path).with_context(|| format!("cannot wear {}", path.display()))?;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if bytes.len() > net::MAX_AVATAR_BYTES {
+        bail!(
+            "{} is {} bytes, over the {}-byte limit for an avatar sent at join; gzip it (.wrz) or drop its animations",
+            path.display(),
+            bytes.len(),
+            net::MAX_AVATAR_BYTES
+        );
+    }
+    println!(
+        "wearing {} ({}, {:.2} m, {} warnings)",
+        path.display(),
+        avatar.humanoid.name,
+        avatar.measures().standing_height,
+        avatar.warnings.len()
+    );
+    Ok(bytes)
+}
+
+fn avatar(cmd: &AvatarCmd) -> Result<()> {
+    match cmd {
+        AvatarCmd::Inspect { file, json } => {
+            let (shown, avatar) = if file.as_os_str() == "default" {
+                ("default".to_string(), world::hanim::default_avatar())
+            } else {
+                let a = world::hanim::load_file(file)
+                    .with_context(|| format!("cannot load {} as an avatar", file.display()))?;
+                (file.display().to_string(), a)
+            };
+            let report = world::hanim::Report::new(&shown, &avatar);
+            if *json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+            Ok(())
+        }
+    }
 }
 
 /// Resolves on Ctrl-C (or SIGTERM on Unix).
@@ -292,6 +362,9 @@ async fn join(a: JoinArgs) -> Result<()> {
     opts.token = a.token;
     opts.driver = a.drive;
     opts.start = a.start;
+    if let Some(path) = &a.avatar {
+        opts.avatar = Some(avatar_file(path)?);
+    }
     let mut handle = actors::join(opts).await?;
     let w = handle.welcome();
     println!(
