@@ -36,6 +36,9 @@ pub mod close_code {
     pub const REJECTED: u16 = 4001;
 }
 
+/// How long a closing session waits for the peer's answering close.
+const CLOSE_GRACE: Duration = Duration::from_secs(1);
+
 /// Limits and timing of every session on a host.
 #[derive(Debug, Clone)]
 pub struct SessionConfig {
@@ -78,6 +81,8 @@ pub struct Session {
     last_heard: Instant,
     strikes: VecDeque<Instant>,
     leave_reason: LeaveReason,
+    /// The peer has sent its close frame.
+    peer_closed: bool,
     nonce: u64,
     /// The last ping sent and when, for round-trip times.
     ping_sent: Option<(u64, Instant)>,
@@ -101,6 +106,7 @@ impl Session {
             last_heard: Instant::now(),
             strikes: VecDeque::new(),
             leave_reason: LeaveReason::Disconnected,
+            peer_closed: false,
             nonce: 0,
             ping_sent: None,
         }
@@ -124,6 +130,9 @@ impl Session {
 
     /// Sends a close frame and nothing after it.
     fn close(&mut self, code: u16, reason: &str, ctx: &mut Context<Self>) {
+        if self.out.is_none() {
+            return;
+        }
         // Close reasons are limited to 123 bytes by the protocol.
         let mut reason = reason.to_string();
         while reason.len() > 123 {
@@ -134,7 +143,28 @@ impl Session {
             reason: reason.into(),
         })));
         self.out = None;
-        ctx.stop();
+        self.leave_zone();
+        // Keep reading until the peer answers the close (or a second has
+        // passed): a socket dropped with unread bytes is reset by TCP, and a
+        // reset makes the peer throw away what it has not read yet — our
+        // last messages and the close among them. A silent peer gets no
+        // grace.
+        if self.peer_closed || code == close_code::TIMEOUT {
+            ctx.stop();
+        } else {
+            ctx.run_later(CLOSE_GRACE, |_, ctx| ctx.stop());
+        }
+    }
+
+    /// Tells the zone this member is gone, once, with the reason recorded.
+    fn leave_zone(&mut self) {
+        if let Phase::Joined(id) = self.phase {
+            self.zone.do_send(Leave {
+                id,
+                reason: self.leave_reason,
+            });
+        }
+        self.phase = Phase::Closed;
     }
 
     fn reply_error(
@@ -348,13 +378,7 @@ impl Actor for Session {
 
     /// Tells the zone this member is gone, with the reason recorded.
     fn stopped(&mut self, _ctx: &mut Self::Context) {
-        if let Phase::Joined(id) = self.phase {
-            self.zone.do_send(Leave {
-                id,
-                reason: self.leave_reason,
-            });
-        }
-        self.phase = Phase::Closed;
+        self.leave_zone();
     }
 }
 
@@ -368,8 +392,15 @@ impl StreamHandler<Result<Message, axum::Error>> for Session {
                 if matches!(self.phase, Phase::Joined(_)) {
                     self.leave_reason = LeaveReason::Left;
                 }
-                self.close(close_code::NORMAL, "goodbye", ctx);
+                self.peer_closed = true;
+                if self.out.is_none() {
+                    // The answer to our own close.
+                    ctx.stop();
+                } else {
+                    self.close(close_code::NORMAL, "goodbye", ctx);
+                }
             }
+            Err(_) if self.out.is_none() => ctx.stop(),
             Err(e) => {
                 tracing::info!(peer = %self.peer, error = %e, "connection error");
                 // The socket may still take a close frame that says why.
