@@ -5,7 +5,7 @@
 //! the seat along an eased path while the trunk hinges forward at the hips
 //! (keeping the weight over the feet) and comes upright again, leaning back
 //! a little toward the backrest if there is one; the hands go to the arm
-//! rests if the chair has them. The feet stay planted throughout, the legs
+//! rests if the chair has them, else onto the thighs. The feet stay planted throughout, the legs
 //! reaching them by IK. Standing up runs the same path backwards.
 
 use glam::{Quat, Vec3};
@@ -142,7 +142,15 @@ impl Sitting {
             if !rig.body.missing_for_arm(side).is_empty() {
                 continue;
             }
-            if let Some(top) = self.chair.arm_top_world(i) {
+            // On the arm rest if there is one, else on the thigh (60% of
+            // the way to the knee, on top of it).
+            let rest = self.chair.arm_top_world(i).or_else(|| {
+                let w = rig.world(pose);
+                let [hip, knee, _, _] = Part::leg(side);
+                let on = w.pos(hip).lerp(w.pos(knee), 0.6);
+                Some(on + Vec3::Y * (0.08 * rig.measures.leg_length))
+            });
+            if let Some(top) = rest {
                 let mut seated = *pose;
                 gesture::hands_on(rig, &mut seated, side, top, fwd);
                 pose.overlay(&seated, &Part::arm(side), e);

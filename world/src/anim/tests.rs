@@ -205,6 +205,18 @@ fn sitting_lands_the_pelvis_on_seats_from_40_to_55_cm() {
                 // Facing away from the backrest, upright-ish.
                 let fwd = w.rot(Part::UpperBack) * Vec3::Z;
                 assert!(fwd.z > 0.9, "{name}: faces {fwd}");
+                if !arms {
+                    // Hands on the thighs, not through the seat.
+                    for side in [crate::body::Side::Left, crate::body::Side::Right] {
+                        let [hip, knee, _, _] = Part::leg(side);
+                        let (palm, _) = super::gesture::palm(&r.rig, &w, side);
+                        let thigh = w.pos(hip).lerp(w.pos(knee), 0.6);
+                        assert!(
+                            palm.y > seat && (palm - thigh).length() < 0.15,
+                            "{name}: hand {palm}"
+                        );
+                    }
+                }
                 if arms {
                     let chair = crate::objects::Chair::office(seat, true);
                     for (i, side) in [crate::body::Side::Left, crate::body::Side::Right]
