@@ -265,7 +265,15 @@ impl Rig {
             let leaf = !parts.iter().any(|&c| self.parent[ix(c)] == Some(p));
             let end = leaf.then(|| self.end_site(p));
             let parent = self.parent[ix(p)].map(|q| index[ix(q)]);
-            index[ix(p)] = b.joint(part_name(p), parent, self.offset[ix(p)], end);
+            // The root's OFFSET is 0: its position channels carry where
+            // it is, and readers that add the two (rather than replace the
+            // offset, as Blender and ours do) then agree.
+            let offset = if p == Part::Pelvis {
+                Vec3::ZERO
+            } else {
+                self.offset[ix(p)]
+            };
+            index[ix(p)] = b.joint(part_name(p), parent, offset, end);
         }
         for pose in poses {
             let rots: Vec<Quat> = parts
