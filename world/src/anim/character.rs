@@ -79,6 +79,8 @@ pub struct Character {
     last: Pose,
     /// A chair being walked to, to sit on once there.
     approach: Option<Chair>,
+    /// Root, heading, velocity and turn rate given for this frame.
+    tracking: Option<(Vec3, f32, Vec3, f32)>,
     beam: Option<(Vec3, Vec3)>,
     palm_reached: Option<(Vec3, bool)>,
 }
@@ -104,6 +106,7 @@ impl Character {
             nod_t: None,
             last,
             approach: None,
+            tracking: None,
             beam: None,
             palm_reached: None,
         })
@@ -444,6 +447,24 @@ impl Character {
         self.gesture.is_some()
     }
 
+    /// Advances by `dt` seconds with the body's floor position, heading,
+    /// velocity and turn rate given from outside (a drone's prediction),
+    /// and gives the pose: the feet lock and step to keep up, gestures and
+    /// the head go on as in [`Character::advance`]. Ignored while sitting.
+    pub fn track(
+        &mut self,
+        root: Vec3,
+        heading: f32,
+        velocity: Vec3,
+        turn_rate: f32,
+        dt: f32,
+    ) -> Pose {
+        self.tracking = Some((root, heading, velocity, turn_rate));
+        let p = self.advance(dt);
+        self.tracking = None;
+        p
+    }
+
     /// Advances by `dt` seconds and gives the pose.
     pub fn advance(&mut self, dt: f32) -> Pose {
         let dt = if dt.is_finite() {
@@ -463,7 +484,15 @@ impl Character {
                     self.sitting = None;
                 }
             }
-            None => self.loco.advance(rig, dt, &mut pose),
+            None => match self.tracking {
+                Some((root, heading, v, rate))
+                    if self.rig.body.missing_for_walking().is_empty() =>
+                {
+                    self.approach = None;
+                    self.loco.follow(rig, dt, root, heading, v, rate, &mut pose);
+                }
+                _ => self.loco.advance(rig, dt, &mut pose),
+            },
         }
         // Upper body.
         if let Some(g) = &mut self.gesture {

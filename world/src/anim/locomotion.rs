@@ -275,7 +275,48 @@ impl Locomotion {
         }
         self.root += self.velocity * dt;
         self.heading += self.turn_rate * dt;
+        self.feet_and_pose(rig, dt, walk_ok, pose);
+    }
 
+    /// Like [`Locomotion::advance`], but the root, heading, velocity and
+    /// turn rate are given (by a drone's prediction, say) instead of
+    /// integrated: the feet still lock and step to keep up. A jump of more
+    /// than a metre puts the feet under the body anew.
+    #[allow(clippy::too_many_arguments)]
+    pub fn follow(
+        &mut self,
+        rig: &Rig,
+        dt: f32,
+        root: Vec3,
+        heading: f32,
+        velocity: Vec3,
+        turn_rate: f32,
+        pose: &mut Pose,
+    ) {
+        let dt = dt.clamp(0.0, 0.1);
+        let ok = root.is_finite()
+            && heading.is_finite()
+            && velocity.is_finite()
+            && turn_rate.is_finite();
+        if ok {
+            let root = Vec3::new(root.x, 0.0, root.z);
+            if (root - self.root).length() > 1.0 {
+                *self = Locomotion::new(rig, root, heading);
+            }
+            let v = Vec3::new(velocity.x, 0.0, velocity.z);
+            let v = if v.length() < 0.02 { Vec3::ZERO } else { v };
+            self.root = root;
+            self.heading = heading;
+            self.velocity = v;
+            self.target_velocity = v;
+            self.turn_rate = turn_rate;
+        }
+        self.last_dt = dt;
+        let walk_ok = rig.body.missing_for_walking().is_empty();
+        self.feet_and_pose(rig, dt, walk_ok, pose);
+    }
+
+    fn feet_and_pose(&mut self, rig: &Rig, dt: f32, walk_ok: bool, pose: &mut Pose) {
         let moving = self.velocity != Vec3::ZERO;
         if moving && !self.walking {
             // One foot lifts at once, the other is mid-stance: the right

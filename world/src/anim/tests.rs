@@ -673,3 +673,53 @@ mod hostile {
         }
     }
 }
+
+#[test]
+fn tracking_a_drones_path_keeps_the_feet_planted() {
+    // A drone's prediction: a circle of 3 m radius at 1.2 m/s, then a
+    // straight line, then standing, fed frame by frame.
+    let mut ch = super::Character::new(reference_body(1.75)).expect("character");
+    let rig = ch.rig().clone();
+    let dt = 1.0 / 60.0;
+    let (r, v) = (3.0f32, 1.2f32);
+    let w_rate = v / r;
+    let mut worlds = Vec::new();
+    let mut pelvis_off = 0.0f32;
+    for f in 0..(12 * 60) {
+        let t = f as f32 * dt;
+        let (root, heading, vel, rate) = if t < 8.0 {
+            let a = w_rate * t;
+            // Counter-clockwise seen from above, heading along the tangent.
+            let root = Vec3::new(r - r * a.cos(), 0.0, r * a.sin());
+            let vel = Vec3::new(v * a.sin(), 0.0, v * a.cos());
+            (root, a, vel, w_rate)
+        } else {
+            let a = w_rate * 8.0;
+            let start = Vec3::new(r - r * a.cos(), 0.0, r * a.sin());
+            let dir = Vec3::new(a.sin(), 0.0, a.cos());
+            let moving = t < 10.0;
+            let along = v * (t.min(10.0) - 8.0);
+            (
+                start + dir * along,
+                a,
+                if moving { dir * v } else { Vec3::ZERO },
+                0.0,
+            )
+        };
+        let p = ch.track(root, heading, vel, rate, dt);
+        let w = rig.world(&p);
+        pelvis_off = pelvis_off.max((w.pos(Part::Pelvis) - root).with_y(0.0).length());
+        worlds.push(w);
+    }
+    let m = super::measure::feet(&rig, &worlds, dt);
+    assert!(m.foot_slide_mm_max <= 2.0, "slide {}", m.foot_slide_mm_max);
+    assert!(m.foot_below_floor_mm_max <= 1.0);
+    assert!(m.steps > 10, "{} steps", m.steps);
+    // The body is where the drone is (the pelvis over the root, give or
+    // take its rest offset and sway).
+    assert!(pelvis_off < 0.06, "pelvis {pelvis_off} m off the drone");
+    assert!(
+        ch.locomotion().settled(&rig),
+        "settles once the drone stops"
+    );
+}
