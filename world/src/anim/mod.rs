@@ -26,3 +26,5 @@ pub use reference::reference_body;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_gesture;
