@@ -418,6 +418,30 @@ impl Character {
         Ok(())
     }
 
+    /// Look at a world point: yaw and pitch from the eyes, relative to the
+    /// way the trunk faces, clamped to ±80°.
+    ///
+    /// # Errors
+    ///
+    /// As [`Character::look`], and for a non-finite point.
+    pub fn look_at(&mut self, target: Vec3) -> Result<(), AnimError> {
+        if !target.is_finite() {
+            return Err(AnimError::Refused {
+                motion: "look",
+                reason: "the target is not finite".into(),
+            });
+        }
+        let w = self.rig.world(&self.last);
+        let eye_up = self.rig.measures.eye_height - self.rig.rest(Part::Head).y;
+        let eye = w.pos(Part::Head) + Vec3::Y * eye_up.max(0.0);
+        let trunk = w.rot(Part::UpperBack).inverse();
+        let d = trunk * (target - eye);
+        let lim = 80f32.to_radians();
+        let yaw = d.x.atan2(d.z).clamp(-lim, lim);
+        let pitch = d.y.atan2(d.x.hypot(d.z)).clamp(-lim, lim);
+        self.look(yaw, pitch)
+    }
+
     /// The pointing beam (origin at the hand tip, unit direction), while
     /// pointing.
     #[must_use]

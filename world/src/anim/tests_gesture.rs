@@ -475,3 +475,26 @@ mod hostile {
         }
     }
 }
+
+#[test]
+fn look_at_turns_the_face_to_the_point() {
+    let mut ch = super::Character::new(reference_body(1.75)).expect("character");
+    ch.advance(1.0 / 60.0);
+    let target = Vec3::new(1.5, 2.5, 2.0);
+    ch.look_at(target).expect("look at");
+    for _ in 0..90 {
+        ch.advance(1.0 / 60.0);
+    }
+    let w = ch.world();
+    let eye_up = ch.rig().measures.eye_height - ch.rig().rest(Part::Head).y;
+    let eye = w.pos(Part::Head) + Vec3::Y * eye_up;
+    let face = w.rot(Part::Head) * Vec3::Z;
+    let want = (target - eye).normalize();
+    // The look eases in; after 1.5 s it is within 3°. (The eye is taken
+    // above the head joint, so the face aims from there.)
+    assert!(
+        face.angle_between(want) < 3f32.to_radians(),
+        "face {face} want {want}"
+    );
+    assert!(ch.look_at(Vec3::NAN).is_err());
+}
