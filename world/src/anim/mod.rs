@@ -10,6 +10,7 @@
 //! +Z at rest with +X to its left.
 
 pub mod character;
+mod commands;
 pub mod gait;
 pub mod gesture;
 pub mod limb;
