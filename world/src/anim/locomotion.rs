@@ -18,14 +18,16 @@
 //! The pelvis rises and falls because it must: its height is the highest
 //! that every planted (and landing) foot can still reach with a leg at 98%
 //! of its length, capped at standing height, so it rides highest at
-//! mid-stance and dips in double support, like an inverted pendulum. Late
-//! in each stance the heel rises and the foot turns about its ball
-//! (toe-off), which lets the trailing leg reach a little further. There is
-//! no heel strike: feet land flat, so at 2 m/s, where steps are 0.9 m, the
-//! pelvis rides 7–19 cm below standing height (people keep it higher with
-//! the lever of the heel).
+//! mid-stance and dips in double support, like an inverted pendulum. Each
+//! foot lands on its heel with the toes up and rolls down flat about the
+//! heel; late in the stance the heel rises and the foot turns about its
+//! ball (toe-off). Both levers let the legs reach further, so the pelvis
+//! dips less: on a 1.75 m body it rides 1.7–4.3 cm below standing height
+//! at 0.5 m/s, 1.7–10 cm at 1.4 m/s and 3.8–15 cm at 2 m/s (steps of 0.9 m).
 
 use glam::{Quat, Vec3};
+
+mod footwork;
 
 use super::gait::MOCAP;
 use super::limb;
@@ -221,27 +223,6 @@ impl Locomotion {
         (s, 2.0 * t_step)
     }
 
-    /// Heel rise of a planted foot at stance phase `psi`: over the last 30%
-    /// of the stance the heel lifts and the foot turns about its ball, up
-    /// to about 0.3 rad per m/s (toe-off), so the trailing leg reaches
-    /// further and the pelvis need not dip as far.
-    fn roll(&self, psi: f32, duty: f32) -> f32 {
-        let start = 0.7 * duty;
-        let x = ((psi - start) / (duty - start)).clamp(0.0, 1.0);
-        (0.3 * self.velocity.length()).min(0.6) * x * x * (3.0 - 2.0 * x)
-    }
-
-    /// The ankle of a planted foot whose heel has risen by `pitch`: the
-    /// ball stays where it is on the floor.
-    fn planted_ankle(rig: &Rig, side: Side, f: &Foot, pitch: f32) -> (Vec3, Quat) {
-        let ankle_h = rig.rest(Part::leg(side)[2]).y;
-        let ball = rig.sole(side)[1];
-        let flat = yaw_quat(f.yaw);
-        let rot = flat * Quat::from_rotation_x(pitch);
-        let ball_world = f.print + Vec3::Y * ankle_h + flat * ball;
-        (ball_world - rot * ball, rot)
-    }
-
     /// Fraction of the stride a foot is planted: about 0.62 when strolling,
     /// 0.56 at 2 m/s (Perry, "Gait Analysis", 1992: 60% at normal speed).
     fn duty(&self) -> f32 {
@@ -398,7 +379,11 @@ impl Locomotion {
     fn advance_spot(&mut self, rig: &Rig, dt: f32) {
         // A heel still risen from walking comes down (the ball stays put).
         for f in &mut self.feet {
-            f.pitch = (f.pitch - 2.0 * dt).max(0.0);
+            f.pitch = if f.pitch > 0.0 {
+                (f.pitch - 2.0 * dt).max(0.0)
+            } else {
+                (f.pitch + 2.0 * dt).min(0.0)
+            };
         }
         let turning = self.turn_rate != 0.0;
         let yaw_tol = if turning { TURN_TWIST } else { SETTLE_YAW };
@@ -447,38 +432,6 @@ impl Locomotion {
         }
     }
 
-    /// Where each ankle goes now, and the foot's world rotation.
-    fn ankle_targets(&self, rig: &Rig) -> [(Vec3, Quat); 2] {
-        let leg = rig.measures.leg_length;
-        let mut out = [(Vec3::ZERO, Quat::IDENTITY); 2];
-        for (i, side) in SIDES.into_iter().enumerate() {
-            let ankle_h = rig.rest(Part::leg(side)[2]).y;
-            let f = &self.feet[i];
-            out[i] = match f.swing {
-                None => Self::planted_ankle(rig, side, f, f.pitch),
-                Some(s) => {
-                    // Lift first, travel, then set down: the horizontal move
-                    // runs over the middle 80% of the swing, from where the
-                    // ankle was at toe-off; the foot levels out over the
-                    // first half.
-                    let smooth = |x: f32| {
-                        let x = x.clamp(0.0, 1.0);
-                        x * x * (3.0 - 2.0 * x)
-                    };
-                    let h = smooth((s.u - 0.1) / 0.8);
-                    let lift = 0.06 * leg * (std::f32::consts::PI * s.u).sin();
-                    let start = Vec3::new(s.from_ankle.x, 0.0, s.from_ankle.z);
-                    let base_y = s.from_ankle.y + (ankle_h - s.from_ankle.y) * smooth(s.u / 0.6);
-                    let p = start.lerp(s.to, h) + Vec3::Y * (base_y + lift);
-                    let yaw = s.from_yaw + wrap_pi(s.to_yaw - s.from_yaw) * h;
-                    let pitch = s.from_pitch * (1.0 - smooth(s.u / 0.5));
-                    (p, yaw_quat(yaw) * Quat::from_rotation_x(pitch))
-                }
-            };
-        }
-        out
-    }
-
     fn pose_legs(&mut self, rig: &Rig, pose: &mut Pose) {
         let targets = self.ankle_targets(rig);
         let fwd = yaw_quat(self.heading) * Vec3::Z;
@@ -522,11 +475,13 @@ impl Locomotion {
                 // where it is now.
                 Some(s) => {
                     let hip_then = hip_xz + self.velocity * s.left;
+                    let (land, _) = self.landing(rig, side, &s);
                     let landing = (1.0 - s.u) * (1.0 - s.u) * 0.3;
                     let near_floor = (4.0 * s.u * (1.0 - s.u)).powi(2) * 0.3;
                     let (now, _) = targets[i];
                     let lift = now.y - ankle_h;
-                    (limit(s.to, hip_then) + landing).min(limit(now, hip_xz) + lift + near_floor)
+                    (limit(land, hip_then) + (land.y - ankle_h) + landing)
+                        .min(limit(now, hip_xz) + lift + near_floor)
                 }
             };
             y = y.min(lim);
