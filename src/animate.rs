@@ -10,7 +10,7 @@ use world::anim::render::{self, Motion, Spec};
 
 #[derive(Args)]
 pub struct AnimateArgs {
-    /// The avatar (H-Anim VRML or X3D); without it, a built-in body.
+    /// The avatar (H-Anim VRML or X3D); without it, the default avatar.
     #[arg(long)]
     avatar: Option<PathBuf>,
     /// walk, turn, sit, stand, wave, nod, look, point or press.
@@ -38,9 +38,6 @@ pub struct AnimateArgs {
     /// Sit / stand: a chair without arm rests.
     #[arg(long)]
     no_chair_arms: bool,
-    /// The built-in body's height, metres (without --avatar).
-    #[arg(long, default_value_t = 1.75)]
-    height: f32,
     /// Where to write the BVH.
     #[arg(long)]
     out: PathBuf,
@@ -63,17 +60,15 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
 
 pub fn run(a: AnimateArgs) -> Result<()> {
     let body = match &a.avatar {
-        Some(path) => bail!(
-            "cannot load {}: reading H-Anim files comes with world::hanim, which this build \
-             lacks; leave out --avatar to use the built-in body",
-            path.display()
-        ),
-        None => {
-            if !(1.0..=2.5).contains(&a.height) {
-                bail!("--height must be 1.0 to 2.5 m, not {}", a.height);
+        Some(path) => {
+            let avatar = world::hanim::load_file(path)
+                .with_context(|| format!("cannot load the avatar {}", path.display()))?;
+            for w in &avatar.warnings {
+                eprintln!("warning: {w}");
             }
-            world::anim::reference_body(a.height)
+            avatar.body
         }
+        None => world::hanim::default_avatar().body,
     };
     for (what, v) in [("--speed", a.speed), ("--sideways", a.sideways)] {
         if !v.is_finite() || v.abs() > 3.0 {

@@ -50,7 +50,7 @@ fn walk_renders_a_bvh_our_reader_reads_and_measures_it() {
     );
     let step = m["step_length_m"].as_f64().expect("step");
     let cadence = m["cadence_steps_per_min"].as_f64().expect("cadence");
-    // The built-in 1.75 m body: leg 0.93 m, so about 0.73 m at 115/min.
+    // The default avatar: leg 0.93 m, so about 0.73 m at 115/min.
     assert!((step - 0.732).abs() < 0.11, "{step}");
     assert!((cadence - 114.8).abs() < 17.0, "{cadence}");
     let clip = Clip::load(&dir.path().join("out.bvh"), Units::Auto).expect("our reader reads it");
@@ -104,4 +104,30 @@ fn bad_arguments_get_clear_errors() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(want), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn every_shared_avatar_walks_from_its_file() {
+    for rel in ["hanim_vrml/NancyPrototypes.wrl", "hanim_x3d/BoxMan.x3d"] {
+        let Some(path) = world::testdata::require(rel) else {
+            continue;
+        };
+        let p = path.to_str().expect("utf-8 path");
+        let (o, _d) = animate(&[
+            "--avatar", p, "--motion", "walk", "--speed", "1.0", "--json",
+        ]);
+        let m = json(&o);
+        assert!(
+            m["foot_slide_mm_max"].as_f64().expect("slide") <= 2.0,
+            "{rel}: {m}"
+        );
+        assert!(m["step_length_m"].as_f64().is_some(), "{rel}: {m}");
+    }
+    let dir = tempfile::tempdir().expect("temp dir");
+    let bad = dir.path().join("bad.wrl");
+    std::fs::write(&bad, b"#VRML V2.0 utf8\nTransform { children [ ] }\n").expect("write");
+    let (o, _d) = animate(&["--avatar", bad.to_str().expect("utf-8"), "--motion", "walk"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("cannot load the avatar"), "{err}");
 }

@@ -8,9 +8,10 @@ use super::reference::reference_body;
 use super::render::{self, Motion, Spec};
 use crate::body::{Body, Part};
 
-/// Bodies to test on: a short, a middling and a tall adult, and one with
-/// only the 17 joints of a VRML-era LOA 1 humanoid like Nancy (no upper
-/// back, toes or finger tips: the parts motion must do without).
+/// Bodies to test on: a short, a middling and a tall adult, one with only
+/// the 17 joints of a VRML-era LOA 1 humanoid like Nancy (no upper back,
+/// toes or finger tips: the parts motion must do without), the default
+/// avatar and every avatar in ../shared/data/hanim_vrml and hanim_x3d.
 pub(super) fn bodies() -> Vec<(String, Body)> {
     let mut out: Vec<(String, Body)> = [1.55f32, 1.75, 1.95]
         .into_iter()
@@ -27,6 +28,21 @@ pub(super) fn bodies() -> Vec<(String, Body)> {
         sparse.rest.remove(&p);
     }
     out.push(("sparse LOA 1, 1.65 m".into(), sparse));
+    // The project's default avatar and every avatar file in the shared
+    // data: each must load and be able to do all of this.
+    out.push(("default avatar".into(), crate::hanim::default_avatar().body));
+    for dir in ["hanim_vrml", "hanim_x3d"] {
+        for path in
+            crate::testdata::files(dir, &[".wrl", ".wrz", ".gz", ".x3d"]).unwrap_or_default()
+        {
+            let a = crate::hanim::load_file(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let name = path
+                .file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+            out.push((name, a.body));
+        }
+    }
     out
 }
 
