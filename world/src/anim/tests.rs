@@ -1,5 +1,7 @@
-//! The must-show checks of issue 3's motion half, on bodies of several
-//! sizes (and, once the loader lands, on every avatar file).
+//! The must-show checks of issue 3's motion half (walking, turning and
+//! tracking here; gestures and sitting in `tests_gesture`), on bodies of
+//! several sizes, the default avatar and every avatar file in the shared
+//! data.
 
 use glam::Vec3;
 
