@@ -17,6 +17,7 @@ pub mod limb;
 pub mod locomotion;
 pub mod measure;
 pub mod pose;
+pub mod quant;
 pub mod reference;
 pub mod render;
 pub mod sit;
