@@ -103,9 +103,16 @@ struct HostArgs {
     /// Shared secret participants must give with --token.
     #[arg(long)]
     token: Option<String>,
-    /// Directory for the host's store (kept in memory when absent).
+    /// Directory for the host's store: avatar ids, avatar files and the
+    /// room's shared objects. Default: the platform's data folder
+    /// (`$XDG_DATA_HOME/livingspace`, else `~/.local/share/livingspace`);
+    /// `memory` keeps it in memory (lost at exit).
     #[arg(long)]
     data: Option<PathBuf>,
+    /// The world file (TOML) describing the zone and its objects; default:
+    /// the built-in conference room.
+    #[arg(long)]
+    world: Option<PathBuf>,
     /// Most participants at once.
     #[arg(long, default_value_t = 256)]
     capacity: usize,
@@ -152,6 +159,11 @@ struct JoinArgs {
     /// 256 KiB); without it you wear the host's default avatar.
     #[arg(long)]
     avatar: Option<PathBuf>,
+    /// A timeline of actions, one a line: SECONDS ACTION, e.g. `1.5 slide
+    /// next`, `2 sit`, `3 touch board.next`, `4 stroke 0.1,0.1 0.9,0.9`,
+    /// `5 wave`; `#` starts a comment (docs/report.md lists them all).
+    #[arg(long)]
+    script: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -311,12 +323,27 @@ async fn host(a: HostArgs) -> Result<()> {
         bail!("--capacity must be at least 1");
     }
     let reckoning = reckon_policy(a.pos_threshold, a.deg_threshold, a.heartbeat)?;
+    let room = match &a.world {
+        Some(path) => {
+            world::scene::load(path).map_err(|e| anyhow::anyhow!("bad world file: {e}"))?
+        }
+        None => world::scene::conference_room(),
+    };
+    let data = match a.data {
+        Some(p) if p.as_os_str() == "memory" => None,
+        Some(p) => Some(p),
+        None => Some(platform_data_dir()?),
+    };
+    if let Some(dir) = &data {
+        println!("store: {}", dir.display());
+    }
     let host = Host::start(HostConfig {
         bind: a.bind,
         token: a.token,
-        data: a.data,
+        data,
         capacity: a.capacity,
         reckoning,
+        room,
         session,
     })
     .await?;
@@ -325,6 +352,17 @@ async fn host(a: HostArgs) -> Result<()> {
     println!("shutting down");
     host.shutdown("the host was stopped").await;
     Ok(())
+}
+
+/// Where a host keeps its store when not told: the platform's data folder.
+fn platform_data_dir() -> Result<PathBuf> {
+    if let Some(d) = std::env::var_os("XDG_DATA_HOME").filter(|d| !d.is_empty()) {
+        return Ok(PathBuf::from(d).join("livingspace"));
+    }
+    let home = std::env::var_os("HOME").filter(|h| !h.is_empty()).context(
+        "no HOME or XDG_DATA_HOME to keep the store in; give --data DIR (or --data memory)",
+    )?;
+    Ok(PathBuf::from(home).join(".local/share/livingspace"))
 }
 
 fn announce(host: &Host) {
@@ -365,7 +403,36 @@ async fn join(a: JoinArgs) -> Result<()> {
     if let Some(path) = &a.avatar {
         opts.avatar = Some(avatar_file(path)?);
     }
+    let script_text = a
+        .script
+        .as_ref()
+        .map(|p| {
+            std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read the script {}", p.display()))
+        })
+        .transpose()?;
     let mut handle = actors::join(opts).await?;
+    let started = std::time::Instant::now();
+    let script = match script_text {
+        Some(text) => {
+            let board = handle
+                .welcome()
+                .room
+                .boards
+                .keys()
+                .next()
+                .cloned()
+                .unwrap_or_default();
+            let file = a
+                .script
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default();
+            actors::acts::parse_script(&text, &board).map_err(|e| anyhow::anyhow!("{file}: {e}"))?
+        }
+        None => Vec::new(),
+    };
+    let acting = actors::acts::run_script(handle.acts(), script, started);
     let w = handle.welcome();
     println!(
         "joined {} as {} (avatar {}); {} other(s) here",
@@ -374,6 +441,11 @@ async fn join(a: JoinArgs) -> Result<()> {
         w.you,
         w.members.len()
     );
+    // The script runs beside the watch; once done it waits for the end.
+    let acting = async {
+        acting.await;
+        std::future::pending::<Report>().await
+    };
     let report = tokio::select! {
         reason = watch(&mut handle) => {
             println!("connection ended: {reason}");
@@ -381,6 +453,7 @@ async fn join(a: JoinArgs) -> Result<()> {
         }
         () = after(duration) => handle.leave("duration over").await,
         () = interrupted() => handle.leave("interrupted").await,
+        report = acting => report,
     };
     write_report(&report, a.report.as_deref())?;
     println!(

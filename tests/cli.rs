@@ -11,6 +11,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_livingspace");
 struct Proc {
     child: Child,
     lines: mpsc::Receiver<String>,
+    /// A store directory that lives as long as the process.
+    _data: Option<tempfile::TempDir>,
 }
 
 impl Proc {
@@ -28,7 +30,11 @@ impl Proc {
                 let _ = tx.send(line);
             }
         });
-        Proc { child, lines }
+        Proc {
+            child,
+            lines,
+            _data: None,
+        }
     }
 
     /// The first stdout line that contains `what`, within `secs`.
@@ -77,10 +83,18 @@ impl Drop for Proc {
     }
 }
 
+/// A host on a free port with a store of its own (hosts in parallel tests
+/// must not share the platform's data folder).
 fn start_host(extra: &[&str]) -> (Proc, String) {
+    let data = tempfile::tempdir().unwrap();
+    let data_arg = data.path().to_str().unwrap().to_string();
     let mut args = vec!["host", "--bind", "127.0.0.1:0"];
+    if !extra.contains(&"--data") {
+        args.extend_from_slice(&["--data", &data_arg]);
+    }
     args.extend_from_slice(extra);
-    let host = Proc::spawn(&args);
+    let mut host = Proc::spawn(&args);
+    host._data = Some(data);
     let line = host.line_with("listening on", 20);
     let url = line
         .split_whitespace()
@@ -94,7 +108,10 @@ fn start_host(extra: &[&str]) -> (Proc, String) {
 
 #[test]
 fn two_joins_report_each_other_and_the_host_stops_cleanly() {
-    let (host, url) = start_host(&[]);
+    // A one-second dead-reckoning heartbeat: scripted walkers are exact and
+    // send little else, and a peer that joins after the other's first
+    // update must still hear from it within the test's three seconds.
+    let (host, url) = start_host(&["--heartbeat", "1"]);
     let dir = tempfile::tempdir().unwrap();
     let ra = dir.path().join("ada.json");
     let rb = dir.path().join("bob.json");

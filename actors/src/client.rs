@@ -139,6 +139,13 @@ pub struct Report {
     /// How far the host's drone of this avatar was from the truth, from
     /// the host's echoes (`null` before the first).
     pub drone_error: Option<DroneErrorReport>,
+    /// Every intent sent, with what became of it.
+    pub actions: Vec<crate::acts::ActionReport>,
+    /// Every gesture seen (by anyone, this member included): who did what
+    /// to which object.
+    pub gestures_seen: Vec<crate::acts::GestureSeen>,
+    /// Each slideboard as this member last saw it.
+    pub boards: BTreeMap<String, crate::acts::BoardReport>,
 }
 
 /// The host's drone of this avatar against where the pilot really was.
@@ -160,17 +167,20 @@ fn p95(xs: &[f32]) -> f32 {
 }
 
 #[derive(Debug)]
-struct Tally {
-    started: Instant,
-    report: Report,
+pub(crate) struct Tally {
+    pub(crate) started: Instant,
+    pub(crate) report: Report,
+    /// The room as this member sees it: the welcome's, with every change
+    /// since applied in the zone's order.
+    pub(crate) room: world::objects::Room,
     peers: BTreeMap<AvatarId, PeerReport>,
     /// (position m, heading °) errors of the host's drone, per echo.
     drone_errors: Vec<(f32, f32)>,
 }
 
-type Shared = Arc<Mutex<Tally>>;
+pub(crate) type Shared = Arc<Mutex<Tally>>;
 
-fn tally(shared: &Shared) -> std::sync::MutexGuard<'_, Tally> {
+pub(crate) fn tally(shared: &Shared) -> std::sync::MutexGuard<'_, Tally> {
     // A panic while holding this lock cannot leave the counters
     // inconsistent in a way worth refusing to report, so take it anyway.
     shared
@@ -309,7 +319,11 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             errors: Vec::new(),
             closed: None,
             drone_error: None,
+            actions: Vec::new(),
+            gestures_seen: Vec::new(),
+            boards: BTreeMap::new(),
         },
+        room: welcome.room.clone(),
         peers,
         drone_errors: Vec::new(),
     }));
@@ -344,6 +358,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             host_timeout,
             nonce: 0,
             pilot: pilot.recipient(),
+            acts: crate::acts::Pending::default(),
         }
     });
     Ok(ClientHandle {
@@ -453,6 +468,13 @@ impl ClientHandle {
     /// Simulates a killed process or a cut cable: the client stops at once,
     /// says nothing, and leaves the TCP connection open, so the host hears
     /// only silence.
+    /// A handle for acting on the room (intents), which may be moved to
+    /// another task.
+    #[must_use]
+    pub fn acts(&self) -> crate::acts::Acts {
+        crate::acts::Acts::new(self.addr.clone(), self.shared.clone())
+    }
+
     pub fn vanish(self) {
         self.addr.do_send(Vanish);
     }
@@ -465,6 +487,7 @@ fn snapshot(shared: &Shared) -> Report {
         r.duration_s = t.started.elapsed().as_secs_f64();
     }
     r.peers = t.peers.values().cloned().collect();
+    r.boards = crate::acts::boards(&t.room);
     r.updates_per_s = r.updates_sent as f64 / r.duration_s.max(1e-9);
     if !t.drone_errors.is_empty() {
         let pos: Vec<f32> = t.drone_errors.iter().map(|e| e.0).collect();
@@ -490,19 +513,20 @@ struct LeaveNow {
 #[rtype(result = "()")]
 struct Vanish;
 
-struct Client {
+pub(crate) struct Client {
     out: Option<mpsc::UnboundedSender<WriterCmd>>,
-    shared: Shared,
+    pub(crate) shared: Shared,
     events: mpsc::UnboundedSender<ClientEvent>,
     last_heard: Instant,
     heartbeat: Duration,
     host_timeout: Duration,
     nonce: u64,
     pilot: Recipient<Echo>,
+    pub(crate) acts: crate::acts::Pending,
 }
 
 impl Client {
-    fn send(&mut self, msg: &ClientMsg) -> bool {
+    pub(crate) fn send(&mut self, msg: &ClientMsg) -> bool {
         let Some(out) = &self.out else { return false };
         match encode(msg, Encoding::Binary) {
             Ok(frame) => {
@@ -596,6 +620,8 @@ impl Client {
             ServerMsg::Closing(c) => {
                 self.finish(format!("host closing: {}", c.reason), ctx);
             }
+            ServerMsg::Outcome(o) => self.acts.resolve(&self.shared, o),
+            ServerMsg::Changed(a) => crate::acts::changed(&self.shared, a),
             ServerMsg::DroneEcho(e) => {
                 let _ = self.pilot.try_send(Echo(e));
             }

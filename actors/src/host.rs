@@ -34,6 +34,8 @@ pub struct HostConfig {
     pub capacity: usize,
     /// The zone's dead-reckoning thresholds and heartbeat.
     pub reckoning: world::reckon::Policy,
+    /// The zone's contents (`--world FILE`, else the conference room).
+    pub room: world::objects::Room,
     pub session: SessionConfig,
 }
 
@@ -45,6 +47,7 @@ impl Default for HostConfig {
             data: None,
             capacity: 256,
             reckoning: world::reckon::Policy::default(),
+            room: world::scene::conference_room(),
             session: SessionConfig::default(),
         }
     }
@@ -90,6 +93,7 @@ impl Host {
     /// system (`actix_rt::System` or `#[actix_rt::test]`).
     pub async fn start(cfg: HostConfig) -> Result<Host, HostError> {
         let store = Store::open(cfg.data.as_deref())?;
+        let room = crate::zone::restore(cfg.room.clone(), &store)?;
         let listener = tokio::net::TcpListener::bind(cfg.bind)
             .await
             .map_err(|source| HostError::Bind {
@@ -109,6 +113,7 @@ impl Host {
                 timeout_ms: millis(s.timeout),
                 max_message_bytes: u32::try_from(s.limits.max_message_bytes).unwrap_or(u32::MAX),
                 reckoning: cfg.reckoning,
+                room,
             },
             store,
         )

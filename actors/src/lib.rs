@@ -3,6 +3,7 @@
 //! connection, a Pilot sampling the viewpoint). Actor shells stay thin: the
 //! rules live in plain code (`roster`, and the `world` crate).
 
+pub mod acts;
 pub mod avatars;
 pub mod client;
 pub mod host;

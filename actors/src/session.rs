@@ -23,7 +23,7 @@ use tokio::sync::mpsc;
 use world::AvatarId;
 
 use crate::avatars;
-use crate::zone::{Admissible, Join, Leave, Outbound, Rtt, UpdateState, Zone};
+use crate::zone::{Admissible, ApplyIntent, Join, Leave, Outbound, Rtt, UpdateState, Zone};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {
@@ -321,6 +321,7 @@ impl Session {
                 ctx,
             ),
             Ok(ClientMsg::State(state)) => self.zone.do_send(UpdateState { id, state }),
+            Ok(ClientMsg::Intent(msg)) => self.zone.do_send(ApplyIntent { id, msg }),
             Ok(ClientMsg::Ping(p)) => self.send(&ServerMsg::Pong(Pong { nonce: p.nonce }), enc),
             Ok(ClientMsg::Pong(p)) => {
                 if let Some((nonce, at)) = self.ping_sent
@@ -350,6 +351,7 @@ fn kind_of(msg: &ClientMsg) -> &'static str {
         ClientMsg::Ping(_) => 2,
         ClientMsg::Pong(_) => 3,
         ClientMsg::Leave(_) => 4,
+        ClientMsg::Intent(_) => 5,
     };
     ClientMsg::KINDS[i]
 }

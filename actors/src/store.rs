@@ -11,6 +11,13 @@ use world::AvatarId;
 
 const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
 const NEXT_AVATAR_ID: &str = "next_avatar_id";
+const FORMAT_VERSION: &str = "format_version";
+/// The store format this build writes. A newer file is refused, never
+/// rewritten.
+pub const STORE_FORMAT: u64 = 1;
+/// The room's applied changes, in order: sequence number → JSON of
+/// `world::objects::Applied`.
+const ROOM_LOG: TableDefinition<u64, &[u8]> = TableDefinition::new("room_log");
 /// Accepted avatar files by content hash (hex SHA-256).
 const AVATARS: TableDefinition<&str, &[u8]> = TableDefinition::new("avatars");
 
@@ -29,6 +36,12 @@ pub enum StoreError {
     Open { path: PathBuf, source: redb::Error },
     #[error("store failure: {0}")]
     Db(#[from] redb::Error),
+    #[error(
+        "the store {path} has format {found}, newer than this host's {ours}; run a newer livingspace, or give another --data"
+    )]
+    NewerFormat { path: String, found: u64, ours: u64 },
+    #[error("the store holds a change it cannot read ({0}); it was written by another build")]
+    Corrupt(String),
 }
 
 pub struct Store {
@@ -69,7 +82,73 @@ impl Store {
                 None,
             ),
         };
-        Ok(Self { db, path })
+        let store = Self { db, path };
+        store.check_format()?;
+        Ok(store)
+    }
+
+    /// Stamps a new store with [`STORE_FORMAT`]; refuses a newer one.
+    fn check_format(&self) -> Result<(), StoreError> {
+        let tx = self.db.begin_write().map_err(db_err)?;
+        {
+            let mut meta = tx.open_table(META).map_err(db_err)?;
+            let found = meta.get(FORMAT_VERSION).map_err(db_err)?.map(|g| g.value());
+            match found {
+                Some(found) if found > STORE_FORMAT => {
+                    return Err(StoreError::NewerFormat {
+                        path: self
+                            .path
+                            .as_ref()
+                            .map_or_else(|| "in memory".into(), |p| p.display().to_string()),
+                        found,
+                        ours: STORE_FORMAT,
+                    });
+                }
+                Some(_) => {}
+                None => {
+                    meta.insert(FORMAT_VERSION, STORE_FORMAT).map_err(db_err)?;
+                }
+            }
+        }
+        tx.commit().map_err(db_err)?;
+        Ok(())
+    }
+
+    /// Appends an applied change to the room's log, durably: when this
+    /// returns, the change survives a crash.
+    pub fn append_change(&self, applied: &world::objects::Applied) -> Result<u64, StoreError> {
+        let bytes = serde_json::to_vec(applied).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+        let tx = self.db.begin_write().map_err(db_err)?;
+        let seq = {
+            let mut log = tx.open_table(ROOM_LOG).map_err(db_err)?;
+            let seq = log
+                .last()
+                .map_err(db_err)?
+                .map_or(1, |(k, _)| k.value() + 1);
+            log.insert(seq, bytes.as_slice()).map_err(db_err)?;
+            seq
+        };
+        tx.commit().map_err(db_err)?;
+        Ok(seq)
+    }
+
+    /// Every change in the room's log, in order.
+    pub fn changes(&self) -> Result<Vec<world::objects::Applied>, StoreError> {
+        let tx = self.db.begin_read().map_err(db_err)?;
+        let log = match tx.open_table(ROOM_LOG) {
+            Ok(t) => t,
+            Err(redb::TableError::TableDoesNotExist(_)) => return Ok(Vec::new()),
+            Err(e) => return Err(db_err(e)),
+        };
+        let mut out = Vec::new();
+        for row in log.iter().map_err(db_err)? {
+            let (_, v) = row.map_err(db_err)?;
+            out.push(
+                serde_json::from_slice(v.value())
+                    .map_err(|e| StoreError::Corrupt(e.to_string()))?,
+            );
+        }
+        Ok(out)
     }
 
     /// Where the store lives on disk, if it does.
@@ -161,6 +240,48 @@ mod tests {
         }
         let s = Store::open(Some(dir.path())).unwrap();
         assert_eq!(s.avatar("abc").unwrap().as_deref(), Some(&b"file"[..]));
+    }
+
+    #[test]
+    fn a_newer_store_is_refused_not_rewritten() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(Some(dir.path())).unwrap();
+            let tx = s.db.begin_write().unwrap();
+            tx.open_table(META)
+                .unwrap()
+                .insert(FORMAT_VERSION, STORE_FORMAT + 1)
+                .unwrap();
+            tx.commit().unwrap();
+        }
+        let e = Store::open(Some(dir.path())).unwrap_err().to_string();
+        assert!(e.contains("newer than this host's"), "{e}");
+        assert!(e.contains(&format!("format {}", STORE_FORMAT + 1)), "{e}");
+    }
+
+    #[test]
+    fn the_room_log_keeps_changes_in_order_across_a_restart() {
+        use world::objects::{Applied, Change};
+        let dir = tempfile::tempdir().unwrap();
+        let change = |i: u32| Applied {
+            actor: 1,
+            object: "board".into(),
+            version: u64::from(i),
+            change: Change::Slide {
+                board: "board".into(),
+                index: i,
+            },
+            gesture: None,
+        };
+        {
+            let s = Store::open(Some(dir.path())).unwrap();
+            for i in 1..=3 {
+                assert_eq!(s.append_change(&change(i)).unwrap(), u64::from(i));
+            }
+        }
+        let s = Store::open(Some(dir.path())).unwrap();
+        let got = s.changes().unwrap();
+        assert_eq!(got, vec![change(1), change(2), change(3)]);
     }
 
     #[test]

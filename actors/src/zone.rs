@@ -18,6 +18,7 @@ use net::{
     Closing, DroneEcho, LeaveReason, Member, MemberLeft, PROTOCOL_VERSION, PeerState, Reject,
     RejectReason, ServerMsg, Welcome,
 };
+use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
 use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
 
@@ -68,6 +69,14 @@ pub struct GetAvatar {
 #[rtype(result = "Option<std::sync::Arc<world::body::Body>>")]
 pub struct GetBody {
     pub id: AvatarId,
+}
+
+/// A member's intent, for the zone to apply in its one order.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct ApplyIntent {
+    pub id: AvatarId,
+    pub msg: net::IntentMsg,
 }
 
 /// A member is gone.
@@ -130,6 +139,30 @@ pub struct ZoneConfig {
     pub timeout_ms: u32,
     pub max_message_bytes: u32,
     pub reckoning: Policy,
+    /// The zone's contents, with the stored changes already replayed
+    /// ([`restore`]).
+    pub room: Room,
+}
+
+/// The room `world` describes, with every change the store holds replayed
+/// onto it in order. Changes to objects the world no longer has are
+/// skipped, with a warning.
+pub fn restore(mut room: Room, store: &Store) -> Result<Room, crate::store::StoreError> {
+    let changes = store.changes()?;
+    let mut skipped = 0;
+    for a in &changes {
+        if !room.redo(a) {
+            skipped += 1;
+        }
+    }
+    if skipped > 0 {
+        tracing::warn!(
+            skipped,
+            "stored changes name objects this world does not have"
+        );
+    }
+    tracing::info!(changes = changes.len(), "room restored");
+    Ok(room)
 }
 
 /// How often each member hears where the host's drone of it stands.
@@ -147,13 +180,16 @@ pub struct Zone {
     t0: Instant,
     /// Worn by members who bring no avatar.
     default_body: Arc<world::body::Body>,
+    room: Room,
 }
 
 impl Zone {
     #[must_use]
     pub fn new(cfg: ZoneConfig, store: Store) -> Self {
         let roster = Roster::new(cfg.capacity, cfg.token.clone());
+        let room = cfg.room.clone();
         Self {
+            room,
             cfg,
             store: Some(store),
             roster,
@@ -168,6 +204,55 @@ impl Zone {
 
     fn now_s(&self) -> f64 {
         self.t0.elapsed().as_secs_f64()
+    }
+
+    /// A member as the rules see it: where its drone stands now, and the
+    /// reach of its own arms.
+    fn actor(&self, id: AvatarId) -> RoomActor {
+        let now = self.now_s();
+        let (pos, heading) = self
+            .drones
+            .get(&id)
+            .and_then(|d| d.pose(now))
+            .unwrap_or((glam::Vec3::ZERO, 0.0));
+        let mut actor = RoomActor::average(id, pos, heading);
+        if let Some(body) = self.roster.body(id) {
+            let m = body.measures();
+            let reach = m.upper_arm + m.forearm + m.hand;
+            let shoulder = [world::body::Part::LShoulder, world::body::Part::RShoulder]
+                .iter()
+                .filter_map(|p| body.rest.get(p).map(|v| v.y))
+                .fold(0.0f32, f32::max);
+            if reach > 0.3 && shoulder > 0.5 {
+                actor.reach_m = reach;
+                actor.shoulder_height = shoulder;
+            }
+        }
+        actor
+    }
+
+    /// Applies an intent in the zone's one order: validates, stores (before
+    /// anyone hears of it), and tells everyone. On a store failure the room
+    /// is put back and the intent refused.
+    fn apply(&mut self, actor: &RoomActor, intent: &Intent) -> Result<Applied, Refusal> {
+        let before = (!matches!(intent, Intent::Express { .. })).then(|| self.room.clone());
+        let applied = self.room.apply(actor, intent)?;
+        if let Some(before) = before {
+            let stored = match &self.store {
+                Some(store) => store.append_change(&applied).map_err(|e| e.to_string()),
+                None => Err("the host is shutting down".to_string()),
+            };
+            if let Err(why) = stored {
+                tracing::error!(error = %why, "cannot store a change");
+                self.room = before;
+                return Err(Refusal::HostFailure(why));
+            }
+        }
+        let msg = Outbound::Msg(Arc::new(ServerMsg::Changed(applied.clone())));
+        for out in self.roster.handles() {
+            out.do_send(msg.clone());
+        }
+        Ok(applied)
     }
 
     /// Tells each member where the host's drone of it stands.
@@ -266,6 +351,7 @@ impl Handler<Join> for Zone {
             timeout_ms: self.cfg.timeout_ms,
             max_message_bytes: self.cfg.max_message_bytes,
             reckoning: self.cfg.reckoning,
+            room: self.room.clone(),
         })
     }
 }
@@ -275,6 +361,13 @@ impl Handler<Leave> for Zone {
 
     /// Removes the member (once) and tells the others why it left.
     fn handle(&mut self, msg: Leave, _ctx: &mut Self::Context) {
+        // A sitter who leaves gets up, for everyone to see.
+        if self.room.seat_of(msg.id).is_some() {
+            let actor = self.actor(msg.id);
+            if let Err(e) = self.apply(&actor, &Intent::Stand) {
+                tracing::warn!(id = msg.id, error = %e, "cannot stand a leaving member up");
+            }
+        }
         self.drones.remove(&msg.id);
         if let Some(entry) = self.roster.remove(msg.id) {
             tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
@@ -307,6 +400,36 @@ impl Handler<UpdateState> for Zone {
                     state: msg.state,
                 }),
             );
+        }
+    }
+}
+
+impl Handler<ApplyIntent> for Zone {
+    type Result = ();
+
+    /// Applies a member's intent and answers it with its outcome.
+    fn handle(&mut self, msg: ApplyIntent, _ctx: &mut Self::Context) {
+        if self.roster.handle(msg.id).is_none() {
+            return;
+        }
+        let actor = self.actor(msg.id);
+        let outcome = match self.apply(&actor, &msg.msg.intent) {
+            Ok(a) => net::Outcome::Applied {
+                object: a.object,
+                version: a.version,
+            },
+            Err(reason) => net::Outcome::Refused {
+                message: reason.to_string(),
+                reason,
+            },
+        };
+        if let Some(out) = self.roster.handle(msg.id) {
+            out.do_send(Outbound::Msg(Arc::new(ServerMsg::Outcome(
+                net::IntentOutcome {
+                    seq: msg.msg.seq,
+                    outcome,
+                },
+            ))));
         }
     }
 }

@@ -356,14 +356,16 @@ fn check_state(state: &world::AvatarState) -> Result<(), DecodeError> {
 }
 
 impl WireMessage for ClientMsg {
-    const KINDS: &'static [&'static str] = &["hello", "state", "ping", "pong", "leave"];
+    const KINDS: &'static [&'static str] = &["hello", "state", "ping", "pong", "leave", "intent"];
 
     fn validate(&self) -> Result<(), DecodeError> {
         match self {
             ClientMsg::State(state) => check_state(state),
-            ClientMsg::Hello(_) | ClientMsg::Ping(_) | ClientMsg::Pong(_) | ClientMsg::Leave(_) => {
-                Ok(())
-            }
+            ClientMsg::Hello(_)
+            | ClientMsg::Ping(_)
+            | ClientMsg::Pong(_)
+            | ClientMsg::Leave(_)
+            | ClientMsg::Intent(_) => Ok(()),
         }
     }
 }
@@ -380,6 +382,8 @@ impl WireMessage for ServerMsg {
         "error",
         "closing",
         "drone_echo",
+        "outcome",
+        "changed",
     ];
 
     fn validate(&self) -> Result<(), DecodeError> {
@@ -397,6 +401,8 @@ impl WireMessage for ServerMsg {
             | ServerMsg::Pong(_)
             | ServerMsg::Error(_)
             | ServerMsg::Closing(_) => Ok(()),
+            // The zone applies every rule before it sends these.
+            ServerMsg::Outcome(_) | ServerMsg::Changed(_) => Ok(()),
             ServerMsg::DroneEcho(e) => {
                 let p = e.pos_world;
                 if [p.x, p.y, p.z, e.heading].iter().all(|x| x.is_finite()) {

@@ -3,11 +3,12 @@
 //! that any version can read another's version number.
 
 use serde::{Deserialize, Serialize};
+use world::objects::{Applied, Intent, Refusal, Room};
 use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); the host refuses more with
@@ -53,6 +54,32 @@ pub enum ClientMsg {
     Pong(Pong),
     /// Leaving on purpose; the host tells the others and closes.
     Leave(Leave),
+    /// Asks the zone to act on a shared object (or to show a gesture).
+    Intent(IntentMsg),
+}
+
+/// An intent, numbered by the sender so it can match the outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntentMsg {
+    pub seq: u32,
+    pub intent: Intent,
+}
+
+/// What became of an intent, sent to its sender only (everyone, the sender
+/// included, gets the change itself as [`ServerMsg::Changed`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntentOutcome {
+    pub seq: u32,
+    pub outcome: Outcome,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Applied and stored: the object's new version.
+    Applied { object: String, version: u64 },
+    /// Refused; nothing changed.
+    Refused { reason: Refusal, message: String },
 }
 
 /// Host to participant.
@@ -76,6 +103,11 @@ pub enum ServerMsg {
     /// Where the host's drone of your avatar is, so you can measure what
     /// the others see.
     DroneEcho(DroneEcho),
+    /// What became of your intent.
+    Outcome(IntentOutcome),
+    /// A shared object changed (or someone gestured): who did what, the
+    /// object's new version, and the gesture their avatar plays.
+    Changed(Applied),
 }
 
 /// The host's drone of the receiver's own avatar at one instant, in the
@@ -121,6 +153,8 @@ pub struct Welcome {
     /// The zone's dead-reckoning thresholds and heartbeat: pilots send an
     /// update only when the shared prediction drifts past them.
     pub reckoning: Policy,
+    /// The zone's contents and their shared state, as of this welcome.
+    pub room: Room,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

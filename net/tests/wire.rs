@@ -5,6 +5,7 @@ use glam::{Quat, Vec3};
 use net::codec::{FRAME_CONTROL, hello_version, is_foreign_hello};
 use net::*;
 use proptest::prelude::*;
+use world::objects::{Applied, Change, Expression, Gesture, Intent, Refusal, SlideTo};
 use world::{AvatarState, Gait, MotionState};
 
 fn finite() -> impl Strategy<Value = f32> {
@@ -125,6 +126,46 @@ fn error_code() -> impl Strategy<Value = ErrorCode> {
     ]
 }
 
+fn intent() -> impl Strategy<Value = Intent> {
+    prop_oneof![
+        (
+            text(),
+            prop_oneof![
+                Just(SlideTo::Next),
+                Just(SlideTo::Prev),
+                any::<u32>().prop_map(SlideTo::Index)
+            ]
+        )
+            .prop_map(|(board, to)| Intent::Slide { board, to }),
+        (
+            text(),
+            proptest::collection::vec((0.0f32..1.0, 0.0f32..1.0), 0..20),
+            any::<[u8; 3]>(),
+            0.001f32..0.05
+        )
+            .prop_map(|(board, pts, colour, width)| Intent::Stroke {
+                board,
+                points: pts
+                    .into_iter()
+                    .map(|(x, y)| glam::Vec2::new(x, y))
+                    .collect(),
+                colour,
+                width,
+            }),
+        text().prop_map(|board| Intent::ClearStrokes { board }),
+        proptest::option::of(text()).prop_map(|chair| Intent::Sit { chair }),
+        Just(Intent::Stand),
+        (text(), vec3(), vec3()).prop_map(|(sensor, point, normal)| Intent::Touch {
+            sensor,
+            point,
+            normal
+        }),
+        (-90.0f32..90.0, -180.0f32..180.0).prop_map(|(pitch_deg, yaw_deg)| Intent::Express {
+            gesture: Expression::Look { pitch_deg, yaw_deg }
+        }),
+    ]
+}
+
 fn client_msg() -> impl Strategy<Value = ClientMsg> {
     prop_oneof![
         (
@@ -147,6 +188,8 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
         any::<u64>().prop_map(|nonce| ClientMsg::Ping(Ping { nonce })),
         any::<u64>().prop_map(|nonce| ClientMsg::Pong(Pong { nonce })),
         text().prop_map(|reason| ClientMsg::Leave(Leave { reason })),
+        (any::<u32>(), intent())
+            .prop_map(|(seq, intent)| ClientMsg::Intent(IntentMsg { seq, intent })),
     ]
 }
 
@@ -171,6 +214,7 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                     timeout_ms: to,
                     max_message_bytes: max,
                     reckoning: world::reckon::Policy::default(),
+                    room: world::scene::conference_room(),
                 })
             }),
         reject_reason().prop_map(|r| ServerMsg::Reject(Reject::new(r))),
@@ -183,6 +227,37 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
         (error_code(), text())
             .prop_map(|(code, message)| ServerMsg::Error(ErrorMsg { code, message })),
         text().prop_map(|reason| ServerMsg::Closing(Closing { reason })),
+        (any::<u32>(), text(), any::<u64>()).prop_map(|(seq, object, version)| ServerMsg::Outcome(
+            IntentOutcome {
+                seq,
+                outcome: Outcome::Applied { object, version },
+            }
+        )),
+        (any::<u32>(), text()).prop_map(|(seq, id)| {
+            let reason = Refusal::Unknown {
+                kind: "chair".into(),
+                id,
+            };
+            ServerMsg::Outcome(IntentOutcome {
+                seq,
+                outcome: Outcome::Refused {
+                    message: reason.to_string(),
+                    reason,
+                },
+            })
+        }),
+        (any::<u64>(), text(), any::<u64>(), vec3()).prop_map(
+            |(actor, object, version, target)| ServerMsg::Changed(Applied {
+                actor,
+                object: object.clone(),
+                version,
+                change: Change::Slide {
+                    board: object,
+                    index: 1
+                },
+                gesture: Some(Gesture::Point { target }),
+            })
+        ),
         (any::<u64>(), vec3(), -10.0f32..10.0).prop_map(|(time_us, pos_world, heading)| {
             ServerMsg::DroneEcho(DroneEcho {
                 time_us,
@@ -242,6 +317,10 @@ fn kinds_match_variant_order_in_both_encodings() {
         ClientMsg::Ping(Ping { nonce: 1 }),
         ClientMsg::Pong(Pong { nonce: 1 }),
         ClientMsg::Leave(Leave { reason: "x".into() }),
+        ClientMsg::Intent(IntentMsg {
+            seq: 1,
+            intent: Intent::Stand,
+        }),
     ];
     assert_eq!(samples.len(), ClientMsg::KINDS.len());
     for (i, msg) in samples.iter().enumerate() {

@@ -129,6 +129,23 @@ pub enum Intent {
         point: Vec3,
         normal: Vec3,
     },
+    /// Wave, nod or look: a gesture that changes no object.
+    Express {
+        gesture: Expression,
+    },
+}
+
+/// Gestures of one's own, for everyone to see.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Expression {
+    Wave,
+    Nod,
+    /// Head pitch (positive looks up) and yaw (positive looks left), degrees.
+    Look {
+        pitch_deg: f32,
+        yaw_deg: f32,
+    },
 }
 
 /// What an applied intent changed.
@@ -160,6 +177,11 @@ pub enum Change {
         button: String,
         presses: u64,
     },
+    /// A gesture only; no object changed.
+    Expressed {
+        who: AvatarId,
+        expression: Expression,
+    },
 }
 
 /// How the actor's avatar shows what it did, for every member's drone.
@@ -180,6 +202,9 @@ pub enum Gesture {
     },
     Stand {
         chair: String,
+    },
+    Express {
+        expression: Expression,
     },
 }
 
@@ -227,6 +252,8 @@ pub enum Refusal {
     BadStroke(String),
     #[error("'{0}' is not a finite number")]
     NonFinite(String),
+    #[error("the host could not keep the change ({0}); try again")]
+    HostFailure(String),
 }
 
 /// How far "sit" looks for the nearest free chair, metres.
@@ -412,6 +439,29 @@ impl Room {
                 point,
                 normal,
             } => self.touch(actor, sensor, *point, *normal)?,
+            Intent::Express { gesture } => {
+                if let Expression::Look { pitch_deg, yaw_deg } = gesture {
+                    finite("look angles", &[*pitch_deg, *yaw_deg])?;
+                    if pitch_deg.abs() > 90.0 || yaw_deg.abs() > 180.0 {
+                        return Err(Refusal::BadStroke(
+                            "look: pitch within ±90°, yaw within ±180°".into(),
+                        ));
+                    }
+                }
+                // Nothing to version or keep: a gesture for the drones.
+                return Ok(Applied {
+                    actor: actor.id,
+                    object: format!("avatar:{}", actor.id),
+                    version: 0,
+                    change: Change::Expressed {
+                        who: actor.id,
+                        expression: *gesture,
+                    },
+                    gesture: Some(Gesture::Express {
+                        expression: *gesture,
+                    }),
+                });
+            }
         };
         let version = self.bump(&object);
         Ok(Applied {
@@ -421,6 +471,72 @@ impl Room {
             change,
             gesture,
         })
+    }
+
+    /// Applies a change that was applied before (replaying the store's
+    /// log at start), without the rules; false when the room has no such
+    /// object any more (the world file changed).
+    pub fn redo(&mut self, applied: &Applied) -> bool {
+        let ok = match &applied.change {
+            Change::Slide { board, index } => match self.boards.get_mut(board) {
+                Some(b) if (*index as usize) < b.slide_count() => {
+                    b.current = *index as usize;
+                    true
+                }
+                _ => false,
+            },
+            Change::Stroke {
+                board,
+                slide,
+                stroke,
+            } => {
+                match self
+                    .boards
+                    .get_mut(board)
+                    .and_then(|b| b.strokes.get_mut(*slide as usize))
+                {
+                    Some(s) => {
+                        s.push(stroke.clone());
+                        true
+                    }
+                    None => false,
+                }
+            }
+            Change::Cleared { board, slide } => {
+                match self
+                    .boards
+                    .get_mut(board)
+                    .and_then(|b| b.strokes.get_mut(*slide as usize))
+                {
+                    Some(s) => {
+                        s.clear();
+                        true
+                    }
+                    None => false,
+                }
+            }
+            Change::Sat { chair, who } => {
+                let known = self.chairs.contains_key(chair);
+                if known {
+                    self.seated.insert(chair.clone(), *who);
+                }
+                known
+            }
+            Change::Stood { chair, .. } => self.seated.remove(chair).is_some(),
+            Change::Pressed { button, presses } => match self.buttons.get_mut(button) {
+                Some(b) => {
+                    b.presses = *presses;
+                    true
+                }
+                None => false,
+            },
+            Change::Expressed { .. } => true,
+        };
+        if ok && applied.version > 0 {
+            self.versions
+                .insert(applied.object.clone(), applied.version);
+        }
+        ok
     }
 
     fn slide(&mut self, board: &str, to: SlideTo) -> Result<Change, Refusal> {

@@ -1,0 +1,397 @@
+//! Acting on the room from the participant's side: intents out, outcomes
+//! and changes in, the member's own copy of the room kept in the zone's
+//! order, and the `join --script` timeline.
+
+use std::collections::{BTreeMap, HashMap};
+use std::time::Instant;
+
+use actix::prelude::*;
+use glam::Vec2;
+use net::{ClientMsg, IntentMsg, IntentOutcome, Outcome};
+use serde::Serialize;
+use tokio::sync::oneshot;
+use world::objects::{Applied, Expression, Gesture, Intent, Room, SlideTo};
+
+use crate::client::{Client, Shared, tally};
+
+/// One intent sent and what became of it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ActionReport {
+    /// Seconds since joining.
+    pub t_s: f64,
+    /// The intent, as JSON.
+    pub intent: serde_json::Value,
+    /// `applied`, `refused`, or `unanswered` (the connection ended first).
+    pub result: String,
+    pub object: Option<String>,
+    pub version: Option<u64>,
+    pub reason: Option<String>,
+}
+
+/// A gesture someone's avatar played.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct GestureSeen {
+    pub t_s: f64,
+    pub who: u64,
+    pub object: String,
+    /// `press`, `point`, `sit`, `stand`, `wave`, `nod`, `look`.
+    pub gesture: String,
+    pub version: u64,
+}
+
+/// A slideboard as a member last saw it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BoardReport {
+    pub slide: u32,
+    /// Strokes on the slide shown.
+    pub strokes: u32,
+    pub version: u64,
+}
+
+pub(crate) fn boards(room: &Room) -> BTreeMap<String, BoardReport> {
+    room.boards
+        .iter()
+        .map(|(id, b)| {
+            (
+                id.clone(),
+                BoardReport {
+                    slide: b.current as u32,
+                    strokes: b.strokes.get(b.current).map_or(0, Vec::len) as u32,
+                    version: room.versions.get(id).copied().unwrap_or(0),
+                },
+            )
+        })
+        .collect()
+}
+
+fn gesture_name(g: &Gesture) -> &'static str {
+    match g {
+        Gesture::Press { .. } => "press",
+        Gesture::Point { .. } => "point",
+        Gesture::Sit { .. } => "sit",
+        Gesture::Stand { .. } => "stand",
+        Gesture::Express { expression } => match expression {
+            Expression::Wave => "wave",
+            Expression::Nod => "nod",
+            Expression::Look { .. } => "look",
+        },
+    }
+}
+
+/// A change from the zone: into the member's room, and into the report.
+pub(crate) fn changed(shared: &Shared, a: Applied) {
+    let mut t = tally(shared);
+    t.room.redo(&a);
+    if let Some(g) = &a.gesture {
+        let seen = GestureSeen {
+            t_s: t.started.elapsed().as_secs_f64(),
+            who: a.actor,
+            object: a.object.clone(),
+            gesture: gesture_name(g).to_string(),
+            version: a.version,
+        };
+        t.report.gestures_seen.push(seen);
+    }
+}
+
+/// Intents awaiting their outcome.
+#[derive(Debug, Default)]
+pub(crate) struct Pending {
+    next: u32,
+    waiting: HashMap<u32, (usize, oneshot::Sender<Outcome>)>,
+}
+
+impl Pending {
+    pub(crate) fn resolve(&mut self, shared: &Shared, o: IntentOutcome) {
+        let Some((row, tx)) = self.waiting.remove(&o.seq) else {
+            return;
+        };
+        if let Some(a) = tally(shared).report.actions.get_mut(row) {
+            match &o.outcome {
+                Outcome::Applied { object, version } => {
+                    a.result = "applied".into();
+                    a.object = Some(object.clone());
+                    a.version = Some(*version);
+                }
+                Outcome::Refused { message, .. } => {
+                    a.result = "refused".into();
+                    a.reason = Some(message.clone());
+                }
+            }
+        }
+        let _ = tx.send(o.outcome);
+    }
+}
+
+/// Send an intent; answers with its outcome (`None` if the connection
+/// ended first).
+#[derive(Message)]
+#[rtype(result = "()")]
+pub(crate) struct Act {
+    intent: Intent,
+    reply: oneshot::Sender<Outcome>,
+}
+
+impl Handler<Act> for Client {
+    type Result = ();
+
+    fn handle(&mut self, msg: Act, _ctx: &mut Self::Context) {
+        let seq = self.acts.next;
+        self.acts.next = self.acts.next.wrapping_add(1);
+        let row = {
+            let mut t = tally(&self.shared);
+            let t_s = t.started.elapsed().as_secs_f64();
+            t.report.actions.push(ActionReport {
+                t_s,
+                intent: serde_json::to_value(&msg.intent).unwrap_or_default(),
+                result: "unanswered".into(),
+                object: None,
+                version: None,
+                reason: None,
+            });
+            t.report.actions.len() - 1
+        };
+        if self.send(&ClientMsg::Intent(IntentMsg {
+            seq,
+            intent: msg.intent,
+        })) {
+            self.acts.waiting.insert(seq, (row, msg.reply));
+        }
+    }
+}
+
+/// Acting on the room, from any task.
+#[derive(Clone)]
+pub struct Acts {
+    addr: Addr<Client>,
+    shared: Shared,
+}
+
+impl Acts {
+    pub(crate) fn new(addr: Addr<Client>, shared: Shared) -> Self {
+        Self { addr, shared }
+    }
+
+    /// Sends an intent and waits for its outcome (`None` if the connection
+    /// ended first).
+    pub async fn act(&self, intent: Intent) -> Option<Outcome> {
+        let (reply, rx) = oneshot::channel();
+        self.addr.send(Act { intent, reply }).await.ok()?;
+        rx.await.ok()
+    }
+
+    /// The room as this member sees it now.
+    #[must_use]
+    pub fn room(&self) -> Room {
+        tally(&self.shared).room.clone()
+    }
+}
+
+/// One line of a `--script` timeline.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScriptAction {
+    /// Ready to send.
+    Intent(Intent),
+    /// Touch a sensor: its point and normal are looked up in the room when
+    /// the time comes.
+    Touch(String),
+}
+
+impl ScriptAction {
+    /// The intent to send, given the room as it is now.
+    pub fn resolve(&self, room: &Room) -> Result<Intent, String> {
+        match self {
+            ScriptAction::Intent(i) => Ok(i.clone()),
+            ScriptAction::Touch(sensor) => {
+                let s = room
+                    .sensor(sensor)
+                    .ok_or_else(|| format!("the room has no sensor '{sensor}'"))?;
+                Ok(Intent::Touch {
+                    sensor: sensor.clone(),
+                    point: s.position,
+                    normal: s.normal,
+                })
+            }
+        }
+    }
+}
+
+/// Parses a script: one action a line, `SECONDS ACTION [ARGS]`, `#` starts a
+/// comment. The board is the room's first slideboard unless named
+/// (`slide next` or `slide board2 next`).
+pub fn parse_script(text: &str, board: &str) -> Result<Vec<(f64, ScriptAction)>, String> {
+    let mut out = Vec::new();
+    for (n, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let at = |why: String| format!("line {}: {why} in '{}'", n + 1, raw.trim());
+        let mut words = line.split_whitespace();
+        let t: f64 = words
+            .next()
+            .and_then(|w| w.parse().ok())
+            .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+            .ok_or_else(|| at("a line starts with the time in seconds".into()))?;
+        let verb = words
+            .next()
+            .ok_or_else(|| at("no action after the time".into()))?;
+        let args: Vec<&str> = words.collect();
+        let num = |s: &str| -> Result<f32, String> {
+            s.parse::<f32>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| at(format!("'{s}' is not a number")))
+        };
+        let action = match (verb, args.as_slice()) {
+            ("sit", []) => Intent::Sit { chair: None }.into(),
+            ("sit", [chair]) => Intent::Sit {
+                chair: Some((*chair).to_string()),
+            }
+            .into(),
+            ("stand", []) => Intent::Stand.into(),
+            ("wave", []) => Intent::Express {
+                gesture: Expression::Wave,
+            }
+            .into(),
+            ("nod", []) => Intent::Express {
+                gesture: Expression::Nod,
+            }
+            .into(),
+            ("look", [p, y]) => Intent::Express {
+                gesture: Expression::Look {
+                    pitch_deg: num(p)?,
+                    yaw_deg: num(y)?,
+                },
+            }
+            .into(),
+            ("touch", [sensor]) => ScriptAction::Touch((*sensor).to_string()),
+            ("slide", rest) if !rest.is_empty() && rest.len() <= 2 => {
+                let (b, to) = if rest.len() == 2 {
+                    (rest[0], rest[1])
+                } else {
+                    (board, rest[0])
+                };
+                let to = match to {
+                    "next" => SlideTo::Next,
+                    "prev" => SlideTo::Prev,
+                    n => SlideTo::Index(
+                        n.parse::<u32>()
+                            .map_err(|_| {
+                                at(format!("slide takes next, prev or a number, not '{n}'"))
+                            })?
+                            .saturating_sub(1),
+                    ),
+                };
+                Intent::Slide {
+                    board: b.to_string(),
+                    to,
+                }
+                .into()
+            }
+            ("stroke", points) if points.len() >= 2 => {
+                let pts = points
+                    .iter()
+                    .map(|p| {
+                        let (x, y) = p
+                            .split_once(',')
+                            .ok_or_else(|| at(format!("stroke points are x,y pairs, not '{p}'")))?;
+                        Ok(Vec2::new(num(x)?, num(y)?))
+                    })
+                    .collect::<Result<Vec<_>, String>>()?;
+                Intent::Stroke {
+                    board: board.to_string(),
+                    points: pts,
+                    colour: [20, 20, 200],
+                    width: 0.005,
+                }
+                .into()
+            }
+            _ => {
+                return Err(at(format!(
+                    "unknown action '{verb}' (or wrong arguments); use sit [CHAIR], stand, wave, nod, look PITCH YAW, touch OBJECT.SENSOR, stroke x,y x,y ..., slide next|prev|N"
+                )));
+            }
+        };
+        out.push((t, action));
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
+}
+
+impl From<Intent> for ScriptAction {
+    fn from(i: Intent) -> Self {
+        ScriptAction::Intent(i)
+    }
+}
+
+/// Runs a script against the room from `start`, in order.
+pub async fn run_script(acts: Acts, script: Vec<(f64, ScriptAction)>, start: Instant) {
+    for (t, action) in script {
+        tokio::time::sleep_until((start + std::time::Duration::from_secs_f64(t)).into()).await;
+        match action.resolve(&acts.room()) {
+            Ok(intent) => {
+                acts.act(intent).await;
+            }
+            Err(why) => {
+                tally(&acts.shared)
+                    .report
+                    .errors
+                    .push(format!("script: {why}"));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scripts_parse_every_action_and_say_what_is_wrong() {
+        let s = parse_script(
+            "# a comment\n1.5 slide next\n0.5 sit\n2 sit chair3 # trailing\n3 stand\n4 wave\n4.5 nod\n5 look 10 -20\n6 touch board.next\n7 stroke 0.1,0.1 0.9,0.9\n8 slide 2\n",
+            "board",
+        )
+        .unwrap();
+        assert_eq!(s.len(), 10);
+        assert_eq!(s[0], (0.5, Intent::Sit { chair: None }.into()));
+        assert_eq!(
+            s[1].1,
+            Intent::Slide {
+                board: "board".into(),
+                to: SlideTo::Next
+            }
+            .into()
+        );
+        assert_eq!(
+            s[9].1,
+            Intent::Slide {
+                board: "board".into(),
+                to: SlideTo::Index(1)
+            }
+            .into()
+        );
+        assert_eq!(s[7].1, ScriptAction::Touch("board.next".into()));
+        for (bad, says) in [
+            ("x slide next", "starts with the time"),
+            ("1 dance", "unknown action 'dance'"),
+            ("1 stroke 0.1 0.2", "x,y pairs"),
+            ("1 look up 3", "'up' is not a number"),
+            ("1 slide sideways", "next, prev or a number"),
+        ] {
+            let e = parse_script(bad, "board").unwrap_err();
+            assert!(e.contains("line 1") && e.contains(says), "{e}");
+        }
+    }
+
+    #[test]
+    fn touches_resolve_against_the_room() {
+        let room = world::scene::conference_room();
+        let i = ScriptAction::Touch("board.next".into())
+            .resolve(&room)
+            .unwrap();
+        assert!(matches!(i, Intent::Touch { .. }));
+        assert!(ScriptAction::Touch("nope.x".into()).resolve(&room).is_err());
+    }
+}
