@@ -356,3 +356,101 @@ fn join_with_an_avatar_wears_it_and_a_bad_one_fails_before_connecting() {
         "{err}"
     );
 }
+
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn an_acknowledged_stroke_survives_sigkill() {
+    let data = tempfile::tempdir().unwrap();
+    let data_arg = data.path().to_str().unwrap().to_string();
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("draw.txt");
+    std::fs::write(
+        &script,
+        "0.2 slide next\n0.4 stroke 0.1,0.1 0.5,0.5 0.9,0.2\n",
+    )
+    .unwrap();
+    let r1 = dir.path().join("first.json");
+
+    let (mut host, url) = start_host(&["--data", &data_arg]);
+    let p = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "ink",
+        "--script",
+        script.to_str().unwrap(),
+        "--duration",
+        "1.5",
+        "--report",
+        r1.to_str().unwrap(),
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(status.success(), "{err}");
+    let first = read_json(&r1);
+    let actions = first["actions"].as_array().unwrap();
+    assert_eq!(actions.len(), 2, "{first}");
+    assert!(actions.iter().all(|a| a["result"] == "applied"), "{first}");
+    assert_eq!(actions[1]["version"], 2, "{first}");
+
+    // Killed outright, straight after the acknowledgement: no shutdown.
+    host.child.kill().unwrap();
+    host.child.wait().unwrap();
+
+    let script2 = dir.path().join("next.txt");
+    std::fs::write(&script2, "0.2 stroke 0.2,0.8 0.8,0.8\n").unwrap();
+    let r2 = dir.path().join("second.json");
+    let (_host2, url2) = start_host(&["--data", &data_arg]);
+    let p = Proc::spawn(&[
+        "join",
+        &url2,
+        "--name",
+        "ink",
+        "--script",
+        script2.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--report",
+        r2.to_str().unwrap(),
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(status.success(), "{err}");
+    let second = read_json(&r2);
+    // The slide and the stroke came back, and versions carry on from 2.
+    assert_eq!(first["boards"]["board"]["strokes"], 1, "{first}");
+    let action = &second["actions"][0];
+    assert_eq!(action["result"], "applied", "{second}");
+    assert_eq!(action["version"], 3, "{second}");
+    let board = &second["boards"]["board"];
+    assert_eq!(board["slide"], 1, "{second}");
+    assert_eq!(board["strokes"], 2, "the first stroke and this one: {second}");
+    assert_eq!(board["version"], 3, "{second}");
+}
+
+#[test]
+fn a_bad_world_file_is_refused_at_start_with_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("room.toml");
+    std::fs::write(
+        &world,
+        "name = \"x\"\n[[chair]]\nid = \"c\"\nposition = [1, 0]\n",
+    )
+    .unwrap();
+    let p = Proc::spawn(&[
+        "host",
+        "--bind",
+        "127.0.0.1:0",
+        "--data",
+        "memory",
+        "--world",
+        world.to_str().unwrap(),
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(!status.success());
+    assert!(
+        err.contains("room.toml:4:") && err.contains("length 3"),
+        "{err}"
+    );
+}
