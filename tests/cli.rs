@@ -425,7 +425,10 @@ fn an_acknowledged_stroke_survives_sigkill() {
     assert_eq!(action["version"], 3, "{second}");
     let board = &second["boards"]["board"];
     assert_eq!(board["slide"], 1, "{second}");
-    assert_eq!(board["strokes"], 2, "the first stroke and this one: {second}");
+    assert_eq!(
+        board["strokes"], 2,
+        "the first stroke and this one: {second}"
+    );
     assert_eq!(board["version"], 3, "{second}");
 }
 

@@ -326,3 +326,120 @@ async fn a_sitter_who_leaves_is_stood_up_for_everyone() {
     sitter.leave("bye").await;
     until_room(&watcher, "the chair free again", |r| r.seated.is_empty()).await;
 }
+
+async fn animation(host: &Host, id: u64) -> Option<actors::zone::Animation> {
+    host.zone()
+        .send(actors::zone::GetAnimation { id })
+        .await
+        .unwrap()
+}
+
+/// Waits until the host's animation of `id` satisfies `pred`.
+async fn until_animated(
+    host: &Host,
+    id: u64,
+    what: &str,
+    pred: impl Fn(&actors::zone::Animation) -> bool,
+) {
+    let deadline = tokio::time::Instant::now() + SOON;
+    loop {
+        if let Some(a) = animation(host, id).await
+            && pred(&a)
+        {
+            return;
+        }
+        if tokio::time::Instant::now() >= deadline {
+            let a = animation(host, id).await;
+            panic!(
+                "timed out waiting for {what}: {:?}",
+                a.map(|a| (
+                    a.palm,
+                    a.beam,
+                    a.sitting,
+                    a.world.pos(world::body::Part::LHip),
+                    a.world.pos(world::body::Part::LKnee)
+                ))
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(30)).await;
+    }
+}
+
+#[actix_rt::test]
+async fn the_hosts_drones_play_press_point_and_sit() {
+    let host = host().await;
+    let a = standing(&host, "ada", before_next(0.5)).await;
+    let b = standing(&host, "bob", before_next(4.0)).await;
+    placed(&a, &[&b]).await;
+    placed(&b, &[&a]).await;
+    let button = room().boards["board"].button_world(BoardAction::Next);
+
+    a.acts().act(touch_next()).await.unwrap();
+    until_animated(&host, a.id(), "ada's palm on the button", |an| {
+        // The palm's centre on the button, within a centimetre.
+        an.palm
+            .is_some_and(|(palm, _)| (palm - button).length() < 0.01)
+    })
+    .await;
+
+    b.acts().act(touch_next()).await.unwrap();
+    until_animated(&host, b.id(), "bob's beam through the button", |an| {
+        an.beam.is_some_and(|(origin, dir)| {
+            let t = (button - origin).dot(dir).max(0.0);
+            (origin + dir * t - button).length() < 0.01
+        })
+    })
+    .await;
+
+    let chair = room().chairs["chair2"].position;
+    let c = standing(
+        &host,
+        "cy",
+        Viewpoint::new(chair + Vec3::Z * 0.6, std::f32::consts::PI),
+    )
+    .await;
+    placed(&a, &[&c]).await;
+    let out = c
+        .acts()
+        .act(Intent::Sit {
+            chair: Some("chair2".into()),
+        })
+        .await;
+    assert!(matches!(out, Some(Outcome::Applied { .. })), "{out:?}");
+    until_animated(&host, c.id(), "cy seated", |an| an.sitting).await;
+}
+
+#[actix_rt::test]
+async fn each_member_is_animated_with_its_own_skeleton() {
+    let Some(nancy) = world::testdata::require("hanim_vrml/NancyPrototypes.wrl") else {
+        return;
+    };
+    let host = host().await;
+    let plain = client(&host, "plain").await;
+    let mut o = opts(&host, "nancy");
+    o.avatar = Some(std::fs::read(&nancy).unwrap());
+    let worn = actors::join(o).await.unwrap();
+    placed(&plain, &[&worn]).await;
+    placed(&worn, &[&plain]).await;
+    use world::body::{Body, Part};
+    // The left thigh: the bone the host's character of each member bends.
+    let thigh = |w: &world::anim::World| (w.pos(Part::LHip) - w.pos(Part::LKnee)).length();
+    let rest_thigh = |b: &Body| (b.rest[&Part::LHip] - b.rest[&Part::LKnee]).length();
+    let want_default = rest_thigh(&world::hanim::default_avatar().body);
+    let want_nancy = rest_thigh(&world::hanim::load_file(&nancy).unwrap().body);
+    assert!(
+        (want_default - want_nancy).abs() > 0.005,
+        "the two avatars differ: {want_default} m and {want_nancy} m"
+    );
+    until_animated(&host, plain.id(), "the default thigh", |an| {
+        (thigh(&an.world) - want_default).abs() < 1e-3
+    })
+    .await;
+    until_animated(
+        &host,
+        worn.id(),
+        &format!("Nancy's thigh {want_nancy}"),
+        |an| (thigh(&an.world) - want_nancy).abs() < 1e-3,
+    )
+    .await;
+}

@@ -4,6 +4,7 @@
 //! rules live in plain code (`roster`, and the `world` crate).
 
 pub mod acts;
+pub mod animation;
 pub mod avatars;
 pub mod client;
 pub mod host;

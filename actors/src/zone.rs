@@ -110,6 +110,23 @@ pub struct Shutdown {
 #[rtype(result = "()")]
 pub struct Close;
 
+/// A member's animated body as the host shows it: the pose, its joints in
+/// the world, and the beam or the reached palm of a gesture.
+#[derive(Message, Debug)]
+#[rtype(result = "Option<Animation>")]
+pub struct GetAnimation {
+    pub id: AvatarId,
+}
+
+#[derive(Debug, Clone)]
+pub struct Animation {
+    pub pose: world::anim::Pose,
+    pub world: world::anim::World,
+    pub beam: Option<(glam::Vec3, glam::Vec3)>,
+    pub palm: Option<(glam::Vec3, bool)>,
+    pub sitting: bool,
+}
+
 /// A round trip to a member measured (by the session's pings).
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
@@ -165,6 +182,10 @@ pub fn restore(mut room: Room, store: &Store) -> Result<Room, crate::store::Stor
     Ok(room)
 }
 
+/// How often the host animates every member (30 frames a second: what
+/// viewers are streamed).
+const ANIMATE_EVERY: Duration = Duration::from_millis(33);
+
 /// How often each member hears where the host's drone of it stands.
 const ECHO_EVERY: Duration = Duration::from_secs(1);
 
@@ -181,6 +202,7 @@ pub struct Zone {
     /// Worn by members who bring no avatar.
     default_body: Arc<world::body::Body>,
     room: Room,
+    animator: crate::animation::Animator,
 }
 
 impl Zone {
@@ -190,6 +212,7 @@ impl Zone {
         let room = cfg.room.clone();
         Self {
             room,
+            animator: crate::animation::Animator::default(),
             cfg,
             store: Some(store),
             roster,
@@ -218,7 +241,7 @@ impl Zone {
         let mut actor = RoomActor::average(id, pos, heading);
         if let Some(body) = self.roster.body(id) {
             let m = body.measures();
-            let reach = m.upper_arm + m.forearm + m.hand;
+            let reach = m.upper_arm + m.forearm + 0.5 * m.hand;
             let shoulder = [world::body::Part::LShoulder, world::body::Part::RShoulder]
                 .iter()
                 .filter_map(|p| body.rest.get(p).map(|v| v.y))
@@ -226,6 +249,9 @@ impl Zone {
             if reach > 0.3 && shoulder > 0.5 {
                 actor.reach_m = reach;
                 actor.shoulder_height = shoulder;
+                if m.shoulder_width > 0.1 {
+                    actor.shoulder_width = m.shoulder_width;
+                }
             }
         }
         actor
@@ -247,6 +273,9 @@ impl Zone {
                 self.room = before;
                 return Err(Refusal::HostFailure(why));
             }
+        }
+        if let Some(g) = &applied.gesture {
+            self.animator.gesture(actor.id, g, &self.room);
         }
         let msg = Outbound::Msg(Arc::new(ServerMsg::Changed(applied.clone())));
         for out in self.roster.handles() {
@@ -288,6 +317,10 @@ impl Actor for Zone {
 
     fn started(&mut self, ctx: &mut Self::Context) {
         ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
+        ctx.run_interval(ANIMATE_EVERY, |act, _| {
+            let now = act.now_s();
+            act.animator.tick(&act.drones, now);
+        });
     }
 }
 
@@ -336,6 +369,7 @@ impl Handler<Join> for Zone {
             None => (None, self.default_body.clone()),
         };
         let members = self.roster.snapshot_except(id);
+        self.animator.add(id, &body);
         let member = self
             .roster
             .insert(id, name.clone(), hash.clone(), body, msg.out);
@@ -369,6 +403,7 @@ impl Handler<Leave> for Zone {
             }
         }
         self.drones.remove(&msg.id);
+        self.animator.remove(msg.id);
         if let Some(entry) = self.roster.remove(msg.id) {
             tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
             self.broadcast_except(
@@ -431,6 +466,21 @@ impl Handler<ApplyIntent> for Zone {
                 },
             ))));
         }
+    }
+}
+
+impl Handler<GetAnimation> for Zone {
+    type Result = Option<Animation>;
+
+    fn handle(&mut self, msg: GetAnimation, _ctx: &mut Self::Context) -> Self::Result {
+        let c = self.animator.character(msg.id)?;
+        Some(Animation {
+            pose: *self.animator.pose(msg.id)?,
+            world: c.world(),
+            beam: c.beam(),
+            palm: c.palm_reached(),
+            sitting: c.sitting().is_some(),
+        })
     }
 }
 

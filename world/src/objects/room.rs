@@ -60,7 +60,7 @@ impl Bounds {
 pub const SENSOR_RADIUS_M: f32 = 0.15;
 
 /// Who acts, from where: the avatar's root as the zone predicts it now,
-/// and its arm (for reach).
+/// and its arms (for reach).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Actor {
     pub id: AvatarId,
@@ -68,12 +68,15 @@ pub struct Actor {
     pub heading: f32,
     /// Shoulder height above the avatar's root, metres.
     pub shoulder_height: f32,
-    /// Shoulder to fingertip, metres.
+    /// Distance between the shoulders, metres.
+    pub shoulder_width: f32,
+    /// Shoulder to the palm's centre, metres (what a press needs).
     pub reach_m: f32,
 }
 
 impl Actor {
-    /// An actor of average build (shoulders 1.42 m up, 0.72 m of arm).
+    /// An actor of average build (shoulders 1.42 m up and 0.36 m apart,
+    /// 0.62 m from shoulder to palm).
     #[must_use]
     pub fn average(id: AvatarId, pos_world: Vec3, heading: f32) -> Self {
         Self {
@@ -81,13 +84,29 @@ impl Actor {
             pos_world,
             heading,
             shoulder_height: 1.42,
-            reach_m: 0.72,
+            shoulder_width: 0.36,
+            reach_m: 0.62,
         }
     }
 
+    /// The shoulder nearer to `point`, in the world.
     #[must_use]
-    pub fn shoulder_world(&self) -> Vec3 {
-        self.pos_world + Vec3::Y * self.shoulder_height
+    pub fn shoulder_toward(&self, point: Vec3) -> Vec3 {
+        let centre = self.pos_world + Vec3::Y * self.shoulder_height;
+        let left =
+            Vec3::new(self.heading.cos(), 0.0, -self.heading.sin()) * (self.shoulder_width / 2.0);
+        let (a, b) = (centre + left, centre - left);
+        if (a - point).length() <= (b - point).length() {
+            a
+        } else {
+            b
+        }
+    }
+
+    /// How far `point` is from the nearer shoulder.
+    #[must_use]
+    pub fn reach_to(&self, point: Vec3) -> f32 {
+        (point - self.shoulder_toward(point)).length()
     }
 }
 
@@ -349,7 +368,7 @@ impl Room {
     pub fn sensors_within_reach(&self, actor: &Actor) -> Vec<Sensor> {
         self.sensors()
             .into_iter()
-            .filter(|s| (s.position - actor.shoulder_world()).length() <= actor.reach_m)
+            .filter(|s| actor.reach_to(s.position) <= actor.reach_m)
             .collect()
     }
 
@@ -634,8 +653,7 @@ impl Room {
                 off,
             });
         }
-        let distance = (point - actor.shoulder_world()).length();
-        let gesture = if distance <= actor.reach_m {
+        let gesture = if actor.reach_to(point) <= actor.reach_m {
             Gesture::Press {
                 point,
                 normal: normal.try_normalize().unwrap_or(s.normal),

@@ -123,12 +123,14 @@ impl Slideboard {
         ))
     }
 
-    /// Where a button sits on the board's frame: next at the lower right,
-    /// previous at the lower left, clear above next; 2 cm proud.
+    /// Where a button sits on the board's frame: beside the board at a
+    /// standing person's chest height (1.3 m, or the board's middle if that
+    /// is lower), next on the right, previous on the left, clear above
+    /// next; 2 cm proud.
     #[must_use]
     pub fn button_world(&self, action: BoardAction) -> Vec3 {
         let x = self.size.x / 2.0 + 0.15;
-        let y = self.bottom + 0.15;
+        let y = 1.3f32.min(self.bottom + self.size.y / 2.0);
         self.to_world(match action {
             BoardAction::Next => Vec3::new(x, y, 0.02),
             BoardAction::Prev => Vec3::new(-x, y, 0.02),

@@ -1,0 +1,130 @@
+//! The host animates every member: a `world::anim::Character` built from
+//! the member's own skeleton, its root carried by the host's drone of that
+//! member (dead reckoning), and the gestures the zone hands out (press,
+//! point, sit, stand, wave, nod, look) played on it. Animation runs here,
+//! from high-level state, never from joint angles over the wire; the poses
+//! are what viewers are shown.
+
+use std::collections::HashMap;
+
+use glam::Vec3;
+use world::AvatarId;
+use world::anim::{Character, Pose};
+use world::body::Body;
+use world::objects::{Expression, Gesture, Room};
+use world::reckon::Drone;
+
+struct Animated {
+    character: Character,
+    /// Drawn at the last tick: floor position and heading.
+    last: Option<(f64, Vec3, f32)>,
+    /// Sitting (or walking to sit): the character moves itself.
+    seated: bool,
+    pose: Pose,
+}
+
+/// Every member's character.
+#[derive(Default)]
+pub struct Animator {
+    members: HashMap<AvatarId, Animated>,
+}
+
+impl Animator {
+    /// Gives a member a character of its own body. A body that cannot be
+    /// rigged is left unanimated (and says why in the log).
+    pub fn add(&mut self, id: AvatarId, body: &Body) {
+        match Character::new(body.clone()) {
+            Ok(character) => {
+                let pose = character.rig().rest_pose();
+                self.members.insert(
+                    id,
+                    Animated {
+                        character,
+                        last: None,
+                        seated: false,
+                        pose,
+                    },
+                );
+            }
+            Err(e) => tracing::warn!(id, error = %e, "cannot animate this member's avatar"),
+        }
+    }
+
+    pub fn remove(&mut self, id: AvatarId) {
+        self.members.remove(&id);
+    }
+
+    /// Plays a gesture the zone applied. A gesture the body cannot make
+    /// (no arm, no legs) is skipped, with the reason in the log.
+    pub fn gesture(&mut self, id: AvatarId, g: &Gesture, room: &Room) {
+        let Some(m) = self.members.get_mut(&id) else {
+            return;
+        };
+        let c = &mut m.character;
+        let done = match g {
+            Gesture::Press { point, normal } => c.press(*point, *normal),
+            Gesture::Point { target } => c.point(*target),
+            Gesture::Sit { chair } => match room.chairs.get(chair) {
+                Some(chair) => {
+                    m.seated = true;
+                    c.go_sit(chair)
+                }
+                None => Ok(()),
+            },
+            Gesture::Stand { .. } => {
+                m.seated = false;
+                c.stand_up()
+            }
+            Gesture::Express { expression } => match expression {
+                Expression::Wave => c.wave(),
+                Expression::Nod => c.nod(),
+                Expression::Look { pitch_deg, yaw_deg } => {
+                    c.look(yaw_deg.to_radians(), pitch_deg.to_radians())
+                }
+            },
+        };
+        if let Err(e) = done {
+            tracing::info!(id, error = %e, "gesture not played");
+        }
+    }
+
+    /// Advances every character to local time `now_s`, carried by its
+    /// drone.
+    pub fn tick(&mut self, drones: &HashMap<AvatarId, Drone>, now_s: f64) {
+        for (id, m) in &mut self.members {
+            let Some((p, h)) = drones.get(id).and_then(|d| d.pose(now_s)) else {
+                continue;
+            };
+            let floor = Vec3::new(p.x, 0.0, p.z);
+            let Some((t0, p0, h0)) = m.last else {
+                m.character.place(floor, h);
+                m.last = Some((now_s, floor, h));
+                continue;
+            };
+            let dt = (now_s - t0) as f32;
+            if dt <= 0.0 {
+                continue;
+            }
+            m.pose = if m.seated {
+                m.character.advance(dt)
+            } else {
+                let v = (floor - p0) / dt;
+                let w = world::sample::wrap_angle(h - h0) / dt;
+                m.character.track(floor, h, v, w, dt)
+            };
+            m.last = Some((now_s, floor, h));
+        }
+    }
+
+    /// A member's character now.
+    #[must_use]
+    pub fn character(&self, id: AvatarId) -> Option<&Character> {
+        self.members.get(&id).map(|m| &m.character)
+    }
+
+    /// A member's latest pose.
+    #[must_use]
+    pub fn pose(&self, id: AvatarId) -> Option<&Pose> {
+        self.members.get(&id).map(|m| &m.pose)
+    }
+}
