@@ -7,9 +7,12 @@
 //! ```toml
 //! name = "Room"
 //! [bounds]            # min = [x, z], max = [x, z], floor = y
-//! [[chair]]           # id, position, heading_deg, scale, seat_height, arms
+//! [[chair]]           # id, position, heading_deg, scale, seat_height, arms,
+//!                     # or the paper's boxes: seat / back / left_arm / right_arm
+//!                     # = { centre = [..], half_size = [..] } in the chair's frame
 //! [[table]]           # id, position, heading_deg, size = [w, h, d]
-//! [[slideboard]]      # id, position, heading_deg, size = [w, h], bottom, button_range
+//! [[slideboard]]      # id, position, heading_deg, size = [w, h], bottom, button_range,
+//!                     # ranges = { next = 6.0, prev = 6.0, clear = 2.0 } (per button)
 //! [[slideboard.slide]]# title, bullets = [...], image
 //! [[button]]          # id, position, normal, range, label
 //! ```
@@ -75,6 +78,31 @@ struct FileChair {
     seat_height: f32,
     #[serde(default = "yes")]
     arms: bool,
+    /// The paper's affordance boxes, overriding the preset's.
+    #[serde(default)]
+    seat: Option<FileBox>,
+    #[serde(default)]
+    back: Option<FileBox>,
+    #[serde(default)]
+    left_arm: Option<FileBox>,
+    #[serde(default)]
+    right_arm: Option<FileBox>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileBox {
+    centre: [f32; 3],
+    half_size: [f32; 3],
+}
+
+impl FileBox {
+    fn to_box(&self) -> crate::objects::chair::Box3 {
+        crate::objects::chair::Box3 {
+            centre: Vec3::from(self.centre),
+            half_size: Vec3::from(self.half_size),
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -99,6 +127,8 @@ struct FileBoard {
     bottom: f32,
     #[serde(default = "board_range")]
     button_range: f32,
+    #[serde(default)]
+    ranges: BTreeMap<String, f32>,
     #[serde(default)]
     slide: Vec<Slide>,
 }
@@ -232,6 +262,18 @@ pub fn parse(text: &str, file: &str) -> Result<Room, SceneError> {
         chair.position = position;
         chair.orientation = yaw(c.heading_deg);
         chair.scale = c.scale;
+        if let Some(b) = &c.seat {
+            chair.seat = b.to_box();
+        }
+        if let Some(b) = &c.back {
+            chair.back = Some(b.to_box());
+        }
+        if let Some(b) = &c.left_arm {
+            chair.arms[0] = Some(b.to_box());
+        }
+        if let Some(b) = &c.right_arm {
+            chair.arms[1] = Some(b.to_box());
+        }
         chair
             .validate()
             .map_err(|e| err(Some(c.id.span()), format!("chair '{id}': {e}")))?;
@@ -280,6 +322,21 @@ pub fn parse(text: &str, file: &str) -> Result<Room, SceneError> {
             b.slide,
         );
         board.button_range = b.button_range;
+        for (name, range) in &b.ranges {
+            if !["next", "prev", "clear"].contains(&name.as_str()) {
+                return Err(err(
+                    Some(b.id.span()),
+                    format!("slideboard '{id}': ranges names next, prev or clear, not '{name}'"),
+                ));
+            }
+            if !(range.is_finite() && *range > 0.0) {
+                return Err(err(
+                    Some(b.id.span()),
+                    format!("slideboard '{id}': range of '{name}' must be positive"),
+                ));
+            }
+        }
+        board.ranges = b.ranges.clone();
         room.boards.insert(id, board);
     }
     for b in raw.button {

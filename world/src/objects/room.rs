@@ -343,7 +343,7 @@ impl Room {
                     id: format!("{id}.{}", a.name()),
                     position: b.button_world(a),
                     normal: b.normal_world(),
-                    range_m: b.button_range,
+                    range_m: b.range_of(a),
                 });
             }
         }

@@ -280,3 +280,28 @@ fn bad_world_files_name_the_line_and_the_problem() {
         );
     }
 }
+
+#[test]
+fn world_files_give_chairs_their_boxes_and_buttons_their_ranges() {
+    let text = r#"
+name = "Small"
+[[chair]]
+id = "stool"
+position = [1, 0, 1]
+seat = { centre = [0, 0.6, 0], half_size = [0.2, 0.02, 0.2] }
+[[slideboard]]
+id = "b"
+position = [0, 0, -3]
+size = [2, 1]
+ranges = { clear = 1.5 }
+[[slideboard.slide]]
+title = "Hello"
+"#;
+    let r = parse(text, "small.toml").unwrap();
+    assert!((r.chairs["stool"].seat.top().y - 0.62).abs() < 1e-6);
+    let ranges: Vec<(String, f32)> = r.sensors().into_iter().map(|s| (s.id, s.range_m)).collect();
+    assert!(ranges.contains(&("b.clear".to_string(), 1.5)), "{ranges:?}");
+    assert!(ranges.contains(&("b.next".to_string(), 6.0)), "{ranges:?}");
+    let e = parse(&text.replace("clear = 1.5", "shout = 1.5"), "small.toml").unwrap_err();
+    assert!(e.to_string().contains("not 'shout'"), "{e}");
+}

@@ -72,6 +72,9 @@ pub struct Slideboard {
     pub bottom: f32,
     /// How far away a button may be touched (pointed at), metres.
     pub button_range: f32,
+    /// Ranges of single buttons that differ from `button_range`.
+    #[serde(default)]
+    pub ranges: std::collections::BTreeMap<String, f32>,
     pub slides: Vec<Slide>,
     /// The slide shown.
     pub current: usize,
@@ -95,6 +98,7 @@ impl Slideboard {
             size,
             bottom,
             button_range: 6.0,
+            ranges: std::collections::BTreeMap::new(),
             slides,
             current: 0,
             strokes: vec![Vec::new(); n],
@@ -136,6 +140,15 @@ impl Slideboard {
             BoardAction::Prev => Vec3::new(-x, y, 0.02),
             BoardAction::Clear => Vec3::new(x, y + 0.25, 0.02),
         })
+    }
+
+    /// How far away `action`'s button may be touched, metres.
+    #[must_use]
+    pub fn range_of(&self, action: BoardAction) -> f32 {
+        self.ranges
+            .get(action.name())
+            .copied()
+            .unwrap_or(self.button_range)
     }
 
     #[must_use]
