@@ -1,1 +1,21 @@
-//! audio
+//! livingspace's voice, as plain synchronous Rust (../shared/DESIGN.md,
+//! "Workspace"): the Opus codec ([`codec`]), a jitter buffer per incoming
+//! stream ([`jitter`]), the binaural panner ([`spatial`]), the per-listener
+//! mixer ([`mixer`]), simulated sources and sinks ([`source`]), WAV and
+//! Ogg Opus files ([`wav`], [`ogg`]). The actors crate runs this on a
+//! 20 ms clock in the host (the Audio actor) and in each client.
+
+pub mod codec;
+pub mod jitter;
+pub mod mixer;
+pub mod ogg;
+pub mod plc;
+pub mod source;
+pub mod spatial;
+pub mod wav;
+
+pub use codec::{Channels, CodecError, Decoded, Decoder, Encoder, EncoderConfig, FrameMs};
+pub use jitter::{JitterBuffer, JitterConfig, JitterStats, Playout};
+pub use mixer::{Listener, MixConfig, MixInfo, Mixer, Talker};
+pub use source::{Sink, SinkSpec, Source, SourceSpec};
+pub use spatial::{DistanceModel, HeadModel, HeadPose};

@@ -1,0 +1,378 @@
+//! The per-listener mixer: for every listener, the audible speakers (never
+//! the listener itself, never one beyond the zone's maximum distance),
+//! ranked by loudness over distance, the loudest K placed by the panner and
+//! summed, then a limiter so the sum never clips (let alone wraps).
+//!
+//! One [`Mixer`] serves a whole zone. Each tick it takes every talker's
+//! decoded frame and mouth position and every listener's head pose, and
+//! hands back, per listener that hears anyone, one stereo frame and what
+//! went into it. A listener who hears nobody costs a distance check per
+//! talker and gets no frame (the host then encodes and sends nothing).
+
+use std::collections::HashMap;
+
+use glam::Vec3;
+
+use crate::spatial::{DistanceModel, HeadModel, HeadPose, SpeakerSignal, Voice, geometry};
+
+/// Who is who: avatar ids.
+pub type Id = u64;
+
+/// Below this RMS a talker counts as silent (about −80 dBFS).
+pub const SILENCE_RMS: f32 = 1e-4;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MixConfig {
+    /// Most speakers mixed per listener.
+    pub max_speakers: usize,
+    pub distance: DistanceModel,
+    pub head: HeadModel,
+    /// Peak the limiter holds the mix under.
+    pub ceiling: f32,
+    /// Samples per channel per frame.
+    pub frame: usize,
+}
+
+impl Default for MixConfig {
+    fn default() -> Self {
+        Self {
+            max_speakers: 8,
+            distance: DistanceModel::default(),
+            head: HeadModel::default(),
+            ceiling: 0.95,
+            frame: 960,
+        }
+    }
+}
+
+/// One talker's input this tick.
+#[derive(Debug, Clone, Copy)]
+pub struct Talker<'a> {
+    pub id: Id,
+    pub mouth_world: Vec3,
+    /// One mono frame.
+    pub pcm: &'a [f32],
+}
+
+/// One listener this tick.
+#[derive(Debug, Clone, Copy)]
+pub struct Listener {
+    pub id: Id,
+    pub head: HeadPose,
+}
+
+/// What one listener's mix held.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MixInfo {
+    /// (speaker, share of the mix's energy in [0, 1]), loudest first.
+    pub speakers: Vec<(Id, f32)>,
+    /// Gain the limiter applied at the frame's end (1 = none).
+    pub limiter_gain: f32,
+}
+
+/// A brick-wall limiter with a short look-ahead inside the frame: the gain
+/// drops smoothly ahead of a peak and recovers slowly, so the output never
+/// exceeds the ceiling and never wraps.
+#[derive(Debug, Clone)]
+pub struct Limiter {
+    gain: f32,
+    ceiling: f32,
+}
+
+/// Samples per limiter block (1 ms).
+const BLOCK: usize = 48;
+
+impl Limiter {
+    #[must_use]
+    pub fn new(ceiling: f32) -> Self {
+        Self { gain: 1.0, ceiling }
+    }
+
+    #[must_use]
+    pub fn gain(&self) -> f32 {
+        self.gain
+    }
+
+    /// Limits interleaved stereo in place.
+    pub fn process(&mut self, stereo: &mut [f32]) {
+        let frames = stereo.len() / 2;
+        let blocks = frames.div_ceil(BLOCK);
+        let need: Vec<f32> = (0..blocks)
+            .map(|b| {
+                let s = &stereo[2 * b * BLOCK..(2 * ((b + 1) * BLOCK).min(frames))];
+                let peak = s.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+                if peak > self.ceiling {
+                    self.ceiling / peak
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        // Attack: reach a block's gain by its start (the previous block
+        // ramps down); release: about 50 ms.
+        let release = 1.0 - (-1.0 / (0.05 * 48_000.0f32)).exp();
+        for b in 0..blocks {
+            let target = need[b].min(need.get(b + 1).copied().unwrap_or(1.0));
+            let (start, end) = (b * BLOCK, ((b + 1) * BLOCK).min(frames));
+            let ramp_from = self.gain;
+            for i in start..end {
+                if target < ramp_from {
+                    let t = (i - start + 1) as f32 / (end - start) as f32;
+                    self.gain = ramp_from + (target - ramp_from) * t;
+                } else {
+                    self.gain += (target - self.gain) * release;
+                }
+                let g = self.gain.min(need[b]);
+                for c in 0..2 {
+                    let x = &mut stereo[2 * i + c];
+                    // The clamp only guards against rounding: the gain
+                    // already holds the peak under the ceiling.
+                    *x = (*x * g).clamp(-self.ceiling, self.ceiling);
+                }
+            }
+        }
+    }
+}
+
+#[derive(Debug)]
+struct ListenerState {
+    voices: HashMap<Id, Voice>,
+    limiter: Limiter,
+}
+
+#[derive(Debug)]
+pub struct Mixer {
+    cfg: MixConfig,
+    signals: HashMap<Id, (SpeakerSignal, Vec3, f32)>,
+    listeners: HashMap<Id, ListenerState>,
+    ranked: Vec<(f32, Id, f32)>,
+}
+
+impl Mixer {
+    #[must_use]
+    pub fn new(cfg: MixConfig) -> Self {
+        Self {
+            cfg,
+            signals: HashMap::new(),
+            listeners: HashMap::new(),
+            ranked: Vec::new(),
+        }
+    }
+
+    #[must_use]
+    pub fn config(&self) -> &MixConfig {
+        &self.cfg
+    }
+
+    /// Forgets a member who left (as listener and as speaker).
+    pub fn remove(&mut self, id: Id) {
+        self.signals.remove(&id);
+        self.listeners.remove(&id);
+        for l in self.listeners.values_mut() {
+            l.voices.remove(&id);
+        }
+    }
+
+    /// Starts a tick: takes every talker's frame. Talkers absent this tick
+    /// are silent (their history keeps for the delay lines' tails).
+    pub fn begin(&mut self, talkers: &[Talker<'_>]) {
+        let frame = self.cfg.frame;
+        self.signals
+            .retain(|id, _| talkers.iter().any(|t| t.id == *id));
+        for t in talkers {
+            let e = self
+                .signals
+                .entry(t.id)
+                .or_insert_with(|| (SpeakerSignal::new(frame), t.mouth_world, 0.0));
+            e.0.push(t.pcm);
+            e.1 = t.mouth_world;
+            let n = e.0.current().len().max(1) as f32;
+            e.2 = (e.0.current().iter().map(|x| x * x).sum::<f32>() / n).sqrt();
+        }
+    }
+
+    /// Mixes `listener`'s frame into `out` (interleaved stereo, one frame,
+    /// overwritten). Returns `None`, leaving `out` untouched, when the
+    /// listener hears nobody.
+    pub fn mix(&mut self, listener: &Listener, out: &mut [f32]) -> Option<MixInfo> {
+        let cfg = self.cfg;
+        self.ranked.clear();
+        for (&id, (_, mouth, rms)) in &self.signals {
+            if id == listener.id || *rms < SILENCE_RMS {
+                continue;
+            }
+            let g = geometry(&listener.head, *mouth);
+            if let Some(gain) = cfg.distance.gain(g.distance) {
+                self.ranked.push((rms * gain, id, gain));
+            }
+        }
+        if self.ranked.is_empty() {
+            if let Some(state) = self.listeners.get_mut(&listener.id) {
+                state.voices.clear();
+            }
+            return None;
+        }
+        self.ranked
+            .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        self.ranked.truncate(cfg.max_speakers);
+        let state = self
+            .listeners
+            .entry(listener.id)
+            .or_insert_with(|| ListenerState {
+                voices: HashMap::new(),
+                limiter: Limiter::new(cfg.ceiling),
+            });
+        let ranked = &self.ranked;
+        state
+            .voices
+            .retain(|id, _| ranked.iter().any(|(_, r, _)| r == id));
+        out.fill(0.0);
+        let mut speakers = Vec::with_capacity(ranked.len());
+        let mut total = 0.0;
+        for &(_, id, gain) in ranked {
+            let (signal, mouth, _) = &self.signals[&id];
+            let g = geometry(&listener.head, *mouth);
+            let cues = cfg.head.cues(&g, gain);
+            let e = state
+                .voices
+                .entry(id)
+                .or_default()
+                .render(&cfg.head, signal, cues, out);
+            total += e;
+            speakers.push((id, e));
+        }
+        state.limiter.process(out);
+        for s in &mut speakers {
+            s.1 = if total > 0.0 { s.1 / total } else { 0.0 };
+        }
+        Some(MixInfo {
+            speakers,
+            limiter_gain: state.limiter.gain(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Quat;
+
+    fn tone(hz: f32, f: usize, amp: f32) -> Vec<f32> {
+        (f * 960..(f + 1) * 960)
+            .map(|i| amp * (std::f32::consts::TAU * hz * i as f32 / 48_000.0).sin())
+            .collect()
+    }
+
+    fn listener(id: Id, x: f32) -> Listener {
+        Listener {
+            id,
+            head: HeadPose {
+                pos_world: Vec3::new(x, 1.6, 0.0),
+                orientation: Quat::IDENTITY,
+            },
+        }
+    }
+
+    fn energy(out: &[f32], ch: usize) -> f32 {
+        out.iter().skip(ch).step_by(2).map(|x| x * x).sum()
+    }
+
+    #[test]
+    fn left_speaker_is_louder_left_and_nobody_hears_themself() {
+        let mut m = Mixer::new(MixConfig::default());
+        let mut out = vec![0.0; 1920];
+        let mut info = None;
+        for f in 0..5 {
+            let a = tone(440.0, f, 0.3);
+            m.begin(&[Talker {
+                id: 1,
+                mouth_world: Vec3::new(2.0, 1.6, 0.0),
+                pcm: &a,
+            }]);
+            info = m.mix(&listener(9, 0.0), &mut out);
+            // The talker's own mix: nobody else is talking.
+            assert!(m.mix(&listener(1, 2.0), &mut vec![0.0; 1920]).is_none());
+        }
+        let info = info.expect("hears the talker");
+        assert_eq!(info.speakers.len(), 1);
+        assert_eq!(info.speakers[0].0, 1);
+        let db = 10.0 * (energy(&out, 0) / energy(&out, 1)).log10();
+        eprintln!("440 Hz at 90° left: {db:.1} dB left over right");
+        assert!(db > 6.0, "left over right {db} dB");
+    }
+
+    #[test]
+    fn beyond_max_distance_is_silent_and_costs_nothing() {
+        let mut m = Mixer::new(MixConfig::default());
+        let a = tone(440.0, 0, 0.3);
+        m.begin(&[Talker {
+            id: 1,
+            mouth_world: Vec3::new(25.0, 1.6, 0.0),
+            pcm: &a,
+        }]);
+        let mut out = vec![7.0; 1920];
+        assert!(m.mix(&listener(2, 0.0), &mut out).is_none());
+        assert!(out.iter().all(|&x| x == 7.0), "untouched");
+    }
+
+    #[test]
+    fn only_the_loudest_k_are_mixed() {
+        let cfg = MixConfig {
+            max_speakers: 3,
+            ..MixConfig::default()
+        };
+        let mut m = Mixer::new(cfg);
+        let frames: Vec<Vec<f32>> = (0..6)
+            .map(|i| tone(200.0 + 50.0 * i as f32, 0, 0.2))
+            .collect();
+        let talkers: Vec<Talker<'_>> = frames
+            .iter()
+            .enumerate()
+            .map(|(i, pcm)| Talker {
+                id: i as Id + 1,
+                // Talker 1 nearest, 6 farthest.
+                mouth_world: Vec3::new(0.0, 1.6, 1.0 + i as f32),
+                pcm,
+            })
+            .collect();
+        m.begin(&talkers);
+        let info = m.mix(&listener(99, 0.0), &mut vec![0.0; 1920]).unwrap();
+        let ids: Vec<Id> = info.speakers.iter().map(|s| s.0).collect();
+        assert_eq!(ids, [1, 2, 3]);
+        let share: f32 = info.speakers.iter().map(|s| s.1).sum();
+        assert!((share - 1.0).abs() < 1e-4);
+        assert!(info.speakers[0].1 > info.speakers[2].1);
+    }
+
+    #[test]
+    fn the_limiter_holds_eight_loud_talkers_under_the_ceiling_without_wrapping() {
+        let mut m = Mixer::new(MixConfig::default());
+        let frames: Vec<Vec<f32>> = (0..8).map(|_| tone(300.0, 0, 0.9)).collect();
+        let talkers: Vec<Talker<'_>> = frames
+            .iter()
+            .enumerate()
+            .map(|(i, pcm)| Talker {
+                id: i as Id + 1,
+                mouth_world: Vec3::new(0.0, 1.6, 0.5),
+                pcm,
+            })
+            .collect();
+        let mut out = vec![0.0; 1920];
+        m.begin(&talkers);
+        m.mix(&listener(99, 0.0), &mut out).unwrap();
+        let peak = out.iter().fold(0.0f32, |p, x| p.max(x.abs()));
+        assert!(peak <= 0.95 + 1e-6, "peak {peak}");
+        // No wrap-around: the output follows the input's sign.
+        let src = &frames[0];
+        let agree = out
+            .iter()
+            .step_by(2)
+            .zip(src)
+            .filter(|(o, s)| s.abs() > 0.3 && o.signum() == s.signum())
+            .count();
+        let loud = src.iter().filter(|s| s.abs() > 0.3).count();
+        assert!(agree as f32 > 0.95 * loud as f32, "{agree}/{loud}");
+        // And not squashed to nothing.
+        assert!(peak > 0.5);
+    }
+}
