@@ -164,6 +164,38 @@ struct JoinArgs {
     /// `5 wave`; `#` starts a comment (docs/report.md lists them all).
     #[arg(long)]
     script: Option<PathBuf>,
+    /// What you say: sine:HZ, chirp, noise, wav:FILE (16-bit 48 kHz) or
+    /// silence. `default` (the microphone) needs a build with the `device`
+    /// feature.
+    #[arg(long)]
+    mic: Option<String>,
+    /// Where what you hear goes: none, wav:FILE or ogg:FILE (Ogg Opus).
+    /// `default` (the speakers) needs a build with the `device` feature.
+    #[arg(long)]
+    speaker: Option<String>,
+}
+
+/// Said when voice asks for a sound card this build cannot reach.
+const NO_DEVICES: &str = "this build has no audio devices (it lacks the cargo feature `device`): \
+    talk with a simulated microphone such as --mic sine:440, and hear the \
+    zone by recording it with --speaker ogg:FILE";
+
+fn parse_mic(s: Option<&str>) -> Result<Option<audio::SourceSpec>> {
+    match s {
+        None => Ok(None),
+        Some("default") => bail!("--mic default: {NO_DEVICES}"),
+        Some(s) => Ok(Some(s.parse().map_err(|e| anyhow::anyhow!("--mic: {e}"))?)),
+    }
+}
+
+fn parse_speaker(s: Option<&str>) -> Result<Option<audio::SinkSpec>> {
+    match s {
+        None => Ok(None),
+        Some("default") => bail!("--speaker default: {NO_DEVICES}"),
+        Some(s) => Ok(Some(
+            s.parse().map_err(|e| anyhow::anyhow!("--speaker: {e}"))?,
+        )),
+    }
 }
 
 #[derive(Args)]
@@ -345,6 +377,7 @@ async fn host(a: HostArgs) -> Result<()> {
         reckoning,
         room,
         session,
+        ..HostConfig::default()
     })
     .await?;
     announce(&host);
@@ -411,6 +444,11 @@ async fn join(a: JoinArgs) -> Result<()> {
                 .with_context(|| format!("cannot read the script {}", p.display()))
         })
         .transpose()?;
+    opts.mic = parse_mic(a.mic.as_deref())?;
+    opts.speaker = parse_speaker(a.speaker.as_deref())?;
+    if opts.mic.is_none() && opts.speaker.is_none() {
+        println!("voice is off: {NO_DEVICES}");
+    }
     let mut handle = actors::join(opts).await?;
     let started = std::time::Instant::now();
     let script = match script_text {
@@ -462,6 +500,13 @@ async fn join(a: JoinArgs) -> Result<()> {
         report.updates_received,
         report.peers.len()
     );
+    let v = &report.voice;
+    if v.mic.is_some() || v.speaker.is_some() {
+        println!(
+            "voice: sent {} frames, received {} ({} concealed), jitter buffer {} frames",
+            v.frames_sent, v.frames_received, v.frames_concealed, v.jitter_depth
+        );
+    }
     Ok(())
 }
 
@@ -501,7 +546,10 @@ async fn demo(a: DemoArgs) -> Result<()> {
             glam::Vec3::new(3.0 * angle.cos(), 0.0, 3.0 * angle.sin()),
             angle,
         );
-        println!("{name} walks {}", opts.driver);
+        // Each bot hums its own note, so the mix shows who is where.
+        let hz = 220.0 * 2f32.powf(f32::from(u8::try_from(i % 12).unwrap_or(0)) / 12.0);
+        opts.mic = Some(audio::SourceSpec::Sine(hz.round()));
+        println!("{name} walks {} humming {} Hz", opts.driver, hz.round());
         bots.push(actors::join(opts).await?);
     }
     println!("open {} to look in; Ctrl-C stops", host.viewer_url());

@@ -69,8 +69,11 @@ async fn unknown_message_kinds_are_named() {
     let mut bin = Raw::joined(&host, Encoding::Binary, "bin").await;
     bin.binary(&[FRAME_CONTROL, 99]).await;
     expect_error(&mut bin, ErrorCode::UnknownKind, "#99").await;
+    bin.binary(&[0x51, 1, 2, 3]).await;
+    expect_error(&mut bin, ErrorCode::UnknownKind, "0x51").await;
+    // 0x56 is the voice frame kind (net::voice): a short one is malformed.
     bin.binary(&[0x56, 1, 2, 3]).await;
-    expect_error(&mut bin, ErrorCode::UnknownKind, "0x56").await;
+    expect_error(&mut bin, ErrorCode::Malformed, "voice frame").await;
     json.still_served().await;
     bin.still_served().await;
     still_flowing(&obs, w.id()).await;

@@ -22,6 +22,9 @@ use tokio::sync::mpsc;
 use tokio_tungstenite::tungstenite::{self, Message};
 use world::{AvatarId, Driver, Viewpoint};
 
+use ::audio::phone::{Phone, PhoneError};
+use ::audio::{SinkSpec, SourceSpec};
+
 use crate::pilot::{DroneError, Echo, Pilot, PilotState};
 
 /// How to join, and how to move once in.
@@ -44,6 +47,13 @@ pub struct JoinOptions {
     /// The avatar file to wear, sent in the hello (`None`: the host's
     /// default avatar).
     pub avatar: Option<Vec<u8>>,
+    /// What this participant says (`None`: silent).
+    pub mic: Option<SourceSpec>,
+    /// Where the host's mix goes (`None`: counted, then dropped).
+    pub speaker: Option<SinkSpec>,
+    /// Loses and delays this participant's outgoing voice frames (tests
+    /// of the jitter buffer over a real host; leave `None`).
+    pub uplink: Option<::audio::link::LinkConfig>,
 }
 
 impl JoinOptions {
@@ -59,6 +69,9 @@ impl JoinOptions {
             connect_timeout: Duration::from_secs(10),
             protocol_override: None,
             avatar: None,
+            mic: None,
+            speaker: None,
+            uplink: None,
         }
     }
 }
@@ -81,6 +94,8 @@ pub enum JoinError {
     Protocol(String),
     #[error("the connection closed before the welcome")]
     Closed,
+    #[error("voice: {0}")]
+    Voice(#[from] PhoneError),
 }
 
 /// Something a test or a UI may want to react to.
@@ -146,6 +161,7 @@ pub struct Report {
     pub gestures_seen: Vec<crate::acts::GestureSeen>,
     /// Each slideboard as this member last saw it.
     pub boards: BTreeMap<String, crate::acts::BoardReport>,
+    pub voice: VoiceReport,
 }
 
 /// The host's drone of this avatar against where the pilot really was.
@@ -164,6 +180,38 @@ fn p95(xs: &[f32]) -> f32 {
     v.get(((v.len().saturating_sub(1)) as f32 * 0.95).round() as usize)
         .copied()
         .unwrap_or(0.0)
+}
+
+/// The `voice` object of the report (docs/report.md).
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct VoiceReport {
+    /// The `--mic` source, `null` when silent.
+    pub mic: Option<String>,
+    /// The `--speaker` sink, `null` when none.
+    pub speaker: Option<String>,
+    pub frames_sent: u64,
+    pub frames_received: u64,
+    pub frames_played: u64,
+    /// Frames rebuilt from the next packet's FEC.
+    pub frames_fec: u64,
+    /// Frames made up by concealment.
+    pub frames_concealed: u64,
+    pub frames_late: u64,
+    /// Frames the jitter buffer holds back, and the jitter it measured.
+    pub jitter_depth: u32,
+    pub jitter_ms: f64,
+    /// Who the host mixed into what we heard, by share (from the host's
+    /// per-listener mix metadata), loudest first.
+    pub speakers: Vec<SpeakerShare>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SpeakerShare {
+    pub id: AvatarId,
+    /// The speaker's name, when we know it.
+    pub name: Option<String>,
+    /// Mean share of the mix's energy, 0–1.
+    pub share: f64,
 }
 
 #[derive(Debug)]
@@ -223,6 +271,9 @@ enum WriterCmd {
 /// Joins a host and starts piloting. Must run inside an actix system.
 pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let url = mend_url(&opts.url)?;
+    // Open the voice files first: a missing WAV should fail the join, not
+    // a minute into it.
+    let phone = Phone::open(opts.mic.as_ref(), opts.speaker.as_ref())?;
     let secs = opts.connect_timeout.as_secs();
     let timeout = |url: &str| JoinError::Timeout {
         url: url.to_string(),
@@ -322,6 +373,11 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             actions: Vec::new(),
             gestures_seen: Vec::new(),
             boards: BTreeMap::new(),
+            voice: VoiceReport {
+                mic: opts.mic.as_ref().map(ToString::to_string),
+                speaker: opts.speaker.as_ref().map(ToString::to_string),
+                ..VoiceReport::default()
+            },
         },
         room: welcome.room.clone(),
         peers,
@@ -337,6 +393,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let policy = welcome.reckoning;
     let (driver, start, sample_hz) = (opts.driver.clone(), opts.start, opts.sample_hz);
     let tally = shared.clone();
+    let uplink = opts.uplink.map(::audio::link::Conditioner::new);
     let addr = Client::start_in_arbiter(&Arbiter::current(), move |ctx| {
         ctx.add_stream(stream);
         let me = ctx.address();
@@ -359,6 +416,10 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             nonce: 0,
             pilot: pilot.recipient(),
             acts: crate::acts::Pending::default(),
+            phone: Some(phone),
+            uplink,
+            t0: Instant::now(),
+            voice_ticks: 0,
         }
     });
     Ok(ClientHandle {
@@ -523,9 +584,148 @@ pub(crate) struct Client {
     nonce: u64,
     pilot: Recipient<Echo>,
     pub(crate) acts: crate::acts::Pending,
+    /// `None` once the connection is over (the sink is closed).
+    phone: Option<Phone>,
+    uplink: Option<::audio::link::Conditioner>,
+    t0: Instant,
+    voice_ticks: u64,
 }
 
 impl Client {
+    /// Every 20 ms: sends the microphone's next frame and plays the next
+    /// frame of the host's mix.
+    /// Runs every voice frame that is due by the wall clock (a late timer
+    /// catches up; more than five frames behind, it skips ahead).
+    fn voice_catch_up(&mut self, ctx: &mut Context<Self>) {
+        let due = u64::try_from(self.t0.elapsed().as_micros()).unwrap_or(u64::MAX) / 20_000;
+        if due > self.voice_ticks + 5 {
+            self.voice_ticks = due - 1;
+        }
+        while self.voice_ticks < due && self.phone.is_some() {
+            self.voice_tick(ctx);
+        }
+    }
+
+    fn voice_tick(&mut self, ctx: &mut Context<Self>) {
+        self.voice_ticks += 1;
+        let Some(phone) = self.phone.as_mut() else {
+            return;
+        };
+        let captured = phone.capture();
+        let played = phone.play();
+        let mut problems = Vec::new();
+        match captured {
+            Ok(Some(c)) => {
+                let bytes = net::VoiceFrame {
+                    stream: 0,
+                    seq: c.seq,
+                    timestamp: c.timestamp,
+                    mix: None,
+                    packet: c.packet,
+                }
+                .encode();
+                let n = bytes.len() as u64;
+                let fate = self.uplink.as_mut().map(|c| c.route());
+                match fate {
+                    None => {
+                        if let Some(out) = &self.out
+                            && out
+                                .send(WriterCmd::Send(Message::Binary(bytes.into())))
+                                .is_ok()
+                        {
+                            tally(&self.shared).report.bytes_sent += n;
+                        }
+                    }
+                    // Lost on the conditioned link.
+                    Some(None) => {}
+                    Some(Some(delay)) => {
+                        ctx.run_later(delay, move |act, _| {
+                            if let Some(out) = &act.out
+                                && out
+                                    .send(WriterCmd::Send(Message::Binary(bytes.into())))
+                                    .is_ok()
+                            {
+                                tally(&act.shared).report.bytes_sent += n;
+                            }
+                        });
+                    }
+                }
+            }
+            Ok(None) => {}
+            Err(e) => problems.push(format!("voice capture: {e}")),
+        }
+        if let Err(e) = played {
+            problems.push(format!("voice playback: {e}"));
+        }
+        if !problems.is_empty() {
+            // A broken sink or source stops voice, not the connection.
+            for p in problems {
+                self.error(p);
+            }
+            self.close_phone();
+            return;
+        }
+        if self.voice_ticks.is_multiple_of(10) {
+            self.report_voice();
+        }
+    }
+
+    /// Copies the phone's counters into the report.
+    fn report_voice(&mut self) {
+        let Some(phone) = self.phone.as_ref() else {
+            return;
+        };
+        let s = phone.stats();
+        let mut t = tally(&self.shared);
+        let names: BTreeMap<AvatarId, String> = t
+            .peers
+            .iter()
+            .map(|(id, p)| (*id, p.name.clone()))
+            .collect();
+        let v = &mut t.report.voice;
+        v.frames_sent = s.frames_sent;
+        v.frames_received = s.frames_received;
+        v.frames_played = s.frames_played;
+        v.frames_fec = s.frames_fec;
+        v.frames_concealed = s.frames_concealed;
+        v.frames_late = s.frames_late;
+        v.jitter_depth = u32::try_from(s.jitter_depth).unwrap_or(u32::MAX);
+        v.jitter_ms = s.jitter_ms;
+        let mut speakers: Vec<SpeakerShare> = s
+            .speakers
+            .iter()
+            .map(|(id, share)| SpeakerShare {
+                id: *id,
+                name: names.get(id).cloned(),
+                share: *share,
+            })
+            .collect();
+        speakers.sort_by(|a, b| b.share.total_cmp(&a.share));
+        v.speakers = speakers;
+    }
+
+    /// Final counters, then the sink closed (an Ogg file ends its stream).
+    fn close_phone(&mut self) {
+        self.report_voice();
+        if let Some(mut phone) = self.phone.take()
+            && let Err(e) = phone.finish()
+        {
+            self.error(format!("voice sink: {e}"));
+        }
+    }
+
+    fn on_voice(&mut self, bytes: &[u8]) {
+        match net::VoiceFrame::parse(bytes) {
+            Ok(f) => {
+                let now = u64::try_from(self.t0.elapsed().as_micros()).unwrap_or(u64::MAX);
+                if let Some(phone) = self.phone.as_mut() {
+                    phone.receive(f.seq, f.timestamp, now, f.packet, f.mix.as_deref());
+                }
+            }
+            Err(e) => self.error(format!("bad voice frame from the host: {e}")),
+        }
+    }
+
     pub(crate) fn send(&mut self, msg: &ClientMsg) -> bool {
         let Some(out) = &self.out else { return false };
         match encode(msg, Encoding::Binary) {
@@ -551,6 +751,7 @@ impl Client {
 
     /// Ends the connection: records why, closes the socket, stops.
     fn finish(&mut self, reason: String, ctx: &mut Context<Self>) {
+        self.close_phone();
         {
             let mut t = tally(&self.shared);
             if t.report.closed.is_none() {
@@ -637,6 +838,8 @@ impl Actor for Client {
 
     /// Pings the host every heartbeat; gives up on a silent host.
     fn started(&mut self, ctx: &mut Self::Context) {
+        self.t0 = Instant::now();
+        ctx.run_interval(Duration::from_millis(5), |act, ctx| act.voice_catch_up(ctx));
         ctx.run_interval(self.heartbeat, |act, ctx| {
             if act.last_heard.elapsed() > act.host_timeout {
                 let secs = act.host_timeout.as_secs_f32();
@@ -686,6 +889,7 @@ impl Handler<Vanish> for Client {
     type Result = ();
 
     fn handle(&mut self, _msg: Vanish, ctx: &mut Self::Context) {
+        self.close_phone();
         if let Some(out) = self.out.take() {
             let _ = out.send(WriterCmd::Freeze);
         }
@@ -718,6 +922,11 @@ impl StreamHandler<Result<Message, tungstenite::Error>> for Client {
             }
         };
         tally(&self.shared).report.bytes_received += frame.len() as u64;
+        if let Frame::Binary(b) = frame
+            && net::is_voice(b)
+        {
+            return self.on_voice(b);
+        }
         match decode::<ServerMsg>(frame, Some(Encoding::Binary), &limits) {
             Ok(msg) => self.on_server(msg, ctx),
             Err(e) => self.error(format!("bad message from the host: {e}")),

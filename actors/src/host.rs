@@ -18,6 +18,7 @@ use futures_util::{SinkExt, StreamExt};
 use net::Limits;
 use tokio::sync::{mpsc, oneshot};
 
+use crate::audio::{Audio, AudioStats, GetAudioStats, VoiceConfig};
 use crate::session::{Session, SessionConfig};
 use crate::store::{Store, StoreError};
 use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
@@ -37,6 +38,8 @@ pub struct HostConfig {
     /// The zone's contents (`--world FILE`, else the conference room).
     pub room: world::objects::Room,
     pub session: SessionConfig,
+    /// The zone's voice: distance law, speakers per mix.
+    pub voice: VoiceConfig,
 }
 
 impl Default for HostConfig {
@@ -49,6 +52,7 @@ impl Default for HostConfig {
             reckoning: world::reckon::Policy::default(),
             room: world::scene::conference_room(),
             session: SessionConfig::default(),
+            voice: VoiceConfig::default(),
         }
     }
 }
@@ -72,6 +76,7 @@ pub enum HostError {
 #[derive(Clone)]
 struct App {
     zone: Addr<Zone>,
+    audio: Addr<Audio>,
     arbiter: ArbiterHandle,
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
@@ -83,6 +88,7 @@ struct App {
 pub struct Host {
     addr: SocketAddr,
     zone: Addr<Zone>,
+    audio: Addr<Audio>,
     stop: Option<oneshot::Sender<()>>,
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     writers: Arc<()>,
@@ -118,9 +124,11 @@ impl Host {
             store,
         )
         .start();
+        let audio = Audio::new(cfg.voice).start();
         let writers = Arc::new(());
         let app = App {
             zone: zone.clone(),
+            audio: audio.clone(),
             arbiter: Arbiter::current(),
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
@@ -145,6 +153,7 @@ impl Host {
         Ok(Host {
             addr,
             zone,
+            audio,
             stop: Some(stop),
             server,
             writers,
@@ -173,6 +182,11 @@ impl Host {
         &self.zone
     }
 
+    /// The voice mixer's counters.
+    pub async fn audio_stats(&self) -> Result<AudioStats, HostError> {
+        Ok(self.audio.send(GetAudioStats).await?)
+    }
+
     pub async fn stats(&self) -> Result<ZoneStats, HostError> {
         Ok(self.zone.send(GetStats).await?)
     }
@@ -198,6 +212,7 @@ impl Host {
         }
         let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.server).await;
         let _ = self.zone.send(Close).await;
+        let _ = self.audio.send(crate::audio::Stop).await;
     }
 }
 
@@ -242,6 +257,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
     });
     let App {
         zone,
+        audio,
         arbiter,
         session,
         ..
@@ -249,7 +265,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
     // Sessions run on the host's arbiter; this task is a plain tokio task.
     Session::start_in_arbiter(&arbiter, move |ctx| {
         ctx.add_stream(stream);
-        Session::new(zone, session, tx, peer)
+        Session::new(zone, session, tx, peer).with_audio(audio)
     });
 }
 

@@ -5,6 +5,7 @@
 
 pub mod acts;
 pub mod animation;
+pub mod audio;
 pub mod avatars;
 pub mod client;
 pub mod host;
@@ -14,7 +15,11 @@ pub mod session;
 pub mod store;
 pub mod zone;
 
-pub use client::{ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, join};
+pub use audio::{AudioStats, StreamStats, VoiceConfig};
+pub use client::{
+    ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, SpeakerShare,
+    VoiceReport, join,
+};
 pub use host::{Host, HostConfig, HostError};
 pub use session::SessionConfig;
 

@@ -22,6 +22,7 @@ use net::{
 use tokio::sync::mpsc;
 use world::AvatarId;
 
+use crate::audio::{Audio, Forget, Listen, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
 use crate::zone::{Admissible, ApplyIntent, Join, Leave, Outbound, Rtt, UpdateState, Zone};
 
@@ -86,6 +87,8 @@ pub struct Session {
     nonce: u64,
     /// The last ping sent and when, for round-trip times.
     ping_sent: Option<(u64, Instant)>,
+    /// The host's mixer, when voice is on.
+    audio: Option<Addr<Audio>>,
 }
 
 impl Session {
@@ -109,7 +112,15 @@ impl Session {
             peer_closed: false,
             nonce: 0,
             ping_sent: None,
+            audio: None,
         }
+    }
+
+    /// Routes this session's voice frames to (and its mix from) `audio`.
+    #[must_use]
+    pub fn with_audio(mut self, audio: Addr<Audio>) -> Self {
+        self.audio = Some(audio);
+        self
     }
 
     fn send_raw(&self, msg: Message) {
@@ -159,6 +170,9 @@ impl Session {
     /// Tells the zone this member is gone, once, with the reason recorded.
     fn leave_zone(&mut self) {
         if let Phase::Joined(id) = self.phase {
+            if let Some(audio) = &self.audio {
+                audio.do_send(Forget { id });
+            }
             self.zone.do_send(Leave {
                 id,
                 reason: self.leave_reason,
@@ -304,6 +318,12 @@ impl Session {
                 .map(move |res: Result<_, Reject>, act, ctx| match res {
                     Ok(welcome) => {
                         act.phase = Phase::Joined(welcome.you);
+                        if let Some(audio) = &act.audio {
+                            audio.do_send(Listen {
+                                id: welcome.you,
+                                out: ctx.address().recipient(),
+                            });
+                        }
                         act.send(&ServerMsg::Welcome(welcome), enc);
                     }
                     Err(reject) => act.reject(reject.reason, enc, ctx),
@@ -313,6 +333,19 @@ impl Session {
 
     fn joined(&mut self, id: AvatarId, frame: Frame<'_>, ctx: &mut Context<Self>) {
         let enc = self.encoding.unwrap_or(Encoding::Binary);
+        // Voice frames are binary on every session, JSON ones included.
+        if let Frame::Binary(bytes) = frame
+            && net::is_voice(bytes)
+        {
+            return match net::VoiceFrame::parse(bytes) {
+                Ok(frame) => {
+                    if let Some(audio) = &self.audio {
+                        audio.do_send(VoiceIn { id, frame });
+                    }
+                }
+                Err(e) => self.reply_error(e.code(), e.to_string(), enc, ctx),
+            };
+        }
         match decode::<ClientMsg>(frame, self.encoding, &self.cfg.limits) {
             Ok(ClientMsg::Hello(_)) => self.reply_error(
                 ErrorCode::DuplicateHello,
@@ -320,7 +353,12 @@ impl Session {
                 enc,
                 ctx,
             ),
-            Ok(ClientMsg::State(state)) => self.zone.do_send(UpdateState { id, state }),
+            Ok(ClientMsg::State(state)) => {
+                if let Some(audio) = &self.audio {
+                    audio.do_send(Pose { id, state });
+                }
+                self.zone.do_send(UpdateState { id, state });
+            }
             Ok(ClientMsg::Intent(msg)) => self.zone.do_send(ApplyIntent { id, msg }),
             Ok(ClientMsg::Ping(p)) => self.send(&ServerMsg::Pong(Pong { nonce: p.nonce }), enc),
             Ok(ClientMsg::Pong(p)) => {
@@ -424,6 +462,17 @@ impl Handler<Outbound> for Session {
                 self.send(&ServerMsg::Closing(closing), enc);
                 self.close(close_code::GOING_AWAY, &reason, ctx);
             }
+        }
+    }
+}
+
+impl Handler<VoiceOut> for Session {
+    type Result = ();
+
+    /// Sends the listener's mix as it came from the mixer.
+    fn handle(&mut self, msg: VoiceOut, _ctx: &mut Self::Context) {
+        if matches!(self.phase, Phase::Joined(_)) {
+            self.send_raw(Message::Binary(msg.0.as_ref().clone().into()));
         }
     }
 }

@@ -96,13 +96,15 @@ impl EncoderConfig {
         }
     }
 
-    /// A listener's mix: stereo, 48 kb/s.
+    /// A listener's mix: stereo, 64 kb/s. At 48 kb/s SILK narrows the
+    /// stereo image (the 440 Hz test of tests/voice.rs loses 2–4 dB of
+    /// its level difference); at 64 kb/s it keeps the panner's.
     #[must_use]
     pub fn mix_down() -> Self {
         Self {
             channels: Channels::Stereo,
             frame: FrameMs::Twenty,
-            bitrate: 48_000,
+            bitrate: 64_000,
             expected_loss_percent: 10,
             complexity: 5,
         }

@@ -88,7 +88,10 @@ pub struct JitterStats {
 #[derive(Debug)]
 pub struct JitterBuffer {
     cfg: JitterConfig,
-    packets: BTreeMap<i64, Vec<u8>>,
+    /// Packets by unwrapped sequence, with their arrival times.
+    packets: BTreeMap<i64, (Vec<u8>, u64)>,
+    /// Arrival time of the packet last handed out for decoding.
+    last_arrival_us: Option<u64>,
     /// Unwrapped sequence of the next frame to play, once playing.
     next: Option<i64>,
     /// Last unwrapped sequence seen, to unwrap the next one.
@@ -109,6 +112,7 @@ impl JitterBuffer {
         Self {
             cfg,
             packets: BTreeMap::new(),
+            last_arrival_us: None,
             next: None,
             last_seq: None,
             jitter_us: 0.0,
@@ -142,6 +146,12 @@ impl JitterBuffer {
     pub fn target_depth(&self) -> usize {
         let frames = (3.0 * self.jitter_us / self.cfg.frame_us as f64).ceil() as usize + 1;
         frames.clamp(self.cfg.min_depth, self.cfg.max_depth)
+    }
+
+    /// When the packet the last [`JitterBuffer::pop`] returned arrived, and
+    /// forgets it (for the host's arrival-to-departure latency).
+    pub fn take_last_arrival(&mut self) -> Option<u64> {
+        self.last_arrival_us.take()
     }
 
     /// True while frames are being played out.
@@ -188,7 +198,7 @@ impl JitterBuffer {
             self.next = None;
         }
         self.stats.received += 1;
-        self.packets.insert(u, packet);
+        self.packets.insert(u, (packet, arrival_us));
         true
     }
 
@@ -219,10 +229,11 @@ impl JitterBuffer {
         } else {
             self.over_target = 0;
         }
-        if let Some(p) = self.packets.remove(&next) {
+        if let Some((p, at)) = self.packets.remove(&next) {
             self.next = Some(next + 1);
             self.conceal_run = 0;
             self.stats.played += 1;
+            self.last_arrival_us = Some(at);
             return Playout::Packet(p);
         }
         if self.packets.is_empty() && self.conceal_run >= self.cfg.max_conceal {
@@ -231,7 +242,7 @@ impl JitterBuffer {
             self.next = None;
             return Playout::Idle;
         }
-        if let Some(p) = self.packets.get(&(next + 1)) {
+        if let Some((p, _)) = self.packets.get(&(next + 1)) {
             self.next = Some(next + 1);
             self.conceal_run = 0;
             self.stats.fec += 1;

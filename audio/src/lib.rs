@@ -6,9 +6,12 @@
 //! 20 ms clock in the host (the Audio actor) and in each client.
 
 pub mod codec;
+pub mod hub;
 pub mod jitter;
+pub mod link;
 pub mod mixer;
 pub mod ogg;
+pub mod phone;
 pub mod plc;
 pub mod source;
 pub mod spatial;

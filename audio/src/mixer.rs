@@ -134,18 +134,34 @@ impl Limiter {
     }
 }
 
+/// What one listener's mix keeps from tick to tick: each voice's panner
+/// state and the limiter. Separate from the [`Mixer`] so that listeners
+/// can be mixed on several threads at once.
 #[derive(Debug)]
-struct ListenerState {
+pub struct ListenerMix {
     voices: HashMap<Id, Voice>,
     limiter: Limiter,
+    ranked: Vec<(f32, Id, f32)>,
 }
 
+impl ListenerMix {
+    #[must_use]
+    pub fn new(cfg: &MixConfig) -> Self {
+        Self {
+            voices: HashMap::new(),
+            limiter: Limiter::new(cfg.ceiling),
+            ranked: Vec::new(),
+        }
+    }
+}
+
+/// The talkers of one tick, shared by every listener's mix.
 #[derive(Debug)]
 pub struct Mixer {
     cfg: MixConfig,
     signals: HashMap<Id, (SpeakerSignal, Vec3, f32)>,
-    listeners: HashMap<Id, ListenerState>,
-    ranked: Vec<(f32, Id, f32)>,
+    /// Listener states for the simple one-thread [`Mixer::mix`].
+    listeners: HashMap<Id, ListenerMix>,
 }
 
 impl Mixer {
@@ -155,7 +171,6 @@ impl Mixer {
             cfg,
             signals: HashMap::new(),
             listeners: HashMap::new(),
-            ranked: Vec::new(),
         }
     }
 
@@ -195,34 +210,43 @@ impl Mixer {
     /// overwritten). Returns `None`, leaving `out` untouched, when the
     /// listener hears nobody.
     pub fn mix(&mut self, listener: &Listener, out: &mut [f32]) -> Option<MixInfo> {
+        let mut state = self
+            .listeners
+            .remove(&listener.id)
+            .unwrap_or_else(|| ListenerMix::new(&self.cfg));
+        let info = self.mix_with(&mut state, listener, out);
+        self.listeners.insert(listener.id, state);
+        info
+    }
+
+    /// As [`Mixer::mix`], with the listener's state held by the caller
+    /// (`&self`: listeners may be mixed in parallel).
+    pub fn mix_with(
+        &self,
+        state: &mut ListenerMix,
+        listener: &Listener,
+        out: &mut [f32],
+    ) -> Option<MixInfo> {
         let cfg = self.cfg;
-        self.ranked.clear();
+        state.ranked.clear();
         for (&id, (_, mouth, rms)) in &self.signals {
             if id == listener.id || *rms < SILENCE_RMS {
                 continue;
             }
             let g = geometry(&listener.head, *mouth);
             if let Some(gain) = cfg.distance.gain(g.distance) {
-                self.ranked.push((rms * gain, id, gain));
+                state.ranked.push((rms * gain, id, gain));
             }
         }
-        if self.ranked.is_empty() {
-            if let Some(state) = self.listeners.get_mut(&listener.id) {
-                state.voices.clear();
-            }
+        if state.ranked.is_empty() {
+            state.voices.clear();
             return None;
         }
-        self.ranked
+        state
+            .ranked
             .sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        self.ranked.truncate(cfg.max_speakers);
-        let state = self
-            .listeners
-            .entry(listener.id)
-            .or_insert_with(|| ListenerState {
-                voices: HashMap::new(),
-                limiter: Limiter::new(cfg.ceiling),
-            });
-        let ranked = &self.ranked;
+        state.ranked.truncate(cfg.max_speakers);
+        let ranked = &state.ranked;
         state
             .voices
             .retain(|id, _| ranked.iter().any(|(_, r, _)| r == id));

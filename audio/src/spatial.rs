@@ -262,16 +262,13 @@ impl SpeakerSignal {
     /// by cubic (Catmull-Rom) interpolation. `delay` ≥ `BASE_DELAY`.
     #[inline]
     fn at(&self, n: usize, delay: f32) -> f32 {
-        let pos = (HISTORY + n) as f32 - delay;
-        let i = pos.floor();
-        let t = pos - i;
-        let i = (i as usize).clamp(1, self.buf.len() - 3);
-        let (y0, y1, y2, y3) = (
-            self.buf[i - 1],
-            self.buf[i],
-            self.buf[i + 1],
-            self.buf[i + 2],
-        );
+        // `pos` is positive (delays are far shorter than the history), so
+        // truncation is the floor, without a libm call.
+        let pos = ((HISTORY + n) as f32 - delay).max(1.0);
+        let i = (pos as usize).min(self.buf.len() - 3);
+        let t = pos - i as f32;
+        let w = &self.buf[i - 1..i + 3];
+        let (y0, y1, y2, y3) = (w[0], w[1], w[2], w[3]);
         let a = -0.5 * y0 + 1.5 * y1 - 1.5 * y2 + 0.5 * y3;
         let b = y0 - 2.5 * y1 + 2.0 * y2 - 0.5 * y3;
         let c = -0.5 * y0 + 0.5 * y2;
@@ -314,29 +311,41 @@ impl Voice {
         let a1 = (1.0 - k) / (1.0 + k);
         let inv = 1.0 / (1.0 + k);
         let step = 1.0 / n.max(1) as f32;
+        let lp_coef = 1.0 - (-std::f32::consts::TAU * head.lf_shelf_hz / SAMPLE_RATE as f32).exp();
+        // Every parameter moves by a fixed step per sample (the glide);
+        // the head-shadow numerator's α enters as α·K/(1+K).
+        let ramp = |a: f32, b: f32| (a, (b - a) * step);
+        let (mut g, dg) = ramp(from.gain, cues.gain);
+        let (mut dl, ddl) = ramp(from.delay_left, cues.delay_left);
+        let (mut dr, ddr) = ramp(from.delay_right, cues.delay_right);
+        let (mut al, dal) = ramp(from.alpha_left * k * inv, cues.alpha_left * k * inv);
+        let (mut ar, dar) = ramp(from.alpha_right * k * inv, cues.alpha_right * k * inv);
+        let (mut fl, dfl) = ramp(from.lf_left, cues.lf_left);
+        let (mut fr, dfr) = ramp(from.lf_right, cues.lf_right);
         let (mut xl, mut yl) = self.left;
         let (mut xr, mut yr) = self.right;
         let (mut lpl, mut lpr) = self.lp;
-        let lp_coef = 1.0 - (-std::f32::consts::TAU * head.lf_shelf_hz / SAMPLE_RATE as f32).exp();
         let mut energy = 0.0;
-        for i in 0..n {
-            let t = (i + 1) as f32 * step;
-            let lerp = |a: f32, b: f32| a + (b - a) * t;
-            let g = lerp(from.gain, cues.gain);
-            let sl = signal.at(i, lerp(from.delay_left, cues.delay_left));
-            let sr = signal.at(i, lerp(from.delay_right, cues.delay_right));
-            let al = lerp(from.alpha_left, cues.alpha_left) * k;
-            let ar = lerp(from.alpha_right, cues.alpha_right) * k;
-            let l = ((1.0 + al) * sl + (1.0 - al) * xl) * inv - a1 * yl;
-            let r = ((1.0 + ar) * sr + (1.0 - ar) * xr) * inv - a1 * yr;
+        for (i, o) in out[..2 * n].chunks_exact_mut(2).enumerate() {
+            g += dg;
+            dl += ddl;
+            dr += ddr;
+            al += dal;
+            ar += dar;
+            fl += dfl;
+            fr += dfr;
+            let sl = signal.at(i, dl);
+            let sr = signal.at(i, dr);
+            // y = ((1 + αK) x + (1 − αK) x₁) / (1 + K) − a₁ y₁
+            let l = inv * (sl + xl) + al * (sl - xl) - a1 * yl;
+            let r = inv * (sr + xr) + ar * (sr - xr) - a1 * yr;
             (xl, yl, xr, yr) = (sl, l, sr, r);
             lpl += (l - lpl) * lp_coef;
             lpr += (r - lpr) * lp_coef;
-            let l = l + lerp(from.lf_left, cues.lf_left) * lpl;
-            let r = r + lerp(from.lf_right, cues.lf_right) * lpr;
-            let (ol, or) = (l * g, r * g);
-            out[2 * i] += ol;
-            out[2 * i + 1] += or;
+            let ol = (l + fl * lpl) * g;
+            let or = (r + fr * lpr) * g;
+            o[0] += ol;
+            o[1] += or;
             energy += ol * ol + or * or;
         }
         // Flush denormals: a silent voice must not slow the filters down.

@@ -12,6 +12,8 @@
 
 pub mod codec;
 pub mod proto;
+pub mod voice;
 
 pub use codec::{DecodeError, EncodeError, Frame, Limits, OwnedFrame, WireMessage, decode, encode};
 pub use proto::*;
+pub use voice::{FRAME_VOICE, VoiceFrame, is_voice};

@@ -1,0 +1,325 @@
+//! The Audio actor: the host's mixer on a 20 ms clock (../shared/DESIGN.md,
+//! "Processes"). Sessions hand it their members' voice frames and avatar
+//! states; every tick it runs [`audio::hub::Hub`] (jitter buffers, decodes,
+//! one spatial mix and encode per listener who hears anyone) and sends each
+//! mix to its listener's session as a voice frame. Once a minute it logs
+//! the tick time (median, p99) and how many it served.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ::audio::hub::Hub;
+use ::audio::jitter::JitterConfig;
+use ::audio::mixer::MixConfig;
+use ::audio::spatial::DistanceModel;
+use actix::prelude::*;
+use net::VoiceFrame;
+use world::{AvatarId, AvatarState};
+
+/// One voice frame, microseconds.
+const FRAME_US: u64 = 20_000;
+
+/// The zone's voice settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VoiceConfig {
+    pub distance: DistanceModel,
+    /// Most speakers mixed per listener.
+    pub max_speakers: usize,
+    /// Threads the per-listener mixes and encodes run on.
+    pub threads: usize,
+}
+
+impl Default for VoiceConfig {
+    fn default() -> Self {
+        Self {
+            distance: DistanceModel::default(),
+            max_speakers: 8,
+            threads: std::thread::available_parallelism().map_or(1, usize::from),
+        }
+    }
+}
+
+/// A voice frame for a listener's session to send as it is.
+#[derive(Message, Debug, Clone)]
+#[rtype(result = "()")]
+pub struct VoiceOut(pub Arc<Vec<u8>>);
+
+/// A member joined: it listens through `out`.
+#[derive(Message)]
+#[rtype(result = "()")]
+pub struct Listen {
+    pub id: AvatarId,
+    pub out: Recipient<VoiceOut>,
+}
+
+/// A member left.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Forget {
+    pub id: AvatarId,
+}
+
+/// A member's latest avatar state (for where its voice comes from and
+/// where it listens).
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Pose {
+    pub id: AvatarId,
+    pub state: AvatarState,
+}
+
+/// A voice frame a member sent.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct VoiceIn {
+    pub id: AvatarId,
+    pub frame: VoiceFrame,
+}
+
+/// Counters for tests and status lines.
+#[derive(Message, Debug)]
+#[rtype(result = "AudioStats")]
+pub struct GetAudioStats;
+
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct AudioStats {
+    pub ticks: u64,
+    pub frames_in: u64,
+    pub frames_out: u64,
+    /// Voice bytes sent, per listener.
+    pub bytes_to: BTreeMap<AvatarId, u64>,
+    /// Each talker's incoming stream, as its jitter buffer saw it.
+    pub streams: BTreeMap<AvatarId, StreamStats>,
+    /// Server-added latency, a voice packet's arrival to its mixes leaving
+    /// (median and 99th percentile, microseconds, over the last 3000).
+    pub latency_p50_us: u64,
+    pub latency_p99_us: u64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct StreamStats {
+    pub received: u64,
+    pub played: u64,
+    pub fec: u64,
+    pub concealed: u64,
+    pub late: u64,
+    pub longest_conceal_run: u32,
+}
+
+/// Stop the clock (the host is shutting down).
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Stop;
+
+pub struct Audio {
+    hub: Hub,
+    t0: Instant,
+    outs: BTreeMap<AvatarId, Recipient<VoiceOut>>,
+    stats: AudioStats,
+    /// Tick durations, microseconds, since the last log line.
+    tick_us: Vec<u64>,
+    /// Latest arrival-to-departure latencies, microseconds (a ring).
+    latency_us: std::collections::VecDeque<u64>,
+    served: (usize, usize),
+}
+
+impl Audio {
+    #[must_use]
+    pub fn new(cfg: VoiceConfig) -> Self {
+        let mix = MixConfig {
+            max_speakers: cfg.max_speakers.max(1),
+            distance: cfg.distance,
+            ..MixConfig::default()
+        };
+        let mut hub = Hub::new(mix, JitterConfig::default());
+        hub.set_threads(cfg.threads);
+        Self {
+            hub,
+            t0: Instant::now(),
+            outs: BTreeMap::new(),
+            stats: AudioStats::default(),
+            tick_us: Vec::new(),
+            latency_us: std::collections::VecDeque::new(),
+            served: (0, 0),
+        }
+    }
+
+    fn now_us(&self) -> u64 {
+        u64::try_from(self.t0.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+
+    /// Runs every tick that is due: the clock is the wall clock, not the
+    /// timer's count, so a late timer (a busy arbiter) catches up instead
+    /// of letting the mix fall behind the talkers. More than five frames
+    /// behind, it skips ahead rather than burst.
+    fn catch_up(&mut self) {
+        let due = self.now_us() / FRAME_US;
+        if due > self.stats.ticks + 5 {
+            self.stats.ticks = due - 1;
+        }
+        while self.stats.ticks < due {
+            self.tick();
+        }
+    }
+
+    fn tick(&mut self) {
+        let started = Instant::now();
+        // The frame's own time, for where everyone stands.
+        let now = (self.stats.ticks + 1) * FRAME_US;
+        let outs = &self.outs;
+        let stats = &mut self.stats;
+        let t = self.hub.tick(now, |id, mixed| {
+            let Some(out) = outs.get(&id) else { return };
+            let bytes = VoiceFrame {
+                stream: 0,
+                seq: mixed.seq,
+                timestamp: mixed.timestamp,
+                mix: mixed.mix,
+                packet: mixed.packet,
+            }
+            .encode();
+            stats.frames_out += 1;
+            *stats.bytes_to.entry(id).or_default() += bytes.len() as u64;
+            out.do_send(VoiceOut(Arc::new(bytes)));
+        });
+        self.stats.ticks += 1;
+        self.served.0 = self.served.0.max(t.listeners_served);
+        self.served.1 = self.served.1.max(t.talkers);
+        self.tick_us
+            .push(u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX));
+        // The mixes have left (handed to the sessions' writers) now.
+        let left = self.now_us();
+        for at in t.arrivals_us {
+            if self.latency_us.len() >= 3000 {
+                self.latency_us.pop_front();
+            }
+            self.latency_us.push_back(left.saturating_sub(at));
+        }
+    }
+
+    fn latency_quantiles(&self) -> (u64, u64) {
+        let mut v: Vec<u64> = self.latency_us.iter().copied().collect();
+        if v.is_empty() {
+            return (0, 0);
+        }
+        v.sort_unstable();
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        (at(0.5), at(0.99))
+    }
+
+    fn log_minute(&mut self) {
+        if self.tick_us.is_empty() {
+            return;
+        }
+        self.tick_us.sort_unstable();
+        let at = |q: f64| self.tick_us[((self.tick_us.len() - 1) as f64 * q).round() as usize];
+        let (lat50, lat99) = self.latency_quantiles();
+        tracing::info!(
+            latency_median_us = lat50,
+            latency_p99_us = lat99,
+            ticks = self.tick_us.len(),
+            median_us = at(0.5),
+            p99_us = at(0.99),
+            listeners = self.served.0,
+            speakers = self.served.1,
+            members = self.hub.members(),
+            "voice mixer, last minute"
+        );
+        self.tick_us.clear();
+        self.served = (0, 0);
+    }
+}
+
+impl Actor for Audio {
+    type Context = Context<Self>;
+
+    /// Starts the 20 ms mixer clock and the per-minute log.
+    fn started(&mut self, ctx: &mut Self::Context) {
+        self.t0 = Instant::now();
+        ctx.run_interval(Duration::from_millis(5), |act, _| act.catch_up());
+        ctx.run_interval(Duration::from_secs(60), |act, _| act.log_minute());
+    }
+}
+
+impl Handler<Listen> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, msg: Listen, _ctx: &mut Self::Context) {
+        self.hub.join(msg.id);
+        self.outs.insert(msg.id, msg.out);
+    }
+}
+
+impl Handler<Forget> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, msg: Forget, _ctx: &mut Self::Context) {
+        self.hub.leave(msg.id);
+        self.outs.remove(&msg.id);
+    }
+}
+
+impl Handler<Pose> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, msg: Pose, _ctx: &mut Self::Context) {
+        let now = self.now_us();
+        self.hub.pose(msg.id, msg.state, now);
+    }
+}
+
+impl Handler<VoiceIn> for Audio {
+    type Result = ();
+
+    /// Queues the packet in the member's jitter buffer. The sender's media
+    /// time is its timestamp (48 kHz ticks) in microseconds.
+    fn handle(&mut self, msg: VoiceIn, _ctx: &mut Self::Context) {
+        let now = self.now_us();
+        let media_us = u64::from(msg.frame.timestamp) * 1_000 / 48;
+        self.stats.frames_in += 1;
+        if let Err(e) = self
+            .hub
+            .push(msg.id, msg.frame.seq, media_us, now, msg.frame.packet)
+        {
+            tracing::warn!(id = msg.id, error = %e, "cannot take a voice stream");
+        }
+    }
+}
+
+impl Handler<GetAudioStats> for Audio {
+    type Result = MessageResult<GetAudioStats>;
+
+    fn handle(&mut self, _msg: GetAudioStats, _ctx: &mut Self::Context) -> Self::Result {
+        let mut stats = self.stats.clone();
+        (stats.latency_p50_us, stats.latency_p99_us) = self.latency_quantiles();
+        stats.streams = self
+            .hub
+            .streams()
+            .into_iter()
+            .map(|(id, s)| {
+                (
+                    id,
+                    StreamStats {
+                        received: s.received,
+                        played: s.played,
+                        fec: s.fec,
+                        concealed: s.concealed,
+                        late: s.late,
+                        longest_conceal_run: s.longest_conceal_run,
+                    },
+                )
+            })
+            .collect();
+        MessageResult(stats)
+    }
+}
+
+impl Handler<Stop> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, _msg: Stop, ctx: &mut Self::Context) {
+        self.log_minute();
+        ctx.stop();
+    }
+}

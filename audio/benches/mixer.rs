@@ -1,0 +1,223 @@
+//! One mixer tick of the host (`audio::hub::Hub::tick`) against N
+//! participants (10, 50, 100, 200), all listening and eight talking, and
+//! beside it, in the same run, the bare codec calls that tick must make:
+//! eight mono decodes and one stereo encode per listener (issue 5). The
+//! goal: a tick within 1.3 × its codec floor.
+//!
+//! `cargo bench -p audio --bench mixer`; the ratio is the `tick` median over
+//! the `codec_floor` median of the same N (criterion prints both; the
+//! numbers in the closing note of issue 5 come from here).
+
+use std::hint::black_box;
+
+use audio::codec::{Channels, Decoder, Encoder, EncoderConfig, FrameMs};
+use audio::hub::Hub;
+use audio::hub::head_and_mouth;
+use audio::jitter::JitterConfig;
+use audio::mixer::{Listener, ListenerMix, MixConfig, Mixer, Talker};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use glam::Vec3;
+use world::AvatarState;
+
+const TALKERS: u64 = 8;
+
+/// Per talker, per frame: an Opus packet.
+type Packets = Vec<Vec<Vec<u8>>>;
+/// Per listener, per frame: a stereo mix.
+type Mixes = Vec<Vec<Vec<f32>>>;
+/// A talker: id, mouth, one decoded frame.
+type TalkerFrame = (u64, Vec3, Vec<f32>);
+const FRAMES: usize = 50;
+/// Frames of real mixes captured per listener for the floor.
+const MIX_FRAMES: usize = 10;
+
+fn tone(hz: f32, f: usize) -> Vec<f32> {
+    (f * 960..(f + 1) * 960)
+        .map(|i| 0.3 * (std::f32::consts::TAU * hz * i as f32 / 48_000.0).sin())
+        .collect()
+}
+
+/// Each talker's packets, one second's worth, looped.
+fn talker_packets() -> Vec<Vec<Vec<u8>>> {
+    (0..TALKERS)
+        .map(|t| {
+            let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+            (0..FRAMES)
+                .map(|f| enc.encode(&tone(200.0 + 45.0 * t as f32, f)).unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+/// N members on a 10 m disc (all within earshot), the first eight talking,
+/// with their jitter buffers primed.
+fn hub(n: u64, threads: usize, packets: &[Vec<Vec<u8>>]) -> (Hub, u64) {
+    let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+    hub.set_threads(threads);
+    for id in 1..=n {
+        hub.join(id);
+        hub.pose(id, state_of(id, n), 0);
+    }
+    let mut t = 0;
+    for _ in 0..4 {
+        push_all(&mut hub, packets, t);
+        hub.tick(t * 20_000, |_, f| {
+            black_box(f);
+        });
+        t += 1;
+    }
+    (hub, t)
+}
+
+fn state_of(id: u64, n: u64) -> AvatarState {
+    let a = id as f32 * 2.399; // golden angle
+    let r = 10.0 * (id as f32 / n as f32).sqrt();
+    AvatarState {
+        pos_world: Vec3::new(r * a.cos(), 0.0, r * a.sin()),
+        ..AvatarState::default()
+    }
+}
+
+/// The talkers' decoded first frame and mouths, and every listener.
+fn mixer_setup(n: u64, packets: &[Vec<Vec<u8>>]) -> (Vec<TalkerFrame>, Vec<Listener>) {
+    let talkers = (1..=TALKERS)
+        .map(|id| {
+            let mut d = Decoder::new(Channels::Mono, FrameMs::Twenty).unwrap();
+            let mut pcm = vec![0.0; 960];
+            for p in &packets[id as usize - 1][..5] {
+                d.decode(p, &mut pcm).unwrap();
+            }
+            (id, head_and_mouth(state_of(id, n).pos_world, 0.0).1, pcm)
+        })
+        .collect();
+    let listeners = (1..=n)
+        .map(|id| Listener {
+            id,
+            head: head_and_mouth(state_of(id, n).pos_world, 0.0).0,
+        })
+        .collect();
+    (talkers, listeners)
+}
+
+/// Each listener's real mixes for `MIX_FRAMES` frames, and the packets the
+/// talkers' decoders take meanwhile.
+fn real_mixes(n: u64, packets: &[Vec<Vec<u8>>]) -> (Mixes, Packets) {
+    let (talk, listeners) = mixer_setup(n, packets);
+    let mut decoders: Vec<Decoder> = (0..TALKERS)
+        .map(|_| Decoder::new(Channels::Mono, FrameMs::Twenty).unwrap())
+        .collect();
+    let mut mixer = Mixer::new(MixConfig::default());
+    let mut states: Vec<ListenerMix> = listeners
+        .iter()
+        .map(|_| ListenerMix::new(&MixConfig::default()))
+        .collect();
+    let mut mixes = vec![Vec::new(); n as usize];
+    let mut pcm = vec![vec![0.0f32; 960]; TALKERS as usize];
+    for f in 0..MIX_FRAMES {
+        for ((d, p), out) in decoders.iter_mut().zip(packets).zip(&mut pcm) {
+            d.decode(&p[f], out).unwrap();
+        }
+        let talkers: Vec<Talker<'_>> = talk
+            .iter()
+            .zip(&pcm)
+            .map(|((id, mouth, _), p)| Talker {
+                id: *id,
+                mouth_world: *mouth,
+                pcm: p,
+            })
+            .collect();
+        mixer.begin(&talkers);
+        for ((l, st), m) in listeners.iter().zip(&mut states).zip(&mut mixes) {
+            let mut out = vec![0.0; 1920];
+            mixer
+                .mix_with(st, l, &mut out)
+                .expect("everyone hears someone");
+            m.push(out);
+        }
+    }
+    let used = packets.iter().map(|p| p[..MIX_FRAMES].to_vec()).collect();
+    (mixes, used)
+}
+
+fn push_all(hub: &mut Hub, packets: &[Vec<Vec<u8>>], t: u64) {
+    for (i, p) in packets.iter().enumerate() {
+        let pkt = p[t as usize % FRAMES].clone();
+        hub.push(i as u64 + 1, t as u16, t * 20_000, t * 20_000, pkt)
+            .unwrap();
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let packets = talker_packets();
+    let mut g = c.benchmark_group("mixer");
+    g.sample_size(20);
+    for n in [10u64, 50, 100, 200] {
+        let threads: &[usize] = if n >= 100 { &[1, 2] } else { &[1] };
+        for &th in threads {
+            let (mut hub, mut t) = hub(n, th, &packets);
+            g.bench_with_input(BenchmarkId::new(format!("tick_{th}thr"), n), &n, |b, _| {
+                b.iter(|| {
+                    push_all(&mut hub, &packets, t);
+                    let s = hub.tick(t * 20_000, |_, f| {
+                        black_box(f);
+                    });
+                    t += 1;
+                    assert_eq!(s.decodes as u64, TALKERS);
+                    assert_eq!(s.encodes as u64, n);
+                })
+            });
+        }
+        // The floor: the same 8 decodes and the N stereo encodes of the
+        // very mixes the tick makes (captured beforehand), on one thread.
+        let (mixes, decode_packets) = real_mixes(n, &packets);
+        let mut decoders: Vec<Decoder> = (0..TALKERS)
+            .map(|_| Decoder::new(Channels::Mono, FrameMs::Twenty).unwrap())
+            .collect();
+        let mut encoders: Vec<Encoder> = (0..n)
+            .map(|_| Encoder::new(EncoderConfig::mix_down()).unwrap())
+            .collect();
+        let mut mono = vec![0.0; 960];
+        let mut out = Vec::with_capacity(1275);
+        let mut f = 0usize;
+        g.bench_with_input(BenchmarkId::new("codec_floor", n), &n, |b, _| {
+            b.iter(|| {
+                for (d, p) in decoders.iter_mut().zip(&decode_packets) {
+                    d.decode(&p[f % MIX_FRAMES], &mut mono).unwrap();
+                }
+                for (e, m) in encoders.iter_mut().zip(&mixes) {
+                    e.encode_into(&m[f % MIX_FRAMES], &mut out).unwrap();
+                    black_box(&out);
+                }
+                f += 1;
+            })
+        });
+        // The panner and mixer alone (no codec), for the split.
+        let (mixer_talk, listeners) = mixer_setup(n, &packets);
+        let mut states: Vec<ListenerMix> = listeners
+            .iter()
+            .map(|_| ListenerMix::new(&MixConfig::default()))
+            .collect();
+        let mut buf = vec![0.0f32; 1920];
+        let mut mixer = Mixer::new(MixConfig::default());
+        g.bench_with_input(BenchmarkId::new("mix_only", n), &n, |b, _| {
+            b.iter(|| {
+                let talkers: Vec<Talker<'_>> = mixer_talk
+                    .iter()
+                    .map(|(id, mouth, pcm)| Talker {
+                        id: *id,
+                        mouth_world: *mouth,
+                        pcm,
+                    })
+                    .collect();
+                mixer.begin(&talkers);
+                for (l, st) in listeners.iter().zip(&mut states) {
+                    black_box(mixer.mix_with(st, l, &mut buf));
+                }
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

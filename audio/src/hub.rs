@@ -1,0 +1,406 @@
+//! The host's voice, as plain code: what the Audio actor (actors/src/
+//! audio.rs) runs every 20 ms. Each member may talk (a jitter buffer and a
+//! decoder for its stream) and listens (an encoder for its mix, created the
+//! first time it hears someone). A tick pops and decodes every talker's
+//! frame, places everyone by their latest avatar state extrapolated to the
+//! tick's time, mixes per listener and encodes; a listener who hears nobody
+//! is skipped, costing no encode and getting no bytes.
+//!
+//! Poses: each member has a drone (`world::reckon::Drone`, the same
+//! predictor and glide the zone's drones use), evaluated at the tick's
+//! time; the head sits at eye height above the drone's root, the mouth a
+//! little below and ahead of it.
+
+use std::collections::BTreeMap;
+
+use glam::Vec3;
+use world::AvatarState;
+use world::reckon::{Drone, Model};
+
+use crate::codec::{Channels, CodecError, Decoder, Encoder, EncoderConfig, FrameMs};
+use crate::jitter::{JitterBuffer, JitterConfig, Playout, Seq};
+use crate::mixer::{Id, Listener, ListenerMix, MixConfig, Mixer, Talker};
+use crate::spatial::HeadPose;
+
+/// Eye height above the avatar's root, metres.
+pub const EYE_HEIGHT: f32 = 1.6;
+/// The mouth relative to the eyes, in the avatar's frame (down, ahead).
+pub const MOUTH_BELOW_EYES: f32 = 0.1;
+pub const MOUTH_AHEAD: f32 = 0.08;
+/// Mix metadata goes out with every this many frames.
+pub const METADATA_EVERY: u64 = 10;
+
+/// The head and mouth of an avatar whose root stands at `root` facing
+/// `heading` (yaw about +Y, 0 faces +Z).
+#[must_use]
+pub fn head_and_mouth(root: Vec3, heading: f32) -> (HeadPose, Vec3) {
+    let orientation = world::yaw_quat(heading);
+    let eyes = root + Vec3::Y * EYE_HEIGHT;
+    let mouth = eyes - Vec3::Y * MOUTH_BELOW_EYES + orientation * (Vec3::Z * MOUTH_AHEAD);
+    (
+        HeadPose {
+            pos_world: eyes,
+            orientation,
+        },
+        mouth,
+    )
+}
+
+/// One encoded mix for one listener.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MixedFrame {
+    pub seq: Seq,
+    /// Media time of the first sample, 48 kHz ticks.
+    pub timestamp: u32,
+    pub packet: Vec<u8>,
+    /// (speaker, share 0–255) every `METADATA_EVERY` frames.
+    pub mix: Option<Vec<(Id, u8)>>,
+}
+
+/// What one tick did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TickStats {
+    pub talkers: usize,
+    pub listeners_served: usize,
+    pub decodes: usize,
+    pub encodes: usize,
+    /// Arrival times (the `push` clock) of the packets this tick decoded,
+    /// for the arrival-to-departure latency.
+    pub arrivals_us: Vec<u64>,
+}
+
+#[derive(Debug)]
+struct Member {
+    drone: Drone,
+    talk: Option<(JitterBuffer, Decoder)>,
+    pcm: Vec<f32>,
+    talking: bool,
+    mix: ListenerMix,
+    encoder: Option<Encoder>,
+    seq: Seq,
+    frames_out: u64,
+    out: Vec<f32>,
+}
+
+#[derive(Debug)]
+pub struct Hub {
+    mixer: Mixer,
+    jitter: JitterConfig,
+    members: BTreeMap<Id, Member>,
+    ticks: u64,
+    /// Threads the per-listener mix and encode run on.
+    threads: usize,
+}
+
+impl Hub {
+    #[must_use]
+    pub fn new(mix: MixConfig, jitter: JitterConfig) -> Self {
+        Self {
+            mixer: Mixer::new(mix),
+            jitter,
+            members: BTreeMap::new(),
+            ticks: 0,
+            threads: 1,
+        }
+    }
+
+    /// Runs the listeners' mixes and encodes on `n` threads (the host uses
+    /// the machine's cores; 1 keeps everything on the caller's thread).
+    pub fn set_threads(&mut self, n: usize) {
+        self.threads = n.max(1);
+    }
+
+    #[must_use]
+    pub fn members(&self) -> usize {
+        self.members.len()
+    }
+
+    /// The jitter buffer's counters of every member who has talked.
+    #[must_use]
+    pub fn streams(&self) -> BTreeMap<Id, crate::jitter::JitterStats> {
+        self.members
+            .iter()
+            .filter_map(|(id, m)| m.talk.as_ref().map(|(jb, _)| (*id, jb.stats())))
+            .collect()
+    }
+
+    /// A member joined: it listens from now on.
+    pub fn join(&mut self, id: Id) {
+        let frame = self.mixer.config().frame;
+        let mix = ListenerMix::new(self.mixer.config());
+        self.members.entry(id).or_insert(Member {
+            drone: Drone::new(Model::Ours),
+            talk: None,
+            pcm: vec![0.0; frame],
+            talking: false,
+            mix,
+            encoder: None,
+            seq: 0,
+            frames_out: 0,
+            out: vec![0.0; 2 * frame],
+        });
+    }
+
+    pub fn leave(&mut self, id: Id) {
+        self.members.remove(&id);
+        self.mixer.remove(id);
+    }
+
+    /// A member's latest avatar state, received at `now_us` (host clock).
+    pub fn pose(&mut self, id: Id, state: AvatarState, now_us: u64) {
+        if let Some(m) = self.members.get_mut(&id) {
+            m.drone.receive(state, now_us as f64 * 1e-6);
+        }
+    }
+
+    /// A voice packet from member `id`. False when dropped (not a member,
+    /// late, duplicate, or a bad decoder).
+    pub fn push(
+        &mut self,
+        id: Id,
+        seq: Seq,
+        media_us: u64,
+        arrival_us: u64,
+        packet: Vec<u8>,
+    ) -> Result<bool, CodecError> {
+        let Some(m) = self.members.get_mut(&id) else {
+            return Ok(false);
+        };
+        if m.talk.is_none() {
+            m.talk = Some((
+                JitterBuffer::new(self.jitter),
+                Decoder::new(Channels::Mono, FrameMs::Twenty)?,
+            ));
+        }
+        let (jb, _) = m.talk.as_mut().expect("just set");
+        Ok(jb.push(seq, media_us, arrival_us, packet))
+    }
+
+    /// One 20 ms tick at host time `now_us`: decode, mix, encode; `send`
+    /// gets every listener's frame (listeners who hear nobody get none).
+    pub fn tick(&mut self, now_us: u64, mut send: impl FnMut(Id, MixedFrame)) -> TickStats {
+        let mut stats = TickStats::default();
+        for m in self.members.values_mut() {
+            m.talking = false;
+            let Some((jb, dec)) = m.talk.as_mut() else {
+                continue;
+            };
+            let r = match jb.pop() {
+                Playout::Packet(p) => dec.decode(&p, &mut m.pcm),
+                Playout::Fec(p) => dec.decode_fec(&p, &mut m.pcm),
+                Playout::Conceal => dec.conceal(&mut m.pcm),
+                Playout::Idle => continue,
+            };
+            stats.decodes += 1;
+            stats.arrivals_us.extend(jb.take_last_arrival());
+            // A packet libopus cannot decode (a hostile or broken sender)
+            // is concealed; the stream goes on.
+            if r.is_err() {
+                let _ = dec.conceal(&mut m.pcm);
+            }
+            m.talking = true;
+        }
+        let poses: BTreeMap<Id, (HeadPose, Vec3)> = self
+            .members
+            .iter()
+            .filter_map(|(id, m)| {
+                let (root, heading) = m.drone.pose(now_us as f64 * 1e-6)?;
+                Some((*id, head_and_mouth(root, heading)))
+            })
+            .collect();
+        let talkers: Vec<Talker<'_>> = self
+            .members
+            .iter()
+            .filter(|(_, m)| m.talking)
+            .filter_map(|(id, m)| {
+                poses.get(id).map(|(_, mouth)| Talker {
+                    id: *id,
+                    mouth_world: *mouth,
+                    pcm: &m.pcm,
+                })
+            })
+            .collect();
+        stats.talkers = talkers.len();
+        self.mixer.begin(&talkers);
+        drop(talkers);
+        self.ticks += 1;
+        let timestamp = (self.ticks * self.mixer.config().frame as u64) as u32;
+        let mixer = &self.mixer;
+        let mut work: Vec<(Id, HeadPose, &mut Member)> = self
+            .members
+            .iter_mut()
+            .filter_map(|(id, m)| poses.get(id).map(|(head, _)| (*id, *head, m)))
+            .collect();
+        let chunk = work.len().div_ceil(self.threads).max(1);
+        let results: Vec<Vec<(Id, MixedFrame)>> = if self.threads > 1 && work.len() > 1 {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = work
+                    .chunks_mut(chunk)
+                    .map(|part| s.spawn(move || mix_part(mixer, part, timestamp)))
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().unwrap_or_default())
+                    .collect()
+            })
+        } else {
+            vec![mix_part(mixer, &mut work, timestamp)]
+        };
+        for (id, frame) in results.into_iter().flatten() {
+            stats.listeners_served += 1;
+            stats.encodes += 1;
+            send(id, frame);
+        }
+        stats
+    }
+}
+
+fn mix_part(
+    mixer: &Mixer,
+    part: &mut [(Id, HeadPose, &mut Member)],
+    timestamp: u32,
+) -> Vec<(Id, MixedFrame)> {
+    // Mix everyone first, then encode: the talkers' signals stay in cache
+    // through all the mixes instead of being evicted by each encoder's
+    // state (interleaved, the mixes took 1.2× the encodes' time; apart, 0.33×:
+    // `cargo bench -p audio --bench mixer`).
+    let infos: Vec<Option<crate::mixer::MixInfo>> = part
+        .iter_mut()
+        .map(|(id, head, m)| {
+            let listener = Listener {
+                id: *id,
+                head: *head,
+            };
+            mixer.mix_with(&mut m.mix, &listener, &mut m.out)
+        })
+        .collect();
+    let mut out = Vec::new();
+    for ((id, _, m), info) in part.iter_mut().zip(infos) {
+        let Some(info) = info else { continue };
+        if m.encoder.is_none() {
+            match Encoder::new(EncoderConfig::mix_down()) {
+                Ok(e) => m.encoder = Some(e),
+                Err(_) => continue,
+            }
+        }
+        let Some(enc) = m.encoder.as_mut() else {
+            continue;
+        };
+        let Ok(packet) = enc.encode(&m.out) else {
+            continue;
+        };
+        let mix = m.frames_out.is_multiple_of(METADATA_EVERY).then(|| {
+            info.speakers
+                .iter()
+                .map(|(s, share)| (*s, (share * 255.0).round().clamp(0.0, 255.0) as u8))
+                .collect()
+        });
+        out.push((
+            *id,
+            MixedFrame {
+                seq: m.seq,
+                timestamp,
+                packet,
+                mix,
+            },
+        ));
+        m.seq = m.seq.wrapping_add(1);
+        m.frames_out += 1;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f32) -> AvatarState {
+        AvatarState {
+            pos_world: Vec3::new(x, 0.0, 0.0),
+            ..AvatarState::default()
+        }
+    }
+
+    #[test]
+    fn listeners_hear_others_never_themselves_and_silence_costs_nothing() {
+        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        for id in 1..=3 {
+            hub.join(id);
+        }
+        hub.pose(1, at(0.0), 0);
+        hub.pose(2, at(2.0), 0);
+        hub.pose(3, at(50.0), 0);
+        let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+        let mut src = crate::Source::open(&crate::SourceSpec::Sine(440.0)).unwrap();
+        let mut pcm = vec![0.0; 960];
+        let mut got: BTreeMap<Id, usize> = BTreeMap::new();
+        for t in 0..20u64 {
+            src.fill(&mut pcm);
+            let p = enc.encode(&pcm).unwrap();
+            assert!(hub.push(2, t as u16, t * 20_000, t * 20_000, p).unwrap());
+            hub.tick(t * 20_000, |id, f| {
+                assert!(
+                    f.mix
+                        .as_ref()
+                        .is_none_or(|m| m.iter().all(|(s, _)| *s == 2))
+                );
+                *got.entry(id).or_default() += 1;
+            });
+        }
+        // Listener 1 hears speaker 2; speaker 2 hears nobody; 3 is too far.
+        assert!(got.get(&1).copied().unwrap_or(0) >= 15, "{got:?}");
+        assert_eq!(got.get(&2), None);
+        assert_eq!(got.get(&3), None);
+    }
+
+    #[test]
+    fn threads_give_the_same_frames() {
+        let run = |threads| {
+            let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+            hub.set_threads(threads);
+            for id in 1..=6 {
+                hub.join(id);
+                hub.pose(id, at(id as f32), 0);
+            }
+            let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+            let mut frames = Vec::new();
+            for t in 0..6u64 {
+                let p = enc
+                    .encode(&crate::codec::tests::sine(300.0, 960, t as usize * 960))
+                    .unwrap();
+                hub.push(1, t as u16, t * 20_000, t * 20_000, p).unwrap();
+                hub.tick(t * 20_000, |id, f| frames.push((id, f)));
+            }
+            frames
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn the_mouth_is_ahead_of_the_eyes() {
+        let (head, mouth) = head_and_mouth(Vec3::new(0.5, 0.0, 0.0), 0.0);
+        assert!((head.pos_world - Vec3::new(0.5, EYE_HEIGHT, 0.0)).length() < 1e-6);
+        assert!(mouth.z > 0.0 && mouth.y < head.pos_world.y);
+        let (_, mouth) = head_and_mouth(Vec3::ZERO, std::f32::consts::FRAC_PI_2);
+        assert!(
+            mouth.x > 0.05,
+            "facing +X, the mouth is ahead on +X: {mouth}"
+        );
+    }
+
+    #[test]
+    fn a_walker_is_placed_where_the_drone_predicts() {
+        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        hub.join(1);
+        let s = AvatarState {
+            time_us: 0,
+            velocity_world: Vec3::new(1.0, 0.0, 0.0),
+            motion: world::MotionState::Walking,
+            ..AvatarState::default()
+        };
+        hub.pose(1, s, 0);
+        let m = &hub.members[&1];
+        let (root, _) = m.drone.pose(0.5).unwrap();
+        assert!((root.x - 0.5).abs() < 0.05, "{root}");
+    }
+}
