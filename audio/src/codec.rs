@@ -48,6 +48,30 @@ impl FrameMs {
     }
 }
 
+/// Which libopus does the work: the Rust translation (default), or C
+/// libopus through the `opus` crate with feature `libopus` (then the
+/// default). Each decodes the other's packets to the same samples (tests,
+/// `each_backend_decodes_the_others_packets`); their encoders' output
+/// differs after a few frames (float analysis compiled differently).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    /// unsafe-libopus 0.2: libopus 1.3.1 translated to Rust.
+    #[cfg_attr(not(feature = "libopus"), default)]
+    Reference,
+    /// C libopus (the `opus` crate, built with cmake).
+    #[cfg(feature = "libopus")]
+    #[default]
+    LibOpus,
+}
+
+#[cfg(feature = "libopus")]
+fn c_channels(ch: Channels) -> opus::Channels {
+    match ch {
+        Channels::Mono => opus::Channels::Mono,
+        Channels::Stereo => opus::Channels::Stereo,
+    }
+}
+
 /// Mono or stereo (Opus supports nothing else in a plain stream).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channels {
@@ -144,7 +168,10 @@ fn strerror(code: i32) -> String {
 
 /// An Opus encoder for one stream.
 pub struct Encoder {
+    /// The reference backend's state; null when C libopus is in use.
     st: *mut unsafe_libopus::OpusEncoder,
+    #[cfg(feature = "libopus")]
+    c: Option<opus::Encoder>,
     cfg: EncoderConfig,
     lookahead: u32,
 }
@@ -161,8 +188,58 @@ impl std::fmt::Debug for Encoder {
 }
 
 impl Encoder {
-    /// An encoder with the voice settings of the module docs.
+    /// An encoder with the voice settings of the module docs, on the
+    /// default [`Backend`].
     pub fn new(cfg: EncoderConfig) -> Result<Self, CodecError> {
+        Self::with_backend(cfg, Backend::default())
+    }
+
+    /// An encoder on a chosen backend.
+    pub fn with_backend(cfg: EncoderConfig, backend: Backend) -> Result<Self, CodecError> {
+        match backend {
+            Backend::Reference => Self::new_reference(cfg),
+            #[cfg(feature = "libopus")]
+            Backend::LibOpus => Self::new_c(cfg),
+        }
+    }
+
+    #[cfg(feature = "libopus")]
+    fn new_c(cfg: EncoderConfig) -> Result<Self, CodecError> {
+        let create = |e: opus::Error| CodecError::Create {
+            what: "encoder",
+            message: e.to_string(),
+        };
+        let setting = |what: &'static str| {
+            move |e: opus::Error| CodecError::Setting {
+                what,
+                message: e.to_string(),
+            }
+        };
+        let mut c = opus::Encoder::new(
+            SAMPLE_RATE,
+            c_channels(cfg.channels),
+            opus::Application::Voip,
+        )
+        .map_err(create)?;
+        c.set_bitrate(opus::Bitrate::Bits(cfg.bitrate.min(512_000) as i32))
+            .map_err(setting("bitrate"))?;
+        c.set_inband_fec(true).map_err(setting("in-band FEC"))?;
+        c.set_packet_loss_perc(i32::from(cfg.expected_loss_percent.min(100)))
+            .map_err(setting("expected packet loss"))?;
+        c.set_complexity(i32::from(cfg.complexity.min(10)))
+            .map_err(setting("complexity"))?;
+        c.set_signal(opus::Signal::Voice)
+            .map_err(setting("signal"))?;
+        let lookahead = c.get_lookahead().map_err(setting("lookahead"))?;
+        Ok(Self {
+            st: std::ptr::null_mut(),
+            c: Some(c),
+            cfg,
+            lookahead: u32::try_from(lookahead).unwrap_or(0),
+        })
+    }
+
+    fn new_reference(cfg: EncoderConfig) -> Result<Self, CodecError> {
         let mut err = 0i32;
         // SAFETY: plain constructor; `err` outlives the call.
         let st = unsafe {
@@ -181,6 +258,8 @@ impl Encoder {
         }
         let mut enc = Self {
             st,
+            #[cfg(feature = "libopus")]
+            c: None,
             cfg,
             lookahead: 0,
         };
@@ -274,6 +353,14 @@ impl Encoder {
         }
         out.clear();
         out.resize(MAX_PACKET_BYTES, 0);
+        #[cfg(feature = "libopus")]
+        if let Some(c) = self.c.as_mut() {
+            let n = c
+                .encode_float(pcm, out)
+                .map_err(|e| CodecError::Encode(e.to_string()));
+            out.truncate(*n.as_ref().unwrap_or(&0));
+            return n;
+        }
         // SAFETY: `pcm` holds exactly one frame for this encoder's channel
         // count (checked above) and `out` has MAX_PACKET_BYTES of room.
         let n = unsafe {
@@ -303,8 +390,10 @@ impl Encoder {
 
 impl Drop for Encoder {
     fn drop(&mut self) {
-        // SAFETY: created by opus_encoder_create and freed only here.
-        unsafe { unsafe_libopus::opus_encoder_destroy(self.st) }
+        if !self.st.is_null() {
+            // SAFETY: created by opus_encoder_create and freed only here.
+            unsafe { unsafe_libopus::opus_encoder_destroy(self.st) }
+        }
     }
 }
 
@@ -321,7 +410,10 @@ pub enum Decoded {
 
 /// An Opus decoder for one stream.
 pub struct Decoder {
+    /// The reference backend's state; null when C libopus is in use.
     st: *mut unsafe_libopus::OpusDecoder,
+    #[cfg(feature = "libopus")]
+    c: Option<opus::Decoder>,
     channels: Channels,
     frame: FrameMs,
     plc: crate::plc::Concealer,
@@ -340,7 +432,38 @@ impl std::fmt::Debug for Decoder {
 }
 
 impl Decoder {
+    /// A decoder on the default [`Backend`].
     pub fn new(channels: Channels, frame: FrameMs) -> Result<Self, CodecError> {
+        Self::with_backend(channels, frame, Backend::default())
+    }
+
+    /// A decoder on a chosen backend.
+    pub fn with_backend(
+        channels: Channels,
+        frame: FrameMs,
+        backend: Backend,
+    ) -> Result<Self, CodecError> {
+        match backend {
+            Backend::Reference => Self::new_reference(channels, frame),
+            #[cfg(feature = "libopus")]
+            Backend::LibOpus => Ok(Self {
+                st: std::ptr::null_mut(),
+                c: Some(
+                    opus::Decoder::new(SAMPLE_RATE, c_channels(channels)).map_err(|e| {
+                        CodecError::Create {
+                            what: "decoder",
+                            message: e.to_string(),
+                        }
+                    })?,
+                ),
+                channels,
+                frame,
+                plc: crate::plc::Concealer::new(channels.as_usize(), frame.samples()),
+            }),
+        }
+    }
+
+    fn new_reference(channels: Channels, frame: FrameMs) -> Result<Self, CodecError> {
         let mut err = 0i32;
         // SAFETY: plain constructor; `err` outlives the call.
         let st = unsafe {
@@ -358,6 +481,8 @@ impl Decoder {
         }
         Ok(Self {
             st,
+            #[cfg(feature = "libopus")]
+            c: None,
             channels,
             frame,
             plc: crate::plc::Concealer::new(channels.as_usize(), frame.samples()),
@@ -392,6 +517,17 @@ impl Decoder {
             Some(p) => (p.as_ptr(), p.len() as i32),
             None => (std::ptr::null(), 0),
         };
+        #[cfg(feature = "libopus")]
+        if let Some(c) = self.c.as_mut() {
+            let input = packet.unwrap_or(&[]);
+            let n = c
+                .decode_float(input, out, fec)
+                .map_err(|e| CodecError::Decode(e.to_string()))?;
+            let got = n * self.channels.as_usize();
+            let from = got.min(out.len());
+            out[from..].fill(0.0);
+            return Ok(());
+        }
         // SAFETY: `ptr`/`len` describe a live slice (or null for PLC), and
         // `out` holds exactly one frame for this decoder.
         let n = unsafe {
@@ -457,8 +593,10 @@ impl Decoder {
 
 impl Drop for Decoder {
     fn drop(&mut self) {
-        // SAFETY: created by opus_decoder_create and freed only here.
-        unsafe { unsafe_libopus::opus_decoder_destroy(self.st) }
+        if !self.st.is_null() {
+            // SAFETY: created by opus_decoder_create and freed only here.
+            unsafe { unsafe_libopus::opus_decoder_destroy(self.st) }
+        }
     }
 }
 
@@ -589,8 +727,9 @@ pub(crate) mod tests {
     /// `Decoder::conceal` may go back to it.
     #[test]
     fn unsafe_libopus_plc_saturates() {
-        let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
-        let mut dec = Decoder::new(Channels::Mono, FrameMs::Twenty).unwrap();
+        let mut enc = Encoder::with_backend(EncoderConfig::voice_up(), Backend::Reference).unwrap();
+        let mut dec =
+            Decoder::with_backend(Channels::Mono, FrameMs::Twenty, Backend::Reference).unwrap();
         let mut out = vec![0.0; 960];
         for f in 0..20 {
             let p = enc.encode(&sine(440.0, 960, f * 960)).unwrap();
@@ -611,6 +750,38 @@ pub(crate) mod tests {
         dec.conceal(&mut out).unwrap();
         let level = rms(&out);
         assert!((level - 0.354).abs() < 0.05, "our PLC gave rms {level}");
+    }
+
+    /// Each backend decodes the other's packets, to the samples the
+    /// encoder's own backend decodes (within float rounding).
+    #[cfg(feature = "libopus")]
+    #[test]
+    fn each_backend_decodes_the_others_packets() {
+        for (enc_b, dec_b) in [
+            (Backend::Reference, Backend::LibOpus),
+            (Backend::LibOpus, Backend::Reference),
+        ] {
+            let mut enc = Encoder::with_backend(EncoderConfig::voice_up(), enc_b).unwrap();
+            let mut other = Decoder::with_backend(Channels::Mono, FrameMs::Twenty, dec_b).unwrap();
+            let mut same = Decoder::with_backend(Channels::Mono, FrameMs::Twenty, enc_b).unwrap();
+            let (mut a, mut b) = (vec![0.0; 960], vec![0.0; 960]);
+            let mut worst = 0.0f32;
+            for f in 0..30 {
+                let p = enc.encode(&sine(440.0, 960, f * 960)).unwrap();
+                other.decode(&p, &mut a).unwrap();
+                same.decode(&p, &mut b).unwrap();
+                worst = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(worst, f32::max);
+            }
+            assert!(worst < 1e-4, "{enc_b:?} → {dec_b:?}: differs by {worst}");
+            assert!(rms(&a) > 0.3, "decoded the tone");
+        }
+        // The encoders are not bit-exact with each other: their float
+        // analysis is compiled differently (C with SIMD, Rust without), and
+        // the packets part after a few frames. Decoding is what must agree.
     }
 
     #[test]

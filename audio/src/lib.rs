@@ -17,7 +17,7 @@ pub mod source;
 pub mod spatial;
 pub mod wav;
 
-pub use codec::{Channels, CodecError, Decoded, Decoder, Encoder, EncoderConfig, FrameMs};
+pub use codec::{Backend, Channels, CodecError, Decoded, Decoder, Encoder, EncoderConfig, FrameMs};
 pub use jitter::{JitterBuffer, JitterConfig, JitterStats, Playout};
 pub use mixer::{Listener, MixConfig, MixInfo, Mixer, Talker};
 pub use source::{Sink, SinkSpec, Source, SourceSpec};
