@@ -552,6 +552,10 @@ async fn demo(a: DemoArgs) -> Result<()> {
         println!("{name} walks {} humming {} Hz", opts.driver, hz.round());
         bots.push(actors::join(opts).await?);
     }
+    // A presenter stands by the board and moves it on every few seconds;
+    // the demo's host shows the press, everyone's room follows.
+    let presenter = demo_presenter(&host).await?;
+    let presenting = present(presenter.acts());
     println!("open {} to look in; Ctrl-C stops", host.viewer_url());
     let status = async {
         let mut tick = tokio::time::interval(Duration::from_secs(5));
@@ -569,15 +573,72 @@ async fn demo(a: DemoArgs) -> Result<()> {
     };
     tokio::select! {
         () = status => {}
+        () = presenting => {}
         () = after(duration) => {}
         () = interrupted() => {}
     }
+    presenter.leave("demo over").await;
     for bot in bots {
         bot.leave("demo over").await;
     }
     host.shutdown("the demo is over").await;
     println!("demo over");
     Ok(())
+}
+
+/// The demo's presenter: standing within reach of the board's "next"
+/// button of the built-in room.
+async fn demo_presenter(host: &Host) -> Result<actors::ClientHandle> {
+    let room = world::scene::conference_room();
+    let board = room
+        .boards
+        .values()
+        .next()
+        .context("the built-in room has a board")?;
+    let button = board.button_world(world::objects::slideboard::BoardAction::Next);
+    let at = glam::Vec3::new(button.x, 0.0, button.z) + board.normal_world() * 0.5;
+    let mut opts = JoinOptions::new(host.ws_url(), "Presenter");
+    opts.start = Viewpoint::new(at, std::f32::consts::PI);
+    Ok(actors::join(opts).await?)
+}
+
+/// Every 8 s the presenter presses "next", and after the last slide goes
+/// back to the first; each outcome is printed.
+async fn present(acts: actors::acts::Acts) {
+    use world::objects::{Intent, SlideTo};
+    let mut tick = tokio::time::interval(Duration::from_secs(8));
+    tick.tick().await;
+    loop {
+        tick.tick().await;
+        let room = acts.room();
+        let Some((id, board)) = room.boards.iter().next() else {
+            return;
+        };
+        let intent = if board.current + 1 >= board.slide_count() {
+            Intent::Slide {
+                board: id.clone(),
+                to: SlideTo::Index(0),
+            }
+        } else {
+            let sensor = format!("{id}.next");
+            match room.sensor(&sensor) {
+                Some(s) => Intent::Touch {
+                    sensor,
+                    point: s.position,
+                    normal: s.normal,
+                },
+                None => return,
+            }
+        };
+        match acts.act(intent).await {
+            Some(net::Outcome::Applied { object, version }) => {
+                let slide = acts.room().boards.get(&object).map_or(0, |b| b.current + 1);
+                println!("Presenter: {object} on slide {slide} (version {version})");
+            }
+            Some(net::Outcome::Refused { message, .. }) => println!("Presenter refused: {message}"),
+            None => return,
+        }
+    }
 }
 
 fn reckon(a: &ReckonArgs) -> Result<()> {

@@ -627,27 +627,11 @@ impl Client {
                 let n = bytes.len() as u64;
                 let fate = self.uplink.as_mut().map(|c| c.route());
                 match fate {
-                    None => {
-                        if let Some(out) = &self.out
-                            && out
-                                .send(WriterCmd::Send(Message::Binary(bytes.into())))
-                                .is_ok()
-                        {
-                            tally(&self.shared).report.bytes_sent += n;
-                        }
-                    }
+                    None => self.send_voice(bytes, n),
                     // Lost on the conditioned link.
                     Some(None) => {}
                     Some(Some(delay)) => {
-                        ctx.run_later(delay, move |act, _| {
-                            if let Some(out) = &act.out
-                                && out
-                                    .send(WriterCmd::Send(Message::Binary(bytes.into())))
-                                    .is_ok()
-                            {
-                                tally(&act.shared).report.bytes_sent += n;
-                            }
-                        });
+                        ctx.run_later(delay, move |act, _| act.send_voice(bytes, n));
                     }
                 }
             }
@@ -723,6 +707,17 @@ impl Client {
                 }
             }
             Err(e) => self.error(format!("bad voice frame from the host: {e}")),
+        }
+    }
+
+    /// Queues an encoded voice frame of `n` bytes, counting it as sent.
+    fn send_voice(&self, bytes: Vec<u8>, n: u64) {
+        if let Some(out) = &self.out
+            && out
+                .send(WriterCmd::Send(Message::Binary(bytes.into())))
+                .is_ok()
+        {
+            tally(&self.shared).report.bytes_sent += n;
         }
     }
 

@@ -96,6 +96,18 @@ fn us_to_s(t_us: u64) -> f64 {
     t_us as f64 * 1e-6
 }
 
+/// The motion state animation works from: walking, else turning on the
+/// spot, else still.
+fn motion_of(moving: bool, yaw_rate: f32) -> MotionState {
+    if moving {
+        MotionState::Walking
+    } else if yaw_rate.abs() >= TURN_RATE {
+        MotionState::Turning
+    } else {
+        MotionState::Still
+    }
+}
+
 /// Signed path curvature from velocity and acceleration (positive turns
 /// left), 1/m, bounded.
 #[must_use]
@@ -295,13 +307,7 @@ impl PilotReckoner {
         };
         self.moving = moving;
         self.last_sample = Some((t_us, pos, heading));
-        let motion = if moving {
-            MotionState::Walking
-        } else if yaw_rate.abs() >= TURN_RATE {
-            MotionState::Turning
-        } else {
-            MotionState::Still
-        };
+        let motion = motion_of(moving, yaw_rate);
         let state = AvatarState {
             time_us: t_us,
             pos_world: pos,
@@ -343,13 +349,7 @@ impl PilotReckoner {
     /// The state to send now, for this pilot's model.
     fn estimate(&mut self, t_us: u64, pos: Vec3, heading: f32) -> AvatarState {
         let kin = self.est.kinematics(DERIVATIVE_WINDOW_S).unwrap_or_default();
-        let motion = if self.moving {
-            MotionState::Walking
-        } else if kin.yaw_rate.abs() >= TURN_RATE {
-            MotionState::Turning
-        } else {
-            MotionState::Still
-        };
+        let motion = motion_of(self.moving, kin.yaw_rate);
         let plain = AvatarState {
             time_us: t_us,
             pos_world: pos,
