@@ -376,6 +376,7 @@ async fn host(a: HostArgs) -> Result<()> {
         capacity: a.capacity,
         reckoning,
         room,
+        viewer_page: Some(VIEWER_PAGE),
         session,
         ..HostConfig::default()
     })
@@ -397,6 +398,9 @@ fn platform_data_dir() -> Result<PathBuf> {
     )?;
     Ok(PathBuf::from(home).join(".local/share/livingspace"))
 }
+
+/// The viewer page (plain JavaScript and canvas, written here, embedded).
+const VIEWER_PAGE: &str = include_str!("web/index.html");
 
 fn announce(host: &Host) {
     println!(
@@ -525,6 +529,7 @@ async fn demo(a: DemoArgs) -> Result<()> {
     let duration = a.duration.map(|d| seconds(d, "--duration")).transpose()?;
     let host = Host::start(HostConfig {
         bind: a.bind,
+        viewer_page: Some(VIEWER_PAGE),
         ..HostConfig::default()
     })
     .await?;

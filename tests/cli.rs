@@ -457,3 +457,74 @@ fn a_bad_world_file_is_refused_at_start_with_its_line() {
         "{err}"
     );
 }
+
+/// Headless Chromium, if installed (`.ci/run` installs Debian's).
+fn chromium() -> Option<&'static str> {
+    let found = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .into_iter()
+        .find(|p| std::path::Path::new(p).exists());
+    if found.is_none() {
+        assert!(
+            std::env::var("LIVINGSPACE_REQUIRE_DATA").as_deref() != Ok("1"),
+            "chromium is missing: apt-get install chromium"
+        );
+        eprintln!("skipping: no chromium (apt-get install chromium)");
+    }
+    found
+}
+
+#[test]
+fn the_viewer_page_shows_the_room_and_who_is_in_it() {
+    let Some(chrome) = chromium() else { return };
+    let demo = Proc::spawn(&[
+        "demo",
+        "--bots",
+        "2",
+        "--bind",
+        "127.0.0.1:0",
+        "--duration",
+        "30",
+    ]);
+    let line = demo.line_with("open http://", 20);
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap()
+        .to_string();
+    // --dump-dom runs the page in virtual time, which may run out before
+    // the WebSocket's real round trips: try a few times, each longer.
+    let mut dom = String::new();
+    for budget in [3000, 6000, 12_000, 24_000] {
+        let profile = tempfile::tempdir().unwrap();
+        let out = Command::new(chrome)
+            .args([
+                "--headless=new",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                &format!("--user-data-dir={}", profile.path().display()),
+                &format!("--virtual-time-budget={budget}"),
+                "--dump-dom",
+                &url,
+            ])
+            .output()
+            .unwrap();
+        dom = String::from_utf8_lossy(&out.stdout).into_owned();
+        if dom.contains("watching as viewer-") {
+            break;
+        }
+    }
+    // The page joined as a watcher, lists the members, shows the slide.
+    assert!(dom.contains("watching as viewer-"), "{dom}");
+    assert!(
+        dom.contains("<li>Ada</li>") && dom.contains("<li>Presenter</li>"),
+        "{dom}"
+    );
+    assert!(
+        dom.contains("Welcome to livingspace") || dom.contains("Using the board"),
+        "{dom}"
+    );
+}

@@ -122,6 +122,36 @@ impl Animator {
         self.members.get(&id).map(|m| &m.character)
     }
 
+    /// Every animated member's frame for watchers: pelvis, heading, the
+    /// joints relative to the pelvis in millimetres (`Part::ALL` order),
+    /// and a pointing beam (4 m long) if any.
+    #[must_use]
+    pub fn frame(&self) -> Vec<net::AvatarPose> {
+        use world::body::Part;
+        let mut out: Vec<net::AvatarPose> = self
+            .members
+            .iter()
+            .filter_map(|(id, m)| {
+                let (_, _, heading) = m.last?;
+                let w = m.character.world();
+                let root = w.pos(Part::Pelvis);
+                let mm = |v: Vec3| {
+                    let d = (v - root) * 1000.0;
+                    [d.x, d.y, d.z].map(|x| x.round().clamp(-32_000.0, 32_000.0) as i16)
+                };
+                Some(net::AvatarPose {
+                    id: *id,
+                    root,
+                    heading,
+                    joints_mm: Part::ALL.iter().map(|p| mm(w.pos(*p))).collect(),
+                    beam: m.character.beam().map(|(o, d)| [o, o + d * 4.0]),
+                })
+            })
+            .collect();
+        out.sort_by_key(|p| p.id);
+        out
+    }
+
     /// A member's latest pose.
     #[must_use]
     pub fn pose(&self, id: AvatarId) -> Option<&Pose> {

@@ -293,6 +293,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
         token: opts.token.clone(),
         encoding: Encoding::Binary,
         avatar: opts.avatar.clone(),
+        watch: false,
     });
     let mut bytes_sent = 0u64;
     let mut bytes_received = 0u64;
@@ -817,6 +818,8 @@ impl Client {
                 self.finish(format!("host closing: {}", c.reason), ctx);
             }
             ServerMsg::Outcome(o) => self.acts.resolve(&self.shared, o),
+            // Only watchers (the viewer page) ask for poses.
+            ServerMsg::Poses(_) => {}
             ServerMsg::Changed(a) => crate::acts::changed(&self.shared, a),
             ServerMsg::DroneEcho(e) => {
                 let _ = self.pilot.try_send(Echo(e));

@@ -37,6 +37,9 @@ pub struct HostConfig {
     pub reckoning: world::reckon::Policy,
     /// The zone's contents (`--world FILE`, else the conference room).
     pub room: world::objects::Room,
+    /// The viewer page served at `/` (the binary embeds it); `None` serves
+    /// a plain status page.
+    pub viewer_page: Option<&'static str>,
     pub session: SessionConfig,
     /// The zone's voice: distance law, speakers per mix.
     pub voice: VoiceConfig,
@@ -51,6 +54,7 @@ impl Default for HostConfig {
             capacity: 256,
             reckoning: world::reckon::Policy::default(),
             room: world::scene::conference_room(),
+            viewer_page: None,
             session: SessionConfig::default(),
             voice: VoiceConfig::default(),
         }
@@ -81,6 +85,7 @@ struct App {
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
     writers: Arc<()>,
+    page: Option<&'static str>,
 }
 
 /// A running host. Dropping it without [`Host::shutdown`] leaves the server
@@ -132,6 +137,7 @@ impl Host {
             arbiter: Arbiter::current(),
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
+            page: cfg.viewer_page,
         };
         let router = Router::new()
             .route("/", get(viewer_page))
@@ -297,6 +303,9 @@ async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Respon
 }
 
 async fn viewer_page(State(app): State<App>) -> Html<String> {
+    if let Some(page) = app.page {
+        return Html(page.to_string());
+    }
     let stats = app.zone.send(GetStats).await.unwrap_or_default();
     let mut members = String::new();
     for m in &stats.members {

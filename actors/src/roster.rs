@@ -193,6 +193,7 @@ mod tests {
             token: token.map(Into::into),
             encoding: Encoding::Binary,
             avatar: None,
+            watch: false,
         }
     }
 

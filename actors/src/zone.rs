@@ -186,6 +186,9 @@ pub fn restore(mut room: Room, store: &Store) -> Result<Room, crate::store::Stor
 /// viewers are streamed).
 const ANIMATE_EVERY: Duration = Duration::from_millis(33);
 
+/// How often watchers get everyone's pose.
+const POSES_EVERY: Duration = Duration::from_millis(50);
+
 /// How often each member hears where the host's drone of it stands.
 const ECHO_EVERY: Duration = Duration::from_secs(1);
 
@@ -203,6 +206,8 @@ pub struct Zone {
     default_body: Arc<world::body::Body>,
     room: Room,
     animator: crate::animation::Animator,
+    /// Members who asked for pose frames (the viewer page).
+    watchers: std::collections::BTreeSet<AvatarId>,
 }
 
 impl Zone {
@@ -213,6 +218,7 @@ impl Zone {
         Self {
             room,
             animator: crate::animation::Animator::default(),
+            watchers: std::collections::BTreeSet::new(),
             cfg,
             store: Some(store),
             roster,
@@ -227,6 +233,22 @@ impl Zone {
 
     fn now_s(&self) -> f64 {
         self.t0.elapsed().as_secs_f64()
+    }
+
+    /// Everyone's pose, to the watchers.
+    fn send_poses(&self) {
+        if self.watchers.is_empty() {
+            return;
+        }
+        let msg = Outbound::Msg(Arc::new(ServerMsg::Poses(net::PoseFrame {
+            time_ms: u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX),
+            avatars: self.animator.frame(),
+        })));
+        for id in &self.watchers {
+            if let Some(out) = self.roster.handle(*id) {
+                out.do_send(msg.clone());
+            }
+        }
     }
 
     /// A member as the rules see it: where its drone stands now, and the
@@ -321,6 +343,7 @@ impl Actor for Zone {
             let now = act.now_s();
             act.animator.tick(&act.drones, now);
         });
+        ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
     }
 }
 
@@ -370,6 +393,9 @@ impl Handler<Join> for Zone {
         };
         let members = self.roster.snapshot_except(id);
         self.animator.add(id, &body);
+        if msg.hello.watch {
+            self.watchers.insert(id);
+        }
         let member = self
             .roster
             .insert(id, name.clone(), hash.clone(), body, msg.out);
@@ -404,6 +430,7 @@ impl Handler<Leave> for Zone {
         }
         self.drones.remove(&msg.id);
         self.animator.remove(msg.id);
+        self.watchers.remove(&msg.id);
         if let Some(entry) = self.roster.remove(msg.id) {
             tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
             self.broadcast_except(

@@ -384,6 +384,7 @@ impl WireMessage for ServerMsg {
         "drone_echo",
         "outcome",
         "changed",
+        "poses",
     ];
 
     fn validate(&self) -> Result<(), DecodeError> {
@@ -402,7 +403,7 @@ impl WireMessage for ServerMsg {
             | ServerMsg::Error(_)
             | ServerMsg::Closing(_) => Ok(()),
             // The zone applies every rule before it sends these.
-            ServerMsg::Outcome(_) | ServerMsg::Changed(_) => Ok(()),
+            ServerMsg::Outcome(_) | ServerMsg::Changed(_) | ServerMsg::Poses(_) => Ok(()),
             ServerMsg::DroneEcho(e) => {
                 let p = e.pos_world;
                 if [p.x, p.y, p.z, e.heading].iter().all(|x| x.is_finite()) {

@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); the host refuses more with
@@ -108,6 +108,28 @@ pub enum ServerMsg {
     /// A shared object changed (or someone gestured): who did what, the
     /// object's new version, and the gesture their avatar plays.
     Changed(Applied),
+    /// Everyone's pose as the host animates it (to watchers only).
+    Poses(PoseFrame),
+}
+
+/// One frame of the host's animation of every member.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseFrame {
+    /// Host time, milliseconds.
+    pub time_ms: u64,
+    pub avatars: Vec<AvatarPose>,
+}
+
+/// A member's body in one frame: the pelvis in the world, and every joint
+/// relative to it in millimetres, in `world::body::Part::ALL` order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AvatarPose {
+    pub id: AvatarId,
+    pub root: glam::Vec3,
+    pub heading: f32,
+    pub joints_mm: Vec<[i16; 3]>,
+    /// A pointing beam: origin and end, world, metres.
+    pub beam: Option<[glam::Vec3; 2]>,
 }
 
 /// The host's drone of the receiver's own avatar at one instant, in the
@@ -133,6 +155,10 @@ pub struct Hello {
     /// host's default avatar. JSON: an array of byte values, or absent.
     #[serde(default)]
     pub avatar: Option<Vec<u8>>,
+    /// Stream everyone's animated pose ([`ServerMsg::Poses`], 20 a
+    /// second): what the viewer page draws.
+    #[serde(default)]
+    pub watch: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -182,6 +182,7 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                     token,
                     encoding,
                     avatar,
+                    watch: false,
                 })
             ),
         state().prop_map(ClientMsg::State),
@@ -312,6 +313,7 @@ fn kinds_match_variant_order_in_both_encodings() {
             token: None,
             encoding: Encoding::Json,
             avatar: None,
+            watch: false,
         }),
         ClientMsg::State(AvatarState::default()),
         ClientMsg::Ping(Ping { nonce: 1 }),
@@ -489,6 +491,7 @@ fn hello_version_is_read_from_any_hello() {
         token: None,
         encoding: Encoding::Binary,
         avatar: None,
+        watch: false,
     });
     for enc in [Encoding::Binary, Encoding::Json] {
         let f = encode(&hello, enc).unwrap();

@@ -214,5 +214,6 @@ pub fn hello(name: &str, encoding: Encoding) -> Hello {
         token: None,
         encoding,
         avatar: None,
+        watch: false,
     }
 }

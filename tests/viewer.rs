@@ -1,0 +1,67 @@
+//! The viewer's stream: a watcher gets everyone's pose as the host animates
+//! it, and the page is served.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use net::{ClientMsg, Encoding, ServerMsg};
+
+#[actix_rt::test]
+async fn a_watcher_gets_poses_of_everyone_standing_on_the_floor() {
+    let host = host().await;
+    let walker = walker(&host, "walker", 0.0).await;
+    let mut raw = Raw::connect(&host, Encoding::Json).await;
+    let mut hello = hello("viewer", Encoding::Json);
+    hello.watch = true;
+    raw.send(&ClientMsg::Hello(hello)).await;
+    let deadline = tokio::time::Instant::now() + SOON;
+    let pose = loop {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no pose frame of the walker"
+        );
+        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
+            && let Some(p) = f.avatars.iter().find(|a| a.id == walker.id())
+        {
+            break p.clone();
+        }
+    };
+    assert_eq!(pose.joints_mm.len(), world::body::Part::ALL.len());
+    // Joints are relative to the pelvis: the feet (ankles) near the floor,
+    // the head well above the pelvis.
+    let y = |i: usize| pose.root.y + f32::from(pose.joints_mm[i][1]) / 1000.0;
+    let ankle = world::body::Part::ALL
+        .iter()
+        .position(|p| *p == world::body::Part::LAnkle)
+        .unwrap();
+    let head = world::body::Part::ALL
+        .iter()
+        .position(|p| *p == world::body::Part::Head)
+        .unwrap();
+    assert!(y(ankle) < 0.2, "ankle at {}", y(ankle));
+    assert!(y(head) > 1.3, "head at {}", y(head));
+    // Frames keep coming, about 20 a second.
+    let t0 = tokio::time::Instant::now();
+    let mut n = 0;
+    while t0.elapsed() < Duration::from_secs(1) {
+        if let Recv::Msg(ServerMsg::Poses(_)) = raw.recv().await {
+            n += 1;
+        }
+    }
+    assert!((10..=30).contains(&n), "{n} frames in a second");
+}
+
+#[actix_rt::test]
+async fn members_that_do_not_watch_get_no_poses() {
+    let host = host().await;
+    let _walker = walker(&host, "walker", 0.0).await;
+    let mut raw = Raw::joined(&host, Encoding::Json, "plain").await;
+    let t0 = tokio::time::Instant::now();
+    while t0.elapsed() < Duration::from_millis(500) {
+        if let Recv::Msg(ServerMsg::Poses(_)) = raw.recv().await {
+            panic!("poses sent to a member that did not ask");
+        }
+    }
+}
