@@ -465,8 +465,8 @@ fn chromium() -> Option<&'static str> {
         .find(|p| std::path::Path::new(p).exists());
     if found.is_none() {
         assert!(
-            std::env::var("LIVINGSPACE_REQUIRE_DATA").as_deref() != Ok("1"),
-            "chromium is missing: apt-get install chromium"
+            std::env::var("LIVINGSPACE_REQUIRE_BROWSER").as_deref() != Ok("1"),
+            "chromium is missing (LIVINGSPACE_REQUIRE_BROWSER=1): apt-get install chromium"
         );
         eprintln!("skipping: no chromium (apt-get install chromium)");
     }
