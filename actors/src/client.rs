@@ -133,6 +133,21 @@ pub struct PeerReport {
     pub avatar: Option<String>,
 }
 
+impl PeerReport {
+    /// A member as first seen (in the welcome, or joining later).
+    fn seen(m: &net::Member) -> Self {
+        Self {
+            id: m.id,
+            name: m.name.clone(),
+            updates_received: 0,
+            last_position: m.state.map(|s| s.pos_world.to_array()),
+            present: true,
+            left: None,
+            avatar: m.avatar.clone(),
+        }
+    }
+}
+
 /// The report `join --report FILE` writes (docs/report.md).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Report {
@@ -339,20 +354,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let peers = welcome
         .members
         .iter()
-        .map(|m| {
-            (
-                m.id,
-                PeerReport {
-                    id: m.id,
-                    name: m.name.clone(),
-                    updates_received: 0,
-                    last_position: m.state.map(|s| s.pos_world.to_array()),
-                    present: true,
-                    left: None,
-                    avatar: m.avatar.clone(),
-                },
-            )
-        })
+        .map(|m| (m.id, PeerReport::seen(m)))
         .collect();
     let shared: Shared = Arc::new(Mutex::new(Tally {
         started: Instant::now(),
@@ -779,18 +781,7 @@ impl Client {
                 }
             }
             ServerMsg::MemberJoined(m) => {
-                tally(&self.shared).peers.insert(
-                    m.id,
-                    PeerReport {
-                        id: m.id,
-                        name: m.name.clone(),
-                        updates_received: 0,
-                        last_position: m.state.map(|s| s.pos_world.to_array()),
-                        present: true,
-                        left: None,
-                        avatar: m.avatar.clone(),
-                    },
-                );
+                tally(&self.shared).peers.insert(m.id, PeerReport::seen(&m));
                 let _ = self.events.send(ClientEvent::MemberJoined {
                     id: m.id,
                     name: m.name,
