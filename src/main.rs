@@ -68,12 +68,8 @@ struct ReckonArgs {
     /// all, or one of hold, fpw, rpw, rvw, circle, ours.
     #[arg(long, default_value = "all")]
     model: String,
-    #[arg(long, default_value_t = 0.05)]
-    pos_threshold: f32,
-    #[arg(long, default_value_t = 3.0)]
-    deg_threshold: f32,
-    #[arg(long, default_value_t = 5.0)]
-    heartbeat: f32,
+    #[command(flatten)]
+    reckoning: ReckoningArgs,
     /// One-way latency of the simulated link, ms.
     #[arg(long, default_value_t = 0.0)]
     latency_ms: f64,
@@ -122,6 +118,13 @@ struct HostArgs {
     /// Drop a participant heard from for this many seconds.
     #[arg(long, default_value_t = 5.0)]
     heartbeat_timeout: f64,
+    #[command(flatten)]
+    reckoning: ReckoningArgs,
+}
+
+/// A zone's dead-reckoning policy, for `host` and for `reckon`.
+#[derive(Args)]
+struct ReckoningArgs {
     /// Dead reckoning: position drift that makes a pilot send, metres.
     #[arg(long, default_value_t = 0.05)]
     pos_threshold: f32,
@@ -224,21 +227,23 @@ fn parse_start(s: &str) -> Result<Viewpoint, String> {
     }
 }
 
-fn reckon_policy(pos: f32, deg: f32, heartbeat: f32) -> Result<Policy> {
-    for (v, what) in [
-        (pos, "--pos-threshold"),
-        (deg, "--deg-threshold"),
-        (heartbeat, "--heartbeat"),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            bail!("{what} must be a positive number, not {v}");
+impl ReckoningArgs {
+    fn policy(&self) -> Result<Policy> {
+        for (v, what) in [
+            (self.pos_threshold, "--pos-threshold"),
+            (self.deg_threshold, "--deg-threshold"),
+            (self.heartbeat, "--heartbeat"),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{what} must be a positive number, not {v}");
+            }
         }
+        Ok(Policy {
+            pos_threshold_m: self.pos_threshold,
+            deg_threshold: self.deg_threshold,
+            heartbeat_s: self.heartbeat,
+        })
     }
-    Ok(Policy {
-        pos_threshold_m: pos,
-        deg_threshold: deg,
-        heartbeat_s: heartbeat,
-    })
 }
 
 fn seconds(s: f64, what: &str) -> Result<Duration> {
@@ -354,7 +359,7 @@ async fn host(a: HostArgs) -> Result<()> {
     if a.capacity == 0 {
         bail!("--capacity must be at least 1");
     }
-    let reckoning = reckon_policy(a.pos_threshold, a.deg_threshold, a.heartbeat)?;
+    let reckoning = a.reckoning.policy()?;
     let room = match &a.world {
         Some(path) => {
             world::scene::load(path).map_err(|e| anyhow::anyhow!("bad world file: {e}"))?
@@ -649,7 +654,7 @@ async fn present(acts: actors::acts::Acts) {
 fn reckon(a: &ReckonArgs) -> Result<()> {
     use world::reckon::Model;
     use world::reckon::sim::{Link, Trajectory, simulate};
-    let policy = reckon_policy(a.pos_threshold, a.deg_threshold, a.heartbeat)?;
+    let policy = a.reckoning.policy()?;
     if !(0.0..=1.0).contains(&a.loss) || a.latency_ms < 0.0 || a.jitter_ms < 0.0 {
         bail!("--loss must lie in 0..1 and --latency-ms, --jitter-ms must not be negative");
     }

@@ -9,6 +9,15 @@ fn run(traj: &Trajectory, model: Model, link: Link) -> Metrics {
     simulate(traj, model, Policy::default(), link, &actors::wire_len)
 }
 
+/// The DIS model that sends fewest updates on `traj`, with no latency.
+fn best_dis(traj: &Trajectory) -> Metrics {
+    Model::DIS
+        .iter()
+        .map(|m| run(traj, *m, Link::default()))
+        .min_by(|a, b| a.updates_per_s.total_cmp(&b.updates_per_s))
+        .expect("there are DIS models")
+}
+
 fn synthetic(spec: &str) -> Trajectory {
     Trajectory::synthetic(spec).unwrap()
 }
@@ -50,11 +59,7 @@ fn stop_and_start_each_send_within_one_sample() {
 fn on_a_swaying_walk_ours_sends_under_half_of_the_best_dis_model() {
     let traj = synthetic("walk:1.3");
     let ours = run(&traj, Model::Ours, Link::default());
-    let best = Model::DIS
-        .iter()
-        .map(|m| run(&traj, *m, Link::default()))
-        .min_by(|a, b| a.updates_per_s.total_cmp(&b.updates_per_s))
-        .unwrap();
+    let best = best_dis(&traj);
     println!(
         "ours {:.2}/s {:.0} B/s, best DIS ({}) {:.2}/s {:.0} B/s",
         ours.updates_per_s, ours.bytes_per_s, best.model, best.updates_per_s, best.bytes_per_s
@@ -118,11 +123,7 @@ fn clip_table() -> Option<Vec<(String, Metrics, Metrics)>> {
         let clip = world::bvh::Clip::load(&f, world::bvh::Units::Auto).unwrap();
         let traj = Trajectory::from_clip(&clip, 60.0);
         let ours = run(&traj, Model::Ours, Link::default());
-        let best = Model::DIS
-            .iter()
-            .map(|m| run(&traj, *m, Link::default()))
-            .min_by(|a, b| a.updates_per_s.total_cmp(&b.updates_per_s))
-            .unwrap();
+        let best = best_dis(&traj);
         let name = f.file_name().unwrap().to_string_lossy().into_owned();
         println!(
             "{name:45} ours {:5.2}/s {:5.0} B/s pos95 {:.3} head95 {:5.2} | best DIS {} {:5.2}/s {:5.0} B/s | ratio {:.2} / {:.2}",
