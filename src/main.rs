@@ -360,11 +360,14 @@ async fn host(a: HostArgs) -> Result<()> {
         bail!("--capacity must be at least 1");
     }
     let reckoning = a.reckoning.policy()?;
-    let room = match &a.world {
+    let zone = match &a.world {
         Some(path) => {
-            world::scene::load(path).map_err(|e| anyhow::anyhow!("bad world file: {e}"))?
+            world::scene::load_world(path).map_err(|e| anyhow::anyhow!("bad world file: {e}"))?
         }
-        None => world::scene::conference_room(),
+        None => world::scene::World {
+            room: world::scene::conference_room(),
+            interest: world::interest::Interest::default(),
+        },
     };
     let data = match a.data {
         Some(p) if p.as_os_str() == "memory" => None,
@@ -380,7 +383,8 @@ async fn host(a: HostArgs) -> Result<()> {
         data,
         capacity: a.capacity,
         reckoning,
-        room,
+        room: zone.room,
+        interest: zone.interest,
         viewer_page: Some(VIEWER_PAGE),
         session,
         ..HostConfig::default()

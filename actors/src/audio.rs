@@ -95,6 +95,9 @@ pub struct AudioStats {
     /// (median and 99th percentile, microseconds, over the last 3000).
     pub latency_p50_us: u64,
     pub latency_p99_us: u64,
+    /// Ticks that missed their frame: began more than a frame after it was
+    /// due, took longer than a frame, or were skipped to catch up.
+    pub overruns: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
@@ -156,6 +159,7 @@ impl Audio {
     fn catch_up(&mut self) {
         let due = self.now_us() / FRAME_US;
         if due > self.stats.ticks + 5 {
+            self.stats.overruns += due - 1 - self.stats.ticks;
             self.stats.ticks = due - 1;
         }
         while self.stats.ticks < due {
@@ -165,6 +169,7 @@ impl Audio {
 
     fn tick(&mut self) {
         let started = Instant::now();
+        let started_us = self.now_us();
         // The frame's own time, for where everyone stands.
         let now = (self.stats.ticks + 1) * FRAME_US;
         let outs = &self.outs;
@@ -184,6 +189,11 @@ impl Audio {
             out.do_send(VoiceOut(Arc::new(bytes)));
         });
         self.stats.ticks += 1;
+        // A tick is due once the wall clock reaches its frame's time.
+        let late_us = started_us.saturating_sub(now);
+        if late_us > FRAME_US || started.elapsed() > Duration::from_micros(FRAME_US) {
+            self.stats.overruns += 1;
+        }
         self.served.0 = self.served.0.max(t.listeners_served);
         self.served.1 = self.served.1.max(t.talkers);
         self.tick_us

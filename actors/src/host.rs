@@ -37,6 +37,8 @@ pub struct HostConfig {
     pub reckoning: world::reckon::Policy,
     /// The zone's contents (`--world FILE`, else the conference room).
     pub room: world::objects::Room,
+    /// Who hears of whom (the world file's `[interest]`).
+    pub interest: world::interest::Interest,
     /// The viewer page served at `/` (the binary embeds it); `None` serves
     /// a plain status page.
     pub viewer_page: Option<&'static str>,
@@ -54,6 +56,7 @@ impl Default for HostConfig {
             capacity: 256,
             reckoning: world::reckon::Policy::default(),
             room: world::scene::conference_room(),
+            interest: world::interest::Interest::default(),
             viewer_page: None,
             session: SessionConfig::default(),
             voice: VoiceConfig::default(),
@@ -125,6 +128,7 @@ impl Host {
                 max_message_bytes: u32::try_from(s.limits.max_message_bytes).unwrap_or(u32::MAX),
                 reckoning: cfg.reckoning,
                 room,
+                interest: cfg.interest,
             },
             store,
         )
@@ -143,6 +147,7 @@ impl Host {
             .route("/", get(viewer_page))
             .route("/ws", get(ws_upgrade))
             .route("/avatars/{hash}", get(avatar_file))
+            .route("/stats", get(stats_json))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
         let server = tokio::spawn(async move {
@@ -191,6 +196,11 @@ impl Host {
     /// The voice mixer's counters.
     pub async fn audio_stats(&self) -> Result<AudioStats, HostError> {
         Ok(self.audio.send(GetAudioStats).await?)
+    }
+
+    /// What `GET /stats` answers.
+    pub async fn host_stats(&self) -> Result<HostStats, HostError> {
+        HostStats::gather(&self.zone, &self.audio).await
     }
 
     pub async fn stats(&self) -> Result<ZoneStats, HostError> {
@@ -273,6 +283,67 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
         ctx.add_stream(stream);
         Session::new(zone, session, tx, peer).with_audio(audio)
     });
+}
+
+/// What `GET /stats` answers (JSON): counters and the host process's own
+/// CPU time and memory, for `livingspace load` and status checks.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HostStats {
+    pub pid: u32,
+    /// `None` where `/proc` cannot be read (not Linux).
+    pub usage: Option<crate::procstat::Usage>,
+    pub members: usize,
+    pub joins: u64,
+    /// Avatar states sent to members (after interest management).
+    pub states_relayed: u64,
+    pub voice: VoiceCounters,
+}
+
+/// The mixer's counters, as `/stats` reports them.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VoiceCounters {
+    pub ticks: u64,
+    pub overruns: u64,
+    pub frames_in: u64,
+    pub frames_out: u64,
+    /// Server-added latency over the latest 3000 packets, microseconds.
+    pub latency_p50_us: u64,
+    pub latency_p99_us: u64,
+}
+
+impl HostStats {
+    async fn gather(zone: &Addr<Zone>, audio: &Addr<Audio>) -> Result<Self, HostError> {
+        let z = zone.send(GetStats).await?;
+        let a = audio.send(GetAudioStats).await?;
+        let pid = std::process::id();
+        Ok(HostStats {
+            pid,
+            usage: crate::procstat::usage(pid).ok(),
+            members: z.members.len(),
+            joins: z.joins,
+            states_relayed: z.states_relayed,
+            voice: VoiceCounters {
+                ticks: a.ticks,
+                overruns: a.overruns,
+                frames_in: a.frames_in,
+                frames_out: a.frames_out,
+                latency_p50_us: a.latency_p50_us,
+                latency_p99_us: a.latency_p99_us,
+            },
+        })
+    }
+}
+
+/// `GET /stats`: [`HostStats`] as JSON.
+async fn stats_json(State(app): State<App>) -> Response {
+    match HostStats::gather(&app.zone, &app.audio).await {
+        Ok(s) => (
+            [(header::CONTENT_TYPE, "application/json")],
+            serde_json::to_string(&s).unwrap_or_default(),
+        )
+            .into_response(),
+        Err(e) => (StatusCode::SERVICE_UNAVAILABLE, format!("{e}\n")).into_response(),
+    }
 }
 
 /// `GET /avatars/HASH`: an avatar file the zone accepted, by content hash.

@@ -10,6 +10,7 @@ pub mod avatars;
 pub mod client;
 pub mod host;
 pub mod pilot;
+pub mod procstat;
 pub mod roster;
 pub mod session;
 pub mod store;
@@ -20,7 +21,7 @@ pub use client::{
     ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, SpeakerShare,
     VoiceReport, join,
 };
-pub use host::{Host, HostConfig, HostError};
+pub use host::{Host, HostConfig, HostError, HostStats};
 pub use session::SessionConfig;
 
 /// The wire size of one avatar update as a native client sends it (binary

@@ -129,6 +129,12 @@ impl<H> Roster<H> {
         }
     }
 
+    /// A member's latest state.
+    #[must_use]
+    pub fn state(&self, id: AvatarId) -> Option<AvatarState> {
+        self.members.get(&id)?.state
+    }
+
     /// Everyone but `id`, with names and latest states (a welcome's snapshot).
     #[must_use]
     pub fn snapshot_except(&self, id: AvatarId) -> Vec<Member> {

@@ -5,7 +5,9 @@
 //! each member's state to the others. It also runs a drone of every member
 //! (dead reckoning, `world::reckon`), the host's view of where each avatar
 //! is between updates, and once a second tells each member where its own
-//! drone stands, so a pilot can measure what the others see. Members are reached only through
+//! drone stands, so a pilot can measure what the others see. States are
+//! relayed by interest ([`world::interest`]): everything of near avatars,
+//! less of far ones, nothing beyond the zone's radius. Members are reached only through
 //! `Recipient<Outbound>`, so a member need not be a local session (the
 //! cluster issue relies on this).
 
@@ -18,6 +20,7 @@ use net::{
     Closing, DroneEcho, LeaveReason, Member, MemberLeft, PROTOCOL_VERSION, PeerState, Reject,
     RejectReason, ServerMsg, Welcome,
 };
+use world::interest::{Interest, Relay};
 use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
 use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
@@ -159,6 +162,8 @@ pub struct ZoneConfig {
     /// The zone's contents, with the stored changes already replayed
     /// ([`restore`]).
     pub room: Room,
+    /// Who hears of whom, and how often.
+    pub interest: Interest,
 }
 
 /// The room `world` describes, with every change the store holds replayed
@@ -189,6 +194,10 @@ const ANIMATE_EVERY: Duration = Duration::from_millis(33);
 /// How often watchers get everyone's pose.
 const POSES_EVERY: Duration = Duration::from_millis(50);
 
+/// How often the relay looks at where everyone stands: who came into
+/// someone's range, whose held-back state is due.
+const INTEREST_EVERY: Duration = Duration::from_millis(250);
+
 /// How often each member hears where the host's drone of it stands.
 const ECHO_EVERY: Duration = Duration::from_secs(1);
 
@@ -208,6 +217,7 @@ pub struct Zone {
     animator: crate::animation::Animator,
     /// Members who asked for pose frames (the viewer page).
     watchers: std::collections::BTreeSet<AvatarId>,
+    relay: Relay,
 }
 
 impl Zone {
@@ -216,6 +226,7 @@ impl Zone {
         let roster = Roster::new(cfg.capacity, cfg.token.clone());
         let room = cfg.room.clone();
         Self {
+            relay: Relay::new(cfg.interest),
             room,
             animator: crate::animation::Animator::default(),
             watchers: std::collections::BTreeSet::new(),
@@ -235,19 +246,51 @@ impl Zone {
         self.t0.elapsed().as_secs_f64()
     }
 
-    /// Everyone's pose, to the watchers.
+    /// Everyone's pose, to the watchers: each gets the avatars it hears of
+    /// (everyone, until it has a place of its own).
     fn send_poses(&self) {
         if self.watchers.is_empty() {
             return;
         }
-        let msg = Outbound::Msg(Arc::new(ServerMsg::Poses(net::PoseFrame {
-            time_ms: u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX),
-            avatars: self.animator.frame(),
-        })));
+        let time_ms = u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX);
+        let avatars = self.animator.frame();
         for id in &self.watchers {
-            if let Some(out) = self.roster.handle(*id) {
-                out.do_send(msg.clone());
-            }
+            let Some(out) = self.roster.handle(*id) else {
+                continue;
+            };
+            let avatars = avatars
+                .iter()
+                .filter(|a| self.relay.hears(*id, a.id))
+                .cloned()
+                .collect();
+            out.do_send(Outbound::Msg(Arc::new(ServerMsg::Poses(net::PoseFrame {
+                time_ms,
+                avatars,
+            }))));
+        }
+    }
+
+    /// The relay's periodic pass: held-back states now due, and the latest
+    /// state of every avatar that came into someone's range.
+    fn interest_tick(&mut self) {
+        let now = self.now_s();
+        let positions: Vec<(AvatarId, glam::Vec3)> = self
+            .drones
+            .iter()
+            .filter_map(|(id, d)| Some((*id, d.pose(now)?.0)))
+            .collect();
+        let due = self.relay.tick(now, positions);
+        let mut msgs: HashMap<AvatarId, Outbound> = HashMap::new();
+        for (to, about) in due {
+            let (Some(out), Some(state)) = (self.roster.handle(to), self.roster.state(about))
+            else {
+                continue;
+            };
+            let msg = msgs.entry(about).or_insert_with(|| {
+                Outbound::Msg(Arc::new(ServerMsg::State(PeerState { id: about, state })))
+            });
+            out.do_send(msg.clone());
+            self.states_relayed += 1;
         }
     }
 
@@ -344,6 +387,7 @@ impl Actor for Zone {
             act.animator.tick(&act.drones, now);
         });
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
+        ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
     }
 }
 
@@ -393,6 +437,7 @@ impl Handler<Join> for Zone {
         };
         let members = self.roster.snapshot_except(id);
         self.animator.add(id, &body);
+        self.relay.join(id);
         if msg.hello.watch {
             self.watchers.insert(id);
         }
@@ -431,6 +476,7 @@ impl Handler<Leave> for Zone {
         self.drones.remove(&msg.id);
         self.animator.remove(msg.id);
         self.watchers.remove(&msg.id);
+        self.relay.leave(msg.id);
         if let Some(entry) = self.roster.remove(msg.id) {
             tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
             self.broadcast_except(
@@ -447,7 +493,8 @@ impl Handler<Leave> for Zone {
 impl Handler<UpdateState> for Zone {
     type Result = ();
 
-    /// Keeps the latest state for late joiners and relays it to the others.
+    /// Keeps the latest state for late joiners and relays it to those
+    /// whose interest it meets now (the relay holds it back for the rest).
     fn handle(&mut self, msg: UpdateState, _ctx: &mut Self::Context) {
         if self.roster.update(msg.id, msg.state) {
             let now = self.now_s();
@@ -455,13 +502,17 @@ impl Handler<UpdateState> for Zone {
                 .entry(msg.id)
                 .or_insert_with(|| Drone::new(Model::Ours))
                 .receive(msg.state, now);
-            self.states_relayed += self.broadcast_except(
-                msg.id,
-                ServerMsg::State(PeerState {
-                    id: msg.id,
-                    state: msg.state,
-                }),
-            );
+            let to = self.relay.update(msg.id, &msg.state, now);
+            let out = Outbound::Msg(Arc::new(ServerMsg::State(PeerState {
+                id: msg.id,
+                state: msg.state,
+            })));
+            for id in to {
+                if let Some(h) = self.roster.handle(id) {
+                    h.do_send(out.clone());
+                    self.states_relayed += 1;
+                }
+            }
         }
     }
 }

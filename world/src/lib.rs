@@ -13,6 +13,7 @@ pub mod bvh;
 pub mod drive;
 pub mod hanim;
 pub mod ik;
+pub mod interest;
 pub mod objects;
 pub mod reckon;
 pub mod sample;

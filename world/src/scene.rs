@@ -15,6 +15,8 @@
 //!                     # ranges = { next = 6.0, prev = 6.0, clear = 2.0 } (per button)
 //! [[slideboard.slide]]# title, bullets = [...], image
 //! [[button]]          # id, position, normal, range, label
+//! [interest]          # near_m, radius_m, far_interval_s: who hears of whom
+//!                     # and how often (crate::interest)
 //! ```
 
 use std::collections::BTreeMap;
@@ -24,6 +26,7 @@ use glam::{Quat, Vec2, Vec3};
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::interest::Interest;
 use crate::objects::chair::Chair;
 use crate::objects::room::{Bounds, Button, Room, Table};
 use crate::objects::slideboard::{Slide, Slideboard};
@@ -54,6 +57,23 @@ struct FileRoom {
     slideboard: Vec<FileBoard>,
     #[serde(default)]
     button: Vec<FileButton>,
+    #[serde(default)]
+    interest: Option<FileInterest>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileInterest {
+    near_m: Option<f32>,
+    radius_m: Option<f32>,
+    far_interval_s: Option<f32>,
+}
+
+/// A world file's zone: its contents, and the zone's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    pub room: Room,
+    pub interest: Interest,
 }
 
 #[derive(Deserialize)]
@@ -166,6 +186,11 @@ fn line_of(text: &str, span: Range<usize>) -> usize {
 
 /// Parses a world file's text; `file` names it in errors.
 pub fn parse(text: &str, file: &str) -> Result<Room, SceneError> {
+    parse_world(text, file).map(|w| w.room)
+}
+
+/// Parses a world file's text, the zone's settings included.
+pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
     let raw: FileRoom = toml::from_str(text).map_err(|e| SceneError {
         file: file.to_string(),
         line: e.span().map(|s| line_of(text, s)),
@@ -235,6 +260,22 @@ pub fn parse(text: &str, file: &str) -> Result<Room, SceneError> {
         Ok(v)
     };
     let yaw = |deg: f32| Quat::from_rotation_y(deg.to_radians());
+    let interest = match &raw.interest {
+        None => Interest::default(),
+        Some(f) => {
+            let d = Interest::default();
+            let i = Interest {
+                near_m: f.near_m.unwrap_or(d.near_m),
+                radius_m: f
+                    .radius_m
+                    .unwrap_or(d.radius_m.max(f.near_m.unwrap_or(0.0))),
+                far_interval_s: f.far_interval_s.unwrap_or(d.far_interval_s),
+            };
+            i.check()
+                .map_err(|why| err(None, format!("[interest]: {why}")))?;
+            i
+        }
+    };
 
     let mut room = Room {
         name: raw.name,
@@ -365,18 +406,23 @@ pub fn parse(text: &str, file: &str) -> Result<Room, SceneError> {
             },
         );
     }
-    Ok(room)
+    Ok(World { room, interest })
 }
 
 /// Reads a world file.
 pub fn load(path: &std::path::Path) -> Result<Room, SceneError> {
+    load_world(path).map(|w| w.room)
+}
+
+/// Reads a world file, the zone's settings included.
+pub fn load_world(path: &std::path::Path) -> Result<World, SceneError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| SceneError {
         file: file.clone(),
         line: None,
         message: format!("cannot read it: {e}"),
     })?;
-    parse(&text, &file)
+    parse_world(&text, &file)
 }
 
 /// The built-in conference room.

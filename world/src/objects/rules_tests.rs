@@ -305,3 +305,32 @@ title = "Hello"
     let e = parse(&text.replace("clear = 1.5", "shout = 1.5"), "small.toml").unwrap_err();
     assert!(e.to_string().contains("not 'shout'"), "{e}");
 }
+
+#[test]
+fn world_files_set_the_zones_interest() {
+    use crate::interest::Interest;
+    use crate::scene::parse_world;
+    let w = parse_world("name = \"x\"\n", "x.toml").unwrap();
+    assert_eq!(w.interest, Interest::default());
+    let w = parse_world(
+        "name = \"x\"\n[interest]\nnear_m = 5\nradius_m = 25\n",
+        "x.toml",
+    )
+    .unwrap();
+    assert_eq!((w.interest.near_m, w.interest.radius_m), (5.0, 25.0));
+    assert_eq!(
+        w.interest.far_interval_s,
+        Interest::default().far_interval_s
+    );
+    // A near band wider than the default radius widens the radius with it.
+    let w = parse_world("name = \"x\"\n[interest]\nnear_m = 60\n", "x.toml").unwrap();
+    assert_eq!(w.interest.radius_m, 60.0);
+    let e = parse_world(
+        "name = \"x\"\n[interest]\nnear_m = 10\nradius_m = 5\n",
+        "x.toml",
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("[interest]: radius_m"), "{e}");
+    let e = parse_world("name = \"x\"\n[interest]\nfar = 1\n", "x.toml").unwrap_err();
+    assert!(e.to_string().contains("unknown field `far`"), "{e}");
+}
