@@ -11,4 +11,6 @@ pub use room::{Actor, Applied, Change, Expression, Gesture, Intent, Refusal, Roo
 pub use slideboard::{Slide, Slideboard, Stroke};
 
 #[cfg(test)]
+mod rules_props;
+#[cfg(test)]
 mod rules_tests;
