@@ -88,6 +88,17 @@ impl Animator {
         }
     }
 
+    /// Turns a member's head: yaw left and pitch up, degrees (within ±80°).
+    pub fn look(&mut self, id: AvatarId, yaw_deg: f32, pitch_deg: f32) {
+        if let Some(m) = self.members.get_mut(&id)
+            && let Err(e) = m
+                .character
+                .look(yaw_deg.to_radians(), pitch_deg.to_radians())
+        {
+            tracing::debug!(id, error = %e, "look not played");
+        }
+    }
+
     /// Advances every character to local time `now_s`, carried by its
     /// drone.
     pub fn tick(&mut self, drones: &HashMap<AvatarId, Drone>, now_s: f64) {

@@ -21,10 +21,11 @@ use net::{
 };
 use tokio::sync::mpsc;
 use world::AvatarId;
+use world::steer::Steer;
 
 use crate::audio::{Audio, Forget, Listen, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
-use crate::zone::{Admissible, ApplyIntent, Join, Leave, Outbound, Rtt, UpdateState, Zone};
+use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {
@@ -36,6 +37,13 @@ pub mod close_code {
     /// Private range: hello refused (the reject message says why).
     pub const REJECTED: u16 = 4001;
 }
+
+/// How often the host samples a pilot it runs from input (60 Hz, as a
+/// native pilot samples its driver).
+const STEER_EVERY: Duration = Duration::from_micros(16_667);
+
+/// A head turn smaller than this (degrees) is not worth a look gesture.
+const LOOK_STEP_DEG: f32 = 1.0;
 
 /// How long a closing session waits for the peer's answering close.
 const CLOSE_GRACE: Duration = Duration::from_secs(1);
@@ -89,6 +97,19 @@ pub struct Session {
     ping_sent: Option<(u64, Instant)>,
     /// The host's mixer, when voice is on.
     audio: Option<Addr<Audio>>,
+    /// Where a participant steering by input starts, the room's bounds and
+    /// the zone's policy (from the welcome).
+    steer_from: Option<(
+        world::Viewpoint,
+        world::objects::room::Bounds,
+        world::reckon::Policy,
+    )>,
+    /// The pilot the host runs for this participant, once it sends input.
+    steer: Option<Steer>,
+    /// The steered pilot's clock starts here.
+    steer_t0: Instant,
+    /// The head look last handed to the zone, degrees.
+    look: (f32, f32),
 }
 
 impl Session {
@@ -113,6 +134,58 @@ impl Session {
             nonce: 0,
             ping_sent: None,
             audio: None,
+            steer_from: None,
+            steer: None,
+            steer_t0: Instant::now(),
+            look: (0.0, 0.0),
+        }
+    }
+
+    /// A pilot update, native or the host's own: to the mixer (where the
+    /// voice comes from) and the zone (everyone's drones).
+    fn publish(&self, id: AvatarId, state: world::AvatarState) {
+        if let Some(audio) = &self.audio {
+            audio.do_send(Pose { id, state });
+        }
+        self.zone.do_send(UpdateState { id, state });
+    }
+
+    fn steer_time_us(&self) -> u64 {
+        u64::try_from(self.steer_t0.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+
+    /// Input from a participant whose pilot the host runs: the first one
+    /// places the avatar and starts sampling; each one moves the pilot on
+    /// with the keys it held and tells the drones of the new keys at once.
+    fn on_input(&mut self, id: AvatarId, input: net::InputMsg, ctx: &mut Context<Self>) {
+        if self.steer.is_none() {
+            let Some((start, bounds, policy)) = self.steer_from else {
+                return;
+            };
+            self.steer_t0 = Instant::now();
+            self.steer = Some(Steer::new(start, Some(&bounds), policy, 0));
+            ctx.run_interval(STEER_EVERY, move |act, _| {
+                let t = act.steer_time_us();
+                if let Some(u) = act.steer.as_mut().and_then(|s| s.advance(t)) {
+                    act.publish(id, u.state);
+                }
+            });
+        }
+        let t = self.steer_time_us();
+        if let Some(u) = self.steer.as_mut().and_then(|s| s.input(t, input.keys)) {
+            self.publish(id, u.state);
+        }
+        if let Some((yaw, pitch)) = world::steer::look(input.look_yaw_deg, input.look_pitch_deg)
+            && ((yaw - self.look.0).abs() >= LOOK_STEP_DEG
+                || (pitch - self.look.1).abs() >= LOOK_STEP_DEG
+                || ((yaw, pitch) == (0.0, 0.0) && self.look != (0.0, 0.0)))
+        {
+            self.look = (yaw, pitch);
+            self.zone.do_send(Look {
+                id,
+                yaw_deg: yaw,
+                pitch_deg: pitch,
+            });
         }
     }
 
@@ -318,6 +391,11 @@ impl Session {
                 .map(move |res: Result<_, Reject>, act, ctx| match res {
                     Ok(welcome) => {
                         act.phase = Phase::Joined(welcome.you);
+                        act.steer_from = Some((
+                            world::steer::spawn_point(&welcome.room, welcome.you),
+                            welcome.room.bounds,
+                            welcome.reckoning,
+                        ));
                         if let Some(audio) = &act.audio {
                             audio.do_send(Listen {
                                 id: welcome.you,
@@ -353,12 +431,16 @@ impl Session {
                 enc,
                 ctx,
             ),
-            Ok(ClientMsg::State(state)) => {
-                if let Some(audio) = &self.audio {
-                    audio.do_send(Pose { id, state });
-                }
-                self.zone.do_send(UpdateState { id, state });
-            }
+            Ok(ClientMsg::State(_)) if self.steer.is_some() => self.reply_error(
+                ErrorCode::BadValue,
+                "this session steers its avatar with input messages, and the host runs its pilot: \
+                 send input or states, not both"
+                    .into(),
+                enc,
+                ctx,
+            ),
+            Ok(ClientMsg::State(state)) => self.publish(id, state),
+            Ok(ClientMsg::Input(input)) => self.on_input(id, input, ctx),
             Ok(ClientMsg::Intent(msg)) => self.zone.do_send(ApplyIntent { id, msg }),
             Ok(ClientMsg::Ping(p)) => self.send(&ServerMsg::Pong(Pong { nonce: p.nonce }), enc),
             Ok(ClientMsg::Pong(p)) => {
@@ -390,6 +472,7 @@ fn kind_of(msg: &ClientMsg) -> &'static str {
         ClientMsg::Pong(_) => 3,
         ClientMsg::Leave(_) => 4,
         ClientMsg::Intent(_) => 5,
+        ClientMsg::Input(_) => 6,
     };
     ClientMsg::KINDS[i]
 }

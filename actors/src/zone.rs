@@ -82,6 +82,16 @@ pub struct ApplyIntent {
     pub msg: net::IntentMsg,
 }
 
+/// Where a member steered by the host looks (its input's head angles,
+/// clamped), for the host's animation of it.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Look {
+    pub id: AvatarId,
+    pub yaw_deg: f32,
+    pub pitch_deg: f32,
+}
+
 /// A member is gone.
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
@@ -544,6 +554,16 @@ impl Handler<ApplyIntent> for Zone {
                 },
             ))));
         }
+    }
+}
+
+impl Handler<Look> for Zone {
+    type Result = ();
+
+    /// Turns the member's head in the host's animation (the viewers see
+    /// it); not a shared change, so nobody is told.
+    fn handle(&mut self, msg: Look, _ctx: &mut Self::Context) {
+        self.animator.look(msg.id, msg.yaw_deg, msg.pitch_deg);
     }
 }
 

@@ -355,12 +355,32 @@ fn check_state(state: &world::AvatarState) -> Result<(), DecodeError> {
     Ok(())
 }
 
+fn check_input(input: &crate::proto::InputMsg) -> Result<(), DecodeError> {
+    for (field, x) in [
+        ("look_yaw_deg", input.look_yaw_deg),
+        ("look_pitch_deg", input.look_pitch_deg),
+    ] {
+        if !x.is_finite() {
+            return Err(DecodeError::NonFinite { field });
+        }
+        if x.abs() > 360.0 {
+            return Err(DecodeError::BadValue {
+                field,
+                why: format!("{x}° is more than a turn; send degrees from straight ahead"),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl WireMessage for ClientMsg {
-    const KINDS: &'static [&'static str] = &["hello", "state", "ping", "pong", "leave", "intent"];
+    const KINDS: &'static [&'static str] =
+        &["hello", "state", "ping", "pong", "leave", "intent", "input"];
 
     fn validate(&self) -> Result<(), DecodeError> {
         match self {
             ClientMsg::State(state) => check_state(state),
+            ClientMsg::Input(i) => check_input(i),
             ClientMsg::Hello(_)
             | ClientMsg::Ping(_)
             | ClientMsg::Pong(_)

@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); the host refuses more with
@@ -56,6 +56,24 @@ pub enum ClientMsg {
     Leave(Leave),
     /// Asks the zone to act on a shared object (or to show a gesture).
     Intent(IntentMsg),
+    /// The keys held and where the head looks, for a participant whose
+    /// pilot the host runs (the browser page): sent whenever they change.
+    /// The first one places the avatar; a session that steers this way
+    /// sends no [`ClientMsg::State`].
+    Input(InputMsg),
+}
+
+/// A participant's input, as it stands now (not a change).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct InputMsg {
+    #[serde(default)]
+    pub keys: world::steer::Keys,
+    /// Head yaw (positive looks left) and pitch (positive looks up),
+    /// degrees from straight ahead; the host clamps them to ±80°.
+    #[serde(default)]
+    pub look_yaw_deg: f32,
+    #[serde(default)]
+    pub look_pitch_deg: f32,
 }
 
 /// An intent, numbered by the sender so it can match the outcome.

@@ -191,6 +191,21 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
         text().prop_map(|reason| ClientMsg::Leave(Leave { reason })),
         (any::<u32>(), intent())
             .prop_map(|(seq, intent)| ClientMsg::Intent(IntentMsg { seq, intent })),
+        (any::<[bool; 7]>(), -360.0f32..360.0, -360.0f32..360.0).prop_map(|(k, yaw, pitch)| {
+            ClientMsg::Input(InputMsg {
+                keys: world::steer::Keys {
+                    forward: k[0],
+                    back: k[1],
+                    turn_left: k[2],
+                    turn_right: k[3],
+                    step_left: k[4],
+                    step_right: k[5],
+                    run: k[6],
+                },
+                look_yaw_deg: yaw,
+                look_pitch_deg: pitch,
+            })
+        }),
     ]
 }
 
@@ -322,6 +337,11 @@ fn kinds_match_variant_order_in_both_encodings() {
         ClientMsg::Intent(IntentMsg {
             seq: 1,
             intent: Intent::Stand,
+        }),
+        ClientMsg::Input(InputMsg {
+            keys: world::steer::Keys::default(),
+            look_yaw_deg: 0.0,
+            look_pitch_deg: 0.0,
         }),
     ];
     assert_eq!(samples.len(), ClientMsg::KINDS.len());
@@ -515,4 +535,36 @@ fn a_json_hello_may_leave_the_avatar_out() {
         panic!("not a hello")
     };
     assert_eq!(h.avatar, None);
+}
+
+#[test]
+fn input_reads_from_the_pages_json_and_refuses_wild_angles() {
+    let lim = Limits::default();
+    let msg = decode::<ClientMsg>(
+        Frame::Text(r#"{"input":{"keys":{"forward":true,"turn_left":true},"look_yaw_deg":12.5}}"#),
+        Some(Encoding::Json),
+        &lim,
+    )
+    .unwrap();
+    let ClientMsg::Input(i) = msg else {
+        panic!("{msg:?}")
+    };
+    assert!(i.keys.forward && i.keys.turn_left && !i.keys.back);
+    assert_eq!((i.look_yaw_deg, i.look_pitch_deg), (12.5, 0.0));
+    let err = decode::<ClientMsg>(
+        Frame::Text(r#"{"input":{"look_pitch_deg":1e9}}"#),
+        Some(Encoding::Json),
+        &lim,
+    )
+    .unwrap_err();
+    assert_eq!(err.code(), ErrorCode::BadValue);
+    assert!(err.to_string().contains("look_pitch_deg"), "{err}");
+    let nan = ClientMsg::Input(InputMsg {
+        keys: world::steer::Keys::default(),
+        look_yaw_deg: f32::NAN,
+        look_pitch_deg: 0.0,
+    });
+    let frame = encode(&nan, Encoding::Binary).unwrap();
+    let err = decode::<ClientMsg>(frame.as_frame(), None, &lim).unwrap_err();
+    assert_eq!(err.code(), ErrorCode::NonFinite);
 }

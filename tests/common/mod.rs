@@ -4,6 +4,9 @@
 
 #![allow(dead_code)] // each test file uses a different part of the harness
 
+pub mod cdp;
+pub mod process;
+
 use std::time::Duration;
 
 use actors::{ClientEvent, ClientHandle, Host, HostConfig, JoinOptions, SessionConfig};

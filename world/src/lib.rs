@@ -19,6 +19,7 @@ pub mod reckon;
 pub mod sample;
 pub mod scene;
 pub mod state;
+pub mod steer;
 pub mod testdata;
 
 pub use drive::{Driver, DriverParseError, Viewpoint};

@@ -1,0 +1,215 @@
+//! The page in real Chromium (headless, driven over the DevTools protocol):
+//! with a host, a walking bot and a native observer running, the page
+//! joins, draws the avatars, walks with the keys, clicks a board button
+//! and draws on the board; the native observer's report shows each.
+
+mod common;
+
+use std::path::Path;
+use std::time::Duration;
+
+use common::cdp::{Chrome, base64_decode, chromium, screenshot_dir};
+use common::process::{Proc, start_host};
+use serde_json::Value;
+
+/// For each avatar whose head is in view: its name and how many pixels
+/// differ between the room drawn with it and the room drawn without
+/// avatars.
+const AVATAR_PIXELS: &str = r#"(async () => {
+  const ls = window.livingspace, c = document.getElementById('view'), g = c.getContext('2d');
+  const frame = () => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)));
+  ls.hideAvatars = false; await frame();
+  const shown = g.getImageData(0, 0, c.width, c.height).data;
+  const boxes = ls.avatars().map(a => {
+    const pts = a.joints_mm.map(j => ls.project([a.root[0] + j[0] / 1000, a.root[1] + j[1] / 1000, a.root[2] + j[2] / 1000])).filter(Boolean);
+    const xs = pts.map(p => p[0]), ys = pts.map(p => p[1]);
+    return { id: a.id, name: ls.names().get(a.id), box: [Math.min(...xs) - 3, Math.min(...ys) - 3, Math.max(...xs) + 3, Math.max(...ys) + 3] };
+  }).filter(a => a.box[0] >= 0 && a.box[1] >= 0 && a.box[2] < c.width && a.box[3] < c.height);
+  ls.hideAvatars = true; await frame();
+  const empty = g.getImageData(0, 0, c.width, c.height).data;
+  ls.hideAvatars = false;
+  return boxes.map(a => {
+    let n = 0;
+    for (let y = Math.floor(a.box[1]); y <= a.box[3]; y++) for (let x = Math.floor(a.box[0]); x <= a.box[2]; x++) {
+      const i = 4 * (y * c.width + x);
+      if (Math.abs(shown[i] - empty[i]) + Math.abs(shown[i + 1] - empty[i + 1]) + Math.abs(shown[i + 2] - empty[i + 2]) > 30) n++;
+    }
+    return { name: a.name, differing: n };
+  });
+})()"#;
+
+/// The page's own avatar: pelvis position (from the host's poses).
+const OWN_POSITION: &str = "(() => { const a = window.livingspace.avatars().find(a => a.id === window.livingspace.me()); return a ? a.root : null; })()";
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("the report was written"))
+        .expect("the report is JSON")
+}
+
+fn flat_distance(a: &Value, b: &Value) -> f64 {
+    let f = |v: &Value, i: usize| v[i].as_f64().unwrap();
+    (f(a, 0) - f(b, 0)).hypot(f(a, 2) - f(b, 2))
+}
+
+#[actix_rt::test]
+async fn the_page_takes_part_and_native_members_see_it() {
+    let Some(chrome) = chromium() else { return };
+    let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
+    let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
+    let _bot = Proc::spawn(&[
+        "join",
+        &ws_url,
+        "--name",
+        "Ada",
+        "--drive",
+        "circle:1.5:0.6",
+        "--start",
+        "2,1",
+        "--duration",
+        "120",
+    ]);
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("observer.json");
+    let observer = Proc::spawn(&[
+        "join",
+        &ws_url,
+        "--name",
+        "Observer",
+        "--start=-4,3",
+        "--duration",
+        "120",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    observer.line_with("joined", 20);
+    let shots = screenshot_dir();
+
+    let mut page = Chrome::open(chrome, &format!("{http}?name=Browser")).await;
+    page.wait_for(
+        "window.livingspace && window.livingspace.joined && window.livingspace.avatars().length >= 3",
+        "the page to join and draw the members' avatars",
+        30,
+    )
+    .await;
+    let me = page.eval("window.livingspace.me()").await;
+
+    // Avatars appear: from the orbit camera, each avatar in view changes
+    // the pixels where it stands.
+    page.eval("document.getElementById('camera').click()").await;
+    assert_eq!(
+        page.eval("window.livingspace.cam.follow").await,
+        Value::Bool(false)
+    );
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let seen = page.eval(AVATAR_PIXELS).await;
+    let seen = seen.as_array().expect("a list of avatars in view");
+    assert!(seen.len() >= 2, "fewer than two avatars in view: {seen:?}");
+    for a in seen {
+        assert!(
+            a["differing"].as_u64().unwrap() > 40,
+            "an avatar draws nothing: {seen:?}"
+        );
+    }
+    page.screenshot(&shots.join("room.png")).await;
+
+    // Keys walk the avatar (the host runs its pilot): towards the board,
+    // from the follow camera.
+    page.eval("document.getElementById('camera').click()").await;
+    let before = page
+        .wait_for(OWN_POSITION, "the page's own avatar", 10)
+        .await;
+    page.key("KeyW", true).await;
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    page.key("KeyW", false).await;
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    let after = page.eval(OWN_POSITION).await;
+    let walked = flat_distance(&before, &after);
+    assert!(
+        (1.5..3.0).contains(&walked),
+        "walked {walked} m in 1.5 s: {before} → {after}"
+    );
+
+    // A click on "next": out of reach, so the avatar points at it, and
+    // the slide moves on for everyone.
+    let next = page
+        .eval("(() => { const b = Object.values(window.livingspace.room().boards)[0]; return window.livingspace.project(window.livingspace.buttons(b).next); })()")
+        .await;
+    let (x, y) = (next[0].as_f64().unwrap(), next[1].as_f64().unwrap());
+    page.click(x, y).await;
+    let outcome = page
+        .wait_for(
+            "window.livingspace.outcomes.find(o => o.what === 'board.next')",
+            "the click's outcome",
+            10,
+        )
+        .await;
+    assert_eq!(outcome["kind"], "applied", "{outcome}");
+    page.wait_for(
+        "window.livingspace.avatars().some(a => a.id === window.livingspace.me() && a.beam)",
+        "the pointing beam",
+        10,
+    )
+    .await;
+    page.screenshot(&shots.join("pointing.png")).await;
+
+    // Drawing on the board: a drag across its face is a stroke.
+    let path = page
+        .eval("(() => { const ls = window.livingspace, b = Object.values(ls.room().boards)[0]; \
+               return [0.25, 0.35, 0.45, 0.55, 0.65, 0.75].map((u, i) => ls.project(ls.onBoardAt(b, [u, 0.4 + 0.15 * Math.sin(i)]))); })()")
+        .await;
+    let points: Vec<(f64, f64)> = path
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect();
+    page.drag(&points).await;
+    let drawn = page
+        .wait_for(
+            "window.livingspace.outcomes.find(o => o.what === 'drawing')",
+            "the stroke's outcome",
+            10,
+        )
+        .await;
+    assert_eq!(drawn["kind"], "applied", "{drawn}");
+    page.wait_for(
+        "Object.values(window.livingspace.room().boards)[0].strokes[1].length",
+        "the stroke on the board",
+        10,
+    )
+    .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    page.screenshot(&shots.join("board.png")).await;
+
+    let errors = page.console_errors().to_vec();
+    assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
+    drop(page);
+
+    // The native observer saw all of it.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    observer.interrupt();
+    let (status, err) = observer.wait(20);
+    assert!(status.success(), "{err}");
+    let r = read_json(&report);
+    let board = &r["boards"]["board"];
+    assert_eq!(board["slide"], 1, "the observer's board: {board}");
+    assert_eq!(board["strokes"], 1, "the observer's board: {board}");
+    let browser = r["peers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["id"] == me)
+        .unwrap_or_else(|| panic!("the observer never saw the page: {r}"));
+    assert_eq!(browser["name"], "Browser");
+    let last = &browser["last_position"];
+    assert!(
+        flat_distance(last, &after) < 0.2,
+        "the observer has the page at {last}, the page itself at {after}"
+    );
+}
+
+#[test]
+fn base64_reads_what_devtools_sends() {
+    assert_eq!(base64_decode("iVBORw=="), b"\x89PNG");
+    assert_eq!(base64_decode("aGVsbG8gd29ybGQ="), b"hello world");
+}
