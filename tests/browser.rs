@@ -67,6 +67,8 @@ async fn the_page_takes_part_and_native_members_see_it() {
         "2,1",
         "--duration",
         "120",
+        "--mic",
+        "sine:330",
     ]);
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("observer.json");
@@ -92,6 +94,15 @@ async fn the_page_takes_part_and_native_members_see_it() {
     )
     .await;
     let me = page.eval("window.livingspace.me()").await;
+    // Ada hums: the mixer's levels mark her talking, and only her.
+    let talking = page
+        .wait_for(
+            "[...window.livingspace.talking.keys()].map(id => window.livingspace.names().get(id))",
+            "anyone shown talking",
+            10,
+        )
+        .await;
+    assert_eq!(talking, serde_json::json!(["Ada"]));
 
     // Avatars appear: from the orbit camera, each avatar in view changes
     // the pixels where it stands.

@@ -65,3 +65,51 @@ async fn members_that_do_not_watch_get_no_poses() {
         }
     }
 }
+
+#[actix_rt::test]
+async fn pose_frames_say_who_is_talking_and_how_loud() {
+    let host = host().await;
+    let mut o = opts(&host, "talker");
+    o.mic = Some(audio::SourceSpec::Sine(440.0));
+    o.start = world::Viewpoint::new(glam::Vec3::new(1.0, 0.0, 0.0), 0.0);
+    let talker = actors::join(o).await.expect("join");
+    let quiet = walker(&host, "quiet", -1.0).await;
+    let mut raw = Raw::connect(&host, Encoding::Json).await;
+    let mut hello = hello("viewer", Encoding::Json);
+    hello.watch = true;
+    raw.send(&ClientMsg::Hello(hello)).await;
+    let deadline = tokio::time::Instant::now() + SOON;
+    let speaking = loop {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no pose frame with the talker speaking"
+        );
+        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
+            && !f.speaking.is_empty()
+        {
+            break f.speaking;
+        }
+    };
+    let t = speaking
+        .iter()
+        .find(|s| s.id == talker.id())
+        .unwrap_or_else(|| panic!("the talker is not among {speaking:?}"));
+    // A simulated sine at its level is well above the floor, and the
+    // silent walker is not talking.
+    assert!(t.level > 100, "{t:?}");
+    assert!(speaking.iter().all(|s| s.id != quiet.id()), "{speaking:?}");
+    // Once the talker has gone, nobody is shown talking.
+    talker.leave("done").await;
+    let deadline = tokio::time::Instant::now() + SOON;
+    loop {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the talker is still shown talking"
+        );
+        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
+            && f.speaking.is_empty()
+        {
+            break;
+        }
+    }
+}

@@ -77,6 +77,16 @@ pub struct VoiceIn {
     pub frame: VoiceFrame,
 }
 
+/// Who talked in the last [`LEVELS_EVERY_TICKS`] ticks and how loud (the
+/// loudest frame of each), for the zone's speaking indicators; an empty
+/// list once everyone has fallen silent.
+#[derive(Message, Debug, Clone)]
+#[rtype(result = "()")]
+pub struct SpeakerLevels(pub Vec<net::Speaking>);
+
+/// Ticks (of 20 ms) between speaker levels: ten a second.
+pub const LEVELS_EVERY_TICKS: u64 = 5;
+
 /// Counters for tests and status lines.
 #[derive(Message, Debug)]
 #[rtype(result = "AudioStats")]
@@ -125,6 +135,12 @@ pub struct Audio {
     /// Latest arrival-to-departure latencies, microseconds (a ring).
     latency_us: std::collections::VecDeque<u64>,
     served: (usize, usize),
+    /// Where speaker levels go, and the loudest frame of each talker since
+    /// they last went.
+    levels_to: Option<Recipient<SpeakerLevels>>,
+    loudest: BTreeMap<AvatarId, f32>,
+    /// The last levels sent named somebody.
+    levels_sent: bool,
 }
 
 impl Audio {
@@ -145,7 +161,39 @@ impl Audio {
             tick_us: Vec::new(),
             latency_us: std::collections::VecDeque::new(),
             served: (0, 0),
+            levels_to: None,
+            loudest: BTreeMap::new(),
+            levels_sent: false,
         }
+    }
+
+    /// Sends who is talking (and how loud) to `to` ten times a second.
+    #[must_use]
+    pub fn with_levels(mut self, to: Recipient<SpeakerLevels>) -> Self {
+        self.levels_to = Some(to);
+        self
+    }
+
+    /// Keeps each talker's loudest frame, and every few ticks hands them
+    /// on (an empty list only once, when the last talker stops).
+    fn levels(&mut self, levels: &[(AvatarId, f32)]) {
+        let Some(to) = &self.levels_to else { return };
+        for &(id, rms) in levels {
+            let l = self.loudest.entry(id).or_insert(0.0);
+            *l = l.max(rms);
+        }
+        if !self.stats.ticks.is_multiple_of(LEVELS_EVERY_TICKS) {
+            return;
+        }
+        if self.loudest.is_empty() && !self.levels_sent {
+            return;
+        }
+        let list: Vec<net::Speaking> = std::mem::take(&mut self.loudest)
+            .into_iter()
+            .map(|(id, rms)| net::Speaking::from_rms(id, rms))
+            .collect();
+        self.levels_sent = !list.is_empty();
+        to.do_send(SpeakerLevels(list));
     }
 
     fn now_us(&self) -> u64 {
@@ -189,6 +237,7 @@ impl Audio {
             out.do_send(VoiceOut(Arc::new(bytes)));
         });
         self.stats.ticks += 1;
+        self.levels(&t.levels);
         // A tick is due once the wall clock reaches its frame's time.
         let late_us = started_us.saturating_sub(now);
         if late_us > FRAME_US || started.elapsed() > Duration::from_micros(FRAME_US) {

@@ -133,7 +133,9 @@ impl Host {
             store,
         )
         .start();
-        let audio = Audio::new(cfg.voice).start();
+        let audio = Audio::new(cfg.voice)
+            .with_levels(zone.clone().recipient())
+            .start();
         let writers = Arc::new(());
         let app = App {
             zone: zone.clone(),

@@ -208,6 +208,9 @@ const POSES_EVERY: Duration = Duration::from_millis(50);
 /// someone's range, whose held-back state is due.
 const INTEREST_EVERY: Duration = Duration::from_millis(250);
 
+/// Speaker levels older than this (seconds) are not shown.
+const SPEAKING_STALE_S: f64 = 0.5;
+
 /// How often each member hears where the host's drone of it stands.
 const ECHO_EVERY: Duration = Duration::from_secs(1);
 
@@ -228,6 +231,8 @@ pub struct Zone {
     /// Members who asked for pose frames (the viewer page).
     watchers: std::collections::BTreeSet<AvatarId>,
     relay: Relay,
+    /// Who the mixer last heard talking, and when (zone time, seconds).
+    speaking: (Vec<net::Speaking>, f64),
 }
 
 impl Zone {
@@ -237,6 +242,7 @@ impl Zone {
         let room = cfg.room.clone();
         Self {
             relay: Relay::new(cfg.interest),
+            speaking: (Vec::new(), 0.0),
             room,
             animator: crate::animation::Animator::default(),
             watchers: std::collections::BTreeSet::new(),
@@ -264,6 +270,13 @@ impl Zone {
         }
         let time_ms = u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX);
         let avatars = self.animator.frame();
+        // Levels the mixer has not refreshed lately are stale (the mixer
+        // stopped, or lags): nobody is shown talking from them.
+        let speaking: &[net::Speaking] = if self.now_s() - self.speaking.1 < SPEAKING_STALE_S {
+            &self.speaking.0
+        } else {
+            &[]
+        };
         for id in &self.watchers {
             let Some(out) = self.roster.handle(*id) else {
                 continue;
@@ -273,9 +286,15 @@ impl Zone {
                 .filter(|a| self.relay.hears(*id, a.id))
                 .cloned()
                 .collect();
+            let speaking = speaking
+                .iter()
+                .filter(|s| self.relay.hears(*id, s.id))
+                .copied()
+                .collect();
             out.do_send(Outbound::Msg(Arc::new(ServerMsg::Poses(net::PoseFrame {
                 time_ms,
                 avatars,
+                speaking,
             }))));
         }
     }
@@ -554,6 +573,15 @@ impl Handler<ApplyIntent> for Zone {
                 },
             ))));
         }
+    }
+}
+
+impl Handler<crate::audio::SpeakerLevels> for Zone {
+    type Result = ();
+
+    /// Keeps who is talking, for the next pose frames.
+    fn handle(&mut self, msg: crate::audio::SpeakerLevels, _ctx: &mut Self::Context) {
+        self.speaking = (msg.0, self.now_s());
     }
 }
 

@@ -58,7 +58,7 @@ pub struct MixedFrame {
 }
 
 /// What one tick did.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct TickStats {
     pub talkers: usize,
     pub listeners_served: usize,
@@ -67,6 +67,9 @@ pub struct TickStats {
     /// Arrival times (the `push` clock) of the packets this tick decoded,
     /// for the arrival-to-departure latency.
     pub arrivals_us: Vec<u64>,
+    /// Each talker's loudness this tick: the RMS of its decoded frame
+    /// (full scale 1.0), for speaking indicators.
+    pub levels: Vec<(Id, f32)>,
 }
 
 #[derive(Debug)]
@@ -180,7 +183,7 @@ impl Hub {
     /// gets every listener's frame (listeners who hear nobody get none).
     pub fn tick(&mut self, now_us: u64, mut send: impl FnMut(Id, MixedFrame)) -> TickStats {
         let mut stats = TickStats::default();
-        for m in self.members.values_mut() {
+        for (id, m) in &mut self.members {
             m.talking = false;
             let Some((jb, dec)) = m.talk.as_mut() else {
                 continue;
@@ -199,6 +202,10 @@ impl Hub {
                 let _ = dec.conceal(&mut m.pcm);
             }
             m.talking = true;
+            let energy: f32 = m.pcm.iter().map(|x| x * x).sum();
+            stats
+                .levels
+                .push((*id, (energy / m.pcm.len().max(1) as f32).sqrt()));
         }
         let poses: BTreeMap<Id, (HeadPose, Vec3)> = self
             .members
@@ -347,6 +354,13 @@ mod tests {
                 *got.entry(id).or_default() += 1;
             });
         }
+        // Speaker 2's level is a sine's (RMS 0.5 of its peak); nobody else
+        // talks.
+        let levels = hub.tick(20 * 20_000, |_, _| {}).levels;
+        assert_eq!(levels.len(), 1, "{levels:?}");
+        let (who, rms) = levels[0];
+        assert_eq!(who, 2);
+        assert!(rms > 0.05 && rms < 1.0, "{rms}");
         // Listener 1 hears speaker 2; speaker 2 hears nobody; 3 is too far.
         assert!(got.get(&1).copied().unwrap_or(0) >= 15, "{got:?}");
         assert_eq!(got.get(&2), None);

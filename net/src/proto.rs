@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); the host refuses more with
@@ -136,6 +136,27 @@ pub struct PoseFrame {
     /// Host time, milliseconds.
     pub time_ms: u64,
     pub avatars: Vec<AvatarPose>,
+    /// Who is talking now, and how loud, from the host's mixer.
+    #[serde(default)]
+    pub speaking: Vec<Speaking>,
+}
+
+/// A member the mixer heard in the last tenth of a second.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Speaking {
+    pub id: AvatarId,
+    /// Loudness on a 60 dB scale: 0 is -60 dBFS or quieter, 255 full scale.
+    pub level: u8,
+}
+
+impl Speaking {
+    /// The loudness of a frame whose RMS is `rms` (full scale 1.0).
+    #[must_use]
+    pub fn from_rms(id: AvatarId, rms: f32) -> Self {
+        let db = 20.0 * rms.max(1e-6).log10();
+        let level = ((db + 60.0) / 60.0 * 255.0).round().clamp(0.0, 255.0) as u8;
+        Self { id, level }
+    }
 }
 
 /// A member's body in one frame: the pelvis in the world, and every joint
@@ -374,6 +395,16 @@ mod tests {
         ));
         assert_eq!(check_name(&"é".repeat(64)).map(str::len), Ok(128));
         assert_eq!(check_name("a\u{7}b"), Err(NameProblem::ControlCharacters));
+    }
+
+    #[test]
+    fn loudness_spans_sixty_decibels() {
+        assert_eq!(Speaking::from_rms(1, 1.0).level, 255);
+        assert_eq!(Speaking::from_rms(1, 0.001).level, 0);
+        assert_eq!(Speaking::from_rms(1, 0.0).level, 0);
+        assert_eq!(Speaking::from_rms(1, f32::NAN).level, 0);
+        // -30 dBFS is half way.
+        assert_eq!(Speaking::from_rms(1, 10f32.powf(-1.5)).level, 128);
     }
 
     #[test]

@@ -121,7 +121,27 @@ impl Chrome {
         )
         .await;
         c.call("Page.navigate", json!({ "url": url })).await;
+        // Script evaluated before the load may run in the old document, or
+        // be lost with it.
+        c.wait_event("Page.loadEventFired").await;
         c
+    }
+
+    /// Reads events until one named `method` arrives.
+    async fn wait_event(&mut self, method: &str) {
+        loop {
+            let next = tokio::time::timeout(Duration::from_secs(60), self.ws.next())
+                .await
+                .unwrap_or_else(|_| panic!("no {method} within 60 s"));
+            let Some(Ok(Message::Text(t))) = next else {
+                panic!("the DevTools connection ended waiting for {method}: {next:?}");
+            };
+            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            if v["method"] == method {
+                return;
+            }
+            self.event(&v);
+        }
     }
 
     async fn call_browser(&mut self, method: &str, params: Value) -> Value {
@@ -201,12 +221,13 @@ impl Chrome {
         r["result"]["value"].clone()
     }
 
-    /// Polls `expr` until it is truthy (its value), or panics naming `what`.
+    /// Polls `expr` until it is truthy, an empty list counting as false
+    /// (its value), or panics naming `what`.
     pub async fn wait_for(&mut self, expr: &str, what: &str, secs: u64) -> Value {
         let deadline = std::time::Instant::now() + Duration::from_secs(secs);
         loop {
             let v = self.eval(expr).await;
-            if !(v.is_null() || v == json!(false) || v == json!(0)) {
+            if !(v.is_null() || v == json!(false) || v == json!(0) || v == json!([])) {
                 return v;
             }
             assert!(
