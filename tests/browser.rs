@@ -1,7 +1,8 @@
 //! The page in real Chromium (headless, driven over the DevTools protocol):
 //! with a host, a walking bot and a native observer running, the page
 //! joins, draws the avatars, walks with the keys, clicks a board button
-//! and draws on the board; the native observer's report shows each.
+//! and draws on the board, talks through the fake microphone and hears the
+//! host's mix; the native observer's report shows each.
 
 mod common;
 
@@ -94,15 +95,22 @@ async fn the_page_takes_part_and_native_members_see_it() {
     )
     .await;
     let me = page.eval("window.livingspace.me()").await;
-    // Ada hums: the mixer's levels mark her talking, and only her.
+    // Ada hums: the mixer's levels mark her talking, and never the silent
+    // observer (the page's own microphone may have started by now).
     let talking = page
         .wait_for(
-            "[...window.livingspace.talking.keys()].map(id => window.livingspace.names().get(id))",
-            "anyone shown talking",
+            "[...window.livingspace.talking.keys()].map(id => window.livingspace.names().get(id)).filter(n => n === 'Ada')",
+            "Ada shown talking",
             10,
         )
         .await;
     assert_eq!(talking, serde_json::json!(["Ada"]));
+    let all = page
+        .eval(
+            "[...window.livingspace.talking.keys()].map(id => window.livingspace.names().get(id))",
+        )
+        .await;
+    assert!(!all.to_string().contains("Observer"), "{all}");
 
     // Avatars appear: from the orbit camera, each avatar in view changes
     // the pixels where it stands.
@@ -192,6 +200,49 @@ async fn the_page_takes_part_and_native_members_see_it() {
     tokio::time::sleep(Duration::from_millis(300)).await;
     page.screenshot(&shots.join("board.png")).await;
 
+    // Voice: the fake microphone goes out through WebCodecs' Opus encoder,
+    // and the host's mix (Ada's hum) comes back, decoded and played.
+    let v = page
+        .wait_for(
+            "(() => { const v = window.livingspace.voice; return v.error || (v.sent > 50 && v.decoded > 50 && window.livingspace.heardLevel() > 0.001 ? v : null); })()",
+            "voice both ways",
+            20,
+        )
+        .await;
+    assert!(v.is_object(), "voice failed: {v}");
+    println!("the page's voice: {v}");
+    // Muted, nothing goes; holding T talks anyway.
+    page.eval("document.getElementById('mute').click()").await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let muted_at = page
+        .eval("window.livingspace.voice.sent")
+        .await
+        .as_u64()
+        .unwrap();
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let muted = page
+        .eval("window.livingspace.voice.sent")
+        .await
+        .as_u64()
+        .unwrap()
+        - muted_at;
+    assert!(muted <= 1, "{muted} frames sent while muted");
+    page.key("KeyT", true).await;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    page.key("KeyT", false).await;
+    let talked = page
+        .eval("window.livingspace.voice.sent")
+        .await
+        .as_u64()
+        .unwrap()
+        - muted_at;
+    assert!(talked >= 25, "{talked} frames in a second of push-to-talk");
+    page.eval("document.getElementById('mute').click()").await;
+    assert_eq!(
+        page.eval("window.livingspace.voice.error").await,
+        Value::Null
+    );
+
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
     drop(page);
@@ -212,6 +263,14 @@ async fn the_page_takes_part_and_native_members_see_it() {
         .find(|p| p["id"] == me)
         .unwrap_or_else(|| panic!("the observer never saw the page: {r}"));
     assert_eq!(browser["name"], "Browser");
+    // The page's voice reached the native listener: the host mixed it into
+    // what the observer heard.
+    let speakers = r["voice"]["speakers"].as_array().unwrap();
+    assert!(
+        speakers.iter().any(|s| s["id"] == me),
+        "the observer heard {speakers:?}, not the page ({me})"
+    );
+    println!("the observer heard {speakers:?}; the page is {me}");
     let last = &browser["last_position"];
     assert!(
         flat_distance(last, &after) < 0.2,
