@@ -278,6 +278,38 @@ async fn the_page_takes_part_and_native_members_see_it() {
     );
 }
 
+#[actix_rt::test]
+async fn the_page_joins_with_the_hosts_token_and_says_why_when_it_is_wrong() {
+    let Some(chrome) = chromium() else { return };
+    let (_host, ws_url) = start_host(&["--token", "letmein"]);
+    let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
+    let mut page = Chrome::open(chrome, &format!("{http}?name=Bo&token=guess")).await;
+    let status = page
+        .wait_for(
+            "(t => t.startsWith('refused') && t)(document.getElementById('status').textContent)",
+            "the refusal",
+            20,
+        )
+        .await;
+    assert!(status.as_str().unwrap().contains("wrong token"), "{status}");
+    // The form: name and the right token.
+    page.eval(
+        "document.getElementById('name').value = 'Bo'; document.getElementById('token').value = 'letmein'; \
+         document.getElementById('go').click()",
+    )
+    .await;
+    let status = page
+        .wait_for(
+            "(t => t.startsWith('joined') && t)(document.getElementById('status').textContent)",
+            "the join with the right token",
+            20,
+        )
+        .await;
+    assert_eq!(status, "joined as Bo");
+    let errors = page.console_errors().to_vec();
+    assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
+}
+
 #[test]
 fn base64_reads_what_devtools_sends() {
     assert_eq!(base64_decode("iVBORw=="), b"\x89PNG");

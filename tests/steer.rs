@@ -174,3 +174,56 @@ async fn a_steered_avatar_stops_at_the_rooms_wall() {
         last.velocity_world
     );
 }
+
+/// The head's yaw relative to the pelvis in the host's animation, degrees
+/// (positive looks left).
+async fn head_yaw_deg(host: &actors::Host, id: u64) -> Option<f32> {
+    use world::body::Part;
+    let a = host
+        .zone()
+        .send(actors::zone::GetAnimation { id })
+        .await
+        .unwrap()?;
+    let rel = a.world.rot(Part::Pelvis).inverse() * a.world.rot(Part::Head);
+    let ahead = rel * glam::Vec3::Z;
+    Some(ahead.x.atan2(ahead.z).to_degrees())
+}
+
+#[actix_rt::test]
+async fn the_inputs_look_turns_the_head_in_the_hosts_animation() {
+    let host = patient_host().await;
+    let mut observer = Raw::joined(&host, Encoding::Binary, "observer").await;
+    let mut page = Raw::joined(&host, Encoding::Json, "page").await;
+    page.send(&input(Keys::default())).await;
+    let id = loop {
+        if let Recv::Msg(ServerMsg::State(p)) = observer.recv().await {
+            break p.id;
+        }
+    };
+    let look = |yaw: f32| {
+        ClientMsg::Input(InputMsg {
+            keys: Keys::default(),
+            look_yaw_deg: yaw,
+            look_pitch_deg: 0.0,
+        })
+    };
+    for (asked, want) in [
+        (40.0, 40.0),
+        (-200.0, -world::steer::MAX_LOOK_DEG),
+        (0.0, 0.0),
+    ] {
+        page.send(&look(asked)).await;
+        let deadline = tokio::time::Instant::now() + SOON;
+        loop {
+            let got = head_yaw_deg(&host, id).await;
+            if got.is_some_and(|y| (y - want).abs() < 8.0) {
+                break;
+            }
+            assert!(
+                tokio::time::Instant::now() < deadline,
+                "asked to look {asked}°, the head is at {got:?}° (want {want}°)"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+}
