@@ -42,6 +42,36 @@ const AVATAR_PIXELS: &str = r#"(async () => {
 /// The page's own avatar: pelvis position (from the host's poses).
 const OWN_POSITION: &str = "(() => { const a = window.livingspace.avatars().find(a => a.id === window.livingspace.me()); return a ? a.root : null; })()";
 
+/// The outcome of the page's intent named `what` (as the page names them:
+/// the sensor touched, `drawing`, `sit`…), once it has come.
+async fn outcome(page: &mut Chrome, what: &str) -> Value {
+    page.wait_for(
+        &format!("window.livingspace.outcomes.find(o => o.what === '{what}')"),
+        &format!("the outcome of '{what}'"),
+        10,
+    )
+    .await
+}
+
+/// A click where the page's expression `at` says ([x, y], CSS pixels).
+async fn click_at(page: &mut Chrome, at: &str) {
+    let p = page.eval(at).await;
+    page.click(p[0].as_f64().unwrap(), p[1].as_f64().unwrap())
+        .await;
+}
+
+/// The page's status line once it starts with `prefix`.
+async fn status_once(page: &mut Chrome, prefix: &str) -> Value {
+    page.wait_for(
+        &format!(
+            "(t => t.startsWith('{prefix}') && t)(document.getElementById('status').textContent)"
+        ),
+        &format!("a status line starting '{prefix}'"),
+        20,
+    )
+    .await
+}
+
 fn read_json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).expect("the report was written"))
         .expect("the report is JSON")
@@ -150,25 +180,20 @@ async fn the_page_takes_part_and_native_members_see_it() {
 
     // A click on "next": out of reach, so the avatar points at it, and
     // the slide moves on for everyone.
-    let next = page
-        .eval("(() => { const b = Object.values(window.livingspace.room().boards)[0]; return window.livingspace.project(window.livingspace.buttons(b).next); })()")
-        .await;
-    let (x, y) = (next[0].as_f64().unwrap(), next[1].as_f64().unwrap());
-    page.click(x, y).await;
-    let outcome = page
-        .wait_for(
-            "window.livingspace.outcomes.find(o => o.what === 'board.next')",
-            "the click's outcome",
-            10,
-        )
-        .await;
-    assert_eq!(outcome["kind"], "applied", "{outcome}");
+    click_at(
+        &mut page,
+        "(() => { const b = Object.values(window.livingspace.room().boards)[0]; return window.livingspace.project(window.livingspace.buttons(b).next); })()",
+    )
+    .await;
+    let next = outcome(&mut page, "board.next").await;
+    assert_eq!(next["kind"], "applied", "{next}");
     page.wait_for(
         "window.livingspace.avatars().some(a => a.id === window.livingspace.me() && a.beam)",
         "the pointing beam",
         10,
     )
     .await;
+    // (The beam shows in this screenshot.)
     page.screenshot(&shots.join("pointing.png")).await;
 
     // Drawing on the board: a drag across its face is a stroke.
@@ -183,13 +208,7 @@ async fn the_page_takes_part_and_native_members_see_it() {
         .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
         .collect();
     page.drag(&points).await;
-    let drawn = page
-        .wait_for(
-            "window.livingspace.outcomes.find(o => o.what === 'drawing')",
-            "the stroke's outcome",
-            10,
-        )
-        .await;
+    let drawn = outcome(&mut page, "drawing").await;
     assert_eq!(drawn["kind"], "applied", "{drawn}");
     page.wait_for(
         "Object.values(window.livingspace.room().boards)[0].strokes[1].length",
@@ -243,6 +262,33 @@ async fn the_page_takes_part_and_native_members_see_it() {
         Value::Null
     );
 
+    // Sitting: "sit" by the board finds no chair near enough, and the page
+    // says why; a click on a chair sits there, another stands up.
+    page.eval("document.getElementById('sit').click()").await;
+    let refused = outcome(&mut page, "sit").await;
+    assert_eq!(refused["kind"], "refused", "{refused}");
+    let notice = page
+        .eval("document.getElementById('notice').textContent")
+        .await;
+    assert!(
+        notice.as_str().unwrap().contains("no free chair"),
+        "{notice}"
+    );
+    page.eval("document.getElementById('camera').click()").await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    const CHAIR: &str = "(() => { const ls = window.livingspace, c = ls.room().chairs.chair2; \
+        return ls.project(ls.seatOf(c)); })()";
+    click_at(&mut page, CHAIR).await;
+    let sat = outcome(&mut page, "sit on chair2").await;
+    assert_eq!(sat["kind"], "applied", "{sat}");
+    assert_eq!(
+        page.eval("window.livingspace.room().seated.chair2").await,
+        me
+    );
+    click_at(&mut page, CHAIR).await;
+    let stood = outcome(&mut page, "stand").await;
+    assert_eq!(stood["kind"], "applied", "{stood}");
+
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
     drop(page);
@@ -284,13 +330,7 @@ async fn the_page_joins_with_the_hosts_token_and_says_why_when_it_is_wrong() {
     let (_host, ws_url) = start_host(&["--token", "letmein"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let mut page = Chrome::open(chrome, &format!("{http}?name=Bo&token=guess")).await;
-    let status = page
-        .wait_for(
-            "(t => t.startsWith('refused') && t)(document.getElementById('status').textContent)",
-            "the refusal",
-            20,
-        )
-        .await;
+    let status = status_once(&mut page, "refused").await;
     assert!(status.as_str().unwrap().contains("wrong token"), "{status}");
     // The form: name and the right token.
     page.eval(
@@ -298,13 +338,7 @@ async fn the_page_joins_with_the_hosts_token_and_says_why_when_it_is_wrong() {
          document.getElementById('go').click()",
     )
     .await;
-    let status = page
-        .wait_for(
-            "(t => t.startsWith('joined') && t)(document.getElementById('status').textContent)",
-            "the join with the right token",
-            20,
-        )
-        .await;
+    let status = status_once(&mut page, "joined").await;
     assert_eq!(status, "joined as Bo");
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");

@@ -8,26 +8,44 @@ use std::time::Duration;
 use common::*;
 use net::{ClientMsg, Encoding, ServerMsg};
 
+/// A JSON session that asked for pose frames, as the page does.
+async fn watcher(host: &actors::Host) -> Raw {
+    let mut raw = Raw::connect(host, Encoding::Json).await;
+    let mut hello = hello("viewer", Encoding::Json);
+    hello.watch = true;
+    raw.send(&ClientMsg::Hello(hello)).await;
+    raw
+}
+
+/// The first pose frame of which `pick` makes something, within [`SOON`].
+async fn first_frame<T>(
+    raw: &mut Raw,
+    what: &str,
+    pick: impl Fn(net::PoseFrame) -> Option<T>,
+) -> T {
+    let deadline = tokio::time::Instant::now() + SOON;
+    loop {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no pose frame with {what}"
+        );
+        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
+            && let Some(t) = pick(f)
+        {
+            return t;
+        }
+    }
+}
+
 #[actix_rt::test]
 async fn a_watcher_gets_poses_of_everyone_standing_on_the_floor() {
     let host = host().await;
     let walker = walker(&host, "walker", 0.0).await;
-    let mut raw = Raw::connect(&host, Encoding::Json).await;
-    let mut hello = hello("viewer", Encoding::Json);
-    hello.watch = true;
-    raw.send(&ClientMsg::Hello(hello)).await;
-    let deadline = tokio::time::Instant::now() + SOON;
-    let pose = loop {
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "no pose frame of the walker"
-        );
-        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
-            && let Some(p) = f.avatars.iter().find(|a| a.id == walker.id())
-        {
-            break p.clone();
-        }
-    };
+    let mut raw = watcher(&host).await;
+    let pose = first_frame(&mut raw, "the walker", |f| {
+        f.avatars.into_iter().find(|a| a.id == walker.id())
+    })
+    .await;
     assert_eq!(pose.joints_mm.len(), world::body::Part::ALL.len());
     // Joints are relative to the pelvis: the feet (ankles) near the floor,
     // the head well above the pelvis.
@@ -74,22 +92,11 @@ async fn pose_frames_say_who_is_talking_and_how_loud() {
     o.start = world::Viewpoint::new(glam::Vec3::new(1.0, 0.0, 0.0), 0.0);
     let talker = actors::join(o).await.expect("join");
     let quiet = walker(&host, "quiet", -1.0).await;
-    let mut raw = Raw::connect(&host, Encoding::Json).await;
-    let mut hello = hello("viewer", Encoding::Json);
-    hello.watch = true;
-    raw.send(&ClientMsg::Hello(hello)).await;
-    let deadline = tokio::time::Instant::now() + SOON;
-    let speaking = loop {
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "no pose frame with the talker speaking"
-        );
-        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
-            && !f.speaking.is_empty()
-        {
-            break f.speaking;
-        }
-    };
+    let mut raw = watcher(&host).await;
+    let speaking = first_frame(&mut raw, "the talker speaking", |f| {
+        (!f.speaking.is_empty()).then_some(f.speaking)
+    })
+    .await;
     let t = speaking
         .iter()
         .find(|s| s.id == talker.id())
@@ -100,16 +107,8 @@ async fn pose_frames_say_who_is_talking_and_how_loud() {
     assert!(speaking.iter().all(|s| s.id != quiet.id()), "{speaking:?}");
     // Once the talker has gone, nobody is shown talking.
     talker.leave("done").await;
-    let deadline = tokio::time::Instant::now() + SOON;
-    loop {
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "the talker is still shown talking"
-        );
-        if let Recv::Msg(ServerMsg::Poses(f)) = raw.recv().await
-            && f.speaking.is_empty()
-        {
-            break;
-        }
-    }
+    first_frame(&mut raw, "nobody speaking", |f| {
+        f.speaking.is_empty().then_some(())
+    })
+    .await;
 }

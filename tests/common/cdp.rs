@@ -130,18 +130,24 @@ impl Chrome {
     /// Reads events until one named `method` arrives.
     async fn wait_event(&mut self, method: &str) {
         loop {
-            let next = tokio::time::timeout(Duration::from_secs(60), self.ws.next())
-                .await
-                .unwrap_or_else(|_| panic!("no {method} within 60 s"));
-            let Some(Ok(Message::Text(t))) = next else {
-                panic!("the DevTools connection ended waiting for {method}: {next:?}");
-            };
-            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            let v = self.next_message(method).await;
             if v["method"] == method {
                 return;
             }
             self.event(&v);
         }
+    }
+
+    /// The next message from DevTools (an answer or an event), while
+    /// waiting for `what`.
+    async fn next_message(&mut self, what: &str) -> Value {
+        let next = tokio::time::timeout(Duration::from_secs(60), self.ws.next())
+            .await
+            .unwrap_or_else(|_| panic!("nothing from DevTools within 60 s, waiting for {what}"));
+        let Some(Ok(Message::Text(t))) = next else {
+            panic!("the DevTools connection ended waiting for {what}: {next:?}");
+        };
+        serde_json::from_str(t.as_str()).expect("DevTools sends JSON")
     }
 
     async fn call_browser(&mut self, method: &str, params: Value) -> Value {
@@ -166,13 +172,7 @@ impl Chrome {
             .await
             .unwrap();
         loop {
-            let next = tokio::time::timeout(Duration::from_secs(60), self.ws.next())
-                .await
-                .unwrap_or_else(|_| panic!("no answer to {method} within 60 s"));
-            let Some(Ok(Message::Text(t))) = next else {
-                panic!("the DevTools connection ended during {method}: {next:?}");
-            };
-            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            let v = self.next_message(method).await;
             if v["id"].as_u64() == Some(id) {
                 assert!(v.get("error").is_none(), "{method}: {}", v["error"]);
                 return v["result"].clone();
