@@ -43,6 +43,53 @@ enum Cmd {
     /// Tools for H-Anim avatar files.
     #[command(subcommand)]
     Avatar(AvatarCmd),
+    /// Load a host with simulated participants and measure it: relay
+    /// latency, voice, bytes, errors, the host's CPU and memory
+    /// (docs/load.md).
+    Load(LoadArgs),
+}
+
+#[derive(Args)]
+struct LoadArgs {
+    /// The host's WebSocket URL (`ws://HOST:PORT/ws`).
+    url: String,
+    /// Simulated participants.
+    #[arg(long, default_value_t = 200)]
+    clients: usize,
+    /// How many of them talk (a simulated voice through Opus).
+    #[arg(long, default_value_t = 0)]
+    talkers: usize,
+    /// How many of them stand at the slideboard and press "next" every 5 s.
+    #[arg(long, default_value_t = 2)]
+    actors: usize,
+    /// Seconds measured, after everyone has joined and a warm-up.
+    #[arg(long, default_value_t = 60.0)]
+    duration: f64,
+    /// Seconds between the last join and the start of measuring.
+    #[arg(long, default_value_t = 5.0)]
+    warmup: f64,
+    /// Course changes (so avatar updates) per walker per second.
+    #[arg(long, default_value_t = 3.0)]
+    rate: f32,
+    /// Floor area per walker, as the side of its square, metres.
+    #[arg(long, default_value_t = 4.0)]
+    spacing: f32,
+    /// Then run the same walkers against this bare relay (the floor:
+    /// `cargo run --release --example floor`), for the figure to compare.
+    #[arg(long)]
+    floor: Option<String>,
+    /// The floor's process id, for its CPU and memory.
+    #[arg(long)]
+    floor_pid: Option<u32>,
+    /// The session's token, if the host wants one.
+    #[arg(long)]
+    token: Option<String>,
+    /// Seeds the walks (the same seed walks the same paths).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write the figures as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -273,6 +320,7 @@ fn main() -> Result<()> {
             Cmd::Demo(a) => demo(a).await,
             Cmd::Reckon(a) => reckon(&a),
             Cmd::Animate(a) => animate::run(a),
+            Cmd::Load(a) => load(a).await,
             Cmd::Avatar(_) => unreachable!("handled before the runtime starts"),
         }
     })
@@ -653,6 +701,32 @@ async fn present(acts: actors::acts::Acts) {
             None => return,
         }
     }
+}
+
+async fn load(a: LoadArgs) -> Result<()> {
+    let cfg = actors::load::LoadConfig {
+        url: a.url,
+        floor: a.floor,
+        floor_pid: a.floor_pid,
+        clients: a.clients,
+        talkers: a.talkers,
+        actors: a.actors.min(a.clients.saturating_sub(a.talkers)),
+        duration: seconds(a.duration, "--duration")?,
+        warmup: Duration::from_secs_f64(a.warmup.max(0.0)),
+        rate_hz: a.rate,
+        spacing_m: a.spacing,
+        token: a.token,
+        seed: a.seed,
+        ..actors::load::LoadConfig::default()
+    };
+    let report = actors::load::run(&cfg).await?;
+    print!("{}", report.summary());
+    if let Some(path) = &a.report {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json + "\n")
+            .with_context(|| format!("cannot write the report to {}", path.display()))?;
+    }
+    Ok(())
 }
 
 fn reckon(a: &ReckonArgs) -> Result<()> {

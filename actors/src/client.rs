@@ -251,7 +251,7 @@ pub(crate) fn tally(shared: &Shared) -> std::sync::MutexGuard<'_, Tally> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-fn mend_url(url: &str) -> Result<String, JoinError> {
+pub(crate) fn mend_url(url: &str) -> Result<String, JoinError> {
     let bad = |why: &str| JoinError::Url {
         url: url.to_string(),
         why: why.to_string(),
@@ -294,14 +294,17 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
         url: url.to_string(),
         secs,
     };
-    let (mut ws, _) =
-        tokio::time::timeout(opts.connect_timeout, tokio_tungstenite::connect_async(&url))
-            .await
-            .map_err(|_| timeout(&url))?
-            .map_err(|e| JoinError::Connect {
-                url: url.clone(),
-                source: Box::new(e),
-            })?;
+    let (mut ws, _) = tokio::time::timeout(
+        opts.connect_timeout,
+        // No Nagle: states and voice frames are small and due now.
+        tokio_tungstenite::connect_async_with_config(&url, None, true),
+    )
+    .await
+    .map_err(|_| timeout(&url))?
+    .map_err(|e| JoinError::Connect {
+        url: url.clone(),
+        source: Box::new(e),
+    })?;
     let hello = ClientMsg::Hello(Hello {
         protocol: opts.protocol_override.unwrap_or(PROTOCOL_VERSION),
         name: opts.name.clone(),

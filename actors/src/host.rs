@@ -152,6 +152,12 @@ impl Host {
             .route("/stats", get(stats_json))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
+        // No Nagle: avatar states and voice frames are small and due now.
+        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
+            if let Err(e) = tcp.set_nodelay(true) {
+                tracing::debug!(error = %e, "cannot set TCP_NODELAY");
+            }
+        });
         let server = tokio::spawn(async move {
             axum::serve(
                 listener,
@@ -266,8 +272,18 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
     let token = app.writers.clone();
     tokio::spawn(async move {
         let _token = token;
-        while let Some(msg) = rx.recv().await {
-            if sink.send(msg).await.is_err() {
+        // Everything queued goes out in one flush: under load a burst of
+        // states costs one write, not one each.
+        'write: while let Some(msg) = rx.recv().await {
+            if sink.feed(msg).await.is_err() {
+                break;
+            }
+            while let Ok(msg) = rx.try_recv() {
+                if sink.feed(msg).await.is_err() {
+                    break 'write;
+                }
+            }
+            if sink.flush().await.is_err() {
                 break;
             }
         }

@@ -9,6 +9,7 @@ pub mod audio;
 pub mod avatars;
 pub mod client;
 pub mod host;
+pub mod load;
 pub mod pilot;
 pub mod procstat;
 pub mod roster;

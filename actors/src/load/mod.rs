@@ -1,0 +1,743 @@
+//! `livingspace load`: many simulated participants in one process, and the
+//! figures a host is judged by (issue 8, docs/load.md).
+//!
+//! A participant here is lean — one task, no actors — but it speaks the
+//! real protocol through the real codec (`net`) and moves by the real
+//! pilot's dead reckoning (`world::reckon::PilotReckoner`, direct control,
+//! as `join --drive` bots do) along varied paths of `world::drive`
+//! segments ([`walk`]). Some talk, with the real voice path
+//! (`audio::phone`: a simulated source, Opus), and some stand at the
+//! slideboard and press its buttons (intents). The same walkers can be run
+//! against the floor — a bare relay (`examples/floor.rs`) — in the same
+//! command, for the figure to compare with.
+//!
+//! Relay latency is the receiver's clock at receipt minus the state's
+//! `time_us`: every participant of a run takes `time_us` from one clock of
+//! this process, and sends a state the moment its pilot makes it, so that
+//! difference is send to receipt with no clock offset to estimate.
+
+pub mod stats;
+pub mod walk;
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use futures_util::{FutureExt, SinkExt, StreamExt};
+use glam::Vec3;
+use net::{ClientMsg, Encoding, Frame, Hello, Limits, PROTOCOL_VERSION, ServerMsg};
+use tokio::sync::{Semaphore, mpsc, watch};
+use tokio_tungstenite::tungstenite::Message;
+use world::objects::slideboard::BoardAction;
+use world::objects::{Intent, SlideTo};
+use world::reckon::{Model, PilotReckoner, Policy};
+use world::{AvatarState, Viewpoint};
+
+use stats::{Histogram, IntentFigures, ProcessFigures, VoiceFigures};
+pub use stats::{LoadReport, RunReport};
+use walk::Wanderer;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct LoadConfig {
+    /// The host's WebSocket URL.
+    pub url: String,
+    /// The floor's (a bare relay), to run the same walkers against after
+    /// the host.
+    pub floor: Option<String>,
+    /// The floor's process id, for its CPU and memory.
+    pub floor_pid: Option<u32>,
+    pub clients: usize,
+    /// How many of them talk.
+    pub talkers: usize,
+    /// How many of them stand at the slideboard and press its buttons.
+    pub actors: usize,
+    /// The measured window.
+    pub duration: Duration,
+    /// Time after everyone has joined before measuring starts.
+    pub warmup: Duration,
+    /// Course changes (so updates) per walker per second, on average.
+    pub rate_hz: f32,
+    /// Floor area per walker: they walk a square of side
+    /// `spacing_m * sqrt(clients)`.
+    pub spacing_m: f32,
+    pub token: Option<String>,
+    /// Seeds the walks: the same seed, the same paths.
+    pub seed: u64,
+    /// Most participants connecting at once.
+    pub join_concurrency: usize,
+    /// How often each presenter presses the board's "next".
+    pub press_every: Duration,
+}
+
+impl Default for LoadConfig {
+    fn default() -> Self {
+        Self {
+            url: "ws://127.0.0.1:7878/ws".into(),
+            floor: None,
+            floor_pid: None,
+            clients: 200,
+            talkers: 0,
+            actors: 0,
+            duration: Duration::from_secs(60),
+            warmup: Duration::from_secs(5),
+            rate_hz: 3.0,
+            spacing_m: 4.0,
+            token: None,
+            seed: 1,
+            join_concurrency: 32,
+            press_every: Duration::from_secs(5),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LoadError {
+    #[error("{0}")]
+    Config(String),
+    #[error("bad URL: {0}")]
+    Url(#[from] crate::JoinError),
+    #[error("nobody could join {url}: {first}")]
+    NobodyJoined { url: String, first: String },
+}
+
+/// Where one run's participants report.
+struct Shared {
+    clock: Instant,
+    measuring: AtomicBool,
+    latency: Histogram,
+    updates_sent: AtomicU64,
+    updates_received: AtomicU64,
+    bytes_up: AtomicU64,
+    bytes_down: AtomicU64,
+    voice_sent: AtomicU64,
+    voice_received: AtomicU64,
+    intents: [AtomicU64; 3],
+    errors: Mutex<BTreeMap<String, u64>>,
+}
+
+impl Shared {
+    fn new() -> Self {
+        Self {
+            clock: Instant::now(),
+            measuring: AtomicBool::new(false),
+            latency: Histogram::default(),
+            updates_sent: AtomicU64::new(0),
+            updates_received: AtomicU64::new(0),
+            bytes_up: AtomicU64::new(0),
+            bytes_down: AtomicU64::new(0),
+            voice_sent: AtomicU64::new(0),
+            voice_received: AtomicU64::new(0),
+            intents: Default::default(),
+            errors: Mutex::new(BTreeMap::new()),
+        }
+    }
+
+    fn now_us(&self) -> u64 {
+        u64::try_from(self.clock.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+
+    fn measuring(&self) -> bool {
+        self.measuring.load(Ordering::Relaxed)
+    }
+
+    fn count(&self, c: &AtomicU64, n: u64) {
+        if self.measuring() {
+            c.fetch_add(n, Ordering::Relaxed);
+        }
+    }
+
+    fn error(&self, what: String) {
+        let mut e = self.errors.lock().unwrap_or_else(|p| p.into_inner());
+        *e.entry(what).or_default() += 1;
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Server {
+    Host,
+    Floor,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Walker,
+    Talker,
+    Actor,
+}
+
+/// Runs the load against the host, then (if asked) the same walkers against
+/// the floor, and reports both.
+pub async fn run(cfg: &LoadConfig) -> Result<LoadReport, LoadError> {
+    if cfg.clients == 0 {
+        return Err(LoadError::Config("--clients must be at least 1".into()));
+    }
+    if cfg.talkers + cfg.actors > cfg.clients {
+        return Err(LoadError::Config(format!(
+            "--talkers ({}) and --actors ({}) are more than --clients ({})",
+            cfg.talkers, cfg.actors, cfg.clients
+        )));
+    }
+    if !(cfg.rate_hz > 0.0 && cfg.spacing_m > 0.0) {
+        return Err(LoadError::Config(
+            "--rate and --spacing must be positive".into(),
+        ));
+    }
+    let url = crate::client::mend_url(&cfg.url)?;
+    let host = run_one(cfg, &url, Server::Host).await?;
+    let floor = match &cfg.floor {
+        Some(f) => {
+            let f = crate::client::mend_url(f)?;
+            Some(run_one(cfg, &f, Server::Floor).await?)
+        }
+        None => None,
+    };
+    let p99_ratio = floor
+        .as_ref()
+        .filter(|f| f.relay_latency.p99_ms > 0.0)
+        .map(|f| host.relay_latency.p99_ms / f.relay_latency.p99_ms);
+    Ok(LoadReport {
+        host,
+        floor,
+        p99_ratio,
+        clock: "receipt on this process's clock minus the state's time_us, which every participant takes from that same clock when its pilot makes the state and sends it".into(),
+    })
+}
+
+async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunReport, LoadError> {
+    let shared = Arc::new(Shared::new());
+    let gate = Arc::new(Semaphore::new(cfg.join_concurrency.max(1)));
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let (joined_tx, mut joined_rx) = mpsc::unbounded_channel::<Result<(), String>>();
+    let half_m = 0.5 * cfg.spacing_m * (cfg.clients as f32).sqrt();
+    let (talkers, actors) = match server {
+        Server::Host => (cfg.talkers, cfg.actors),
+        // The floor relays bytes: it has no mixer to talk to and no board
+        // to press, so it carries the walkers' states only.
+        Server::Floor => (0, 0),
+    };
+    let mut tasks = Vec::with_capacity(cfg.clients);
+    for i in 0..cfg.clients {
+        let role = if i < actors {
+            Role::Actor
+        } else if i < actors + talkers {
+            Role::Talker
+        } else {
+            Role::Walker
+        };
+        let p = Participant {
+            i,
+            role,
+            server,
+            url: url.to_string(),
+            token: cfg.token.clone(),
+            seed: cfg.seed,
+            press_every: cfg.press_every,
+            walk: Wanderer::new(
+                cfg.seed.wrapping_mul(1_000_003).wrapping_add(i as u64),
+                Vec3::ZERO,
+                half_m,
+                cfg.rate_hz,
+            ),
+            shared: shared.clone(),
+        };
+        let (gate, stop, joined) = (gate.clone(), stop_rx.clone(), joined_tx.clone());
+        tasks.push(tokio::task::spawn_local(async move {
+            p.run(gate, stop, joined).await;
+        }));
+    }
+    drop(joined_tx);
+    let mut joined = 0;
+    let mut first_failure = None;
+    let started = Instant::now();
+    for n in 1..=cfg.clients {
+        match joined_rx.recv().await {
+            Some(Ok(())) => joined += 1,
+            Some(Err(e)) => {
+                first_failure.get_or_insert(e);
+            }
+            None => break,
+        }
+        if n % 100 == 0 {
+            tracing::info!(n, joined, secs = started.elapsed().as_secs(), "joining");
+        }
+    }
+    if joined == 0 {
+        let _ = stop_tx.send(true);
+        return Err(LoadError::NobodyJoined {
+            url: url.to_string(),
+            first: first_failure.unwrap_or_else(|| "no reason".into()),
+        });
+    }
+    tracing::info!(
+        joined,
+        secs = started.elapsed().as_secs_f32(),
+        "all in; warming up"
+    );
+    tokio::time::sleep(cfg.warmup).await;
+    let before = probe(cfg, url, server).await;
+    let t0 = Instant::now();
+    shared.measuring.store(true, Ordering::Relaxed);
+    tokio::time::sleep(cfg.duration).await;
+    shared.measuring.store(false, Ordering::Relaxed);
+    let window_s = t0.elapsed().as_secs_f64();
+    let after = probe(cfg, url, server).await;
+    let _ = stop_tx.send(true);
+    for t in tasks {
+        let _ = tokio::time::timeout(Duration::from_secs(5), t).await;
+    }
+
+    let load = |c: &AtomicU64| c.load(Ordering::Relaxed);
+    let per_client_s = |c: &AtomicU64| load(c) as f64 / joined as f64 / window_s;
+    let mut voice = VoiceFigures {
+        frames_sent: load(&shared.voice_sent),
+        frames_received: load(&shared.voice_received),
+        ..VoiceFigures::default()
+    };
+    let mut server_process = None;
+    if let (Some(b), Some(a)) = (&before, &after) {
+        voice.mixer_ticks = a.voice.ticks.saturating_sub(b.voice.ticks);
+        voice.mixer_overruns = a.voice.overruns.saturating_sub(b.voice.overruns);
+        voice.mixer_overrun_percent = if voice.mixer_ticks > 0 {
+            100.0 * voice.mixer_overruns as f64 / voice.mixer_ticks as f64
+        } else {
+            0.0
+        };
+        if server == Server::Host && talkers > 0 {
+            voice.server_added_p99_ms = Some(a.voice.latency_p99_us as f64 / 1000.0);
+        }
+        if let (Some(ub), Some(ua)) = (b.usage, a.usage) {
+            server_process = Some(ProcessFigures {
+                pid: a.pid,
+                cpu_percent: 100.0 * (ua.cpu_s - ub.cpu_s) / window_s,
+                rss_mib: ua.rss_bytes as f64 / (1 << 20) as f64,
+                peak_rss_mib: ua.peak_rss_bytes as f64 / (1 << 20) as f64,
+            });
+        }
+    }
+    let errors = shared
+        .errors
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone();
+    Ok(RunReport {
+        server: match server {
+            Server::Host => "host",
+            Server::Floor => "floor",
+        }
+        .into(),
+        url: url.to_string(),
+        clients: cfg.clients,
+        joined,
+        talkers,
+        actors,
+        duration_s: window_s,
+        updates_sent: load(&shared.updates_sent),
+        updates_received: load(&shared.updates_received),
+        updates_per_client_s: per_client_s(&shared.updates_sent),
+        relay_latency: shared.latency.summary(),
+        bytes_up_per_client_s: per_client_s(&shared.bytes_up),
+        bytes_down_per_client_s: per_client_s(&shared.bytes_down),
+        voice,
+        intents: IntentFigures {
+            sent: load(&shared.intents[0]),
+            applied: load(&shared.intents[1]),
+            refused: load(&shared.intents[2]),
+        },
+        error_count: errors.values().sum(),
+        errors,
+        server_process,
+    })
+}
+
+/// The server's counters now: the host's `/stats`, or the floor's process
+/// read from `/proc` (it has no counters). `None`, with a warning, when
+/// they cannot be read.
+async fn probe(cfg: &LoadConfig, url: &str, server: Server) -> Option<crate::HostStats> {
+    match server {
+        Server::Host => match host_stats(url).await {
+            Ok(s) => Some(s),
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot read the host's /stats; no CPU, memory or mixer figures");
+                None
+            }
+        },
+        Server::Floor => {
+            let pid = cfg.floor_pid?;
+            match crate::procstat::usage(pid) {
+                Ok(u) => Some(crate::HostStats {
+                    pid,
+                    usage: Some(u),
+                    ..crate::HostStats::default()
+                }),
+                Err(e) => {
+                    tracing::warn!(error = %e, "cannot read the floor's process");
+                    None
+                }
+            }
+        }
+    }
+}
+
+/// `GET /stats` of the host whose WebSocket is at `ws_url`.
+pub async fn host_stats(ws_url: &str) -> Result<crate::HostStats, String> {
+    let rest = ws_url.strip_prefix("ws://").unwrap_or(ws_url);
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let body = http_get(authority, "/stats").await?;
+    serde_json::from_str(&body).map_err(|e| format!("GET /stats answered something else: {e}"))
+}
+
+/// A plain HTTP/1.1 GET (the host serves `Content-Length` bodies), for
+/// the one request the load tool makes besides WebSockets.
+async fn http_get(authority: &str, path: &str) -> Result<String, String> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let get = async {
+        let mut s = tokio::net::TcpStream::connect(authority)
+            .await
+            .map_err(|e| format!("cannot connect to {authority}: {e}"))?;
+        let req = format!("GET {path} HTTP/1.1\r\nHost: {authority}\r\nConnection: close\r\n\r\n");
+        s.write_all(req.as_bytes())
+            .await
+            .map_err(|e| e.to_string())?;
+        let mut buf = Vec::new();
+        s.read_to_end(&mut buf).await.map_err(|e| e.to_string())?;
+        let text = String::from_utf8_lossy(&buf).into_owned();
+        let (head, body) = text
+            .split_once("\r\n\r\n")
+            .ok_or("no HTTP header in the answer")?;
+        let status = head.lines().next().unwrap_or_default();
+        if !status.contains(" 200 ") {
+            return Err(format!("GET {path}: {status}"));
+        }
+        Ok(body.to_string())
+    };
+    tokio::time::timeout(Duration::from_secs(10), get)
+        .await
+        .map_err(|_| format!("GET {path} on {authority}: no answer within 10 s"))?
+}
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+struct Participant {
+    i: usize,
+    role: Role,
+    server: Server,
+    url: String,
+    token: Option<String>,
+    seed: u64,
+    press_every: Duration,
+    walk: Wanderer,
+    shared: Arc<Shared>,
+}
+
+/// What a participant learnt on joining.
+struct Joined {
+    policy: Policy,
+    room: Option<world::objects::Room>,
+}
+
+impl Participant {
+    async fn run(
+        mut self,
+        gate: Arc<Semaphore>,
+        stop: watch::Receiver<bool>,
+        joined: mpsc::UnboundedSender<Result<(), String>>,
+    ) {
+        let permit = gate.acquire().await;
+        let got = tokio::time::timeout(Duration::from_secs(30), self.join()).await;
+        drop(permit);
+        let (mut ws, welcome) = match got {
+            Ok(Ok(j)) => j,
+            Ok(Err(e)) => {
+                self.shared.error(e.clone());
+                let _ = joined.send(Err(e));
+                return;
+            }
+            Err(_) => {
+                let e = "no welcome within 30 s".to_string();
+                self.shared.error(e.clone());
+                let _ = joined.send(Err(e));
+                return;
+            }
+        };
+        let _ = joined.send(Ok(()));
+        if let Err(e) = self.live(&mut ws, welcome, stop).await {
+            self.shared.error(e);
+        }
+    }
+
+    async fn join(&self) -> Result<(Ws, Joined), String> {
+        // No Nagle: a state is small and must leave at once.
+        let (mut ws, _) = tokio_tungstenite::connect_async_with_config(&self.url, None, true)
+            .await
+            .map_err(|e| format!("cannot connect: {e}"))?;
+        if self.server == Server::Floor {
+            return Ok((
+                ws,
+                Joined {
+                    policy: Policy::default(),
+                    room: None,
+                },
+            ));
+        }
+        let hello = ClientMsg::Hello(Hello {
+            protocol: PROTOCOL_VERSION,
+            name: format!("load-{}-{}", self.seed, self.i),
+            token: self.token.clone(),
+            encoding: Encoding::Binary,
+            avatar: None,
+            watch: false,
+        });
+        ws.send(Message::Binary(binary(&hello)?.into()))
+            .await
+            .map_err(|e| format!("cannot say hello: {e}"))?;
+        let limits = Limits {
+            max_message_bytes: usize::MAX,
+        };
+        while let Some(msg) = ws.next().await {
+            let msg = msg.map_err(|e| format!("connection error before the welcome: {e}"))?;
+            let Message::Binary(b) = msg else {
+                if let Message::Close(c) = msg {
+                    return Err(format!(
+                        "closed before the welcome: {}",
+                        c.map(|c| c.reason.to_string()).unwrap_or_default()
+                    ));
+                }
+                continue;
+            };
+            match net::decode::<ServerMsg>(Frame::Binary(&b), Some(Encoding::Binary), &limits) {
+                Ok(ServerMsg::Welcome(w)) => {
+                    return Ok((
+                        ws,
+                        Joined {
+                            policy: w.reckoning,
+                            room: Some(w.room),
+                        },
+                    ));
+                }
+                Ok(ServerMsg::Reject(r)) => return Err(format!("refused: {}", r.message)),
+                Ok(_) => {}
+                Err(e) => return Err(format!("bad message before the welcome: {e}")),
+            }
+        }
+        Err("closed before the welcome".into())
+    }
+
+    /// Walks (talks, presses) until told to stop; an error ends it early.
+    async fn live(
+        &mut self,
+        ws: &mut Ws,
+        joined: Joined,
+        mut stop: watch::Receiver<bool>,
+    ) -> Result<(), String> {
+        let sh = self.shared.clone();
+        let mut pilot = PilotReckoner::new(Model::Circle, joined.policy);
+        let heartbeat = Duration::from_secs_f32(joined.policy.heartbeat_s.max(0.05));
+        // The presenters stand in front of the board's "next" button.
+        let mut press = None;
+        if self.role == Role::Actor
+            && let Some((id, board)) = joined.room.as_ref().and_then(|r| r.boards.iter().next())
+        {
+            let button = board.button_world(BoardAction::Next);
+            let n = board.normal_world();
+            let at = Vec3::new(button.x, 0.0, button.z) + n * 0.5;
+            self.walk = Wanderer::standing(Viewpoint::new(at, (-n.x).atan2(-n.z)));
+            press = Some(id.clone());
+        }
+        let mut phone = if self.role == Role::Talker {
+            let source = if self.i.is_multiple_of(2) {
+                ::audio::SourceSpec::Chirp
+            } else {
+                ::audio::SourceSpec::Sine(180.0 + 20.0 * (self.i % 10) as f32)
+            };
+            Some(
+                ::audio::phone::Phone::open(Some(&source), None)
+                    .map_err(|e| format!("voice: {e}"))?,
+            )
+        } else {
+            None
+        };
+        let mut voice = tokio::time::interval(Duration::from_millis(20));
+        let mut presses = tokio::time::interval_at(
+            tokio::time::Instant::now() + self.press_every.mul_f32(1.0 + (self.i % 7) as f32 / 7.0),
+            self.press_every,
+        );
+        let mut seq = 0u32;
+        let mut reset_board = false;
+        let joined_at = Instant::now();
+        let mut last_sent = Instant::now();
+        let wake = tokio::time::sleep_until(tokio::time::Instant::now());
+        tokio::pin!(wake);
+        let limits = Limits {
+            max_message_bytes: usize::MAX,
+        };
+        loop {
+            tokio::select! {
+                _ = stop.changed() => break,
+                msg = ws.next() => {
+                    let mut msg = Some(msg);
+                    // Take everything already here before looking at the
+                    // timers again.
+                    while let Some(m) = msg {
+                        let m = match m {
+                            None => return Err("the connection ended without a close".into()),
+                            Some(Err(e)) => return Err(format!("connection error: {e}")),
+                            Some(Ok(m)) => m,
+                        };
+                        if let Some(reply) = self.on_message(&m, &limits, &mut reset_board)? {
+                            self.send(ws, &reply).await?;
+                        }
+                        msg = ws.next().now_or_never();
+                    }
+                }
+                () = &mut wake => {
+                    let t = joined_at.elapsed().as_secs_f32();
+                    self.walk.advance(t);
+                    let (vp, v, w) = self.walk.at(t);
+                    let now = sh.now_us();
+                    if let Some(u) = pilot.direct(now, vp.pos_world, vp.heading, v, w) {
+                        self.send(ws, &ClientMsg::State(u.state)).await?;
+                        sh.count(&sh.updates_sent, 1);
+                        last_sent = Instant::now();
+                    }
+                    // Wake for the next course change or the heartbeat,
+                    // whichever is first (and a few samples' worth for the
+                    // pilot's first update).
+                    let change = joined_at + Duration::from_secs_f32(self.walk.next_change_s().min(1e6));
+                    let beat = last_sent + heartbeat + Duration::from_millis(1);
+                    let soon = Instant::now() + Duration::from_millis(16);
+                    let at = if pilot.last_sent().is_none() { soon } else { change.min(beat) };
+                    wake.as_mut().reset(tokio::time::Instant::from_std(at));
+                }
+                _ = voice.tick(), if phone.is_some() => {
+                    let Some(p) = phone.as_mut() else { continue };
+                    if let Some(c) = p.capture().map_err(|e| format!("voice: {e}"))? {
+                        let bytes = net::VoiceFrame {
+                            stream: 0,
+                            seq: c.seq,
+                            timestamp: c.timestamp,
+                            mix: None,
+                            packet: c.packet,
+                        }
+                        .encode();
+                        sh.count(&sh.bytes_up, bytes.len() as u64);
+                        ws.send(Message::Binary(bytes.into())).await.map_err(|e| format!("cannot send: {e}"))?;
+                        sh.count(&sh.voice_sent, 1);
+                    }
+                }
+                _ = presses.tick(), if press.is_some() => {
+                    let Some(board) = press.clone() else { continue };
+                    let intent = if std::mem::take(&mut reset_board) {
+                        Intent::Slide { board, to: SlideTo::Index(0) }
+                    } else {
+                        let sensor = format!("{board}.next");
+                        let Some(s) = joined.room.as_ref().and_then(|r| r.sensor(&sensor)) else {
+                            continue;
+                        };
+                        Intent::Touch { sensor, point: s.position, normal: s.normal }
+                    };
+                    seq += 1;
+                    self.send(ws, &ClientMsg::Intent(net::IntentMsg { seq, intent })).await?;
+                    sh.count(&sh.intents[0], 1);
+                }
+            }
+        }
+        if self.server == Server::Host {
+            let _ = self
+                .send(
+                    ws,
+                    &ClientMsg::Leave(net::Leave {
+                        reason: "load run over".into(),
+                    }),
+                )
+                .await;
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(2), ws.close(None)).await;
+        Ok(())
+    }
+
+    /// One message from the server: counted, measured, and answered when
+    /// it needs an answer (a ping).
+    fn on_message(
+        &self,
+        msg: &Message,
+        limits: &Limits,
+        reset_board: &mut bool,
+    ) -> Result<Option<ClientMsg>, String> {
+        let sh = &self.shared;
+        let bytes = match msg {
+            Message::Binary(b) => &b[..],
+            Message::Close(c) => {
+                return Err(format!(
+                    "the server closed the connection: {}",
+                    c.as_ref().map(|c| c.reason.to_string()).unwrap_or_default()
+                ));
+            }
+            Message::Text(_) => return Err("a text frame on a binary session".into()),
+            _ => return Ok(None),
+        };
+        sh.count(&sh.bytes_down, bytes.len() as u64);
+        if net::is_voice(bytes) {
+            sh.count(&sh.voice_received, 1);
+            return Ok(None);
+        }
+        let now = sh.now_us();
+        let frame = Frame::Binary(bytes);
+        if self.server == Server::Floor {
+            match net::decode::<ClientMsg>(frame, Some(Encoding::Binary), limits) {
+                Ok(ClientMsg::State(s)) => self.received(&s, now),
+                Ok(_) => {}
+                Err(e) => sh.error(format!("bad frame from the floor: {e}")),
+            }
+            return Ok(None);
+        }
+        match net::decode::<ServerMsg>(frame, Some(Encoding::Binary), limits) {
+            Ok(ServerMsg::State(p)) => self.received(&p.state, now),
+            Ok(ServerMsg::Ping(p)) => {
+                return Ok(Some(ClientMsg::Pong(net::Pong { nonce: p.nonce })));
+            }
+            Ok(ServerMsg::Error(e)) => {
+                sh.error(format!("host error ({:?}): {}", e.code, e.message))
+            }
+            Ok(ServerMsg::Closing(c)) => return Err(format!("the host is closing: {}", c.reason)),
+            Ok(ServerMsg::Outcome(o)) => match o.outcome {
+                net::Outcome::Applied { .. } => sh.count(&sh.intents[1], 1),
+                net::Outcome::Refused { .. } => {
+                    sh.count(&sh.intents[2], 1);
+                    *reset_board = true;
+                }
+            },
+            Ok(_) => {}
+            Err(e) => sh.error(format!("bad message from the host: {e}")),
+        }
+        Ok(None)
+    }
+
+    fn received(&self, s: &AvatarState, now_us: u64) {
+        let sh = &self.shared;
+        if sh.measuring() {
+            sh.updates_received.fetch_add(1, Ordering::Relaxed);
+            sh.latency.record(now_us.saturating_sub(s.time_us));
+        }
+    }
+
+    async fn send(&self, ws: &mut Ws, msg: &ClientMsg) -> Result<(), String> {
+        let bytes = binary(msg)?;
+        self.shared.count(&self.shared.bytes_up, bytes.len() as u64);
+        ws.send(Message::Binary(bytes.into()))
+            .await
+            .map_err(|e| format!("cannot send: {e}"))
+    }
+}
+
+/// A message in the binary encoding.
+fn binary(msg: &ClientMsg) -> Result<Vec<u8>, String> {
+    match net::encode(msg, Encoding::Binary) {
+        Ok(net::OwnedFrame::Binary(b)) => Ok(b),
+        Ok(net::OwnedFrame::Text(_)) => Err("the binary encoding gave a text frame".into()),
+        Err(e) => Err(format!("cannot encode: {e}")),
+    }
+}

@@ -1,0 +1,25 @@
+#!/bin/sh
+# One load measurement (docs/load.md): a host and the floor in processes of
+# their own, on loopback, and `livingspace load` driving first the host,
+# then the same walkers against the floor.
+#
+#   docs/load/run.sh CLIENTS TALKERS RATE SECONDS REPORT.json [load flags...]
+#
+# Build first: cargo build --release --bin livingspace --example floor
+set -eu
+clients=$1 talkers=$2 rate=$3 secs=$4 report=$5
+shift 5
+bin=${CARGO_TARGET_DIR:-target}/release
+host_port=${HOST_PORT:-7878} floor_port=${FLOOR_PORT:-7979}
+logs=${TMPDIR:-/tmp}
+"$bin/livingspace" host --bind 127.0.0.1:$host_port --data memory \
+    --world docs/load/hall.toml --capacity 2000 >"$logs/load-host.log" 2>&1 &
+host=$!
+"$bin/examples/floor" --bind 127.0.0.1:$floor_port >"$logs/load-floor.log" 2>&1 &
+floor=$!
+trap 'kill $host $floor 2>/dev/null || true' EXIT
+sleep 1
+"$bin/livingspace" load ws://127.0.0.1:$host_port/ws \
+    --floor ws://127.0.0.1:$floor_port/ --floor-pid $floor \
+    --clients "$clients" --talkers "$talkers" --rate "$rate" --duration "$secs" \
+    --report "$report" "$@"
