@@ -163,9 +163,21 @@ async fn voices_come_from_where_the_speakers_stand() {
     let shares: f64 = r.voice.speakers.iter().map(|s| s.share).sum();
     assert!((shares - 1.0).abs() < 0.05, "shares sum to {shares}");
     let stats = host.audio_stats().await.unwrap();
+    for (id, s) in &stats.streams {
+        println!(
+            "talker {id}: jitter-buffer depth {} frames, jitter {:.1} ms",
+            s.depth,
+            s.jitter_us as f64 / 1e3
+        );
+    }
     println!(
-        "server-added latency (arrival to mix leaving), 5 members: median {} µs, p99 {} µs",
-        stats.latency_p50_us, stats.latency_p99_us
+        "server-added latency (arrival to mix leaving), 5 members: median {} µs, p99 {} µs; \
+         p99 of its parts: wait for the tick {} µs, tick lag {} µs, tick work {} µs",
+        stats.latency_p50_us,
+        stats.latency_p99_us,
+        stats.latency_wait_p99_us,
+        stats.tick_lag_p99_us,
+        stats.tick_work_p99_us
     );
     assert!(stats.latency_p99_us > 0);
     assert_eq!(

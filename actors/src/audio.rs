@@ -3,7 +3,20 @@
 //! states; every tick it runs [`audio::hub::Hub`] (jitter buffers, decodes,
 //! one spatial mix and encode per listener who hears anyone) and sends each
 //! mix to its listener's session as a voice frame. Once a minute it logs
-//! the tick time (median, p99) and how many it served.
+//! the tick time (median, p99), the server-added latency and how many it
+//! served.
+//!
+//! The host runs it on an arbiter (thread) of its own, so that a tick's
+//! few milliseconds of mixing never hold up the sessions, and the
+//! sessions' work never delays a tick. Ticks are timed to the frame
+//! boundary of the wall clock (a timer per tick, not a polling interval).
+//!
+//! Server-added latency, per decoded packet: from its arrival (stamped by
+//! the session that read it off the socket) to its mixes leaving, in
+//! three parts: the wait for its tick (the jitter buffer's depth, whole
+//! frames, plus the phase between the talker's clock and the mixer's,
+//! under a frame), the tick's lag behind its due time (timer and
+//! scheduling), and the tick's own work (decode, mix, encode).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -69,12 +82,13 @@ pub struct Pose {
     pub state: AvatarState,
 }
 
-/// A voice frame a member sent.
+/// A voice frame a member sent, and when its session read it.
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
 pub struct VoiceIn {
     pub id: AvatarId,
     pub frame: VoiceFrame,
+    pub arrived: Instant,
 }
 
 /// Who talked in the last [`LEVELS_EVERY_TICKS`] ticks and how loud (the
@@ -108,6 +122,12 @@ pub struct AudioStats {
     /// Ticks that missed their frame: began more than a frame after it was
     /// due, took longer than a frame, or were skipped to catch up.
     pub overruns: u64,
+    /// Its parts over the same packets (99th percentiles, microseconds):
+    /// arrival to its tick's due time (jitter buffer and phase), the
+    /// tick's start behind its due time, and the tick's work.
+    pub latency_wait_p99_us: u64,
+    pub tick_lag_p99_us: u64,
+    pub tick_work_p99_us: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
@@ -118,12 +138,51 @@ pub struct StreamStats {
     pub concealed: u64,
     pub late: u64,
     pub longest_conceal_run: u32,
+    /// Frames its jitter buffer held when it last played one.
+    pub depth: u32,
+    /// Its interarrival jitter, microseconds.
+    pub jitter_us: u64,
 }
 
 /// Stop the clock (the host is shutting down).
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
 pub struct Stop;
+
+/// One decoded packet's server-added latency and its parts, microseconds.
+#[derive(Debug, Clone, Copy, Default)]
+struct Latency {
+    total: u64,
+    wait: u64,
+    lag: u64,
+    work: u64,
+}
+
+/// The mixer's clock: when its frame 0 began. The Audio actor ticks on
+/// it; sessions read it to tell talkers when the next tick comes.
+#[derive(Debug, Clone, Copy)]
+pub struct MixerClock(Instant);
+
+impl MixerClock {
+    #[must_use]
+    pub fn start() -> Self {
+        Self(Instant::now())
+    }
+
+    /// Microseconds from now until the mixer's next tick, under a frame.
+    #[must_use]
+    pub fn tick_in_us(&self) -> u32 {
+        let since = u64::try_from(self.0.elapsed().as_micros()).unwrap_or(0);
+        u32::try_from(FRAME_US - since % FRAME_US).unwrap_or(0)
+    }
+}
+
+/// How long from now until frame `n` of a 20 ms clock started at `t0` is
+/// due (zero when it is already).
+#[must_use]
+pub(crate) fn until_frame(t0: Instant, n: u64) -> Duration {
+    (t0 + Duration::from_micros(n * FRAME_US)).saturating_duration_since(Instant::now())
+}
 
 pub struct Audio {
     hub: Hub,
@@ -132,8 +191,8 @@ pub struct Audio {
     stats: AudioStats,
     /// Tick durations, microseconds, since the last log line.
     tick_us: Vec<u64>,
-    /// Latest arrival-to-departure latencies, microseconds (a ring).
-    latency_us: std::collections::VecDeque<u64>,
+    /// Latest packets' latencies, microseconds (a ring).
+    latency_us: std::collections::VecDeque<Latency>,
     served: (usize, usize),
     /// Where speaker levels go, and the loudest frame of each talker since
     /// they last went.
@@ -145,7 +204,7 @@ pub struct Audio {
 
 impl Audio {
     #[must_use]
-    pub fn new(cfg: VoiceConfig) -> Self {
+    pub fn new(cfg: VoiceConfig, clock: MixerClock) -> Self {
         let mix = MixConfig {
             max_speakers: cfg.max_speakers.max(1),
             distance: cfg.distance,
@@ -155,7 +214,7 @@ impl Audio {
         hub.set_threads(cfg.threads);
         Self {
             hub,
-            t0: Instant::now(),
+            t0: clock.0,
             outs: BTreeMap::new(),
             stats: AudioStats::default(),
             tick_us: Vec::new(),
@@ -201,10 +260,11 @@ impl Audio {
     }
 
     /// Runs every tick that is due: the clock is the wall clock, not the
-    /// timer's count, so a late timer (a busy arbiter) catches up instead
+    /// timer's count, so a late timer (a busy machine) catches up instead
     /// of letting the mix fall behind the talkers. More than five frames
-    /// behind, it skips ahead rather than burst.
-    fn catch_up(&mut self) {
+    /// behind, it skips ahead rather than burst. Then sets the timer for
+    /// the next tick's due time.
+    fn catch_up(&mut self, ctx: &mut Context<Self>) {
         let due = self.now_us() / FRAME_US;
         if due > self.stats.ticks + 5 {
             self.stats.overruns += due - 1 - self.stats.ticks;
@@ -213,12 +273,15 @@ impl Audio {
         while self.stats.ticks < due {
             self.tick();
         }
+        let wait = until_frame(self.t0, self.stats.ticks + 1);
+        ctx.run_later(wait, |act, ctx| act.catch_up(ctx));
     }
 
     fn tick(&mut self) {
         let started = Instant::now();
         let started_us = self.now_us();
-        // The frame's own time, for where everyone stands.
+        // The frame's own time, for where everyone stands; the tick is due
+        // then too.
         let now = (self.stats.ticks + 1) * FRAME_US;
         let outs = &self.outs;
         let stats = &mut self.stats;
@@ -253,18 +316,32 @@ impl Audio {
             if self.latency_us.len() >= 3000 {
                 self.latency_us.pop_front();
             }
-            self.latency_us.push_back(left.saturating_sub(at));
+            let due = now.max(at);
+            self.latency_us.push_back(Latency {
+                total: left.saturating_sub(at),
+                wait: due - at,
+                lag: started_us.saturating_sub(due),
+                work: left.saturating_sub(started_us.max(due)),
+            });
         }
     }
 
-    fn latency_quantiles(&self) -> (u64, u64) {
-        let mut v: Vec<u64> = self.latency_us.iter().copied().collect();
-        if v.is_empty() {
-            return (0, 0);
+    /// Median and 99th percentile of the total, and the 99th percentiles
+    /// of its parts.
+    fn latency_quantiles(&self) -> (u64, u64, [u64; 3]) {
+        if self.latency_us.is_empty() {
+            return (0, 0, [0; 3]);
         }
-        v.sort_unstable();
-        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-        (at(0.5), at(0.99))
+        let q = |part: fn(&Latency) -> u64, q: f64| {
+            let mut v: Vec<u64> = self.latency_us.iter().map(part).collect();
+            v.sort_unstable();
+            v[((v.len() - 1) as f64 * q).round() as usize]
+        };
+        (
+            q(|l| l.total, 0.5),
+            q(|l| l.total, 0.99),
+            [q(|l| l.wait, 0.99), q(|l| l.lag, 0.99), q(|l| l.work, 0.99)],
+        )
     }
 
     fn log_minute(&mut self) {
@@ -273,10 +350,13 @@ impl Audio {
         }
         self.tick_us.sort_unstable();
         let at = |q: f64| self.tick_us[((self.tick_us.len() - 1) as f64 * q).round() as usize];
-        let (lat50, lat99) = self.latency_quantiles();
+        let (lat50, lat99, [wait99, lag99, work99]) = self.latency_quantiles();
         tracing::info!(
             latency_median_us = lat50,
             latency_p99_us = lat99,
+            latency_wait_p99_us = wait99,
+            tick_lag_p99_us = lag99,
+            tick_work_p99_us = work99,
             ticks = self.tick_us.len(),
             median_us = at(0.5),
             p99_us = at(0.99),
@@ -295,8 +375,10 @@ impl Actor for Audio {
 
     /// Starts the 20 ms mixer clock and the per-minute log.
     fn started(&mut self, ctx: &mut Self::Context) {
-        self.t0 = Instant::now();
-        ctx.run_interval(Duration::from_millis(5), |act, _| act.catch_up());
+        self.stats.ticks = self.now_us() / FRAME_US;
+        ctx.run_later(until_frame(self.t0, self.stats.ticks + 1), |act, ctx| {
+            act.catch_up(ctx);
+        });
         ctx.run_interval(Duration::from_secs(60), |act, _| act.log_minute());
     }
 }
@@ -331,10 +413,12 @@ impl Handler<Pose> for Audio {
 impl Handler<VoiceIn> for Audio {
     type Result = ();
 
-    /// Queues the packet in the member's jitter buffer. The sender's media
-    /// time is its timestamp (48 kHz ticks) in microseconds.
+    /// Queues the packet in the member's jitter buffer, as arrived when
+    /// its session read it. The sender's media time is its timestamp
+    /// (48 kHz ticks) in microseconds.
     fn handle(&mut self, msg: VoiceIn, _ctx: &mut Self::Context) {
-        let now = self.now_us();
+        let now = u64::try_from(msg.arrived.saturating_duration_since(self.t0).as_micros())
+            .unwrap_or(u64::MAX);
         let media_us = u64::from(msg.frame.timestamp) * 1_000 / 48;
         self.stats.frames_in += 1;
         if let Err(e) = self
@@ -351,12 +435,19 @@ impl Handler<GetAudioStats> for Audio {
 
     fn handle(&mut self, _msg: GetAudioStats, _ctx: &mut Self::Context) -> Self::Result {
         let mut stats = self.stats.clone();
-        (stats.latency_p50_us, stats.latency_p99_us) = self.latency_quantiles();
+        let parts;
+        (stats.latency_p50_us, stats.latency_p99_us, parts) = self.latency_quantiles();
+        [
+            stats.latency_wait_p99_us,
+            stats.tick_lag_p99_us,
+            stats.tick_work_p99_us,
+        ] = parts;
         stats.streams = self
             .hub
             .streams()
             .into_iter()
-            .map(|(id, s)| {
+            .map(|(id, info)| {
+                let s = info.stats;
                 (
                     id,
                     StreamStats {
@@ -366,6 +457,8 @@ impl Handler<GetAudioStats> for Audio {
                         concealed: s.concealed,
                         late: s.late,
                         longest_conceal_run: s.longest_conceal_run,
+                        depth: u32::try_from(info.depth).unwrap_or(u32::MAX),
+                        jitter_us: (info.jitter_ms * 1e3).round() as u64,
                     },
                 )
             })

@@ -425,7 +425,9 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             phone: Some(phone),
             uplink,
             t0: Instant::now(),
+            voice_t0: Instant::now(),
             voice_ticks: 0,
+            ping_sent: None,
         }
     });
     Ok(ClientHandle {
@@ -594,7 +596,12 @@ pub(crate) struct Client {
     phone: Option<Phone>,
     uplink: Option<::audio::link::Conditioner>,
     t0: Instant,
+    /// Frame 0 of the voice clock: moved to time frames to the host's
+    /// mixer (audio::clock).
+    voice_t0: Instant,
     voice_ticks: u64,
+    /// The last ping's nonce and when it left, for its round trip.
+    ping_sent: Option<(u64, Instant)>,
 }
 
 impl Client {
@@ -603,12 +610,18 @@ impl Client {
     /// Runs every voice frame that is due by the wall clock (a late timer
     /// catches up; more than five frames behind, it skips ahead).
     fn voice_catch_up(&mut self, ctx: &mut Context<Self>) {
-        let due = u64::try_from(self.t0.elapsed().as_micros()).unwrap_or(u64::MAX) / 20_000;
+        let due = u64::try_from(self.voice_t0.elapsed().as_micros()).unwrap_or(u64::MAX) / 20_000;
         if due > self.voice_ticks + 5 {
             self.voice_ticks = due - 1;
         }
         while self.voice_ticks < due && self.phone.is_some() {
             self.voice_tick(ctx);
+        }
+        // The next frame at its due time, not on a polling interval: a
+        // sender's timing jitter is the host's jitter buffer's depth.
+        if self.phone.is_some() {
+            let wait = crate::audio::until_frame(self.voice_t0, self.voice_ticks + 1);
+            ctx.run_later(wait, |act, ctx| act.voice_catch_up(ctx));
         }
     }
 
@@ -658,6 +671,32 @@ impl Client {
         if self.voice_ticks.is_multiple_of(10) {
             self.report_voice();
         }
+    }
+
+    /// Times the voice clock so that frames land just before the host's
+    /// mixer ticks (audio::clock says why), from a pong to our last ping.
+    fn align_voice(&mut self, pong: net::HostPong) {
+        use ::audio::clock::{MARGIN_US, REALIGN_US, phase_offset_us, send_phase_us};
+        let Some((nonce, sent)) = self.ping_sent else {
+            return;
+        };
+        if nonce != pong.nonce || pong.mixer_tick_in_us == 0 || self.phone.is_none() {
+            return;
+        }
+        let now = Instant::now();
+        let micros = |d: Duration| u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        let rtt = micros(now - sent);
+        let recv = micros(now - self.voice_t0);
+        let tick_in = u64::from(pong.mixer_tick_in_us);
+        let phase = send_phase_us(recv, rtt, tick_in, MARGIN_US, 20_000);
+        let off = phase_offset_us(0, phase, 20_000);
+        if off.unsigned_abs() <= REALIGN_US {
+            return;
+        }
+        // Frame 0 moves to the new phase, a frame back so it stays in the
+        // past; the frames already sent count as done.
+        self.voice_t0 = self.voice_t0 + Duration::from_micros(phase) - Duration::from_millis(20);
+        self.voice_ticks = micros(now - self.voice_t0) / 20_000;
     }
 
     /// Copies the phone's counters into the report.
@@ -803,7 +842,7 @@ impl Client {
             ServerMsg::Ping(p) => {
                 self.send(&ClientMsg::Pong(Pong { nonce: p.nonce }));
             }
-            ServerMsg::Pong(_) => {}
+            ServerMsg::Pong(p) => self.align_voice(p),
             ServerMsg::Error(e) => {
                 self.error(format!("host error ({:?}): {}", e.code, e.message));
                 let _ = self.events.send(ClientEvent::Error(e));
@@ -831,7 +870,12 @@ impl Actor for Client {
     /// Pings the host every heartbeat; gives up on a silent host.
     fn started(&mut self, ctx: &mut Self::Context) {
         self.t0 = Instant::now();
-        ctx.run_interval(Duration::from_millis(5), |act, ctx| act.voice_catch_up(ctx));
+        self.voice_t0 = self.t0;
+        ctx.run_later(crate::audio::until_frame(self.voice_t0, 1), |act, ctx| {
+            act.voice_catch_up(ctx);
+        });
+        // A ping at once: its pong times the voice clock to the mixer.
+        self.ping();
         ctx.run_interval(self.heartbeat, |act, ctx| {
             if act.last_heard.elapsed() > act.host_timeout {
                 let secs = act.host_timeout.as_secs_f32();
@@ -839,10 +883,17 @@ impl Actor for Client {
                 act.finish("host timed out".into(), ctx);
                 return;
             }
-            act.nonce += 1;
-            let nonce = act.nonce;
-            act.send(&ClientMsg::Ping(Ping { nonce }));
+            act.ping();
         });
+    }
+}
+
+impl Client {
+    fn ping(&mut self) {
+        self.nonce += 1;
+        let nonce = self.nonce;
+        self.ping_sent = Some((nonce, Instant::now()));
+        self.send(&ClientMsg::Ping(Ping { nonce }));
     }
 }
 

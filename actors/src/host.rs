@@ -18,7 +18,7 @@ use futures_util::{SinkExt, StreamExt};
 use net::Limits;
 use tokio::sync::{mpsc, oneshot};
 
-use crate::audio::{Audio, AudioStats, GetAudioStats, VoiceConfig};
+use crate::audio::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
 use crate::session::{Session, SessionConfig};
 use crate::store::{Store, StoreError};
 use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
@@ -84,6 +84,7 @@ pub enum HostError {
 struct App {
     zone: Addr<Zone>,
     audio: Addr<Audio>,
+    clock: MixerClock,
     arbiter: ArbiterHandle,
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
@@ -97,6 +98,7 @@ pub struct Host {
     addr: SocketAddr,
     zone: Addr<Zone>,
     audio: Addr<Audio>,
+    audio_arbiter: Arbiter,
     stop: Option<oneshot::Sender<()>>,
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     writers: Arc<()>,
@@ -133,13 +135,19 @@ impl Host {
             store,
         )
         .start();
-        let audio = Audio::new(cfg.voice)
-            .with_levels(zone.clone().recipient())
-            .start();
+        // The mixer's own thread (actors/src/audio.rs says why).
+        let audio_arbiter = Arbiter::new();
+        let voice = cfg.voice;
+        let levels = zone.clone().recipient();
+        let clock = MixerClock::start();
+        let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
+            Audio::new(voice, clock).with_levels(levels)
+        });
         let writers = Arc::new(());
         let app = App {
             zone: zone.clone(),
             audio: audio.clone(),
+            clock,
             arbiter: Arbiter::current(),
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
@@ -173,6 +181,7 @@ impl Host {
             addr,
             zone,
             audio,
+            audio_arbiter,
             stop: Some(stop),
             server,
             writers,
@@ -237,6 +246,7 @@ impl Host {
         let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.server).await;
         let _ = self.zone.send(Close).await;
         let _ = self.audio.send(crate::audio::Stop).await;
+        self.audio_arbiter.stop();
     }
 }
 
@@ -292,6 +302,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
     let App {
         zone,
         audio,
+        clock,
         arbiter,
         session,
         ..
@@ -299,7 +310,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
     // Sessions run on the host's arbiter; this task is a plain tokio task.
     Session::start_in_arbiter(&arbiter, move |ctx| {
         ctx.add_stream(stream);
-        Session::new(zone, session, tx, peer).with_audio(audio)
+        Session::new(zone, session, tx, peer).with_audio(audio, clock)
     });
 }
 

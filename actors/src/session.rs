@@ -16,14 +16,14 @@ use actix::prelude::*;
 use axum::extract::ws::{CloseFrame, Message};
 use net::codec::is_foreign_hello;
 use net::{
-    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, LeaveReason, Limits, OwnedFrame, Pong, Reject,
-    RejectReason, ServerMsg, WireMessage, decode, encode,
+    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, HostPong, LeaveReason, Limits, OwnedFrame,
+    Reject, RejectReason, ServerMsg, WireMessage, decode, encode,
 };
 use tokio::sync::mpsc;
 use world::AvatarId;
 use world::steer::Steer;
 
-use crate::audio::{Audio, Forget, Listen, Pose, VoiceIn, VoiceOut};
+use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
 use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
 
@@ -110,6 +110,7 @@ pub struct Session {
     steer_t0: Instant,
     /// The head look last handed to the zone, degrees.
     look: (f32, f32),
+    clock: Option<MixerClock>,
 }
 
 impl Session {
@@ -138,6 +139,7 @@ impl Session {
             steer: None,
             steer_t0: Instant::now(),
             look: (0.0, 0.0),
+            clock: None,
         }
     }
 
@@ -191,8 +193,10 @@ impl Session {
 
     /// Routes this session's voice frames to (and its mix from) `audio`.
     #[must_use]
-    pub fn with_audio(mut self, audio: Addr<Audio>) -> Self {
+    /// Voice goes to `audio`, which ticks on `clock` (pongs tell when).
+    pub fn with_audio(mut self, audio: Addr<Audio>, clock: MixerClock) -> Self {
         self.audio = Some(audio);
+        self.clock = Some(clock);
         self
     }
 
@@ -418,7 +422,11 @@ impl Session {
             return match net::VoiceFrame::parse(bytes) {
                 Ok(frame) => {
                     if let Some(audio) = &self.audio {
-                        audio.do_send(VoiceIn { id, frame });
+                        audio.do_send(VoiceIn {
+                            id,
+                            frame,
+                            arrived: std::time::Instant::now(),
+                        });
                     }
                 }
                 Err(e) => self.reply_error(e.code(), e.to_string(), enc, ctx),
@@ -442,7 +450,16 @@ impl Session {
             Ok(ClientMsg::State(state)) => self.publish(id, state),
             Ok(ClientMsg::Input(input)) => self.on_input(id, input, ctx),
             Ok(ClientMsg::Intent(msg)) => self.zone.do_send(ApplyIntent { id, msg }),
-            Ok(ClientMsg::Ping(p)) => self.send(&ServerMsg::Pong(Pong { nonce: p.nonce }), enc),
+            Ok(ClientMsg::Ping(p)) => {
+                // A host without a mixer says 0: talkers then keep their
+                // own timing.
+                let mixer_tick_in_us = self.clock.map_or(0, |c| c.tick_in_us());
+                let pong = HostPong {
+                    nonce: p.nonce,
+                    mixer_tick_in_us,
+                };
+                self.send(&ServerMsg::Pong(pong), enc);
+            }
             Ok(ClientMsg::Pong(p)) => {
                 if let Some((nonce, at)) = self.ping_sent
                     && nonce == p.nonce

@@ -72,6 +72,15 @@ pub struct TickStats {
     pub levels: Vec<(Id, f32)>,
 }
 
+/// One talker's incoming stream, as its jitter buffer sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamInfo {
+    pub stats: crate::jitter::JitterStats,
+    /// Frames held when it last played one ([`JitterBuffer::depth`]).
+    pub depth: usize,
+    pub jitter_ms: f64,
+}
+
 #[derive(Debug)]
 struct Member {
     drone: Drone,
@@ -118,12 +127,22 @@ impl Hub {
         self.members.len()
     }
 
-    /// The jitter buffer's counters of every member who has talked.
+    /// The jitter buffer of every member who has talked: its counters,
+    /// depth and measured jitter.
     #[must_use]
-    pub fn streams(&self) -> BTreeMap<Id, crate::jitter::JitterStats> {
+    pub fn streams(&self) -> BTreeMap<Id, StreamInfo> {
         self.members
             .iter()
-            .filter_map(|(id, m)| m.talk.as_ref().map(|(jb, _)| (*id, jb.stats())))
+            .filter_map(|(id, m)| {
+                m.talk.as_ref().map(|(jb, _)| {
+                    let info = StreamInfo {
+                        stats: jb.stats(),
+                        depth: jb.depth(),
+                        jitter_ms: jb.jitter_ms(),
+                    };
+                    (*id, info)
+                })
+            })
             .collect()
     }
 

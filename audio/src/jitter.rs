@@ -4,9 +4,20 @@
 //! frame every tick. The buffer holds packets by their (wrapping) sequence
 //! number and hands out, per tick, what the decoder should do: decode the
 //! packet, rebuild it from the FEC in the next packet, conceal, or stay
-//! quiet. Its depth (how many frames it holds back before playing) follows
-//! the arrival jitter it measures, RFC 3550 §6.4.1 style, so a steady link
-//! costs little latency and a jittery one does not stutter.
+//! quiet.
+//!
+//! Its depth (how many frames it holds when a frame is played) follows
+//! the interarrival jitter it measures (RFC 3550 §6.4.1): a new stream's
+//! first three packets show it, and playout starts at the depth it calls
+//! for, one frame on a steady link, so that each packet plays at the
+//! first tick after it arrives and a steady link costs no more than the
+//! wait for that tick. It grows only on jitter it has seen: a packet
+//! missing at its turn while nothing after it has come is waited for (one
+//! frame concealed, NetEq's "expand"), which delays everything after it
+//! by a frame. It shrinks when for a whole window (a second) every frame
+//! played had the next one already waiting, i.e. every packet came at
+//! least a frame before it was needed, and never below the depth the
+//! jitter calls for.
 
 use std::collections::BTreeMap;
 
@@ -44,17 +55,23 @@ pub enum Playout {
 pub struct JitterConfig {
     /// Frame duration, microseconds.
     pub frame_us: u64,
-    /// Fewest frames held back while playing.
+    /// Fewest frames held while playing.
     pub min_depth: usize,
-    /// Frames held back before playing starts, when the jitter is not yet
-    /// known.
-    pub start_depth: usize,
-    /// Most frames held back (latency cap).
+    /// Packets a new stream's first start waits for, to measure its
+    /// jitter before choosing a depth; it then starts at the depth the
+    /// jitter calls for, dropping the older packets held beyond it (with
+    /// 1, no probe: it starts at the oldest packet held).
+    pub probe: usize,
+    /// Most frames held (latency cap).
     pub max_depth: usize,
     /// Most packets held at all; further ones are refused.
     pub capacity: usize,
     /// Concealed frames in a row after which the talker counts as stopped.
     pub max_conceal: u32,
+    /// Frames played over which the buffer must always have held a frame
+    /// more than the jitter calls for before it drops one to shrink (50:
+    /// one second).
+    pub window: u32,
 }
 
 impl Default for JitterConfig {
@@ -62,10 +79,11 @@ impl Default for JitterConfig {
         Self {
             frame_us: 20_000,
             min_depth: 1,
-            start_depth: 3,
+            probe: 3,
             max_depth: 8,
             capacity: 64,
             max_conceal: 5,
+            window: 50,
         }
     }
 }
@@ -79,7 +97,8 @@ pub struct JitterStats {
     pub concealed: u64,
     pub late: u64,
     pub duplicates: u64,
-    /// Dropped to shrink the buffer back towards its target depth.
+    /// Dropped to shrink the buffer back towards its target depth, or at
+    /// a start to begin at that depth.
     pub skipped: u64,
     /// Longest run of concealed frames while playing.
     pub longest_conceal_run: u32,
@@ -100,9 +119,15 @@ pub struct JitterBuffer {
     jitter_us: f64,
     /// Previous (arrival − send time) transit, microseconds.
     last_transit: Option<i64>,
+    /// Transit differences the estimate has taken (up to 16).
+    jitter_samples: u32,
     conceal_run: u32,
-    /// Ticks in a row the buffer held more than it needs.
-    over_target: u32,
+    /// Frames held at the last pop, the one played included.
+    depth: usize,
+    /// Fewest frames held at a pop in the current window, and how many
+    /// pops the window has seen.
+    window_min: usize,
+    window_pops: u32,
     stats: JitterStats,
 }
 
@@ -117,8 +142,11 @@ impl JitterBuffer {
             last_seq: None,
             jitter_us: 0.0,
             last_transit: None,
+            jitter_samples: 0,
             conceal_run: 0,
-            over_target: 0,
+            depth: 0,
+            window_min: usize::MAX,
+            window_pops: 0,
             stats: JitterStats::default(),
         }
     }
@@ -128,10 +156,18 @@ impl JitterBuffer {
         self.stats
     }
 
-    /// Frames held right now.
+    /// Packets held right now.
+    #[must_use]
+    pub fn held(&self) -> usize {
+        self.packets.len()
+    }
+
+    /// Frames the buffer held when it last played one, the one played
+    /// included (1: each packet plays at the first tick after it came;
+    /// each frame more adds a frame of latency). 0 while idle.
     #[must_use]
     pub fn depth(&self) -> usize {
-        self.packets.len()
+        if self.playing() { self.depth } else { 0 }
     }
 
     /// Measured interarrival jitter, milliseconds.
@@ -140,12 +176,29 @@ impl JitterBuffer {
         self.jitter_us / 1000.0
     }
 
-    /// The depth the buffer aims for, from the jitter it has seen: enough
-    /// frames to ride out about three times the mean deviation.
+    /// The fewest frames the measured jitter calls for: one, plus a frame
+    /// for every frame's length (or part of one) by which a spread of
+    /// three mean deviations exceeds a quarter frame. Below that (J under
+    /// 1.7 ms at 20 ms frames: timer and scheduling noise) one frame; the
+    /// rare packet that lands just after its tick then grows that stream's
+    /// buffer by a frame (waited for, below). The buffer starts at this
+    /// depth and never shrinks below it; deeper, under real jitter, it
+    /// tells a lost packet from a late one by what has come after it.
     #[must_use]
     pub fn target_depth(&self) -> usize {
-        let frames = (3.0 * self.jitter_us / self.cfg.frame_us as f64).ceil() as usize + 1;
+        let frame = self.cfg.frame_us as f64;
+        let beyond = (3.0 * self.jitter_us - frame / 4.0).max(0.0);
+        let frames = (beyond / frame).ceil() as usize + 1;
         frames.clamp(self.cfg.min_depth, self.cfg.max_depth)
+    }
+
+    /// The depth the buffer starts at and shrinks no further than: the
+    /// target, and under real jitter (more than one frame called for) a
+    /// frame more, since telling a lost packet from a late one, and
+    /// finding FEC, needs later packets in hand.
+    fn keep(&self) -> usize {
+        let target = self.target_depth();
+        if target > 1 { target + 1 } else { target }
     }
 
     /// When the packet the last [`JitterBuffer::pop`] returned arrived, and
@@ -179,8 +232,11 @@ impl JitterBuffer {
         let u = self.unwrap_seq(seq);
         let transit = arrival_us as i64 - media_us as i64;
         if let Some(prev) = self.last_transit {
+            // RFC 3550's gain of 1/16, but a plain mean over the first
+            // sixteen, so that the probe's few packets already tell.
             let d = (transit - prev).unsigned_abs() as f64;
-            self.jitter_us += (d - self.jitter_us) / 16.0;
+            self.jitter_samples = (self.jitter_samples + 1).min(16);
+            self.jitter_us += (d - self.jitter_us) / f64::from(self.jitter_samples);
         }
         self.last_transit = Some(transit);
         if self.next.is_some_and(|n| u < n) {
@@ -202,32 +258,68 @@ impl JitterBuffer {
         true
     }
 
+    /// Frames from `next` to the newest packet held (gaps included).
+    fn span(&self, next: i64) -> usize {
+        self.packets
+            .keys()
+            .next_back()
+            .map_or(0, |&last| (last - next + 1).max(0) as usize)
+    }
+
+    /// Starts playing when enough has come: on a new stream once the
+    /// probe's packets have shown its jitter, after a pause (the jitter
+    /// known) as soon as the jitter allows. Either way it begins at the
+    /// depth the jitter calls for, the older packets dropped.
+    fn start(&mut self) -> bool {
+        let probed = self.jitter_samples as usize + 1 >= self.cfg.probe;
+        let target = self.target_depth();
+        if !probed || self.packets.len() < target {
+            return false;
+        }
+        let oldest = *self.packets.keys().next().expect("non-empty");
+        let newest = *self.packets.keys().next_back().expect("non-empty");
+        let first = if self.cfg.probe > 1 {
+            (newest + 1 - self.keep() as i64).max(oldest)
+        } else {
+            oldest
+        };
+        let before = self.packets.len();
+        self.packets.retain(|&u, _| u >= first);
+        self.stats.skipped += (before - self.packets.len()) as u64;
+        self.next = Some(first);
+        self.conceal_run = 0;
+        self.window_min = usize::MAX;
+        self.window_pops = 0;
+        true
+    }
+
     /// What to play for the next frame.
     pub fn pop(&mut self) -> Playout {
-        let Some(next) = self.next else {
-            // Start once enough is buffered to ride out the jitter.
-            if self.packets.len() < self.target_depth().max(self.cfg.start_depth) {
-                return Playout::Idle;
-            }
-            let (&first, _) = self.packets.iter().next().expect("non-empty");
-            self.next = Some(first);
-            self.conceal_run = 0;
-            return self.pop();
-        };
-        // Shrink a buffer that has held more than it needs for a second.
-        if self.packets.len() > self.target_depth() + 2 {
-            self.over_target += 1;
-            if self.over_target * (self.cfg.frame_us as u32) > 1_000_000
-                && let Some(p) = self.packets.remove(&next)
-            {
-                drop(p);
-                self.stats.skipped += 1;
-                self.over_target = 0;
-                self.next = Some(next + 1);
-                return self.pop();
-            }
-        } else {
-            self.over_target = 0;
+        if self.next.is_none() && !self.start() {
+            return Playout::Idle;
+        }
+        let mut next = self.next.expect("playing");
+        let mut span = self.span(next);
+        if span > self.cfg.max_depth {
+            // Far behind (the link stalled and burst, or the receiver
+            // could not keep time): catch up to the depth it keeps,
+            // dropping the oldest frames.
+            let first = next + (span - self.keep()) as i64;
+            self.packets.retain(|&u, _| u >= first);
+            self.stats.skipped += (first - next) as u64;
+            next = first;
+            self.next = Some(next);
+            span = self.span(next);
+        }
+        self.depth = span;
+        if self.shrink_due(span) {
+            // Play a frame early: drop this one (or, in a gap, skip the
+            // frame that would have been concealed).
+            self.packets.remove(&next);
+            self.stats.skipped += 1;
+            next += 1;
+            self.next = Some(next);
+            self.depth = span - 1;
         }
         if let Some((p, at)) = self.packets.remove(&next) {
             self.next = Some(next + 1);
@@ -252,16 +344,27 @@ impl JitterBuffer {
         // frame has come within the jitter's reach, the packet may still be
         // on its way: conceal without moving on (the buffer grows by a
         // frame, NetEq's "expand"). Otherwise count it lost and move on.
-        let ahead = self
-            .packets
-            .keys()
-            .next_back()
-            .map(|&last| (last - next).max(0) as usize);
-        if ahead.is_some_and(|a| a + 1 >= self.target_depth()) {
+        if span >= self.target_depth() {
             self.next = Some(next + 1);
         }
         self.count_conceal();
         Playout::Conceal
+    }
+
+    /// Whether to drop a frame now: for a whole window every frame played
+    /// had the one after it waiting (every packet came at least a frame
+    /// before its turn), and one frame fewer still holds what the buffer
+    /// keeps.
+    fn shrink_due(&mut self, span: usize) -> bool {
+        self.window_min = self.window_min.min(span);
+        self.window_pops += 1;
+        if self.window_pops < self.cfg.window {
+            return false;
+        }
+        let fewest = self.window_min;
+        self.window_min = usize::MAX;
+        self.window_pops = 0;
+        fewest > self.keep()
     }
 
     fn count_conceal(&mut self) {
@@ -282,27 +385,159 @@ mod tests {
     /// Starts playing at the first packet, so the tests read simply.
     fn buf() -> JitterBuffer {
         JitterBuffer::new(JitterConfig {
-            start_depth: 1,
+            probe: 1,
             ..JitterConfig::default()
         })
     }
 
     #[test]
-    fn waits_for_the_start_depth_and_waits_out_a_late_packet() {
+    fn a_new_stream_probes_its_jitter_then_starts_at_one_frame() {
         let mut b = JitterBuffer::new(JitterConfig::default());
         b.push(0, 0, 0, pkt(0));
         assert_eq!(b.pop(), Playout::Idle);
         b.push(1, 20_000, 20_000, pkt(1));
         assert_eq!(b.pop(), Playout::Idle);
         b.push(2, 40_000, 40_000, pkt(2));
-        assert_eq!(b.pop(), Playout::Packet(pkt(0)));
-        assert_eq!(b.pop(), Playout::Packet(pkt(1)));
+        // No jitter: it starts at the newest packet, one frame deep.
         assert_eq!(b.pop(), Playout::Packet(pkt(2)));
+        assert_eq!((b.depth(), b.stats().skipped), (1, 2));
         // Packet 3 is late, not lost: conceal once without skipping it.
         assert_eq!(b.pop(), Playout::Conceal);
         b.push(3, 60_000, 90_000, pkt(3));
         assert_eq!(b.pop(), Playout::Packet(pkt(3)));
         assert_eq!(b.stats().late, 0);
+    }
+
+    #[test]
+    fn a_jittery_stream_starts_deeper() {
+        let mut b = JitterBuffer::new(JitterConfig::default());
+        for (i, at) in [0u64, 35_000, 40_000, 75_000].into_iter().enumerate() {
+            b.push(i as Seq, i as u64 * 20_000, at, pkt(i as u8));
+        }
+        assert!(b.target_depth() >= 3, "{} ms", b.jitter_ms());
+        // Three frames for the jitter and one of margin: all four held.
+        assert_eq!(b.target_depth(), 3);
+        assert_eq!(b.pop(), Playout::Packet(pkt(0)));
+        assert_eq!(b.depth(), 4);
+    }
+
+    /// What one tick of the simulated host did, and the depth after it.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    enum Did {
+        Idle,
+        Packet,
+        Fec,
+        Conceal,
+    }
+
+    /// A talker sends frame `i` at `i` × 20 ms; it arrives at
+    /// `arrival(i)` (µs, `None`: lost). The host pops on its own 20 ms
+    /// grid, `phase_us` after the talker's. Returns per tick what was
+    /// played and the depth then.
+    fn simulate(
+        b: &mut JitterBuffer,
+        frames: u64,
+        phase_us: u64,
+        arrival: impl Fn(u64) -> Option<u64>,
+    ) -> Vec<(Did, usize)> {
+        let mut wire: Vec<(u64, u64)> = (0..frames)
+            .filter_map(|i| arrival(i).map(|a| (a, i)))
+            .collect();
+        wire.sort_unstable();
+        let mut wire = wire.into_iter().peekable();
+        let mut out = Vec::new();
+        for tick in 0.. {
+            if wire.peek().is_none() && b.held() == 0 {
+                break;
+            }
+            let now = tick * 20_000 + phase_us;
+            while let Some((at, i)) = wire.next_if(|w| w.0 <= now) {
+                b.push(i as Seq, i * 20_000, at, pkt(i as u8));
+            }
+            let did = match b.pop() {
+                Playout::Idle => Did::Idle,
+                Playout::Packet(_) => Did::Packet,
+                Playout::Fec(_) => Did::Fec,
+                Playout::Conceal => Did::Conceal,
+            };
+            out.push((did, b.depth()));
+        }
+        out
+    }
+
+    #[test]
+    fn a_steady_stream_plays_at_one_frame_of_depth_whatever_its_phase() {
+        // The packet comes anywhere from 0.5 to 19.5 ms before the host's
+        // tick, with a little scheduling noise (±0.2 ms).
+        for phase in 0..20u64 {
+            let mut b = JitterBuffer::new(JitterConfig::default());
+            let lead = phase * 1_000 + 500;
+            let played = simulate(&mut b, 500, 20_000 - lead, |i| {
+                Some(i * 20_000 + (i * 7_919 % 400))
+            });
+            let playing: Vec<_> = played.iter().filter(|d| d.0 != Did::Idle).collect();
+            assert!(
+                playing[..480].iter().all(|d| **d == (Did::Packet, 1)),
+                "phase {phase}: {:?}",
+                playing.iter().find(|d| ***d != (Did::Packet, 1))
+            );
+            // It started once the probe's three packets had come.
+            assert_eq!(played[2].0, Did::Packet, "phase {phase}");
+            assert_eq!(b.stats().concealed, 0);
+            assert_eq!(b.target_depth(), 1);
+        }
+    }
+
+    #[test]
+    fn the_depth_grows_under_injected_jitter_and_holds_it_without_gaps() {
+        // 0–30 ms of extra delay, uniform: the buffer must grow to ride it.
+        let mut b = JitterBuffer::new(JitterConfig::default());
+        let played = simulate(&mut b, 1000, 5_000, |i| {
+            Some(i * 20_000 + 1_000 + (i * 7_919 % 31) * 1_000)
+        });
+        let settled = &played[100..1000];
+        let mean_depth = settled.iter().map(|d| d.1).sum::<usize>() as f64 / settled.len() as f64;
+        let s = b.stats();
+        let conceal_late = settled.iter().filter(|d| d.0 == Did::Conceal).count();
+        println!(
+            "30 ms jitter: mean depth {mean_depth:.2}, {s:?}, target {}",
+            b.target_depth()
+        );
+        // At one frame it would conceal a third of the frames; it grew,
+        // and no further than the jitter calls for, a frame of margin and
+        // the newest packet's lead.
+        assert!(mean_depth >= 1.5, "depth {mean_depth}");
+        let deepest = settled.iter().map(|d| d.1).max().unwrap_or(0);
+        assert!(deepest <= b.target_depth() + 2, "depth up to {deepest}");
+        assert!(s.longest_conceal_run <= 1, "{s:?}");
+        // Settled, it conceals under 1% of frames.
+        assert!(
+            conceal_late <= 9,
+            "{conceal_late} concealed after settling; {s:?}"
+        );
+    }
+
+    #[test]
+    fn one_late_packet_grows_the_depth_and_it_shrinks_back() {
+        let mut b = JitterBuffer::new(JitterConfig::default());
+        // Frame 100 comes 25 ms late; everything else 5 ms before its tick.
+        let played = simulate(&mut b, 400, 5_000, |i| {
+            Some(i * 20_000 + if i == 100 { 25_000 } else { 0 })
+        });
+        assert_eq!(played[90], (Did::Packet, 1));
+        // Waited for it (one frame concealed), then played it a frame late.
+        let after: Vec<usize> = played[110..140].iter().map(|d| d.1).collect();
+        assert!(after.iter().all(|&d| d == 2), "{after:?}");
+        // Within two shrink windows it is back at one frame.
+        assert!(played[210..400].iter().all(|d| *d == (Did::Packet, 1)));
+        // Skipped: the probe's two older packets at the start, and one to
+        // shrink back.
+        let s = b.stats();
+        assert_eq!(
+            (s.concealed, s.skipped, s.longest_conceal_run),
+            (1, 3, 1),
+            "{s:?}"
+        );
     }
 
     #[test]
@@ -322,9 +557,15 @@ mod tests {
         assert!(b.push(0, 0, 21_000, pkt(0)));
         assert!(!b.push(1, 20_000, 22_000, pkt(1)));
         assert_eq!(b.stats().duplicates, 1);
-        assert_eq!(b.pop(), Playout::Packet(pkt(0)));
-        assert_eq!(b.pop(), Playout::Packet(pkt(1)));
-        assert!(!b.push(0, 0, 60_000, pkt(0)));
+        // Packets 20 ms apart that swap places: the buffer waits for the
+        // depth that jitter calls for, then plays them in order.
+        assert_eq!(b.pop(), Playout::Idle);
+        b.push(2, 40_000, 40_000, pkt(2));
+        b.push(3, 60_000, 60_000, pkt(3));
+        for i in 0..4 {
+            assert_eq!(b.pop(), Playout::Packet(pkt(i)));
+        }
+        assert!(!b.push(0, 0, 90_000, pkt(0)));
         assert_eq!(b.stats().late, 1);
     }
 
@@ -390,11 +631,36 @@ mod tests {
         }
         assert_eq!(steady.target_depth(), 1);
         assert!(
-            (3..=6).contains(&jittery.target_depth()),
+            (3..=5).contains(&jittery.target_depth()),
             "depth {} for {:.1} ms jitter",
             jittery.target_depth(),
             jittery.jitter_ms()
         );
+    }
+
+    #[test]
+    fn a_burst_after_a_stall_is_cut_back_to_the_depth_it_keeps() {
+        let mut b = JitterBuffer::new(JitterConfig::default());
+        for i in 0..3u16 {
+            b.push(
+                i,
+                u64::from(i) * 20_000,
+                u64::from(i) * 20_000,
+                pkt(i as u8),
+            );
+        }
+        assert_eq!(b.pop(), Playout::Packet(pkt(2)));
+        // A stall: 20 frames arrive at once.
+        for i in 3..23u16 {
+            b.push(i, u64::from(i) * 20_000, 460_000, pkt(i as u8));
+        }
+        let p = b.pop();
+        assert!(
+            b.depth() <= JitterConfig::default().max_depth,
+            "{}",
+            b.depth()
+        );
+        assert_eq!(p, Playout::Packet(pkt(23 - b.depth() as u8)));
     }
 
     #[test]

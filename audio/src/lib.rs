@@ -5,6 +5,7 @@
 //! Ogg Opus files ([`wav`], [`ogg`]). The actors crate runs this on a
 //! 20 ms clock in the host (the Audio actor) and in each client.
 
+pub mod clock;
 pub mod codec;
 pub mod hub;
 pub mod jitter;

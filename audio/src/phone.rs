@@ -171,13 +171,7 @@ impl Phone {
     pub fn stats(&self) -> PhoneStats {
         let (js, depth, jitter_ms) = self.down.as_ref().map_or_else(
             || (Default::default(), 0, 0.0),
-            |d| {
-                (
-                    d.jitter.stats(),
-                    d.jitter.target_depth(),
-                    d.jitter.jitter_ms(),
-                )
-            },
+            |d| (d.jitter.stats(), d.jitter.depth(), d.jitter.jitter_ms()),
         );
         let n = self.metadata_frames.max(1) as f64;
         PhoneStats {

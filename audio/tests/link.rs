@@ -88,7 +88,7 @@ fn five_percent_loss_and_30ms_jitter_conceal_at_most_one_frame_in_a_row() {
         // came back from (the talker stopping at the end is no gap).
         let (mut run, mut longest) = (0u32, 0u32);
         for tick in 0.. {
-            if next.peek().is_none() && jb.depth() == 0 {
+            if next.peek().is_none() && jb.held() == 0 {
                 break;
             }
             let now = tick as u64 * 20_000;

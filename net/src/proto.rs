@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 7;
+pub const PROTOCOL_VERSION: u16 = 8;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); the host refuses more with
@@ -112,7 +112,7 @@ pub enum ServerMsg {
     /// Another member's avatar state, relayed.
     State(PeerState),
     Ping(Ping),
-    Pong(Pong),
+    Pong(HostPong),
     /// Something the participant sent was wrong; the session goes on unless
     /// the code is [`ErrorCode::TooManyErrors`].
     Error(ErrorMsg),
@@ -267,6 +267,17 @@ pub struct Ping {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Pong {
     pub nonce: u64,
+}
+
+/// The host's answer to a participant's ping (protocol 8): the nonce, and
+/// how long until the host's voice mixer next ticks as the pong left, so
+/// that a talker can time its frames to land just before a tick (the
+/// wait for the tick is most of the server-added latency otherwise).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HostPong {
+    pub nonce: u64,
+    /// Microseconds, under one voice frame (20 000).
+    pub mixer_tick_in_us: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

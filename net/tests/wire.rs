@@ -239,7 +239,12 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
             .prop_map(|(id, reason)| ServerMsg::MemberLeft(MemberLeft { id, reason })),
         (any::<u64>(), state()).prop_map(|(id, state)| ServerMsg::State(PeerState { id, state })),
         any::<u64>().prop_map(|nonce| ServerMsg::Ping(Ping { nonce })),
-        any::<u64>().prop_map(|nonce| ServerMsg::Pong(Pong { nonce })),
+        (any::<u64>(), 0u32..20_000).prop_map(|(nonce, mixer_tick_in_us)| {
+            ServerMsg::Pong(HostPong {
+                nonce,
+                mixer_tick_in_us,
+            })
+        }),
         (error_code(), text())
             .prop_map(|(code, message)| ServerMsg::Error(ErrorMsg { code, message })),
         text().prop_map(|reason| ServerMsg::Closing(Closing { reason })),
