@@ -218,6 +218,7 @@ impl Clip {
             hips: None,
             warnings: Vec::new(),
         };
+        clip.skip_rest_frame();
         clip.trajectory_joint = clip.find_trajectory_joint();
         clip.hips = clip.find_hips();
         let (pelvis_y, explicit) = (clip.median_trajectory_height(), units.metres_per_unit());
@@ -227,6 +228,51 @@ impl Clip {
             clip.check_skeleton_units(pelvis_y);
         }
         clip
+    }
+
+    /// Drops a leading rest pose: some converters (CMU's BVH releases among
+    /// them) write frame 0 as the skeleton's rest pose before the motion
+    /// starts in frame 1. Played, it snaps the body into the motion in one
+    /// frame (the hips' facing jumps by up to 180°), which a pilot would
+    /// read as a spin. Told apart from a motion that merely starts at rest
+    /// by the snap: a rotation jumps more than 30° from frame 0 to 1, five
+    /// times more than any moves from frame 1 to 2.
+    fn skip_rest_frame(&mut self) {
+        let width = self.channel_count();
+        if self.frames < 3 || width == 0 {
+            return;
+        }
+        let rotations: Vec<usize> = self
+            .joints
+            .iter()
+            .flat_map(|j| {
+                j.channels.iter().enumerate().filter_map(|(k, c)| {
+                    matches!(
+                        c,
+                        Channel::Xrotation | Channel::Yrotation | Channel::Zrotation
+                    )
+                    .then_some(j.channel_start + k)
+                })
+            })
+            .collect();
+        let step = |f: usize| {
+            rotations
+                .iter()
+                .map(|&c| {
+                    let d = self.data[(f + 1) * width + c] - self.data[f * width + c];
+                    (d + 180.0).rem_euclid(360.0) - 180.0
+                })
+                .fold(0.0f32, |m, d| m.max(d.abs()))
+        };
+        let (snap, next) = (step(0), step(1));
+        if snap > 30.0 && snap > 5.0 * next {
+            self.data.drain(..width);
+            self.frames -= 1;
+            self.warnings.push(format!(
+                "frame 0 is a rest pose before the motion (a rotation snaps {snap:.0}° into \
+                 frame 1, then moves {next:.1}°): skipped it"
+            ));
+        }
     }
 
     /// What was odd about the file and how it was read anyway.

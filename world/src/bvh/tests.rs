@@ -136,6 +136,59 @@ fn the_131_walk_turns_about_88_degrees() {
     assert!((75.0..115.0).contains(&hi), "yaw swings to {hi}°");
 }
 
+/// Every shared clip's hips turn smoothly from the first frame on: no
+/// frame snaps the facing round (CMU 102_01 opens with a rest pose, which
+/// the reader skips).
+#[test]
+fn no_clip_starts_with_a_snap_of_the_facing() {
+    let Some(files) = testdata::files("bvh", &[".bvh"]) else {
+        return;
+    };
+    for path in files {
+        let name = path.display().to_string();
+        let c = Clip::load(&path, Units::Auto).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let tr = c.root_trajectory();
+        let dt = c.frame_time();
+        let worst = tr
+            .windows(2)
+            .map(|w| wrap_pi(w[1].2 - w[0].2).abs().to_degrees() / dt)
+            .fold(0.0f32, f32::max);
+        // A person turns at a few hundred degrees a second at most.
+        assert!(worst < 720.0, "{name}: the facing turns at {worst:.0}°/s");
+        if name.contains("102_01") {
+            assert!(
+                c.warnings().iter().any(|w| w.contains("rest pose")),
+                "{name}: {:?}",
+                c.warnings()
+            );
+        }
+    }
+}
+
+const REST_THEN_MOTION: &str = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  \
+    CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n  \
+    JOINT Knee\n  {\n    OFFSET 0 -45 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    \
+    End Site\n    {\n      OFFSET 0 -45 0\n    }\n  }\n}\nMOTION\nFrames: 4\n\
+    Frame Time: 0.0333333\n";
+
+#[test]
+fn a_leading_rest_pose_is_skipped_and_a_still_clip_is_kept() {
+    let moving = format!(
+        "{REST_THEN_MOTION}1 95 2 0 0 0 0 0 0\n1 95 2 0 0 80 5 0 0\n\
+         1 95 3 0 0 79 6 0 0\n1 95 4 0 0 78 7 0 0\n"
+    );
+    let c = Clip::parse(moving.as_bytes(), Units::Centimetres).unwrap();
+    assert_eq!(c.frame_count(), 3, "{:?}", c.warnings());
+    assert!(c.warnings().iter().any(|w| w.contains("rest pose")));
+    let first = c.root_trajectory()[0].2.to_degrees();
+    assert!((first - 80.0).abs() < 1.0, "starts facing {first}°");
+    // A clip that stands in its rest pose throughout is a clip, not a quirk.
+    let still = format!("{REST_THEN_MOTION}{}", "1 95 2 0 0 0 0 0 0\n".repeat(4));
+    let c = Clip::parse(still.as_bytes(), Units::Centimetres).unwrap();
+    assert_eq!(c.frame_count(), 4);
+    assert!(c.warnings().is_empty(), "{:?}", c.warnings());
+}
+
 #[test]
 fn write_then_read_round_trips() {
     let mut b = ClipBuilder::new(1.0 / 30.0);
