@@ -117,7 +117,29 @@ async fn the_page_takes_part_and_native_members_see_it() {
     observer.line_with("joined", 20);
     let shots = screenshot_dir();
 
-    let mut page = Chrome::open(chrome, &format!("{http}?name=Browser")).await;
+    // Without a name the page watches: it lists who is here and shows the
+    // slide.
+    let mut page = Chrome::open(chrome, &http).await;
+    status_once(&mut page, "watching as viewer-").await;
+    let listed = page
+        .wait_for(
+            "(t => t.includes('Ada') && t.includes('Observer') && t)(document.getElementById('people').textContent)",
+            "the members listed",
+            20,
+        )
+        .await;
+    assert!(!listed.as_str().unwrap().contains("viewer-"), "{listed}");
+    let slide = page
+        .eval("document.getElementById('slide').textContent")
+        .await;
+    assert!(
+        slide.as_str().unwrap().contains("Welcome to livingspace"),
+        "{slide}"
+    );
+    assert!(page.eval("document.getElementById('acts').hidden").await == Value::Bool(true));
+
+    // With a name it takes part.
+    page.navigate(&format!("{http}?name=Browser")).await;
     page.wait_for(
         "window.livingspace && window.livingspace.joined && window.livingspace.avatars().length >= 3",
         "the page to join and draw the members' avatars",
@@ -291,6 +313,12 @@ async fn the_page_takes_part_and_native_members_see_it() {
 
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
+    // For the record: how the host fared beside a software-rendering
+    // Chromium on the same cores.
+    println!(
+        "host: {}",
+        page.eval("fetch('/stats').then(r => r.text())").await
+    );
     drop(page);
 
     // The native observer saw all of it.

@@ -120,11 +120,16 @@ impl Chrome {
             json!({ "width": 1280, "height": 800, "deviceScaleFactor": 1, "mobile": false }),
         )
         .await;
-        c.call("Page.navigate", json!({ "url": url })).await;
+        c.navigate(url).await;
+        c
+    }
+
+    /// Opens `url` in the page and waits for it to load.
+    pub async fn navigate(&mut self, url: &str) {
+        self.call("Page.navigate", json!({ "url": url })).await;
         // Script evaluated before the load may run in the old document, or
         // be lost with it.
-        c.wait_event("Page.loadEventFired").await;
-        c
+        self.wait_event("Page.loadEventFired").await;
     }
 
     /// Reads events until one named `method` arrives.
