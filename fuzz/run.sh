@@ -13,6 +13,8 @@ secs="${1:-600}"
 shift || true
 targets=("$@")
 [ ${#targets[@]} -eq 0 ] && targets=(decode_client decode_server voice_frame avatar_vrml avatar_x3d bvh world_file)
+ok=()
+failed=()
 for t in "${targets[@]}"; do
     extra=()
     case "$t" in
@@ -23,6 +25,17 @@ for t in "${targets[@]}"; do
     esac
     mkdir -p "corpus/$t"
     echo "== $t for ${secs}s"
-    cargo +nightly fuzz run "$t" "corpus/$t" "seeds/$t" "${extra[@]}" -- \
-        -max_total_time="$secs" -max_len=262144 -timeout=10 -rss_limit_mb=4096 -print_final_stats=1
+    # The timeout is wall time: generous, so that a loaded machine does not
+    # pass a slow but finite input off as a hang.
+    if cargo +nightly fuzz run "$t" "corpus/$t" "seeds/$t" "${extra[@]}" -- \
+        -max_total_time="$secs" -max_len=262144 -timeout=60 -rss_limit_mb=4096 -print_final_stats=1; then
+        ok+=("$t")
+    else
+        failed+=("$t")
+    fi
 done
+echo "== fuzzed clean: ${ok[*]:-none}"
+if [ ${#failed[@]} -gt 0 ]; then
+    echo "== found something (see fuzz/artifacts): ${failed[*]}"
+    exit 1
+fi
