@@ -167,6 +167,21 @@ struct HostArgs {
     heartbeat_timeout: f64,
     #[command(flatten)]
     reckoning: ReckoningArgs,
+    /// Serve the zone together with other hosts through this NATS server
+    /// (JetStream enabled), e.g. nats://127.0.0.1:4222 (docs/cluster.md).
+    #[arg(long, value_name = "nats://ADDR")]
+    cluster: Option<String>,
+    /// This host's name in the cluster, unique among its hosts (letters,
+    /// digits, '-', '_'); default: the machine's name and this process id.
+    #[arg(long, requires = "cluster")]
+    host_id: Option<String>,
+    /// The zone the cluster's hosts share.
+    #[arg(long, default_value = "main", requires = "cluster")]
+    zone: String,
+    /// A cluster host not heard from for this many seconds is taken as
+    /// gone, with its participants.
+    #[arg(long, default_value_t = 3.0, requires = "cluster")]
+    cluster_timeout: f64,
 }
 
 /// A zone's dead-reckoning policy, for `host` and for `reckon`.
@@ -425,6 +440,22 @@ async fn host(a: HostArgs) -> Result<()> {
     if let Some(dir) = &data {
         println!("store: {}", dir.display());
     }
+    let cluster = match a.cluster {
+        Some(url) => {
+            let host_id = a.host_id.unwrap_or_else(default_host_id);
+            actors::cluster::check_name("--host-id", &host_id)?;
+            actors::cluster::check_name("--zone", &a.zone)?;
+            let timeout = seconds(a.cluster_timeout, "--cluster-timeout")?;
+            println!("cluster: {url} as host '{host_id}', zone '{}'", a.zone);
+            Some(actors::cluster::ClusterConfig {
+                url,
+                host_id,
+                zone: a.zone,
+                timeout,
+            })
+        }
+        None => None,
+    };
     let host = Host::start(HostConfig {
         bind: a.bind,
         token: a.token,
@@ -435,6 +466,7 @@ async fn host(a: HostArgs) -> Result<()> {
         interest: zone.interest,
         viewer_page: Some(VIEWER_PAGE),
         session,
+        cluster,
         ..HostConfig::default()
     })
     .await?;
@@ -443,6 +475,24 @@ async fn host(a: HostArgs) -> Result<()> {
     println!("shutting down");
     host.shutdown("the host was stopped").await;
     Ok(())
+}
+
+/// A cluster host's name when not told: the machine's name (as a subject
+/// token) and the process id.
+fn default_host_id() -> String {
+    let machine: String = std::fs::read_to_string("/etc/hostname")
+        .unwrap_or_default()
+        .trim()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .take(40)
+        .collect();
+    let machine = if machine.is_empty() {
+        "host".to_string()
+    } else {
+        machine
+    };
+    format!("{machine}-{}", std::process::id())
 }
 
 /// Where a host keeps its store when not told: the platform's data folder.

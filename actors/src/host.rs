@@ -45,6 +45,8 @@ pub struct HostConfig {
     pub session: SessionConfig,
     /// The zone's voice: distance law, speakers per mix.
     pub voice: VoiceConfig,
+    /// Serve the zone together with other hosts over NATS (`--cluster`).
+    pub cluster: Option<crate::cluster::ClusterConfig>,
 }
 
 impl Default for HostConfig {
@@ -60,6 +62,7 @@ impl Default for HostConfig {
             viewer_page: None,
             session: SessionConfig::default(),
             voice: VoiceConfig::default(),
+            cluster: None,
         }
     }
 }
@@ -78,6 +81,8 @@ pub enum HostError {
     Store(#[from] StoreError),
     #[error("the zone is not answering: {0}")]
     Zone(#[from] MailboxError),
+    #[error(transparent)]
+    Cluster(#[from] crate::cluster::ClusterError),
 }
 
 #[derive(Clone)]
@@ -120,6 +125,10 @@ impl Host {
             addr: cfg.bind,
             source,
         })?;
+        let link = match cfg.cluster.clone() {
+            Some(c) => Some(crate::cluster::Link::connect(c).await?),
+            None => None,
+        };
         let s = &cfg.session;
         let zone = Zone::new(
             ZoneConfig {
@@ -133,8 +142,15 @@ impl Host {
                 interest: cfg.interest,
             },
             store,
-        )
-        .start();
+        );
+        let (zone, link) = match link {
+            Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
+            None => (zone, None),
+        };
+        let zone = zone.start();
+        if let Some(link) = link {
+            link.start(zone.clone().recipient());
+        }
         // The mixer's own thread (actors/src/audio.rs says why).
         let audio_arbiter = Arbiter::new();
         let voice = cfg.voice;

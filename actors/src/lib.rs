@@ -8,6 +8,7 @@ pub mod animation;
 pub mod audio;
 pub mod avatars;
 pub mod client;
+pub mod cluster;
 pub mod host;
 pub mod load;
 pub mod pilot;

@@ -26,6 +26,7 @@ use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
 
 use crate::avatars;
+use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
 use crate::roster::Roster;
 use crate::store::Store;
 
@@ -37,6 +38,25 @@ pub enum Outbound {
     Msg(Arc<ServerMsg>),
     /// Deliver this closing notice, then close the connection.
     Close(Closing),
+}
+
+/// How the zone reaches a member: through its session on this host, or
+/// not at all (a member of another host of the cluster, whose state comes
+/// from the bus).
+#[derive(Debug, Clone)]
+pub enum Reach {
+    Local(Recipient<Outbound>),
+    Remote,
+}
+
+impl Reach {
+    #[must_use]
+    pub fn local(&self) -> Option<&Recipient<Outbound>> {
+        match self {
+            Reach::Local(r) => Some(r),
+            Reach::Remote => None,
+        }
+    }
 }
 
 /// A session's hello, for admission.
@@ -214,11 +234,14 @@ const SPEAKING_STALE_S: f64 = 0.5;
 /// How often each member hears where the host's drone of it stands.
 const ECHO_EVERY: Duration = Duration::from_secs(1);
 
+/// How often a cluster's host looks for hosts fallen silent.
+const EXPIRE_EVERY: Duration = Duration::from_millis(50);
+
 pub struct Zone {
     cfg: ZoneConfig,
     /// `None` once closed.
     store: Option<Store>,
-    roster: Roster<Recipient<Outbound>>,
+    roster: Roster<Reach>,
     closing: bool,
     joins: u64,
     states_relayed: u64,
@@ -233,6 +256,8 @@ pub struct Zone {
     relay: Relay,
     /// Who the mixer last heard talking, and when (zone time, seconds).
     speaking: (Vec<net::Speaking>, f64),
+    /// The other hosts serving this zone, when it is served by a cluster.
+    cluster: Option<ZoneLink>,
 }
 
 impl Zone {
@@ -255,6 +280,123 @@ impl Zone {
             drones: HashMap::new(),
             t0: Instant::now(),
             default_body: Arc::new(world::hanim::default_avatar().body),
+            cluster: None,
+        }
+    }
+
+    /// Serves the zone together with the other hosts of a cluster.
+    #[must_use]
+    pub fn with_cluster(mut self, link: ZoneLink) -> Self {
+        self.cluster = Some(link);
+        self
+    }
+
+    /// The member's session, when it is on this host.
+    fn local(&self, id: AvatarId) -> Option<&Recipient<Outbound>> {
+        self.roster.handle(id).and_then(Reach::local)
+    }
+
+    /// Every member on this host.
+    fn locals(&self) -> impl Iterator<Item = &Recipient<Outbound>> {
+        self.roster.handles().filter_map(Reach::local)
+    }
+
+    /// Tells the other hosts (when in a cluster).
+    fn say(&self, event: BusEvent) {
+        if let Some(link) = &self.cluster {
+            link.say(event);
+        }
+    }
+
+    /// This host's members, for a cluster heartbeat.
+    fn beat(&self) {
+        let members = self
+            .roster
+            .snapshot_except(0)
+            .into_iter()
+            .filter(|m| self.local(m.id).is_some())
+            .collect();
+        self.say(BusEvent::Beat { members });
+    }
+
+    /// Drops the members of hosts fallen silent.
+    fn expire_hosts(&mut self) {
+        let now = self.now_s();
+        let Some(link) = &mut self.cluster else {
+            return;
+        };
+        for (host, changes) in link.peers.expire(now) {
+            tracing::warn!(host = %host, members = changes.len(), "cluster host fell silent; its members are gone");
+            for c in changes {
+                self.remote_change(c);
+            }
+        }
+    }
+
+    /// Applies what the bus said about a member of another host.
+    fn remote_change(&mut self, change: Change) {
+        match change {
+            Change::Join(m) => {
+                if self.roster.handle(m.id).is_some() {
+                    return;
+                }
+                let body = self.default_body.clone();
+                self.animator.add(m.id, &body);
+                self.relay.join(m.id);
+                let member =
+                    self.roster
+                        .insert(m.id, m.name.clone(), m.avatar.clone(), body, Reach::Remote);
+                tracing::info!(id = m.id, name = %m.name, "remote member joined");
+                self.broadcast_except(m.id, ServerMsg::MemberJoined(member));
+                if let Some(state) = m.state {
+                    self.take_state(m.id, state);
+                }
+            }
+            Change::State(s) => {
+                self.take_state(s.id, s.state);
+            }
+            Change::Leave(l) => self.remove_member(l.id, l.reason),
+        }
+    }
+
+    /// Keeps a member's latest state and relays it to the local members
+    /// whose interest it meets now (the relay holds it back for the rest).
+    fn take_state(&mut self, id: AvatarId, state: AvatarState) -> bool {
+        if !self.roster.update(id, state) {
+            return false;
+        }
+        let now = self.now_s();
+        self.drones
+            .entry(id)
+            .or_insert_with(|| Drone::new(Model::Ours))
+            .receive(state, now);
+        let to = self.relay.update(id, &state, now);
+        let out = Outbound::Msg(Arc::new(ServerMsg::State(PeerState { id, state })));
+        for to in to {
+            if let Some(h) = self.local(to) {
+                h.do_send(out.clone());
+                self.states_relayed += 1;
+            }
+        }
+        true
+    }
+
+    /// Removes a member (once) and tells the local others why it left.
+    fn remove_member(&mut self, id: AvatarId, reason: LeaveReason) {
+        // A sitter who leaves gets up, for everyone to see.
+        if self.room.seat_of(id).is_some() {
+            let actor = self.actor(id);
+            if let Err(e) = self.apply(&actor, &Intent::Stand) {
+                tracing::warn!(id, error = %e, "cannot stand a leaving member up");
+            }
+        }
+        self.drones.remove(&id);
+        self.animator.remove(id);
+        self.watchers.remove(&id);
+        self.relay.leave(id);
+        if let Some(entry) = self.roster.remove(id) {
+            tracing::info!(id, name = %entry.name, reason = ?reason, "member left");
+            self.broadcast_except(id, ServerMsg::MemberLeft(MemberLeft { id, reason }));
         }
     }
 
@@ -278,7 +420,7 @@ impl Zone {
             &[]
         };
         for id in &self.watchers {
-            let Some(out) = self.roster.handle(*id) else {
+            let Some(out) = self.local(*id) else {
                 continue;
             };
             let avatars = avatars
@@ -311,8 +453,7 @@ impl Zone {
         let due = self.relay.tick(now, positions);
         let mut msgs: HashMap<AvatarId, Outbound> = HashMap::new();
         for (to, about) in due {
-            let (Some(out), Some(state)) = (self.roster.handle(to), self.roster.state(about))
-            else {
+            let (Some(out), Some(state)) = (self.local(to), self.roster.state(about)) else {
                 continue;
             };
             let msg = msgs.entry(about).or_insert_with(|| {
@@ -371,8 +512,11 @@ impl Zone {
         if let Some(g) = &applied.gesture {
             self.animator.gesture(actor.id, g, &self.room);
         }
+        if matches!(intent, Intent::Express { .. }) {
+            self.say(BusEvent::Gesture(applied.clone()));
+        }
         let msg = Outbound::Msg(Arc::new(ServerMsg::Changed(applied.clone())));
-        for out in self.roster.handles() {
+        for out in self.locals() {
             out.do_send(msg.clone());
         }
         Ok(applied)
@@ -382,9 +526,7 @@ impl Zone {
     fn echo(&mut self) {
         let now = self.now_s();
         for (id, drone) in &self.drones {
-            let (Some((pos_world, heading)), Some(out)) =
-                (drone.pose(now), self.roster.handle(*id))
-            else {
+            let (Some((pos_world, heading)), Some(out)) = (drone.pose(now), self.local(*id)) else {
                 continue;
             };
             out.do_send(Outbound::Msg(Arc::new(ServerMsg::DroneEcho(DroneEcho {
@@ -398,7 +540,7 @@ impl Zone {
     fn broadcast_except(&self, id: AvatarId, msg: ServerMsg) -> u64 {
         let msg = Outbound::Msg(Arc::new(msg));
         let mut n = 0;
-        for out in self.roster.others(id) {
+        for out in self.roster.others(id).filter_map(Reach::local) {
             out.do_send(msg.clone());
             n += 1;
         }
@@ -417,6 +559,11 @@ impl Actor for Zone {
         });
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
         ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
+        if let Some(link) = &self.cluster {
+            ctx.run_interval(link.beat_every, |act, _| act.beat());
+            ctx.run_interval(EXPIRE_EVERY, |act, _| act.expire_hosts());
+            self.beat();
+        }
     }
 }
 
@@ -450,10 +597,21 @@ impl Handler<Join> for Zone {
             .store
             .as_ref()
             .ok_or_else(|| Reject::new(RejectReason::ShuttingDown))?;
-        let id = store.next_avatar_id().map_err(|e| {
-            tracing::error!(error = %e, "cannot allocate an avatar id");
-            Reject::new(RejectReason::HostFailure(e.to_string()))
-        })?;
+        // In a cluster, ids come from this host's reserved block, so that
+        // no two hosts hand out the same one.
+        let id = match &mut self.cluster {
+            Some(link) => link.ids.take().ok_or_else(|| {
+                tracing::error!("this host's block of avatar ids is spent");
+                Reject::new(RejectReason::HostFailure(
+                    "this host's block of avatar ids is spent; restart it to reserve a new one"
+                        .to_string(),
+                ))
+            })?,
+            None => store.next_avatar_id().map_err(|e| {
+                tracing::error!(error = %e, "cannot allocate an avatar id");
+                Reject::new(RejectReason::HostFailure(e.to_string()))
+            })?,
+        };
         let (hash, body) = match worn {
             Some((accepted, bytes)) => {
                 store.put_avatar(&accepted.hash, bytes).map_err(|e| {
@@ -470,11 +628,12 @@ impl Handler<Join> for Zone {
         if msg.hello.watch {
             self.watchers.insert(id);
         }
-        let member = self
-            .roster
-            .insert(id, name.clone(), hash.clone(), body, msg.out);
+        let member =
+            self.roster
+                .insert(id, name.clone(), hash.clone(), body, Reach::Local(msg.out));
         self.joins += 1;
         tracing::info!(id, name = %name, avatar = hash.as_deref().unwrap_or("default"), members = self.roster.len(), "member joined");
+        self.say(BusEvent::Joined(member.clone()));
         self.broadcast_except(id, ServerMsg::MemberJoined(member));
         Ok(Welcome {
             protocol: PROTOCOL_VERSION,
@@ -495,53 +654,28 @@ impl Handler<Leave> for Zone {
 
     /// Removes the member (once) and tells the others why it left.
     fn handle(&mut self, msg: Leave, _ctx: &mut Self::Context) {
-        // A sitter who leaves gets up, for everyone to see.
-        if self.room.seat_of(msg.id).is_some() {
-            let actor = self.actor(msg.id);
-            if let Err(e) = self.apply(&actor, &Intent::Stand) {
-                tracing::warn!(id = msg.id, error = %e, "cannot stand a leaving member up");
-            }
+        if self.local(msg.id).is_none() {
+            return;
         }
-        self.drones.remove(&msg.id);
-        self.animator.remove(msg.id);
-        self.watchers.remove(&msg.id);
-        self.relay.leave(msg.id);
-        if let Some(entry) = self.roster.remove(msg.id) {
-            tracing::info!(id = msg.id, name = %entry.name, reason = ?msg.reason, "member left");
-            self.broadcast_except(
-                msg.id,
-                ServerMsg::MemberLeft(MemberLeft {
-                    id: msg.id,
-                    reason: msg.reason,
-                }),
-            );
-        }
+        self.remove_member(msg.id, msg.reason);
+        self.say(BusEvent::Left(MemberLeft {
+            id: msg.id,
+            reason: msg.reason,
+        }));
     }
 }
 
 impl Handler<UpdateState> for Zone {
     type Result = ();
 
-    /// Keeps the latest state for late joiners and relays it to those
-    /// whose interest it meets now (the relay holds it back for the rest).
+    /// Keeps the latest state for late joiners, relays it to those whose
+    /// interest it meets now, and tells the other hosts.
     fn handle(&mut self, msg: UpdateState, _ctx: &mut Self::Context) {
-        if self.roster.update(msg.id, msg.state) {
-            let now = self.now_s();
-            self.drones
-                .entry(msg.id)
-                .or_insert_with(|| Drone::new(Model::Ours))
-                .receive(msg.state, now);
-            let to = self.relay.update(msg.id, &msg.state, now);
-            let out = Outbound::Msg(Arc::new(ServerMsg::State(PeerState {
+        if self.local(msg.id).is_some() && self.take_state(msg.id, msg.state) {
+            self.say(BusEvent::State(PeerState {
                 id: msg.id,
                 state: msg.state,
-            })));
-            for id in to {
-                if let Some(h) = self.roster.handle(id) {
-                    h.do_send(out.clone());
-                    self.states_relayed += 1;
-                }
-            }
+            }));
         }
     }
 }
@@ -551,7 +685,7 @@ impl Handler<ApplyIntent> for Zone {
 
     /// Applies a member's intent and answers it with its outcome.
     fn handle(&mut self, msg: ApplyIntent, _ctx: &mut Self::Context) {
-        if self.roster.handle(msg.id).is_none() {
+        if self.local(msg.id).is_none() {
             return;
         }
         let actor = self.actor(msg.id);
@@ -565,7 +699,7 @@ impl Handler<ApplyIntent> for Zone {
                 reason,
             },
         };
-        if let Some(out) = self.roster.handle(msg.id) {
+        if let Some(out) = self.local(msg.id) {
             out.do_send(Outbound::Msg(Arc::new(ServerMsg::Outcome(
                 net::IntentOutcome {
                     seq: msg.msg.seq,
@@ -627,10 +761,11 @@ impl Handler<Shutdown> for Zone {
     fn handle(&mut self, msg: Shutdown, _ctx: &mut Self::Context) -> usize {
         self.closing = true;
         let notice = Closing { reason: msg.reason };
-        for out in self.roster.handles() {
+        for out in self.locals() {
             out.do_send(Outbound::Close(notice.clone()));
         }
-        self.roster.len()
+        self.say(BusEvent::Bye);
+        self.locals().count()
     }
 }
 
@@ -691,5 +826,37 @@ impl Handler<GetBody> for Zone {
 
     fn handle(&mut self, msg: GetBody, _ctx: &mut Self::Context) -> Self::Result {
         self.roster.body(msg.id)
+    }
+}
+
+impl Handler<FromBus> for Zone {
+    type Result = ();
+
+    /// What another host of the cluster said about its members.
+    fn handle(&mut self, msg: FromBus, _ctx: &mut Self::Context) {
+        let now = self.now_s();
+        let Some(link) = &mut self.cluster else {
+            return;
+        };
+        let env = msg.0;
+        let gesture = match &env.event {
+            BusEvent::Gesture(a) if link.peers.owner(a.actor) == Some(env.host.as_str()) => {
+                Some(a.clone())
+            }
+            _ => None,
+        };
+        let changes = link.peers.heard(env, now);
+        if let Some(applied) = gesture {
+            if let Some(g) = &applied.gesture {
+                self.animator.gesture(applied.actor, g, &self.room);
+            }
+            let out = Outbound::Msg(Arc::new(ServerMsg::Changed(applied)));
+            for h in self.locals() {
+                h.do_send(out.clone());
+            }
+        }
+        for change in changes {
+            self.remote_change(change);
+        }
     }
 }

@@ -5,6 +5,7 @@
 #![allow(dead_code)] // each test file uses a different part of the harness
 
 pub mod cdp;
+pub mod nats;
 pub mod process;
 
 use std::time::Duration;

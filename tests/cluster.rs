@@ -1,0 +1,154 @@
+//! A zone served by three `livingspace host` processes over a real
+//! nats-server (docs/cluster.md): clients on different hosts see each other
+//! move, a late joiner's welcome lists members of every host, and when one
+//! host is killed its members' departure reaches the others within the
+//! cluster's heartbeat timeout.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use actors::{ClientHandle, JoinOptions};
+use common::is_left;
+use common::nats::nats_server;
+use common::process::{Proc, start_host};
+use world::{Driver, Viewpoint};
+
+/// The hosts' `--cluster-timeout`.
+const TIMEOUT_S: f64 = 2.0;
+
+fn cluster_host(nats: &str, id: &str) -> (Proc, String) {
+    start_host(&[
+        "--cluster",
+        nats,
+        "--host-id",
+        id,
+        "--cluster-timeout",
+        &TIMEOUT_S.to_string(),
+        "--heartbeat",
+        "0.2",
+    ])
+}
+
+async fn walker(url: &str, name: &str, x: f32) -> ClientHandle {
+    let mut o = JoinOptions::new(url.to_string(), name);
+    o.driver = Driver::Circle {
+        radius: 1.0,
+        speed: 1.0,
+    };
+    o.start = Viewpoint::new(glam::Vec3::new(x, 0.0, 0.0), 0.0);
+    actors::join(o).await.expect("join")
+}
+
+/// What `watcher` has seen of `peer`: updates and the last position.
+fn seen(watcher: &ClientHandle, peer: u64) -> (u64, Option<[f32; 3]>) {
+    watcher
+        .report()
+        .peers
+        .iter()
+        .find(|p| p.id == peer)
+        .map_or((0, None), |p| (p.updates_received, p.last_position))
+}
+
+async fn until(what: &str, secs: u64, pred: impl Fn() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    while !pred() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+#[actix_rt::test]
+async fn three_hosts_serve_one_zone_and_a_killed_hosts_members_leave_in_time() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = cluster_host(&nats.url, "h1");
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let (mut h3, u3) = cluster_host(&nats.url, "h3");
+
+    // One walker per host, each circling its own spot.
+    let spots = [0.0f32, 4.0, -4.0];
+    let ada = walker(&u1, "ada", spots[0]).await;
+    let bob = walker(&u2, "bob", spots[1]).await;
+    let cy = walker(&u3, "cy", spots[2]).await;
+    let clients = [&ada, &bob, &cy];
+    let ids: Vec<u64> = clients.iter().map(|c| c.id()).collect();
+    // Ids come from each host's own reserved block: no two alike.
+    assert!(
+        ids[0] != ids[1] && ids[1] != ids[2] && ids[0] != ids[2],
+        "{ids:?}"
+    );
+
+    // Everyone sees everyone else move, where they really are.
+    for (i, watcher) in clients.iter().enumerate() {
+        for (j, peer) in ids.iter().enumerate() {
+            if i == j {
+                continue;
+            }
+            until(&format!("client {i} to see client {j} move"), 10, || {
+                seen(watcher, *peer).0 >= 5
+            })
+            .await;
+            let (n0, p0) = seen(watcher, *peer);
+            until(&format!("client {i} to keep seeing client {j}"), 5, || {
+                seen(watcher, *peer).0 >= n0 + 3
+            })
+            .await;
+            let (_, p1) = seen(watcher, *peer);
+            let (p0, p1) = (p0.unwrap(), p1.unwrap());
+            assert_ne!(p0, p1, "client {j} seen moving by client {i}");
+            // On its circle of radius 1 (the circle's centre is a metre to
+            // the walker's left of where it started).
+            let start = Viewpoint::new(glam::Vec3::new(spots[j], 0.0, 0.0), 0.0);
+            let centre = start.pos_world + start.left();
+            let r = glam::Vec2::new(p1[0] - centre.x, p1[2] - centre.z).length();
+            assert!(
+                (0.5..1.5).contains(&r),
+                "client {j} seen {r} m from its circle's centre"
+            );
+        }
+    }
+
+    // A late joiner's welcome lists the members of every host, with states.
+    let dan = walker(&u1, "dan", 1.0).await;
+    let listed = &dan.welcome().members;
+    for id in &ids {
+        let m = listed
+            .iter()
+            .find(|m| m.id == *id)
+            .unwrap_or_else(|| panic!("the welcome lists {id}: {listed:?}"));
+        assert!(m.state.is_some(), "{m:?}");
+    }
+    // Names are unique across hosts.
+    let clash = actors::join(JoinOptions::new(u2.clone(), "cy")).await;
+    assert!(clash.is_err(), "a second 'cy' on another host was admitted");
+
+    // SIGKILL the third host: its member's departure reaches the others
+    // within the timeout (hosts look for silence every 50 ms).
+    let killed = Instant::now();
+    h3.child.kill().unwrap();
+    let mut ada = ada;
+    let mut bob = bob;
+    for (name, c) in [("ada", &mut ada), ("bob", &mut bob)] {
+        let left = c
+            .wait_for(Duration::from_secs_f64(TIMEOUT_S + 2.0), is_left(ids[2]))
+            .await;
+        let after = killed.elapsed().as_secs_f64();
+        assert!(left.is_some(), "{name} was not told that cy left");
+        eprintln!(
+            "{name} told of cy's departure {after:.2} s after SIGKILL (timeout {TIMEOUT_S} s)"
+        );
+        assert!(after <= TIMEOUT_S + 0.3, "{name} told after {after:.2} s");
+    }
+    drop(cy);
+    // The two hosts left go on serving each other's members.
+    let (n, _) = seen(&ada, ids[1]);
+    until("ada to keep seeing bob", 5, || {
+        seen(&ada, ids[1]).0 >= n + 3
+    })
+    .await;
+    let (n, _) = seen(&bob, ids[0]);
+    until("bob to keep seeing ada", 5, || {
+        seen(&bob, ids[0]).0 >= n + 3
+    })
+    .await;
+}

@@ -1,0 +1,63 @@
+//! A real nats-server (Debian's, with JetStream) on a free loopback port,
+//! for the cluster tests; `None` (and why, on stderr) when it is not
+//! installed, unless `LIVINGSPACE_REQUIRE_DATA=1` says the test must run.
+
+use std::net::{TcpListener, TcpStream};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub struct Nats {
+    child: Child,
+    pub url: String,
+    _dir: tempfile::TempDir,
+}
+
+/// Starts `nats-server -js` on a free port with its JetStream store in a
+/// fresh directory, and waits until it accepts connections.
+pub fn nats_server() -> Option<Nats> {
+    let bin = ["/usr/sbin/nats-server", "/usr/bin/nats-server"]
+        .into_iter()
+        .find(|p| Path::new(p).exists());
+    let Some(bin) = bin else {
+        assert!(
+            std::env::var("LIVINGSPACE_REQUIRE_DATA").as_deref() != Ok("1"),
+            "nats-server is missing (LIVINGSPACE_REQUIRE_DATA=1): apt-get install nats-server"
+        );
+        eprintln!("skipping: no nats-server (apt-get install nats-server)");
+        return None;
+    };
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let dir = tempfile::tempdir().unwrap();
+    let child = Command::new(bin)
+        .args(["-a", "127.0.0.1", "-p", &port.to_string(), "-js", "-sd"])
+        .arg(dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("nats-server runs");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "nats-server did not listen within 10 s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Some(Nats {
+        child,
+        url: format!("nats://127.0.0.1:{port}"),
+        _dir: dir,
+    })
+}
+
+impl Drop for Nats {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
