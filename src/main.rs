@@ -230,21 +230,24 @@ struct JoinArgs {
     #[arg(long)]
     script: Option<PathBuf>,
     /// What you say: sine:HZ, chirp, noise, wav:FILE (16-bit 48 kHz) or
-    /// silence. `default` (the microphone) needs a build with the `device`
-    /// feature.
+    /// silence, or `default`, the microphone, which needs a build with the
+    /// `device` feature and is then the default.
     #[arg(long)]
     mic: Option<String>,
-    /// Where what you hear goes: none, wav:FILE or ogg:FILE (Ogg Opus).
-    /// `default` (the speakers) needs a build with the `device` feature.
+    /// Where what you hear goes: none, wav:FILE or ogg:FILE (Ogg Opus), or
+    /// `default`, the speakers, which needs a build with the `device`
+    /// feature and is then the default.
     #[arg(long)]
     speaker: Option<String>,
 }
 
 /// Said when voice asks for a sound card this build cannot reach.
+#[cfg(not(feature = "device"))]
 const NO_DEVICES: &str = "this build has no audio devices (it lacks the cargo feature `device`): \
     talk with a simulated microphone such as --mic sine:440, and hear the \
     zone by recording it with --speaker ogg:FILE";
 
+#[cfg(not(feature = "device"))]
 fn parse_mic(s: Option<&str>) -> Result<Option<audio::SourceSpec>> {
     match s {
         None => Ok(None),
@@ -253,10 +256,46 @@ fn parse_mic(s: Option<&str>) -> Result<Option<audio::SourceSpec>> {
     }
 }
 
+#[cfg(not(feature = "device"))]
 fn parse_speaker(s: Option<&str>) -> Result<Option<audio::SinkSpec>> {
     match s {
         None => Ok(None),
         Some("default") => bail!("--speaker default: {NO_DEVICES}"),
+        Some(s) => Ok(Some(
+            s.parse().map_err(|e| anyhow::anyhow!("--speaker: {e}"))?,
+        )),
+    }
+}
+
+/// With feature `device`, the system's microphone unless told otherwise:
+/// `--mic default` must open it (or the join fails, saying why); left
+/// out, a machine without one joins with the microphone off, and says so.
+#[cfg(feature = "device")]
+fn parse_mic(s: Option<&str>) -> Result<Option<audio::SourceSpec>> {
+    match s {
+        None => match audio::device::Mic::open_default() {
+            Ok(_) => Ok(Some(audio::SourceSpec::Device)),
+            Err(e) => {
+                println!("voice: {e}; the microphone is off");
+                Ok(None)
+            }
+        },
+        Some(s) => Ok(Some(s.parse().map_err(|e| anyhow::anyhow!("--mic: {e}"))?)),
+    }
+}
+
+/// With feature `device`, the system's speakers unless told otherwise, as
+/// for the microphone.
+#[cfg(feature = "device")]
+fn parse_speaker(s: Option<&str>) -> Result<Option<audio::SinkSpec>> {
+    match s {
+        None => match audio::device::Speaker::open_default() {
+            Ok(_) => Ok(Some(audio::SinkSpec::Device)),
+            Err(e) => {
+                println!("voice: {e}; the speakers are off");
+                Ok(None)
+            }
+        },
         Some(s) => Ok(Some(
             s.parse().map_err(|e| anyhow::anyhow!("--speaker: {e}"))?,
         )),
@@ -557,6 +596,7 @@ async fn join(a: JoinArgs) -> Result<()> {
         .transpose()?;
     opts.mic = parse_mic(a.mic.as_deref())?;
     opts.speaker = parse_speaker(a.speaker.as_deref())?;
+    #[cfg(not(feature = "device"))]
     if opts.mic.is_none() && opts.speaker.is_none() {
         println!("voice is off: {NO_DEVICES}");
     }

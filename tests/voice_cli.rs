@@ -44,13 +44,12 @@ fn finish(mut p: Proc, secs: u64) -> (bool, String, String) {
     (p.0.wait().unwrap().success(), out, err)
 }
 
-fn have(tool: &str) -> bool {
-    Command::new(tool).arg("--help").output().is_ok()
-}
-
-#[test]
-fn a_recorded_mix_is_an_ogg_opus_file_that_opus_tools_read() {
-    let mut host = spawn(&["host", "--bind", "127.0.0.1:0"]);
+/// A host on a free port with a store of its own (tests run side by
+/// side), its WebSocket address, and the store's folder.
+fn host() -> (Proc, String, tempfile::TempDir) {
+    let data = tempfile::tempdir().unwrap();
+    let dir = data.path().to_str().unwrap();
+    let mut host = spawn(&["host", "--bind", "127.0.0.1:0", "--data", dir]);
     let out = host.0.stdout.take().unwrap();
     let line = BufReader::new(out)
         .lines()
@@ -62,6 +61,16 @@ fn a_recorded_mix_is_an_ogg_opus_file_that_opus_tools_read() {
         .find(|w| w.starts_with("ws://"))
         .unwrap()
         .to_string();
+    (host, url, data)
+}
+
+fn have(tool: &str) -> bool {
+    Command::new(tool).arg("--help").output().is_ok()
+}
+
+#[test]
+fn a_recorded_mix_is_an_ogg_opus_file_that_opus_tools_read() {
+    let (host, url, _data) = host();
     let dir = tempfile::tempdir().unwrap();
     let opus = dir.path().join("heard.opus");
     let report = dir.path().join("heard.json");
@@ -187,4 +196,28 @@ fn without_devices_join_names_the_simulated_choices() {
     let (ok, _, err) = finish(p, 10);
     assert!(!ok);
     assert!(err.contains("/nonexistent/voice.wav"), "{err}");
+}
+
+/// With feature `device` the microphone and speakers are the defaults; on
+/// a machine without a sound card (this one, CI's) a join that names none
+/// goes ahead with voice off and says why, naming the simulated choices.
+#[cfg(feature = "device")]
+#[test]
+fn with_devices_a_machine_without_a_sound_card_joins_with_voice_off() {
+    if audio::device::Mic::open_default().is_ok() {
+        println!("skipped: this machine has a microphone, so the no-device path cannot be shown");
+        return;
+    }
+    let (_host, url, _data) = host();
+    let p = spawn(&["join", &url, "--name", "quiet", "--duration", "1"]);
+    let (ok, out, err) = finish(p, 20);
+    assert!(ok, "{out}\n{err}");
+    assert!(
+        out.contains("no audio device") && out.contains("the microphone is off"),
+        "{out}"
+    );
+    assert!(
+        out.contains("--mic sine:440") && out.contains("--speaker ogg:FILE"),
+        "{out}"
+    );
 }

@@ -7,6 +7,8 @@
 
 pub mod clock;
 pub mod codec;
+#[cfg(feature = "device")]
+pub mod device;
 pub mod hub;
 pub mod jitter;
 pub mod link;
@@ -21,5 +23,5 @@ pub mod wav;
 pub use codec::{Backend, Channels, CodecError, Decoded, Decoder, Encoder, EncoderConfig, FrameMs};
 pub use jitter::{JitterBuffer, JitterConfig, JitterStats, Playout};
 pub use mixer::{Listener, MixConfig, MixInfo, Mixer, Talker};
-pub use source::{Sink, SinkSpec, Source, SourceSpec};
+pub use source::{Sink, SinkSpec, Source, SourceError, SourceSpec};
 pub use spatial::{DistanceModel, HeadModel, HeadPose};

@@ -8,14 +8,13 @@ use std::collections::BTreeMap;
 use crate::codec::{Channels, CodecError, Decoder, Encoder, EncoderConfig, FrameMs};
 use crate::jitter::{JitterBuffer, JitterConfig, Playout, Seq};
 use crate::mixer::Id;
-use crate::source::{Sink, SinkError, SinkSpec, Source, SourceSpec};
-use crate::wav::WavError;
+use crate::source::{Sink, SinkError, SinkSpec, Source, SourceError, SourceSpec};
 
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PhoneError {
     #[error("cannot open the voice source: {0}")]
-    Source(#[from] WavError),
+    Source(#[from] SourceError),
     #[error("cannot open the voice sink: {0}")]
     Sink(#[from] SinkError),
     #[error(transparent)]

@@ -1,7 +1,8 @@
 //! Where voice comes from and where it goes, for tests and for people
 //! without a sound card: simulated sources (`sine:HZ`, `chirp`, `noise`,
 //! `wav:FILE`, `silence`) and sinks (`none`, `wav:FILE`, `ogg:FILE`), as
-//! named on the command line (`--mic`, `--speaker`).
+//! named on the command line (`--mic`, `--speaker`); with feature `device`
+//! also `default`, the system's microphone and speakers ([`crate::device`]).
 
 use std::fmt;
 use std::path::PathBuf;
@@ -25,6 +26,9 @@ pub enum SourceSpec {
     /// A 16-bit 48 kHz WAV file, looped.
     Wav(PathBuf),
     Silence,
+    /// The system's default microphone (`default`).
+    #[cfg(feature = "device")]
+    Device,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -35,8 +39,15 @@ pub struct SpecError {
     choices: &'static str,
 }
 
+#[cfg(not(feature = "device"))]
 const SOURCES: &str = "sine:HZ (e.g. sine:440), chirp, noise, wav:FILE, silence";
+#[cfg(feature = "device")]
+const SOURCES: &str =
+    "default (the microphone), sine:HZ (e.g. sine:440), chirp, noise, wav:FILE, silence";
+#[cfg(not(feature = "device"))]
 const SINKS: &str = "none, wav:FILE, ogg:FILE";
+#[cfg(feature = "device")]
+const SINKS: &str = "default (the speakers), none, wav:FILE, ogg:FILE";
 
 impl FromStr for SourceSpec {
     type Err = SpecError;
@@ -59,6 +70,8 @@ impl FromStr for SourceSpec {
             ("noise", "") => Ok(SourceSpec::Noise),
             ("silence", "") => Ok(SourceSpec::Silence),
             ("wav", f) if !f.is_empty() => Ok(SourceSpec::Wav(PathBuf::from(f))),
+            #[cfg(feature = "device")]
+            ("default", "") => Ok(SourceSpec::Device),
             _ => Err(err()),
         }
     }
@@ -72,6 +85,8 @@ impl fmt::Display for SourceSpec {
             SourceSpec::Noise => f.write_str("noise"),
             SourceSpec::Wav(p) => write!(f, "wav:{}", p.display()),
             SourceSpec::Silence => f.write_str("silence"),
+            #[cfg(feature = "device")]
+            SourceSpec::Device => f.write_str("default"),
         }
     }
 }
@@ -85,16 +100,32 @@ pub struct Source {
 
 #[derive(Debug)]
 enum SourceKind {
-    Sine { step: f64, phase: f64 },
+    Sine {
+        step: f64,
+        phase: f64,
+    },
     Chirp,
     Noise(u64),
     Wav(Vec<f32>),
     Silence,
+    #[cfg(feature = "device")]
+    Device(crate::device::Mic),
+}
+
+/// Why a source cannot be opened.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SourceError {
+    #[error(transparent)]
+    Wav(#[from] WavError),
+    #[cfg(feature = "device")]
+    #[error(transparent)]
+    Device(#[from] crate::device::DeviceError),
 }
 
 impl Source {
-    /// Opens the source (reads a WAV file whole).
-    pub fn open(spec: &SourceSpec) -> Result<Self, WavError> {
+    /// Opens the source (reads a WAV file whole, starts a microphone).
+    pub fn open(spec: &SourceSpec) -> Result<Self, SourceError> {
         let kind = match spec {
             SourceSpec::Sine(hz) => SourceKind::Sine {
                 step: f64::from(*hz) / f64::from(SAMPLE_RATE),
@@ -111,12 +142,20 @@ impl Source {
                 }
             }
             SourceSpec::Silence => SourceKind::Silence,
+            #[cfg(feature = "device")]
+            SourceSpec::Device => SourceKind::Device(crate::device::Mic::open_default()?),
         };
         Ok(Self { kind, n: 0 })
     }
 
     /// Fills `out` with the next samples.
     pub fn fill(&mut self, out: &mut [f32]) {
+        #[cfg(feature = "device")]
+        if let SourceKind::Device(mic) = &mut self.kind {
+            mic.fill(out);
+            self.n += out.len() as u64;
+            return;
+        }
         let tau = std::f64::consts::TAU;
         for x in out.iter_mut() {
             *x = match &mut self.kind {
@@ -143,6 +182,8 @@ impl Source {
                 }
                 SourceKind::Wav(s) => s[(self.n % s.len() as u64) as usize],
                 SourceKind::Silence => 0.0,
+                #[cfg(feature = "device")]
+                SourceKind::Device(_) => 0.0,
             };
             self.n += 1;
         }
@@ -158,6 +199,9 @@ pub enum SinkSpec {
     /// Kept in memory (interleaved stereo), for tests: not on the command
     /// line.
     Memory(Arc<Mutex<Vec<f32>>>),
+    /// The system's default speakers (`default`).
+    #[cfg(feature = "device")]
+    Device,
 }
 
 impl PartialEq for SinkSpec {
@@ -166,6 +210,8 @@ impl PartialEq for SinkSpec {
             (SinkSpec::None, SinkSpec::None) => true,
             (SinkSpec::Wav(a), SinkSpec::Wav(b)) | (SinkSpec::Ogg(a), SinkSpec::Ogg(b)) => a == b,
             (SinkSpec::Memory(a), SinkSpec::Memory(b)) => Arc::ptr_eq(a, b),
+            #[cfg(feature = "device")]
+            (SinkSpec::Device, SinkSpec::Device) => true,
             _ => false,
         }
     }
@@ -184,6 +230,8 @@ impl FromStr for SinkSpec {
             ("none", "") => Ok(SinkSpec::None),
             ("wav", f) if !f.is_empty() => Ok(SinkSpec::Wav(PathBuf::from(f))),
             ("ogg", f) if !f.is_empty() => Ok(SinkSpec::Ogg(PathBuf::from(f))),
+            #[cfg(feature = "device")]
+            ("default", "") => Ok(SinkSpec::Device),
             _ => Err(err()),
         }
     }
@@ -196,6 +244,8 @@ impl fmt::Display for SinkSpec {
             SinkSpec::Wav(p) => write!(f, "wav:{}", p.display()),
             SinkSpec::Ogg(p) => write!(f, "ogg:{}", p.display()),
             SinkSpec::Memory(_) => f.write_str("memory"),
+            #[cfg(feature = "device")]
+            SinkSpec::Device => f.write_str("default"),
         }
     }
 }
@@ -207,6 +257,9 @@ pub enum SinkError {
     Wav(#[from] WavError),
     #[error(transparent)]
     Ogg(#[from] OggError),
+    #[cfg(feature = "device")]
+    #[error(transparent)]
+    Device(#[from] crate::device::DeviceError),
 }
 
 /// A running sink for stereo frames.
@@ -216,6 +269,8 @@ pub enum Sink {
     Wav(WavWriter),
     Ogg(Box<OggOpusWriter>),
     Memory(Arc<Mutex<Vec<f32>>>),
+    #[cfg(feature = "device")]
+    Device(crate::device::Speaker),
 }
 
 impl Sink {
@@ -228,6 +283,8 @@ impl Sink {
                 EncoderConfig::mix_down(),
             )?)),
             SinkSpec::Memory(m) => Sink::Memory(m.clone()),
+            #[cfg(feature = "device")]
+            SinkSpec::Device => Sink::Device(crate::device::Speaker::open_default()?),
         })
     }
 
@@ -241,6 +298,8 @@ impl Sink {
                 .lock()
                 .unwrap_or_else(std::sync::PoisonError::into_inner)
                 .extend_from_slice(stereo),
+            #[cfg(feature = "device")]
+            Sink::Device(s) => s.write(stereo),
         }
         Ok(())
     }
@@ -249,6 +308,8 @@ impl Sink {
     pub fn finish(self) -> Result<(), SinkError> {
         match self {
             Sink::None | Sink::Memory(_) => {}
+            #[cfg(feature = "device")]
+            Sink::Device(_) => {}
             Sink::Wav(w) => w.finish()?,
             Sink::Ogg(o) => o.finish()?,
         }
