@@ -182,6 +182,38 @@ struct HostArgs {
     /// gone, with its participants.
     #[arg(long, default_value_t = 3.0, requires = "cluster")]
     cluster_timeout: f64,
+    #[command(flatten)]
+    access: AccessArgs,
+}
+
+/// What each connection may do, and who may connect (docs/access.md).
+#[derive(Args)]
+struct AccessArgs {
+    /// Most WebSocket connections at once (default: --capacity plus 64).
+    #[arg(long)]
+    max_connections: Option<usize>,
+    /// Most connections at once from one remote address, 0 for no cap
+    /// (loopback is exempt: a TLS proxy in front connects from there).
+    #[arg(long, default_value_t = 32)]
+    max_per_address: usize,
+    /// A web origin (https://example.org) whose pages may open the
+    /// WebSocket besides the host's own; repeat for more, `*` for any.
+    #[arg(long = "allow-origin")]
+    allow_origin: Vec<String>,
+    /// Messages a connection may send a second (voice included), 0 for no
+    /// limit.
+    #[arg(long, default_value_t = actors::rate::RateLimits::default().messages_per_s)]
+    max_messages_per_s: u32,
+    /// Bytes a connection may send a second, 0 for no limit.
+    #[arg(long, default_value_t = actors::rate::RateLimits::default().bytes_per_s)]
+    max_bytes_per_s: u32,
+    /// Strokes a connection may draw a minute, 0 for no limit.
+    #[arg(long, default_value_t = actors::rate::RateLimits::default().strokes_per_min)]
+    max_strokes_per_min: u32,
+    /// Voice frames a connection may send a second (a talker sends 50), 0
+    /// for no limit.
+    #[arg(long, default_value_t = actors::rate::RateLimits::default().voice_per_s)]
+    max_voice_per_s: u32,
 }
 
 /// A zone's dead-reckoning policy, for `host` and for `reckon`.
@@ -221,7 +253,7 @@ struct JoinArgs {
     #[arg(long)]
     report: Option<PathBuf>,
     /// The H-Anim avatar to wear (VRML97 .wrl/.wrz or X3D .x3d, at most
-    /// 256 KiB); without it you wear the host's default avatar.
+    /// 4 MiB); without it you wear the host's default avatar.
     #[arg(long)]
     avatar: Option<PathBuf>,
     /// A timeline of actions, one a line: SECONDS ACTION, e.g. `1.5 slide
@@ -450,12 +482,29 @@ async fn after(d: Option<Duration>) {
 }
 
 async fn host(a: HostArgs) -> Result<()> {
+    let x = &a.access;
     let mut session = SessionConfig {
         limits: Limits {
             max_message_bytes: a.max_message_bytes,
         },
+        rates: actors::rate::RateLimits {
+            messages_per_s: x.max_messages_per_s,
+            bytes_per_s: x.max_bytes_per_s,
+            strokes_per_min: x.max_strokes_per_min,
+            voice_per_s: x.max_voice_per_s,
+        },
         ..SessionConfig::default()
     };
+    if x.max_connections == Some(0) {
+        bail!("--max-connections must be at least 1");
+    }
+    for o in &x.allow_origin {
+        if o != "*" && !(o.starts_with("http://") || o.starts_with("https://")) {
+            bail!(
+                "--allow-origin {o}: give an origin such as https://example.org (scheme and host, no path), or *"
+            );
+        }
+    }
     session.timeout = seconds(a.heartbeat_timeout, "--heartbeat-timeout")?;
     session.heartbeat = session.timeout.min(Duration::from_secs(1)) / 2;
     if a.capacity == 0 {
@@ -506,6 +555,9 @@ async fn host(a: HostArgs) -> Result<()> {
         viewer_page: Some(VIEWER_PAGE),
         session,
         cluster,
+        max_connections: a.access.max_connections.unwrap_or(0),
+        max_per_address: a.access.max_per_address,
+        allowed_origins: a.access.allow_origin.clone(),
         ..HostConfig::default()
     })
     .await?;

@@ -2,23 +2,25 @@
 //! the WebSocket endpoint (axum), with a Session actor per connection and
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
-use std::net::SocketAddr;
+use std::collections::HashMap;
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use actix::prelude::*;
 use axum::Router;
 use axum::extract::ws::{WebSocket, WebSocketUpgrade};
 use axum::extract::{ConnectInfo, Path, State};
-use axum::http::{StatusCode, header};
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
-use futures_util::{SinkExt, StreamExt};
+use futures_util::StreamExt;
 use net::Limits;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::oneshot;
 
 use crate::audio::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
+use crate::outbox::Outlet;
 use crate::session::{Session, SessionConfig};
 use crate::store::{Store, StoreError};
 use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
@@ -47,6 +49,21 @@ pub struct HostConfig {
     pub voice: VoiceConfig,
     /// Serve the zone together with other hosts over NATS (`--cluster`).
     pub cluster: Option<crate::cluster::ClusterConfig>,
+    /// Most WebSocket connections at once (joined or not); `0` allows
+    /// `capacity` plus 64 (watchers, and room for hellos in flight).
+    pub max_connections: usize,
+    /// Most WebSocket connections at once from one remote address; `0`
+    /// for no cap.
+    pub max_per_address: usize,
+    /// Addresses the per-address cap does not apply to: by default the
+    /// loopback addresses, where a TLS reverse proxy in front of the host
+    /// connects from (every participant would share its address; the proxy
+    /// is the place to cap them, see docs/deploy.md).
+    pub per_address_exempt: Vec<IpAddr>,
+    /// Web origins (`https://example.org`) whose pages may open the
+    /// WebSocket besides the host's own (`--allow-origin`). A request
+    /// without an Origin header (any non-browser client) is always let in.
+    pub allowed_origins: Vec<String>,
 }
 
 impl Default for HostConfig {
@@ -63,8 +80,117 @@ impl Default for HostConfig {
             session: SessionConfig::default(),
             voice: VoiceConfig::default(),
             cluster: None,
+            max_connections: 0,
+            max_per_address: 32,
+            per_address_exempt: vec![
+                IpAddr::V4(Ipv4Addr::LOCALHOST),
+                IpAddr::V6(Ipv6Addr::LOCALHOST),
+            ],
+            allowed_origins: Vec::new(),
         }
     }
+}
+
+/// Open connections, in total and by remote address, against their caps.
+#[derive(Debug)]
+struct Connections {
+    max_total: usize,
+    max_per_address: usize,
+    exempt: Vec<IpAddr>,
+    open: Mutex<(usize, HashMap<IpAddr, usize>)>,
+}
+
+/// Why a connection was turned away before the WebSocket upgrade.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum Turned {
+    #[error("this host has {0} connections open, its limit; try again later")]
+    Full(usize),
+    #[error(
+        "{0} connections from your address are open, this host's limit per address; close one first"
+    )]
+    PerAddress(usize),
+    #[error(
+        "a page from {origin} may not open this host's WebSocket: only pages the host serves itself{extra} may"
+    )]
+    Origin { origin: String, extra: String },
+}
+
+/// Counts one open connection until dropped.
+struct Ticket {
+    conns: Arc<Connections>,
+    ip: IpAddr,
+}
+
+impl Connections {
+    fn lock(&self) -> std::sync::MutexGuard<'_, (usize, HashMap<IpAddr, usize>)> {
+        // Counts only: always consistent, so a poisoned lock is still good.
+        self.open
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn admit(self: &Arc<Self>, ip: IpAddr) -> Result<Ticket, Turned> {
+        let mut open = self.lock();
+        if open.0 >= self.max_total {
+            return Err(Turned::Full(self.max_total));
+        }
+        let mine = open.1.entry(ip).or_insert(0);
+        if self.max_per_address > 0 && !self.exempt.contains(&ip) && *mine >= self.max_per_address {
+            return Err(Turned::PerAddress(self.max_per_address));
+        }
+        *mine += 1;
+        open.0 += 1;
+        Ok(Ticket {
+            conns: self.clone(),
+            ip,
+        })
+    }
+}
+
+impl Drop for Ticket {
+    fn drop(&mut self) {
+        let mut open = self.conns.lock();
+        open.0 -= 1;
+        if let Some(n) = open.1.get_mut(&self.ip) {
+            *n -= 1;
+            if *n == 0 {
+                open.1.remove(&self.ip);
+            }
+        }
+    }
+}
+
+/// May a page from `origin` open the WebSocket of the host reached as
+/// `host` (the request's Host header)? Pages the host serves itself may,
+/// and those of the `allowed` origins; a request without an Origin (not a
+/// browser) may.
+fn origin_allowed(
+    origin: Option<&str>,
+    host: Option<&str>,
+    allowed: &[String],
+) -> Result<(), Turned> {
+    let Some(origin) = origin else { return Ok(()) };
+    let trimmed = origin.trim_end_matches('/');
+    let authority = trimmed.split_once("://").map(|(_, a)| a);
+    if let (Some(a), Some(h)) = (authority, host)
+        && a.eq_ignore_ascii_case(h)
+    {
+        return Ok(());
+    }
+    if allowed
+        .iter()
+        .any(|o| o == "*" || o.trim_end_matches('/').eq_ignore_ascii_case(trimmed))
+    {
+        return Ok(());
+    }
+    Err(Turned::Origin {
+        origin: origin.to_string(),
+        extra: if allowed.is_empty() {
+            " (the host's operator can add others with --allow-origin)".to_string()
+        } else {
+            format!(" and those of {}", allowed.join(", "))
+        },
+    })
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -95,6 +221,8 @@ struct App {
     /// Held by every writer task, so shutdown can wait for them to flush.
     writers: Arc<()>,
     page: Option<&'static str>,
+    conns: Arc<Connections>,
+    origins: Arc<Vec<String>>,
 }
 
 /// A running host. Dropping it without [`Host::shutdown`] leaves the server
@@ -168,6 +296,17 @@ impl Host {
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
             page: cfg.viewer_page,
+            conns: Arc::new(Connections {
+                max_total: if cfg.max_connections == 0 {
+                    cfg.capacity.saturating_add(64)
+                } else {
+                    cfg.max_connections
+                },
+                max_per_address: cfg.max_per_address,
+                exempt: cfg.per_address_exempt.clone(),
+                open: Mutex::new((0, HashMap::new())),
+            }),
+            origins: Arc::new(cfg.allowed_origins.clone()),
         };
         let router = Router::new()
             .route("/", get(viewer_page))
@@ -281,39 +420,51 @@ fn socket_cap(limits: &Limits) -> usize {
         .max(net::MAX_HELLO_BYTES)
 }
 
+/// `GET /ws`: the Origin and the connection caps are checked before the
+/// upgrade, so a refused page or a flood costs no session.
 async fn ws_upgrade(
     State(app): State<App>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
     ws: WebSocketUpgrade,
-) -> impl IntoResponse {
+) -> Response {
+    let text = |name| {
+        headers
+            .get(name)
+            .and_then(|v: &header::HeaderValue| v.to_str().ok())
+    };
+    if let Err(why) = origin_allowed(text(header::ORIGIN), text(header::HOST), &app.origins) {
+        tracing::info!(%peer, reason = %why, "WebSocket refused");
+        return (StatusCode::FORBIDDEN, format!("{why}\n")).into_response();
+    }
+    let ticket = match app.conns.admit(peer.ip()) {
+        Ok(t) => t,
+        Err(why) => {
+            tracing::info!(%peer, reason = %why, "connection refused");
+            let status = match why {
+                Turned::PerAddress(_) => StatusCode::TOO_MANY_REQUESTS,
+                _ => StatusCode::SERVICE_UNAVAILABLE,
+            };
+            return (status, format!("{why}\n")).into_response();
+        }
+    };
     let cap = socket_cap(&app.session.limits);
     ws.max_message_size(cap)
         .max_frame_size(cap)
-        .on_upgrade(move |socket| serve_socket(app, peer, socket))
+        .on_upgrade(move |socket| serve_socket(app, peer, socket, ticket))
+        .into_response()
 }
 
-async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket) {
-    let (mut sink, stream) = socket.split();
-    let (tx, mut rx) = mpsc::unbounded_channel();
+async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Ticket) {
+    let (sink, stream) = socket.split();
+    let outlet = Arc::new(Outlet::new(app.session.outbox));
     let token = app.writers.clone();
+    let tx = outlet.clone();
     tokio::spawn(async move {
         let _token = token;
-        // Everything queued goes out in one flush: under load a burst of
-        // states costs one write, not one each.
-        'write: while let Some(msg) = rx.recv().await {
-            if sink.feed(msg).await.is_err() {
-                break;
-            }
-            while let Ok(msg) = rx.try_recv() {
-                if sink.feed(msg).await.is_err() {
-                    break 'write;
-                }
-            }
-            if sink.flush().await.is_err() {
-                break;
-            }
-        }
-        let _ = sink.close().await;
+        // The connection counts as open until its writer is done.
+        let _ticket = ticket;
+        crate::outbox::drain(outlet, sink).await;
     });
     let App {
         zone,
@@ -455,4 +606,50 @@ fn escape_html(s: &str) -> String {
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_hosts_own_pages_and_listed_origins_may_open_the_socket() {
+        let host = Some("meet.example.org:7878");
+        assert!(origin_allowed(None, host, &[]).is_ok(), "not a browser");
+        assert!(origin_allowed(Some("http://meet.example.org:7878"), host, &[]).is_ok());
+        assert!(origin_allowed(Some("https://MEET.example.org:7878/"), host, &[]).is_ok());
+        let e = origin_allowed(Some("https://evil.example"), host, &[]).unwrap_err();
+        assert!(e.to_string().contains("--allow-origin"), "{e}");
+        assert!(origin_allowed(Some("null"), host, &[]).is_err());
+        // A different port is a different origin.
+        assert!(origin_allowed(Some("http://meet.example.org:8080"), host, &[]).is_err());
+        let list = vec!["https://app.example.org".to_string()];
+        assert!(origin_allowed(Some("https://app.example.org"), host, &list).is_ok());
+        let e = origin_allowed(Some("https://evil.example"), host, &list).unwrap_err();
+        assert!(e.to_string().contains("app.example.org"), "{e}");
+        assert!(origin_allowed(Some("https://evil.example"), None, &["*".into()]).is_ok());
+        assert!(origin_allowed(Some("https://evil.example"), None, &[]).is_err());
+    }
+
+    #[test]
+    fn connections_are_capped_in_total_and_per_address_and_freed_on_drop() {
+        let lo = IpAddr::V4(Ipv4Addr::LOCALHOST);
+        let a: IpAddr = "192.0.2.1".parse().unwrap();
+        let b: IpAddr = "192.0.2.2".parse().unwrap();
+        let conns = Arc::new(Connections {
+            max_total: 4,
+            max_per_address: 2,
+            exempt: vec![lo],
+            open: Mutex::new((0, HashMap::new())),
+        });
+        let a1 = conns.admit(a).unwrap();
+        let _a2 = conns.admit(a).unwrap();
+        assert_eq!(conns.admit(a).err(), Some(Turned::PerAddress(2)));
+        let _b1 = conns.admit(b).unwrap();
+        let _l1 = conns.admit(lo).unwrap();
+        assert_eq!(conns.admit(lo).err(), Some(Turned::Full(4)));
+        drop(a1);
+        let _a3 = conns.admit(a).unwrap();
+        assert_eq!(conns.lock().0, 4);
+    }
 }

@@ -4,8 +4,13 @@
 //! into frames. Every inbound byte is hostile: each bad frame is answered
 //! with an [`ErrorMsg`] naming the problem, and a session that keeps sending
 //! bad frames (more than `max_strikes` within `strike_window`) is closed.
-//! Reading is the actor's stream; writing goes through a channel to a
-//! writer task, so a slow socket never blocks the actor.
+//! Reading is the actor's stream; writing goes through a bounded
+//! [`Outlet`] to a writer task, so a slow socket never blocks the actor and
+//! never makes the host buffer without end: a member that cannot keep up is
+//! disconnected with [`LeaveReason::Behind`] (see [`crate::outbox`]). Every
+//! frame a member sends is counted against its rate limits
+//! ([`crate::rate`]); a breach is answered with [`ErrorCode::RateLimited`]
+//! now and then, and counts as a strike.
 
 use std::collections::VecDeque;
 use std::net::SocketAddr;
@@ -19,12 +24,14 @@ use net::{
     ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, HostPong, LeaveReason, Limits, OwnedFrame,
     Reject, RejectReason, ServerMsg, WireMessage, decode, encode,
 };
-use tokio::sync::mpsc;
 use world::AvatarId;
+use world::objects::Intent;
 use world::steer::Steer;
 
 use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
+use crate::outbox::{Behind, Key, Kind, OutboxLimits, Outlet};
+use crate::rate::{Limited, Limiter, RateLimits};
 use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
@@ -36,6 +43,8 @@ pub mod close_code {
     pub const TIMEOUT: u16 = 4000;
     /// Private range: hello refused (the reject message says why).
     pub const REJECTED: u16 = 4001;
+    /// Private range: the connection fell behind what it had to be sent.
+    pub const BEHIND: u16 = 4002;
 }
 
 /// How often the host samples a pilot it runs from input (60 Hz, as a
@@ -59,6 +68,10 @@ pub struct SessionConfig {
     /// Bad frames tolerated within `strike_window` before closing.
     pub max_strikes: usize,
     pub strike_window: Duration,
+    /// What each connection may send.
+    pub rates: RateLimits,
+    /// How much may wait to be sent to each connection.
+    pub outbox: OutboxLimits,
 }
 
 impl Default for SessionConfig {
@@ -69,6 +82,8 @@ impl Default for SessionConfig {
             timeout: Duration::from_secs(5),
             max_strikes: 10,
             strike_window: Duration::from_secs(10),
+            rates: RateLimits::default(),
+            outbox: OutboxLimits::default(),
         }
     }
 }
@@ -83,7 +98,9 @@ enum Phase {
 pub struct Session {
     zone: Addr<Zone>,
     cfg: Arc<SessionConfig>,
-    out: Option<mpsc::UnboundedSender<Message>>,
+    out: Arc<Outlet<Message>>,
+    /// False once the close is queued: nothing more is written.
+    writing: bool,
     peer: SocketAddr,
     phase: Phase,
     encoding: Option<Encoding>,
@@ -111,6 +128,7 @@ pub struct Session {
     /// The head look last handed to the zone, degrees.
     look: (f32, f32),
     clock: Option<MixerClock>,
+    limiter: Limiter,
 }
 
 impl Session {
@@ -118,13 +136,15 @@ impl Session {
     pub fn new(
         zone: Addr<Zone>,
         cfg: Arc<SessionConfig>,
-        out: mpsc::UnboundedSender<Message>,
+        out: Arc<Outlet<Message>>,
         peer: SocketAddr,
     ) -> Self {
         Self {
+            limiter: Limiter::new(cfg.rates, Instant::now()),
             zone,
             cfg,
-            out: Some(out),
+            out,
+            writing: true,
             peer,
             phase: Phase::AwaitingHello,
             encoding: None,
@@ -200,37 +220,73 @@ impl Session {
         self
     }
 
-    fn send_raw(&self, msg: Message) {
-        if let Some(out) = &self.out {
-            // A closed channel means the writer is gone: the stream ends
-            // and the actor stops on its own.
-            let _ = out.send(msg);
+    fn send_raw(&mut self, kind: Kind, msg: Message, ctx: &mut Context<Self>) {
+        if !self.writing {
+            return;
+        }
+        if let Err(behind) = self.out.push(kind, msg) {
+            self.fall_behind(behind, ctx);
         }
     }
 
-    fn send(&self, msg: &ServerMsg, encoding: Encoding) {
+    fn send(&mut self, msg: &ServerMsg, encoding: Encoding, ctx: &mut Context<Self>) {
+        let kind = match msg {
+            ServerMsg::State(p) => Kind::Latest(Key::Avatar(p.id)),
+            ServerMsg::Poses(_) => Kind::Latest(Key::Poses),
+            ServerMsg::DroneEcho(_) => Kind::Latest(Key::Echo),
+            _ => Kind::Control,
+        };
         match encode(msg, encoding) {
-            Ok(OwnedFrame::Text(t)) => self.send_raw(Message::Text(t.into())),
-            Ok(OwnedFrame::Binary(b)) => self.send_raw(Message::Binary(b.into())),
+            Ok(f) => self.send_raw(kind, to_message(f), ctx),
             Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
         }
     }
 
+    /// Gives up on a member that cannot keep up: whatever waits is dropped,
+    /// and it gets only the reason (an error, then the close frame).
+    fn fall_behind(&mut self, behind: Behind, ctx: &mut Context<Self>) {
+        let stats = self.out.stats();
+        tracing::warn!(
+            peer = %self.peer,
+            reason = %behind,
+            replaced = stats.replaced,
+            voice_dropped = stats.voice_dropped,
+            "disconnecting a member that fell behind"
+        );
+        let message = behind.to_string();
+        let error = self.encoding.and_then(|enc| {
+            encode(
+                &ServerMsg::Error(ErrorMsg {
+                    code: ErrorCode::Behind,
+                    message: message.clone(),
+                }),
+                enc,
+            )
+            .ok()
+        });
+        self.out.close(
+            error
+                .map(to_message)
+                .into_iter()
+                .chain([close_message(close_code::BEHIND, &message)]),
+            false,
+        );
+        self.writing = false;
+        self.leave_reason = LeaveReason::Behind;
+        self.leave_zone();
+        // Keep reading for the close's grace, as `close` does, so that the
+        // socket ends with a FIN rather than a reset: a member that reads
+        // again within it still learns why.
+        ctx.run_later(CLOSE_GRACE, |_, ctx| ctx.stop());
+    }
+
     /// Sends a close frame and nothing after it.
     fn close(&mut self, code: u16, reason: &str, ctx: &mut Context<Self>) {
-        if self.out.is_none() {
+        if !self.writing {
             return;
         }
-        // Close reasons are limited to 123 bytes by the protocol.
-        let mut reason = reason.to_string();
-        while reason.len() > 123 {
-            reason.pop();
-        }
-        self.send_raw(Message::Close(Some(CloseFrame {
-            code,
-            reason: reason.into(),
-        })));
-        self.out = None;
+        self.out.close([close_message(code, reason)], true);
+        self.writing = false;
         self.leave_zone();
         // Keep reading until the peer answers the close (or a second has
         // passed): a socket dropped with unread bytes is reset by TCP, and a
@@ -266,7 +322,8 @@ impl Session {
         ctx: &mut Context<Self>,
     ) {
         tracing::debug!(peer = %self.peer, ?code, %message, "bad input");
-        self.send(&ServerMsg::Error(ErrorMsg { code, message }), enc);
+        let last = message.clone();
+        self.send(&ServerMsg::Error(ErrorMsg { code, message }), enc, ctx);
         let now = Instant::now();
         self.strikes.push_back(now);
         while self
@@ -278,7 +335,7 @@ impl Session {
         }
         if self.strikes.len() > self.cfg.max_strikes {
             let message = format!(
-                "more than {} bad messages within {} s; closing this session",
+                "more than {} bad messages within {} s; closing this session (the last: {last})",
                 self.cfg.max_strikes,
                 self.cfg.strike_window.as_secs()
             );
@@ -289,6 +346,7 @@ impl Session {
                     message: message.clone(),
                 }),
                 enc,
+                ctx,
             );
             self.leave_reason = LeaveReason::Expelled;
             self.close(close_code::POLICY, &message, ctx);
@@ -298,7 +356,7 @@ impl Session {
     fn reject(&mut self, reason: RejectReason, enc: Encoding, ctx: &mut Context<Self>) {
         let reject = Reject::new(reason);
         tracing::info!(peer = %self.peer, reason = %reject.message, "hello rejected");
-        self.send(&ServerMsg::Reject(reject.clone()), enc);
+        self.send(&ServerMsg::Reject(reject.clone()), enc, ctx);
         self.phase = Phase::Closed;
         self.close(close_code::REJECTED, &reject.message, ctx);
     }
@@ -406,7 +464,7 @@ impl Session {
                                 out: ctx.address().recipient(),
                             });
                         }
-                        act.send(&ServerMsg::Welcome(welcome), enc);
+                        act.send(&ServerMsg::Welcome(welcome), enc, ctx);
                     }
                     Err(reject) => act.reject(reject.reason, enc, ctx),
                 }),
@@ -415,9 +473,14 @@ impl Session {
 
     fn joined(&mut self, id: AvatarId, frame: Frame<'_>, ctx: &mut Context<Self>) {
         let enc = self.encoding.unwrap_or(Encoding::Binary);
+        let now = Instant::now();
+        let voice = matches!(frame, Frame::Binary(b) if net::is_voice(b));
+        if let Err(limited) = self.limiter.frame(frame.len(), voice, now) {
+            return self.limited(limited, now, enc, ctx);
+        }
         // Voice frames are binary on every session, JSON ones included.
         if let Frame::Binary(bytes) = frame
-            && net::is_voice(bytes)
+            && voice
         {
             return match net::VoiceFrame::parse(bytes) {
                 Ok(frame) => {
@@ -449,7 +512,14 @@ impl Session {
             ),
             Ok(ClientMsg::State(state)) => self.publish(id, state),
             Ok(ClientMsg::Input(input)) => self.on_input(id, input, ctx),
-            Ok(ClientMsg::Intent(msg)) => self.zone.do_send(ApplyIntent { id, msg }),
+            Ok(ClientMsg::Intent(msg)) => {
+                if matches!(msg.intent, Intent::Stroke { .. })
+                    && let Err(limited) = self.limiter.stroke(now)
+                {
+                    return self.limited(limited, now, enc, ctx);
+                }
+                self.zone.do_send(ApplyIntent { id, msg });
+            }
             Ok(ClientMsg::Ping(p)) => {
                 // A host without a mixer says 0: talkers then keep their
                 // own timing.
@@ -458,7 +528,7 @@ impl Session {
                     nonce: p.nonce,
                     mixer_tick_in_us,
                 };
-                self.send(&ServerMsg::Pong(pong), enc);
+                self.send(&ServerMsg::Pong(pong), enc, ctx);
             }
             Ok(ClientMsg::Pong(p)) => {
                 if let Some((nonce, at)) = self.ping_sent
@@ -479,6 +549,37 @@ impl Session {
             Err(e) => self.reply_error(e.code(), e.to_string(), enc, ctx),
         }
     }
+}
+
+impl Session {
+    /// A frame over a rate limit: dropped; the sender hears of it now and
+    /// then, and each time it does counts as a strike, so a persistent
+    /// flood is closed within a few seconds.
+    fn limited(&mut self, what: Limited, now: Instant, enc: Encoding, ctx: &mut Context<Self>) {
+        if self.limiter.should_report(what, now) {
+            tracing::debug!(peer = %self.peer, limit = %what, "rate limited");
+            self.reply_error(ErrorCode::RateLimited, what.to_string(), enc, ctx);
+        }
+    }
+}
+
+fn to_message(frame: OwnedFrame) -> Message {
+    match frame {
+        OwnedFrame::Text(t) => Message::Text(t.into()),
+        OwnedFrame::Binary(b) => Message::Binary(b.into()),
+    }
+}
+
+fn close_message(code: u16, reason: &str) -> Message {
+    // Close reasons are limited to 123 bytes by the protocol.
+    let mut reason = reason.to_string();
+    while reason.len() > 123 {
+        reason.pop();
+    }
+    Message::Close(Some(CloseFrame {
+        code,
+        reason: reason.into(),
+    }))
 }
 
 fn kind_of(msg: &ClientMsg) -> &'static str {
@@ -511,14 +612,21 @@ impl Actor for Session {
             } else if let (Phase::Joined(_), Some(enc)) = (act.phase, act.encoding) {
                 act.nonce += 1;
                 act.ping_sent = Some((act.nonce, Instant::now()));
-                act.send(&ServerMsg::Ping(net::Ping { nonce: act.nonce }), enc);
+                act.send(&ServerMsg::Ping(net::Ping { nonce: act.nonce }), enc, ctx);
             }
         });
     }
 
-    /// Tells the zone this member is gone, with the reason recorded.
+    /// Tells the zone this member is gone, with the reason recorded, and
+    /// makes sure the writer does not outlive the session by more than the
+    /// close's grace (a peer that does not read would keep it waiting).
     fn stopped(&mut self, _ctx: &mut Self::Context) {
         self.leave_zone();
+        let out = self.out.clone();
+        actix_rt::spawn(async move {
+            tokio::time::sleep(CLOSE_GRACE).await;
+            out.abort();
+        });
     }
 }
 
@@ -533,14 +641,14 @@ impl StreamHandler<Result<Message, axum::Error>> for Session {
                     self.leave_reason = LeaveReason::Left;
                 }
                 self.peer_closed = true;
-                if self.out.is_none() {
+                if !self.writing {
                     // The answer to our own close.
                     ctx.stop();
                 } else {
                     self.close(close_code::NORMAL, "goodbye", ctx);
                 }
             }
-            Err(_) if self.out.is_none() => ctx.stop(),
+            Err(_) if !self.writing => ctx.stop(),
             Err(e) => {
                 tracing::info!(peer = %self.peer, error = %e, "connection error");
                 // The socket may still take a close frame that says why.
@@ -556,10 +664,10 @@ impl Handler<Outbound> for Session {
     fn handle(&mut self, msg: Outbound, ctx: &mut Self::Context) {
         let Some(enc) = self.encoding else { return };
         match msg {
-            Outbound::Msg(m) => self.send(&m, enc),
+            Outbound::Msg(m) => self.send(&m, enc, ctx),
             Outbound::Close(closing) => {
                 let reason = closing.reason.clone();
-                self.send(&ServerMsg::Closing(closing), enc);
+                self.send(&ServerMsg::Closing(closing), enc, ctx);
                 self.close(close_code::GOING_AWAY, &reason, ctx);
             }
         }
@@ -570,9 +678,13 @@ impl Handler<VoiceOut> for Session {
     type Result = ();
 
     /// Sends the listener's mix as it came from the mixer.
-    fn handle(&mut self, msg: VoiceOut, _ctx: &mut Self::Context) {
+    fn handle(&mut self, msg: VoiceOut, ctx: &mut Self::Context) {
         if matches!(self.phase, Phase::Joined(_)) {
-            self.send_raw(Message::Binary(msg.0.as_ref().clone().into()));
+            self.send_raw(
+                Kind::Voice,
+                Message::Binary(msg.0.as_ref().clone().into()),
+                ctx,
+            );
         }
     }
 }

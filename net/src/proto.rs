@@ -8,12 +8,14 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 8;
+pub const PROTOCOL_VERSION: u16 = 9;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
-/// 40–150 KB (gzip makes them a third of that); the host refuses more with
-/// [`RejectReason::BadAvatar`].
-pub const MAX_AVATAR_BYTES: usize = 256 * 1024;
+/// 40–150 KB (gzip makes them a third of that); textured or finely meshed
+/// ones reach a few megabytes. The host refuses more with
+/// [`RejectReason::BadAvatar`], and cuts a frame larger than
+/// [`MAX_HELLO_BYTES`] off at its header, unread.
+pub const MAX_AVATAR_BYTES: usize = 4 * 1024 * 1024;
 
 /// Largest hello frame the host reads, whatever the control-message limit:
 /// room for an avatar of [`MAX_AVATAR_BYTES`] in JSON, which writes each byte
@@ -251,6 +253,9 @@ pub enum LeaveReason {
     TimedOut,
     /// Closed by the host for repeated bad input.
     Expelled,
+    /// Disconnected by the host: its connection could not keep up with
+    /// what it had to be sent (`session::outbox`).
+    Behind,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -390,6 +395,12 @@ pub enum ErrorCode {
     NotJoined,
     /// Too much bad input: the host closes the session.
     TooManyErrors,
+    /// Over one of the host's per-connection rate limits (messages, bytes,
+    /// strokes or voice frames a second); the message was dropped.
+    RateLimited,
+    /// The connection fell too far behind what it had to be sent; the host
+    /// closes it after this.
+    Behind,
 }
 
 #[cfg(test)]

@@ -109,6 +109,7 @@ fn leave_reason() -> impl Strategy<Value = LeaveReason> {
         Just(LeaveReason::Disconnected),
         Just(LeaveReason::TimedOut),
         Just(LeaveReason::Expelled),
+        Just(LeaveReason::Behind),
     ]
 }
 
@@ -123,6 +124,8 @@ fn error_code() -> impl Strategy<Value = ErrorCode> {
         Just(ErrorCode::DuplicateHello),
         Just(ErrorCode::NotJoined),
         Just(ErrorCode::TooManyErrors),
+        Just(ErrorCode::RateLimited),
+        Just(ErrorCode::Behind),
     ]
 }
 

@@ -1,0 +1,464 @@
+//! Who may do what: rate limits per connection, caps on connections, the
+//! viewer's Origin, avatar uploads and the paths they are served under, and
+//! that a member acts only as itself. Each rule is tried by a client that
+//! breaks it, while the others go on being served.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use net::{ClientMsg, Encoding, ErrorCode, ServerMsg};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio_tungstenite::tungstenite;
+
+fn limits(
+    messages_per_s: u32,
+    bytes_per_s: u32,
+    strokes_per_min: u32,
+    voice_per_s: u32,
+) -> actors::rate::RateLimits {
+    actors::rate::RateLimits {
+        messages_per_s,
+        bytes_per_s,
+        strokes_per_min,
+        voice_per_s,
+    }
+}
+
+/// The next error, skipping whatever else the host sends meanwhile.
+async fn next_error(raw: &mut Raw) -> (ErrorCode, String) {
+    loop {
+        match raw.recv().await {
+            Recv::Msg(ServerMsg::Error(e)) => return (e.code, e.message),
+            Recv::Msg(_) => {}
+            Recv::Closed(why) => panic!("closed instead of an error: {why:?}"),
+        }
+    }
+}
+
+async fn expect_limited(raw: &mut Raw, says: &str) {
+    let (code, message) = next_error(raw).await;
+    assert_eq!(code, ErrorCode::RateLimited, "{message}");
+    assert!(message.contains(says), "'{message}' should say '{says}'");
+}
+
+/// A pong arrives for a fresh ping once the buckets have refilled a
+/// little (well within the test host's 1 s heartbeat timeout).
+async fn served_again(raw: &mut Raw) {
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    raw.send(&ClientMsg::Ping(net::Ping { nonce: 4242 })).await;
+    loop {
+        match raw.recv().await {
+            Recv::Msg(ServerMsg::Pong(p)) if p.nonce == 4242 => return,
+            Recv::Msg(_) => {}
+            Recv::Closed(why) => panic!("closed: {why:?}"),
+        }
+    }
+}
+
+#[actix_rt::test]
+async fn each_rate_limit_is_enforced_with_a_reason_and_others_are_unaffected() {
+    let host = host_with(|c| c.session.rates = limits(50, 20_000, 6, 10)).await;
+    let w = walker(&host, "walker", 0.0).await;
+    let obs = client(&host, "observer").await;
+
+    // Messages a second.
+    let mut raw = Raw::joined(&host, Encoding::Binary, "chatty").await;
+    for n in 0..80 {
+        raw.send(&ClientMsg::Ping(net::Ping { nonce: n })).await;
+    }
+    expect_limited(&mut raw, "50 messages a second").await;
+    served_again(&mut raw).await;
+
+    // Bytes a second: JSON may carry whitespace, and it all counts.
+    let mut json = Raw::joined(&host, Encoding::Json, "wordy").await;
+    let padded = format!(r#"{{"ping":{{"nonce":1}}}}{}"#, " ".repeat(15_000));
+    json.text(&padded).await;
+    json.text(&padded).await;
+    expect_limited(&mut json, "20000 bytes a second").await;
+    served_again(&mut json).await;
+
+    // Strokes a minute.
+    let mut ink = Raw::joined(&host, Encoding::Binary, "ink").await;
+    for seq in 1..=3 {
+        ink.send(&ClientMsg::Intent(net::IntentMsg {
+            seq,
+            intent: world::objects::Intent::Stroke {
+                board: "board".into(),
+                points: vec![glam::Vec2::new(0.1, 0.1), glam::Vec2::new(0.2, 0.2)],
+                colour: [0, 0, 0],
+                width: 0.01,
+            },
+        }))
+        .await;
+    }
+    expect_limited(&mut ink, "6 strokes a minute").await;
+
+    // Voice frames a second.
+    let mut talker = Raw::joined(&host, Encoding::Binary, "talker").await;
+    for seq in 0..30u16 {
+        let frame = net::VoiceFrame {
+            stream: 0,
+            seq,
+            timestamp: u32::from(seq) * 960,
+            mix: None,
+            packet: vec![0xf8, 0xff, 0xfe],
+        };
+        talker.binary(&frame.encode()).await;
+    }
+    expect_limited(&mut talker, "10 voice frames a second").await;
+
+    still_flowing(&obs, w.id()).await;
+}
+
+#[actix_rt::test]
+async fn a_persistent_flood_is_closed_and_the_others_told_why() {
+    let host = host_with(|c| c.session.rates = limits(50, 0, 0, 0)).await;
+    let w = walker(&host, "walker", 0.0).await;
+    let mut obs = client(&host, "observer").await;
+    let mut raw = Raw::joined(&host, Encoding::Binary, "flood").await;
+    let flood_id = host
+        .stats()
+        .await
+        .unwrap()
+        .members
+        .iter()
+        .find(|m| m.name == "flood")
+        .unwrap()
+        .id;
+    let ping = net::encode(&ClientMsg::Ping(net::Ping { nonce: 1 }), Encoding::Binary).unwrap();
+    let started = std::time::Instant::now();
+    let mut limited = 0;
+    let mut open = true;
+    let closed = loop {
+        assert!(
+            started.elapsed() < Duration::from_secs(10),
+            "a flood of {limited} rate errors was never closed"
+        );
+        if open {
+            use futures_util::SinkExt;
+            let net::OwnedFrame::Binary(b) = ping.clone() else {
+                unreachable!()
+            };
+            open = raw
+                .ws
+                .send(tungstenite::Message::Binary(b.into()))
+                .await
+                .is_ok();
+        }
+        // Drain what has arrived without waiting for more.
+        while let Ok(Some(msg)) = tokio::time::timeout(
+            Duration::from_millis(1),
+            futures_util::StreamExt::next(&mut raw.ws),
+        )
+        .await
+        {
+            match msg {
+                Ok(tungstenite::Message::Binary(b)) => {
+                    let lim = net::Limits {
+                        max_message_bytes: usize::MAX,
+                    };
+                    if let Ok(ServerMsg::Error(e)) =
+                        net::decode::<ServerMsg>(net::Frame::Binary(&b), None, &lim)
+                        && e.code == ErrorCode::RateLimited
+                    {
+                        limited += 1;
+                    }
+                }
+                Ok(tungstenite::Message::Close(_)) | Err(_) => {
+                    open = false;
+                    break;
+                }
+                _ => {}
+            }
+        }
+        if let Some(ev) = obs
+            .wait_for(Duration::from_millis(1), is_left(flood_id))
+            .await
+        {
+            break ev;
+        }
+    };
+    assert_eq!(
+        closed,
+        actors::ClientEvent::MemberLeft {
+            id: flood_id,
+            reason: net::LeaveReason::Expelled
+        }
+    );
+    assert!(limited >= 1, "the flood was told it was over the limit");
+    still_flowing(&obs, w.id()).await;
+}
+
+#[actix_rt::test]
+async fn connections_are_capped_per_address_and_in_total() {
+    let host = host_with(|c| {
+        c.max_per_address = 2;
+        // Loopback is exempt by default (a TLS proxy connects from there);
+        // this test is the remote address.
+        c.per_address_exempt.clear();
+    })
+    .await;
+    let _a = Raw::connect(&host, Encoding::Binary).await;
+    let _b = Raw::connect(&host, Encoding::Binary).await;
+    let e = tokio_tungstenite::connect_async(host.ws_url())
+        .await
+        .unwrap_err();
+    let tungstenite::Error::Http(resp) = e else {
+        panic!("expected an HTTP refusal, got {e}")
+    };
+    assert_eq!(resp.status(), 429);
+    let body = String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap();
+    assert!(body.contains("limit per address"), "{body}");
+    drop(_a);
+    // The slot comes back once the connection is gone.
+    let deadline = tokio::time::Instant::now() + SOON;
+    while tokio_tungstenite::connect_async(host.ws_url())
+        .await
+        .is_err()
+    {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the slot never came back"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+
+    let host = host_with(|c| c.max_connections = 2).await;
+    let _a = client(&host, "a").await;
+    let _b = Raw::connect(&host, Encoding::Binary).await;
+    let e = tokio_tungstenite::connect_async(host.ws_url())
+        .await
+        .unwrap_err();
+    let tungstenite::Error::Http(resp) = e else {
+        panic!("expected an HTTP refusal, got {e}")
+    };
+    assert_eq!(resp.status(), 503);
+    let body = String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap();
+    assert!(body.contains("2 connections open"), "{body}");
+}
+
+/// Opens the WebSocket as a page from `origin` would.
+async fn connect_from(host: &actors::Host, origin: &str) -> Result<(), tungstenite::Error> {
+    use tungstenite::client::IntoClientRequest;
+    let mut req = host.ws_url().into_client_request().unwrap();
+    req.headers_mut().insert("origin", origin.parse().unwrap());
+    tokio_tungstenite::connect_async(req).await.map(|_| ())
+}
+
+#[actix_rt::test]
+async fn the_websocket_checks_the_pages_origin() {
+    let host = host_with(|c| c.allowed_origins = vec!["https://app.example.org".into()]).await;
+    let own = format!("http://{}", host.addr());
+    connect_from(&host, &own)
+        .await
+        .expect("the host's own page");
+    connect_from(&host, "https://app.example.org")
+        .await
+        .expect("a listed origin");
+    let e = connect_from(&host, "https://evil.example")
+        .await
+        .unwrap_err();
+    let tungstenite::Error::Http(resp) = e else {
+        panic!("expected an HTTP refusal, got {e}")
+    };
+    assert_eq!(resp.status(), 403);
+    let body = String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap();
+    assert!(
+        body.contains("evil.example") && body.contains("app.example.org"),
+        "{body}"
+    );
+    // Non-browser clients send no Origin at all, and are let in.
+    let _c = client(&host, "native").await;
+}
+
+/// Opens a WebSocket by hand on a plain TCP stream (the test then writes
+/// frames byte by byte).
+async fn handshake(host: &actors::Host) -> tokio::net::TcpStream {
+    let mut tcp = tokio::net::TcpStream::connect(host.addr()).await.unwrap();
+    let req = format!(
+        "GET /ws HTTP/1.1\r\nHost: {}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n",
+        host.addr()
+    );
+    tcp.write_all(req.as_bytes()).await.unwrap();
+    let mut got = Vec::new();
+    while !got.ends_with(b"\r\n\r\n") {
+        let mut b = [0u8; 1];
+        tcp.read_exact(&mut b).await.unwrap();
+        got.push(b[0]);
+    }
+    assert!(
+        got.starts_with(b"HTTP/1.1 101"),
+        "{}",
+        String::from_utf8_lossy(&got)
+    );
+    tcp
+}
+
+#[actix_rt::test]
+async fn a_100_mib_upload_is_cut_off_at_its_header_unread() {
+    let host = host().await;
+    let w = walker(&host, "walker", 0.0).await;
+    let obs = client(&host, "observer").await;
+    let mut tcp = handshake(&host).await;
+    // A masked binary frame announcing 100 MiB: the hello of a huge avatar.
+    let mut header = vec![0x82, 0x80 | 127];
+    header.extend_from_slice(&(100u64 << 20).to_be_bytes());
+    header.extend_from_slice(&[1, 2, 3, 4]);
+    tcp.write_all(&header).await.unwrap();
+    // A megabyte of it, then wait: the host must not be waiting for the
+    // other 99.
+    let _ = tokio::time::timeout(SOON, tcp.write_all(&vec![0u8; 1 << 20])).await;
+    let mut answer = Vec::new();
+    let read = tokio::time::timeout(SOON, async {
+        let mut buf = [0u8; 4096];
+        loop {
+            match tcp.read(&mut buf).await {
+                Ok(0) | Err(_) => return,
+                Ok(n) => answer.extend_from_slice(&buf[..n]),
+            }
+        }
+    })
+    .await;
+    assert!(
+        read.is_ok(),
+        "the host kept the connection open, reading on"
+    );
+    // What it said before closing: a close frame (0x88) naming the limit.
+    assert_eq!(answer.first(), Some(&0x88), "{answer:?}");
+    let text = String::from_utf8_lossy(&answer);
+    assert!(text.contains("too long"), "{text}");
+    still_flowing(&obs, w.id()).await;
+}
+
+#[actix_rt::test]
+async fn an_avatar_over_4_mib_is_refused_with_the_limit() {
+    assert_eq!(net::MAX_AVATAR_BYTES, 4 << 20);
+    let host = host().await;
+    let mut raw = Raw::connect(&host, Encoding::Binary).await;
+    let mut h = hello("big", Encoding::Binary);
+    h.avatar = Some(vec![b' '; 5 << 20]);
+    raw.send(&ClientMsg::Hello(h)).await;
+    match raw.recv_skipping_pings().await {
+        Recv::Msg(ServerMsg::Reject(r)) => {
+            assert!(
+                r.message.contains("limit of 4194304 bytes"),
+                "{}",
+                r.message
+            );
+        }
+        _ => panic!("expected a reject"),
+    }
+    // An avatar named by URL is not something a hello can say: the host
+    // fetches nothing.
+    let mut json = Raw::connect(&host, Encoding::Json).await;
+    json.text(&format!(
+        r#"{{"hello":{{"protocol":{},"name":"url","token":null,"encoding":"json","avatar":"http://169.254.169.254/latest"}}}}"#,
+        net::PROTOCOL_VERSION
+    ))
+    .await;
+    let (code, message) = next_error(&mut json).await;
+    assert_eq!(code, ErrorCode::Malformed, "{message}");
+}
+
+/// A raw HTTP GET: the status line and the body.
+async fn get(host: &actors::Host, path: &str) -> (u16, String) {
+    let mut tcp = tokio::net::TcpStream::connect(host.addr()).await.unwrap();
+    let req = format!(
+        "GET {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+        host.addr()
+    );
+    tcp.write_all(req.as_bytes()).await.unwrap();
+    let mut got = String::new();
+    tokio::time::timeout(SOON, tcp.read_to_string(&mut got))
+        .await
+        .unwrap()
+        .unwrap();
+    let status = got
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    (status, got)
+}
+
+#[actix_rt::test]
+async fn avatars_are_served_only_under_their_content_hash() {
+    let host = host().await;
+    let mut o = opts(&host, "worn");
+    o.avatar = Some(world::hanim::DEFAULT_AVATAR_X3D.to_vec());
+    let _c = actors::join(o).await.unwrap();
+    let hash = actors::avatars::content_hash(world::hanim::DEFAULT_AVATAR_X3D);
+    let (status, body) = get(&host, &format!("/avatars/{hash}")).await;
+    assert_eq!(status, 200, "{body}");
+    for path in [
+        "/avatars/../../etc/passwd",
+        "/avatars/..%2F..%2Fetc%2Fpasswd",
+        "/avatars/%2e%2e%2f%2e%2e%2fetc%2fpasswd",
+        "/avatars/%2E%2E/%2E%2E/etc/passwd",
+        "/avatars/....//....//etc/passwd",
+        "/avatars/..\\..\\etc\\passwd",
+        &format!("/avatars/{}", hash.to_uppercase()),
+        &format!("/avatars/{hash}/../../../etc/passwd"),
+        "/../../etc/passwd",
+    ] {
+        let (status, body) = get(&host, path).await;
+        assert!(status == 400 || status == 404, "{path}: {status} {body}");
+        assert!(!body.contains("root:"), "{path}: {body}");
+    }
+    let (status, body) = get(&host, "/avatars/..%2F..%2Fetc%2Fpasswd").await;
+    assert_eq!(status, 400);
+    assert!(body.contains("64 hex digits"), "{body}");
+}
+
+#[actix_rt::test]
+async fn a_member_moves_only_its_own_avatar() {
+    let host = host().await;
+    let w = walker(&host, "walker", 0.0).await;
+    let obs = client(&host, "observer").await;
+    let mut json = Raw::joined(&host, Encoding::Json, "mallory").await;
+    let mallory = host
+        .stats()
+        .await
+        .unwrap()
+        .members
+        .iter()
+        .find(|m| m.name == "mallory")
+        .unwrap()
+        .id;
+    until(&obs, "the observer to know mallory", |r| {
+        r.peers.iter().any(|p| p.id == mallory)
+    })
+    .await;
+    // A state naming the walker's avatar: the wire has no such field (a
+    // state is always the sender's), so the name is ignored and the state
+    // moves mallory alone.
+    let state = format!(
+        r#"{{"state":{{"id":{},"avatar":{},"time_us":1,"pos_world":[3,0,2.5],"orientation":[0,0,0,1],"velocity_world":[0,0,0],"acceleration_world":[0,0,0],"angular_velocity_world":[0,0,0],"curvature":0,"motion":"still","gait":null,"gait_cleared":false}}}}"#,
+        w.id(),
+        w.id()
+    );
+    json.text(&state).await;
+    until(&obs, "mallory's state", |r| {
+        r.peers
+            .iter()
+            .any(|p| p.id == mallory && p.last_position == Some([3.0, 0.0, 2.5]))
+    })
+    .await;
+    still_flowing(&obs, w.id()).await;
+    let walker_at = obs
+        .report()
+        .peers
+        .iter()
+        .find(|p| p.id == w.id())
+        .and_then(|p| p.last_position)
+        .unwrap();
+    // The walker circles the origin (radius 1 m): never where mallory
+    // said it was.
+    assert!(
+        walker_at[0].hypot(walker_at[2]) < 2.0,
+        "the walker was moved: {walker_at:?}"
+    );
+}
