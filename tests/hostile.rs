@@ -302,11 +302,11 @@ async fn a_frame_kind_from_the_future_is_not_a_panic() {
     let (host, w, obs) = room().await;
     let mut raw = Raw::connect(&host, Encoding::Binary).await;
     // A hello from a newer protocol with a body we cannot parse.
-    raw.send_frame(OwnedFrame::Binary(vec![FRAME_CONTROL, 0, 9, 0xde, 0xad]))
+    raw.send_frame(OwnedFrame::Binary(vec![FRAME_CONTROL, 0, 99, 0xde, 0xad]))
         .await;
     match raw.recv().await {
         Recv::Msg(ServerMsg::Reject(r)) => {
-            assert!(r.message.contains("version 9"), "{}", r.message)
+            assert!(r.message.contains("version 99"), "{}", r.message)
         }
         _ => panic!("expected a reject"),
     }

@@ -514,7 +514,7 @@ fn out_of_range_values_are_refused() {
 #[test]
 fn hello_version_is_read_from_any_hello() {
     let hello = ClientMsg::Hello(Hello {
-        protocol: 9,
+        protocol: 99,
         name: "x".into(),
         token: None,
         encoding: Encoding::Binary,
@@ -523,8 +523,8 @@ fn hello_version_is_read_from_any_hello() {
     });
     for enc in [Encoding::Binary, Encoding::Json] {
         let f = encode(&hello, enc).unwrap();
-        assert_eq!(hello_version(f.as_frame()), Some(9));
-        assert_eq!(is_foreign_hello(f.as_frame()), Some(9));
+        assert_eq!(hello_version(f.as_frame()), Some(99));
+        assert_eq!(is_foreign_hello(f.as_frame()), Some(99));
     }
     // A future hello with other fields still names its version.
     let future = r#"{"hello":{"protocol":12,"nickname":"x","avatar":"..."}}"#;
