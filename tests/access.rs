@@ -191,6 +191,18 @@ async fn a_persistent_flood_is_closed_and_the_others_told_why() {
     still_flowing(&obs, w.id()).await;
 }
 
+/// The HTTP status and body of a WebSocket handshake the host refused.
+fn refusal<T>(r: Result<T, tungstenite::Error>) -> (u16, String) {
+    match r {
+        Err(tungstenite::Error::Http(resp)) => (
+            resp.status().as_u16(),
+            String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap(),
+        ),
+        Err(e) => panic!("expected an HTTP refusal, got {e}"),
+        Ok(_) => panic!("expected an HTTP refusal, the host let us in"),
+    }
+}
+
 #[actix_rt::test]
 async fn connections_are_capped_per_address_and_in_total() {
     let host = host_with(|c| {
@@ -202,14 +214,8 @@ async fn connections_are_capped_per_address_and_in_total() {
     .await;
     let _a = Raw::connect(&host, Encoding::Binary).await;
     let _b = Raw::connect(&host, Encoding::Binary).await;
-    let e = tokio_tungstenite::connect_async(host.ws_url())
-        .await
-        .unwrap_err();
-    let tungstenite::Error::Http(resp) = e else {
-        panic!("expected an HTTP refusal, got {e}")
-    };
-    assert_eq!(resp.status(), 429);
-    let body = String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap();
+    let (status, body) = refusal(tokio_tungstenite::connect_async(host.ws_url()).await);
+    assert_eq!(status, 429);
     assert!(body.contains("limit per address"), "{body}");
     drop(_a);
     // The slot comes back once the connection is gone.
@@ -228,14 +234,8 @@ async fn connections_are_capped_per_address_and_in_total() {
     let host = host_with(|c| c.max_connections = 2).await;
     let _a = client(&host, "a").await;
     let _b = Raw::connect(&host, Encoding::Binary).await;
-    let e = tokio_tungstenite::connect_async(host.ws_url())
-        .await
-        .unwrap_err();
-    let tungstenite::Error::Http(resp) = e else {
-        panic!("expected an HTTP refusal, got {e}")
-    };
-    assert_eq!(resp.status(), 503);
-    let body = String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap();
+    let (status, body) = refusal(tokio_tungstenite::connect_async(host.ws_url()).await);
+    assert_eq!(status, 503);
     assert!(body.contains("2 connections open"), "{body}");
 }
 
@@ -257,14 +257,8 @@ async fn the_websocket_checks_the_pages_origin() {
     connect_from(&host, "https://app.example.org")
         .await
         .expect("a listed origin");
-    let e = connect_from(&host, "https://evil.example")
-        .await
-        .unwrap_err();
-    let tungstenite::Error::Http(resp) = e else {
-        panic!("expected an HTTP refusal, got {e}")
-    };
-    assert_eq!(resp.status(), 403);
-    let body = String::from_utf8(resp.body().clone().unwrap_or_default()).unwrap();
+    let (status, body) = refusal(connect_from(&host, "https://evil.example").await);
+    assert_eq!(status, 403);
     assert!(
         body.contains("evil.example") && body.contains("app.example.org"),
         "{body}"
