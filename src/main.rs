@@ -87,6 +87,11 @@ struct LoadArgs {
     /// Seeds the walks (the same seed walks the same paths).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The host's full-rate interest band (`near_m` in its world file),
+    /// metres: relay latency is judged on receivers this close to the
+    /// sender.
+    #[arg(long, default_value_t = world::interest::Interest::default().near_m)]
+    near: f32,
     /// Write the figures as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -184,6 +189,10 @@ struct HostArgs {
     cluster_timeout: f64,
     #[command(flatten)]
     access: AccessArgs,
+    /// Threads the sessions (decoding, encoding, socket writes) run on;
+    /// default: one per core. 1 runs them on the zone's thread.
+    #[arg(long)]
+    session_threads: Option<usize>,
 }
 
 /// What each connection may do, and who may connect (docs/access.md).
@@ -558,6 +567,9 @@ async fn host(a: HostArgs) -> Result<()> {
         max_connections: a.access.max_connections.unwrap_or(0),
         max_per_address: a.access.max_per_address,
         allowed_origins: a.access.allow_origin.clone(),
+        session_threads: a
+            .session_threads
+            .unwrap_or(HostConfig::default().session_threads),
         ..HostConfig::default()
     })
     .await?;
@@ -859,6 +871,7 @@ async fn load(a: LoadArgs) -> Result<()> {
         spacing_m: a.spacing,
         token: a.token,
         seed: a.seed,
+        near_m: a.near,
         ..actors::load::LoadConfig::default()
     };
     let report = actors::load::run(&cfg).await?;

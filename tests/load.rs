@@ -37,8 +37,9 @@ async fn a_small_load_run_measures_everything_without_errors() {
     assert!(r.updates_per_client_s > 2.5, "{}", r.updates_per_client_s);
     // Everyone is within 8 m of everyone: all hear every update.
     assert!(r.updates_received >= r.updates_sent * 6, "{r:?}");
-    let l = &r.relay_latency;
-    assert!(l.samples == r.updates_received && l.p50_ms > 0.0 && l.p99_ms >= l.p50_ms);
+    let (l, all) = (&r.relay_latency, &r.relay_latency_all);
+    assert!(all.samples == r.updates_received && l.samples > 0 && l.samples <= all.samples);
+    assert!(l.p50_ms > 0.0 && l.p99_ms >= l.p50_ms);
     assert!(r.voice.frames_sent >= 2 * 100, "{:?}", r.voice);
     assert!(r.voice.frames_received > 0, "{:?}", r.voice);
     assert!(r.voice.server_added_p99_ms.is_some());

@@ -64,6 +64,10 @@ pub struct HostConfig {
     /// WebSocket besides the host's own (`--allow-origin`). A request
     /// without an Origin header (any non-browser client) is always let in.
     pub allowed_origins: Vec<String>,
+    /// Threads (actix arbiters) the sessions run on, taken in turn: their
+    /// decoding, encoding and socket writes leave the zone's thread. 1
+    /// keeps everything on the zone's thread.
+    pub session_threads: usize,
 }
 
 impl Default for HostConfig {
@@ -87,6 +91,7 @@ impl Default for HostConfig {
                 IpAddr::V6(Ipv6Addr::LOCALHOST),
             ],
             allowed_origins: Vec::new(),
+            session_threads: std::thread::available_parallelism().map_or(1, usize::from),
         }
     }
 }
@@ -216,7 +221,9 @@ struct App {
     zone: Addr<Zone>,
     audio: Addr<Audio>,
     clock: MixerClock,
-    arbiter: ArbiterHandle,
+    /// Where sessions run, in turn.
+    arbiters: Arc<[ArbiterHandle]>,
+    next_arbiter: Arc<std::sync::atomic::AtomicUsize>,
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
     writers: Arc<()>,
@@ -233,6 +240,8 @@ pub struct Host {
     audio: Addr<Audio>,
     audio_arbiter: Arbiter,
     stop: Option<oneshot::Sender<()>>,
+    /// The sessions' own threads (none when they share the zone's).
+    session_threads: Vec<Arbiter>,
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     writers: Arc<()>,
 }
@@ -288,11 +297,22 @@ impl Host {
             Audio::new(voice, clock).with_levels(levels)
         });
         let writers = Arc::new(());
+        let session_threads: Vec<Arbiter> = if cfg.session_threads > 1 {
+            (0..cfg.session_threads).map(|_| Arbiter::new()).collect()
+        } else {
+            Vec::new()
+        };
+        let arbiters: Arc<[ArbiterHandle]> = if session_threads.is_empty() {
+            Arc::new([Arbiter::current()])
+        } else {
+            session_threads.iter().map(Arbiter::handle).collect()
+        };
         let app = App {
             zone: zone.clone(),
             audio: audio.clone(),
             clock,
-            arbiter: Arbiter::current(),
+            arbiters,
+            next_arbiter: Arc::default(),
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
             page: cfg.viewer_page,
@@ -338,6 +358,7 @@ impl Host {
             audio,
             audio_arbiter,
             stop: Some(stop),
+            session_threads,
             server,
             writers,
         })
@@ -402,6 +423,9 @@ impl Host {
         let _ = self.zone.send(Close).await;
         let _ = self.audio.send(crate::audio::Stop).await;
         self.audio_arbiter.stop();
+        for a in &self.session_threads {
+            a.stop();
+        }
     }
 }
 
@@ -419,6 +443,9 @@ fn socket_cap(limits: &Limits) -> usize {
         .max(1 << 20)
         .max(net::MAX_HELLO_BYTES)
 }
+
+/// Bytes a WebSocket reads at once.
+pub const READ_BUFFER: usize = 8 * 1024;
 
 /// `GET /ws`: the Origin and the connection caps are checked before the
 /// upgrade, so a refused page or a flood costs no session.
@@ -451,6 +478,10 @@ async fn ws_upgrade(
     let cap = socket_cap(&app.session.limits);
     ws.max_message_size(cap)
         .max_frame_size(cap)
+        // tungstenite zeroes a whole read buffer before every read: its
+        // 128 KiB default cost this host a third of its CPU under load
+        // (docs/load.md). Larger messages still arrive, over several reads.
+        .read_buffer_size(READ_BUFFER)
         .on_upgrade(move |socket| serve_socket(app, peer, socket, ticket))
         .into_response()
 }
@@ -460,7 +491,13 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
     let outlet = Arc::new(Outlet::new(app.session.outbox));
     let token = app.writers.clone();
     let tx = outlet.clone();
-    tokio::spawn(async move {
+    let turn = app
+        .next_arbiter
+        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let arbiter = app.arbiters[turn % app.arbiters.len()].clone();
+    // The session and its writer share a thread: a message goes from one
+    // to the other without crossing threads.
+    arbiter.spawn(async move {
         let _token = token;
         // The connection counts as open until its writer is done.
         let _ticket = ticket;
@@ -470,11 +507,9 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
         zone,
         audio,
         clock,
-        arbiter,
         session,
         ..
     } = app;
-    // Sessions run on the host's arbiter; this task is a plain tokio task.
     Session::start_in_arbiter(&arbiter, move |ctx| {
         ctx.add_stream(stream);
         Session::new(zone, session, tx, peer).with_audio(audio, clock)

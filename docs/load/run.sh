@@ -6,6 +6,7 @@
 #   docs/load/run.sh CLIENTS TALKERS RATE SECONDS REPORT.json [load flags...]
 #
 # Build first: cargo build --release --bin livingspace --example floor
+# HOST_FLAGS adds flags to the host (e.g. HOST_FLAGS="--session-threads 1").
 set -eu
 clients=$1 talkers=$2 rate=$3 secs=$4 report=$5
 shift 5
@@ -13,7 +14,7 @@ bin=${CARGO_TARGET_DIR:-target}/release
 host_port=${HOST_PORT:-7878} floor_port=${FLOOR_PORT:-7979}
 logs=${TMPDIR:-/tmp}
 "$bin/livingspace" host --bind 127.0.0.1:$host_port --data memory \
-    --world docs/load/hall.toml --capacity 2000 >"$logs/load-host.log" 2>&1 &
+    --world docs/load/hall.toml --capacity 2000 ${HOST_FLAGS:-} >"$logs/load-host.log" 2>&1 &
 host=$!
 "$bin/examples/floor" --bind 127.0.0.1:$floor_port >"$logs/load-floor.log" 2>&1 &
 floor=$!

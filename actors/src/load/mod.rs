@@ -69,6 +69,11 @@ pub struct LoadConfig {
     pub join_concurrency: usize,
     /// How often each presenter presses the board's "next".
     pub press_every: Duration,
+    /// The host's full-rate band (`near_m` of its world's `[interest]`):
+    /// relay latency counts the receivers this close to the sender, which
+    /// the host sends every update at once; farther ones get held-back
+    /// states by design, counted apart.
+    pub near_m: f32,
 }
 
 impl Default for LoadConfig {
@@ -88,6 +93,7 @@ impl Default for LoadConfig {
             seed: 1,
             join_concurrency: 32,
             press_every: Duration::from_secs(5),
+            near_m: world::interest::Interest::default().near_m,
         }
     }
 }
@@ -107,7 +113,10 @@ pub enum LoadError {
 struct Shared {
     clock: Instant,
     measuring: AtomicBool,
+    /// Receivers within the near band.
     latency: Histogram,
+    /// Every receiver.
+    latency_all: Histogram,
     updates_sent: AtomicU64,
     updates_received: AtomicU64,
     bytes_up: AtomicU64,
@@ -124,6 +133,7 @@ impl Shared {
             clock: Instant::now(),
             measuring: AtomicBool::new(false),
             latency: Histogram::default(),
+            latency_all: Histogram::default(),
             updates_sent: AtomicU64::new(0),
             updates_received: AtomicU64::new(0),
             bytes_up: AtomicU64::new(0),
@@ -235,6 +245,8 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
             token: cfg.token.clone(),
             seed: cfg.seed,
             press_every: cfg.press_every,
+            near_m: cfg.near_m,
+            here: Vec3::ZERO,
             walk: Wanderer::new(
                 cfg.seed.wrapping_mul(1_000_003).wrapping_add(i as u64),
                 Vec3::ZERO,
@@ -338,6 +350,8 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
         updates_received: load(&shared.updates_received),
         updates_per_client_s: per_client_s(&shared.updates_sent),
         relay_latency: shared.latency.summary(),
+        relay_latency_all: shared.latency_all.summary(),
+        near_m: cfg.near_m,
         bytes_up_per_client_s: per_client_s(&shared.bytes_up),
         bytes_down_per_client_s: per_client_s(&shared.bytes_down),
         voice,
@@ -429,6 +443,9 @@ struct Participant {
     token: Option<String>,
     seed: u64,
     press_every: Duration,
+    near_m: f32,
+    /// Where this participant stood at its last sample.
+    here: Vec3,
     walk: Wanderer,
     shared: Arc<Shared>,
 }
@@ -471,9 +488,12 @@ impl Participant {
 
     async fn join(&self) -> Result<(Ws, Joined), String> {
         // No Nagle: a state is small and must leave at once.
-        let (mut ws, _) = tokio_tungstenite::connect_async_with_config(&self.url, None, true)
-            .await
-            .map_err(|e| format!("cannot connect: {e}"))?;
+        let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+            .read_buffer_size(crate::host::READ_BUFFER);
+        let (mut ws, _) =
+            tokio_tungstenite::connect_async_with_config(&self.url, Some(config), true)
+                .await
+                .map_err(|e| format!("cannot connect: {e}"))?;
         if self.server == Server::Floor {
             return Ok((
                 ws,
@@ -597,6 +617,7 @@ impl Participant {
                     let t = joined_at.elapsed().as_secs_f32();
                     self.walk.advance(t);
                     let (vp, v, w) = self.walk.at(t);
+                    self.here = vp.pos_world;
                     let now = sh.now_us();
                     if let Some(u) = pilot.direct(now, vp.pos_world, vp.heading, v, w) {
                         self.send(ws, &ClientMsg::State(u.state)).await?;
@@ -720,7 +741,13 @@ impl Participant {
         let sh = &self.shared;
         if sh.measuring() {
             sh.updates_received.fetch_add(1, Ordering::Relaxed);
-            sh.latency.record(now_us.saturating_sub(s.time_us));
+            let us = now_us.saturating_sub(s.time_us);
+            sh.latency_all.record(us);
+            // A metre's slack: the host judges by positions a moment old.
+            let (a, b) = (s.pos_world, self.here);
+            if Vec3::new(a.x - b.x, 0.0, a.z - b.z).length() <= self.near_m - 1.0 {
+                sh.latency.record(us);
+            }
         }
     }
 

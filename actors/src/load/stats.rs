@@ -109,7 +109,13 @@ pub struct RunReport {
     pub updates_received: u64,
     /// Updates each participant sent per second, on average.
     pub updates_per_client_s: f64,
+    /// Receivers within `near_m` of the sender: the host relays every
+    /// update to them at once (the figure to judge).
     pub relay_latency: Latency,
+    /// Every receiver: farther ones get held-back states (the far band, or
+    /// a fresh state on coming into range) by design.
+    pub relay_latency_all: Latency,
+    pub near_m: f32,
     /// Per participant, WebSocket payload bytes per second.
     pub bytes_up_per_client_s: f64,
     pub bytes_down_per_client_s: f64,
@@ -180,20 +186,25 @@ impl LoadReport {
 
 fn run_summary(r: &RunReport) -> String {
     let l = &r.relay_latency;
+    let all = &r.relay_latency_all;
     let mut s = format!(
         "{} {}: {} of {} clients joined ({} talking, {} at the board), {:.0} s measured\n",
         r.server, r.url, r.joined, r.clients, r.talkers, r.actors, r.duration_s
     );
     s += &format!(
-        "  updates: {} sent ({:.2}/s per client), {} received; relay latency p50 {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.1} ms ({} samples)\n",
+        "  updates: {} sent ({:.2}/s per client), {} received\n  relay latency within {} m: p50 {:.2} ms, p90 {:.2} ms, p99 {:.2} ms, max {:.1} ms ({} samples)\n  every receiver: p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms\n",
         r.updates_sent,
         r.updates_per_client_s,
         r.updates_received,
+        r.near_m,
         l.p50_ms,
         l.p90_ms,
         l.p99_ms,
         l.max_ms,
-        l.samples
+        l.samples,
+        all.p50_ms,
+        all.p99_ms,
+        all.max_ms
     );
     s += &format!(
         "  bytes per client: {:.0} B/s up, {:.0} B/s down\n",
@@ -275,7 +286,7 @@ mod tests {
         });
         r.p99_ratio = Some(1.5);
         let s = r.summary();
-        assert!(s.contains("relay latency p50"), "{s}");
+        assert!(s.contains("relay latency within"), "{s}");
         assert!(s.contains("3 × join refused"), "{s}");
         assert!(s.contains("floor") && s.contains("1.50"), "{s}");
     }
