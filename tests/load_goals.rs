@@ -1,0 +1,69 @@
+//! The load figures issue 8 asks for, as tests that run the documented
+//! measurement (docs/load.md) and check its report. They need the release
+//! build (`cargo build --release --bin livingspace --example floor`), take
+//! minutes, and are not met yet on the shared 2-core machine they were
+//! measured on (docs/load.md says why), so they are ignored; run them on a
+//! quiet machine with `cargo test --test load_goals -- --ignored
+//! --test-threads 1`.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+/// Runs `docs/load/run.sh` and reads its JSON report.
+fn measure(clients: u32, talkers: u32, rate: u32, secs: u32) -> Value {
+    let report = std::env::temp_dir().join(format!("load-goal-{clients}-{talkers}.json"));
+    let target = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());
+    let status = Command::new("docs/load/run.sh")
+        .args([clients, talkers, rate, secs].map(|n| n.to_string()))
+        .arg(&report)
+        .env("CARGO_TARGET_DIR", target)
+        .status()
+        .expect("docs/load/run.sh runs (build the release binaries first)");
+    assert!(status.success(), "the measurement failed: {status}");
+    serde_json::from_str(&std::fs::read_to_string(&report).expect("the report")).unwrap()
+}
+
+fn f(v: &Value, path: &[&str]) -> f64 {
+    path.iter()
+        .fold(v, |v, k| &v[*k])
+        .as_f64()
+        .unwrap_or_else(|| panic!("{path:?} in {v}"))
+}
+
+fn p99_within_twice_the_floor(clients: u32, rate: u32) {
+    let r = measure(clients, 0, rate, 60);
+    let (host, floor) = (
+        f(&r, &["host", "relay_latency", "p99_ms"]),
+        f(&r, &["floor", "relay_latency", "p99_ms"]),
+    );
+    assert_eq!(f(&r, &["host", "error_count"]), 0.0, "{r}");
+    assert!(
+        host <= 2.0 * floor,
+        "host p99 {host} ms, floor p99 {floor} ms"
+    );
+}
+
+#[test]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; measured 2.83 x on the shared machine (docs/load.md)"]
+fn goal_200_clients_relay_p99_within_twice_the_floor() {
+    p99_within_twice_the_floor(200, 3);
+}
+
+#[test]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; the load process saturates first (docs/load.md)"]
+fn goal_1000_clients_relay_p99_within_twice_the_floor() {
+    p99_within_twice_the_floor(1000, 1);
+}
+
+#[test]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met on the shared machine (docs/load.md)"]
+fn goal_200_clients_8_talking_p99_under_10_ms() {
+    let r = measure(200, 8, 3, 60);
+    let h = &r["host"];
+    assert_eq!(f(h, &["error_count"]), 0.0, "{h}");
+    let p99 = f(h, &["relay_latency", "p99_ms"]);
+    assert!(p99 < 10.0, "relay p99 {p99} ms");
+    let overruns = f(h, &["voice", "mixer_overrun_percent"]);
+    assert!(overruns <= 1.0, "{overruns}% of the mixer's ticks overran");
+}
