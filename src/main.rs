@@ -187,6 +187,11 @@ struct HostArgs {
     /// gone, with its participants.
     #[arg(long, default_value_t = 3.0, requires = "cluster")]
     cluster_timeout: f64,
+    /// Snapshot the room after every this many entries of the zone's log
+    /// (a host starting later loads the latest and replays the rest).
+    #[arg(long, default_value_t = actors::zonelog::SNAPSHOT_EVERY, requires = "cluster",
+          value_parser = clap::value_parser!(u64).range(1..))]
+    snapshot_every: u64,
     #[command(flatten)]
     access: AccessArgs,
     /// Threads the sessions (decoding, encoding, socket writes) run on;
@@ -549,6 +554,7 @@ async fn host(a: HostArgs) -> Result<()> {
                 host_id,
                 zone: a.zone,
                 timeout,
+                snapshot_every: a.snapshot_every,
             })
         }
         None => None,

@@ -2,16 +2,23 @@
 //! nats-server (docs/cluster.md): clients on different hosts see each other
 //! move, a late joiner's welcome lists members of every host, and when one
 //! host is killed its members' departure reaches the others within the
-//! cluster's heartbeat timeout.
+//! cluster's heartbeat timeout; shared-object changes from every host come
+//! to every member in one order through the zone's log, a contested chair
+//! goes to the same sitter everywhere, and a host started later holds the
+//! same room.
 
 mod common;
 
 use std::time::{Duration, Instant};
 
+use actors::acts::ChangeSeen;
 use actors::{ClientHandle, JoinOptions};
 use common::is_left;
 use common::nats::nats_server;
 use common::process::{Proc, start_host};
+use glam::{Vec2, Vec3};
+use net::Outcome;
+use world::objects::{Intent, SlideTo};
 use world::{Driver, Viewpoint};
 
 /// The hosts' `--cluster-timeout`.
@@ -151,4 +158,153 @@ async fn three_hosts_serve_one_zone_and_a_killed_hosts_members_leave_in_time() {
         seen(&bob, ids[0]).0 >= n + 3
     })
     .await;
+}
+
+async fn standing(url: &str, name: &str, at: Viewpoint) -> ClientHandle {
+    let mut o = JoinOptions::new(url.to_string(), name);
+    o.driver = Driver::Still;
+    o.start = at;
+    actors::join(o).await.expect("join")
+}
+
+fn stroke(y: f32) -> Intent {
+    Intent::Stroke {
+        board: "board".into(),
+        points: vec![Vec2::new(0.1, y), Vec2::new(0.9, y)],
+        colour: [0, 0, 255],
+        width: 0.01,
+    }
+}
+
+fn changes(c: &ClientHandle) -> Vec<ChangeSeen> {
+    c.report().changes_seen
+}
+
+fn applied(got: &Option<Outcome>) -> bool {
+    matches!(got, Some(Outcome::Applied { .. }))
+}
+
+#[actix_rt::test]
+async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_the_same_room() {
+    let Some(nats) = nats_server() else { return };
+    // Snapshots every 7 entries, so that the late host (after 15 or 16)
+    // loads one and replays the rest.
+    let log_host = |id| {
+        start_host(&[
+            "--cluster",
+            &nats.url,
+            "--host-id",
+            id,
+            "--cluster-timeout",
+            &TIMEOUT_S.to_string(),
+            "--snapshot-every",
+            "7",
+        ])
+    };
+    let (_h1, u1) = log_host("h1");
+    let (mut h2, u2) = log_host("h2");
+    let room = world::scene::conference_room();
+    let chair = room.chairs["chair2"].position;
+    let at = Viewpoint::new(chair + Vec3::Z * 0.6, std::f32::consts::PI);
+    let ada = standing(&u1, "ada", at).await;
+    let bob = standing(&u2, "bob", at).await;
+    until("the hosts to see each other's members placed", 10, || {
+        seen(&ada, bob.id()).1.is_some() && seen(&bob, ada.id()).1.is_some()
+    })
+    .await;
+
+    // Strokes and slide changes from both hosts at once: every one
+    // acknowledged, and both members told of all twelve in one order.
+    let (a, b) = (ada.acts(), bob.acts());
+    let work = |acts: actors::acts::Acts, base: f32| async move {
+        for i in 0..6u8 {
+            let intent = if i % 3 == 2 {
+                Intent::Slide {
+                    board: "board".into(),
+                    to: SlideTo::Next,
+                }
+            } else {
+                stroke(base + f32::from(i) * 0.02)
+            };
+            let got = acts.act(intent).await;
+            assert!(applied(&got), "{got:?}");
+        }
+    };
+    tokio::join!(work(a.clone(), 0.2), work(b.clone(), 0.6));
+    until("both members to be told of all twelve changes", 10, || {
+        changes(&ada).len() >= 12 && changes(&bob).len() >= 12
+    })
+    .await;
+    let order = changes(&ada);
+    assert_eq!(order.len(), 12, "{order:?}");
+    assert_eq!(changes(&bob), order, "both members saw one order");
+    let by = |id| order.iter().filter(|c| c.who == id).count();
+    assert_eq!((by(ada.id()), by(bob.id())), (6, 6), "{order:?}");
+    assert_eq!(a.room(), b.room(), "the two hosts' rooms went one way");
+
+    // Two sitters, one chair, on two hosts at once: exactly one sits, the
+    // same one everywhere.
+    let sit = Intent::Sit {
+        chair: Some("chair2".into()),
+    };
+    let (x, y) = tokio::join!(a.act(sit.clone()), b.act(sit.clone()));
+    assert!(
+        applied(&x) != applied(&y),
+        "one of the two sits: {x:?} {y:?}"
+    );
+    let sitter = if applied(&x) { ada.id() } else { bob.id() };
+    until("both rooms to seat the one sitter", 5, || {
+        a.room().seat_of(sitter) == Some("chair2") && b.room().seat_of(sitter) == Some("chair2")
+    })
+    .await;
+    assert_eq!(a.room(), b.room());
+
+    // One more acknowledged change from bob's host, then that host dies:
+    // the change stays, and bob, if he sat, is stood up by the host left.
+    let got = b.act(stroke(0.9)).await;
+    assert!(applied(&got), "{got:?}");
+    h2.child.kill().unwrap();
+    let mut ada = ada;
+    let left = ada
+        .wait_for(Duration::from_secs_f64(TIMEOUT_S + 3.0), is_left(bob.id()))
+        .await;
+    assert!(left.is_some(), "ada was not told that bob's host died");
+    drop(bob);
+    until("the dead host's sitter to be stood up", 5, || {
+        a.room().seat_of(sitter) == (sitter == ada.id()).then_some("chair2")
+    })
+    .await;
+
+    // A host started after all this loads the latest snapshot, replays the
+    // log after it, and its member's room is ada's.
+    let (h3, u3) = log_host("h3");
+    let cy = standing(&u3, "cy", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    let c = cy.acts();
+    assert_eq!(c.room(), a.room(), "the late host's room is everyone's");
+    assert_eq!(
+        c.room().boards["board"]
+            .strokes
+            .iter()
+            .map(Vec::len)
+            .sum::<usize>(),
+        9
+    );
+    let caught = h3.stderr.lock().unwrap().clone();
+    let line = caught
+        .lines()
+        .find(|l| l.contains("room caught up"))
+        .unwrap_or_else(|| panic!("the late host says how it caught up: {caught}"));
+    assert!(
+        line.contains("from_snapshot=14") && !line.contains("replayed=0"),
+        "the late host started from the snapshot after entry 14 and replayed the rest: {line}"
+    );
+
+    // And it takes part: its member's change reaches ada in the same turn.
+    let got = c.act(stroke(0.3)).await;
+    assert!(applied(&got), "{got:?}");
+    until("ada to be told of cy's stroke", 5, || {
+        changes(&ada).last().is_some_and(|l| l.who == cy.id())
+    })
+    .await;
+    until("the rooms to match", 5, || a.room() == c.room()).await;
 }

@@ -39,6 +39,16 @@ pub struct GestureSeen {
     pub version: u64,
 }
 
+/// A change to a shared object, in the order it reached the member (the
+/// zone's order): who made it, to which object, the object's version
+/// after it.
+#[derive(Debug, Clone, Serialize, PartialEq, Eq)]
+pub struct ChangeSeen {
+    pub who: u64,
+    pub object: String,
+    pub version: u64,
+}
+
 /// A slideboard as a member last saw it.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct BoardReport {
@@ -82,6 +92,13 @@ fn gesture_name(g: &Gesture) -> &'static str {
 pub(crate) fn changed(shared: &Shared, a: Applied) {
     let mut t = tally(shared);
     t.room.redo(&a);
+    if !matches!(a.change, world::objects::Change::Expressed { .. }) {
+        t.report.changes_seen.push(ChangeSeen {
+            who: a.actor,
+            object: a.object.clone(),
+            version: a.version,
+        });
+    }
     if let Some(g) = &a.gesture {
         let seen = GestureSeen {
             t_s: t.started.elapsed().as_secs_f64(),

@@ -174,6 +174,8 @@ pub struct Report {
     /// Every gesture seen (by anyone, this member included): who did what
     /// to which object.
     pub gestures_seen: Vec<crate::acts::GestureSeen>,
+    /// Every change to a shared object seen (gestures aside), in order.
+    pub changes_seen: Vec<crate::acts::ChangeSeen>,
     /// Each slideboard as this member last saw it.
     pub boards: BTreeMap<String, crate::acts::BoardReport>,
     pub voice: VoiceReport,
@@ -378,6 +380,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             drone_error: None,
             actions: Vec::new(),
             gestures_seen: Vec::new(),
+            changes_seen: Vec::new(),
             boards: BTreeMap::new(),
             voice: VoiceReport {
                 mic: opts.mic.as_ref().map(ToString::to_string),

@@ -71,6 +71,11 @@ pub enum ClusterError {
     Format { host: String, theirs: u16 },
     #[error("bus message from host '{host}' holds a bad value: {reason}")]
     BadValue { host: String, reason: String },
+    #[error(
+        "an entry of the zone's log in format {theirs}, this host reads {}: run matching livingspace builds",
+        crate::zonelog::LOG_FORMAT
+    )]
+    LogFormat { theirs: u16 },
 }
 
 /// Checks a host id or zone name: it becomes one token of a subject.
@@ -216,8 +221,12 @@ pub enum Change {
     Join(Member),
     /// A known remote member's latest state.
     State(PeerState),
-    /// A remote member is gone (it left, or its host went silent).
+    /// A remote member left, as its host says (the host stands it up if
+    /// it sat).
     Leave(MemberLeft),
+    /// A remote member is gone with its host (silent, or said goodbye):
+    /// nobody on that host will stand it up.
+    Gone(MemberLeft),
 }
 
 #[derive(Debug)]
@@ -357,8 +366,16 @@ impl Peers {
         h.members
             .into_iter()
             .filter(|id| self.owner.remove(id).is_some())
-            .map(|id| Change::Leave(MemberLeft { id, reason }))
+            .map(|id| Change::Gone(MemberLeft { id, reason }))
             .collect()
+    }
+
+    /// Is this host the first by name of the hosts left, the one that
+    /// makes the changes a gone host can no longer make (standing its
+    /// sitters up)?
+    #[must_use]
+    pub fn first(&self) -> bool {
+        self.hosts.keys().all(|h| *h > self.me)
     }
 }
 
@@ -395,6 +412,8 @@ pub struct ZoneLink {
     pub host_id: String,
     /// To the publishing task.
     pub tx: mpsc::UnboundedSender<BusEvent>,
+    /// The zone's log of shared-object intents.
+    pub log: crate::zonelog::LogSide,
     pub ids: IdBlock,
     pub peers: Peers,
     /// How often this host beats (a third of the timeout).
@@ -422,6 +441,8 @@ pub struct ClusterConfig {
     pub zone: String,
     /// A host not heard from for this long is taken as dead.
     pub timeout: Duration,
+    /// Snapshot the room after every this many entries of the zone's log.
+    pub snapshot_every: u64,
 }
 
 /// A bus message from another host, for the Zone.
@@ -437,12 +458,18 @@ pub struct Link {
     cfg: ClusterConfig,
     rx: mpsc::UnboundedReceiver<BusEvent>,
     subscriber: async_nats::Subscriber,
+    log: crate::zonelog::LogTasks,
 }
 
 impl Link {
-    /// Connects, reserves an id block and subscribes to the zone's hosts;
-    /// returns the link and the Zone's side of it.
-    pub async fn connect(cfg: ClusterConfig) -> Result<(Link, ZoneLink), ClusterError> {
+    /// Connects, reserves an id block, subscribes to the zone's hosts and
+    /// catches up with the zone's log from `base` (the world file's room);
+    /// returns the link, the Zone's side of it, and the room as of the
+    /// log's end.
+    pub async fn connect(
+        cfg: ClusterConfig,
+        base: world::objects::Room,
+    ) -> Result<(Link, ZoneLink, world::objects::Room), ClusterError> {
         check_name("host id", &cfg.host_id)?;
         let subjects = Subjects::new(&cfg.zone)?;
         let client = async_nats::ConnectOptions::new()
@@ -464,11 +491,16 @@ impl Link {
                     subject,
                     reason: e.to_string(),
                 })?;
+        let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base).await?;
+        let room = opened.room.clone();
+        let (log_side, log) =
+            crate::zonelog::split(opened, &cfg.host_id, block, cfg.snapshot_every);
         let (tx, rx) = mpsc::unbounded_channel();
         tracing::info!(url = %cfg.url, host = %cfg.host_id, zone = %cfg.zone, block, "joined the cluster");
         let zone_side = ZoneLink {
             host_id: cfg.host_id.clone(),
             tx,
+            log: log_side,
             ids: IdBlock::new(block),
             peers: Peers::new(&cfg.host_id, cfg.timeout),
             beat_every: cfg.timeout / 3,
@@ -480,22 +512,27 @@ impl Link {
                 cfg,
                 rx,
                 subscriber,
+                log,
             },
             zone_side,
+            room,
         ))
     }
 
-    /// Runs the two tasks: the Zone's events onto the bus, the bus's
-    /// messages from other hosts into the Zone. They end when the Zone's
-    /// publisher is dropped or the connection closes.
-    pub fn start(self, zone: Recipient<FromBus>) {
+    /// Runs the tasks: the Zone's events onto the bus, the bus's messages
+    /// from other hosts into the Zone, and the log's ([`crate::zonelog`]).
+    /// They end when the Zone's publisher is dropped or the connection
+    /// closes.
+    pub fn start(self, zone: Recipient<FromBus>, log: Recipient<crate::zonelog::FromLog>) {
         let Link {
             client,
             subjects,
             cfg,
             mut rx,
             mut subscriber,
+            log: log_tasks,
         } = self;
+        log_tasks.start(log);
         let subject = subjects.host(&cfg.host_id);
         let host = cfg.host_id.clone();
         let publisher = client.clone();
@@ -517,8 +554,12 @@ impl Link {
             while let Some(msg) = subscriber.next().await {
                 match decode(&msg.payload) {
                     Ok(env) if env.host == me => {}
+                    // `send`, not `try_send`, which fails once the Zone's
+                    // mailbox holds 16 (a burst of states does that): a
+                    // busy Zone slows this reader down instead of losing
+                    // what the bus said.
                     Ok(env) => {
-                        if zone.try_send(FromBus(env)).is_err() {
+                        if zone.send(FromBus(env)).await.is_err() {
                             break;
                         }
                     }
@@ -535,30 +576,14 @@ impl Link {
 /// Reserves the next free id block with a compare-and-set on the KV
 /// bucket's counter (retried when another host got there first).
 async fn reserve_block(client: &async_nats::Client, url: &str) -> Result<u64, ClusterError> {
-    use async_nats::jetstream;
-    let js = jetstream::new(client.clone());
-    // The bucket's stream made here as the KV convention has it, rather
-    // than through `create_key_value`: that asks for the account's info
-    // first, which this client cannot read from nats-server 2.9.
-    let stream = jetstream::stream::Config {
-        name: format!("KV_{IDS_BUCKET}"),
-        description: Some("livingspace: the next free block of avatar ids".to_string()),
-        subjects: vec![format!("$KV.{IDS_BUCKET}.>")],
-        max_messages_per_subject: 1,
-        allow_rollup: true,
-        deny_delete: true,
-        allow_direct: true,
-        discard: jetstream::stream::DiscardPolicy::New,
-        ..Default::default()
-    };
-    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
-        url: url.to_string(),
-        reason: e.to_string(),
-    };
-    js.get_or_create_stream(stream)
-        .await
-        .map_err(|e| js_err(&e))?;
-    let kv = js.get_key_value(IDS_BUCKET).await.map_err(|e| js_err(&e))?;
+    let js = async_nats::jetstream::new(client.clone());
+    let kv = kv_bucket(
+        &js,
+        IDS_BUCKET,
+        "livingspace: the next free block of avatar ids",
+        url,
+    )
+    .await?;
     for _ in 0..100 {
         let entry = kv
             .entry(NEXT_BLOCK_KEY)
@@ -602,6 +627,39 @@ async fn reserve_block(client: &async_nats::Client, url: &str) -> Result<u64, Cl
     Err(ClusterError::Ids(
         "another host kept winning the counter for 100 tries".to_string(),
     ))
+}
+
+/// A JetStream KV bucket, made if it is not there yet. Its stream is made
+/// here as the KV convention has it, rather than through
+/// `create_key_value`: that asks for the account's info first, which this
+/// client cannot read from nats-server 2.9.
+pub(crate) async fn kv_bucket(
+    js: &async_nats::jetstream::Context,
+    bucket: &str,
+    description: &str,
+    url: &str,
+) -> Result<async_nats::jetstream::kv::Store, ClusterError> {
+    use async_nats::jetstream;
+    let stream = jetstream::stream::Config {
+        name: format!("KV_{bucket}"),
+        description: Some(description.to_string()),
+        subjects: vec![format!("$KV.{bucket}.>")],
+        max_messages_per_subject: 1,
+        max_message_size: i32::try_from(MAX_BUS_BYTES).unwrap_or(i32::MAX),
+        allow_rollup: true,
+        deny_delete: true,
+        allow_direct: true,
+        discard: jetstream::stream::DiscardPolicy::New,
+        ..Default::default()
+    };
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
+        url: url.to_string(),
+        reason: e.to_string(),
+    };
+    js.get_or_create_stream(stream)
+        .await
+        .map_err(|e| js_err(&e))?;
+    js.get_key_value(bucket).await.map_err(|e| js_err(&e))
 }
 
 #[cfg(test)]
@@ -797,7 +855,7 @@ mod tests {
             .1
             .iter()
             .map(|c| match c {
-                Change::Leave(l) => {
+                Change::Gone(l) => {
                     assert_eq!(l.reason, LeaveReason::TimedOut);
                     l.id
                 }

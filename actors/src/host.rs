@@ -251,7 +251,6 @@ impl Host {
     /// system (`actix_rt::System` or `#[actix_rt::test]`).
     pub async fn start(cfg: HostConfig) -> Result<Host, HostError> {
         let store = Store::open(cfg.data.as_deref())?;
-        let room = crate::zone::restore(cfg.room.clone(), &store)?;
         let listener = tokio::net::TcpListener::bind(cfg.bind)
             .await
             .map_err(|source| HostError::Bind {
@@ -262,9 +261,15 @@ impl Host {
             addr: cfg.bind,
             source,
         })?;
-        let link = match cfg.cluster.clone() {
-            Some(c) => Some(crate::cluster::Link::connect(c).await?),
-            None => None,
+        // In a cluster the room is the zone's log replayed (from its latest
+        // snapshot), not this host's store.
+        let (link, room) = match cfg.cluster.clone() {
+            Some(c) => {
+                let (link, zone_side, room) =
+                    crate::cluster::Link::connect(c, cfg.room.clone()).await?;
+                (Some((link, zone_side)), room)
+            }
+            None => (None, crate::zone::restore(cfg.room.clone(), &store)?),
         };
         let s = &cfg.session;
         let zone = Zone::new(
@@ -286,7 +291,7 @@ impl Host {
         };
         let zone = zone.start();
         if let Some(link) = link {
-            link.start(zone.clone().recipient());
+            link.start(zone.clone().recipient(), zone.clone().recipient());
         }
         // The mixer's own thread (actors/src/audio.rs says why).
         let audio_arbiter = Arbiter::new();

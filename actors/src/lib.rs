@@ -19,6 +19,7 @@ pub mod roster;
 pub mod session;
 pub mod store;
 pub mod zone;
+pub mod zonelog;
 
 pub use audio::{AudioStats, StreamStats, VoiceConfig};
 pub use client::{

@@ -29,6 +29,7 @@ use crate::avatars;
 use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
 use crate::roster::Roster;
 use crate::store::Store;
+use crate::zonelog::{Answer, FromLog};
 
 /// What the zone sends a member.
 #[derive(Message, Debug, Clone)]
@@ -355,7 +356,13 @@ impl Zone {
             Change::State(s) => {
                 self.take_state(s.id, s.state);
             }
-            Change::Leave(l) => self.remove_member(l.id, l.reason),
+            // Its host stands it up (through the log) if it sat.
+            Change::Leave(l) => self.remove_member(l.id, l.reason, false),
+            // Nobody on its host can: the first host left does.
+            Change::Gone(l) => {
+                let first = self.cluster.as_ref().is_some_and(|c| c.peers.first());
+                self.remove_member(l.id, l.reason, first);
+            }
         }
     }
 
@@ -381,13 +388,23 @@ impl Zone {
         true
     }
 
-    /// Removes a member (once) and tells the local others why it left.
-    fn remove_member(&mut self, id: AvatarId, reason: LeaveReason) {
-        // A sitter who leaves gets up, for everyone to see.
+    /// Removes a member (once) and tells the local others why it left. A
+    /// sitter who leaves gets up, for everyone to see: on a host of its
+    /// own, at once; in a cluster, through the zone's log, put in by one
+    /// host (`stand_up`: this one).
+    fn remove_member(&mut self, id: AvatarId, reason: LeaveReason, stand_up: bool) {
         if self.room.seat_of(id).is_some() {
             let actor = self.actor(id);
-            if let Err(e) = self.apply(&actor, &Intent::Stand) {
-                tracing::warn!(id, error = %e, "cannot stand a leaving member up");
+            match &self.cluster {
+                None => {
+                    if let Err(e) = self.apply(&actor, &Intent::Stand) {
+                        tracing::warn!(id, error = %e, "cannot stand a leaving member up");
+                    }
+                }
+                Some(link) if stand_up => {
+                    link.log.put(actor, 0, Intent::Stand);
+                }
+                Some(_) => {}
             }
         }
         self.drones.remove(&id);
@@ -494,7 +511,8 @@ impl Zone {
 
     /// Applies an intent in the zone's one order: validates, stores (before
     /// anyone hears of it), and tells everyone. On a store failure the room
-    /// is put back and the intent refused.
+    /// is put back and the intent refused. (In a cluster, only gestures
+    /// come here: the zone's log orders and keeps every other change.)
     fn apply(&mut self, actor: &RoomActor, intent: &Intent) -> Result<Applied, Refusal> {
         let before = (!matches!(intent, Intent::Express { .. })).then(|| self.room.clone());
         let applied = self.room.apply(actor, intent)?;
@@ -657,7 +675,7 @@ impl Handler<Leave> for Zone {
         if self.local(msg.id).is_none() {
             return;
         }
-        self.remove_member(msg.id, msg.reason);
+        self.remove_member(msg.id, msg.reason, true);
         self.say(BusEvent::Left(MemberLeft {
             id: msg.id,
             reason: msg.reason,
@@ -683,29 +701,130 @@ impl Handler<UpdateState> for Zone {
 impl Handler<ApplyIntent> for Zone {
     type Result = ();
 
-    /// Applies a member's intent and answers it with its outcome.
+    /// Applies a member's intent and answers it with its outcome. In a
+    /// cluster, a change to a shared object goes into the zone's log
+    /// instead, and is applied and answered when the log hands it back
+    /// (`Handler<FromLog>`).
     fn handle(&mut self, msg: ApplyIntent, _ctx: &mut Self::Context) {
         if self.local(msg.id).is_none() {
             return;
         }
         let actor = self.actor(msg.id);
-        let outcome = match self.apply(&actor, &msg.msg.intent) {
-            Ok(a) => net::Outcome::Applied {
-                object: a.object,
-                version: a.version,
+        let net::IntentMsg { seq, intent } = msg.msg;
+        if let Some(link) = &self.cluster
+            && !matches!(intent, Intent::Express { .. })
+        {
+            if !link.log.put(actor, seq, intent) {
+                self.answer(Answer {
+                    member: msg.id,
+                    seq,
+                    result: Err(Refusal::HostFailure(
+                        "the host is shutting down".to_string(),
+                    )),
+                });
+            }
+            return;
+        }
+        let result = self.apply(&actor, &intent);
+        self.answer(Answer {
+            member: msg.id,
+            seq,
+            result,
+        });
+    }
+}
+
+impl Zone {
+    /// Tells a member what became of its intent.
+    fn answer(&self, a: Answer) {
+        let outcome = match a.result {
+            Ok(applied) => net::Outcome::Applied {
+                object: applied.object,
+                version: applied.version,
             },
             Err(reason) => net::Outcome::Refused {
                 message: reason.to_string(),
                 reason,
             },
         };
-        if let Some(out) = self.local(msg.id) {
+        if let Some(out) = self.local(a.member) {
             out.do_send(Outbound::Msg(Arc::new(ServerMsg::Outcome(
                 net::IntentOutcome {
-                    seq: msg.msg.seq,
+                    seq: a.seq,
                     outcome,
                 },
             ))));
+        }
+    }
+}
+
+impl Handler<FromLog> for Zone {
+    type Result = ();
+
+    /// The zone's log, in its order: each entry applied to the room with
+    /// the actor it names, as every host of the zone does, and told to
+    /// this host's members; this host's own entries answered to their
+    /// members once stored and applied ([`crate::zonelog::Ledger`]).
+    fn handle(&mut self, msg: FromLog, _ctx: &mut Self::Context) {
+        let Some(link) = &mut self.cluster else {
+            return;
+        };
+        let answer = match msg {
+            FromLog::Stored {
+                stream_seq,
+                member,
+                seq,
+            } => link.log.ledger.stored(stream_seq, member, seq),
+            FromLog::NotStored {
+                member,
+                seq,
+                reason,
+            } => Some(Answer {
+                member,
+                seq,
+                result: Err(Refusal::HostFailure(reason)),
+            }),
+            FromLog::Entry { stream_seq, entry } => {
+                // Entries before the one caught up with at start are in
+                // the room already.
+                if stream_seq <= link.log.applied_seq {
+                    return;
+                }
+                link.log.applied_seq = stream_seq;
+                let result = crate::zonelog::apply_entry(&mut self.room, &entry);
+                let own = link.log.ours(&entry);
+                link.log.maybe_snapshot(stream_seq, own, &self.room);
+                let answer = own
+                    .then(|| {
+                        link.log.ledger.applied(
+                            stream_seq,
+                            Answer {
+                                member: entry.actor.id,
+                                seq: entry.seq,
+                                result: result.clone(),
+                            },
+                        )
+                    })
+                    .flatten();
+                match result {
+                    Ok(applied) => {
+                        if let Some(g) = &applied.gesture {
+                            self.animator.gesture(applied.actor, g, &self.room);
+                        }
+                        let out = Outbound::Msg(Arc::new(ServerMsg::Changed(applied)));
+                        for h in self.locals() {
+                            h.do_send(out.clone());
+                        }
+                    }
+                    Err(why) => {
+                        tracing::debug!(stream_seq, id = entry.actor.id, %why, "logged intent refused");
+                    }
+                }
+                answer
+            }
+        };
+        if let Some(a) = answer {
+            self.answer(a);
         }
     }
 }

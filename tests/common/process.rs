@@ -3,7 +3,7 @@
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 pub const BIN: &str = env!("CARGO_BIN_EXE_livingspace");
@@ -11,6 +11,11 @@ pub const BIN: &str = env!("CARGO_BIN_EXE_livingspace");
 pub struct Proc {
     pub child: Child,
     pub lines: mpsc::Receiver<String>,
+    /// Everything the child wrote to stderr so far. It is read as it comes
+    /// (a pipe nobody reads stalls a chatty child once 64 KiB are
+    /// waiting); with `LIVINGSPACE_CHILD_LOG=1` it is echoed too.
+    pub stderr: Arc<Mutex<String>>,
+    err_reader: Option<std::thread::JoinHandle<()>>,
     /// A store directory that lives as long as the process.
     pub _data: Option<tempfile::TempDir>,
 }
@@ -30,9 +35,30 @@ impl Proc {
                 let _ = tx.send(line);
             }
         });
+        let stderr = Arc::new(Mutex::new(String::new()));
+        let err = child.stderr.take().unwrap();
+        let (keep, echo, pid) = (
+            stderr.clone(),
+            std::env::var("LIVINGSPACE_CHILD_LOG").as_deref() == Ok("1"),
+            child.id(),
+        );
+        let err_reader = std::thread::spawn(move || {
+            for line in BufReader::new(err).lines().map_while(Result::ok) {
+                if echo {
+                    eprintln!("[{pid}] {line}");
+                }
+                let mut all = keep
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                all.push_str(&line);
+                all.push('\n');
+            }
+        });
         Proc {
             child,
             lines,
+            stderr,
+            err_reader: Some(err_reader),
             _data: None,
         }
     }
@@ -54,9 +80,11 @@ impl Proc {
         let deadline = std::time::Instant::now() + Duration::from_secs(secs);
         loop {
             if let Some(status) = self.child.try_wait().unwrap() {
-                let mut err = String::new();
-                use std::io::Read;
-                let _ = self.child.stderr.take().unwrap().read_to_string(&mut err);
+                // The reader ends at the pipe's end: it has every line then.
+                if let Some(r) = self.err_reader.take() {
+                    let _ = r.join();
+                }
+                let err = self.stderr.lock().unwrap().clone();
                 return (status, err);
             }
             if std::time::Instant::now() > deadline {

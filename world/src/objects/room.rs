@@ -61,7 +61,7 @@ pub const SENSOR_RADIUS_M: f32 = 0.15;
 
 /// Who acts, from where: the avatar's root as the zone predicts it now,
 /// and its arms (for reach).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Actor {
     pub id: AvatarId,
     pub pos_world: Vec3,

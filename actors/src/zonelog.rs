@@ -1,0 +1,675 @@
+//! The zone's log, when several hosts serve one zone (docs/cluster.md,
+//! "Shared objects"): a JetStream stream per zone that orders every host's
+//! shared-object intents.
+//!
+//! A host puts its members' intents in the log, each with the actor as that
+//! host saw it (where its drone stood, the reach of its arms); every host
+//! reads the log from its start, in its one order, and applies each entry
+//! to its own [`Room`] with the actor the entry names, so every host's room
+//! goes through the same changes and a contested change (two people, one
+//! chair) resolves the same everywhere. The host that put an entry in
+//! answers its member once JetStream has stored the entry (the publish
+//! ack) and the entry's turn in the log has come (its outcome): see
+//! [`Ledger`]. Snapshots of the room, every so many entries, in a KV
+//! bucket, bound the replay of a host that starts later.
+//!
+//! The plain parts are here with unit tests: the entry and snapshot
+//! formats (postcard, bounded, checked), [`apply_entry`] and [`Ledger`].
+//! The async parts ([`open`], [`start`]) are thin: the stream, the
+//! catch-up replay, and the tasks between JetStream and the Zone.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use actix::prelude::*;
+use async_nats::jetstream;
+use futures_util::StreamExt;
+use serde::{Deserialize, Serialize};
+use tokio::sync::mpsc;
+use world::AvatarId;
+use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
+
+use crate::cluster::{ClusterError, MAX_BUS_BYTES, kv_bucket};
+
+/// The version of [`LogEntry`]'s and [`Snapshot`]'s shape. A log entry of
+/// another format is skipped by every host alike (so rooms stay alike),
+/// with a warning naming the fix.
+pub const LOG_FORMAT: u16 = 1;
+
+/// The JetStream KV bucket holding each zone's latest room snapshot (key:
+/// the zone's name).
+pub const ROOMS_BUCKET: &str = "livingspace-rooms";
+
+/// How often, in log entries, the room is snapshotted by default.
+pub const SNAPSHOT_EVERY: u64 = 200;
+
+/// Longest a host waits for the log while catching up at start.
+const CATCH_UP_WAIT: Duration = Duration::from_secs(30);
+
+/// One entry of the zone's log: a member's intent, as its host put it in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogEntry {
+    /// The host that put it in (it answers the member).
+    pub host: String,
+    /// That host's run: the id block it reserved at start, which no other
+    /// run of any host shares, so a restarted host of the same name does
+    /// not take its predecessor's entries for its own.
+    pub run: u64,
+    /// The member's own number for the intent (its outcome carries it).
+    pub seq: u32,
+    /// Who acts, from where, as the member's host saw it: every host
+    /// applies the entry with this actor.
+    pub actor: RoomActor,
+    pub intent: Intent,
+}
+
+/// The room after the log's entries up to `seq` (a stream sequence).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshot {
+    pub seq: u64,
+    pub room: Room,
+}
+
+/// Encodes a log entry (its format first).
+#[must_use]
+pub fn encode_entry(entry: &LogEntry) -> Vec<u8> {
+    // Serializing these types into a Vec cannot fail.
+    postcard::to_allocvec(&(LOG_FORMAT, entry)).unwrap_or_default()
+}
+
+/// Decodes a log entry, bounding its size and refusing a non-finite actor.
+/// (The intent's own values are the room's to judge, as a member's are.)
+pub fn decode_entry(bytes: &[u8]) -> Result<LogEntry, ClusterError> {
+    let rest = check_format(bytes)?;
+    let entry: LogEntry =
+        postcard::from_bytes(rest).map_err(|e| ClusterError::Malformed(e.to_string()))?;
+    let a = &entry.actor;
+    let finite = a.pos_world.is_finite()
+        && [a.heading, a.shoulder_height, a.shoulder_width, a.reach_m]
+            .iter()
+            .all(|v| v.is_finite());
+    if !finite {
+        return Err(ClusterError::BadValue {
+            host: entry.host,
+            reason: "a non-finite number in a log entry's actor".to_string(),
+        });
+    }
+    Ok(entry)
+}
+
+/// Encodes a room snapshot (its format first).
+#[must_use]
+pub fn encode_snapshot(snapshot: &Snapshot) -> Vec<u8> {
+    postcard::to_allocvec(&(LOG_FORMAT, snapshot)).unwrap_or_default()
+}
+
+pub fn decode_snapshot(bytes: &[u8]) -> Result<Snapshot, ClusterError> {
+    let rest = check_format(bytes)?;
+    postcard::from_bytes(rest).map_err(|e| ClusterError::Malformed(e.to_string()))
+}
+
+fn check_format(bytes: &[u8]) -> Result<&[u8], ClusterError> {
+    if bytes.len() > MAX_BUS_BYTES {
+        return Err(ClusterError::TooLarge(bytes.len()));
+    }
+    let (format, rest): (u16, &[u8]) =
+        postcard::take_from_bytes(bytes).map_err(|e| ClusterError::Malformed(e.to_string()))?;
+    if format != LOG_FORMAT {
+        return Err(ClusterError::LogFormat { theirs: format });
+    }
+    Ok(rest)
+}
+
+/// What every host does with every entry, in the log's order. Gestures
+/// (`express`) do not go through the log; one found there is refused, the
+/// same way everywhere.
+pub fn apply_entry(room: &mut Room, entry: &LogEntry) -> Result<Applied, Refusal> {
+    if matches!(entry.intent, Intent::Express { .. }) {
+        return Err(Refusal::HostFailure(
+            "gestures do not go through the zone's log".to_string(),
+        ));
+    }
+    room.apply(&entry.actor, &entry.intent)
+}
+
+/// An intent's outcome, due to its member.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    pub member: AvatarId,
+    pub seq: u32,
+    pub result: Result<Applied, Refusal>,
+}
+
+/// This host's entries in flight: each is answered once both JetStream's
+/// ack (it is stored) and its turn in the log (its outcome) have come,
+/// whichever comes last. Both name the entry by its stream sequence.
+///
+/// Acks come in the order the entries were published (one connection, one
+/// publisher), which is their order in the log; so an applied entry older
+/// than the latest ack will never be acked (its publish failed after all,
+/// and its member was told so) and is dropped.
+#[derive(Debug, Default)]
+pub struct Ledger {
+    acked: BTreeMap<u64, (AvatarId, u32)>,
+    applied: BTreeMap<u64, Answer>,
+}
+
+impl Ledger {
+    /// JetStream stored `member`'s intent `seq` as entry `stream_seq`.
+    pub fn stored(&mut self, stream_seq: u64, member: AvatarId, seq: u32) -> Option<Answer> {
+        self.applied = self.applied.split_off(&stream_seq);
+        match self.applied.remove(&stream_seq) {
+            Some(a) => Some(a),
+            None => {
+                self.acked.insert(stream_seq, (member, seq));
+                None
+            }
+        }
+    }
+
+    /// This host's entry `stream_seq` came round in the log with this
+    /// outcome.
+    pub fn applied(&mut self, stream_seq: u64, answer: Answer) -> Option<Answer> {
+        match self.acked.remove(&stream_seq) {
+            Some(_) => Some(answer),
+            None => {
+                self.applied.insert(stream_seq, answer);
+                None
+            }
+        }
+    }
+
+    /// Entries waiting for their ack or their turn.
+    #[must_use]
+    pub fn waiting(&self) -> usize {
+        self.acked.len() + self.applied.len()
+    }
+}
+
+/// What the log tells the Zone.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub enum FromLog {
+    /// The next entry, in the log's order.
+    Entry { stream_seq: u64, entry: LogEntry },
+    /// JetStream stored this member's intent as entry `stream_seq`.
+    Stored {
+        stream_seq: u64,
+        member: AvatarId,
+        seq: u32,
+    },
+    /// JetStream did not store it: the member is refused.
+    NotStored {
+        member: AvatarId,
+        seq: u32,
+        reason: String,
+    },
+}
+
+/// A member's intent for the log, encoded.
+#[derive(Debug)]
+struct ToLog {
+    member: AvatarId,
+    seq: u32,
+    bytes: Vec<u8>,
+}
+
+/// The Zone's side of the log.
+#[derive(Debug)]
+pub struct LogSide {
+    pub host_id: String,
+    /// This run's id block (see [`LogEntry::run`]).
+    pub run: u64,
+    /// The stream sequence of the last entry applied to the room.
+    pub applied_seq: u64,
+    pub ledger: Ledger,
+    /// Snapshot the room after every this many entries.
+    pub snapshot_every: u64,
+    tx: mpsc::UnboundedSender<ToLog>,
+    snapshots: mpsc::UnboundedSender<Vec<u8>>,
+}
+
+impl LogSide {
+    /// Puts an intent in the log, with the actor as this host sees it;
+    /// `false` once the log's task is gone (the host is shutting down).
+    /// Its outcome is answered to the actor when it is one of this host's
+    /// members still (a leaver's stand is answered to nobody).
+    pub fn put(&self, actor: RoomActor, seq: u32, intent: Intent) -> bool {
+        let entry = LogEntry {
+            host: self.host_id.clone(),
+            run: self.run,
+            seq,
+            actor,
+            intent,
+        };
+        self.tx
+            .send(ToLog {
+                member: actor.id,
+                seq,
+                bytes: encode_entry(&entry),
+            })
+            .is_ok()
+    }
+
+    /// Is this entry one this run of this host put in for a member?
+    #[must_use]
+    pub fn ours(&self, entry: &LogEntry) -> bool {
+        entry.host == self.host_id && entry.run == self.run
+    }
+
+    /// After applying entry `stream_seq` (`own`: this run put it in): the
+    /// room is snapshotted when the count is due, by the entry's host only
+    /// (so one host writes each snapshot).
+    pub fn maybe_snapshot(&self, stream_seq: u64, own: bool, room: &Room) {
+        if own && self.snapshot_every > 0 && stream_seq.is_multiple_of(self.snapshot_every) {
+            let bytes = encode_snapshot(&Snapshot {
+                seq: stream_seq,
+                room: room.clone(),
+            });
+            let _ = self.snapshots.send(bytes);
+        }
+    }
+}
+
+/// The log's subject and stream for `zone`.
+fn names(zone: &str) -> (String, String) {
+    (
+        format!("livingspace.{zone}.log"),
+        format!("LIVINGSPACE_LOG_{zone}"),
+    )
+}
+
+/// The log opened and caught up with: the room as of `seq`, and the
+/// consumer reading on from there.
+pub struct Opened {
+    pub room: Room,
+    pub seq: u64,
+    js: jetstream::Context,
+    subject: String,
+    zone: String,
+    snapshots: jetstream::kv::Store,
+    messages: jetstream::consumer::pull::Ordered,
+}
+
+impl std::fmt::Debug for Opened {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Opened").field("seq", &self.seq).finish()
+    }
+}
+
+/// Opens the zone's log (made by the first host), loads the latest
+/// snapshot (or starts from `base`, the world file's room) and replays the
+/// entries after it up to the log's end as it stands now.
+pub async fn open(
+    client: &async_nats::Client,
+    zone: &str,
+    url: &str,
+    base: Room,
+) -> Result<Opened, ClusterError> {
+    let js = jetstream::new(client.clone());
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
+        url: url.to_string(),
+        reason: e.to_string(),
+    };
+    let (subject, stream_name) = names(zone);
+    let stream = js
+        .get_or_create_stream(jetstream::stream::Config {
+            name: stream_name.clone(),
+            description: Some(
+                "livingspace: the zone's shared-object intents, in order".to_string(),
+            ),
+            subjects: vec![subject.clone()],
+            storage: jetstream::stream::StorageType::File,
+            max_message_size: i32::try_from(MAX_BUS_BYTES).unwrap_or(i32::MAX),
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| js_err(&e))?;
+    let snapshots = kv_bucket(
+        &js,
+        ROOMS_BUCKET,
+        "livingspace: each zone's latest room snapshot",
+        url,
+    )
+    .await?;
+    let last = stream
+        .get_info()
+        .await
+        .map_err(|e| js_err(&e))?
+        .state
+        .last_sequence;
+    let (mut seq, mut room) = (0, base.clone());
+    match snapshots.get(zone).await {
+        Ok(Some(bytes)) => match decode_snapshot(&bytes) {
+            Ok(s) if s.seq <= last => (seq, room) = (s.seq, s.room),
+            Ok(s) => tracing::warn!(
+                snapshot = s.seq,
+                last,
+                "the room snapshot is newer than the zone's log (was the log's stream deleted?); replaying the log from its start"
+            ),
+            Err(e) => {
+                tracing::warn!(error = %e, "room snapshot unreadable; replaying the log from its start")
+            }
+        },
+        Ok(None) => {}
+        Err(e) => {
+            tracing::warn!(error = %e, "cannot read the room snapshot; replaying the log from its start")
+        }
+    }
+    let from = seq;
+    let consumer = stream
+        .create_consumer(jetstream::consumer::pull::OrderedConfig {
+            deliver_policy: if seq == 0 {
+                jetstream::consumer::DeliverPolicy::All
+            } else {
+                jetstream::consumer::DeliverPolicy::ByStartSequence {
+                    start_sequence: seq + 1,
+                }
+            },
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| js_err(&e))?;
+    let mut messages = consumer.messages().await.map_err(|e| js_err(&e))?;
+    while seq < last {
+        let msg = match tokio::time::timeout(CATCH_UP_WAIT, messages.next()).await {
+            Ok(Some(Ok(m))) => m,
+            Ok(Some(Err(e))) => return Err(js_err(&e)),
+            Ok(None) => return Err(js_err(&"the log's consumer ended")),
+            Err(_) => {
+                return Err(js_err(&format!(
+                    "the log stopped at entry {seq} of {last} for {} s",
+                    CATCH_UP_WAIT.as_secs()
+                )));
+            }
+        };
+        let stream_seq = msg.info().map_err(|e| js_err(&e))?.stream_sequence;
+        match decode_entry(&msg.payload) {
+            Ok(entry) => {
+                let _ = apply_entry(&mut room, &entry);
+            }
+            Err(e) => tracing::warn!(stream_seq, error = %e, "log entry skipped"),
+        }
+        seq = stream_seq;
+    }
+    tracing::info!(
+        from_snapshot = from,
+        replayed = seq - from,
+        "room caught up with the zone's log"
+    );
+    Ok(Opened {
+        room,
+        seq,
+        js,
+        subject,
+        zone: zone.to_string(),
+        snapshots,
+        messages,
+    })
+}
+
+/// The Zone's side of an opened log, and what [`start`] needs.
+pub fn split(opened: Opened, host_id: &str, run: u64, snapshot_every: u64) -> (LogSide, LogTasks) {
+    let (tx, rx) = mpsc::unbounded_channel();
+    let (snap_tx, snap_rx) = mpsc::unbounded_channel();
+    (
+        LogSide {
+            host_id: host_id.to_string(),
+            run,
+            applied_seq: opened.seq,
+            ledger: Ledger::default(),
+            snapshot_every,
+            tx,
+            snapshots: snap_tx,
+        },
+        LogTasks {
+            opened,
+            rx,
+            snap_rx,
+        },
+    )
+}
+
+/// The log's tasks, not yet running.
+pub struct LogTasks {
+    opened: Opened,
+    rx: mpsc::UnboundedReceiver<ToLog>,
+    snap_rx: mpsc::UnboundedReceiver<Vec<u8>>,
+}
+
+impl LogTasks {
+    /// Runs the three tasks: intents into the log (acks back to the Zone),
+    /// the log into the Zone, snapshots into the KV bucket. They end when
+    /// the Zone is gone.
+    ///
+    /// Messages go to the Zone with `send().await`, never `try_send`: the
+    /// Zone's mailbox holds 16 before it pushes back, a burst of states or
+    /// entries fills it, and a `try_send` that fails then would lose the
+    /// entry (a reader that stopped on it left every later intent
+    /// unanswered: the first attempt at this step hung so).
+    pub fn start(self, zone: Recipient<FromLog>) {
+        let LogTasks {
+            opened,
+            mut rx,
+            mut snap_rx,
+        } = self;
+        let Opened {
+            js,
+            subject,
+            zone: zone_name,
+            snapshots,
+            mut messages,
+            ..
+        } = opened;
+        let acks_to = zone.clone();
+        tokio::spawn(async move {
+            // Published in order, acks awaited in that order while the next
+            // ones go out.
+            let mut acks = futures_util::stream::FuturesOrdered::new();
+            loop {
+                tokio::select! {
+                    next = rx.recv() => {
+                        let Some(ToLog { member, seq, bytes }) = next else { break };
+                        let ack = js.publish(subject.clone(), bytes.into()).await;
+                        acks.push_back(async move {
+                            let stored = match ack {
+                                Ok(ack) => ack.await.map(|a| a.sequence).map_err(|e| e.to_string()),
+                                Err(e) => Err(e.to_string()),
+                            };
+                            (member, seq, stored)
+                        });
+                    }
+                    Some((member, seq, stored)) = acks.next(), if !acks.is_empty() => {
+                        let msg = match stored {
+                            Ok(stream_seq) => FromLog::Stored { stream_seq, member, seq },
+                            Err(reason) => {
+                                tracing::error!(%reason, "the zone's log did not store an intent");
+                                FromLog::NotStored {
+                                    member,
+                                    seq,
+                                    reason: format!("the zone's log did not store it: {reason}"),
+                                }
+                            }
+                        };
+                        if acks_to.send(msg).await.is_err() {
+                            break;
+                        }
+                    }
+                }
+            }
+        });
+        tokio::spawn(async move {
+            while let Some(msg) = messages.next().await {
+                let msg = match msg {
+                    Ok(m) => m,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "reading the zone's log");
+                        continue;
+                    }
+                };
+                let stream_seq = match msg.info() {
+                    Ok(i) => i.stream_sequence,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "a log message without its sequence");
+                        continue;
+                    }
+                };
+                let entry = match decode_entry(&msg.payload) {
+                    Ok(entry) => entry,
+                    Err(e) => {
+                        // Every host skips it alike, so rooms stay alike.
+                        tracing::warn!(stream_seq, error = %e, "log entry skipped");
+                        continue;
+                    }
+                };
+                if zone
+                    .send(FromLog::Entry { stream_seq, entry })
+                    .await
+                    .is_err()
+                {
+                    break;
+                }
+            }
+            tracing::debug!("the zone's log reader ended");
+        });
+        tokio::spawn(async move {
+            while let Some(bytes) = snap_rx.recv().await {
+                if let Err(e) = snapshots.put(zone_name.as_str(), bytes.into()).await {
+                    tracing::warn!(error = %e, "cannot keep a room snapshot (later hosts replay more of the log)");
+                }
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{Vec2, Vec3};
+
+    fn entry(id: AvatarId, seq: u32, intent: Intent) -> LogEntry {
+        LogEntry {
+            host: "h1".into(),
+            run: 3,
+            seq,
+            actor: RoomActor::average(id, Vec3::new(0.0, 0.0, 1.0), 0.0),
+            intent,
+        }
+    }
+
+    fn stroke(y: f32) -> Intent {
+        Intent::Stroke {
+            board: "board".into(),
+            points: vec![Vec2::new(0.1, y), Vec2::new(0.9, y)],
+            colour: [0, 0, 255],
+            width: 0.01,
+        }
+    }
+
+    #[test]
+    fn entries_and_snapshots_round_trip_and_bad_ones_are_named() {
+        let e = entry(5, 9, stroke(0.5));
+        assert_eq!(decode_entry(&encode_entry(&e)).unwrap(), e);
+        let s = Snapshot {
+            seq: 40,
+            room: world::scene::conference_room(),
+        };
+        assert_eq!(decode_snapshot(&encode_snapshot(&s)).unwrap(), s);
+        let mut bad = e.clone();
+        bad.actor.pos_world.x = f32::NAN;
+        assert!(matches!(
+            decode_entry(&encode_entry(&bad)),
+            Err(ClusterError::BadValue { .. })
+        ));
+        let other = postcard::to_allocvec(&(LOG_FORMAT + 1, &e)).unwrap();
+        let err = decode_entry(&other).unwrap_err();
+        assert!(
+            matches!(err, ClusterError::LogFormat { theirs } if theirs == LOG_FORMAT + 1),
+            "{err}"
+        );
+        assert!(
+            err.to_string().contains("matching livingspace builds"),
+            "{err}"
+        );
+        assert!(matches!(
+            decode_entry(&[1]),
+            Err(ClusterError::Malformed(_))
+        ));
+        assert!(matches!(
+            decode_entry(&vec![0; MAX_BUS_BYTES + 1]),
+            Err(ClusterError::TooLarge(_))
+        ));
+    }
+
+    #[test]
+    fn one_log_applied_on_two_rooms_leaves_them_alike_and_seats_one_sitter() {
+        let base = world::scene::conference_room();
+        let chair = base.chairs["chair2"].position;
+        let near = |id| {
+            let mut e = entry(
+                id,
+                1,
+                Intent::Sit {
+                    chair: Some("chair2".into()),
+                },
+            );
+            e.actor.pos_world = chair + Vec3::Z * 0.6;
+            e
+        };
+        let log = [
+            entry(1, 1, stroke(0.2)),
+            near(1),
+            near(2),
+            entry(2, 2, stroke(0.4)),
+            entry(1, 3, Intent::Stand),
+            entry(2, 3, stroke(0.6)),
+        ];
+        let (mut a, mut b) = (base.clone(), base);
+        let ra: Vec<bool> = log.iter().map(|e| apply_entry(&mut a, e).is_ok()).collect();
+        let rb: Vec<bool> = log.iter().map(|e| apply_entry(&mut b, e).is_ok()).collect();
+        assert_eq!(a, b);
+        assert_eq!(ra, rb);
+        // The first sitter in the log's order has the chair; the second is
+        // refused on both.
+        assert_eq!(ra, [true, true, false, true, true, true]);
+        assert_eq!(a.seat_of(1), None);
+        assert_eq!(a.boards["board"].strokes[0].len(), 3);
+        // A gesture found in the log changes nothing anywhere.
+        let wave = entry(
+            1,
+            4,
+            Intent::Express {
+                gesture: world::objects::Expression::Wave,
+            },
+        );
+        assert!(apply_entry(&mut a, &wave).is_err());
+        assert_eq!(a, b);
+    }
+
+    fn answer(member: AvatarId, seq: u32) -> Answer {
+        Answer {
+            member,
+            seq,
+            result: Err(Refusal::HostFailure("x".into())),
+        }
+    }
+
+    #[test]
+    fn the_ledger_answers_once_both_the_ack_and_the_turn_have_come() {
+        let mut l = Ledger::default();
+        // Ack first, then the turn.
+        assert_eq!(l.stored(4, 7, 1), None);
+        assert_eq!(l.applied(4, answer(7, 1)), Some(answer(7, 1)));
+        // The turn first, then the ack.
+        assert_eq!(l.applied(6, answer(7, 2)), None);
+        assert_eq!(l.stored(6, 7, 2), Some(answer(7, 2)));
+        assert_eq!(l.waiting(), 0);
+        // An entry whose publish was reported failed but got stored after
+        // all: applied, never acked; the next ack drops it.
+        assert_eq!(l.applied(8, answer(7, 3)), None);
+        assert_eq!(l.stored(9, 7, 4), None);
+        assert_eq!(l.waiting(), 1);
+        assert_eq!(l.applied(9, answer(7, 4)), Some(answer(7, 4)));
+        assert_eq!(l.waiting(), 0);
+    }
+}
