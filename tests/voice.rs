@@ -243,11 +243,6 @@ fn tone_correlation(x: &[f32], hz: f64) -> f64 {
     ((s * s + c * c) / (x.len() as f64 / 2.0) / e.max(1e-12)).sqrt()
 }
 
-// Not met since the jitter buffer starts shallow (802fa0d, for latency): under
-// 30 ms of jitter it can conceal two frames in a row while it grows, with
-// single losses only (seen on a quiet machine, issue 5). Run it with
-// `cargo test --test voice -- --ignored`.
-#[ignore = "issue 5: the shallow-start jitter buffer conceals two frames in a row under 30 ms jitter"]
 #[actix_rt::test]
 async fn a_lossy_jittery_uplink_is_smoothed_by_the_hosts_jitter_buffer() {
     let host = host().await;

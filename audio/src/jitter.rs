@@ -14,7 +14,11 @@
 //! wait for that tick. It grows only on jitter it has seen: a packet
 //! missing at its turn while nothing after it has come is waited for (one
 //! frame concealed, NetEq's "expand"), which delays everything after it
-//! by a frame. It shrinks when for a whole window (a second) every frame
+//! by a frame; if at the next tick it is still missing and so is the one
+//! after it, it was lost, not late: the wait's concealment stands for it
+//! and the buffer moves on, so that the FEC of a later packet can rebuild
+//! the frame after (a burst of two losses is then one frame concealed, not
+//! two in a row). It shrinks when for a whole window (a second) every frame
 //! played had the next one already waiting, i.e. every packet came at
 //! least a frame before it was needed, and never below the depth the
 //! jitter calls for.
@@ -122,6 +126,9 @@ pub struct JitterBuffer {
     /// Transit differences the estimate has taken (up to 16).
     jitter_samples: u32,
     conceal_run: u32,
+    /// The last pop concealed the frame it played without moving on
+    /// (waiting for a packet that may still come).
+    waited: bool,
     /// Frames held at the last pop, the one played included.
     depth: usize,
     /// Fewest frames held at a pop in the current window, and how many
@@ -144,6 +151,7 @@ impl JitterBuffer {
             last_transit: None,
             jitter_samples: 0,
             conceal_run: 0,
+            waited: false,
             depth: 0,
             window_min: usize::MAX,
             window_pops: 0,
@@ -321,6 +329,17 @@ impl JitterBuffer {
             self.next = Some(next);
             self.depth = span - 1;
         }
+        if std::mem::take(&mut self.waited)
+            && !self.packets.contains_key(&next)
+            && !self.packets.contains_key(&(next + 1))
+        {
+            // The frame waited for last tick is still missing, and so is
+            // the one after it: count it lost (its concealment has
+            // played) and go on to the next one, which FEC may rebuild,
+            // rather than conceal twice in a row.
+            next += 1;
+            self.next = Some(next);
+        }
         if let Some((p, at)) = self.packets.remove(&next) {
             self.next = Some(next + 1);
             self.conceal_run = 0;
@@ -346,6 +365,8 @@ impl JitterBuffer {
         // frame, NetEq's "expand"). Otherwise count it lost and move on.
         if span >= self.target_depth() {
             self.next = Some(next + 1);
+        } else {
+            self.waited = true;
         }
         self.count_conceal();
         Playout::Conceal
@@ -670,5 +691,87 @@ mod tests {
             b.push(i.wrapping_mul(97), 0, 0, vec![0; 10]);
         }
         assert!(b.depth() <= JitterConfig::default().capacity);
+    }
+
+    #[test]
+    fn a_frame_waited_for_and_still_missing_counts_as_lost_so_fec_rebuilds_the_next() {
+        let mut b = buf();
+        for i in 0..3u16 {
+            b.push(
+                i,
+                u64::from(i) * 20_000,
+                u64::from(i) * 20_000,
+                pkt(i as u8),
+            );
+        }
+        for i in 0..3 {
+            assert_eq!(b.pop(), Playout::Packet(pkt(i)));
+        }
+        // 3 and 4 are lost. Nothing held at 3's turn: it may be late, so
+        // the buffer waits (conceals, growing a frame).
+        assert_eq!(b.pop(), Playout::Conceal);
+        // 5 comes: 3 is still missing and so is 4. The wait's concealment
+        // stands for 3, and 5's FEC rebuilds 4: one frame concealed, not
+        // two in a row.
+        b.push(5, 100_000, 100_000, pkt(5));
+        assert_eq!(b.pop(), Playout::Fec(pkt(5)));
+        assert_eq!(b.pop(), Playout::Packet(pkt(5)));
+        let s = b.stats();
+        assert_eq!(
+            (s.concealed, s.fec, s.longest_conceal_run),
+            (1, 1, 1),
+            "{s:?}"
+        );
+    }
+
+    /// Longest loss burst among the first `frames` of `link`, and every
+    /// frame's fate (µs of extra delay, `None`: lost).
+    fn link_fates(link: crate::link::LinkConfig, frames: usize) -> (u32, Vec<Option<u64>>) {
+        let mut c = crate::link::Conditioner::new(link);
+        let fates: Vec<Option<u64>> = (0..frames)
+            .map(|_| c.route().map(|d| d.as_micros() as u64))
+            .collect();
+        let (mut run, mut burst) = (0, 0);
+        for f in &fates {
+            run = if f.is_none() { run + 1 } else { 0 };
+            burst = burst.max(run);
+        }
+        (burst, fates)
+    }
+
+    #[test]
+    fn under_five_percent_loss_and_30_ms_jitter_single_losses_never_conceal_two_in_a_row() {
+        // tests/voice.rs's link (5% loss, 0–30 ms extra delay) over many
+        // seeds and every phase of the talker against the host's tick.
+        let (mut streams, mut twice) = ([0u32; 4], [0u32; 4]);
+        for seed in 0..100 {
+            let link = crate::link::LinkConfig {
+                loss: 0.05,
+                jitter: std::time::Duration::from_millis(30),
+                seed,
+            };
+            let (burst, fates) = link_fates(link, 400);
+            for phase in (0..20u64).map(|p| p * 1_000) {
+                let mut b = JitterBuffer::new(JitterConfig::default());
+                simulate(&mut b, 400, phase, |i| {
+                    fates[i as usize].map(|d| i * 20_000 + d)
+                });
+                let k = (burst as usize).min(3);
+                streams[k] += 1;
+                if b.stats().longest_conceal_run > 1 {
+                    twice[k] += 1;
+                }
+            }
+        }
+        println!(
+            "streams with no loss, single losses, bursts of 2, of more: {streams:?}; of them, two or more concealed in a row: {twice:?}"
+        );
+        assert!(streams[1] > 500 && streams[2] > 500, "{streams:?}");
+        assert_eq!(twice[..2], [0, 0], "{streams:?} {twice:?}");
+        // A burst of two is one frame concealed and one rebuilt from the
+        // FEC of the packet after it, unless that packet too comes after
+        // its predecessor's turn (1.5% of these streams here; 21% when a
+        // frame waited for and still missing was concealed a second time).
+        assert!(twice[2] * 50 <= streams[2], "{streams:?} {twice:?}");
     }
 }
