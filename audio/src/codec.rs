@@ -106,7 +106,42 @@ pub struct EncoderConfig {
     pub complexity: u8,
 }
 
+/// One setting an encoder takes, as both backends apply it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Setting {
+    Bitrate(i32),
+    InbandFec(bool),
+    ExpectedLossPercent(i32),
+    Complexity(i32),
+    SignalVoice,
+}
+
+impl Setting {
+    /// Its name in a [`CodecError::Setting`].
+    fn what(self) -> &'static str {
+        match self {
+            Self::Bitrate(_) => "bitrate",
+            Self::InbandFec(_) => "in-band FEC",
+            Self::ExpectedLossPercent(_) => "expected packet loss",
+            Self::Complexity(_) => "complexity",
+            Self::SignalVoice => "signal",
+        }
+    }
+}
+
 impl EncoderConfig {
+    /// What an encoder for this configuration is set to, in order: one
+    /// list, so that both backends encode alike.
+    fn settings(&self) -> [Setting; 5] {
+        [
+            Setting::Bitrate(self.bitrate.min(512_000) as i32),
+            Setting::InbandFec(true),
+            Setting::ExpectedLossPercent(i32::from(self.expected_loss_percent.min(100))),
+            Setting::Complexity(i32::from(self.complexity.min(10))),
+            Setting::SignalVoice,
+        ]
+    }
+
     /// A participant's microphone: mono, 24 kb/s, low enough that Opus
     /// stays in SILK or hybrid mode, where in-band FEC exists.
     #[must_use]
@@ -221,15 +256,16 @@ impl Encoder {
             opus::Application::Voip,
         )
         .map_err(create)?;
-        c.set_bitrate(opus::Bitrate::Bits(cfg.bitrate.min(512_000) as i32))
-            .map_err(setting("bitrate"))?;
-        c.set_inband_fec(true).map_err(setting("in-band FEC"))?;
-        c.set_packet_loss_perc(i32::from(cfg.expected_loss_percent.min(100)))
-            .map_err(setting("expected packet loss"))?;
-        c.set_complexity(i32::from(cfg.complexity.min(10)))
-            .map_err(setting("complexity"))?;
-        c.set_signal(opus::Signal::Voice)
-            .map_err(setting("signal"))?;
+        for s in cfg.settings() {
+            match s {
+                Setting::Bitrate(b) => c.set_bitrate(opus::Bitrate::Bits(b)),
+                Setting::InbandFec(on) => c.set_inband_fec(on),
+                Setting::ExpectedLossPercent(p) => c.set_packet_loss_perc(p),
+                Setting::Complexity(x) => c.set_complexity(x),
+                Setting::SignalVoice => c.set_signal(opus::Signal::Voice),
+            }
+            .map_err(setting(s.what()))?;
+        }
         let lookahead = c.get_lookahead().map_err(setting("lookahead"))?;
         Ok(Self {
             st: std::ptr::null_mut(),
@@ -263,31 +299,23 @@ impl Encoder {
             cfg,
             lookahead: 0,
         };
-        enc.set(
-            "bitrate",
-            unsafe_libopus::OPUS_SET_BITRATE_REQUEST,
-            cfg.bitrate.min(512_000) as i32,
-        )?;
-        enc.set(
-            "in-band FEC",
-            unsafe_libopus::OPUS_SET_INBAND_FEC_REQUEST,
-            1,
-        )?;
-        enc.set(
-            "expected packet loss",
-            unsafe_libopus::OPUS_SET_PACKET_LOSS_PERC_REQUEST,
-            i32::from(cfg.expected_loss_percent.min(100)),
-        )?;
-        enc.set(
-            "complexity",
-            unsafe_libopus::OPUS_SET_COMPLEXITY_REQUEST,
-            i32::from(cfg.complexity.min(10)),
-        )?;
-        enc.set(
-            "signal",
-            unsafe_libopus::OPUS_SET_SIGNAL_REQUEST,
-            unsafe_libopus::OPUS_SIGNAL_VOICE,
-        )?;
+        for s in cfg.settings() {
+            let (request, value) = match s {
+                Setting::Bitrate(b) => (unsafe_libopus::OPUS_SET_BITRATE_REQUEST, b),
+                Setting::InbandFec(on) => {
+                    (unsafe_libopus::OPUS_SET_INBAND_FEC_REQUEST, i32::from(on))
+                }
+                Setting::ExpectedLossPercent(p) => {
+                    (unsafe_libopus::OPUS_SET_PACKET_LOSS_PERC_REQUEST, p)
+                }
+                Setting::Complexity(x) => (unsafe_libopus::OPUS_SET_COMPLEXITY_REQUEST, x),
+                Setting::SignalVoice => (
+                    unsafe_libopus::OPUS_SET_SIGNAL_REQUEST,
+                    unsafe_libopus::OPUS_SIGNAL_VOICE,
+                ),
+            };
+            enc.set(s.what(), request, value)?;
+        }
         let mut lookahead = 0i32;
         // SAFETY: `st` is live; the request takes one `&mut i32`.
         let r = unsafe {
