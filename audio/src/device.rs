@@ -92,6 +92,52 @@ fn pick(
     Ok((config, format))
 }
 
+/// Which way a device carries sound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Direction {
+    Input,
+    Output,
+}
+
+impl Direction {
+    /// The device's name in errors.
+    fn what(self) -> &'static str {
+        match self {
+            Self::Input => "microphone",
+            Self::Output => "speaker",
+        }
+    }
+}
+
+/// The system's default device for `dir`, and a 48 kHz configuration of
+/// it the rings take.
+fn open(dir: Direction) -> Result<(cpal::Device, StreamConfig, SampleFormat), DeviceError> {
+    let what = dir.what();
+    let host = cpal::default_host();
+    let device = match dir {
+        Direction::Input => host.default_input_device(),
+        Direction::Output => host.default_output_device(),
+    };
+    let name = match dir {
+        Direction::Input => "input",
+        Direction::Output => "output",
+    };
+    let device = device
+        .ok_or_else(|| no_device(what, format!("the system names no default {name} device")))?;
+    let configs: Vec<cpal::SupportedStreamConfigRange> = match dir {
+        Direction::Input => device
+            .supported_input_configs()
+            .map_err(|e| no_device(what, e))?
+            .collect(),
+        Direction::Output => device
+            .supported_output_configs()
+            .map_err(|e| no_device(what, e))?
+            .collect(),
+    };
+    let (config, format) = pick(what, configs.into_iter())?;
+    Ok((device, config, format))
+}
+
 /// The default microphone, captured into a ring.
 pub struct Mic {
     _stream: cpal::Stream,
@@ -116,14 +162,7 @@ impl Mic {
     /// Opens and starts the system's default input device at 48 kHz.
     pub fn open_default() -> Result<Self, DeviceError> {
         const WHAT: &str = "microphone";
-        let host = cpal::default_host();
-        let device = host
-            .default_input_device()
-            .ok_or_else(|| no_device(WHAT, "the system names no default input device"))?;
-        let configs = device
-            .supported_input_configs()
-            .map_err(|e| no_device(WHAT, e))?;
-        let (config, format) = pick(WHAT, configs)?;
+        let (device, config, format) = open(Direction::Input)?;
         let channels = usize::from(config.channels.max(1));
         let (mut tx, rx) = RingBuffer::<f32>::new(RING_FRAMES * channels);
         let on_error = |e: cpal::Error| tracing_free_log("microphone", &e);
@@ -212,14 +251,7 @@ impl Speaker {
     /// Opens and starts the system's default output device at 48 kHz.
     pub fn open_default() -> Result<Self, DeviceError> {
         const WHAT: &str = "speaker";
-        let host = cpal::default_host();
-        let device = host
-            .default_output_device()
-            .ok_or_else(|| no_device(WHAT, "the system names no default output device"))?;
-        let configs = device
-            .supported_output_configs()
-            .map_err(|e| no_device(WHAT, e))?;
-        let (config, format) = pick(WHAT, configs)?;
+        let (device, config, format) = open(Direction::Output)?;
         let channels = usize::from(config.channels.max(1));
         let (tx, mut rx) = RingBuffer::<f32>::new(RING_FRAMES * channels);
         let on_error = |e: cpal::Error| tracing_free_log("speaker", &e);
