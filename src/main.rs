@@ -725,7 +725,10 @@ async fn join(a: JoinArgs) -> Result<()> {
     if v.mic.is_some() || v.speaker.is_some() {
         println!(
             "voice: sent {} frames, received {} ({} concealed), jitter buffer {} frames",
-            v.frames_sent, v.frames_received, v.frames_concealed, v.jitter_depth
+            v.stats.frames_sent,
+            v.stats.frames_received,
+            v.stats.frames_concealed,
+            v.stats.jitter_depth
         );
     }
     Ok(())

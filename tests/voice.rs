@@ -78,7 +78,7 @@ async fn voices_come_from_where_the_speakers_stand() {
     // D listens from far away: it must receive nothing at all.
     let (d_opts, d_tap) = listening(at(&host, "far", 100.0, 0.0, 100.0));
     let d = actors::join(d_opts).await.unwrap();
-    until(&listener, "B's voice", |r| r.voice.frames_played > 10).await;
+    until(&listener, "B's voice", |r| r.voice.stats.frames_played > 10).await;
     // A walks at 1 rad/s: on the left (heading π) 0.6 s after it starts,
     // on the right (heading 2π) 3.74 s after. The scripted walk is known
     // exactly, so the windows are timed from A's start (dead reckoning
@@ -191,8 +191,8 @@ async fn voices_come_from_where_the_speakers_stand() {
         "bytes sent to the far speaker"
     );
     assert!(d_tap.lock().unwrap().is_empty());
-    assert_eq!(d.report().voice.frames_received, 0);
-    assert!(r.voice.frames_received > 50, "{:?}", r.voice);
+    assert_eq!(d.report().voice.stats.frames_received, 0);
+    assert!(r.voice.stats.frames_received > 50, "{:?}", r.voice);
     for h in [listener, a, b, c, d] {
         h.leave("done").await;
     }
@@ -256,11 +256,14 @@ async fn a_lossy_jittery_uplink_is_smoothed_by_the_hosts_jitter_buffer() {
     let mut to = talking(at(&host, "talker", 0.0, 2.0, 0.0), 440.0);
     to.uplink = Some(link);
     let talker = actors::join(to).await.unwrap();
-    until(&listener, "the mix to flow", |r| r.voice.frames_played > 10).await;
+    until(&listener, "the mix to flow", |r| {
+        r.voice.stats.frames_played > 10
+    })
+    .await;
     let heard = record(&tap, Duration::from_secs(5)).await;
     let stats = host.audio_stats().await.unwrap();
     let stream = stats.streams.get(&talker.id()).cloned().unwrap_or_default();
-    let sent = talker.report().voice.frames_sent;
+    let sent = talker.report().voice.stats.frames_sent;
     // The same seed replays the link's decisions: the longest loss burst.
     let mut replay = audio::link::Conditioner::new(link);
     let (mut burst, mut run, mut lost) = (0u32, 0u32, 0u32);

@@ -22,7 +22,7 @@ use tokio::sync::mpsc;
 use tokio_tungstenite::tungstenite::{self, Message};
 use world::{AvatarId, Driver, Viewpoint};
 
-use ::audio::phone::{Phone, PhoneError};
+use ::audio::phone::{Phone, PhoneError, PhoneStats};
 use ::audio::{SinkSpec, SourceSpec};
 
 use crate::pilot::{DroneError, Echo, Pilot, PilotState};
@@ -206,17 +206,9 @@ pub struct VoiceReport {
     pub mic: Option<String>,
     /// The `--speaker` sink, `null` when none.
     pub speaker: Option<String>,
-    pub frames_sent: u64,
-    pub frames_received: u64,
-    pub frames_played: u64,
-    /// Frames rebuilt from the next packet's FEC.
-    pub frames_fec: u64,
-    /// Frames made up by concealment.
-    pub frames_concealed: u64,
-    pub frames_late: u64,
-    /// Frames the jitter buffer holds back, and the jitter it measured.
-    pub jitter_depth: u32,
-    pub jitter_ms: f64,
+    /// The phone's counters, as fields of this object.
+    #[serde(flatten)]
+    pub stats: PhoneStats,
     /// Who the host mixed into what we heard, by share (from the host's
     /// per-listener mix metadata), loudest first.
     pub speakers: Vec<SpeakerShare>,
@@ -707,7 +699,7 @@ impl Client {
         let Some(phone) = self.phone.as_ref() else {
             return;
         };
-        let s = phone.stats();
+        let (stats, shares) = (phone.stats(), phone.speaker_shares());
         let mut t = tally(&self.shared);
         let names: BTreeMap<AvatarId, String> = t
             .peers
@@ -715,16 +707,8 @@ impl Client {
             .map(|(id, p)| (*id, p.name.clone()))
             .collect();
         let v = &mut t.report.voice;
-        v.frames_sent = s.frames_sent;
-        v.frames_received = s.frames_received;
-        v.frames_played = s.frames_played;
-        v.frames_fec = s.frames_fec;
-        v.frames_concealed = s.frames_concealed;
-        v.frames_late = s.frames_late;
-        v.jitter_depth = u32::try_from(s.jitter_depth).unwrap_or(u32::MAX);
-        v.jitter_ms = s.jitter_ms;
-        let mut speakers: Vec<SpeakerShare> = s
-            .speakers
+        v.stats = stats;
+        let mut speakers: Vec<SpeakerShare> = shares
             .iter()
             .map(|(id, share)| SpeakerShare {
                 id: *id,

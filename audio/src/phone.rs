@@ -30,19 +30,21 @@ pub struct Captured {
     pub packet: Vec<u8>,
 }
 
-/// What the phone has done, for the join report.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// What the phone has done: the counters of the join report's `voice`
+/// object (docs/report.md), which embeds this as it is.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct PhoneStats {
     pub frames_sent: u64,
     pub frames_received: u64,
     pub frames_played: u64,
+    /// Frames rebuilt from the next packet's FEC.
     pub frames_fec: u64,
+    /// Frames made up by concealment.
     pub frames_concealed: u64,
     pub frames_late: u64,
+    /// Frames the jitter buffer holds back, and the jitter it measured.
     pub jitter_depth: usize,
     pub jitter_ms: f64,
-    /// Speaker → mean share of the mix it had, over the metadata received.
-    pub speakers: BTreeMap<Id, f64>,
 }
 
 struct Up {
@@ -172,7 +174,6 @@ impl Phone {
             || (Default::default(), 0, 0.0),
             |d| (d.jitter.stats(), d.jitter.depth(), d.jitter.jitter_ms()),
         );
-        let n = self.metadata_frames.max(1) as f64;
         PhoneStats {
             frames_sent: self.sent,
             frames_received: self.received,
@@ -182,8 +183,14 @@ impl Phone {
             frames_late: js.late,
             jitter_depth: depth,
             jitter_ms,
-            speakers: self.share_sums.iter().map(|(id, s)| (*id, s / n)).collect(),
         }
+    }
+
+    /// Speaker → mean share of the mix it had, over the metadata received.
+    #[must_use]
+    pub fn speaker_shares(&self) -> BTreeMap<Id, f64> {
+        let n = self.metadata_frames.max(1) as f64;
+        self.share_sums.iter().map(|(id, s)| (*id, s / n)).collect()
     }
 
     /// Closes the sink (an Ogg file gets its end-of-stream page).
@@ -222,7 +229,7 @@ mod tests {
         let s = b.stats();
         assert_eq!(s.frames_received, 20);
         assert!(s.frames_played >= 17, "{s:?}");
-        assert_eq!(s.speakers.get(&7), Some(&1.0));
+        assert_eq!(b.speaker_shares().get(&7), Some(&1.0));
         assert!(mem.lock().unwrap().len() >= 17 * 1920);
         assert_eq!(a.stats().frames_sent, 20);
         b.finish().unwrap();
