@@ -259,15 +259,17 @@ impl Hub {
             .collect();
         let chunk = work.len().div_ceil(self.threads).max(1);
         let results: Vec<Vec<(Id, MixedFrame)>> = if self.threads > 1 && work.len() > 1 {
+            // The first part on this thread, the others on threads of
+            // their own for this tick.
             std::thread::scope(|s| {
-                let handles: Vec<_> = work
-                    .chunks_mut(chunk)
+                let mut parts = work.chunks_mut(chunk);
+                let first = parts.next().unwrap_or_default();
+                let handles: Vec<_> = parts
                     .map(|part| s.spawn(move || mix_part(mixer, part, timestamp)))
                     .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().unwrap_or_default())
-                    .collect()
+                let mut results = vec![mix_part(mixer, first, timestamp)];
+                results.extend(handles.into_iter().map(|h| h.join().unwrap_or_default()));
+                results
             })
         } else {
             vec![mix_part(mixer, &mut work, timestamp)]
