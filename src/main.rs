@@ -203,6 +203,15 @@ struct HostArgs {
 /// What each connection may do, and who may connect (docs/access.md).
 #[derive(Args)]
 struct AccessArgs {
+    /// The zone's password: every participant must give it with
+    /// `join --password` (overrides the world file's `password`).
+    #[arg(long)]
+    password: Option<String>,
+    /// Hold a participant whose connection dropped this many seconds, so
+    /// that it comes back with the same avatar, seat and place; 0 lets it
+    /// go at once.
+    #[arg(long, default_value_t = 30.0)]
+    resume_window: f64,
     /// Most WebSocket connections at once (default: --capacity plus 64).
     #[arg(long)]
     max_connections: Option<usize>,
@@ -254,6 +263,9 @@ struct JoinArgs {
     /// The session's token, if the host set one.
     #[arg(long)]
     token: Option<String>,
+    /// The zone's password, if it has one.
+    #[arg(long)]
+    password: Option<String>,
     /// How to move: still, line:SPEED, circle:RADIUS:SPEED (metres, m/s).
     #[arg(long, default_value = "still")]
     drive: Driver,
@@ -532,7 +544,18 @@ async fn host(a: HostArgs) -> Result<()> {
         None => world::scene::World {
             room: world::scene::conference_room(),
             interest: world::interest::Interest::default(),
+            password: None,
         },
+    };
+    if a.access.password.as_deref() == Some("") {
+        bail!("--password is empty: give one, or leave it out for a zone without");
+    }
+    // The command line's password wins over the world file's.
+    let password = a.access.password.clone().or(zone.password);
+    let resume_window = if a.access.resume_window == 0.0 {
+        Duration::ZERO
+    } else {
+        seconds(a.access.resume_window, "--resume-window")?
     };
     let data = match a.data {
         Some(p) if p.as_os_str() == "memory" => None,
@@ -576,6 +599,8 @@ async fn host(a: HostArgs) -> Result<()> {
         session_threads: a
             .session_threads
             .unwrap_or(HostConfig::default().session_threads),
+        password,
+        resume_window,
         ..HostConfig::default()
     })
     .await?;
@@ -642,6 +667,12 @@ async fn watch(handle: &mut actors::ClientHandle) -> String {
                 println!("{name} left ({reason:?})");
             }
             Some(ClientEvent::Error(e)) => eprintln!("host says: {}", e.message),
+            Some(ClientEvent::Reconnected { id, resumed: true }) => {
+                println!("reconnected as avatar {id}");
+            }
+            Some(ClientEvent::Reconnected { id, resumed: false }) => {
+                println!("reconnected; the host took us in afresh as avatar {id}");
+            }
             None => {}
         }
     }
@@ -651,6 +682,7 @@ async fn join(a: JoinArgs) -> Result<()> {
     let duration = a.duration.map(|d| seconds(d, "--duration")).transpose()?;
     let mut opts = JoinOptions::new(a.url, a.name);
     opts.token = a.token;
+    opts.password = a.password;
     opts.driver = a.drive;
     opts.start = a.start;
     if let Some(path) = &a.avatar {

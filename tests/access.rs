@@ -136,7 +136,12 @@ async fn a_persistent_flood_is_closed_and_the_others_told_why() {
             started.elapsed() < Duration::from_secs(10),
             "a flood of {limited} rate errors was never closed"
         );
-        if open {
+        // A burst over the limit each round, however slowly a loaded
+        // machine runs this loop.
+        for _ in 0..60 {
+            if !open {
+                break;
+            }
             use futures_util::SinkExt;
             let net::OwnedFrame::Binary(b) = ping.clone() else {
                 unreachable!()
@@ -455,4 +460,29 @@ async fn a_member_moves_only_its_own_avatar() {
         walker_at[0].hypot(walker_at[2]) < 2.0,
         "the walker was moved: {walker_at:?}"
     );
+}
+
+#[actix_rt::test]
+async fn a_zone_with_a_password_refuses_hellos_without_it() {
+    let host = host_with(|c| c.password = Some("blue door".into())).await;
+    let Err(actors::JoinError::Rejected(r)) = actors::join(opts(&host, "ada")).await else {
+        panic!("expected a reject")
+    };
+    assert_eq!(r.reason, net::RejectReason::BadPassword);
+    assert!(r.message.contains("--password"), "{}", r.message);
+    let mut o = opts(&host, "ada");
+    o.password = Some("blue doors".into());
+    assert!(actors::join(o).await.is_err());
+    let mut o = opts(&host, "ada");
+    o.password = Some("blue door".into());
+    let ada = actors::join(o).await.expect("the right password");
+    // A resume token is no way around it either.
+    let mut raw = Raw::connect(&host, Encoding::Binary).await;
+    let mut h = hello("ada again", Encoding::Binary);
+    h.resume = Some(ada.welcome().resume_token.clone());
+    raw.send(&ClientMsg::Hello(h)).await;
+    match raw.recv_skipping_pings().await {
+        Recv::Msg(ServerMsg::Reject(r)) => assert_eq!(r.reason, net::RejectReason::BadPassword),
+        _ => panic!("expected a reject"),
+    }
 }

@@ -14,7 +14,7 @@ type Plain = tokio_tungstenite::WebSocketStream<tokio::net::TcpStream>;
 
 /// A joined raw connection whose socket takes in at most a few kilobytes
 /// before the host's writes block: a peer that stops reading fills it at
-/// once.
+/// once. It watches (pose frames twenty times a second), for more to send.
 async fn small_window(host: &actors::Host, name: &str) -> (Plain, u64) {
     let sock = tokio::net::TcpSocket::new_v4().unwrap();
     sock.set_recv_buffer_size(4096).unwrap();
@@ -82,6 +82,9 @@ async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
         // It keeps sending, so it never times out: falling behind is what
         // must end it.
         c.session.timeout = Duration::from_secs(30);
+        // The kernel's share of the backlog, kept small so that the host's
+        // own queue fills within seconds (with 4 KiB on the other side).
+        c.socket_send_buffer = Some(16 * 1024);
     })
     .await;
     let walker = walker(&host, "walker", 0.0).await;
@@ -93,33 +96,22 @@ async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
     .await;
 
     let (mut stuck, stuck_id) = small_window(&host, "stuck").await;
-    // Long strokes and pings, never reading: every stroke comes back to
-    // everyone as a change (16 KB each) and every ping as a pong, messages
-    // the host must deliver, and this socket takes none of them.
+    // Pings, never reading the pongs: every one is a message the host must
+    // deliver to this member alone, and its socket takes none of them.
     let (stop_tx, mut stop_rx) = tokio::sync::oneshot::channel::<()>();
     let flood = tokio::spawn(async move {
         let ping = binary(&ClientMsg::Ping(net::Ping { nonce: 1 }));
-        let points: Vec<glam::Vec2> = (0..2048)
-            .map(|i| glam::Vec2::new(i as f32 / 2048.0, 0.5))
-            .collect();
-        let mut seq = 0;
         loop {
             tokio::select! {
                 _ = &mut stop_rx => break,
-                () = tokio::time::sleep(Duration::from_millis(5)) => {}
+                () = tokio::time::sleep(Duration::from_millis(2)) => {}
             }
-            seq += 1;
-            let stroke = binary(&ClientMsg::Intent(net::IntentMsg {
-                seq,
-                intent: world::objects::Intent::Stroke {
-                    board: "board".into(),
-                    points: points.clone(),
-                    colour: [0, 0, 0],
-                    width: 0.01,
-                },
-            }));
-            for m in [stroke, ping.clone()] {
-                if stuck.send(Message::Binary(m.into())).await.is_err() {
+            for _ in 0..4 {
+                if stuck
+                    .send(Message::Binary(ping.clone().into()))
+                    .await
+                    .is_err()
+                {
                     return stuck;
                 }
             }
@@ -155,9 +147,7 @@ async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
         }
     );
     assert!(
-        // The pinger reads every stroke change too (a debug build decoding
-        // megabytes a second): measured here 50–160 ms.
-        worst < Duration::from_millis(500),
+        worst < Duration::from_millis(250),
         "a ping took {worst:?} while one member was stuck"
     );
     still_flowing(&observer, walker.id()).await;
@@ -191,4 +181,305 @@ async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
     let error = error.expect("an error before the close");
     assert_eq!(error.code, ErrorCode::Behind);
     assert!(error.message.contains("stop reading"), "{}", error.message);
+}
+
+/// A TCP proxy in front of the host that can cut every connection through
+/// it at once, as a dropped network would (the host and the client each see
+/// their socket end, and nothing else).
+struct Cutter {
+    addr: std::net::SocketAddr,
+    cut: tokio::sync::watch::Sender<u64>,
+}
+
+impl Cutter {
+    async fn start(to: std::net::SocketAddr) -> Cutter {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (cut, cuts) = tokio::sync::watch::channel(0u64);
+        tokio::spawn(async move {
+            while let Ok((mut inbound, _)) = listener.accept().await {
+                let mut cuts = cuts.clone();
+                cuts.mark_unchanged();
+                tokio::spawn(async move {
+                    let Ok(mut outbound) = tokio::net::TcpStream::connect(to).await else {
+                        return;
+                    };
+                    tokio::select! {
+                        _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound) => {}
+                        _ = cuts.changed() => {}
+                    }
+                });
+            }
+        });
+        Cutter { addr, cut }
+    }
+
+    fn url(&self) -> String {
+        format!("ws://{}/ws", self.addr)
+    }
+
+    fn cut(&self) {
+        self.cut.send_modify(|n| *n += 1);
+    }
+}
+
+fn about(id: u64) -> impl Fn(&actors::ClientEvent) -> bool {
+    move |e| {
+        matches!(e, actors::ClientEvent::MemberLeft { id: got, .. }
+            | actors::ClientEvent::MemberJoined { id: got, .. } if *got == id)
+    }
+}
+
+#[actix_rt::test]
+async fn a_cut_connection_comes_back_as_the_same_member_on_its_seat_and_place() {
+    let host = host_with(|c| c.resume_window = Duration::from_secs(30)).await;
+    let proxy = Cutter::start(host.addr()).await;
+    let mut observer = client(&host, "observer").await;
+    let room = observer.welcome().room.clone();
+    let (chair, at) = room
+        .chairs
+        .iter()
+        .next()
+        .map(|(id, c)| (id.clone(), c.position))
+        .expect("the conference room has chairs");
+    let mut o = actors::JoinOptions::new(proxy.url(), "sitter");
+    o.start = world::Viewpoint::new(at + glam::Vec3::new(0.0, 0.0, 0.8), 0.0);
+    let mut sitter = actors::join(o).await.expect("join through the proxy");
+    let id = sitter.id();
+    let outcome = sitter
+        .acts()
+        .act(world::objects::Intent::Sit {
+            chair: Some(chair.clone()),
+        })
+        .await;
+    assert!(
+        matches!(outcome, Some(net::Outcome::Applied { .. })),
+        "{outcome:?}"
+    );
+    until(&observer, "the sitter's state", |_| {
+        updates_from(&observer, id) > 0
+    })
+    .await;
+    let before = host
+        .stats()
+        .await
+        .unwrap()
+        .members
+        .into_iter()
+        .find(|m| m.id == id)
+        .and_then(|m| m.state)
+        .expect("the host knows where the sitter is");
+    // Whatever the observer heard of the sitter so far is not the point.
+    while observer
+        .next_event(Duration::from_millis(50))
+        .await
+        .is_some()
+    {}
+
+    proxy.cut();
+    let back = sitter
+        .wait_for(Duration::from_secs(10), |e| {
+            matches!(e, actors::ClientEvent::Reconnected { .. })
+        })
+        .await
+        .expect("the client reconnects by itself");
+    assert_eq!(back, actors::ClientEvent::Reconnected { id, resumed: true });
+    let report = sitter.report();
+    assert_eq!(report.reconnects, 1, "{report:#?}");
+    assert_eq!(report.id, id);
+    // Its seat and its place were kept...
+    let late = client(&host, "late").await;
+    assert_eq!(late.welcome().room.seat_of(id), Some(chair.as_str()));
+    let member = late
+        .welcome()
+        .members
+        .iter()
+        .find(|m| m.id == id)
+        .cloned()
+        .expect("still a member");
+    let after = member.state.expect("its place");
+    assert!(
+        (after.pos_world - before.pos_world).length() < 0.05,
+        "{:?} then {:?}",
+        before.pos_world,
+        after.pos_world
+    );
+    // ...its updates flow again...
+    let heard = updates_from(&observer, id);
+    until(&observer, "the sitter's updates again", |_| {
+        updates_from(&observer, id) > heard
+    })
+    .await;
+    // ...and the others were told nothing: no leave, no join.
+    assert_eq!(
+        observer
+            .wait_for(Duration::from_millis(300), about(id))
+            .await,
+        None,
+        "the observer saw the sitter leave or join"
+    );
+    assert!(
+        observer
+            .report()
+            .peers
+            .iter()
+            .any(|p| p.id == id && p.present)
+    );
+}
+
+/// A raw hello with a resume token: the welcome.
+async fn hello_with(
+    host: &actors::Host,
+    name: &str,
+    resume: Option<String>,
+) -> (Raw, net::Welcome) {
+    let mut raw = Raw::connect(host, Encoding::Binary).await;
+    let mut h = hello(name, Encoding::Binary);
+    h.resume = resume;
+    raw.send(&ClientMsg::Hello(h)).await;
+    match raw.recv_skipping_pings().await {
+        Recv::Msg(ServerMsg::Welcome(w)) => (raw, w),
+        _ => panic!("no welcome"),
+    }
+}
+
+#[actix_rt::test]
+async fn after_the_resume_window_the_member_leaves_and_its_token_joins_afresh() {
+    let host = host_with(|c| c.resume_window = Duration::from_millis(800)).await;
+    let mut observer = client(&host, "observer").await;
+    let (raw, first) = hello_with(&host, "gone", None).await;
+    assert!(!first.resumed);
+    assert_eq!(first.resume_token.len(), 32, "128 bits in hex");
+    assert_eq!(first.resume_window_ms, 800);
+    observer
+        .wait_for(SOON, |e| {
+            matches!(e, actors::ClientEvent::MemberJoined { .. })
+        })
+        .await
+        .unwrap();
+    // The connection drops without a goodbye.
+    drop(raw);
+    let t0 = Instant::now();
+    let left = observer
+        .wait_for(SOON, is_left(first.you))
+        .await
+        .expect("told once the window has passed");
+    assert_eq!(
+        left,
+        actors::ClientEvent::MemberLeft {
+            id: first.you,
+            reason: LeaveReason::Disconnected
+        }
+    );
+    assert!(
+        t0.elapsed() >= Duration::from_millis(700),
+        "{:?}",
+        t0.elapsed()
+    );
+    // The spent membership's token is no error: a fresh member.
+    let (_raw, again) = hello_with(&host, "gone", Some(first.resume_token.clone())).await;
+    assert!(!again.resumed);
+    assert_ne!(again.you, first.you);
+    // A token nobody was given, likewise.
+    let (_raw2, other) = hello_with(&host, "guess", Some("0".repeat(32))).await;
+    assert!(!other.resumed);
+}
+
+#[actix_rt::test]
+async fn resuming_while_the_old_connection_lives_takes_it_over() {
+    let host = host().await;
+    let mut observer = client(&host, "observer").await;
+    let (mut old, first) = hello_with(&host, "twice", None).await;
+    let (_new, second) = hello_with(&host, "ignored", Some(first.resume_token.clone())).await;
+    assert!(second.resumed);
+    assert_eq!(second.you, first.you);
+    assert_eq!(
+        second.name, "twice",
+        "the membership's name, not the hello's"
+    );
+    assert_ne!(
+        second.resume_token, first.resume_token,
+        "a new token each welcome"
+    );
+    // The old connection is told and closed.
+    loop {
+        match old.recv().await {
+            Recv::Msg(ServerMsg::Closing(c)) => {
+                assert!(c.reason.contains("reconnected"), "{}", c.reason);
+            }
+            Recv::Msg(_) => {}
+            Recv::Closed(_) => break,
+        }
+    }
+    // Its end does not remove the member.
+    assert_eq!(
+        observer
+            .wait_for(Duration::from_millis(500), is_left(first.you))
+            .await,
+        None
+    );
+    assert!(
+        host.stats()
+            .await
+            .unwrap()
+            .members
+            .iter()
+            .any(|m| m.id == first.you)
+    );
+}
+
+#[actix_rt::test]
+async fn a_walker_whose_connection_drops_stops_where_it_was_for_everyone() {
+    let host = host_with(|c| c.resume_window = Duration::from_secs(30)).await;
+    let mut observer = Raw::joined(&host, Encoding::Binary, "observer").await;
+    let (mut walker, w) = hello_with(&host, "walker", None).await;
+    let walking = world::AvatarState {
+        time_us: 1_000,
+        pos_world: glam::Vec3::new(0.0, 0.0, -1.0),
+        velocity_world: glam::Vec3::new(1.0, 0.0, 0.0),
+        motion: world::MotionState::Walking,
+        ..world::AvatarState::default()
+    };
+    walker.send(&ClientMsg::State(walking)).await;
+    // The observer hears it walk...
+    loop {
+        if let Recv::Msg(ServerMsg::State(s)) = observer.recv().await
+            && s.id == w.you
+        {
+            assert_eq!(s.state.velocity_world.x, 1.0);
+            break;
+        }
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    // ...then its connection drops without a goodbye: held for a resume,
+    // it is not carried on walking by its last state, in the host or in
+    // anyone's drone. The others get it at rest where the host drew it.
+    drop(walker);
+    let rest = loop {
+        match observer.recv().await {
+            Recv::Msg(ServerMsg::State(s)) if s.id == w.you => break s.state,
+            Recv::Msg(ServerMsg::MemberLeft(l)) => panic!("told it left: {l:?}"),
+            Recv::Msg(_) => {}
+            Recv::Closed(r) => panic!("closed: {r:?}"),
+        }
+    };
+    assert_eq!(rest.velocity_world, glam::Vec3::ZERO, "{rest:?}");
+    assert_eq!(rest.motion, world::MotionState::Still);
+    assert!(rest.time_us > walking.time_us);
+    assert!(
+        rest.pos_world.x > 0.2 && rest.pos_world.x < 3.0,
+        "it stops about where it had walked to: {:?}",
+        rest.pos_world
+    );
+    // It stays there: a late joiner finds it at the same place.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let late = client(&host, "late").await;
+    let held = late
+        .welcome()
+        .members
+        .iter()
+        .find(|m| m.id == w.you)
+        .and_then(|m| m.state)
+        .expect("still a member, with its place");
+    assert_eq!(held, rest);
 }

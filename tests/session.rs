@@ -94,7 +94,7 @@ async fn a_late_joiner_gets_everyones_state_in_the_welcome() {
 }
 
 #[actix_rt::test]
-async fn a_client_that_vanishes_is_removed_after_the_timeout() {
+async fn a_client_that_vanishes_is_removed_after_the_timeout_and_the_resume_window() {
     let host = host().await; // 1 s timeout
     let mut a = client(&host, "ada").await;
     let b = client(&host, "bob").await;
@@ -113,9 +113,10 @@ async fn a_client_that_vanishes_is_removed_after_the_timeout() {
             reason: LeaveReason::TimedOut
         }
     );
-    // Not before the timeout (the connection stayed open), and not long after.
-    assert!(waited >= Duration::from_millis(900), "{waited:?}");
-    assert!(waited < Duration::from_millis(2500), "{waited:?}");
+    // Not before the timeout (the connection stayed open) and the half
+    // second it is held for a resume, and not long after.
+    assert!(waited >= Duration::from_millis(1400), "{waited:?}");
+    assert!(waited < Duration::from_millis(3000), "{waited:?}");
     assert_eq!(host.stats().await.unwrap().members.len(), 1);
 }
 

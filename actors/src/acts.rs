@@ -119,6 +119,13 @@ pub(crate) struct Pending {
 }
 
 impl Pending {
+    /// Drops every intent still waiting: its connection is gone, so its
+    /// outcome will not come (the report keeps it as "unanswered", and the
+    /// caller gets `None`).
+    pub(crate) fn forget(&mut self) {
+        self.waiting.clear();
+    }
+
     pub(crate) fn resolve(&mut self, shared: &Shared, o: IntentOutcome) {
         let Some((row, tx)) = self.waiting.remove(&o.seq) else {
             return;

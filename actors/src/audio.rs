@@ -58,19 +58,23 @@ impl Default for VoiceConfig {
 #[rtype(result = "()")]
 pub struct VoiceOut(pub Arc<Vec<u8>>);
 
-/// A member joined: it listens through `out`.
+/// A member joined (or resumed): it listens through `out`, its session on
+/// connection `conn`.
 #[derive(Message)]
 #[rtype(result = "()")]
 pub struct Listen {
     pub id: AvatarId,
     pub out: Recipient<VoiceOut>,
+    pub conn: u64,
 }
 
-/// A member left.
+/// A member's connection `conn` ended. A member that has already resumed
+/// on another connection (which listens now) is not forgotten.
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
 pub struct Forget {
     pub id: AvatarId,
+    pub conn: u64,
 }
 
 /// A member's latest avatar state (for where its voice comes from and
@@ -187,7 +191,8 @@ pub(crate) fn until_frame(t0: Instant, n: u64) -> Duration {
 pub struct Audio {
     hub: Hub,
     t0: Instant,
-    outs: BTreeMap<AvatarId, Recipient<VoiceOut>>,
+    /// Each listener's session, and the connection it is on.
+    outs: BTreeMap<AvatarId, (u64, Recipient<VoiceOut>)>,
     stats: AudioStats,
     /// Tick durations, microseconds, since the last log line.
     tick_us: Vec<u64>,
@@ -286,7 +291,9 @@ impl Audio {
         let outs = &self.outs;
         let stats = &mut self.stats;
         let t = self.hub.tick(now, |id, mixed| {
-            let Some(out) = outs.get(&id) else { return };
+            let Some((_, out)) = outs.get(&id) else {
+                return;
+            };
             let bytes = VoiceFrame {
                 stream: 0,
                 seq: mixed.seq,
@@ -388,7 +395,7 @@ impl Handler<Listen> for Audio {
 
     fn handle(&mut self, msg: Listen, _ctx: &mut Self::Context) {
         self.hub.join(msg.id);
-        self.outs.insert(msg.id, msg.out);
+        self.outs.insert(msg.id, (msg.conn, msg.out));
     }
 }
 
@@ -396,6 +403,13 @@ impl Handler<Forget> for Audio {
     type Result = ();
 
     fn handle(&mut self, msg: Forget, _ctx: &mut Self::Context) {
+        if self
+            .outs
+            .get(&msg.id)
+            .is_some_and(|(conn, _)| *conn != msg.conn)
+        {
+            return;
+        }
         self.hub.leave(msg.id);
         self.outs.remove(&msg.id);
     }

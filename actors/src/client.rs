@@ -6,6 +6,14 @@
 //! The [`Report`] is the JSON that `join --report` writes (documented in
 //! docs/report.md); the client keeps it current as it goes, so it can be
 //! read at any time, including after the connection is gone.
+//!
+//! A connection that drops (an error, an end without a close, a silent
+//! host) is not the end: the client reconnects by itself, backing off from
+//! 100 ms to 1.6 s between tries, with the resume token of its last welcome,
+//! for as long as the host holds members for a resume (the welcome's
+//! `resume_window_ms`). Within it, it comes back as the same avatar, on its
+//! seat, where it stood; a host that no longer knows the token (restarted,
+//! or the window passed) takes it in afresh, and the report says so.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -54,6 +62,11 @@ pub struct JoinOptions {
     /// Loses and delays this participant's outgoing voice frames (tests
     /// of the jitter buffer over a real host; leave `None`).
     pub uplink: Option<::audio::link::LinkConfig>,
+    /// The zone's password, if it has one.
+    pub password: Option<String>,
+    /// Reconnect by itself when the connection drops (see the module
+    /// docs); `false` ends the client instead.
+    pub reconnect: bool,
 }
 
 impl JoinOptions {
@@ -72,6 +85,8 @@ impl JoinOptions {
             mic: None,
             speaker: None,
             uplink: None,
+            password: None,
+            reconnect: true,
         }
     }
 }
@@ -113,6 +128,12 @@ pub enum ClientEvent {
     /// The connection is over; why, in words.
     Closed {
         reason: String,
+    },
+    /// The connection dropped and is back: as the same member (`resumed`),
+    /// or afresh as avatar `id` when the host no longer knew us.
+    Reconnected {
+        id: AvatarId,
+        resumed: bool,
     },
 }
 
@@ -179,6 +200,8 @@ pub struct Report {
     /// Each slideboard as this member last saw it.
     pub boards: BTreeMap<String, crate::acts::BoardReport>,
     pub voice: VoiceReport,
+    /// Times the connection dropped and came back.
+    pub reconnects: u64,
 }
 
 /// The host's drone of this avatar against where the pilot really was.
@@ -283,71 +306,18 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     // Open the voice files first: a missing WAV should fail the join, not
     // a minute into it.
     let phone = Phone::open(opts.mic.as_ref(), opts.speaker.as_ref())?;
-    let secs = opts.connect_timeout.as_secs();
-    let timeout = |url: &str| JoinError::Timeout {
-        url: url.to_string(),
-        secs,
-    };
-    let (mut ws, _) = tokio::time::timeout(
-        opts.connect_timeout,
-        // No Nagle: states and voice frames are small and due now.
-        tokio_tungstenite::connect_async_with_config(&url, None, true),
-    )
-    .await
-    .map_err(|_| timeout(&url))?
-    .map_err(|e| JoinError::Connect {
-        url: url.clone(),
-        source: Box::new(e),
-    })?;
-    let hello = ClientMsg::Hello(Hello {
+    let hello = Hello {
         protocol: opts.protocol_override.unwrap_or(PROTOCOL_VERSION),
         name: opts.name.clone(),
         token: opts.token.clone(),
         encoding: Encoding::Binary,
         avatar: opts.avatar.clone(),
         watch: false,
-    });
-    let mut bytes_sent = 0u64;
-    let mut bytes_received = 0u64;
-    let frame = encode(&hello, Encoding::Binary).map_err(|e| JoinError::Protocol(e.to_string()))?;
-    bytes_sent += frame.len() as u64;
-    ws.send(to_message(frame))
-        .await
-        .map_err(|e| JoinError::Connect {
-            url: url.clone(),
-            source: Box::new(e),
-        })?;
-    let limits = Limits {
-        max_message_bytes: usize::MAX,
+        resume: None,
+        password: opts.password.clone(),
     };
-    let welcome = tokio::time::timeout(opts.connect_timeout, async {
-        while let Some(msg) = ws.next().await {
-            let msg = msg.map_err(|e| JoinError::Protocol(e.to_string()))?;
-            let Message::Binary(b) = msg else {
-                if let Message::Close(_) = msg {
-                    return Err(JoinError::Closed);
-                }
-                continue;
-            };
-            bytes_received += b.len() as u64;
-            match decode::<ServerMsg>(Frame::Binary(&b), Some(Encoding::Binary), &limits) {
-                Ok(ServerMsg::Welcome(w)) => return Ok(w),
-                Ok(ServerMsg::Reject(r)) => return Err(JoinError::Rejected(r)),
-                Ok(ServerMsg::Error(e)) => {
-                    return Err(JoinError::Protocol(format!(
-                        "the host answered the hello with an error: {}",
-                        e.message
-                    )));
-                }
-                Ok(_) => continue,
-                Err(e) => return Err(JoinError::Protocol(e.to_string())),
-            }
-        }
-        Err(JoinError::Closed)
-    })
-    .await
-    .map_err(|_| timeout(&url))??;
-
+    let (ws, welcome, bytes_sent, bytes_received) =
+        handshake(&url, &hello, opts.connect_timeout).await?;
     let peers = welcome
         .members
         .iter()
@@ -379,6 +349,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
                 speaker: opts.speaker.as_ref().map(ToString::to_string),
                 ..VoiceReport::default()
             },
+            reconnects: 0,
         },
         room: welcome.room.clone(),
         peers,
@@ -387,7 +358,11 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
 
     let (sink, stream) = ws.split();
     let (out_tx, out_rx) = mpsc::unbounded_channel();
-    let writer = tokio::spawn(write_loop(sink, out_rx));
+    let writer = Arc::new(Mutex::new(Some(tokio::spawn(write_loop(sink, out_rx)))));
+    let resume_window = Duration::from_millis(u64::from(welcome.resume_window_ms));
+    let resume_token = welcome.resume_token.clone();
+    let (reconnect, client_writer) = (opts.reconnect, writer.clone());
+    let connect_timeout = opts.connect_timeout;
     let (ev_tx, ev_rx) = mpsc::unbounded_channel();
     let heartbeat = Duration::from_millis(u64::from(welcome.heartbeat_ms.max(100)));
     let host_timeout = Duration::from_millis(u64::from(welcome.timeout_ms.max(500)));
@@ -396,7 +371,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let tally = shared.clone();
     let uplink = opts.uplink.map(::audio::link::Conditioner::new);
     let addr = Client::start_in_arbiter(&Arbiter::current(), move |ctx| {
-        ctx.add_stream(stream);
+        let reading = Some(ctx.add_stream(tagged(stream, 1)));
         let me = ctx.address();
         let pilot = Pilot::new(
             driver,
@@ -423,6 +398,19 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             voice_t0: Instant::now(),
             voice_ticks: 0,
             ping_sent: None,
+            link: Link {
+                url,
+                hello,
+                connect_timeout,
+                reconnect,
+                resume_token,
+                resume_window,
+                reconnecting: None,
+                attempt: 0,
+                generation: 1,
+                reading,
+                writer: client_writer,
+            },
         }
     });
     Ok(ClientHandle {
@@ -430,8 +418,92 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
         welcome,
         shared,
         events: ev_rx,
-        writer: Some(writer),
+        writer,
     })
+}
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// What the client reads: each frame of connection `generation`, then
+/// `None` when that connection's stream ends.
+type Tagged = (u64, Option<Result<Message, tungstenite::Error>>);
+
+fn tagged(
+    stream: futures_util::stream::SplitStream<Ws>,
+    generation: u64,
+) -> impl futures_util::Stream<Item = Tagged> {
+    stream
+        .map(move |m| (generation, Some(m)))
+        .chain(futures_util::stream::once(
+            async move { (generation, None) },
+        ))
+}
+
+/// Connects to `url`, says `hello` and waits for the welcome; answers with
+/// the socket, the welcome and the bytes sent and received.
+async fn handshake(
+    url: &str,
+    hello: &Hello,
+    within: Duration,
+) -> Result<(Ws, Welcome, u64, u64), JoinError> {
+    let timeout = || JoinError::Timeout {
+        url: url.to_string(),
+        secs: within.as_secs(),
+    };
+    let (mut ws, _) = tokio::time::timeout(
+        within,
+        // No Nagle: states and voice frames are small and due now.
+        tokio_tungstenite::connect_async_with_config(url, None, true),
+    )
+    .await
+    .map_err(|_| timeout())?
+    .map_err(|e| JoinError::Connect {
+        url: url.to_string(),
+        source: Box::new(e),
+    })?;
+    let mut bytes_sent = 0u64;
+    let mut bytes_received = 0u64;
+    let frame = encode(&ClientMsg::Hello(hello.clone()), Encoding::Binary)
+        .map_err(|e| JoinError::Protocol(e.to_string()))?;
+    bytes_sent += frame.len() as u64;
+    ws.send(to_message(frame))
+        .await
+        .map_err(|e| JoinError::Connect {
+            url: url.to_string(),
+            source: Box::new(e),
+        })?;
+    let limits = Limits {
+        max_message_bytes: usize::MAX,
+    };
+    let welcome = tokio::time::timeout(within, async {
+        while let Some(msg) = ws.next().await {
+            let msg = msg.map_err(|e| JoinError::Protocol(e.to_string()))?;
+            let Message::Binary(b) = msg else {
+                if let Message::Close(_) = msg {
+                    return Err(JoinError::Closed);
+                }
+                continue;
+            };
+            bytes_received += b.len() as u64;
+            match decode::<ServerMsg>(Frame::Binary(&b), Some(Encoding::Binary), &limits) {
+                Ok(ServerMsg::Welcome(w)) => return Ok(w),
+                Ok(ServerMsg::Reject(r)) => return Err(JoinError::Rejected(r)),
+                Ok(ServerMsg::Error(e)) => {
+                    return Err(JoinError::Protocol(format!(
+                        "the host answered the hello with an error: {}",
+                        e.message
+                    )));
+                }
+                Ok(_) => continue,
+                Err(e) => return Err(JoinError::Protocol(e.to_string())),
+            }
+        }
+        Err(JoinError::Closed)
+    })
+    .await
+    .map_err(|_| timeout())??;
+    Ok((ws, welcome, bytes_sent, bytes_received))
 }
 
 fn to_message(frame: OwnedFrame) -> Message {
@@ -468,8 +540,11 @@ pub struct ClientHandle {
     welcome: Welcome,
     shared: Shared,
     events: mpsc::UnboundedReceiver<ClientEvent>,
-    writer: Option<tokio::task::JoinHandle<()>>,
+    /// The current connection's writer (a reconnect starts a new one).
+    writer: Writer,
 }
+
+type Writer = Arc<Mutex<Option<tokio::task::JoinHandle<()>>>>;
 
 impl ClientHandle {
     #[must_use]
@@ -516,14 +591,19 @@ impl ClientHandle {
 
     /// Says goodbye, waits (up to two seconds) for it to be written, and
     /// returns the final report.
-    pub async fn leave(mut self, reason: &str) -> Report {
+    pub async fn leave(self, reason: &str) -> Report {
         let _ = self
             .addr
             .send(LeaveNow {
                 reason: reason.to_string(),
             })
             .await;
-        if let Some(writer) = self.writer.take() {
+        let writer = self
+            .writer
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        if let Some(writer) = writer {
             let _ = tokio::time::timeout(Duration::from_secs(2), writer).await;
         }
         snapshot(&self.shared)
@@ -597,9 +677,142 @@ pub(crate) struct Client {
     voice_ticks: u64,
     /// The last ping's nonce and when it left, for its round trip.
     ping_sent: Option<(u64, Instant)>,
+    link: Link,
+}
+
+/// What it takes to connect again, and where reconnecting stands.
+struct Link {
+    url: String,
+    hello: Hello,
+    connect_timeout: Duration,
+    reconnect: bool,
+    /// From the last welcome.
+    resume_token: String,
+    resume_window: Duration,
+    /// Since when the connection has been down, while reconnecting.
+    reconnecting: Option<Instant>,
+    attempt: u32,
+    /// The connection being read: frames of older ones are ignored.
+    generation: u64,
+    reading: Option<SpawnHandle>,
+    writer: Writer,
+}
+
+/// Backoff before reconnection attempt `n` (from 0): 100 ms doubling to
+/// 1.6 s.
+fn backoff(n: u32) -> Duration {
+    Duration::from_millis(100 << n.min(4))
 }
 
 impl Client {
+    /// The connection is gone: reconnect with the resume token (see the
+    /// module docs), or end when that is not to be.
+    fn connection_lost(&mut self, why: String, ctx: &mut Context<Self>) {
+        if let Some(h) = self.link.reading.take() {
+            ctx.cancel_future(h);
+        }
+        self.link.generation += 1;
+        if !self.link.reconnect || self.link.resume_window.is_zero() {
+            self.error(why);
+            return self.finish("connection lost".into(), ctx);
+        }
+        self.error(format!("{why}; reconnecting"));
+        // Dropping the sender ends the old writer.
+        self.out = None;
+        // Outcomes that were due on the old connection will not come.
+        self.acts.forget();
+        self.link.reconnecting.get_or_insert_with(Instant::now);
+        self.link.attempt = 0;
+        self.reconnect(ctx);
+    }
+
+    /// One attempt, after the backoff; on failure the next, until the
+    /// host's resume window has passed.
+    fn reconnect(&mut self, ctx: &mut Context<Self>) {
+        let Some(since) = self.link.reconnecting else {
+            return;
+        };
+        if since.elapsed() >= self.link.resume_window {
+            let secs = self.link.resume_window.as_secs_f64();
+            self.error(format!("could not reconnect within {secs:.0} s"));
+            return self.finish("connection lost".into(), ctx);
+        }
+        let delay = backoff(self.link.attempt);
+        self.link.attempt += 1;
+        let mut hello = self.link.hello.clone();
+        hello.resume = Some(self.link.resume_token.clone());
+        let url = self.link.url.clone();
+        let within = self.link.connect_timeout.min(Duration::from_secs(5));
+        let attempt = async move {
+            tokio::time::sleep(delay).await;
+            handshake(&url, &hello, within).await
+        };
+        ctx.spawn(attempt.into_actor(self).map(|res, act, ctx| match res {
+            Ok(back) => act.reconnected(back, ctx),
+            Err(JoinError::Rejected(r)) => {
+                act.error(format!("the host would not take us back: {}", r.message));
+                act.finish("connection lost".into(), ctx);
+            }
+            Err(e) => {
+                tracing::debug!(error = %e, "reconnection attempt failed");
+                act.reconnect(ctx);
+            }
+        }));
+    }
+
+    /// Back on a new connection: the same member if the welcome says it
+    /// resumed, a new one if not.
+    fn reconnected(&mut self, back: (Ws, Welcome, u64, u64), ctx: &mut Context<Self>) {
+        let (ws, welcome, sent, received) = back;
+        let (sink, stream) = ws.split();
+        let (out_tx, out_rx) = mpsc::unbounded_channel();
+        *self
+            .link
+            .writer
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) =
+            Some(tokio::spawn(write_loop(sink, out_rx)));
+        self.out = Some(out_tx);
+        self.link.generation += 1;
+        self.link.reading = Some(ctx.add_stream(tagged(stream, self.link.generation)));
+        self.link.reconnecting = None;
+        self.link.attempt = 0;
+        self.link.resume_token = welcome.resume_token.clone();
+        self.last_heard = Instant::now();
+        self.ping_sent = None;
+        {
+            let mut t = tally(&self.shared);
+            t.report.reconnects += 1;
+            t.report.bytes_sent += sent;
+            t.report.bytes_received += received;
+            if !welcome.resumed {
+                let note = format!(
+                    "the host no longer knew us (it restarted, or we were away too long): joined afresh as avatar {}",
+                    welcome.you
+                );
+                t.report.id = welcome.you;
+                t.report.name = welcome.name.clone();
+                t.report.errors.push(note);
+                t.peers = welcome
+                    .members
+                    .iter()
+                    .map(|m| (m.id, PeerReport::seen(m)))
+                    .collect();
+            } else {
+                // Whoever left while we were away.
+                for p in t.peers.values_mut() {
+                    p.present = welcome.members.iter().any(|m| m.id == p.id);
+                }
+            }
+            t.room = welcome.room.clone();
+        }
+        tracing::info!(id = welcome.you, resumed = welcome.resumed, "reconnected");
+        let _ = self.events.send(ClientEvent::Reconnected {
+            id: welcome.you,
+            resumed: welcome.resumed,
+        });
+    }
+
     /// Every 20 ms: sends the microphone's next frame and plays the next
     /// frame of the host's mix.
     /// Runs every voice frame that is due by the wall clock (a late timer
@@ -864,10 +1077,12 @@ impl Actor for Client {
         // A ping at once: its pong times the voice clock to the mixer.
         self.ping();
         ctx.run_interval(self.heartbeat, |act, ctx| {
+            if act.link.reconnecting.is_some() {
+                return;
+            }
             if act.last_heard.elapsed() > act.host_timeout {
                 let secs = act.host_timeout.as_secs_f32();
-                act.error(format!("heard nothing from the host for {secs:.1} s"));
-                act.finish("host timed out".into(), ctx);
+                act.connection_lost(format!("heard nothing from the host for {secs:.1} s"), ctx);
                 return;
             }
             act.ping();
@@ -928,8 +1143,18 @@ impl Handler<Vanish> for Client {
     }
 }
 
-impl StreamHandler<Result<Message, tungstenite::Error>> for Client {
-    fn handle(&mut self, item: Result<Message, tungstenite::Error>, ctx: &mut Self::Context) {
+impl StreamHandler<Tagged> for Client {
+    fn handle(&mut self, (generation, item): Tagged, ctx: &mut Self::Context) {
+        if generation != self.link.generation {
+            // A connection given up on.
+            return;
+        }
+        let Some(item) = item else {
+            if self.out.is_some() {
+                self.connection_lost("the connection ended without a close".into(), ctx);
+            }
+            return;
+        };
         self.last_heard = Instant::now();
         let limits = Limits {
             max_message_bytes: usize::MAX,
@@ -943,12 +1168,20 @@ impl StreamHandler<Result<Message, tungstenite::Error>> for Client {
                     .map(|c| c.reason.to_string())
                     .filter(|r| !r.is_empty())
                     .unwrap_or_else(|| "no reason given".into());
+                // Dropped for silence or for falling behind: the network's
+                // fault, so worth coming back.
+                let code = c.as_ref().map(|c| u16::from(c.code));
+                if matches!(
+                    code,
+                    Some(crate::session::close_code::TIMEOUT | crate::session::close_code::BEHIND)
+                ) {
+                    return self.connection_lost(format!("host closed the connection: {why}"), ctx);
+                }
                 return self.finish(format!("host closed the connection: {why}"), ctx);
             }
             Ok(_) => return,
             Err(e) => {
-                self.error(format!("connection error: {e}"));
-                return self.finish("connection lost".into(), ctx);
+                return self.connection_lost(format!("connection error: {e}"), ctx);
             }
         };
         tally(&self.shared).report.bytes_received += frame.len() as u64;
@@ -963,12 +1196,9 @@ impl StreamHandler<Result<Message, tungstenite::Error>> for Client {
         }
     }
 
-    fn finished(&mut self, ctx: &mut Self::Context) {
-        if self.out.is_some() {
-            self.error("the connection ended without a close".into());
-            self.finish("connection lost".into(), ctx);
-        }
-    }
+    /// Each connection's end arrives as an item (see [`tagged`]); a
+    /// finished stream must not stop the client, which may be reconnecting.
+    fn finished(&mut self, _ctx: &mut Self::Context) {}
 }
 
 #[cfg(test)]

@@ -41,6 +41,16 @@ pub struct HostConfig {
     pub room: world::objects::Room,
     /// Who hears of whom (the world file's `[interest]`).
     pub interest: world::interest::Interest,
+    /// The zone's password (`--password`, or the world file's), if any.
+    pub password: Option<String>,
+    /// How long a member whose connection dropped is held for a resume
+    /// with its token (`--resume-window`, 30 s); zero: it leaves at once.
+    pub resume_window: Duration,
+    /// The kernel's send buffer of each connection, bytes; `None` leaves
+    /// it to the kernel (which grows it up to `net.ipv4.tcp_wmem`, 4 MiB
+    /// here). What a stalled member's socket can hold before the host's own
+    /// bounded queue ([`crate::outbox`]) starts to fill.
+    pub socket_send_buffer: Option<usize>,
     /// The viewer page served at `/` (the binary embeds it); `None` serves
     /// a plain status page.
     pub viewer_page: Option<&'static str>,
@@ -80,6 +90,9 @@ impl Default for HostConfig {
             reckoning: world::reckon::Policy::default(),
             room: world::scene::conference_room(),
             interest: world::interest::Interest::default(),
+            password: None,
+            resume_window: Duration::from_secs(30),
+            socket_send_buffer: None,
             viewer_page: None,
             session: SessionConfig::default(),
             voice: VoiceConfig::default(),
@@ -251,9 +264,8 @@ impl Host {
     /// system (`actix_rt::System` or `#[actix_rt::test]`).
     pub async fn start(cfg: HostConfig) -> Result<Host, HostError> {
         let store = Store::open(cfg.data.as_deref())?;
-        let listener = tokio::net::TcpListener::bind(cfg.bind)
-            .await
-            .map_err(|source| HostError::Bind {
+        let listener =
+            listen(cfg.bind, cfg.socket_send_buffer).map_err(|source| HostError::Bind {
                 addr: cfg.bind,
                 source,
             })?;
@@ -282,6 +294,8 @@ impl Host {
                 reckoning: cfg.reckoning,
                 room,
                 interest: cfg.interest,
+                password: cfg.password.clone(),
+                resume_window: cfg.resume_window,
             },
             store,
         );
@@ -432,6 +446,27 @@ impl Host {
             a.stop();
         }
     }
+}
+
+/// The listening socket; accepted connections inherit its send buffer.
+fn listen(
+    addr: SocketAddr,
+    send_buffer: Option<usize>,
+) -> std::io::Result<tokio::net::TcpListener> {
+    let socket = if addr.is_ipv4() {
+        tokio::net::TcpSocket::new_v4()?
+    } else {
+        tokio::net::TcpSocket::new_v6()?
+    };
+    // As std's and tokio's own `bind` do: a restarted host may take its port
+    // back while old connections linger in TIME_WAIT.
+    #[cfg(unix)]
+    socket.set_reuseaddr(true)?;
+    if let Some(bytes) = send_buffer {
+        socket.set_send_buffer_size(u32::try_from(bytes).unwrap_or(u32::MAX))?;
+    }
+    socket.bind(addr)?;
+    socket.listen(1024)
 }
 
 fn millis(d: Duration) -> u32 {

@@ -1,7 +1,16 @@
 //! Zone membership as plain code: who is in, under which name, with which
-//! latest state, and the rules for letting someone in. The Zone actor is a
-//! thin shell over this; `H` is whatever reaches a member (an actor
-//! recipient in the host, anything in tests).
+//! latest state, and the rules for letting someone in — or back in.
+//!
+//! A member is either *here* (connected to this host, [`Link::Here`]) or
+//! *elsewhere* (on another host of the cluster, [`Link::Elsewhere`]: known
+//! by its name and state, never reached from here). A member here holds a
+//! resume token (given in its welcome); when its connection drops it stays
+//! *away* for the zone's resume window, its avatar id, seat and place kept,
+//! until a hello with that token brings it back. Being away is a state of a
+//! connection to this host, so a member elsewhere is never away here: its
+//! own host holds it. The Zone actor is a thin shell over this; `H` is
+//! whatever reaches a member (an actor recipient in the host, anything in
+//! tests).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -18,7 +27,53 @@ pub struct Entry<H> {
     pub avatar: Option<String>,
     /// The member's body at rest, for the host's drone of it.
     pub body: Arc<Body>,
-    pub handle: H,
+    pub link: Link<H>,
+}
+
+/// How a member is connected, as this host sees it.
+#[derive(Debug)]
+pub enum Link<H> {
+    /// Connected to this host.
+    Here {
+        /// What reaches its session.
+        handle: H,
+        /// Which connection it is on now (a resumed member's old connection
+        /// may still report its end: that must not remove it).
+        conn: u64,
+        /// The secret a hello gives to resume this membership.
+        resume: String,
+        /// The connection dropped; held for a resume.
+        away: bool,
+    },
+    /// Connected to another host of the cluster, which holds it (and its
+    /// resume); its state comes from the bus.
+    Elsewhere,
+}
+
+impl<H> Link<H> {
+    /// A member just admitted here on connection `conn`, resumable with
+    /// `resume`.
+    #[must_use]
+    pub fn here(handle: H, conn: u64, resume: String) -> Self {
+        Link::Here {
+            handle,
+            conn,
+            resume,
+            away: false,
+        }
+    }
+
+    /// What reaches the member now: `None` elsewhere and while away.
+    fn reach(&self) -> Option<&H> {
+        match self {
+            Link::Here {
+                handle,
+                away: false,
+                ..
+            } => Some(handle),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Debug)]
@@ -26,6 +81,7 @@ pub struct Roster<H> {
     members: BTreeMap<AvatarId, Entry<H>>,
     capacity: usize,
     token: Option<String>,
+    password: Option<String>,
 }
 
 /// Compares without an early exit, so the time taken does not tell an
@@ -46,12 +102,19 @@ impl<H> Roster<H> {
             members: BTreeMap::new(),
             capacity,
             token,
+            password: None,
         }
     }
 
-    /// Checks a hello against the zone's rules; on success returns the name
-    /// the member will carry (trimmed).
-    pub fn admit(&self, hello: &Hello) -> Result<String, RejectReason> {
+    /// Also asks every hello for the zone's password.
+    #[must_use]
+    pub fn with_password(mut self, password: Option<String>) -> Self {
+        self.password = password;
+        self
+    }
+
+    /// The protocol, the session token and the zone's password.
+    fn check_secrets(&self, hello: &Hello) -> Result<(), RejectReason> {
         if hello.protocol != PROTOCOL_VERSION {
             return Err(RejectReason::ProtocolMismatch {
                 ours: PROTOCOL_VERSION,
@@ -63,6 +126,107 @@ impl<H> Roster<H> {
         {
             return Err(RejectReason::BadToken);
         }
+        if let Some(want) = &self.password
+            && !hello
+                .password
+                .as_deref()
+                .is_some_and(|p| same_secret(p, want))
+        {
+            return Err(RejectReason::BadPassword);
+        }
+        Ok(())
+    }
+
+    /// The member here a hello's resume token names, if any (compared in
+    /// constant time with each member's).
+    #[must_use]
+    pub fn resumable(&self, hello: &Hello) -> Option<AvatarId> {
+        let token = hello.resume.as_deref()?;
+        let mut found = None;
+        for (id, m) in &self.members {
+            if let Link::Here { resume, .. } = &m.link
+                && same_secret(token, resume)
+            {
+                found = Some(*id);
+            }
+        }
+        found
+    }
+
+    /// Checks a resuming hello: the secrets only (its name and its place
+    /// in the zone are its own already).
+    pub fn admit_resume(&self, hello: &Hello) -> Result<(), RejectReason> {
+        self.check_secrets(hello)
+    }
+
+    /// Puts a member back on a new connection with a new resume token;
+    /// returns the handle it had and whether it was away (if not, that
+    /// connection is still open and should be closed).
+    pub fn resume(
+        &mut self,
+        id: AvatarId,
+        handle: H,
+        conn: u64,
+        token: String,
+    ) -> Option<(H, bool)> {
+        let m = self.members.get_mut(&id)?;
+        let Link::Here { away, .. } = m.link else {
+            return None;
+        };
+        let old = std::mem::replace(&mut m.link, Link::here(handle, conn, token));
+        match old {
+            Link::Here { handle, .. } => Some((handle, away)),
+            Link::Elsewhere => None,
+        }
+    }
+
+    /// True when `conn` is the connection of member `id` here.
+    #[must_use]
+    pub fn is_current(&self, id: AvatarId, conn: u64) -> bool {
+        self.members
+            .get(&id)
+            .is_some_and(|m| matches!(m.link, Link::Here { conn: c, .. } if c == conn))
+    }
+
+    /// Marks a member here away (its connection `conn` dropped); false if
+    /// that is not its current connection (or it is elsewhere).
+    pub fn set_away(&mut self, id: AvatarId, conn: u64) -> bool {
+        match self.members.get_mut(&id).map(|m| &mut m.link) {
+            Some(Link::Here { conn: c, away, .. }) if *c == conn => {
+                *away = true;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// True when the member is still away since connection `conn` dropped.
+    #[must_use]
+    pub fn away_since(&self, id: AvatarId, conn: u64) -> bool {
+        self.members
+            .get(&id)
+            .is_some_and(|m| matches!(m.link, Link::Here { conn: c, away: true, .. } if c == conn))
+    }
+
+    /// True when the member is connected to this host (or away from it,
+    /// held for a resume), not to another.
+    #[must_use]
+    pub fn is_here(&self, id: AvatarId) -> bool {
+        self.members
+            .get(&id)
+            .is_some_and(|m| matches!(m.link, Link::Here { .. }))
+    }
+
+    /// True when `id` is a member, wherever it is connected.
+    #[must_use]
+    pub fn contains(&self, id: AvatarId) -> bool {
+        self.members.contains_key(&id)
+    }
+
+    /// Checks a hello against the zone's rules; on success returns the name
+    /// the member will carry (trimmed).
+    pub fn admit(&self, hello: &Hello) -> Result<String, RejectReason> {
+        self.check_secrets(hello)?;
         let name = check_name(&hello.name).map_err(RejectReason::BadName)?;
         let lower = name.to_lowercase();
         if self
@@ -80,14 +244,15 @@ impl<H> Roster<H> {
         Ok(name.to_string())
     }
 
-    /// Adds an admitted member; returns its public view for the others.
+    /// Adds a member (admitted here, or heard of from another host);
+    /// returns its public view for the others.
     pub fn insert(
         &mut self,
         id: AvatarId,
         name: String,
         avatar: Option<String>,
         body: Arc<Body>,
-        handle: H,
+        link: Link<H>,
     ) -> Member {
         let member = Member {
             id,
@@ -102,7 +267,7 @@ impl<H> Roster<H> {
                 state: None,
                 avatar,
                 body,
-                handle,
+                link,
             },
         );
         member
@@ -150,22 +315,24 @@ impl<H> Roster<H> {
             .collect()
     }
 
-    /// Handles of everyone but `id`.
+    /// Handles of everyone connected here but `id`.
     pub fn others(&self, id: AvatarId) -> impl Iterator<Item = &H> {
         self.members
             .iter()
             .filter(move |(other, _)| **other != id)
-            .map(|(_, m)| &m.handle)
+            .filter_map(|(_, m)| m.link.reach())
     }
 
-    /// The handle of one member.
+    /// The handle of one member; `None` while it is away or when it is
+    /// elsewhere.
     #[must_use]
     pub fn handle(&self, id: AvatarId) -> Option<&H> {
-        self.members.get(&id).map(|m| &m.handle)
+        self.members.get(&id).and_then(|m| m.link.reach())
     }
 
+    /// Handles of everyone connected here.
     pub fn handles(&self) -> impl Iterator<Item = &H> {
-        self.members.values().map(|m| &m.handle)
+        self.members.values().filter_map(|m| m.link.reach())
     }
 
     #[must_use]
@@ -200,6 +367,8 @@ mod tests {
             encoding: Encoding::Binary,
             avatar: None,
             watch: false,
+            resume: None,
+            password: None,
         }
     }
 
@@ -216,7 +385,13 @@ mod tests {
             Err(RejectReason::BadToken)
         );
         assert_eq!(r.admit(&hello(" ada ", Some("s3cret"))), Ok("ada".into()));
-        r.insert(1, "ada".into(), None, body(), ());
+        r.insert(
+            1,
+            "ada".into(),
+            None,
+            body(),
+            Link::here((), 1, "t1".into()),
+        );
         assert_eq!(
             r.admit(&hello("ADA", Some("s3cret"))),
             Err(RejectReason::BadName(NameProblem::Taken("ADA".into())))
@@ -225,7 +400,13 @@ mod tests {
             r.admit(&hello("", Some("s3cret"))),
             Err(RejectReason::BadName(NameProblem::Empty))
         ));
-        r.insert(2, "bob".into(), None, body(), ());
+        r.insert(
+            2,
+            "bob".into(),
+            None,
+            body(),
+            Link::here((), 2, "t2".into()),
+        );
         assert_eq!(
             r.admit(&hello("cy", Some("s3cret"))),
             Err(RejectReason::ZoneFull { capacity: 2 })
@@ -241,9 +422,9 @@ mod tests {
     #[test]
     fn snapshot_holds_everyone_else_with_states() {
         let mut r: Roster<u8> = Roster::new(8, None);
-        r.insert(1, "a".into(), None, body(), 10);
-        r.insert(2, "b".into(), None, body(), 20);
-        r.insert(3, "c".into(), None, body(), 30);
+        r.insert(1, "a".into(), None, body(), Link::here(10, 1, "t1".into()));
+        r.insert(2, "b".into(), None, body(), Link::here(20, 2, "t2".into()));
+        r.insert(3, "c".into(), None, body(), Link::here(30, 3, "t3".into()));
         let s = AvatarState {
             time_us: 5,
             ..AvatarState::default()
@@ -257,5 +438,84 @@ mod tests {
         assert_eq!(r.others(2).copied().collect::<Vec<_>>(), [10, 30]);
         r.remove(2);
         assert_eq!(r.len(), 2);
+    }
+
+    #[test]
+    fn a_resume_token_brings_an_away_member_back_and_only_its_own_connection_removes_it() {
+        let mut r: Roster<&str> = Roster::new(2, None).with_password(Some("pw".into()));
+        let mut h = hello("ada", None);
+        assert_eq!(r.admit(&h), Err(RejectReason::BadPassword));
+        h.password = Some("pw".into());
+        assert_eq!(r.admit(&h), Ok("ada".into()));
+        r.insert(
+            7,
+            "ada".into(),
+            None,
+            body(),
+            Link::here("first", 1, "secret-7".into()),
+        );
+        r.insert(
+            8,
+            "bob".into(),
+            None,
+            body(),
+            Link::here("bob", 2, "secret-8".into()),
+        );
+
+        // Away: its connection dropped. The others no longer reach it, its
+        // name and place stay taken.
+        assert!(!r.set_away(7, 99), "not its connection");
+        assert!(r.set_away(7, 1));
+        assert!(r.away_since(7, 1));
+        assert_eq!(r.handle(7), None);
+        assert_eq!(r.others(8).count(), 0);
+        assert!(matches!(r.admit(&h), Err(RejectReason::BadName(_))));
+
+        let mut back = hello("whatever", None);
+        back.resume = Some("secret-8x".into());
+        assert_eq!(r.resumable(&back), None);
+        back.resume = Some("secret-7".into());
+        assert_eq!(r.resumable(&back), Some(7));
+        assert_eq!(r.admit_resume(&back), Err(RejectReason::BadPassword));
+        back.password = Some("pw".into());
+        assert_eq!(r.admit_resume(&back), Ok(()));
+        assert_eq!(
+            r.resume(7, "second", 3, "secret-7b".into()),
+            Some(("first", true))
+        );
+        assert_eq!(r.handle(7), Some(&"second"));
+        // The old connection's end is not the member's any more.
+        assert!(!r.is_current(7, 1) && r.is_current(7, 3));
+        assert!(!r.away_since(7, 1));
+        // The used token is spent.
+        assert_eq!(r.resumable(&back), None);
+        back.resume = Some("secret-7b".into());
+        assert_eq!(r.resumable(&back), Some(7));
+    }
+
+    #[test]
+    fn a_member_elsewhere_is_listed_but_never_reached_held_or_resumed_here() {
+        let mut r: Roster<&str> = Roster::new(4, None);
+        r.insert(
+            7,
+            "ada".into(),
+            None,
+            body(),
+            Link::here("ada", 1, "secret-7".into()),
+        );
+        r.insert(9, "cy".into(), None, body(), Link::Elsewhere);
+        assert!(r.contains(9) && !r.is_here(9) && r.is_here(7));
+        assert_eq!(r.handle(9), None);
+        assert_eq!(r.handles().collect::<Vec<_>>(), vec![&"ada"]);
+        assert_eq!(r.snapshot_except(7).len(), 1, "the others see it");
+        // No connection of this host is its: it cannot be held away here,
+        // and no token takes it over.
+        assert!(!r.is_current(9, 0) && !r.set_away(9, 0) && !r.away_since(9, 0));
+        assert_eq!(r.resume(9, "thief", 5, "x".into()), None);
+        let mut h = hello("cy", None);
+        h.resume = Some(String::new());
+        assert_eq!(r.resumable(&h), None);
+        // Its name is taken all the same.
+        assert!(matches!(r.admit(&h), Err(RejectReason::BadName(_))));
     }
 }

@@ -54,6 +54,10 @@ const STEER_EVERY: Duration = Duration::from_micros(16_667);
 /// A head turn smaller than this (degrees) is not worth a look gesture.
 const LOOK_STEP_DEG: f32 = 1.0;
 
+/// Numbers every connection of the process, so none is mistaken for
+/// another.
+static NEXT_CONN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
 /// How long a closing session waits for the peer's answering close.
 const CLOSE_GRACE: Duration = Duration::from_secs(1);
 
@@ -110,6 +114,9 @@ pub struct Session {
     /// The peer has sent its close frame.
     peer_closed: bool,
     nonce: u64,
+    /// This connection's number in the host, for the zone to tell it from
+    /// a resumed member's later one.
+    conn: u64,
     /// The last ping sent and when, for round-trip times.
     ping_sent: Option<(u64, Instant)>,
     /// The host's mixer, when voice is on.
@@ -153,6 +160,7 @@ impl Session {
             leave_reason: LeaveReason::Disconnected,
             peer_closed: false,
             nonce: 0,
+            conn: NEXT_CONN.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             ping_sent: None,
             audio: None,
             steer_from: None,
@@ -304,11 +312,15 @@ impl Session {
     fn leave_zone(&mut self) {
         if let Phase::Joined(id) = self.phase {
             if let Some(audio) = &self.audio {
-                audio.do_send(Forget { id });
+                audio.do_send(Forget {
+                    id,
+                    conn: self.conn,
+                });
             }
             self.zone.do_send(Leave {
                 id,
                 reason: self.leave_reason,
+                conn: self.conn,
             });
         }
         self.phase = Phase::Closed;
@@ -415,6 +427,7 @@ impl Session {
         self.encoding = Some(enc);
         let out = ctx.address().recipient();
         let zone = self.zone.clone();
+        let conn = self.conn;
         // An avatar is parsed on the blocking pool, after the zone has said
         // the hello would be admitted, so neither a stranger's file nor a
         // slow parse holds up the zone; the zone checks the hello again when
@@ -440,6 +453,7 @@ impl Session {
                 hello,
                 out,
                 checked,
+                conn,
             })
             .await
             .map_err(|e| Reject::new(RejectReason::HostFailure(e.to_string())))?
@@ -462,6 +476,7 @@ impl Session {
                             audio.do_send(Listen {
                                 id: welcome.you,
                                 out: ctx.address().recipient(),
+                                conn: act.conn,
                             });
                         }
                         act.send(&ServerMsg::Welcome(welcome), enc, ctx);

@@ -7,9 +7,14 @@
 //! is between updates, and once a second tells each member where its own
 //! drone stands, so a pilot can measure what the others see. States are
 //! relayed by interest ([`world::interest`]): everything of near avatars,
-//! less of far ones, nothing beyond the zone's radius. Members are reached only through
-//! `Recipient<Outbound>`, so a member need not be a local session (the
-//! cluster issue relies on this).
+//! less of far ones, nothing beyond the zone's radius.
+//!
+//! A member is connected here or to another host of a cluster
+//! ([`crate::roster::Link`]); the zone reaches only those here, through
+//! `Recipient<Outbound>`. One here whose connection drops is held away for
+//! the resume window (its avatar brought to rest where it stood, on its
+//! seat if it sat) and comes back with its resume token; a member of
+//! another host is held by that host, never by this one.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -27,7 +32,7 @@ use world::{AvatarId, AvatarState};
 
 use crate::avatars;
 use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
-use crate::roster::Roster;
+use crate::roster::{Link, Roster};
 use crate::store::Store;
 use crate::zonelog::{Answer, FromLog};
 
@@ -41,25 +46,6 @@ pub enum Outbound {
     Close(Closing),
 }
 
-/// How the zone reaches a member: through its session on this host, or
-/// not at all (a member of another host of the cluster, whose state comes
-/// from the bus).
-#[derive(Debug, Clone)]
-pub enum Reach {
-    Local(Recipient<Outbound>),
-    Remote,
-}
-
-impl Reach {
-    #[must_use]
-    pub fn local(&self) -> Option<&Recipient<Outbound>> {
-        match self {
-            Reach::Local(r) => Some(r),
-            Reach::Remote => None,
-        }
-    }
-}
-
 /// A session's hello, for admission.
 #[derive(Message)]
 #[rtype(result = "Result<Welcome, Reject>")]
@@ -70,6 +56,8 @@ pub struct Join {
     /// [`Admissible`]); when `None` and the hello carries one, the zone
     /// checks it itself.
     pub checked: Option<avatars::Accepted>,
+    /// The session's connection number (unique in this host).
+    pub conn: u64,
 }
 
 /// Would this hello be admitted now (token, capacity, name)? Asked before
@@ -119,6 +107,9 @@ pub struct Look {
 pub struct Leave {
     pub id: AvatarId,
     pub reason: LeaveReason,
+    /// The connection that ended: a member that resumed on another one
+    /// stays.
+    pub conn: u64,
 }
 
 /// A member's pilot sent a new state.
@@ -195,6 +186,17 @@ pub struct ZoneConfig {
     pub room: Room,
     /// Who hears of whom, and how often.
     pub interest: Interest,
+    /// The zone's password, if it has one.
+    pub password: Option<String>,
+    /// How long a member whose connection dropped is held for a resume
+    /// (zero: it leaves at once).
+    pub resume_window: Duration,
+}
+
+/// A fresh resume token: 128 random bits from the OS-seeded generator, in
+/// hex.
+fn resume_token() -> String {
+    format!("{:032x}", rand::random::<u128>())
 }
 
 /// The room `world` describes, with every change the store holds replayed
@@ -242,7 +244,7 @@ pub struct Zone {
     cfg: ZoneConfig,
     /// `None` once closed.
     store: Option<Store>,
-    roster: Roster<Reach>,
+    roster: Roster<Recipient<Outbound>>,
     closing: bool,
     joins: u64,
     states_relayed: u64,
@@ -264,7 +266,8 @@ pub struct Zone {
 impl Zone {
     #[must_use]
     pub fn new(cfg: ZoneConfig, store: Store) -> Self {
-        let roster = Roster::new(cfg.capacity, cfg.token.clone());
+        let roster =
+            Roster::new(cfg.capacity, cfg.token.clone()).with_password(cfg.password.clone());
         let room = cfg.room.clone();
         Self {
             relay: Relay::new(cfg.interest),
@@ -292,14 +295,15 @@ impl Zone {
         self
     }
 
-    /// The member's session, when it is on this host.
+    /// The member's session, when it is connected to this host (not away,
+    /// not on another host).
     fn local(&self, id: AvatarId) -> Option<&Recipient<Outbound>> {
-        self.roster.handle(id).and_then(Reach::local)
+        self.roster.handle(id)
     }
 
-    /// Every member on this host.
+    /// Every member connected to this host.
     fn locals(&self) -> impl Iterator<Item = &Recipient<Outbound>> {
-        self.roster.handles().filter_map(Reach::local)
+        self.roster.handles()
     }
 
     /// Tells the other hosts (when in a cluster).
@@ -309,13 +313,15 @@ impl Zone {
         }
     }
 
-    /// This host's members, for a cluster heartbeat.
+    /// This host's members, for a cluster heartbeat: those held away for a
+    /// resume too, since they are still members (a beat without one would
+    /// tell the other hosts it left).
     fn beat(&self) {
         let members = self
             .roster
             .snapshot_except(0)
             .into_iter()
-            .filter(|m| self.local(m.id).is_some())
+            .filter(|m| self.roster.is_here(m.id))
             .collect();
         self.say(BusEvent::Beat { members });
     }
@@ -338,15 +344,19 @@ impl Zone {
     fn remote_change(&mut self, change: Change) {
         match change {
             Change::Join(m) => {
-                if self.roster.handle(m.id).is_some() {
+                if self.roster.contains(m.id) {
                     return;
                 }
                 let body = self.default_body.clone();
                 self.animator.add(m.id, &body);
                 self.relay.join(m.id);
-                let member =
-                    self.roster
-                        .insert(m.id, m.name.clone(), m.avatar.clone(), body, Reach::Remote);
+                let member = self.roster.insert(
+                    m.id,
+                    m.name.clone(),
+                    m.avatar.clone(),
+                    body,
+                    Link::Elsewhere,
+                );
                 tracing::info!(id = m.id, name = %m.name, "remote member joined");
                 self.broadcast_except(m.id, ServerMsg::MemberJoined(member));
                 if let Some(state) = m.state {
@@ -377,6 +387,13 @@ impl Zone {
             .entry(id)
             .or_insert_with(|| Drone::new(Model::Ours))
             .receive(state, now);
+        self.relay_state(id, state, now);
+        true
+    }
+
+    /// Sends a member's state to the local members whose interest it meets
+    /// now.
+    fn relay_state(&mut self, id: AvatarId, state: AvatarState, now: f64) {
         let to = self.relay.update(id, &state, now);
         let out = Outbound::Msg(Arc::new(ServerMsg::State(PeerState { id, state })));
         for to in to {
@@ -385,7 +402,6 @@ impl Zone {
                 self.states_relayed += 1;
             }
         }
-        true
     }
 
     /// Removes a member (once) and tells the local others why it left. A
@@ -415,6 +431,31 @@ impl Zone {
             tracing::info!(id, name = %entry.name, reason = ?reason, "member left");
             self.broadcast_except(id, ServerMsg::MemberLeft(MemberLeft { id, reason }));
         }
+    }
+
+    /// A member of this host leaves for good: removed, and the other hosts
+    /// told.
+    fn depart(&mut self, id: AvatarId, reason: LeaveReason) {
+        self.remove_member(id, reason, true);
+        self.say(BusEvent::Left(MemberLeft { id, reason }));
+    }
+
+    /// Holds a member whose connection `conn` dropped for a resume: it no
+    /// longer watches, and its avatar comes to rest where the host's drone
+    /// shows it now, for everyone (its last state would otherwise carry it
+    /// on walking in every drone until it came back).
+    fn hold_away(&mut self, id: AvatarId, conn: u64) {
+        if !self.roster.set_away(id, conn) {
+            return;
+        }
+        self.watchers.remove(&id);
+        let now = self.now_s();
+        let Some(rest) = self.drones.get_mut(&id).and_then(|d| d.halt(now)) else {
+            return;
+        };
+        self.roster.update(id, rest);
+        self.relay_state(id, rest, now);
+        self.say(BusEvent::State(PeerState { id, state: rest }));
     }
 
     fn now_s(&self) -> f64 {
@@ -558,7 +599,7 @@ impl Zone {
     fn broadcast_except(&self, id: AvatarId, msg: ServerMsg) -> u64 {
         let msg = Outbound::Msg(Arc::new(msg));
         let mut n = 0;
-        for out in self.roster.others(id).filter_map(Reach::local) {
+        for out in self.roster.others(id) {
             out.do_send(msg.clone());
             n += 1;
         }
@@ -593,6 +634,9 @@ impl Handler<Join> for Zone {
     fn handle(&mut self, msg: Join, _ctx: &mut Self::Context) -> Self::Result {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
+        }
+        if let Some(id) = self.roster.resumable(&msg.hello) {
+            return self.resume(id, msg);
         }
         // The token, capacity and name first: nobody gets a file parsed
         // before they may join.
@@ -646,14 +690,32 @@ impl Handler<Join> for Zone {
         if msg.hello.watch {
             self.watchers.insert(id);
         }
-        let member =
-            self.roster
-                .insert(id, name.clone(), hash.clone(), body, Reach::Local(msg.out));
+        let token = resume_token();
+        let member = self.roster.insert(
+            id,
+            name.clone(),
+            hash.clone(),
+            body,
+            Link::here(msg.out, msg.conn, token.clone()),
+        );
         self.joins += 1;
         tracing::info!(id, name = %name, avatar = hash.as_deref().unwrap_or("default"), members = self.roster.len(), "member joined");
         self.say(BusEvent::Joined(member.clone()));
         self.broadcast_except(id, ServerMsg::MemberJoined(member));
-        Ok(Welcome {
+        Ok(self.welcome(id, name, members, token, false))
+    }
+}
+
+impl Zone {
+    fn welcome(
+        &self,
+        id: AvatarId,
+        name: String,
+        members: Vec<Member>,
+        resume_token: String,
+        resumed: bool,
+    ) -> Welcome {
+        Welcome {
             protocol: PROTOCOL_VERSION,
             you: id,
             name,
@@ -663,23 +725,73 @@ impl Handler<Join> for Zone {
             max_message_bytes: self.cfg.max_message_bytes,
             reckoning: self.cfg.reckoning,
             room: self.room.clone(),
-        })
+            resume_token,
+            resumed,
+            resume_window_ms: u32::try_from(self.cfg.resume_window.as_millis()).unwrap_or(u32::MAX),
+        }
+    }
+
+    /// A member back on a new connection with its resume token: the same
+    /// avatar, seat and place; the others are told nothing, since to them
+    /// it never left. A connection it still had is closed.
+    fn resume(&mut self, id: AvatarId, msg: Join) -> Result<Welcome, Reject> {
+        self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
+        let token = resume_token();
+        let (old, was_away) = self
+            .roster
+            .resume(id, msg.out, msg.conn, token.clone())
+            .ok_or_else(|| Reject::new(RejectReason::HostFailure("the member vanished".into())))?;
+        if !was_away {
+            old.do_send(Outbound::Close(Closing {
+                reason: "you reconnected on another connection; this one is closed".into(),
+            }));
+        }
+        if msg.hello.watch {
+            self.watchers.insert(id);
+        }
+        let name = self
+            .roster
+            .names()
+            .find(|(m, _)| *m == id)
+            .map(|(_, n)| n.to_string())
+            .unwrap_or_default();
+        tracing::info!(id, name = %name, was_away, "member resumed");
+        let members = self.roster.snapshot_except(id);
+        Ok(self.welcome(id, name, members, token, true))
     }
 }
 
 impl Handler<Leave> for Zone {
     type Result = ();
 
-    /// Removes the member (once) and tells the others why it left.
-    fn handle(&mut self, msg: Leave, _ctx: &mut Self::Context) {
-        if self.local(msg.id).is_none() {
+    /// Removes the member (once) and tells the others why it left. One
+    /// whose connection dropped (rather than said goodbye or was expelled)
+    /// is held away for the resume window first: its avatar stays where it
+    /// was, brought to rest, and only if it does not come back are the
+    /// others told (and the other hosts of a cluster, which go on seeing it
+    /// in this host's beats meanwhile).
+    fn handle(&mut self, msg: Leave, ctx: &mut Self::Context) {
+        if !self.roster.is_current(msg.id, msg.conn) {
+            // A connection the member has since replaced by resuming (or
+            // not a member of this host at all).
             return;
         }
-        self.remove_member(msg.id, msg.reason, true);
-        self.say(BusEvent::Left(MemberLeft {
-            id: msg.id,
-            reason: msg.reason,
-        }));
+        let dropped = matches!(
+            msg.reason,
+            LeaveReason::Disconnected | LeaveReason::TimedOut | LeaveReason::Behind
+        );
+        if dropped && !self.closing && !self.cfg.resume_window.is_zero() {
+            self.hold_away(msg.id, msg.conn);
+            tracing::info!(id = msg.id, reason = ?msg.reason, "member away; held for a resume");
+            let (id, conn, reason) = (msg.id, msg.conn, msg.reason);
+            ctx.run_later(self.cfg.resume_window, move |act, _| {
+                if act.roster.away_since(id, conn) {
+                    act.depart(id, reason);
+                }
+            });
+            return;
+        }
+        self.depart(msg.id, msg.reason);
     }
 }
 
@@ -916,6 +1028,9 @@ impl Handler<Admissible> for Zone {
     fn handle(&mut self, msg: Admissible, _ctx: &mut Self::Context) -> Self::Result {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
+        }
+        if self.roster.resumable(&msg.hello).is_some() {
+            return self.roster.admit_resume(&msg.hello).map_err(Reject::new);
         }
         self.roster
             .admit(&msg.hello)

@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 9;
+pub const PROTOCOL_VERSION: u16 = 10;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); textured or finely meshed
@@ -200,6 +200,17 @@ pub struct Hello {
     /// second): what the viewer page draws.
     #[serde(default)]
     pub watch: bool,
+    /// The resume token of an earlier welcome: within the zone's resume
+    /// window after that connection dropped, this hello takes the same
+    /// membership back (avatar id, seat, place). An unknown or expired
+    /// token is no error: the hello joins afresh, and the welcome says so
+    /// (`resumed: false`).
+    #[serde(default)]
+    pub resume: Option<String>,
+    /// The zone's password, when it has one (`host --password`, or
+    /// `password` in the world file).
+    #[serde(default)]
+    pub password: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -222,6 +233,15 @@ pub struct Welcome {
     pub reckoning: Policy,
     /// The zone's contents and their shared state, as of this welcome.
     pub room: Room,
+    /// Give this in a later hello's `resume` to take this membership back
+    /// after the connection drops (random, 128 bits, new in every welcome).
+    pub resume_token: String,
+    /// True when this welcome resumed an earlier membership: same avatar,
+    /// seat and place, and the others were told nothing.
+    pub resumed: bool,
+    /// How long after a dropped connection the membership is held for a
+    /// resume, milliseconds (0: not at all).
+    pub resume_window_ms: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -320,6 +340,8 @@ pub enum RejectReason {
     ProtocolMismatch { ours: u16, theirs: u16 },
     #[error("wrong token: ask the host for the session's token and pass it with --token")]
     BadToken,
+    #[error("wrong password for this zone: ask its host, and pass it with --password")]
+    BadPassword,
     #[error("the zone is full ({capacity} members); try again when someone leaves")]
     ZoneFull { capacity: u32 },
     #[error("bad name: {0}")]

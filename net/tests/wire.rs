@@ -91,6 +91,7 @@ fn reject_reason() -> impl Strategy<Value = RejectReason> {
         (any::<u16>(), any::<u16>())
             .prop_map(|(ours, theirs)| RejectReason::ProtocolMismatch { ours, theirs }),
         Just(RejectReason::BadToken),
+        Just(RejectReason::BadPassword),
         any::<u32>().prop_map(|capacity| RejectReason::ZoneFull { capacity }),
         Just(RejectReason::BadName(NameProblem::Empty)),
         (any::<u32>(), any::<u32>())
@@ -177,16 +178,22 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
             proptest::option::of(text()),
             encoding(),
             proptest::option::of(proptest::collection::vec(any::<u8>(), 0..64)),
+            proptest::option::of(text()),
+            proptest::option::of(text()),
         )
             .prop_map(
-                |(protocol, name, token, encoding, avatar)| ClientMsg::Hello(Hello {
-                    protocol,
-                    name,
-                    token,
-                    encoding,
-                    avatar,
-                    watch: false,
-                })
+                |(protocol, name, token, encoding, avatar, resume, password)| {
+                    ClientMsg::Hello(Hello {
+                        protocol,
+                        name,
+                        token,
+                        encoding,
+                        avatar,
+                        watch: false,
+                        resume,
+                        password,
+                    })
+                }
             ),
         state().prop_map(ClientMsg::State),
         any::<u64>().prop_map(|nonce| ClientMsg::Ping(Ping { nonce })),
@@ -221,9 +228,10 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
             proptest::collection::vec(member(), 0..5),
             any::<u32>(),
             any::<u32>(),
-            any::<u32>()
+            any::<u32>(),
+            (text(), any::<bool>(), any::<u32>()),
         )
-            .prop_map(|(protocol, you, name, members, hb, to, max)| {
+            .prop_map(|(protocol, you, name, members, hb, to, max, resume)| {
                 ServerMsg::Welcome(Welcome {
                     protocol,
                     you,
@@ -234,6 +242,9 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                     max_message_bytes: max,
                     reckoning: world::reckon::Policy::default(),
                     room: world::scene::conference_room(),
+                    resume_token: resume.0,
+                    resumed: resume.1,
+                    resume_window_ms: resume.2,
                 })
             }),
         reject_reason().prop_map(|r| ServerMsg::Reject(Reject::new(r))),
@@ -337,6 +348,8 @@ fn kinds_match_variant_order_in_both_encodings() {
             encoding: Encoding::Json,
             avatar: None,
             watch: false,
+            resume: None,
+            password: None,
         }),
         ClientMsg::State(AvatarState::default()),
         ClientMsg::Ping(Ping { nonce: 1 }),
@@ -520,6 +533,8 @@ fn hello_version_is_read_from_any_hello() {
         encoding: Encoding::Binary,
         avatar: None,
         watch: false,
+        resume: None,
+        password: None,
     });
     for enc in [Encoding::Binary, Encoding::Json] {
         let f = encode(&hello, enc).unwrap();

@@ -19,7 +19,7 @@ use world::{Driver, Viewpoint};
 pub const SOON: Duration = Duration::from_secs(3);
 
 /// A host on a free port with short, test-sized heartbeats: sessions time
-/// out after a second, and pilots send a dead-reckoning heartbeat ten times
+/// out after a second (and are held half a second for a resume), and pilots send a dead-reckoning heartbeat ten times
 /// a second, so that a test sees states flow without waiting 5 s.
 pub async fn host_with(f: impl FnOnce(&mut HostConfig)) -> Host {
     let mut cfg = HostConfig {
@@ -33,6 +33,9 @@ pub async fn host_with(f: impl FnOnce(&mut HostConfig)) -> Host {
             timeout: Duration::from_secs(1),
             ..SessionConfig::default()
         },
+        // A dropped member is held this long for a resume before the others
+        // are told it left.
+        resume_window: Duration::from_millis(500),
         ..HostConfig::default()
     };
     f(&mut cfg);
@@ -219,5 +222,7 @@ pub fn hello(name: &str, encoding: Encoding) -> Hello {
         encoding,
         avatar: None,
         watch: false,
+        resume: None,
+        password: None,
     }
 }

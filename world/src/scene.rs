@@ -17,6 +17,7 @@
 //! [[button]]          # id, position, normal, range, label
 //! [interest]          # near_m, radius_m, far_interval_s: who hears of whom
 //!                     # and how often (crate::interest)
+//! password = "..."    # (top level) every hello must carry it
 //! ```
 
 use std::collections::BTreeMap;
@@ -59,6 +60,8 @@ struct FileRoom {
     button: Vec<FileButton>,
     #[serde(default)]
     interest: Option<FileInterest>,
+    #[serde(default)]
+    password: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -74,6 +77,9 @@ struct FileInterest {
 pub struct World {
     pub room: Room,
     pub interest: Interest,
+    /// The zone's password: kept apart from the room, which every member
+    /// is sent.
+    pub password: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -406,7 +412,21 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
             },
         );
     }
-    Ok(World { room, interest })
+    let password = match raw.password {
+        Some(p) if p.get_ref().is_empty() => {
+            return Err(err(
+                Some(p.span()),
+                "password is empty: give one, or leave it out for a zone without".into(),
+            ));
+        }
+        Some(p) => Some(p.into_inner()),
+        None => None,
+    };
+    Ok(World {
+        room,
+        interest,
+        password,
+    })
 }
 
 /// Reads a world file.

@@ -510,6 +510,8 @@ impl Participant {
             encoding: Encoding::Binary,
             avatar: None,
             watch: false,
+            resume: None,
+            password: None,
         });
         ws.send(Message::Binary(binary(&hello)?.into()))
             .await

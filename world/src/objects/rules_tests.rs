@@ -334,3 +334,19 @@ fn world_files_set_the_zones_interest() {
     let e = parse_world("name = \"x\"\n[interest]\nfar = 1\n", "x.toml").unwrap_err();
     assert!(e.to_string().contains("unknown field `far`"), "{e}");
 }
+
+#[test]
+fn a_world_file_may_give_the_zone_a_password_kept_out_of_the_room() {
+    use crate::scene::parse_world;
+    assert_eq!(
+        parse_world("name = \"x\"\n", "x.toml").unwrap().password,
+        None
+    );
+    let w = parse_world("password = \"blue door\"\nname = \"x\"\n", "x.toml").unwrap();
+    assert_eq!(w.password.as_deref(), Some("blue door"));
+    // The room is what every member is sent: the password is not in it.
+    let room = format!("{:?}", w.room);
+    assert!(!room.contains("blue door"), "{room}");
+    let e = parse_world("name = \"x\"\npassword = \"\"\n", "x.toml").unwrap_err();
+    assert!(e.to_string().contains("x.toml:2: password is empty"), "{e}");
+}

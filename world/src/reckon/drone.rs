@@ -23,7 +23,7 @@ use glam::Vec3;
 
 use super::predict::{Model, predict};
 use crate::sample::wrap_angle;
-use crate::state::{AvatarState, Gait};
+use crate::state::{AvatarState, Gait, MotionState, yaw_quat};
 
 /// Shortest glide onto a new update, seconds.
 pub const DEFAULT_BLEND_S: f64 = 0.25;
@@ -218,6 +218,44 @@ impl Drone {
         true
     }
 
+    /// Brings the avatar to rest where the drone shows it at `local_s`: the
+    /// latest update is replaced by one standing there, facing the same way,
+    /// stamped with the sender's time as estimated, so that a sender fallen
+    /// silent stops rather than being carried on by its last velocity.
+    /// Returns that state, for the other drones of the avatar; `None`
+    /// before any update, or when the latest already stands still. The
+    /// clock estimate is left alone (the state was not sent by anyone).
+    pub fn halt(&mut self, local_s: f64) -> Option<AvatarState> {
+        let last = self.state?;
+        if last.velocity_world == Vec3::ZERO
+            && last.acceleration_world == Vec3::ZERO
+            && last.angular_velocity_world == Vec3::ZERO
+        {
+            return None;
+        }
+        let (pos_world, heading) = self.pose(local_s)?;
+        let rest = AvatarState {
+            time_us: self.sender_time_us(local_s).max(last.time_us + 1),
+            pos_world,
+            orientation: yaw_quat(heading),
+            velocity_world: Vec3::ZERO,
+            acceleration_world: Vec3::ZERO,
+            angular_velocity_world: Vec3::ZERO,
+            curvature: 0.0,
+            motion: MotionState::Still,
+            gait: None,
+            gait_cleared: true,
+        };
+        self.state = Some(rest);
+        self.gait = None;
+        self.offset_pos = Vec3::ZERO;
+        self.offset_heading = 0.0;
+        self.offset_vel = Vec3::ZERO;
+        self.offset_yaw_rate = 0.0;
+        self.blend_start = local_s;
+        Some(rest)
+    }
+
     /// Where to draw the avatar at local time `local_s`: root position and
     /// heading (radians).
     #[must_use]
@@ -237,7 +275,6 @@ impl Drone {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::state::yaw_quat;
 
     fn walking(t_us: u64, z: f32) -> AvatarState {
         AvatarState {
@@ -292,5 +329,27 @@ mod tests {
         // And it has converged onto the new line.
         let (p, _) = d.pose(3.0).unwrap();
         assert!((p.z - 2.7).abs() < 1e-3, "{p}");
+    }
+
+    #[test]
+    fn a_halted_drone_stands_where_it_was_drawn_and_a_later_update_moves_it_again() {
+        let mut d = Drone::new(Model::Ours);
+        assert_eq!(d.halt(0.0), None, "nothing to halt yet");
+        d.receive(walking(0, 0.0), 0.0);
+        let (drawn, heading) = d.pose(2.0).unwrap();
+        let rest = d.halt(2.0).unwrap();
+        assert!(
+            (rest.pos_world - drawn).length() < 1e-5,
+            "{rest:?} vs {drawn}"
+        );
+        assert!((rest.heading() - heading).abs() < 1e-5);
+        assert_eq!(rest.velocity_world, Vec3::ZERO);
+        assert!(rest.time_us > 0);
+        // It stays there, however long nothing comes.
+        let (later, _) = d.pose(60.0).unwrap();
+        assert!((later - drawn).length() < 1e-5, "{later}");
+        assert_eq!(d.halt(61.0), None, "already at rest");
+        // The sender's next update is newer and takes over.
+        assert!(d.receive(walking(rest.time_us + 1_000_000, 3.0), 62.0));
     }
 }
