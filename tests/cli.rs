@@ -358,3 +358,127 @@ fn a_bad_world_file_is_refused_at_start_with_its_line() {
         "{err}"
     );
 }
+
+/// A seed from the clock, printed so that a failing run can be told apart.
+fn seed() -> u64 {
+    let s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    println!("seed {s}");
+    s
+}
+
+/// The next of a small xorshift sequence, in `lo..hi`.
+fn between(state: &mut u64, lo: f64, hi: f64) -> f64 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    lo + (hi - lo) * ((*state >> 11) as f64 / (1u64 << 53) as f64)
+}
+
+#[test]
+fn every_acknowledged_change_survives_sigkill_at_random_moments_under_load() {
+    let data = tempfile::tempdir().unwrap();
+    let data_arg = data.path().to_str().unwrap().to_string();
+    let dir = tempfile::tempdir().unwrap();
+    // Each bot draws a stroke every 0.15 s (within the default 120 a
+    // minute with its burst), for as long as it lives.
+    let script = dir.path().join("draw.txt");
+    let lines: String = (1..=20)
+        .map(|i| {
+            let t = 0.15 * f64::from(i);
+            let y = 0.05 + 0.045 * f64::from(i);
+            format!("{t:.2} stroke 0.1,{y:.3} 0.9,{y:.3}\n")
+        })
+        .collect();
+    std::fs::write(&script, lines).unwrap();
+    let mut rng = seed() | 1;
+    // Every stroke version some bot was told was applied, over all rounds.
+    let mut acknowledged: Vec<u64> = Vec::new();
+    // Three kills, then a last restart to check the third.
+    for round in 0..4 {
+        let (mut host, url) = start_host(&["--data", &data_arg]);
+        if round > 0 {
+            // What the kill left: every acknowledged change is there.
+            let check = dir.path().join(format!("check{round}.json"));
+            let p = Proc::spawn(&[
+                "join",
+                &url,
+                "--name",
+                "checker",
+                "--duration",
+                "0.3",
+                "--report",
+                check.to_str().unwrap(),
+            ]);
+            let (status, err) = p.wait(20);
+            assert!(status.success(), "{err}");
+            let board = read_json(&check)["boards"]["board"].clone();
+            let version = board["version"].as_u64().unwrap();
+            let strokes = board["strokes"].as_u64().unwrap();
+            let highest = acknowledged.iter().copied().max().unwrap_or(0);
+            println!(
+                "round {round}: {} strokes acknowledged (highest version {highest}); the store has {strokes} strokes, version {version}",
+                acknowledged.len()
+            );
+            assert!(
+                version >= highest,
+                "version {version} < acknowledged {highest}"
+            );
+            // Only strokes change the board: each stored stroke is a version.
+            assert_eq!(strokes, version, "{board}");
+            assert!(strokes as usize >= acknowledged.len(), "{board}");
+        }
+        if round == 3 {
+            break;
+        }
+        let reports: Vec<_> = (0..3)
+            .map(|b| dir.path().join(format!("r{round}-{b}.json")))
+            .collect();
+        let bots: Vec<Proc> = reports
+            .iter()
+            .enumerate()
+            .map(|(b, r)| {
+                Proc::spawn(&[
+                    "join",
+                    &url,
+                    "--name",
+                    &format!("ink{b}"),
+                    "--drive",
+                    "circle:1:0.5",
+                    "--script",
+                    script.to_str().unwrap(),
+                    "--duration",
+                    "3.5",
+                    "--report",
+                    r.to_str().unwrap(),
+                ])
+            })
+            .collect();
+        let at = between(&mut rng, 0.8, 2.8);
+        println!("round {round}: SIGKILL at {at:.2} s");
+        std::thread::sleep(std::time::Duration::from_secs_f64(at));
+        host.child.kill().unwrap();
+        host.child.wait().unwrap();
+        for (bot, report) in bots.into_iter().zip(&reports) {
+            let (status, err) = bot.wait(30);
+            assert!(status.success(), "{err}");
+            let r = read_json(report);
+            for a in r["actions"].as_array().unwrap() {
+                if a["result"] == "applied" {
+                    acknowledged.push(a["version"].as_u64().unwrap());
+                }
+            }
+        }
+    }
+    assert!(
+        acknowledged.len() >= 3,
+        "the bots had time to draw: {acknowledged:?}"
+    );
+    // Versions are never handed out twice, across every kill.
+    let mut seen = acknowledged.clone();
+    seen.sort_unstable();
+    seen.dedup();
+    assert_eq!(seen.len(), acknowledged.len(), "{acknowledged:?}");
+}
