@@ -16,6 +16,7 @@ use actors::{ClientHandle, JoinOptions};
 use common::is_left;
 use common::nats::nats_server;
 use common::process::{Proc, start_host};
+use common::spectral::{balance_db, listening, record, talking};
 use glam::{Vec2, Vec3};
 use net::Outcome;
 use world::objects::{Intent, SlideTo};
@@ -307,4 +308,89 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
     })
     .await;
     until("the rooms to match", 5, || a.room() == c.room()).await;
+}
+
+/// Joins `url` standing still at (x, 0, z) facing `heading`.
+fn placed(url: &str, name: &str, x: f32, z: f32, heading: f32) -> JoinOptions {
+    let mut o = JoinOptions::new(url.to_string(), name);
+    o.driver = Driver::Still;
+    o.start = Viewpoint::new(Vec3::new(x, 0.0, z), heading);
+    o
+}
+
+async fn voice_counters(url: &str) -> actors::host::VoiceCounters {
+    actors::load::host_stats(url)
+        .await
+        .expect("GET /stats")
+        .voice
+}
+
+#[actix_rt::test]
+async fn a_listener_hears_a_talker_of_another_host_on_the_side_it_stands() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = cluster_host(&nats.url, "h1");
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    // Two listeners on h2, at the origin and behind it, facing +Z: +X is
+    // their left. A talker on h1 at the listener's left (440 Hz), one on
+    // h2 at its right (660 Hz).
+    let (lo, tap) = listening(placed(&u2, "listener", 0.0, 0.0, 0.0));
+    let listener = actors::join(lo).await.unwrap();
+    let (lo, _second_tap) = listening(placed(&u2, "second", 0.0, -1.5, 0.0));
+    let second = actors::join(lo).await.unwrap();
+    let a = actors::join(talking(placed(&u1, "a440", 2.0, 0.0, 0.0), 440.0))
+        .await
+        .unwrap();
+    let b = actors::join(talking(placed(&u2, "b660", -2.0, 0.0, 0.0), 660.0))
+        .await
+        .unwrap();
+    let heard = |c: &ClientHandle, id| c.report().voice.speakers.iter().any(|s| s.id == id);
+    until("the listener to hear both talkers", 15, || {
+        heard(&listener, a.id()) && heard(&listener, b.id())
+    })
+    .await;
+    until(
+        "the second listener to hear the other host's talker",
+        5,
+        || heard(&second, a.id()),
+    )
+    .await;
+
+    let got = record(&tap, Duration::from_millis(600)).await;
+    assert!(got.len() >= 2 * 960 * 20, "{} samples in 600 ms", got.len());
+    let (a_left, b_left) = (balance_db(&got, 440.0), balance_db(&got, 660.0));
+    println!(
+        "heard on h2: the h1 talker (440 Hz) {a_left:+.1} dB left, the h2 talker (660 Hz) {b_left:+.1} dB left"
+    );
+    assert!(
+        a_left >= 6.0,
+        "the other host's talker should be on the left: {a_left:.1} dB"
+    );
+    assert!(
+        b_left <= -6.0,
+        "this host's talker should be on the right: {b_left:.1} dB"
+    );
+
+    // Each of a's frames crossed the bus once, for both of h2's listeners
+    // (and b's once the other way). h2 is read first: h1, read after, has
+    // put on at least as many as h2 took off, and not many more (the
+    // frames of the moment between the two reads).
+    let s2 = voice_counters(&u2).await;
+    let s1 = voice_counters(&u1).await;
+    println!(
+        "h1: {} frames in from its talker, {} put on the bus; h2: {} taken off it, {} in from its own talker, {} mixes out",
+        s1.frames_in, s1.bus_frames_out, s2.bus_frames_in, s2.frames_in, s2.frames_out
+    );
+    assert_eq!(
+        s1.bus_frames_out, s1.frames_in,
+        "h1 put each frame on the bus once"
+    );
+    assert_eq!(
+        s2.bus_frames_out, s2.frames_in,
+        "h2 put each frame on the bus once"
+    );
+    assert!(s1.bus_frames_out >= 30, "{s1:?}");
+    assert!(
+        s2.bus_frames_in <= s1.bus_frames_out && s2.bus_frames_in + 50 >= s1.bus_frames_out,
+        "h2 took each of h1's frames off the bus once: {s2:?} {s1:?}"
+    );
 }

@@ -6,58 +6,17 @@
 
 mod common;
 
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use actors::{Host, JoinOptions};
-use audio::{SinkSpec, SourceSpec};
+use common::spectral::*;
 use common::*;
 use world::{Driver, Viewpoint};
-
-type Tap = Arc<Mutex<Vec<f32>>>;
 
 fn at(host: &Host, name: &str, x: f32, z: f32, heading: f32) -> JoinOptions {
     let mut o = opts(host, name);
     o.start = Viewpoint::new(glam::Vec3::new(x, 0.0, z), heading);
     o
-}
-
-fn talking(mut o: JoinOptions, hz: f32) -> JoinOptions {
-    o.mic = Some(SourceSpec::Sine(hz));
-    o
-}
-
-fn listening(mut o: JoinOptions) -> (JoinOptions, Tap) {
-    let tap = Tap::default();
-    o.speaker = Some(SinkSpec::Memory(tap.clone()));
-    (o, tap)
-}
-
-/// Power of `hz` in one channel of interleaved stereo (Goertzel).
-fn power(stereo: &[f32], ch: usize, hz: f64) -> f64 {
-    let w = std::f64::consts::TAU * hz / 48_000.0;
-    let coeff = 2.0 * w.cos();
-    let (mut s1, mut s2) = (0.0f64, 0.0f64);
-    let mut n = 0.0f64;
-    for x in stereo.iter().skip(ch).step_by(2) {
-        let s0 = f64::from(*x) + coeff * s1 - s2;
-        s2 = s1;
-        s1 = s0;
-        n += 1.0;
-    }
-    (s1 * s1 + s2 * s2 - coeff * s1 * s2) / (n * n).max(1.0)
-}
-
-/// Left over right, dB, for `hz`.
-fn balance_db(stereo: &[f32], hz: f64) -> f64 {
-    10.0 * (power(stereo, 0, hz) / power(stereo, 1, hz).max(1e-30)).log10()
-}
-
-/// What `tap` records over the next `d`.
-async fn record(tap: &Tap, d: Duration) -> Vec<f32> {
-    tap.lock().unwrap().clear();
-    tokio::time::sleep(d).await;
-    std::mem::take(&mut *tap.lock().unwrap())
 }
 
 #[actix_rt::test]

@@ -17,6 +17,12 @@
 //! frames, plus the phase between the talker's clock and the mixer's,
 //! under a frame), the tick's lag behind its due time (timer and
 //! scheduling), and the tick's own work (decode, mix, encode).
+//!
+//! In a cluster (docs/cluster.md, "Voice"), each frame a member of this
+//! host sends is also put on the bus, once; the other hosts' frames come
+//! off it as [`RemoteVoice`], for talkers the Zone names ([`RemoteTalker`])
+//! and places (their states, as [`Pose`]): they are heard like this
+//! host's own, and never mixed for.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -28,7 +34,10 @@ use ::audio::mixer::MixConfig;
 use ::audio::spatial::DistanceModel;
 use actix::prelude::*;
 use net::VoiceFrame;
+use tokio::sync::mpsc;
 use world::{AvatarId, AvatarState};
+
+use crate::cluster::BusEvent;
 
 /// One voice frame, microseconds.
 const FRAME_US: u64 = 20_000;
@@ -95,6 +104,29 @@ pub struct VoiceIn {
     pub arrived: Instant,
 }
 
+/// A member of another host of the cluster: heard where its states place
+/// it, never mixed for (its own host does that). Gone with [`Forget`].
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct RemoteTalker {
+    pub id: AvatarId,
+    /// Its host: only that host's frames of it are taken.
+    pub host: String,
+}
+
+/// A voice frame of a member of another host, off the bus, and when it
+/// was read.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct RemoteVoice {
+    pub host: String,
+    pub id: AvatarId,
+    pub seq: u16,
+    pub timestamp: u32,
+    pub packet: Vec<u8>,
+    pub arrived: Instant,
+}
+
 /// Who talked in the last [`LEVELS_EVERY_TICKS`] ticks and how loud (the
 /// loudest frame of each), for the zone's speaking indicators; an empty
 /// list once everyone has fallen silent.
@@ -115,6 +147,10 @@ pub struct AudioStats {
     pub ticks: u64,
     pub frames_in: u64,
     pub frames_out: u64,
+    /// This host's talkers' frames put on the cluster's bus, and other
+    /// hosts' frames taken off it.
+    pub bus_frames_out: u64,
+    pub bus_frames_in: u64,
     /// Voice bytes sent, per listener.
     pub bytes_to: BTreeMap<AvatarId, u64>,
     /// Each talker's incoming stream, as its jitter buffer saw it.
@@ -205,6 +241,10 @@ pub struct Audio {
     loudest: BTreeMap<AvatarId, f32>,
     /// The last levels sent named somebody.
     levels_sent: bool,
+    /// In a cluster: where this host's talkers' frames go, and the other
+    /// hosts' talkers (by their host).
+    bus: Option<mpsc::UnboundedSender<BusEvent>>,
+    remote: BTreeMap<AvatarId, String>,
 }
 
 impl Audio {
@@ -228,6 +268,27 @@ impl Audio {
             levels_to: None,
             loudest: BTreeMap::new(),
             levels_sent: false,
+            bus: None,
+            remote: BTreeMap::new(),
+        }
+    }
+
+    /// Puts every frame of this host's talkers on a cluster's bus.
+    #[must_use]
+    pub fn with_bus(mut self, bus: mpsc::UnboundedSender<BusEvent>) -> Self {
+        self.bus = Some(bus);
+        self
+    }
+
+    /// Queues a packet in its talker's jitter buffer, as arrived at
+    /// `arrived`. The sender's media time is its timestamp (48 kHz ticks)
+    /// in microseconds.
+    fn take(&mut self, id: AvatarId, seq: u16, timestamp: u32, packet: Vec<u8>, arrived: Instant) {
+        let now = u64::try_from(arrived.saturating_duration_since(self.t0).as_micros())
+            .unwrap_or(u64::MAX);
+        let media_us = u64::from(timestamp) * 1_000 / 48;
+        if let Err(e) = self.hub.push(id, seq, media_us, now, packet) {
+            tracing::warn!(id, error = %e, "cannot take a voice stream");
         }
     }
 
@@ -412,6 +473,31 @@ impl Handler<Forget> for Audio {
         }
         self.hub.leave(msg.id);
         self.outs.remove(&msg.id);
+        self.remote.remove(&msg.id);
+    }
+}
+
+impl Handler<RemoteTalker> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, msg: RemoteTalker, _ctx: &mut Self::Context) {
+        self.hub.join_talker(msg.id);
+        self.remote.insert(msg.id, msg.host);
+    }
+}
+
+impl Handler<RemoteVoice> for Audio {
+    type Result = ();
+
+    /// Another host's talker's frame, taken as this host's own are (a
+    /// frame from a host that does not own the talker is dropped).
+    fn handle(&mut self, msg: RemoteVoice, _ctx: &mut Self::Context) {
+        if self.remote.get(&msg.id) != Some(&msg.host) {
+            tracing::debug!(id = msg.id, host = %msg.host, "voice frame of a member that host does not hold");
+            return;
+        }
+        self.stats.bus_frames_in += 1;
+        self.take(msg.id, msg.seq, msg.timestamp, msg.packet, msg.arrived);
     }
 }
 
@@ -428,19 +514,24 @@ impl Handler<VoiceIn> for Audio {
     type Result = ();
 
     /// Queues the packet in the member's jitter buffer, as arrived when
-    /// its session read it. The sender's media time is its timestamp
-    /// (48 kHz ticks) in microseconds.
+    /// its session read it, and in a cluster puts it on the bus (once).
     fn handle(&mut self, msg: VoiceIn, _ctx: &mut Self::Context) {
-        let now = u64::try_from(msg.arrived.saturating_duration_since(self.t0).as_micros())
-            .unwrap_or(u64::MAX);
-        let media_us = u64::from(msg.frame.timestamp) * 1_000 / 48;
         self.stats.frames_in += 1;
-        if let Err(e) = self
-            .hub
-            .push(msg.id, msg.frame.seq, media_us, now, msg.frame.packet)
+        let VoiceIn { id, frame, arrived } = msg;
+        if let Some(bus) = &self.bus
+            && !self.remote.contains_key(&id)
+            && bus
+                .send(BusEvent::Voice {
+                    id,
+                    seq: frame.seq,
+                    timestamp: frame.timestamp,
+                    packet: frame.packet.clone(),
+                })
+                .is_ok()
         {
-            tracing::warn!(id = msg.id, error = %e, "cannot take a voice stream");
+            self.stats.bus_frames_out += 1;
         }
+        self.take(id, frame.seq, frame.timestamp, frame.packet, arrived);
     }
 }
 

@@ -28,7 +28,7 @@ use world::objects::Applied;
 
 /// The version of [`Envelope`]'s shape; hosts of another version are
 /// ignored (with a warning), not misread.
-pub const CLUSTER_FORMAT: u16 = 1;
+pub const CLUSTER_FORMAT: u16 = 2;
 
 /// Largest bus message read, bytes (a beat lists every member of a host).
 pub const MAX_BUS_BYTES: usize = 1 << 20;
@@ -139,6 +139,15 @@ pub enum BusEvent {
     Gesture(Applied),
     /// I am shutting down: my members are gone.
     Bye,
+    /// One voice frame of a member of this host, as it sent it (once per
+    /// frame, whatever the number of hosts and listeners): every other
+    /// host mixes it for its own listeners.
+    Voice {
+        id: AvatarId,
+        seq: u16,
+        timestamp: u32,
+        packet: Vec<u8>,
+    },
 }
 
 /// One bus message: who says it, in which format.
@@ -201,6 +210,19 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
             .into_iter()
             .collect(),
         BusEvent::State(s) => vec![s.clone()],
+        BusEvent::Voice { packet, .. } => {
+            if packet.len() > net::voice::MAX_OPUS_BYTES {
+                return Err(ClusterError::BadValue {
+                    host: env.host,
+                    reason: format!(
+                        "a voice packet of {} bytes, over Opus's largest ({})",
+                        packet.len(),
+                        net::voice::MAX_OPUS_BYTES
+                    ),
+                });
+            }
+            Vec::new()
+        }
         BusEvent::Left(_) | BusEvent::Gesture(_) | BusEvent::Bye => Vec::new(),
     };
     for s in states {
@@ -299,7 +321,7 @@ impl Peers {
                     out.push(Change::State(s));
                 }
             }
-            BusEvent::Gesture(_) => {}
+            BusEvent::Gesture(_) | BusEvent::Voice { .. } => {}
             BusEvent::Bye => {
                 out.extend(self.drop_host(&host, net::LeaveReason::Disconnected));
             }
@@ -523,7 +545,14 @@ impl Link {
     /// from other hosts into the Zone, and the log's ([`crate::zonelog`]).
     /// They end when the Zone's publisher is dropped or the connection
     /// closes.
-    pub fn start(self, zone: Recipient<FromBus>, log: Recipient<crate::zonelog::FromLog>) {
+    /// Voice frames go straight to the mixer (`voice`), not through the
+    /// Zone.
+    pub fn start(
+        self,
+        zone: Recipient<FromBus>,
+        log: Recipient<crate::zonelog::FromLog>,
+        voice: Recipient<crate::audio::RemoteVoice>,
+    ) {
         let Link {
             client,
             subjects,
@@ -554,6 +583,24 @@ impl Link {
             while let Some(msg) = subscriber.next().await {
                 match decode(&msg.payload) {
                     Ok(env) if env.host == me => {}
+                    Ok(Envelope {
+                        host,
+                        event:
+                            BusEvent::Voice {
+                                id,
+                                seq,
+                                timestamp,
+                                packet,
+                            },
+                        ..
+                    }) => voice.do_send(crate::audio::RemoteVoice {
+                        host,
+                        id,
+                        seq,
+                        timestamp,
+                        packet,
+                        arrived: std::time::Instant::now(),
+                    }),
                     // `send`, not `try_send`, which fails once the Zone's
                     // mailbox holds 16 (a burst of states does that): a
                     // busy Zone slows this reader down instead of losing
@@ -718,6 +765,12 @@ mod tests {
                 state: m.state.unwrap(),
             }),
             BusEvent::Bye,
+            BusEvent::Voice {
+                id: 5,
+                seq: 9,
+                timestamp: 960,
+                packet: vec![1, 2, 3],
+            },
         ] {
             let bytes = encode("h1", &event);
             assert_eq!(decode(&bytes).unwrap(), env("h1", event));
@@ -740,6 +793,17 @@ mod tests {
         nan.pos_world.x = f32::NAN;
         let bytes = encode("h1", &BusEvent::State(PeerState { id: 5, state: nan }));
         assert!(matches!(decode(&bytes), Err(ClusterError::BadValue { .. })));
+        // A voice packet over the wire's bound is refused.
+        let big = BusEvent::Voice {
+            id: 5,
+            seq: 0,
+            timestamp: 0,
+            packet: vec![0; net::voice::MAX_OPUS_BYTES + 1],
+        };
+        assert!(matches!(
+            decode(&encode("h1", &big)),
+            Err(ClusterError::BadValue { .. })
+        ));
         // A host id that is not a subject token is refused.
         let bytes = encode("h.1", &BusEvent::Bye);
         assert!(matches!(decode(&bytes), Err(ClusterError::Malformed(_))));

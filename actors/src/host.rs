@@ -299,22 +299,37 @@ impl Host {
             },
             store,
         );
+        // The Zone and the mixer each need the other's address: the Zone's
+        // is made first, the actor started once the mixer runs.
+        let zone_ctx = Context::<Zone>::new();
+        let zone_addr = zone_ctx.address();
+        // In a cluster the mixer puts its talkers' frames on the bus.
+        let bus = link.as_ref().map(|(_, zone_side)| zone_side.tx.clone());
+        // The mixer's own thread (actors/src/audio.rs says why).
+        let audio_arbiter = Arbiter::new();
+        let voice = cfg.voice;
+        let levels = zone_addr.clone().recipient();
+        let clock = MixerClock::start();
+        let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
+            let audio = Audio::new(voice, clock).with_levels(levels);
+            match bus {
+                Some(bus) => audio.with_bus(bus),
+                None => audio,
+            }
+        });
+        let zone = zone.with_audio(audio.clone());
         let (zone, link) = match link {
             Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
             None => (zone, None),
         };
-        let zone = zone.start();
+        let zone = zone_ctx.run(zone);
         if let Some(link) = link {
-            link.start(zone.clone().recipient(), zone.clone().recipient());
+            link.start(
+                zone.clone().recipient(),
+                zone.clone().recipient(),
+                audio.clone().recipient(),
+            );
         }
-        // The mixer's own thread (actors/src/audio.rs says why).
-        let audio_arbiter = Arbiter::new();
-        let voice = cfg.voice;
-        let levels = zone.clone().recipient();
-        let clock = MixerClock::start();
-        let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
-            Audio::new(voice, clock).with_levels(levels)
-        });
         let writers = Arc::new(());
         let session_threads: Vec<Arbiter> = if cfg.session_threads > 1 {
             (0..cfg.session_threads).map(|_| Arbiter::new()).collect()
@@ -577,6 +592,13 @@ pub struct VoiceCounters {
     pub overruns: u64,
     pub frames_in: u64,
     pub frames_out: u64,
+    /// In a cluster: this host's talkers' frames put on the bus (once each,
+    /// whatever the number of hosts and listeners), and other hosts'
+    /// frames taken off it.
+    #[serde(default)]
+    pub bus_frames_out: u64,
+    #[serde(default)]
+    pub bus_frames_in: u64,
     /// Server-added latency over the latest 3000 packets, microseconds.
     pub latency_p50_us: u64,
     pub latency_p99_us: u64,
@@ -598,6 +620,8 @@ impl HostStats {
                 overruns: a.overruns,
                 frames_in: a.frames_in,
                 frames_out: a.frames_out,
+                bus_frames_out: a.bus_frames_out,
+                bus_frames_in: a.bus_frames_in,
                 latency_p50_us: a.latency_p50_us,
                 latency_p99_us: a.latency_p99_us,
             },

@@ -261,6 +261,9 @@ pub struct Zone {
     speaking: (Vec<net::Speaking>, f64),
     /// The other hosts serving this zone, when it is served by a cluster.
     cluster: Option<ZoneLink>,
+    /// The mixer, told of the other hosts' members (where they stand, when
+    /// they go) so that this host's listeners hear them placed.
+    audio: Option<Addr<crate::audio::Audio>>,
 }
 
 impl Zone {
@@ -285,7 +288,20 @@ impl Zone {
             t0: Instant::now(),
             default_body: Arc::new(world::hanim::default_avatar().body),
             cluster: None,
+            audio: None,
         }
+    }
+
+    /// Tells `audio` of remote members (a single host's sessions tell it
+    /// of their own).
+    #[must_use]
+    pub fn with_audio(mut self, audio: Addr<crate::audio::Audio>) -> Self {
+        self.audio = Some(audio);
+        self
+    }
+
+    fn remote(&self, id: AvatarId) -> bool {
+        self.roster.contains(id) && !self.roster.is_here(id)
     }
 
     /// Serves the zone together with the other hosts of a cluster.
@@ -358,6 +374,15 @@ impl Zone {
                     Link::Elsewhere,
                 );
                 tracing::info!(id = m.id, name = %m.name, "remote member joined");
+                if let (Some(audio), Some(host)) = (
+                    &self.audio,
+                    self.cluster.as_ref().and_then(|c| c.peers.owner(m.id)),
+                ) {
+                    audio.do_send(crate::audio::RemoteTalker {
+                        id: m.id,
+                        host: host.to_string(),
+                    });
+                }
                 self.broadcast_except(m.id, ServerMsg::MemberJoined(member));
                 if let Some(state) = m.state {
                     self.take_state(m.id, state);
@@ -387,6 +412,12 @@ impl Zone {
             .entry(id)
             .or_insert_with(|| Drone::new(Model::Ours))
             .receive(state, now);
+        // A local member's session tells the mixer itself.
+        if let Some(audio) = &self.audio
+            && self.remote(id)
+        {
+            audio.do_send(crate::audio::Pose { id, state });
+        }
         self.relay_state(id, state, now);
         true
     }
@@ -422,6 +453,12 @@ impl Zone {
                 }
                 Some(_) => {}
             }
+        }
+        if let Some(audio) = &self.audio
+            && self.remote(id)
+        {
+            // A remote talker has no connection here: any number does.
+            audio.do_send(crate::audio::Forget { id, conn: 0 });
         }
         self.drones.remove(&id);
         self.animator.remove(id);

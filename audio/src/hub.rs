@@ -6,6 +6,10 @@
 //! tick's time, mixes per listener and encodes; a listener who hears nobody
 //! is skipped, costing no encode and getting no bytes.
 //!
+//! A member of another host of a cluster joins as a talker only
+//! ([`Hub::join_talker`]): placed and heard like anyone, never mixed for
+//! (its own host mixes for it).
+//!
 //! Poses: each member has a drone (`world::reckon::Drone`, the same
 //! predictor and glide the zone's drones use), evaluated at the tick's
 //! time; the head sits at eye height above the drone's root, the mouth a
@@ -87,6 +91,8 @@ struct Member {
     talk: Option<(JitterBuffer, Decoder)>,
     pcm: Vec<f32>,
     talking: bool,
+    /// Mixed for (a member of this host), or only heard (of another).
+    listens: bool,
     mix: ListenerMix,
     encoder: Option<Encoder>,
     seq: Seq,
@@ -148,6 +154,16 @@ impl Hub {
 
     /// A member joined: it listens from now on.
     pub fn join(&mut self, id: Id) {
+        self.add(id, true);
+    }
+
+    /// A member whose listening is done elsewhere (a member of another
+    /// host): it is heard where its pose places it, and never mixed for.
+    pub fn join_talker(&mut self, id: Id) {
+        self.add(id, false);
+    }
+
+    fn add(&mut self, id: Id, listens: bool) {
         let frame = self.mixer.config().frame;
         let mix = ListenerMix::new(self.mixer.config());
         self.members.entry(id).or_insert(Member {
@@ -155,6 +171,7 @@ impl Hub {
             talk: None,
             pcm: vec![0.0; frame],
             talking: false,
+            listens,
             mix,
             encoder: None,
             seq: 0,
@@ -255,6 +272,7 @@ impl Hub {
         let mut work: Vec<(Id, HeadPose, &mut Member)> = self
             .members
             .iter_mut()
+            .filter(|(_, m)| m.listens)
             .filter_map(|(id, m)| poses.get(id).map(|(head, _)| (*id, *head, m)))
             .collect();
         let chunk = work.len().div_ceil(self.threads).max(1);
@@ -347,6 +365,39 @@ mod tests {
             pos_world: Vec3::new(x, 0.0, 0.0),
             ..AvatarState::default()
         }
+    }
+
+    #[test]
+    fn a_talker_only_member_is_heard_and_never_mixed_for() {
+        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        hub.join(1);
+        hub.join_talker(2);
+        hub.join_talker(3);
+        hub.pose(1, at(0.0), 0);
+        hub.pose(2, at(2.0), 0);
+        hub.pose(3, at(-2.0), 0);
+        let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+        let mut src = crate::Source::open(&crate::SourceSpec::Sine(440.0)).unwrap();
+        let mut pcm = vec![0.0; 960];
+        let mut got: BTreeMap<Id, usize> = BTreeMap::new();
+        let mut encodes = 0;
+        for t in 0..20u64 {
+            src.fill(&mut pcm);
+            let p = enc.encode(&pcm).unwrap();
+            assert!(
+                hub.push(2, t as u16, t * 20_000, t * 20_000, p.clone())
+                    .unwrap()
+            );
+            assert!(hub.push(3, t as u16, t * 20_000, t * 20_000, p).unwrap());
+            encodes += hub
+                .tick(t * 20_000, |id, _| *got.entry(id).or_default() += 1)
+                .encodes;
+        }
+        // Only the listener of this hub gets mixes (the two talkers hear
+        // each other on their own host), and only its mix is encoded.
+        assert_eq!(got.keys().copied().collect::<Vec<_>>(), [1]);
+        assert!(got[&1] >= 15, "{got:?}");
+        assert_eq!(encodes, got[&1]);
     }
 
     #[test]

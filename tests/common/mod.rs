@@ -7,6 +7,7 @@
 pub mod cdp;
 pub mod nats;
 pub mod process;
+pub mod spectral;
 
 use std::time::Duration;
 
