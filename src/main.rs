@@ -53,6 +53,11 @@ enum Cmd {
 struct LoadArgs {
     /// The host's WebSocket URL (`ws://HOST:PORT/ws`).
     url: String,
+    /// Another host of the same cluster zone (repeatable): participants
+    /// are spread over URL and these in turn, and the hosts' figures
+    /// summed (docs/cluster.md, "Load").
+    #[arg(long, value_name = "ws://HOST:PORT/ws")]
+    also: Vec<String>,
     /// Simulated participants.
     #[arg(long, default_value_t = 200)]
     clients: usize,
@@ -901,6 +906,7 @@ async fn present(acts: actors::acts::Acts) {
 async fn load(a: LoadArgs) -> Result<()> {
     let cfg = actors::load::LoadConfig {
         url: a.url,
+        also: a.also,
         floor: a.floor,
         floor_pid: a.floor_pid,
         clients: a.clients,

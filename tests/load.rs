@@ -57,6 +57,35 @@ async fn a_small_load_run_measures_everything_without_errors() {
 }
 
 #[actix_rt::test]
+async fn participants_are_spread_over_every_host_given_and_their_figures_summed() {
+    let (a, b) = (host().await, host().await);
+    let cfg = LoadConfig {
+        url: a.ws_url(),
+        also: vec![b.ws_url()],
+        clients: 6,
+        talkers: 0,
+        actors: 0,
+        duration: Duration::from_secs(2),
+        warmup: Duration::from_millis(300),
+        spacing_m: 1.0,
+        ..LoadConfig::default()
+    };
+    let report = run(&cfg).await.expect("the run");
+    let r = &report.host;
+    assert_eq!((r.joined, r.error_count), (6, 0), "{:?}", r.errors);
+    // Three joined each (the hosts are not a cluster: each sees its own).
+    for h in [&a, &b] {
+        assert_eq!(h.stats().await.unwrap().joins, 3);
+    }
+    assert_eq!(r.per_host.len(), 2, "{r:?}");
+    let sum: f64 = r.per_host.iter().map(|p| p.rss_mib).sum();
+    let total = r.server_process.as_ref().expect("the summed figures");
+    assert!((total.rss_mib - sum).abs() < 1e-6, "{total:?} {:?}", r.per_host);
+    assert!(r.url.contains(&a.ws_url()) && r.url.contains(&b.ws_url()), "{}", r.url);
+    println!("{}", report.summary());
+}
+
+#[actix_rt::test]
 async fn the_hosts_stats_endpoint_answers() {
     let host = host().await;
     let c = client(&host, "ada").await;

@@ -43,6 +43,10 @@ use walk::Wanderer;
 pub struct LoadConfig {
     /// The host's WebSocket URL.
     pub url: String,
+    /// More hosts serving the same zone (a cluster, docs/cluster.md):
+    /// participant `i` joins the `i`-th of `url` and these, in turn, and
+    /// the hosts' figures are summed.
+    pub also: Vec<String>,
     /// The floor's (a bare relay), to run the same walkers against after
     /// the host.
     pub floor: Option<String>,
@@ -80,6 +84,7 @@ impl Default for LoadConfig {
     fn default() -> Self {
         Self {
             url: "ws://127.0.0.1:7878/ws".into(),
+            also: Vec::new(),
             floor: None,
             floor_pid: None,
             clients: 200,
@@ -195,12 +200,15 @@ pub async fn run(cfg: &LoadConfig) -> Result<LoadReport, LoadError> {
             "--rate and --spacing must be positive".into(),
         ));
     }
-    let url = crate::client::mend_url(&cfg.url)?;
-    let host = run_one(cfg, &url, Server::Host).await?;
+    let mut urls = vec![crate::client::mend_url(&cfg.url)?];
+    for u in &cfg.also {
+        urls.push(crate::client::mend_url(u)?);
+    }
+    let host = run_one(cfg, &urls, Server::Host).await?;
     let floor = match &cfg.floor {
         Some(f) => {
             let f = crate::client::mend_url(f)?;
-            Some(run_one(cfg, &f, Server::Floor).await?)
+            Some(run_one(cfg, &[f], Server::Floor).await?)
         }
         None => None,
     };
@@ -216,7 +224,13 @@ pub async fn run(cfg: &LoadConfig) -> Result<LoadReport, LoadError> {
     })
 }
 
-async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunReport, LoadError> {
+/// One run against `urls` (participants spread over them in turn).
+async fn run_one(
+    cfg: &LoadConfig,
+    urls: &[String],
+    server: Server,
+) -> Result<RunReport, LoadError> {
+    let url = urls.join(" ");
     let shared = Arc::new(Shared::new());
     let gate = Arc::new(Semaphore::new(cfg.join_concurrency.max(1)));
     let (stop_tx, stop_rx) = watch::channel(false);
@@ -241,7 +255,7 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
             i,
             role,
             server,
-            url: url.to_string(),
+            url: urls[i % urls.len()].clone(),
             token: cfg.token.clone(),
             seed: cfg.seed,
             press_every: cfg.press_every,
@@ -289,13 +303,13 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
         "all in; warming up"
     );
     tokio::time::sleep(cfg.warmup).await;
-    let before = probe(cfg, url, server).await;
+    let before = probe(cfg, urls, server).await;
     let t0 = Instant::now();
     shared.measuring.store(true, Ordering::Relaxed);
     tokio::time::sleep(cfg.duration).await;
     shared.measuring.store(false, Ordering::Relaxed);
     let window_s = t0.elapsed().as_secs_f64();
-    let after = probe(cfg, url, server).await;
+    let after = probe(cfg, urls, server).await;
     let _ = stop_tx.send(true);
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_secs(5), t).await;
@@ -308,6 +322,16 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
         frames_received: load(&shared.voice_received),
         ..VoiceFigures::default()
     };
+    let per_host: Vec<ProcessFigures> = match (&before, &after) {
+        (Some(b), Some(a)) if a.each.len() > 1 => b
+            .each
+            .iter()
+            .zip(&a.each)
+            .filter_map(|(b, a)| process_figures(b, a, window_s))
+            .collect(),
+        _ => Vec::new(),
+    };
+    let (before, after) = (before.map(|p| p.total), after.map(|p| p.total));
     let mut server_process = None;
     if let (Some(b), Some(a)) = (&before, &after) {
         voice.mixer_ticks = a.voice.ticks.saturating_sub(b.voice.ticks);
@@ -320,14 +344,7 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
         if server == Server::Host && talkers > 0 {
             voice.server_added_p99_ms = Some(a.voice.latency_p99_us as f64 / 1000.0);
         }
-        if let (Some(ub), Some(ua)) = (b.usage, a.usage) {
-            server_process = Some(ProcessFigures {
-                pid: a.pid,
-                cpu_percent: 100.0 * (ua.cpu_s - ub.cpu_s) / window_s,
-                rss_mib: ua.rss_bytes as f64 / (1 << 20) as f64,
-                peak_rss_mib: ua.peak_rss_bytes as f64 / (1 << 20) as f64,
-            });
-        }
+        server_process = process_figures(b, a, window_s);
     }
     let errors = shared
         .errors
@@ -363,29 +380,90 @@ async fn run_one(cfg: &LoadConfig, url: &str, server: Server) -> Result<RunRepor
         error_count: errors.values().sum(),
         errors,
         server_process,
+        per_host,
     })
 }
 
-/// The server's counters now: the host's `/stats`, or the floor's process
-/// read from `/proc` (it has no counters). `None`, with a warning, when
-/// they cannot be read.
-async fn probe(cfg: &LoadConfig, url: &str, server: Server) -> Option<crate::HostStats> {
+/// A process's CPU over the window and its memory at the end.
+fn process_figures(
+    b: &crate::HostStats,
+    a: &crate::HostStats,
+    window_s: f64,
+) -> Option<ProcessFigures> {
+    let (ub, ua) = (b.usage?, a.usage?);
+    Some(ProcessFigures {
+        pid: a.pid,
+        cpu_percent: 100.0 * (ua.cpu_s - ub.cpu_s) / window_s,
+        rss_mib: ua.rss_bytes as f64 / (1 << 20) as f64,
+        peak_rss_mib: ua.peak_rss_bytes as f64 / (1 << 20) as f64,
+    })
+}
+
+/// The servers' counters at one moment: each host's, and their sum (CPU
+/// time, memory, mixer ticks and overruns added; the worst latency).
+struct Probe {
+    each: Vec<crate::HostStats>,
+    total: crate::HostStats,
+}
+
+fn sum_stats(each: &[crate::HostStats]) -> crate::HostStats {
+    let mut total = each.first().cloned().unwrap_or_default();
+    for s in each.iter().skip(1) {
+        total.usage = match (total.usage, s.usage) {
+            (Some(t), Some(u)) => Some(crate::procstat::Usage {
+                cpu_s: t.cpu_s + u.cpu_s,
+                rss_bytes: t.rss_bytes + u.rss_bytes,
+                peak_rss_bytes: t.peak_rss_bytes + u.peak_rss_bytes,
+            }),
+            _ => None,
+        };
+        total.states_relayed += s.states_relayed;
+        let (t, v) = (&mut total.voice, &s.voice);
+        t.ticks += v.ticks;
+        t.overruns += v.overruns;
+        t.frames_in += v.frames_in;
+        t.frames_out += v.frames_out;
+        t.bus_frames_in += v.bus_frames_in;
+        t.bus_frames_out += v.bus_frames_out;
+        t.latency_p50_us = t.latency_p50_us.max(v.latency_p50_us);
+        t.latency_p99_us = t.latency_p99_us.max(v.latency_p99_us);
+    }
+    total
+}
+
+/// The servers' counters now: each host's `/stats`, or the floor's
+/// process read from `/proc` (it has no counters). `None`, with a warning,
+/// when they cannot be read.
+async fn probe(cfg: &LoadConfig, urls: &[String], server: Server) -> Option<Probe> {
     match server {
-        Server::Host => match host_stats(url).await {
-            Ok(s) => Some(s),
-            Err(e) => {
-                tracing::warn!(error = %e, "cannot read the host's /stats; no CPU, memory or mixer figures");
-                None
+        Server::Host => {
+            let mut each = Vec::with_capacity(urls.len());
+            for url in urls {
+                match host_stats(url).await {
+                    Ok(s) => each.push(s),
+                    Err(e) => {
+                        tracing::warn!(%url, error = %e, "cannot read the host's /stats; no CPU, memory or mixer figures");
+                        return None;
+                    }
+                }
             }
-        },
+            let total = sum_stats(&each);
+            Some(Probe { each, total })
+        }
         Server::Floor => {
             let pid = cfg.floor_pid?;
             match crate::procstat::usage(pid) {
-                Ok(u) => Some(crate::HostStats {
-                    pid,
-                    usage: Some(u),
-                    ..crate::HostStats::default()
-                }),
+                Ok(u) => {
+                    let total = crate::HostStats {
+                        pid,
+                        usage: Some(u),
+                        ..crate::HostStats::default()
+                    };
+                    Some(Probe {
+                        each: vec![total.clone()],
+                        total,
+                    })
+                }
                 Err(e) => {
                     tracing::warn!(error = %e, "cannot read the floor's process");
                     None
@@ -768,5 +846,41 @@ fn binary(msg: &ClientMsg) -> Result<Vec<u8>, String> {
         Ok(net::OwnedFrame::Binary(b)) => Ok(b),
         Ok(net::OwnedFrame::Text(_)) => Err("the binary encoding gave a text frame".into()),
         Err(e) => Err(format!("cannot encode: {e}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats(cpu_s: f64, rss: u64, ticks: u64, p99: u64) -> crate::HostStats {
+        let mut s = crate::HostStats {
+            usage: Some(crate::procstat::Usage {
+                cpu_s,
+                rss_bytes: rss,
+                peak_rss_bytes: 2 * rss,
+            }),
+            states_relayed: 10,
+            ..crate::HostStats::default()
+        };
+        s.voice.ticks = ticks;
+        s.voice.overruns = 1;
+        s.voice.latency_p99_us = p99;
+        s
+    }
+
+    #[test]
+    fn several_hosts_figures_add_up_and_keep_the_worst_latency() {
+        let total = sum_stats(&[stats(1.0, 100, 50, 900), stats(2.5, 40, 50, 1500)]);
+        let u = total.usage.unwrap();
+        assert!((u.cpu_s - 3.5).abs() < 1e-9);
+        assert_eq!((u.rss_bytes, u.peak_rss_bytes), (140, 280));
+        assert_eq!(total.states_relayed, 20);
+        assert_eq!((total.voice.ticks, total.voice.overruns), (100, 2));
+        assert_eq!(total.voice.latency_p99_us, 1500);
+        // A host whose process cannot be read leaves the sum unknown.
+        let mut blind = stats(1.0, 1, 1, 1);
+        blind.usage = None;
+        assert!(sum_stats(&[stats(1.0, 1, 1, 1), blind]).usage.is_none());
     }
 }

@@ -124,8 +124,12 @@ pub struct RunReport {
     /// Every error, by kind, with how often it happened.
     pub errors: BTreeMap<String, u64>,
     pub error_count: u64,
-    /// The server process over the window, when it could be read.
+    /// The server process over the window, when it could be read (with
+    /// several hosts: their sum, pid the first's).
     pub server_process: Option<ProcessFigures>,
+    /// With several hosts: each one's process.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_host: Vec<ProcessFigures>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -235,6 +239,16 @@ fn run_summary(r: &RunReport) -> String {
             "  {} process {}: {:.0}% CPU, {:.0} MiB resident (peak {:.0} MiB)\n",
             r.server, p.pid, p.cpu_percent, p.rss_mib, p.peak_rss_mib
         );
+    }
+    if !r.per_host.is_empty() {
+        s += &format!("  {} hosts, summed above; each:", r.per_host.len());
+        for p in &r.per_host {
+            s += &format!(
+                " {}: {:.0}% CPU, {:.0} MiB;",
+                p.pid, p.cpu_percent, p.rss_mib
+            );
+        }
+        s += "\n";
     }
     s += &format!("  errors: {}\n", r.error_count);
     for (what, n) in &r.errors {
