@@ -80,8 +80,16 @@ async fn participants_are_spread_over_every_host_given_and_their_figures_summed(
     assert_eq!(r.per_host.len(), 2, "{r:?}");
     let sum: f64 = r.per_host.iter().map(|p| p.rss_mib).sum();
     let total = r.server_process.as_ref().expect("the summed figures");
-    assert!((total.rss_mib - sum).abs() < 1e-6, "{total:?} {:?}", r.per_host);
-    assert!(r.url.contains(&a.ws_url()) && r.url.contains(&b.ws_url()), "{}", r.url);
+    assert!(
+        (total.rss_mib - sum).abs() < 1e-6,
+        "{total:?} {:?}",
+        r.per_host
+    );
+    assert!(
+        r.url.contains(&a.ws_url()) && r.url.contains(&b.ws_url()),
+        "{}",
+        r.url
+    );
     println!("{}", report.summary());
 }
 
