@@ -4,9 +4,14 @@
 //! eight mono decodes and one stereo encode per listener (issue 5). The
 //! goal: a tick within 1.3 × its codec floor.
 //!
-//! `cargo bench -p audio --bench mixer`; the ratio is the `tick` median over
-//! the `codec_floor` median of the same N (criterion prints both; the
-//! numbers in the closing note of issue 5 come from here).
+//! `cargo bench -p audio --bench mixer`: criterion's figures for each part,
+//! then a summary table measured in one interleaved run (a tick on one
+//! thread, a tick on two, the codec floor, in turn, so that a busy machine
+//! slows all three alike): the medians, the ratio of each tick to its
+//! floor, and whether the tick fits a 20 ms frame; then the cost of one
+//! stereo mix encode at each encoder complexity. `cargo bench -p audio
+//! --bench mixer -- summary` prints only the summary (criterion's filter
+//! matches none of its own benchmarks).
 
 use std::hint::black_box;
 
@@ -15,7 +20,7 @@ use audio::hub::Hub;
 use audio::hub::head_and_mouth;
 use audio::jitter::JitterConfig;
 use audio::mixer::{Listener, ListenerMix, MixConfig, Mixer, Talker};
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, criterion_group};
 use glam::Vec3;
 use world::AvatarState;
 
@@ -139,6 +144,18 @@ fn real_mixes(n: u64, packets: &[Vec<Vec<u8>>]) -> (Mixes, Packets) {
     (mixes, used)
 }
 
+/// One tick of frame `t` (then the next), checking it decoded every
+/// talker and encoded for every listener.
+fn tick_once(hub: &mut Hub, packets: &[Vec<Vec<u8>>], t: &mut u64, n: u64) {
+    push_all(hub, packets, *t);
+    let s = hub.tick(*t * 20_000, |_, f| {
+        black_box(f);
+    });
+    *t += 1;
+    assert_eq!(s.decodes as u64, TALKERS);
+    assert_eq!(s.encodes as u64, n);
+}
+
 fn push_all(hub: &mut Hub, packets: &[Vec<Vec<u8>>], t: u64) {
     for (i, p) in packets.iter().enumerate() {
         let pkt = p[t as usize % FRAMES].clone();
@@ -156,40 +173,14 @@ fn bench(c: &mut Criterion) {
         for &th in threads {
             let (mut hub, mut t) = hub(n, th, &packets);
             g.bench_with_input(BenchmarkId::new(format!("tick_{th}thr"), n), &n, |b, _| {
-                b.iter(|| {
-                    push_all(&mut hub, &packets, t);
-                    let s = hub.tick(t * 20_000, |_, f| {
-                        black_box(f);
-                    });
-                    t += 1;
-                    assert_eq!(s.decodes as u64, TALKERS);
-                    assert_eq!(s.encodes as u64, n);
-                })
+                b.iter(|| tick_once(&mut hub, &packets, &mut t, n))
             });
         }
         // The floor: the same 8 decodes and the N stereo encodes of the
         // very mixes the tick makes (captured beforehand), on one thread.
-        let (mixes, decode_packets) = real_mixes(n, &packets);
-        let mut decoders: Vec<Decoder> = (0..TALKERS)
-            .map(|_| Decoder::new(Channels::Mono, FrameMs::Twenty).unwrap())
-            .collect();
-        let mut encoders: Vec<Encoder> = (0..n)
-            .map(|_| Encoder::new(EncoderConfig::mix_down()).unwrap())
-            .collect();
-        let mut mono = vec![0.0; 960];
-        let mut out = Vec::with_capacity(1275);
-        let mut f = 0usize;
+        let mut floor = Floor::new(n, &packets, EncoderConfig::mix_down());
         g.bench_with_input(BenchmarkId::new("codec_floor", n), &n, |b, _| {
-            b.iter(|| {
-                for (d, p) in decoders.iter_mut().zip(&decode_packets) {
-                    d.decode(&p[f % MIX_FRAMES], &mut mono).unwrap();
-                }
-                for (e, m) in encoders.iter_mut().zip(&mixes) {
-                    e.encode_into(&m[f % MIX_FRAMES], &mut out).unwrap();
-                    black_box(&out);
-                }
-                f += 1;
-            })
+            b.iter(|| floor.decode_and_encode())
         });
         // The panner and mixer alone (no codec), for the split.
         let (mixer_talk, listeners) = mixer_setup(n, &packets);
@@ -219,5 +210,129 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
+/// Median of `v`, microseconds.
+fn median_us(v: &mut [f64]) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    v[v.len() / 2] * 1e6
+}
+
+/// The codec floor of one tick: the talkers' decodes and one stereo encode
+/// of every listener's real mix.
+struct Floor {
+    mixes: Mixes,
+    packets: Packets,
+    decoders: Vec<Decoder>,
+    encoders: Vec<Encoder>,
+    mono: Vec<f32>,
+    out: Vec<u8>,
+    f: usize,
+}
+
+impl Floor {
+    fn new(n: u64, packets: &[Vec<Vec<u8>>], cfg: EncoderConfig) -> Self {
+        let (mixes, packets) = real_mixes(n, packets);
+        Self {
+            mixes,
+            packets,
+            decoders: (0..TALKERS)
+                .map(|_| Decoder::new(Channels::Mono, FrameMs::Twenty).unwrap())
+                .collect(),
+            encoders: (0..n).map(|_| Encoder::new(cfg).unwrap()).collect(),
+            mono: vec![0.0; 960],
+            out: Vec::with_capacity(1275),
+            f: 0,
+        }
+    }
+
+    fn decode_and_encode(&mut self) {
+        let f = self.f % MIX_FRAMES;
+        for (d, p) in self.decoders.iter_mut().zip(&self.packets) {
+            d.decode(&p[f], &mut self.mono).unwrap();
+        }
+        for (e, m) in self.encoders.iter_mut().zip(&self.mixes) {
+            e.encode_into(&m[f], &mut self.out).unwrap();
+            black_box(&self.out);
+        }
+        self.f += 1;
+    }
+
+    /// Seconds per stereo encode, over every listener's mixes.
+    fn encode_only(&mut self) -> f64 {
+        let f = self.f % MIX_FRAMES;
+        let t = std::time::Instant::now();
+        for (e, m) in self.encoders.iter_mut().zip(&self.mixes) {
+            e.encode_into(&m[f], &mut self.out).unwrap();
+            black_box(&self.out);
+        }
+        self.f += 1;
+        t.elapsed().as_secs_f64() / self.encoders.len() as f64
+    }
+}
+
+/// The summary: medians from one interleaved run.
+fn summary() {
+    const ROUNDS: usize = 40;
+    let packets = talker_packets();
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    println!(
+        "\nmixer summary: one tick (8 of N talking, all listening; encoder complexity {}) against its codec floor (8 mono decodes + N stereo encodes), medians of {ROUNDS} interleaved rounds, {cores} cores",
+        EncoderConfig::mix_down().complexity
+    );
+    println!(
+        "{:>5} {:>12} {:>12} {:>12} {:>8} {:>8} {:>14}",
+        "N", "tick 1 thr", "tick 2 thr", "codec floor", "1 thr ×", "2 thr ×", "fits 20 ms"
+    );
+    for n in [10u64, 50, 100, 200] {
+        let (mut one, mut t1) = hub(n, 1, &packets);
+        let (mut two, mut t2) = hub(n, 2, &packets);
+        let mut floor = Floor::new(n, &packets, EncoderConfig::mix_down());
+        let (mut a, mut b, mut c) = (vec![], vec![], vec![]);
+        for _ in 0..ROUNDS {
+            let time = |f: &mut dyn FnMut()| {
+                let t = std::time::Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            };
+            a.push(time(&mut || tick_once(&mut one, &packets, &mut t1, n)));
+            b.push(time(&mut || tick_once(&mut two, &packets, &mut t2, n)));
+            c.push(time(&mut || floor.decode_and_encode()));
+        }
+        let (a, b, c) = (median_us(&mut a), median_us(&mut b), median_us(&mut c));
+        let fits = match (a <= 20_000.0, b <= 20_000.0) {
+            (true, _) => "on 1 thread",
+            (false, true) => "on 2 threads",
+            (false, false) => "no",
+        };
+        println!(
+            "{n:>5} {:>9.2} ms {:>9.2} ms {:>9.2} ms {:>8.2} {:>8.2} {fits:>14}",
+            a / 1e3,
+            b / 1e3,
+            c / 1e3,
+            a / c,
+            b / c,
+        );
+    }
+    println!(
+        "\none stereo mix encode (64 kb/s, 100 listeners' real mixes), median of {ROUNDS} rounds, by complexity:"
+    );
+    for complexity in [0u8, 1, 2, 3, 4, 5, 6, 8, 10] {
+        let cfg = EncoderConfig {
+            complexity,
+            ..EncoderConfig::mix_down()
+        };
+        let mut floor = Floor::new(100, &packets, cfg);
+        let mut v: Vec<f64> = (0..ROUNDS).map(|_| floor.encode_only()).collect();
+        println!(
+            "  complexity {complexity:>2}: {:>6.1} µs",
+            median_us(&mut v)
+        );
+    }
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    summary();
+}

@@ -1,0 +1,80 @@
+//! The mixer's speed goals of issue 5, as tests that run the documented
+//! measurements (`cargo bench -p audio --bench mixer -- summary` and
+//! `cargo bench -p audio --bench latency`) and read what they print. They
+//! build the benches in release and take minutes, and are not met on the
+//! shared 2-core machine they were measured on (figures in the issue's
+//! closing note), so they are ignored; run them on a quiet machine with
+//! `cargo test --test voice_goals -- --ignored --test-threads 1`.
+
+use std::process::Command;
+
+/// What `cargo bench -p audio --bench NAME -- ARGS` prints.
+fn bench(name: &str, args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO"))
+        .args(["bench", "-p", "audio", "--bench", name, "--"])
+        .args(args)
+        .output()
+        .expect("cargo runs");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
+/// The mixer summary's row for `n` members: (tick on 1 thread, tick on 2
+/// threads, codec floor), milliseconds.
+fn mixer_row(summary: &str, n: u32) -> (f64, f64, f64) {
+    summary
+        .lines()
+        .find_map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            (w.len() >= 9 && w[0] == n.to_string() && w[2] == "ms").then(|| {
+                let ms = |i: usize| w[i].parse::<f64>().expect("a figure");
+                (ms(1), ms(3), ms(5))
+            })
+        })
+        .unwrap_or_else(|| panic!("no row for {n} in\n{summary}"))
+}
+
+#[test]
+#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; 1.37-1.59 x measured on the shared machine"]
+fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
+    let s = bench("mixer", &["summary"]);
+    for n in [10, 50, 100, 200] {
+        let (one, _, floor) = mixer_row(&s, n);
+        assert!(
+            one <= 1.3 * floor,
+            "{n}: tick {one} ms, floor {floor} ms\n{s}"
+        );
+    }
+}
+
+#[test]
+#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core, 200 on two; not met on the shared machine"]
+fn goal_100_members_fit_a_tick_on_one_core_and_200_on_two() {
+    let s = bench("mixer", &["summary"]);
+    let (one, _, _) = mixer_row(&s, 100);
+    let (_, two, _) = mixer_row(&s, 200);
+    assert!(one <= 20.0, "100 members: {one} ms on one thread\n{s}");
+    assert!(two <= 20.0, "200 members: {two} ms on two threads\n{s}");
+}
+
+#[test]
+#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met on the shared machine"]
+fn goal_server_added_latency_p99_under_25_ms_with_100_members() {
+    let s = bench("latency", &["100"]);
+    let line = s
+        .lines()
+        .find(|l| l.starts_with("100 members") && l.contains("timed to the mixer"))
+        .unwrap_or_else(|| panic!("no figure in\n{s}"));
+    let p99: f64 = line
+        .split("p99 ")
+        .nth(1)
+        .and_then(|t| t.split(" ms").next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no p99 in {line}"));
+    assert!(p99 < 25.0, "{line}");
+}
