@@ -147,8 +147,10 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
     let Some(rows) = clip_table() else { return };
     assert!(rows.len() >= 4, "expected the four walking clips");
     for (name, ours, best) in &rows {
+        // `ours` falls back on the plain circle whenever no other forecast
+        // would have held longer.
         assert!(
-            ours.updates_per_s <= 1.25 * best.updates_per_s,
+            ours.updates_per_s <= best.updates_per_s,
             "{name}: {ours:#?}\n{best:#?}"
         );
     }
@@ -158,8 +160,10 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// bytes of the best DIS model, on average over the clips, within the
 /// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
 /// locomotion error within twice the threshold. Not met yet: on these clips
-/// `ours` sends 0.54–1.14 × the best DIS model's updates (0.92 on average), and CMU 02_01 under
-/// the bad link has a locomotion p95 of 0.11 m (see the issue's notes). Run
+/// `ours` sends 0.64–0.97 × the best DIS model's updates (0.86 on average,
+/// 0.90 of the bytes) and is within both thresholds on none of them; even a
+/// perfect choice among its forecasts would leave 131_01, 102_01 and Bandai
+/// at about 0.75–0.8 (docs/reckoning.md, "What worked, what did not"). Run
 /// with `--ignored --nocapture` for the table.
 #[test]
 #[ignore = "issue 4's goal is not met yet; this prints the table and fails"]

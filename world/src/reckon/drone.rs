@@ -34,6 +34,13 @@ const BLEND_S_PER_M: f64 = 4.2;
 const EPS_S: f64 = 0.004;
 /// Longest glide, seconds.
 const MAX_BLEND_S: f64 = 1.5;
+/// Glide of a heading correction, seconds. Headings converge faster than
+/// positions: a correction is at most a few degrees (the threshold), and a
+/// walker's hips swing at about 100°/s with every stride, so a 3° correction
+/// over 0.1 s (at most 60°/s more for a moment) is well within what the body
+/// does anyway, while a 250 ms glide would keep most of the error for a
+/// quarter of a second after every update.
+pub const HEADING_BLEND_S: f64 = 0.1;
 /// How fast the clock estimate may change, seconds per second.
 const CLOCK_SLEW: f64 = 0.05;
 /// Updates over which the smallest delay is taken.
@@ -113,6 +120,7 @@ pub struct Drone {
     offset_yaw_rate: f32,
     blend_start: f64,
     blend_dur: f64,
+    heading_blend_dur: f64,
     pub blend_s: f64,
 }
 
@@ -138,6 +146,7 @@ impl Drone {
             offset_yaw_rate: 0.0,
             blend_start: 0.0,
             blend_dur: DEFAULT_BLEND_S,
+            heading_blend_dur: HEADING_BLEND_S,
             blend_s: DEFAULT_BLEND_S,
         }
     }
@@ -202,9 +211,12 @@ impl Drone {
                 // An update during a glide keeps the glide's schedule (else
                 // updates every frame would restart it forever and the drone
                 // would never converge), unless the new offset needs longer.
-                let left = self.blend_dur - (local_s - self.blend_start);
+                let elapsed = local_s - self.blend_start;
+                let left = self.blend_dur - elapsed;
                 let base = if left > 0.0 { left } else { self.blend_s };
                 self.blend_dur = base.max(by_size).min(MAX_BLEND_S);
+                let left = self.heading_blend_dur - elapsed;
+                self.heading_blend_dur = if left > 0.0 { left } else { HEADING_BLEND_S };
                 self.blend_start = local_s;
             }
             _ => {
@@ -262,12 +274,15 @@ impl Drone {
     pub fn pose(&self, local_s: f64) -> Option<(Vec3, f32)> {
         let (p, h) = self.predicted(local_s)?;
         let tau = (local_s - self.blend_start).max(0.0);
-        let u = (tau / self.blend_dur).min(1.0);
-        let w = ((1.0 - u) * (1.0 - u)) as f32;
+        let fade = |dur: f64| {
+            let u = (tau / dur).min(1.0);
+            ((1.0 - u) * (1.0 - u)) as f32
+        };
+        let (w, wh) = (fade(self.blend_dur), fade(self.heading_blend_dur));
         let tau = tau as f32;
         Some((
             p + (self.offset_pos + self.offset_vel * tau) * w,
-            h + (self.offset_heading + self.offset_yaw_rate * tau) * w,
+            h + (self.offset_heading + self.offset_yaw_rate * tau) * wh,
         ))
     }
 }
@@ -351,5 +366,24 @@ mod tests {
         assert_eq!(d.halt(61.0), None, "already at rest");
         // The sender's next update is newer and takes over.
         assert!(d.receive(walking(rest.time_us + 1_000_000, 3.0), 62.0));
+    }
+
+    #[test]
+    fn a_heading_correction_glides_in_a_tenth_of_a_second() {
+        let mut d = Drone::new(Model::Rpw);
+        d.receive(walking(0, 0.0), 0.0);
+        // At 1 s the sender faces 3° further left than predicted.
+        let mut s = walking(1_000_000, 1.0);
+        s.orientation = yaw_quat(3f32.to_radians());
+        d.receive(s, 1.0);
+        let deg = |t: f64| d.pose(t).unwrap().1.to_degrees();
+        // No snap: the drawn heading starts where it was...
+        assert!(deg(1.0).abs() < 1e-3, "{}", deg(1.0));
+        // ... moves towards the update without overshooting ...
+        let mid = deg(1.0 + HEADING_BLEND_S / 2.0);
+        assert!(mid > 1.5 && mid < 3.0, "{mid}");
+        // ... and is on it after the heading's glide, while the position
+        // (unchanged here) keeps its own, longer schedule.
+        assert!((deg(1.0 + HEADING_BLEND_S) - 3.0).abs() < 1e-3);
     }
 }

@@ -132,6 +132,21 @@ impl Estimator {
         (n >= 2).then(|| self.hist[n - 1].t - self.hist[n - 2].t)
     }
 
+    /// The samples of the last `window_s` seconds, newest first (headings
+    /// unwrapped).
+    pub fn recent(&self, window_s: f64) -> impl Iterator<Item = Sample> + '_ {
+        let last = self.hist.back().map_or(0.0, |r| r.t);
+        self.hist
+            .iter()
+            .rev()
+            .take_while(move |r| last - r.t <= window_s + 1e-9)
+            .map(|r| Sample {
+                t_s: r.t,
+                pos: r.pos.as_vec3(),
+                heading: r.heading as f32,
+            })
+    }
+
     /// Horizontal speed over the newest sample interval (for start/stop,
     /// which must be seen within one sample).
     #[must_use]

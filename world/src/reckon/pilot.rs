@@ -39,10 +39,12 @@ pub const TURN_RATE: f32 = 0.3;
 const FIRST_AFTER_SAMPLES: usize = 3;
 /// Window of the derivative fit the DIS models and the circle use, s.
 pub const DERIVATIVE_WINDOW_S: f64 = 0.2;
-/// A gait forecast that stays within these of the drones' current one over
-/// the next stride is not worth resending (radians, metres).
-const GAIT_YAW_TOLERANCE: f32 = 1.5 * std::f32::consts::PI / 180.0;
-const GAIT_POS_TOLERANCE: f32 = 0.02;
+/// How far back `ours` checks a candidate state against its samples, s.
+const BACKCAST_S: f64 = 1.0;
+/// The shorter derivative window `ours` also tries, s: it follows a
+/// curving path with less lag, at the price of more noise, and the pilot
+/// takes it only when it would have held longer.
+const QUICK_WINDOW_S: f64 = 0.1;
 
 /// Why an update was sent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -253,9 +255,12 @@ impl PilotReckoner {
         if !off || self.moving_changed_since(t_us) {
             return None;
         }
-        // The drones may lack the last gait too: send it again.
+        // The drones may lack the last gait, or hold one the pilot has since
+        // cleared: a repair says which stride they are to forecast, either
+        // one sent afresh or none.
         self.drone_gait = None;
-        let state = self.estimate(now, npos, nh);
+        let mut state = self.estimate(now, npos, nh);
+        state.gait_cleared = state.gait.is_none();
         Some(self.commit(state, Reason::Repair))
     }
 
@@ -365,43 +370,88 @@ impl PilotReckoner {
         if self.model != Model::Ours || !self.moving {
             return plain;
         }
-        let Some(fit) = self.est.gait() else {
-            return plain;
-        };
-        let (gait, send) = match self.drone_gait {
-            Some(old) if same_forecast(&old, &fit.gait, t_us) => (old, None),
-            _ => (fit.gait, Some(fit.gait)),
-        };
-        // The base is what is left of the sample once the sway the drones
-        // will add is taken off, so the prediction starts exactly on it.
-        let (yaw, off) = gait.at(t_us);
-        let base_heading = heading - yaw;
-        let (left, fwd) = frame(base_heading);
-        let base_pos = pos - left * off.x - Vec3::Y * off.y - fwd * off.z;
-        AvatarState {
-            pos_world: base_pos,
-            orientation: yaw_quat(base_heading),
-            velocity_world: fit.loco.vel,
-            acceleration_world: fit.loco.acc,
-            angular_velocity_world: Vec3::Y * fit.loco.yaw_rate,
-            curvature: curvature(fit.loco.vel, fit.loco.acc),
-            gait: send,
-            gait_cleared: false,
-            ..plain
+        // Ours: of the states the pilot could send now — the plain circle, a
+        // quicker circle, the circle on the stride trend plus the stride the
+        // drones already hold, or plus the stride just fitted — the one that
+        // would have predicted the recent past longest, run backwards from
+        // now as the drones will run it forwards (a stride that does not
+        // repeat fails this at once). Ties go to the smaller update.
+        let mut best = (self.backcast(&plain, None), plain);
+        if let Some(k) = self.est.kinematics(QUICK_WINDOW_S) {
+            // Its velocity over the floor and its turn rate only: the
+            // vertical velocity and the acceleration of so short a window
+            // are the stride's bob, which runs away with the drones when
+            // the next update is lost.
+            let quick = AvatarState {
+                velocity_world: Vec3::new(k.vel.x, plain.velocity_world.y, k.vel.z),
+                angular_velocity_world: Vec3::Y * k.yaw_rate,
+                ..plain
+            };
+            let held = self.backcast(&quick, None);
+            if held > best.0 + 1e-9 {
+                best = (held, quick);
+            }
         }
+        if let Some(fit) = self.est.gait() {
+            let mut consider = |gait: &Gait, send: Option<Gait>| {
+                let s = with_gait(&plain, &fit, gait, send, t_us, pos, heading);
+                let held = self.backcast(&s, Some(gait));
+                if held > best.0 + 1e-9 {
+                    best = (held, s);
+                }
+            };
+            if let Some(old) = self.drone_gait {
+                consider(&old, None);
+            }
+            consider(&fit.gait, Some(fit.gait));
+        }
+        best.1
+    }
+
+    /// How far back, seconds, the prediction from `state` (with `gait`, or
+    /// none) stays within the thresholds of the samples the pilot took.
+    fn backcast(&self, state: &AvatarState, gait: Option<&Gait>) -> f64 {
+        let now = us_to_s(state.time_us);
+        let mut held = 0.0;
+        for s in self.est.recent(BACKCAST_S) {
+            let (p, h) = predict(Model::Ours, state, gait, (s.t_s * 1e6).round() as u64);
+            if (p - s.pos).length() > self.policy.pos_threshold_m
+                || wrap_angle(h - s.heading).abs().to_degrees() > self.policy.deg_threshold
+            {
+                break;
+            }
+            held = now - s.t_s;
+        }
+        held
     }
 }
 
-/// True when two gaits forecast the same sway, within tolerance, over the
-/// next stride.
-fn same_forecast(a: &Gait, b: &Gait, t_us: u64) -> bool {
-    let stride_us = f64::from(b.period_s()) * 1e6;
-    (0..12).all(|k| {
-        let t = t_us + (stride_us * f64::from(k) / 12.0) as u64;
-        let (ya, oa) = a.at(t);
-        let (yb, ob) = b.at(t);
-        (ya - yb).abs() <= GAIT_YAW_TOLERANCE && (oa - ob).length() <= GAIT_POS_TOLERANCE
-    })
+/// A state that carries the stride `gait` (sent as `send`, or already held
+/// by the drones) on the locomotion of `fit`, based so that the prediction
+/// starts exactly on the sample.
+fn with_gait(
+    plain: &AvatarState,
+    fit: &super::estimate::GaitFit,
+    gait: &Gait,
+    send: Option<Gait>,
+    t_us: u64,
+    pos: Vec3,
+    heading: f32,
+) -> AvatarState {
+    let (yaw, off) = gait.at(t_us);
+    let base_heading = heading - yaw;
+    let (left, fwd) = frame(base_heading);
+    AvatarState {
+        pos_world: pos - left * off.x - Vec3::Y * off.y - fwd * off.z,
+        orientation: yaw_quat(base_heading),
+        velocity_world: fit.loco.vel,
+        acceleration_world: fit.loco.acc,
+        angular_velocity_world: Vec3::Y * fit.loco.yaw_rate,
+        curvature: curvature(fit.loco.vel, fit.loco.acc),
+        gait: send,
+        gait_cleared: false,
+        ..*plain
+    }
 }
 
 #[cfg(test)]
@@ -422,6 +472,64 @@ mod tests {
             }
             k += 1;
         }
+    }
+
+    /// A pilot fed the first `secs` of the synthetic swaying walk.
+    fn swaying(model: Model, secs: f64) -> PilotReckoner {
+        let walk = super::super::trajectory::Trajectory::synthetic("walk:1.3").unwrap();
+        let mut p = PilotReckoner::new(model, Policy::default());
+        for s in walk.samples.iter().take_while(|s| s.t_s <= secs) {
+            p.sample((s.t_s * 1e6).round() as u64, s.pos, s.heading);
+        }
+        p
+    }
+
+    #[test]
+    fn ours_sends_the_forecast_that_would_have_held_longest() {
+        let mut p = swaying(Model::Ours, 4.0);
+        // Two strides in, the drones forecast the sway...
+        let gait = p.drone_gait.expect("a stride forecast");
+        let sent = *p.last_sent().unwrap();
+        assert!(sent.gait.is_some() || !sent.gait_cleared);
+        // ... because the stride held longer over the past than the plain
+        // circle from the same sample would have.
+        let (t_us, pos, heading) = p.last_sample.unwrap();
+        let plain = AvatarState {
+            gait: None,
+            ..p.estimate(t_us, pos, heading)
+        };
+        let kin = p.est.kinematics(DERIVATIVE_WINDOW_S).unwrap();
+        let circle = AvatarState {
+            pos_world: pos,
+            orientation: yaw_quat(heading),
+            velocity_world: kin.vel,
+            angular_velocity_world: Vec3::Y * kin.yaw_rate,
+            curvature: curvature(kin.vel, kin.acc),
+            ..plain
+        };
+        let fit = p.est.gait().expect("the walk sways");
+        let striding = with_gait(&circle, &fit, &gait, None, t_us, pos, heading);
+        let held_circle = p.backcast(&circle, None);
+        let held_stride = p.backcast(&striding, Some(&gait));
+        assert!(
+            held_stride >= 2.0 * held_circle && held_stride > 0.5,
+            "stride {held_stride} s, circle {held_circle} s"
+        );
+    }
+
+    #[test]
+    fn a_repair_says_which_stride_the_drones_are_to_forecast() {
+        let mut p = swaying(Model::Ours, 4.0);
+        assert!(p.drone_gait.is_some());
+        let (t_us, pos, heading) = p.last_sample.unwrap();
+        // The host's drone stands a metre off: an update was lost.
+        let u = p.echo(t_us, pos + Vec3::X, heading).expect("a repair");
+        assert_eq!(u.reason, Reason::Repair);
+        assert!(
+            u.state.gait.is_some() || u.state.gait_cleared,
+            "a repair must not leave the drones' stride to chance: {:?}",
+            u.state
+        );
     }
 
     #[test]
