@@ -97,6 +97,9 @@ struct LoadArgs {
     /// sender.
     #[arg(long, default_value_t = world::interest::Interest::default().near_m)]
     near: f32,
+    /// Threads the participants run on (default: one per core).
+    #[arg(long)]
+    load_threads: Option<usize>,
     /// Write the figures as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -904,7 +907,7 @@ async fn present(acts: actors::acts::Acts) {
 }
 
 async fn load(a: LoadArgs) -> Result<()> {
-    let cfg = actors::load::LoadConfig {
+    let mut cfg = actors::load::LoadConfig {
         url: a.url,
         also: a.also,
         floor: a.floor,
@@ -921,6 +924,9 @@ async fn load(a: LoadArgs) -> Result<()> {
         near_m: a.near,
         ..actors::load::LoadConfig::default()
     };
+    if let Some(n) = a.load_threads {
+        cfg.threads = n;
+    }
     let report = actors::load::run(&cfg).await?;
     print!("{}", report.summary());
     if let Some(path) = &a.report {

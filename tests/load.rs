@@ -40,6 +40,16 @@ async fn a_small_load_run_measures_everything_without_errors() {
     let (l, all) = (&r.relay_latency, &r.relay_latency_all);
     assert!(all.samples == r.updates_received && l.samples > 0 && l.samples <= all.samples);
     assert!(l.p50_ms > 0.0 && l.p99_ms >= l.p50_ms);
+    // The walkers (all but the presenter) kept up with their paths, on
+    // the load's threads, and the report says so.
+    let threads = std::thread::available_parallelism().map_or(1, usize::from);
+    assert_eq!((r.walkers, r.load_threads), (7, threads.min(8)));
+    assert!(
+        r.walker_changes_per_s > 1.0 && r.walker_updates_per_s >= r.walker_changes_per_s,
+        "{r:?}"
+    );
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    assert!(r.load_wake_lag.samples > 0, "{:?}", r.load_wake_lag);
     assert!(r.voice.frames_sent >= 2 * 100, "{:?}", r.voice);
     assert!(r.voice.frames_received > 0, "{:?}", r.voice);
     assert!(r.voice.server_added_p99_ms.is_some());
@@ -116,6 +126,12 @@ async fn bad_settings_and_a_missing_host_are_refused_with_the_reason() {
         e.contains("--talkers (3)") && e.contains("--clients (2)"),
         "{e}"
     );
+    let no_threads = LoadConfig {
+        threads: 0,
+        ..LoadConfig::default()
+    };
+    let e = run(&no_threads).await.unwrap_err().to_string();
+    assert!(e.contains("--load-threads must be at least 1"), "{e}");
     let nobody = LoadConfig {
         url: "ws://127.0.0.1:9/ws".into(),
         clients: 2,

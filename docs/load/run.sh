@@ -6,14 +6,16 @@
 #   docs/load/run.sh CLIENTS TALKERS RATE SECONDS REPORT.json [load flags...]
 #
 # Build first: cargo build --release --bin livingspace --example floor
-# HOST_FLAGS adds flags to the host (e.g. HOST_FLAGS="--session-threads 1").
+# HOST_FLAGS adds flags to the host (e.g. HOST_FLAGS="--session-threads 1");
+# HOST_BIN runs another build's host (e.g. one saved before a change) under
+# the same load.
 set -eu
 clients=$1 talkers=$2 rate=$3 secs=$4 report=$5
 shift 5
 bin=${CARGO_TARGET_DIR:-target}/release
 host_port=${HOST_PORT:-7878} floor_port=${FLOOR_PORT:-7979}
 logs=${TMPDIR:-/tmp}
-"$bin/livingspace" host --bind 127.0.0.1:$host_port --data memory \
+"${HOST_BIN:-$bin/livingspace}" host --bind 127.0.0.1:$host_port --data memory \
     --world docs/load/hall.toml --capacity 2000 ${HOST_FLAGS:-} >"$logs/load-host.log" 2>&1 &
 host=$!
 "$bin/examples/floor" --bind 127.0.0.1:$floor_port >"$logs/load-floor.log" 2>&1 &

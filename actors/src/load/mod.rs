@@ -15,6 +15,14 @@
 //! `time_us`: every participant of a run takes `time_us` from one clock of
 //! this process, and sends a state the moment its pilot makes it, so that
 //! difference is send to receipt with no clock offset to estimate.
+//!
+//! The participants are spread over several threads (`threads`, one per
+//! core by default), each a current-thread runtime holding every n-th
+//! participant: one thread saturates near a thousand participants, and a
+//! saturated load process would send less than it was asked to and take
+//! its own lateness for the server's. Whether it kept up is in the report:
+//! how many updates the walkers sent for the course changes their paths
+//! asked for, and how late participants woke for their timers.
 
 pub mod stats;
 pub mod walk;
@@ -27,7 +35,7 @@ use std::time::{Duration, Instant};
 use futures_util::{FutureExt, SinkExt, StreamExt};
 use glam::Vec3;
 use net::{ClientMsg, Encoding, Frame, Hello, Limits, PROTOCOL_VERSION, ServerMsg};
-use tokio::sync::{Semaphore, mpsc, watch};
+use tokio::sync::{Semaphore, mpsc, oneshot, watch};
 use tokio_tungstenite::tungstenite::Message;
 use world::objects::slideboard::BoardAction;
 use world::objects::{Intent, SlideTo};
@@ -78,6 +86,9 @@ pub struct LoadConfig {
     /// the host sends every update at once; farther ones get held-back
     /// states by design, counted apart.
     pub near_m: f32,
+    /// Threads the participants run on (each a current-thread runtime with
+    /// its share of them).
+    pub threads: usize,
 }
 
 impl Default for LoadConfig {
@@ -99,6 +110,7 @@ impl Default for LoadConfig {
             join_concurrency: 32,
             press_every: Duration::from_secs(5),
             near_m: world::interest::Interest::default().near_m,
+            threads: std::thread::available_parallelism().map_or(1, usize::from),
         }
     }
 }
@@ -112,6 +124,8 @@ pub enum LoadError {
     Url(#[from] crate::JoinError),
     #[error("nobody could join {url}: {first}")]
     NobodyJoined { url: String, first: String },
+    #[error("cannot start the load's threads: {0}")]
+    Thread(#[source] std::io::Error),
 }
 
 /// Where one run's participants report.
@@ -123,6 +137,16 @@ struct Shared {
     /// Every receiver.
     latency_all: Histogram,
     updates_sent: AtomicU64,
+    /// Updates sent by the participants that walk (not the presenters).
+    walker_updates: AtomicU64,
+    /// Course changes the walkers' paths made: what they were asked to
+    /// send an update for.
+    walker_changes: AtomicU64,
+    /// Walking participants that joined.
+    walkers_joined: AtomicU64,
+    /// How late participants woke for their timers (the load process's
+    /// own lag).
+    wake_lag: Histogram,
     updates_received: AtomicU64,
     bytes_up: AtomicU64,
     bytes_down: AtomicU64,
@@ -140,6 +164,10 @@ impl Shared {
             latency: Histogram::default(),
             latency_all: Histogram::default(),
             updates_sent: AtomicU64::new(0),
+            walker_updates: AtomicU64::new(0),
+            walker_changes: AtomicU64::new(0),
+            walkers_joined: AtomicU64::new(0),
+            wake_lag: Histogram::default(),
             updates_received: AtomicU64::new(0),
             bytes_up: AtomicU64::new(0),
             bytes_down: AtomicU64::new(0),
@@ -195,6 +223,11 @@ pub async fn run(cfg: &LoadConfig) -> Result<LoadReport, LoadError> {
             cfg.talkers, cfg.actors, cfg.clients
         )));
     }
+    if cfg.threads == 0 {
+        return Err(LoadError::Config(
+            "--load-threads must be at least 1".into(),
+        ));
+    }
     if !(cfg.rate_hz > 0.0 && cfg.spacing_m > 0.0) {
         return Err(LoadError::Config(
             "--rate and --spacing must be positive".into(),
@@ -242,7 +275,8 @@ async fn run_one(
         // to press, so it carries the walkers' states only.
         Server::Floor => (0, 0),
     };
-    let mut tasks = Vec::with_capacity(cfg.clients);
+    let threads = cfg.threads.clamp(1, cfg.clients);
+    let mut shares: Vec<Vec<Participant>> = (0..threads).map(|_| Vec::new()).collect();
     for i in 0..cfg.clients {
         let role = if i < actors {
             Role::Actor
@@ -251,7 +285,7 @@ async fn run_one(
         } else {
             Role::Walker
         };
-        let p = Participant {
+        shares[i % threads].push(Participant {
             i,
             role,
             server,
@@ -268,11 +302,18 @@ async fn run_one(
                 cfg.rate_hz,
             ),
             shared: shared.clone(),
-        };
+        });
+    }
+    let mut done = Vec::with_capacity(threads);
+    for (k, share) in shares.into_iter().enumerate() {
         let (gate, stop, joined) = (gate.clone(), stop_rx.clone(), joined_tx.clone());
-        tasks.push(tokio::task::spawn_local(async move {
-            p.run(gate, stop, joined).await;
-        }));
+        match participants_thread(k, share, gate, stop, joined) {
+            Ok(d) => done.push(d),
+            Err(e) => {
+                let _ = stop_tx.send(true);
+                return Err(LoadError::Thread(e));
+            }
+        }
     }
     drop(joined_tx);
     let mut joined = 0;
@@ -311,8 +352,10 @@ async fn run_one(
     let window_s = t0.elapsed().as_secs_f64();
     let after = probe(cfg, urls, server).await;
     let _ = stop_tx.send(true);
-    for t in tasks {
-        let _ = tokio::time::timeout(Duration::from_secs(5), t).await;
+    // Each thread ends within a few seconds of the stop (it gives its
+    // participants 5 s to leave, then drops them).
+    for d in done {
+        let _ = d.await;
     }
 
     let load = |c: &AtomicU64| c.load(Ordering::Relaxed);
@@ -346,6 +389,26 @@ async fn run_one(
         }
         server_process = process_figures(b, a, window_s);
     }
+    let walkers = load(&shared.walkers_joined);
+    let per_walker_s = |c: &AtomicU64| {
+        if walkers == 0 {
+            0.0
+        } else {
+            load(c) as f64 / walkers as f64 / window_s
+        }
+    };
+    let (walker_updates_per_s, walker_changes_per_s) = (
+        per_walker_s(&shared.walker_updates),
+        per_walker_s(&shared.walker_changes),
+    );
+    let load_wake_lag = shared.wake_lag.summary();
+    let warnings: Vec<String> =
+        stats::fell_behind(walker_updates_per_s, walker_changes_per_s, &load_wake_lag)
+            .into_iter()
+            .collect();
+    for w in &warnings {
+        tracing::warn!(server = ?server, "{w}");
+    }
     let errors = shared
         .errors
         .lock()
@@ -366,6 +429,13 @@ async fn run_one(
         updates_sent: load(&shared.updates_sent),
         updates_received: load(&shared.updates_received),
         updates_per_client_s: per_client_s(&shared.updates_sent),
+        walkers: usize::try_from(walkers).unwrap_or(usize::MAX),
+        walker_changes_per_s,
+        walker_updates_per_s,
+        rate_asked_hz: cfg.rate_hz,
+        load_wake_lag,
+        load_threads: threads,
+        warnings,
         relay_latency: shared.latency.summary(),
         relay_latency_all: shared.latency_all.summary(),
         near_m: cfg.near_m,
@@ -382,6 +452,45 @@ async fn run_one(
         server_process,
         per_host,
     })
+}
+
+/// Starts thread `k` of a run: a current-thread runtime of its own running
+/// `share` of the participants, so that each participant's timers and
+/// socket stay on one thread. The receiver hears when all of them have
+/// ended (at most 5 s after `stop`, when the stragglers are dropped).
+fn participants_thread(
+    k: usize,
+    share: Vec<Participant>,
+    gate: Arc<Semaphore>,
+    mut stop: watch::Receiver<bool>,
+    joined: mpsc::UnboundedSender<Result<(), String>>,
+) -> std::io::Result<oneshot::Receiver<()>> {
+    let (done_tx, done_rx) = oneshot::channel();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    std::thread::Builder::new()
+        .name(format!("load-{k}"))
+        .spawn(move || {
+            let local = tokio::task::LocalSet::new();
+            local.block_on(&rt, async move {
+                let all = futures_util::future::join_all(share.into_iter().map(|p| {
+                    let (gate, stop, joined) = (gate.clone(), stop.clone(), joined.clone());
+                    tokio::task::spawn_local(p.run(gate, stop, joined))
+                }));
+                drop(joined);
+                let stopped = async {
+                    let _ = stop.wait_for(|s| *s).await;
+                    tokio::time::sleep(Duration::from_secs(5)).await;
+                };
+                tokio::select! {
+                    _ = all => {}
+                    () = stopped => {}
+                }
+            });
+            let _ = done_tx.send(());
+        })?;
+    Ok(done_rx)
 }
 
 /// A process's CPU over the window and its memory at the end.
@@ -558,6 +667,9 @@ impl Participant {
                 return;
             }
         };
+        if self.role != Role::Actor {
+            self.shared.walkers_joined.fetch_add(1, Ordering::Relaxed);
+        }
         let _ = joined.send(Ok(()));
         if let Err(e) = self.live(&mut ws, welcome, stop).await {
             self.shared.error(e);
@@ -694,14 +806,25 @@ impl Participant {
                     }
                 }
                 () = &mut wake => {
+                    if sh.measuring() {
+                        let late = Instant::now().saturating_duration_since(wake.deadline().into_std());
+                        sh.wake_lag.record(u64::try_from(late.as_micros()).unwrap_or(u64::MAX));
+                    }
                     let t = joined_at.elapsed().as_secs_f32();
-                    self.walk.advance(t);
+                    let changes = self.walk.advance(t);
+                    let walking = self.role != Role::Actor;
+                    if walking {
+                        sh.count(&sh.walker_changes, changes);
+                    }
                     let (vp, v, w) = self.walk.at(t);
                     self.here = vp.pos_world;
                     let now = sh.now_us();
                     if let Some(u) = pilot.direct(now, vp.pos_world, vp.heading, v, w) {
                         self.send(ws, &ClientMsg::State(u.state)).await?;
                         sh.count(&sh.updates_sent, 1);
+                        if walking {
+                            sh.count(&sh.walker_updates, 1);
+                        }
                         last_sent = Instant::now();
                     }
                     // Wake for the next course change or the heartbeat,

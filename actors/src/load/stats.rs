@@ -109,6 +109,25 @@ pub struct RunReport {
     pub updates_received: u64,
     /// Updates each participant sent per second, on average.
     pub updates_per_client_s: f64,
+    /// The participants that walk (all but the presenters), joined.
+    pub walkers: usize,
+    /// Course changes per second each walker's path made, on average: what
+    /// the walkers were asked to send an update for (`rate_asked_hz` on
+    /// average over a long run).
+    pub walker_changes_per_s: f64,
+    /// Updates each walker sent per second. Below the changes asked, the
+    /// load process fell behind (late wakes fold several changes into one
+    /// update), and its lag is in every latency figure.
+    pub walker_updates_per_s: f64,
+    /// `--rate`.
+    pub rate_asked_hz: f32,
+    /// How late participants woke for their timers in the window: the load
+    /// process's own lag.
+    pub load_wake_lag: Latency,
+    /// Threads the participants ran on.
+    pub load_threads: usize,
+    /// What makes the figures doubtful (the load falling behind).
+    pub warnings: Vec<String>,
     /// Receivers within `near_m` of the sender: the host relays every
     /// update to them at once (the figure to judge).
     pub relay_latency: Latency,
@@ -211,6 +230,15 @@ fn run_summary(r: &RunReport) -> String {
         all.max_ms
     );
     s += &format!(
+        "  walkers: {:.2} updates/s each for {:.2} course changes/s (--rate {}); the load ({} threads) woke late by p50 {:.2} ms, p99 {:.2} ms\n",
+        r.walker_updates_per_s,
+        r.walker_changes_per_s,
+        r.rate_asked_hz,
+        r.load_threads,
+        r.load_wake_lag.p50_ms,
+        r.load_wake_lag.p99_ms
+    );
+    s += &format!(
         "  bytes per client: {:.0} B/s up, {:.0} B/s down\n",
         r.bytes_up_per_client_s, r.bytes_down_per_client_s
     );
@@ -250,11 +278,34 @@ fn run_summary(r: &RunReport) -> String {
         }
         s += "\n";
     }
+    for w in &r.warnings {
+        s += &format!("  WARNING: {w}\n");
+    }
     s += &format!("  errors: {}\n", r.error_count);
     for (what, n) in &r.errors {
         s += &format!("    {n} × {what}\n");
     }
     s
+}
+
+/// Fewer updates than this share of the course changes asked means the load
+/// process fell behind.
+pub const KEPT_UP: f64 = 0.9;
+
+/// The warning for a load that sent fewer updates than its walkers' paths
+/// asked for (see [`KEPT_UP`]), if it did.
+#[must_use]
+pub fn fell_behind(updates_per_s: f64, changes_per_s: f64, wake_lag: &Latency) -> Option<String> {
+    (changes_per_s > 0.0 && updates_per_s < KEPT_UP * changes_per_s).then(|| {
+        format!(
+            "the load process fell behind: its walkers sent {updates_per_s:.2} updates/s each for \
+             {changes_per_s:.2} course changes/s asked ({:.0}%), and woke late by up to {:.0} ms (p99); \
+             the latency figures include its own lag. Run fewer --clients, more --load-threads, or \
+             the load on another machine",
+            100.0 * updates_per_s / changes_per_s,
+            wake_lag.p99_ms
+        )
+    })
 }
 
 #[cfg(test)]
@@ -289,6 +340,27 @@ mod tests {
     }
 
     #[test]
+    fn a_load_that_sends_less_than_asked_is_told_so() {
+        let lag = Latency {
+            p99_ms: 420.0,
+            ..Latency::default()
+        };
+        let w = fell_behind(0.21, 1.0, &lag).expect("a warning");
+        assert!(
+            w.contains("0.21 updates/s") && w.contains("1.00 course changes/s"),
+            "{w}"
+        );
+        assert!(
+            w.contains("(21%)") && w.contains("420 ms") && w.contains("--load-threads"),
+            "{w}"
+        );
+        assert_eq!(fell_behind(0.95, 1.0, &lag), None);
+        // More than asked (heartbeats) is fine; nothing asked, nothing to say.
+        assert_eq!(fell_behind(12.0, 3.0, &lag), None);
+        assert_eq!(fell_behind(0.0, 0.0, &lag), None);
+    }
+
+    #[test]
     fn the_summary_names_the_figures() {
         let mut r = LoadReport::default();
         r.host.server = "host".into();
@@ -299,7 +371,10 @@ mod tests {
             ..RunReport::default()
         });
         r.p99_ratio = Some(1.5);
+        r.host.warnings.push("the load process fell behind".into());
         let s = r.summary();
+        assert!(s.contains("WARNING: the load process fell behind"), "{s}");
+        assert!(s.contains("course changes/s"), "{s}");
         assert!(s.contains("relay latency within"), "{s}");
         assert!(s.contains("3 × join refused"), "{s}");
         assert!(s.contains("floor") && s.contains("1.50"), "{s}");

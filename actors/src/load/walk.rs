@@ -142,14 +142,18 @@ impl Wanderer {
         (vp, v, w)
     }
 
-    /// Moves on to the segments due by `t`.
-    pub fn advance(&mut self, t: f32) {
+    /// Moves on to the segments due by `t`; answers how many began (the
+    /// course changes since the last call).
+    pub fn advance(&mut self, t: f32) -> u64 {
+        let mut began = 0;
         while t >= self.t_next {
             let at = self
                 .driver
                 .viewpoint_at(self.start, self.t_next - self.t_start);
             self.begin(self.t_next, at);
+            began += 1;
         }
+        began
     }
 }
 
@@ -165,7 +169,7 @@ mod tests {
         let mut last = (w.at(0.0).0, 0.0);
         while t < 600.0 {
             t = w.next_change_s();
-            w.advance(t);
+            assert_eq!(w.advance(t), 1);
             changes += 1;
             let (vp, v, _) = w.at(t);
             // Continuous: no jumps at a change.
