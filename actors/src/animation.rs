@@ -4,6 +4,14 @@
 //! point, sit, stand, wave, nod, look) played on it. Animation runs here,
 //! from high-level state, never from joint angles over the wire; the poses
 //! are what viewers are shown.
+//!
+//! Only what someone will see is animated: a member some watcher hears of,
+//! or one whose character is [`busy`](Character::busy) (a gesture, a nod,
+//! sitting, a head turning), which time must move on whether seen or not.
+//! The rest only follow their drones, and a room of 200 with nobody
+//! watching cost the host a fifth of its CPU at 30 frames a second, on the
+//! zone's thread that also relays every state. A member left alone is
+//! placed where its drone stands when it is wanted again.
 
 use std::collections::HashMap;
 
@@ -16,8 +24,12 @@ use world::reckon::Drone;
 
 struct Animated {
     character: Character,
-    /// Drawn at the last tick: floor position and heading.
+    /// Drawn at the last tick: floor position and heading; `None` when not
+    /// animated at the last tick (so to be placed afresh).
     last: Option<(f64, Vec3, f32)>,
+    /// `pose` is the character's at the last tick (not a stale one from
+    /// before it was left alone, nor the rest pose before its first).
+    posed: bool,
     /// Sitting (or walking to sit): the character moves itself.
     seated: bool,
     pose: Pose,
@@ -27,6 +39,35 @@ struct Animated {
 #[derive(Default)]
 pub struct Animator {
     members: HashMap<AvatarId, Animated>,
+}
+
+impl Animated {
+    /// One frame at `now_s`: the first after being left alone places the
+    /// character where the drone stands; the next ones follow it.
+    fn step(&mut self, drone: &Drone, now_s: f64) {
+        let Some((p, h)) = drone.pose(now_s) else {
+            return;
+        };
+        let floor = Vec3::new(p.x, 0.0, p.z);
+        let Some((t0, p0, h0)) = self.last else {
+            self.character.place(floor, h);
+            self.last = Some((now_s, floor, h));
+            return;
+        };
+        let dt = (now_s - t0) as f32;
+        if dt <= 0.0 {
+            return;
+        }
+        self.pose = if self.seated {
+            self.character.advance(dt)
+        } else {
+            let v = (floor - p0) / dt;
+            let w = world::sample::wrap_angle(h - h0) / dt;
+            self.character.track(floor, h, v, w, dt)
+        };
+        self.posed = true;
+        self.last = Some((now_s, floor, h));
+    }
 }
 
 impl Animator {
@@ -41,6 +82,7 @@ impl Animator {
                     Animated {
                         character,
                         last: None,
+                        posed: false,
                         seated: false,
                         pose,
                     },
@@ -54,9 +96,19 @@ impl Animator {
         self.members.remove(&id);
     }
 
-    /// Plays a gesture the zone applied. A gesture the body cannot make
-    /// (no arm, no legs) is skipped, with the reason in the log.
-    pub fn gesture(&mut self, id: AvatarId, g: &Gesture, room: &Room) {
+    /// Plays a gesture the zone applied, on the character brought to
+    /// `now_s` first (the arm to use depends on where it stands). A gesture
+    /// the body cannot make (no arm, no legs) is skipped, with the reason
+    /// in the log.
+    pub fn gesture(
+        &mut self,
+        id: AvatarId,
+        g: &Gesture,
+        room: &Room,
+        drones: &HashMap<AvatarId, Drone>,
+        now_s: f64,
+    ) {
+        self.refresh(id, drones, now_s);
         let Some(m) = self.members.get_mut(&id) else {
             return;
         };
@@ -99,31 +151,43 @@ impl Animator {
         }
     }
 
-    /// Advances every character to local time `now_s`, carried by its
-    /// drone.
-    pub fn tick(&mut self, drones: &HashMap<AvatarId, Drone>, now_s: f64) {
+    /// Advances to local time `now_s`, carried by its drone, every
+    /// character that is `wanted` (someone will see it) or busy; the others
+    /// are left alone until wanted.
+    pub fn tick(
+        &mut self,
+        drones: &HashMap<AvatarId, Drone>,
+        now_s: f64,
+        wanted: impl Fn(AvatarId) -> bool,
+    ) {
         for (id, m) in &mut self.members {
-            let Some((p, h)) = drones.get(id).and_then(|d| d.pose(now_s)) else {
-                continue;
-            };
-            let floor = Vec3::new(p.x, 0.0, p.z);
-            let Some((t0, p0, h0)) = m.last else {
-                m.character.place(floor, h);
-                m.last = Some((now_s, floor, h));
-                continue;
-            };
-            let dt = (now_s - t0) as f32;
-            if dt <= 0.0 {
+            if !(m.character.busy() || wanted(*id)) {
+                m.last = None;
+                m.posed = false;
                 continue;
             }
-            m.pose = if m.seated {
-                m.character.advance(dt)
-            } else {
-                let v = (floor - p0) / dt;
-                let w = world::sample::wrap_angle(h - h0) / dt;
-                m.character.track(floor, h, v, w, dt)
-            };
-            m.last = Some((now_s, floor, h));
+            if let Some(d) = drones.get(id) {
+                m.step(d, now_s);
+            }
+        }
+    }
+
+    /// Brings one member's character to `now_s` if the ticks left it
+    /// alone, so that what is asked of it is current: placed where its
+    /// drone stands, at rest there.
+    pub fn refresh(&mut self, id: AvatarId, drones: &HashMap<AvatarId, Drone>, now_s: f64) {
+        let (Some(m), Some(d)) = (self.members.get_mut(&id), drones.get(&id)) else {
+            return;
+        };
+        if m.posed {
+            return;
+        }
+        m.step(d, now_s);
+        if let Some((_, floor, h)) = m.last
+            && !m.posed
+        {
+            m.pose = m.character.track(floor, h, Vec3::ZERO, 0.0, 0.0);
+            m.posed = true;
         }
     }
 
@@ -133,7 +197,8 @@ impl Animator {
         self.members.get(&id).map(|m| &m.character)
     }
 
-    /// Every animated member's frame for watchers: pelvis, heading, the
+    /// Every member animated at the last tick, as a frame for watchers:
+    /// pelvis, heading, the
     /// joints relative to the pelvis in millimetres (`Part::ALL` order),
     /// and a pointing beam (4 m long) if any.
     #[must_use]
@@ -142,6 +207,7 @@ impl Animator {
         let mut out: Vec<net::AvatarPose> = self
             .members
             .iter()
+            .filter(|(_, m)| m.posed)
             .filter_map(|(id, m)| {
                 let (_, _, heading) = m.last?;
                 let w = m.character.world();

@@ -12,6 +12,7 @@ pub mod cluster;
 pub mod host;
 pub mod load;
 pub mod outbox;
+pub mod outgoing;
 pub mod pilot;
 pub mod procstat;
 pub mod rate;

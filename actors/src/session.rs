@@ -21,8 +21,8 @@ use actix::prelude::*;
 use axum::extract::ws::{CloseFrame, Message};
 use net::codec::is_foreign_hello;
 use net::{
-    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, HostPong, LeaveReason, Limits, OwnedFrame,
-    Reject, RejectReason, ServerMsg, WireMessage, decode, encode,
+    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, HostPong, LeaveReason, Limits, Reject,
+    RejectReason, ServerMsg, WireMessage, decode, encode,
 };
 use world::AvatarId;
 use world::objects::Intent;
@@ -31,6 +31,7 @@ use world::steer::Steer;
 use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
 use crate::outbox::{Behind, Key, Kind, OutboxLimits, Outlet};
+use crate::outgoing::{Outgoing, to_message};
 use crate::rate::{Limited, Limiter, RateLimits};
 use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
 
@@ -238,14 +239,17 @@ impl Session {
     }
 
     fn send(&mut self, msg: &ServerMsg, encoding: Encoding, ctx: &mut Context<Self>) {
-        let kind = match msg {
-            ServerMsg::State(p) => Kind::Latest(Key::Avatar(p.id)),
-            ServerMsg::Poses(_) => Kind::Latest(Key::Poses),
-            ServerMsg::DroneEcho(_) => Kind::Latest(Key::Echo),
-            _ => Kind::Control,
-        };
         match encode(msg, encoding) {
-            Ok(f) => self.send_raw(kind, to_message(f), ctx),
+            Ok(f) => self.send_raw(kind_of_server(msg), to_message(f), ctx),
+            Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
+        }
+    }
+
+    /// A message the zone sends to many: its bytes are shared, encoded by
+    /// whichever of their sessions came first.
+    fn send_shared(&mut self, out: &Outgoing, encoding: Encoding, ctx: &mut Context<Self>) {
+        match out.frame(encoding) {
+            Ok(m) => self.send_raw(kind_of_server(out.msg()), m, ctx),
             Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
         }
     }
@@ -578,10 +582,13 @@ impl Session {
     }
 }
 
-fn to_message(frame: OwnedFrame) -> Message {
-    match frame {
-        OwnedFrame::Text(t) => Message::Text(t.into()),
-        OwnedFrame::Binary(b) => Message::Binary(b.into()),
+/// How a message may be thinned in the outbox.
+fn kind_of_server(msg: &ServerMsg) -> Kind {
+    match msg {
+        ServerMsg::State(p) => Kind::Latest(Key::Avatar(p.id)),
+        ServerMsg::Poses(_) => Kind::Latest(Key::Poses),
+        ServerMsg::DroneEcho(_) => Kind::Latest(Key::Echo),
+        _ => Kind::Control,
     }
 }
 
@@ -679,7 +686,7 @@ impl Handler<Outbound> for Session {
     fn handle(&mut self, msg: Outbound, ctx: &mut Self::Context) {
         let Some(enc) = self.encoding else { return };
         match msg {
-            Outbound::Msg(m) => self.send(&m, enc, ctx),
+            Outbound::Msg(m) => self.send_shared(&m, enc, ctx),
             Outbound::Close(closing) => {
                 let reason = closing.reason.clone();
                 self.send(&ServerMsg::Closing(closing), enc, ctx);

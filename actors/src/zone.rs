@@ -32,6 +32,7 @@ use world::{AvatarId, AvatarState};
 
 use crate::avatars;
 use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
+use crate::outgoing::Outgoing;
 use crate::roster::{Link, Roster};
 use crate::store::Store;
 use crate::zonelog::{Answer, FromLog};
@@ -40,10 +41,19 @@ use crate::zonelog::{Answer, FromLog};
 #[derive(Message, Debug, Clone)]
 #[rtype(result = "()")]
 pub enum Outbound {
-    /// Deliver this message.
-    Msg(Arc<ServerMsg>),
+    /// Deliver this message: shared by everyone it goes to, and encoded
+    /// once for them all ([`Outgoing`]).
+    Msg(Arc<Outgoing>),
     /// Deliver this closing notice, then close the connection.
     Close(Closing),
+}
+
+impl Outbound {
+    /// A message to send (to one member or, cloned, to many).
+    #[must_use]
+    pub fn msg(msg: ServerMsg) -> Self {
+        Outbound::Msg(Arc::new(Outgoing::new(msg)))
+    }
 }
 
 /// A session's hello, for admission.
@@ -426,7 +436,7 @@ impl Zone {
     /// now.
     fn relay_state(&mut self, id: AvatarId, state: AvatarState, now: f64) {
         let to = self.relay.update(id, &state, now);
-        let out = Outbound::Msg(Arc::new(ServerMsg::State(PeerState { id, state })));
+        let out = Outbound::msg(ServerMsg::State(PeerState { id, state }));
         for to in to {
             if let Some(h) = self.local(to) {
                 h.do_send(out.clone());
@@ -528,11 +538,11 @@ impl Zone {
                 .filter(|s| self.relay.hears(*id, s.id))
                 .copied()
                 .collect();
-            out.do_send(Outbound::Msg(Arc::new(ServerMsg::Poses(net::PoseFrame {
+            out.do_send(Outbound::msg(ServerMsg::Poses(net::PoseFrame {
                 time_ms,
                 avatars,
                 speaking,
-            }))));
+            })));
         }
     }
 
@@ -551,9 +561,9 @@ impl Zone {
             let (Some(out), Some(state)) = (self.local(to), self.roster.state(about)) else {
                 continue;
             };
-            let msg = msgs.entry(about).or_insert_with(|| {
-                Outbound::Msg(Arc::new(ServerMsg::State(PeerState { id: about, state })))
-            });
+            let msg = msgs
+                .entry(about)
+                .or_insert_with(|| Outbound::msg(ServerMsg::State(PeerState { id: about, state })));
             out.do_send(msg.clone());
             self.states_relayed += 1;
         }
@@ -606,12 +616,14 @@ impl Zone {
             }
         }
         if let Some(g) = &applied.gesture {
-            self.animator.gesture(actor.id, g, &self.room);
+            let now = self.now_s();
+            self.animator
+                .gesture(actor.id, g, &self.room, &self.drones, now);
         }
         if matches!(intent, Intent::Express { .. }) {
             self.say(BusEvent::Gesture(applied.clone()));
         }
-        let msg = Outbound::Msg(Arc::new(ServerMsg::Changed(applied.clone())));
+        let msg = Outbound::msg(ServerMsg::Changed(applied.clone()));
         for out in self.locals() {
             out.do_send(msg.clone());
         }
@@ -625,16 +637,16 @@ impl Zone {
             let (Some((pos_world, heading)), Some(out)) = (drone.pose(now), self.local(*id)) else {
                 continue;
             };
-            out.do_send(Outbound::Msg(Arc::new(ServerMsg::DroneEcho(DroneEcho {
+            out.do_send(Outbound::msg(ServerMsg::DroneEcho(DroneEcho {
                 time_us: drone.sender_time_us(now),
                 pos_world,
                 heading,
-            }))));
+            })));
         }
     }
 
     fn broadcast_except(&self, id: AvatarId, msg: ServerMsg) -> u64 {
-        let msg = Outbound::Msg(Arc::new(msg));
+        let msg = Outbound::msg(msg);
         let mut n = 0;
         for out in self.roster.others(id) {
             out.do_send(msg.clone());
@@ -651,7 +663,12 @@ impl Actor for Zone {
         ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
         ctx.run_interval(ANIMATE_EVERY, |act, _| {
             let now = act.now_s();
-            act.animator.tick(&act.drones, now);
+            // Only avatars some watcher hears of are shown (and busy ones
+            // must go on): nobody watching, nothing to draw.
+            let (watchers, relay) = (&act.watchers, &act.relay);
+            act.animator.tick(&act.drones, now, |id| {
+                watchers.iter().any(|w| relay.hears(*w, id))
+            });
         });
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
         ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
@@ -897,12 +914,10 @@ impl Zone {
             },
         };
         if let Some(out) = self.local(a.member) {
-            out.do_send(Outbound::Msg(Arc::new(ServerMsg::Outcome(
-                net::IntentOutcome {
-                    seq: a.seq,
-                    outcome,
-                },
-            ))));
+            out.do_send(Outbound::msg(ServerMsg::Outcome(net::IntentOutcome {
+                seq: a.seq,
+                outcome,
+            })));
         }
     }
 }
@@ -958,9 +973,11 @@ impl Handler<FromLog> for Zone {
                 match result {
                     Ok(applied) => {
                         if let Some(g) = &applied.gesture {
-                            self.animator.gesture(applied.actor, g, &self.room);
+                            let now = self.now_s();
+                            self.animator
+                                .gesture(applied.actor, g, &self.room, &self.drones, now);
                         }
-                        let out = Outbound::Msg(Arc::new(ServerMsg::Changed(applied)));
+                        let out = Outbound::msg(ServerMsg::Changed(applied));
                         for h in self.locals() {
                             h.do_send(out.clone());
                         }
@@ -1000,7 +1017,11 @@ impl Handler<Look> for Zone {
 impl Handler<GetAnimation> for Zone {
     type Result = Option<Animation>;
 
+    /// The member's animation now (brought up to date if nobody watches
+    /// it, and so the ticks leave it alone).
     fn handle(&mut self, msg: GetAnimation, _ctx: &mut Self::Context) -> Self::Result {
+        let now = self.now_s();
+        self.animator.refresh(msg.id, &self.drones, now);
         let c = self.animator.character(msg.id)?;
         Some(Animation {
             pose: *self.animator.pose(msg.id)?,
@@ -1119,9 +1140,10 @@ impl Handler<FromBus> for Zone {
         let changes = link.peers.heard(env, now);
         if let Some(applied) = gesture {
             if let Some(g) = &applied.gesture {
-                self.animator.gesture(applied.actor, g, &self.room);
+                self.animator
+                    .gesture(applied.actor, g, &self.room, &self.drones, now);
             }
-            let out = Outbound::Msg(Arc::new(ServerMsg::Changed(applied)));
+            let out = Outbound::msg(ServerMsg::Changed(applied));
             for h in self.locals() {
                 h.do_send(out.clone());
             }

@@ -19,7 +19,7 @@
 //! position, and sends what it answers; this module knows nothing of
 //! sessions or messages.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use glam::{Vec2, Vec3};
 
@@ -217,6 +217,9 @@ impl Relay {
                 }
             }
         }
+        // Looked up for every held state and receiver below: a set, since a
+        // search of `out` made a tick of a thousand members take seconds.
+        let came: HashSet<(AvatarId, AvatarId)> = out.iter().copied().collect();
         // Held states whose interval is up go to everyone in range who
         // lacks them.
         for (about, pa, _) in &placed {
@@ -228,7 +231,7 @@ impl Relay {
                 if to != about
                     && pa.distance(*pb) <= cfg.radius_m
                     && m.got_latest.binary_search(to).is_err()
-                    && !out.contains(&(*to, *about))
+                    && !came.contains(&(*to, *about))
                 {
                     out.push((*to, *about));
                 }

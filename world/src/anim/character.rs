@@ -21,6 +21,10 @@ use crate::objects::Chair;
 /// Cross-fade time between layers, s.
 pub const FADE: f32 = 0.3;
 
+/// The head has reached its look within this, radians (a twentieth of a
+/// degree).
+const LOOK_SETTLED: f32 = 1e-3;
+
 /// What the upper body is doing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GestureKind {
@@ -307,6 +311,23 @@ impl Character {
     #[must_use]
     pub fn gesturing(&self) -> bool {
         self.gesture.is_some()
+    }
+
+    /// Whether something plays that only time moves on: a gesture, a nod,
+    /// walking to a chair, sitting (or getting up), or the head still
+    /// turning to its look. A body that is not busy only follows where it
+    /// is carried, so a caller may stop advancing it while nobody looks
+    /// and [`Character::place`] it where it stands when somebody does
+    /// again; a busy one must be advanced, or its gesture would freeze.
+    #[must_use]
+    pub fn busy(&self) -> bool {
+        let turning = (self.look.0 - self.look_now.0).abs() > LOOK_SETTLED
+            || (self.look.1 - self.look_now.1).abs() > LOOK_SETTLED;
+        self.gesture.is_some()
+            || self.nod_t.is_some()
+            || self.approach.is_some()
+            || self.sitting.is_some()
+            || turning
     }
 
     /// Advances by `dt` seconds with the body's floor position, heading,

@@ -498,3 +498,30 @@ fn look_at_turns_the_face_to_the_point() {
     );
     assert!(ch.look_at(Vec3::NAN).is_err());
 }
+
+#[test]
+fn a_body_is_busy_while_time_moves_a_gesture_and_idle_after() {
+    let mut c = super::Character::new(reference_body(1.75)).expect("rig");
+    let idle = |c: &mut super::Character| {
+        for _ in 0..200 {
+            c.track(Vec3::ZERO, 0.0, Vec3::new(0.0, 0.0, 1.0), 0.0, 1.0 / 30.0);
+        }
+        !c.busy()
+    };
+    assert!(!c.busy(), "a new body, walking nowhere");
+    assert!(idle(&mut c), "walking alone is not busy");
+    c.wave().expect("wave");
+    assert!(c.busy());
+    assert!(idle(&mut c), "the wave ends");
+    c.nod().expect("nod");
+    assert!(c.busy());
+    assert!(idle(&mut c), "the nod ends");
+    c.look(0.5, 0.0).expect("look");
+    assert!(c.busy(), "the head turns");
+    assert!(idle(&mut c), "and settles");
+    c.point(Vec3::new(2.0, 1.5, 3.0)).expect("point");
+    assert!(c.busy());
+    assert!(!idle(&mut c), "a point is held");
+    c.release();
+    assert!(idle(&mut c), "until released");
+}
