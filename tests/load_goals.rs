@@ -45,13 +45,13 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; measured 2.83 x on the shared machine (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; on the shared machine the ratio swung from 0.36 to 6.5 between runs minutes apart, so it is not judged there (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; the load process saturates first (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; not met: the host's p99 is seconds (its zone thread), and the load cannot read the floor's million deliveries a second on the same 2 cores (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
