@@ -486,3 +486,63 @@ async fn a_zone_with_a_password_refuses_hellos_without_it() {
         _ => panic!("expected a reject"),
     }
 }
+
+#[actix_rt::test]
+async fn strokes_are_cleared_only_as_the_zone_allows() {
+    use world::objects::{ClearRule, Intent, Refusal};
+    let stroke = |y: f32| Intent::Stroke {
+        board: "board".into(),
+        points: vec![glam::Vec2::new(0.1, y), glam::Vec2::new(0.9, y)],
+        colour: [0, 0, 200],
+        width: 0.01,
+    };
+    let clear = || Intent::ClearStrokes {
+        board: "board".into(),
+    };
+    let applied = |o: Option<net::Outcome>| matches!(o, Some(net::Outcome::Applied { .. }));
+    let authors = |room: &world::objects::Room| -> Vec<u64> {
+        let b = &room.boards["board"];
+        b.strokes[b.current].iter().map(|s| s.author).collect()
+    };
+
+    // The default: each clears its own.
+    let host = host().await;
+    let ada = client(&host, "ada").await;
+    let bob = client(&host, "bob").await;
+    let cy = client(&host, "cy").await;
+    assert_eq!(ada.welcome().room.clear, ClearRule::Author);
+    assert!(applied(ada.acts().act(stroke(0.2)).await));
+    assert!(applied(bob.acts().act(stroke(0.4)).await));
+    assert!(applied(ada.acts().act(stroke(0.6)).await));
+    assert!(applied(bob.acts().act(clear()).await));
+    assert_eq!(
+        authors(&client(&host, "late").await.welcome().room),
+        [ada.id(), ada.id()],
+        "bob's stroke went, ada's stayed"
+    );
+    // One with no strokes there is refused, with the rule named.
+    match cy.acts().act(clear()).await {
+        Some(net::Outcome::Refused { reason, message }) => {
+            assert!(
+                matches!(reason, Refusal::NotYourStrokes { .. }),
+                "{reason:?}"
+            );
+            assert!(message.contains("[strokes] clear"), "{message}");
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    assert_eq!(
+        authors(&client(&host, "later").await.welcome().room).len(),
+        2
+    );
+    host.shutdown("done").await;
+
+    // A zone that says everyone: anyone clears the slide.
+    let host = host_with(|c| c.room.clear = ClearRule::Everyone).await;
+    let ada = client(&host, "ada").await;
+    let cy = client(&host, "cy").await;
+    assert_eq!(cy.welcome().room.clear, ClearRule::Everyone);
+    assert!(applied(ada.acts().act(stroke(0.2)).await));
+    assert!(applied(cy.acts().act(clear()).await));
+    assert!(authors(&client(&host, "late").await.welcome().room).is_empty());
+}

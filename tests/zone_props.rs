@@ -13,7 +13,10 @@
 //! - every intent gets exactly one outcome, and an applied one is the
 //!   change everyone saw;
 //! - a member who joins afterwards is welcomed with the room every member
-//!   rebuilt from its welcome and the changes since.
+//!   rebuilt from its welcome and the changes since;
+//! - strokes are cleared as the zone's rule says: by default a change
+//!   never removes a stroke but its author's, and a zone that says
+//!   `everyone` clears whole slides.
 
 mod common;
 
@@ -28,7 +31,7 @@ use net::{ClientMsg, Encoding, Frame, IntentMsg, Limits, Outcome, ServerMsg};
 use proptest::prelude::*;
 use tokio_tungstenite::tungstenite::Message;
 use world::objects::slideboard::BoardAction;
-use world::objects::{Applied, Change, Expression, Intent, Room, SlideTo};
+use world::objects::{Applied, Change, ClearRule, Expression, Intent, Room, SlideTo};
 use world::{AvatarId, AvatarState, yaw_quat};
 
 #[derive(Debug, Clone)]
@@ -206,7 +209,30 @@ async fn drain(m: &mut Member, quiet: Duration, sent: &HashMap<AvatarId, Vec<Vec
                     ),
                     _ => {}
                 }
+                match (&applied.change, m.room.clear) {
+                    (Change::Cleared { .. }, ClearRule::Author) => {
+                        panic!(
+                            "member {} saw a whole slide cleared under the author rule",
+                            m.id
+                        )
+                    }
+                    (Change::ClearedOwn { author, .. }, rule) => {
+                        assert_eq!(rule, ClearRule::Author, "{applied:?}");
+                        assert_eq!(*author, applied.actor, "one clears only one's own");
+                    }
+                    _ => {}
+                }
+                let others_before = others_strokes(&m.room, applied.actor);
                 assert!(m.room.redo(&applied), "a change to a known object");
+                if m.room.clear == ClearRule::Author {
+                    assert_eq!(
+                        others_before,
+                        others_strokes(&m.room, applied.actor),
+                        "member {} saw {} remove strokes not its own",
+                        m.id,
+                        applied.actor
+                    );
+                }
                 m.changes.push(applied);
             }
             ServerMsg::Outcome(o) => m.outcomes.entry(o.seq).or_default().push(o.outcome),
@@ -218,8 +244,18 @@ async fn drain(m: &mut Member, quiet: Duration, sent: &HashMap<AvatarId, Vec<Vec
     }
 }
 
-async fn run(ops: Vec<(usize, Op)>, encodings: Vec<bool>) {
+/// Every slide's strokes but `who`'s.
+fn others_strokes(room: &Room, who: AvatarId) -> Vec<Vec<world::objects::Stroke>> {
+    room.boards
+        .values()
+        .flat_map(|b| &b.strokes)
+        .map(|slide| slide.iter().filter(|k| k.author != who).cloned().collect())
+        .collect()
+}
+
+async fn run(ops: Vec<(usize, Op)>, encodings: Vec<bool>, clear: ClearRule) {
     let host = host_with(|c| {
+        c.room.clear = clear;
         // Raw members answer no pings: keep them from timing out mid-case.
         c.session.heartbeat = Duration::from_secs(5);
         c.session.timeout = Duration::from_secs(30);
@@ -378,7 +414,9 @@ proptest! {
     fn random_traffic_from_many_members_keeps_the_zone_consistent(
         encodings in prop::collection::vec(any::<bool>(), 2..5),
         ops in prop::collection::vec((0..5usize, op()), 1..50),
+        everyone in any::<bool>(),
     ) {
-        actix_rt::System::new().block_on(run(ops, encodings));
+        let clear = if everyone { ClearRule::Everyone } else { ClearRule::Author };
+        actix_rt::System::new().block_on(run(ops, encodings, clear));
     }
 }

@@ -17,6 +17,8 @@
 //! [[button]]          # id, position, normal, range, label
 //! [interest]          # near_m, radius_m, far_interval_s: who hears of whom
 //!                     # and how often (crate::interest)
+//! [strokes]           # clear = "author" (default: each clears its own)
+//!                     # or "everyone" (anyone clears a slide)
 //! password = "..."    # (top level) every hello must carry it
 //! ```
 
@@ -62,6 +64,15 @@ struct FileRoom {
     interest: Option<FileInterest>,
     #[serde(default)]
     password: Option<Spanned<String>>,
+    #[serde(default)]
+    strokes: Option<FileStrokes>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileStrokes {
+    #[serde(default)]
+    clear: crate::objects::room::ClearRule,
 }
 
 #[derive(Deserialize)]
@@ -292,6 +303,7 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
         buttons: BTreeMap::new(),
         seated: BTreeMap::new(),
         versions: BTreeMap::new(),
+        clear: raw.strokes.map(|s| s.clear).unwrap_or_default(),
     };
     for c in raw.chair {
         let position = inside("chair", &c.id, c.position)?;

@@ -7,7 +7,9 @@ pub mod room;
 pub mod slideboard;
 
 pub use chair::{Box3, Chair, ChairError};
-pub use room::{Actor, Applied, Change, Expression, Gesture, Intent, Refusal, Room, SlideTo};
+pub use room::{
+    Actor, Applied, Change, ClearRule, Expression, Gesture, Intent, Refusal, Room, SlideTo,
+};
 pub use slideboard::{Slide, Slideboard, Stroke};
 
 #[cfg(test)]

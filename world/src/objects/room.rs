@@ -7,6 +7,11 @@
 //! applies it, bumping the object's version, or refuses it with a reason a
 //! person can read. The Zone actor calls it in one total order and persists
 //! the result; this module knows no actors and no store.
+//!
+//! Who may clear strokes is the zone's rule ([`ClearRule`], the world
+//! file's `[strokes] clear`): by default a member clears only the strokes
+//! it drew itself (its avatar id is each stroke's author); a zone that says
+//! `everyone` lets anyone clear a whole slide.
 
 use std::collections::BTreeMap;
 
@@ -180,6 +185,7 @@ pub enum Change {
         slide: u32,
         stroke: Stroke,
     },
+    /// Every stroke of the slide removed.
     Cleared {
         board: String,
         slide: u32,
@@ -200,6 +206,13 @@ pub enum Change {
     Expressed {
         who: AvatarId,
         expression: Expression,
+    },
+    /// The strokes `author` drew on the slide removed, the others' kept
+    /// (a clear under [`ClearRule::Author`]).
+    ClearedOwn {
+        board: String,
+        slide: u32,
+        author: AvatarId,
     },
 }
 
@@ -273,6 +286,35 @@ pub enum Refusal {
     NonFinite(String),
     #[error("the host could not keep the change ({0}); try again")]
     HostFailure(String),
+    #[error(
+        "the strokes on '{board}' are others': in this zone a stroke is cleared only by whoever drew it (a world file with [strokes] clear = \"everyone\" lets anyone clear a slide)"
+    )]
+    NotYourStrokes { board: String },
+}
+
+/// Who may clear a slide's strokes (the world file's `[strokes] clear`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClearRule {
+    /// A stroke is cleared only by its author (the avatar that drew it):
+    /// a clear takes the clearer's own strokes off the slide and leaves
+    /// everyone else's. The zone has no owner or presenter above its
+    /// members (they share one session token), so nobody may clear others'.
+    #[default]
+    Author,
+    /// Anyone may clear the whole slide.
+    Everyone,
+}
+
+impl ClearRule {
+    /// The world file's spelling.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            ClearRule::Author => "author",
+            ClearRule::Everyone => "everyone",
+        }
+    }
 }
 
 /// How far "sit" looks for the nearest free chair, metres.
@@ -291,6 +333,9 @@ pub struct Room {
     pub seated: BTreeMap<String, AvatarId>,
     /// Every object's version (0 until it first changes).
     pub versions: BTreeMap<String, u64>,
+    /// Who may clear strokes.
+    #[serde(default)]
+    pub clear: ClearRule,
 }
 
 /// A sensor, resolved.
@@ -403,7 +448,7 @@ impl Room {
                 };
                 (board.clone(), self.stroke(board, stroke)?, None)
             }
-            Intent::ClearStrokes { board } => (board.clone(), self.clear(board)?, None),
+            Intent::ClearStrokes { board } => (board.clone(), self.clear(board, actor.id)?, None),
             Intent::Sit { chair } => {
                 if let Some(on) = self.seat_of(actor.id) {
                     return Err(Refusal::AlreadySitting { chair: on.into() });
@@ -550,6 +595,23 @@ impl Room {
                 None => false,
             },
             Change::Expressed { .. } => true,
+            Change::ClearedOwn {
+                board,
+                slide,
+                author,
+            } => {
+                match self
+                    .boards
+                    .get_mut(board)
+                    .and_then(|b| b.strokes.get_mut(*slide as usize))
+                {
+                    Some(s) => {
+                        s.retain(|k| k.author != *author);
+                        true
+                    }
+                    None => false,
+                }
+            }
         };
         if ok && applied.version > 0 {
             self.versions
@@ -623,14 +685,36 @@ impl Room {
         })
     }
 
-    fn clear(&mut self, board: &str) -> Result<Change, Refusal> {
+    /// Clears the current slide as the zone's rule allows `who`: all of
+    /// it, or only `who`'s own strokes (refused when the slide holds
+    /// strokes and none is theirs, so that nobody thinks they cleared it).
+    fn clear(&mut self, board: &str, who: AvatarId) -> Result<Change, Refusal> {
+        let rule = self.clear;
         let b = self.board_mut(board)?;
         let slide = b.current;
-        b.strokes[slide].clear();
-        Ok(Change::Cleared {
-            board: board.to_string(),
-            slide: slide as u32,
-        })
+        let strokes = &mut b.strokes[slide];
+        match rule {
+            ClearRule::Everyone => {
+                strokes.clear();
+                Ok(Change::Cleared {
+                    board: board.to_string(),
+                    slide: slide as u32,
+                })
+            }
+            ClearRule::Author => {
+                if !strokes.is_empty() && strokes.iter().all(|s| s.author != who) {
+                    return Err(Refusal::NotYourStrokes {
+                        board: board.to_string(),
+                    });
+                }
+                strokes.retain(|s| s.author != who);
+                Ok(Change::ClearedOwn {
+                    board: board.to_string(),
+                    slide: slide as u32,
+                    author: who,
+                })
+            }
+        }
     }
 
     fn touch(
@@ -672,7 +756,7 @@ impl Room {
                 let change = match action {
                     "next" => self.slide(board, SlideTo::Next)?,
                     "prev" => self.slide(board, SlideTo::Prev)?,
-                    _ => self.clear(board)?,
+                    _ => self.clear(board, actor.id)?,
                 };
                 (board.to_string(), change)
             }

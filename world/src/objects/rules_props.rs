@@ -2,14 +2,16 @@
 //! valid or not: nothing panics, one sitter per chair and one chair per
 //! sitter, versions only rise (by one per applied change), a refusal
 //! changes nothing, and replaying the applied changes (what the host does
-//! from its store at start) rebuilds the very same room.
+//! from its store at start) rebuilds the very same room. Under either rule
+//! for clearing strokes: by default nobody's strokes are ever removed but
+//! by their author, and a zone that says `everyone` clears whole slides.
 
 use std::collections::BTreeSet;
 
 use glam::{Vec2, Vec3};
 use proptest::prelude::*;
 
-use super::room::{Actor, Expression, Intent, SlideTo};
+use super::room::{Actor, Change, ClearRule, Expression, Intent, Room, SlideTo};
 use super::slideboard::BoardAction;
 use crate::scene::conference_room;
 
@@ -112,9 +114,11 @@ proptest! {
 
     #[test]
     fn any_intents_from_many_actors_keep_the_room_consistent(
-        steps in prop::collection::vec(step(), 1..80)
+        steps in prop::collection::vec(step(), 1..80),
+        everyone in any::<bool>(),
     ) {
-        let fresh = conference_room();
+        let mut fresh = conference_room();
+        fresh.clear = if everyone { ClearRule::Everyone } else { ClearRule::Author };
         let mut room = fresh.clone();
         let mut log = Vec::new();
         for s in &steps {
@@ -133,6 +137,23 @@ proptest! {
                             prop_assert_eq!(room.versions.get(object), Some(v), "{} untouched", object);
                         }
                     }
+                    match (&applied.change, fresh.clear) {
+                        (Change::Cleared { .. }, ClearRule::Author) => {
+                            prop_assert!(false, "a whole slide cleared under the author rule");
+                        }
+                        (Change::ClearedOwn { author, .. }, rule) => {
+                            prop_assert_eq!(rule, ClearRule::Author);
+                            prop_assert_eq!(*author, s.actor, "one clears only one's own");
+                        }
+                        _ => {}
+                    }
+                    if fresh.clear == ClearRule::Author {
+                        prop_assert_eq!(
+                            others_strokes(&before, s.actor),
+                            others_strokes(&room, s.actor),
+                            "only an author removes its strokes"
+                        );
+                    }
                     log.push(applied);
                 }
                 Err(_) => prop_assert_eq!(&room, &before, "a refusal changes nothing"),
@@ -149,4 +170,13 @@ proptest! {
         }
         prop_assert_eq!(replayed, room, "replaying the applied log rebuilds the room");
     }
+}
+
+/// Every slide's strokes but `who`'s.
+fn others_strokes(room: &Room, who: u64) -> Vec<Vec<super::slideboard::Stroke>> {
+    room.boards
+        .values()
+        .flat_map(|b| &b.strokes)
+        .map(|slide| slide.iter().filter(|k| k.author != who).cloned().collect())
+        .collect()
 }

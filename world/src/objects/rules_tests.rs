@@ -136,15 +136,122 @@ fn strokes_keep_the_order_they_were_applied_in() {
         .map(|s| s.author)
         .collect();
     assert_eq!(authors, [1, 2, 3, 1, 2, 3]);
-    let a = Actor::average(1, Vec3::ZERO, 0.0);
-    r.apply(
-        &a,
-        &Intent::ClearStrokes {
+}
+
+fn drawn_by(who: &[u64]) -> Room {
+    let mut r = room();
+    for (i, who) in who.iter().enumerate() {
+        let y = i as f32 / 10.0;
+        r.apply(
+            &Actor::average(*who, Vec3::ZERO, 0.0),
+            &Intent::Stroke {
+                board: "board".into(),
+                points: vec![Vec2::new(0.1, y), Vec2::new(0.9, y)],
+                colour: [255, 0, 0],
+                width: 0.01,
+            },
+        )
+        .unwrap();
+    }
+    r
+}
+
+fn authors(r: &Room) -> Vec<u64> {
+    r.boards["board"].strokes[0]
+        .iter()
+        .map(|s| s.author)
+        .collect()
+}
+
+#[test]
+fn by_default_a_clear_takes_only_the_clearers_own_strokes() {
+    use crate::objects::room::ClearRule;
+    let mut r = drawn_by(&[1, 2, 3, 1, 2]);
+    assert_eq!(r.clear, ClearRule::Author);
+    let clear = Intent::ClearStrokes {
+        board: "board".into(),
+    };
+    let done = r
+        .apply(&Actor::average(1, Vec3::ZERO, 0.0), &clear)
+        .unwrap();
+    assert_eq!(
+        done.change,
+        Change::ClearedOwn {
             board: "board".into(),
-        },
-    )
-    .unwrap();
-    assert!(r.boards["board"].strokes[0].is_empty());
+            slide: 0,
+            author: 1
+        }
+    );
+    assert_eq!(authors(&r), [2, 3, 2], "the others' strokes stay, in order");
+    // One with no strokes there may not clear the others': refused, with
+    // the rule named, and nothing changes.
+    let before = r.clone();
+    let e = r
+        .apply(&Actor::average(4, Vec3::ZERO, 0.0), &clear)
+        .unwrap_err();
+    assert_eq!(
+        e,
+        Refusal::NotYourStrokes {
+            board: "board".into()
+        }
+    );
+    assert!(e.to_string().contains("clear = \"everyone\""), "{e}");
+    assert_eq!(r, before);
+    // The board's clear button follows the same rule.
+    let sensor = r.sensor("board.clear").unwrap();
+    let mut at = Actor::average(3, sensor.position + sensor.normal, 0.0);
+    at.pos_world.y = 0.0;
+    let touch = Intent::Touch {
+        sensor: "board.clear".into(),
+        point: sensor.position,
+        normal: sensor.normal,
+    };
+    r.apply(&at, &touch).unwrap();
+    assert_eq!(authors(&r), [2, 2]);
+    at.id = 4;
+    assert!(matches!(
+        r.apply(&at, &touch),
+        Err(Refusal::NotYourStrokes { .. })
+    ));
+}
+
+#[test]
+fn a_zone_that_says_everyone_lets_anyone_clear_the_slide() {
+    use crate::objects::room::ClearRule;
+    let mut r = drawn_by(&[1, 2, 3]);
+    r.clear = ClearRule::Everyone;
+    let done = r
+        .apply(
+            &Actor::average(4, Vec3::ZERO, 0.0),
+            &Intent::ClearStrokes {
+                board: "board".into(),
+            },
+        )
+        .unwrap();
+    assert!(matches!(done.change, Change::Cleared { slide: 0, .. }));
+    assert!(authors(&r).is_empty());
+}
+
+#[test]
+fn world_files_say_who_may_clear_strokes() {
+    use crate::objects::room::ClearRule;
+    use crate::scene::parse_world;
+    let w = |t: &str| parse_world(&format!("name = \"x\"\n{t}"), "x.toml");
+    assert_eq!(w("").unwrap().room.clear, ClearRule::Author);
+    assert_eq!(
+        w("[strokes]\nclear = \"everyone\"\n").unwrap().room.clear,
+        ClearRule::Everyone
+    );
+    assert_eq!(
+        w("[strokes]\nclear = \"author\"\n").unwrap().room.clear,
+        ClearRule::Author
+    );
+    let e = w("[strokes]\nclear = \"owner\"\n").unwrap_err();
+    assert!(
+        e.to_string().contains("x.toml:3")
+            && e.to_string().contains("expected `author` or `everyone`"),
+        "{e}"
+    );
 }
 
 #[test]
