@@ -1027,3 +1027,20 @@ fn looped(path: &str, secs: f64) -> Result<world::reckon::sim::Trajectory> {
         .collect();
     Ok(world::reckon::sim::Trajectory { samples })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::VIEWER_PAGE;
+    use actors::host::{PAGE_PROTOCOL, fill_page};
+
+    #[test]
+    fn the_embedded_page_takes_its_protocol_from_the_host() {
+        assert_eq!(VIEWER_PAGE.matches(PAGE_PROTOCOL).count(), 1);
+        let served = fill_page(VIEWER_PAGE);
+        assert!(
+            served.contains(&format!("const PROTOCOL = {};", net::PROTOCOL_VERSION)),
+            "the served page names another protocol"
+        );
+        assert!(!served.contains(PAGE_PROTOCOL));
+    }
+}

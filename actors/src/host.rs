@@ -51,8 +51,9 @@ pub struct HostConfig {
     /// here). What a stalled member's socket can hold before the host's own
     /// bounded queue ([`crate::outbox`]) starts to fill.
     pub socket_send_buffer: Option<usize>,
-    /// The viewer page served at `/` (the binary embeds it); `None` serves
-    /// a plain status page.
+    /// The viewer page served at `/` (the binary embeds it), with
+    /// [`PAGE_PROTOCOL`] replaced by the protocol this build speaks; `None`
+    /// serves a plain status page.
     pub viewer_page: Option<&'static str>,
     pub session: SessionConfig,
     /// The zone's voice: distance law, speakers per mix.
@@ -240,7 +241,8 @@ struct App {
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
     writers: Arc<()>,
-    page: Option<&'static str>,
+    /// The viewer page as served (with the protocol filled in).
+    page: Option<Arc<str>>,
     conns: Arc<Connections>,
     origins: Arc<Vec<String>>,
 }
@@ -349,7 +351,7 @@ impl Host {
             next_arbiter: Arc::default(),
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
-            page: cfg.viewer_page,
+            page: cfg.viewer_page.map(|p| Arc::from(fill_page(p))),
             conns: Arc::new(Connections {
                 max_total: if cfg.max_connections == 0 {
                     cfg.capacity.saturating_add(64)
@@ -668,6 +670,17 @@ async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Respon
     }
 }
 
+/// Where the viewer page says which protocol it speaks: the host puts
+/// [`net::PROTOCOL_VERSION`] there as it serves the page, so that a bump
+/// can never leave the page speaking an old one.
+pub const PAGE_PROTOCOL: &str = "{{PROTOCOL_VERSION}}";
+
+/// The page as served: every [`PAGE_PROTOCOL`] replaced by the version.
+#[must_use]
+pub fn fill_page(page: &str) -> String {
+    page.replace(PAGE_PROTOCOL, &net::PROTOCOL_VERSION.to_string())
+}
+
 async fn viewer_page(State(app): State<App>) -> Html<String> {
     if let Some(page) = app.page {
         return Html(page.to_string());
@@ -710,6 +723,15 @@ fn escape_html(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_served_page_speaks_this_builds_protocol() {
+        let page = fill_page("const PROTOCOL = {{PROTOCOL_VERSION}};\n");
+        assert_eq!(
+            page,
+            format!("const PROTOCOL = {};\n", net::PROTOCOL_VERSION)
+        );
+    }
 
     #[test]
     fn only_the_hosts_own_pages_and_listed_origins_may_open_the_socket() {
