@@ -19,20 +19,9 @@ pub const FRAME_CONTROL: u8 = 0x43; // 'C'
 /// Default limit for one control message, bytes.
 pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 64 * 1024;
 
-/// Furthest from the origin a position may be, metres.
-pub const MAX_COORD: f32 = 100_000.0;
-/// Fastest an avatar may claim to move, m/s.
-pub const MAX_SPEED: f32 = 100.0;
-/// Fastest an avatar may claim to turn, rad/s.
-pub const MAX_TURN_RATE: f32 = 100.0;
-/// Tightest path curvature accepted, 1/m.
-pub const MAX_CURVATURE: f32 = 1_000.0;
-/// Largest acceleration an avatar may claim, m/s².
-pub const MAX_ACCELERATION: f32 = 1_000.0;
-/// Stride periods a gait may have, seconds.
-pub const GAIT_PERIOD_S: std::ops::RangeInclusive<f32> = 0.2..=5.0;
-/// Largest sway a gait may forecast (radians of yaw, metres of offset).
-pub const MAX_SWAY: f32 = 1.0;
+pub use world::limits::{
+    GAIT_PERIOD_S, MAX_ACCELERATION, MAX_COORD, MAX_CURVATURE, MAX_SPEED, MAX_SWAY, MAX_TURN_RATE,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {

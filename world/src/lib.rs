@@ -24,4 +24,6 @@ pub mod testdata;
 
 pub use drive::{Driver, DriverParseError, Viewpoint};
 pub use sample::Sampler;
-pub use state::{AvatarId, AvatarState, GAIT_UNIT, Gait, MotionState, heading_of, yaw_quat};
+pub use state::{
+    AvatarId, AvatarState, GAIT_UNIT, Gait, MotionState, heading_of, limits, yaw_quat,
+};

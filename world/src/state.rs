@@ -142,7 +142,59 @@ impl Default for AvatarState {
     }
 }
 
+/// What a state may claim: the wire's decoder (`net::codec`) refuses a
+/// state beyond these, and a pilot bounds what it sends to them.
+pub mod limits {
+    /// Furthest from the origin a position may be, metres.
+    pub const MAX_COORD: f32 = 100_000.0;
+    /// Fastest an avatar may claim to move, m/s.
+    pub const MAX_SPEED: f32 = 100.0;
+    /// Fastest an avatar may claim to turn, rad/s.
+    pub const MAX_TURN_RATE: f32 = 100.0;
+    /// Tightest path curvature accepted, 1/m.
+    pub const MAX_CURVATURE: f32 = 1_000.0;
+    /// Largest acceleration an avatar may claim, m/s².
+    pub const MAX_ACCELERATION: f32 = 1_000.0;
+    /// Stride periods a gait may have, seconds.
+    pub const GAIT_PERIOD_S: std::ops::RangeInclusive<f32> = 0.2..=5.0;
+    /// Largest sway a gait may forecast (radians of yaw, metres of offset).
+    pub const MAX_SWAY: f32 = 1.0;
+}
+
+impl Gait {
+    /// Whether the wire accepts this gait ([`limits`]: its period and the
+    /// size of every sway coefficient).
+    #[must_use]
+    pub fn within_limits(&self) -> bool {
+        limits::GAIT_PERIOD_S.contains(&self.period_s())
+            && self
+                .yaw
+                .iter()
+                .chain(self.sway.iter().flatten())
+                .all(|x| (f32::from(*x) * GAIT_UNIT).abs() <= limits::MAX_SWAY)
+    }
+}
+
 impl AvatarState {
+    /// This state with its rates held to [`limits`] and a gait beyond them
+    /// replaced by "no stride" — what a pilot may send. A stalled sampler
+    /// (samples bunched after a pause, a fit over a gap) can estimate
+    /// absurd rates; the wire would refuse the whole state, and a host
+    /// closes a session that keeps sending such states.
+    #[must_use]
+    pub fn bounded(mut self) -> Self {
+        use limits::*;
+        self.velocity_world = self.velocity_world.clamp_length_max(MAX_SPEED);
+        self.acceleration_world = self.acceleration_world.clamp_length_max(MAX_ACCELERATION);
+        self.angular_velocity_world = self.angular_velocity_world.clamp_length_max(MAX_TURN_RATE);
+        self.curvature = self.curvature.clamp(-MAX_CURVATURE, MAX_CURVATURE);
+        if self.gait.is_some_and(|g| !g.within_limits()) {
+            self.gait = None;
+            self.gait_cleared = true;
+        }
+        self
+    }
+
     /// Every float this state holds, named, for validation of hostile input.
     pub fn floats(&self) -> impl Iterator<Item = (&'static str, f32)> {
         let p = self.pos_world;
@@ -192,6 +244,42 @@ mod tests {
             let yaw = deg.to_radians();
             assert!((heading_of(yaw_quat(yaw)) - yaw).abs() < 1e-5, "{deg}");
         }
+    }
+
+    #[test]
+    fn a_bounded_state_claims_nothing_beyond_the_limits() {
+        let wild = AvatarState {
+            velocity_world: Vec3::new(3e4, 0.0, -4e4),
+            acceleration_world: Vec3::splat(1e7),
+            angular_velocity_world: Vec3::Y * -377.0,
+            curvature: 5e4,
+            gait: Some(Gait::new(0, 1.0, [2.5, 0.0, 0.0, 0.0], [[0.0; 4]; 3])),
+            ..AvatarState::default()
+        };
+        let b = wild.bounded();
+        assert!((b.velocity_world.length() - limits::MAX_SPEED).abs() < 1e-3);
+        // Direction kept: only the size is held.
+        assert!(
+            b.velocity_world
+                .normalize()
+                .dot(wild.velocity_world.normalize())
+                > 0.999
+        );
+        assert!(b.acceleration_world.length() <= limits::MAX_ACCELERATION * 1.0001);
+        assert!((b.angular_velocity_world.y + limits::MAX_TURN_RATE).abs() < 1e-3);
+        assert_eq!(b.curvature, limits::MAX_CURVATURE);
+        assert!(b.gait.is_none() && b.gait_cleared, "{b:?}");
+        // A sane state is left as it is.
+        let calm = AvatarState {
+            velocity_world: Vec3::new(1.2, 0.0, 0.3),
+            angular_velocity_world: Vec3::Y * 0.4,
+            curvature: 0.3,
+            gait: Some(Gait::new(0, 1.1, [0.1, 0.0, 0.02, 0.0], [[0.03; 4]; 3])),
+            ..AvatarState::default()
+        };
+        assert_eq!(calm.bounded(), calm);
+        let slow = Gait::new(0, 9.0, [0.0; 4], [[0.0; 4]; 3]);
+        assert!(!slow.within_limits());
     }
 
     #[test]

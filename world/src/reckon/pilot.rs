@@ -194,6 +194,9 @@ impl PilotReckoner {
     }
 
     fn commit(&mut self, state: AvatarState, reason: Reason) -> Update {
+        // What the wire accepts, and so what the drones (and the mirror of
+        // them here) will hold.
+        let state = state.bounded();
         if let Some(g) = state.gait {
             self.drone_gait = Some(g);
         } else if state.gait_cleared {
@@ -550,6 +553,45 @@ mod tests {
                 "{model}: {sent:?}"
             );
             assert!(late.len() <= 4, "{model}: {sent:?}");
+        }
+    }
+
+    /// A stalled sampler — samples bunched microseconds apart after a
+    /// pause, one of them far off — must not make the pilot claim rates
+    /// the wire refuses (the host would drop the whole state, and in the
+    /// end the session).
+    #[test]
+    fn a_stalled_sampler_sends_only_what_the_wire_accepts() {
+        use crate::state::limits::*;
+        for model in [Model::Rvw, Model::Circle, Model::Ours] {
+            let mut p = swaying(model, 4.0);
+            let mut updates = Vec::new();
+            let t0 = 4_000_000 + 700_000;
+            for (k, (dz, h)) in [(0.0, 0.0), (40.0, 3.0), (0.2, -2.9), (0.3, 0.1)]
+                .into_iter()
+                .enumerate()
+            {
+                let t = t0 + 150 * k as u64;
+                updates.extend(p.sample(t, Vec3::new(0.0, 0.0, 5.2 + dz), h));
+            }
+            assert!(!updates.is_empty(), "{model}: a jump of 40 m is an update");
+            for u in updates {
+                let s = u.state;
+                assert!(
+                    s.velocity_world.length() <= MAX_SPEED * 1.0001,
+                    "{model}: {s:?}"
+                );
+                assert!(
+                    s.acceleration_world.length() <= MAX_ACCELERATION * 1.0001,
+                    "{model}: {s:?}"
+                );
+                assert!(
+                    s.angular_velocity_world.length() <= MAX_TURN_RATE * 1.0001,
+                    "{model}: {s:?}"
+                );
+                assert!(s.curvature.abs() <= MAX_CURVATURE, "{model}: {s:?}");
+                assert!(s.gait.is_none_or(|g| g.within_limits()), "{model}: {s:?}");
+            }
         }
     }
 
