@@ -45,19 +45,19 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; on the shared machine the ratio swung from 0.36 to 6.5 between runs minutes apart, so it is not judged there (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; not met: 2.45 on a quiet machine (host 9.9 ms, floor 4.0 ms), and it swings from 0.36 to 6.5 when others build (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; not met: the host's p99 is seconds (its zone thread), and the load cannot read the floor's million deliveries a second on the same 2 cores (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; at the limit in one quiet run (2.00: host 133 ms, floor 66 ms, the load sharing the 2 cores), not shown to hold (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met on the shared machine (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine p99 16.6 ms and every mixer tick overran (one stereo encode per listener; docs/load.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];

@@ -40,7 +40,7 @@ fn mixer_row(summary: &str, n: u32) -> (f64, f64, f64) {
 }
 
 #[test]
-#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; 1.37-1.59 x measured on the shared machine"]
+#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; on a quiet machine 1.26-1.47 x on one thread (met at 100 and 200 members, not at 10 and 50)"]
 fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
     let s = bench("mixer", &["summary"]);
     for n in [10, 50, 100, 200] {
@@ -53,7 +53,7 @@ fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core, 200 on two; not met on the shared machine"]
+#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core, 200 on two; not met: on a quiet machine 43 ms for 100 on one thread, 48 ms for 200 on two (a stereo encode is 310 us here)"]
 fn goal_100_members_fit_a_tick_on_one_core_and_200_on_two() {
     let s = bench("mixer", &["summary"]);
     let (one, _, _) = mixer_row(&s, 100);
@@ -63,7 +63,7 @@ fn goal_100_members_fit_a_tick_on_one_core_and_200_on_two() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met on the shared machine"]
+#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met: 185 ms on a quiet machine, the tick taking 38 ms of its 20"]
 fn goal_server_added_latency_p99_under_25_ms_with_100_members() {
     let s = bench("latency", &["100"]);
     let line = s
