@@ -843,14 +843,7 @@ impl Client {
         let mut problems = Vec::new();
         match captured {
             Ok(Some(c)) => {
-                let bytes = net::VoiceFrame {
-                    stream: 0,
-                    seq: c.seq,
-                    timestamp: c.timestamp,
-                    mix: None,
-                    packet: c.packet,
-                }
-                .encode();
+                let bytes = net::VoiceFrame::uplink(c.seq, c.timestamp, c.packet).encode();
                 let n = bytes.len() as u64;
                 let fate = self.uplink.as_mut().map(|c| c.route());
                 match fate {

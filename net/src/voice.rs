@@ -50,6 +50,18 @@ pub struct VoiceFrame {
 }
 
 impl VoiceFrame {
+    /// A talker's own frame to the host: stream 0, no mix metadata.
+    #[must_use]
+    pub fn uplink(seq: u16, timestamp: u32, packet: Vec<u8>) -> Self {
+        Self {
+            stream: 0,
+            seq,
+            timestamp,
+            mix: None,
+            packet,
+        }
+    }
+
     /// The frame's bytes.
     #[must_use]
     pub fn encode(&self) -> Vec<u8> {

@@ -839,14 +839,7 @@ impl Participant {
                 _ = voice.tick(), if phone.is_some() => {
                     let Some(p) = phone.as_mut() else { continue };
                     if let Some(c) = p.capture().map_err(|e| format!("voice: {e}"))? {
-                        let bytes = net::VoiceFrame {
-                            stream: 0,
-                            seq: c.seq,
-                            timestamp: c.timestamp,
-                            mix: None,
-                            packet: c.packet,
-                        }
-                        .encode();
+                        let bytes = net::VoiceFrame::uplink(c.seq, c.timestamp, c.packet).encode();
                         sh.count(&sh.bytes_up, bytes.len() as u64);
                         ws.send(Message::Binary(bytes.into())).await.map_err(|e| format!("cannot send: {e}"))?;
                         sh.count(&sh.voice_sent, 1);

@@ -553,31 +553,12 @@ impl Room {
                 board,
                 slide,
                 stroke,
-            } => {
-                match self
-                    .boards
-                    .get_mut(board)
-                    .and_then(|b| b.strokes.get_mut(*slide as usize))
-                {
-                    Some(s) => {
-                        s.push(stroke.clone());
-                        true
-                    }
-                    None => false,
-                }
-            }
+            } => self
+                .slide_strokes(board, *slide)
+                .map(|s| s.push(stroke.clone()))
+                .is_some(),
             Change::Cleared { board, slide } => {
-                match self
-                    .boards
-                    .get_mut(board)
-                    .and_then(|b| b.strokes.get_mut(*slide as usize))
-                {
-                    Some(s) => {
-                        s.clear();
-                        true
-                    }
-                    None => false,
-                }
+                self.slide_strokes(board, *slide).map(Vec::clear).is_some()
             }
             Change::Sat { chair, who } => {
                 let known = self.chairs.contains_key(chair);
@@ -599,25 +580,23 @@ impl Room {
                 board,
                 slide,
                 author,
-            } => {
-                match self
-                    .boards
-                    .get_mut(board)
-                    .and_then(|b| b.strokes.get_mut(*slide as usize))
-                {
-                    Some(s) => {
-                        s.retain(|k| k.author != *author);
-                        true
-                    }
-                    None => false,
-                }
-            }
+            } => self
+                .slide_strokes(board, *slide)
+                .map(|s| s.retain(|k| k.author != *author))
+                .is_some(),
         };
         if ok && applied.version > 0 {
             self.versions
                 .insert(applied.object.clone(), applied.version);
         }
         ok
+    }
+
+    /// The strokes on `slide` of `board`, if both exist.
+    fn slide_strokes(&mut self, board: &str, slide: u32) -> Option<&mut Vec<Stroke>> {
+        self.boards
+            .get_mut(board)
+            .and_then(|b| b.strokes.get_mut(slide as usize))
     }
 
     fn slide(&mut self, board: &str, to: SlideTo) -> Result<Change, Refusal> {

@@ -23,7 +23,7 @@ use glam::Vec3;
 
 use super::predict::{Model, predict};
 use crate::sample::wrap_angle;
-use crate::state::{AvatarState, Gait, MotionState, yaw_quat};
+use crate::state::{AvatarState, Gait, yaw_quat};
 
 /// Shortest glide onto a new update, seconds.
 pub const DEFAULT_BLEND_S: f64 = 0.25;
@@ -250,13 +250,8 @@ impl Drone {
             time_us: self.sender_time_us(local_s).max(last.time_us + 1),
             pos_world,
             orientation: yaw_quat(heading),
-            velocity_world: Vec3::ZERO,
-            acceleration_world: Vec3::ZERO,
-            angular_velocity_world: Vec3::ZERO,
-            curvature: 0.0,
-            motion: MotionState::Still,
-            gait: None,
             gait_cleared: true,
+            ..AvatarState::default()
         };
         self.state = Some(rest);
         self.gait = None;
