@@ -19,6 +19,9 @@
 //! parts: the wait for the tick (jitter-buffer depth and phase), the tick's
 //! lag behind its due time, and the tick's work.
 
+mod common;
+use common::state_of;
+
 use std::sync::mpsc;
 use std::thread;
 use std::time::{Duration, Instant};
@@ -28,21 +31,10 @@ use audio::codec::{Encoder, EncoderConfig};
 use audio::hub::Hub;
 use audio::jitter::JitterConfig;
 use audio::mixer::MixConfig;
-use glam::Vec3;
-use world::AvatarState;
 
 const TALKERS: u64 = 8;
 const FRAME_US: u64 = 20_000;
 const SECONDS: u64 = 10;
-
-fn state_of(id: u64, n: u64) -> AvatarState {
-    let a = id as f32 * 2.399; // golden angle
-    let r = 10.0 * (id as f32 / n as f32).sqrt();
-    AvatarState {
-        pos_world: Vec3::new(r * a.cos(), 0.0, r * a.sin()),
-        ..AvatarState::default()
-    }
-}
 
 /// One talker's packets, a second's worth, looped.
 fn packets(t: u64) -> Vec<Vec<u8>> {

@@ -13,6 +13,9 @@
 //! --bench mixer -- summary` prints only the summary (criterion's filter
 //! matches none of its own benchmarks).
 
+mod common;
+use common::state_of;
+
 use std::hint::black_box;
 
 use audio::codec::{Channels, Decoder, Encoder, EncoderConfig, FrameMs};
@@ -22,7 +25,6 @@ use audio::jitter::JitterConfig;
 use audio::mixer::{Listener, ListenerMix, MixConfig, Mixer, Talker};
 use criterion::{BenchmarkId, Criterion, criterion_group};
 use glam::Vec3;
-use world::AvatarState;
 
 const TALKERS: u64 = 8;
 
@@ -72,15 +74,6 @@ fn hub(n: u64, threads: usize, packets: &[Vec<Vec<u8>>]) -> (Hub, u64) {
         t += 1;
     }
     (hub, t)
-}
-
-fn state_of(id: u64, n: u64) -> AvatarState {
-    let a = id as f32 * 2.399; // golden angle
-    let r = 10.0 * (id as f32 / n as f32).sqrt();
-    AvatarState {
-        pos_world: Vec3::new(r * a.cos(), 0.0, r * a.sin()),
-        ..AvatarState::default()
-    }
 }
 
 /// The talkers' decoded first frame and mouths, and every listener.
