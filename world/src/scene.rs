@@ -6,6 +6,8 @@
 //!
 //! ```toml
 //! name = "Room"
+//! password = "..."    # every hello must carry it (a top-level key: before
+//!                     # the first table, or TOML puts it inside that table)
 //! [bounds]            # min = [x, z], max = [x, z], floor = y
 //! [[chair]]           # id, position, heading_deg, scale, seat_height, arms,
 //!                     # or the paper's boxes: seat / back / left_arm / right_arm
@@ -19,7 +21,6 @@
 //!                     # and how often (crate::interest)
 //! [strokes]           # clear = "author" (default: each clears its own)
 //!                     # or "everyone" (anyone clears a slide)
-//! password = "..."    # (top level) every hello must carry it
 //! ```
 
 use std::collections::BTreeMap;
