@@ -9,6 +9,7 @@ mod common;
 use std::path::Path;
 use std::time::Duration;
 
+use common::Cutter;
 use common::cdp::{Chrome, base64_decode, chromium, screenshot_dir};
 use common::process::{Proc, start_host};
 use serde_json::Value;
@@ -368,6 +369,45 @@ async fn the_page_joins_with_the_hosts_token_and_says_why_when_it_is_wrong() {
     .await;
     let status = status_once(&mut page, "joined").await;
     assert_eq!(status, "joined as Bo");
+    let errors = page.console_errors().to_vec();
+    assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
+}
+
+/// A participant page whose connection drops (cut in the network, as a
+/// dropped Wi-Fi would) comes back by itself with its resume token as the
+/// same member.
+#[actix_rt::test]
+async fn a_page_whose_connection_drops_comes_back_as_the_same_member() {
+    let Some(chrome) = chromium() else { return };
+    let (_host, ws_url) = start_host(&["--heartbeat", "1", "--resume-window", "30"]);
+    let to = ws_url
+        .trim_start_matches("ws://")
+        .trim_end_matches("/ws")
+        .parse()
+        .expect("the host's address");
+    let proxy = Cutter::start(to).await;
+    let http = format!("http://{}/?name=Wanderer", proxy.addr);
+    let mut page = Chrome::open(chrome, &http).await;
+    assert_eq!(status_once(&mut page, "joined").await, "joined as Wanderer");
+    let me = page.eval("window.livingspace.me()").await;
+    assert!(me.as_u64().is_some(), "{me}");
+
+    proxy.cut();
+    let back = page
+        .wait_for(
+            "window.livingspace.joined && window.livingspace.reconnects",
+            "the page to reconnect by itself",
+            15,
+        )
+        .await;
+    assert_eq!(back, 1);
+    assert_eq!(page.eval("window.livingspace.me()").await, me);
+    assert_eq!(
+        page.eval("window.livingspace.resumed").await,
+        Value::Bool(true)
+    );
+    assert_eq!(status_once(&mut page, "back").await, "back as Wanderer");
+
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
 }

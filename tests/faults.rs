@@ -183,46 +183,6 @@ async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
     assert!(error.message.contains("stop reading"), "{}", error.message);
 }
 
-/// A TCP proxy in front of the host that can cut every connection through
-/// it at once, as a dropped network would (the host and the client each see
-/// their socket end, and nothing else).
-struct Cutter {
-    addr: std::net::SocketAddr,
-    cut: tokio::sync::watch::Sender<u64>,
-}
-
-impl Cutter {
-    async fn start(to: std::net::SocketAddr) -> Cutter {
-        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let (cut, cuts) = tokio::sync::watch::channel(0u64);
-        tokio::spawn(async move {
-            while let Ok((mut inbound, _)) = listener.accept().await {
-                let mut cuts = cuts.clone();
-                cuts.mark_unchanged();
-                tokio::spawn(async move {
-                    let Ok(mut outbound) = tokio::net::TcpStream::connect(to).await else {
-                        return;
-                    };
-                    tokio::select! {
-                        _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound) => {}
-                        _ = cuts.changed() => {}
-                    }
-                });
-            }
-        });
-        Cutter { addr, cut }
-    }
-
-    fn url(&self) -> String {
-        format!("ws://{}/ws", self.addr)
-    }
-
-    fn cut(&self) {
-        self.cut.send_modify(|n| *n += 1);
-    }
-}
-
 fn about(id: u64) -> impl Fn(&actors::ClientEvent) -> bool {
     move |e| {
         matches!(e, actors::ClientEvent::MemberLeft { id: got, .. }
