@@ -362,6 +362,85 @@ async fn an_avatar_over_4_mib_is_refused_with_the_limit() {
     assert_eq!(code, ErrorCode::Malformed, "{message}");
 }
 
+/// The server's next frame on a hand-made WebSocket: opcode and payload.
+async fn server_frame(tcp: &mut tokio::net::TcpStream) -> (u8, Vec<u8>) {
+    let mut head = [0u8; 2];
+    tcp.read_exact(&mut head).await.unwrap();
+    let len = match head[1] & 0x7f {
+        126 => u64::from(tcp.read_u16().await.unwrap()),
+        127 => tcp.read_u64().await.unwrap(),
+        n => u64::from(n),
+    };
+    let mut payload = vec![0u8; usize::try_from(len).unwrap()];
+    tcp.read_exact(&mut payload).await.unwrap();
+    (head[0] & 0x0f, payload)
+}
+
+/// A hello that takes longer to arrive than the heartbeat timeout (a big
+/// avatar on a slow uplink) is read to its end and answered, not dropped for
+/// silence; a connection that sends nothing at all is still dropped, once
+/// the hello timeout has passed.
+#[actix_rt::test]
+async fn a_slow_hello_is_answered_and_a_silent_connection_still_dropped() {
+    let host = host_with(|c| c.session.hello_timeout = Duration::from_secs(5)).await;
+    let mut h = hello("slow", Encoding::Binary);
+    h.avatar = Some(vec![b' '; 5 << 20]);
+    let net::OwnedFrame::Binary(payload) =
+        net::encode(&ClientMsg::Hello(h), Encoding::Binary).unwrap()
+    else {
+        panic!("a binary hello")
+    };
+    let mut tcp = handshake(&host).await;
+    let mask = [7u8, 1, 9, 3];
+    let mut frame = vec![0x82, 0x80 | 127];
+    frame.extend_from_slice(&(payload.len() as u64).to_be_bytes());
+    frame.extend_from_slice(&mask);
+    frame.extend(payload.iter().enumerate().map(|(i, b)| b ^ mask[i % 4]));
+    // Ten pieces, a quarter of a second apart: 2.5 s for the whole hello,
+    // against the test host's 1 s heartbeat timeout.
+    let started = std::time::Instant::now();
+    for piece in frame.chunks(frame.len().div_ceil(10)) {
+        tcp.write_all(piece)
+            .await
+            .expect("the host reads the hello on");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    assert!(started.elapsed() > Duration::from_secs(2));
+    let (op, answer) = tokio::time::timeout(SOON, server_frame(&mut tcp))
+        .await
+        .expect("an answer to the hello");
+    assert_eq!(
+        op,
+        0x2,
+        "a binary message, not a close: {:?}",
+        String::from_utf8_lossy(&answer)
+    );
+    let limits = net::Limits {
+        max_message_bytes: usize::MAX,
+    };
+    match net::decode::<ServerMsg>(net::Frame::Binary(&answer), Some(Encoding::Binary), &limits) {
+        Ok(ServerMsg::Reject(r)) => {
+            assert!(
+                r.message.contains("limit of 4194304 bytes"),
+                "{}",
+                r.message
+            );
+        }
+        other => panic!("expected the avatar's reject, got {other:?}"),
+    }
+
+    // Silence before any hello ends with a close for it.
+    let mut quiet = handshake(&host).await;
+    let (op, why) = tokio::time::timeout(Duration::from_secs(15), server_frame(&mut quiet))
+        .await
+        .expect("the host closes a connection that never says hello");
+    assert_eq!(op, 0x8, "{:?}", String::from_utf8_lossy(&why));
+    assert_eq!(
+        u16::from_be_bytes([why[0], why[1]]),
+        actors::session::close_code::TIMEOUT
+    );
+}
+
 /// A raw HTTP GET: the status line and the body.
 async fn get(host: &actors::Host, path: &str) -> (u16, String) {
     let mut tcp = tokio::net::TcpStream::connect(host.addr()).await.unwrap();

@@ -68,8 +68,13 @@ pub struct SessionConfig {
     pub limits: Limits,
     /// How often the host pings a quiet client.
     pub heartbeat: Duration,
-    /// Silence after which a session is dropped (before or after hello).
+    /// Silence after which a joined session is dropped.
     pub timeout: Duration,
+    /// How long a connection may take to send its hello (at least
+    /// `timeout`). A message is heard only once it has all arrived, and a
+    /// hello may carry a 4 MiB avatar: on a 1 Mbit/s uplink that takes half
+    /// a minute, all of it silence by `timeout`'s measure.
+    pub hello_timeout: Duration,
     /// Bad frames tolerated within `strike_window` before closing.
     pub max_strikes: usize,
     pub strike_window: Duration,
@@ -85,6 +90,7 @@ impl Default for SessionConfig {
             limits: Limits::default(),
             heartbeat: Duration::from_secs(1),
             timeout: Duration::from_secs(5),
+            hello_timeout: Duration::from_secs(60),
             max_strikes: 10,
             strike_window: Duration::from_secs(10),
             rates: RateLimits::default(),
@@ -623,7 +629,11 @@ impl Actor for Session {
     /// Starts the heartbeat: ping a quiet client, drop a silent one.
     fn started(&mut self, ctx: &mut Self::Context) {
         ctx.run_interval(self.cfg.heartbeat, |act, ctx| {
-            if act.last_heard.elapsed() > act.cfg.timeout {
+            let allowed = match act.phase {
+                Phase::AwaitingHello => act.cfg.hello_timeout.max(act.cfg.timeout),
+                _ => act.cfg.timeout,
+            };
+            if act.last_heard.elapsed() > allowed {
                 tracing::info!(peer = %act.peer, "heartbeat timeout");
                 act.leave_reason = LeaveReason::TimedOut;
                 act.close(
