@@ -268,6 +268,11 @@ struct JoinArgs {
     /// Your name, as the others see it (1 to 64 characters, unique).
     #[arg(long)]
     name: String,
+    /// Another host of the same zone (a cluster) to reconnect to if this
+    /// one's connection is lost: tried in turn after URL, with the resume
+    /// token, which every host of the zone honours. Repeatable.
+    #[arg(long = "fallback", value_name = "URL")]
+    fallback: Vec<String>,
     /// The session's token, if the host set one.
     #[arg(long)]
     token: Option<String>,
@@ -689,6 +694,7 @@ async fn watch(handle: &mut actors::ClientHandle) -> String {
 async fn join(a: JoinArgs) -> Result<()> {
     let duration = a.duration.map(|d| seconds(d, "--duration")).transpose()?;
     let mut opts = JoinOptions::new(a.url, a.name);
+    opts.fallback = a.fallback;
     opts.token = a.token;
     opts.password = a.password;
     opts.driver = a.drive;

@@ -189,7 +189,8 @@ fn applied(got: &Option<Outcome>) -> bool {
 async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_the_same_room() {
     let Some(nats) = nats_server() else { return };
     // Snapshots every 7 entries, so that the late host (after 15 or 16)
-    // loads one and replays the rest.
+    // loads one and replays the rest. A dead host's sitter keeps its seat
+    // for the resume window (a second here) before it is stood up.
     let log_host = |id| {
         start_host(&[
             "--cluster",
@@ -200,6 +201,8 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
             &TIMEOUT_S.to_string(),
             "--snapshot-every",
             "7",
+            "--resume-window",
+            "1",
         ])
     };
     let (_h1, u1) = log_host("h1");
@@ -261,7 +264,8 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
     assert_eq!(a.room(), b.room());
 
     // One more acknowledged change from bob's host, then that host dies:
-    // the change stays, and bob, if he sat, is stood up by the host left.
+    // the change stays, and bob, if he sat, is stood up by the host left
+    // once the resume window has passed without him.
     let got = b.act(stroke(0.9)).await;
     assert!(applied(&got), "{got:?}");
     h2.child.kill().unwrap();
@@ -393,4 +397,281 @@ async fn a_listener_hears_a_talker_of_another_host_on_the_side_it_stands() {
         s2.bus_frames_in <= s1.bus_frames_out && s2.bus_frames_in + 50 >= s1.bus_frames_out,
         "h2 took each of h1's frames off the bus once: {s2:?} {s1:?}"
     );
+}
+
+/// A door in front of a host that shuts every connection at once until it
+/// is opened, then passes them through: a fallback host that cannot be
+/// reached for a while.
+struct Gate {
+    addr: std::net::SocketAddr,
+    open: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Gate {
+    async fn closed_before(url: &str) -> Gate {
+        let to: std::net::SocketAddr = url
+            .trim_start_matches("ws://")
+            .trim_end_matches("/ws")
+            .parse()
+            .unwrap();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let open = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let is_open = open.clone();
+        tokio::spawn(async move {
+            while let Ok((mut inbound, _)) = listener.accept().await {
+                if !is_open.load(std::sync::atomic::Ordering::SeqCst) {
+                    continue; // dropped: closed at once
+                }
+                tokio::spawn(async move {
+                    if let Ok(mut outbound) = tokio::net::TcpStream::connect(to).await {
+                        let _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await;
+                    }
+                });
+            }
+        });
+        Gate { addr, open }
+    }
+
+    fn url(&self) -> String {
+        format!("ws://{}/ws", self.addr)
+    }
+
+    fn open(&self) {
+        self.open.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+/// Joins `url` standing by `chair`, with `fallback` hosts, sits and draws a
+/// stroke (both acknowledged).
+async fn sitter(url: &str, fallback: String, name: &str, chair: &str, y: f32) -> ClientHandle {
+    let room = world::scene::conference_room();
+    let at = room.chairs[chair].position;
+    let mut o = JoinOptions::new(url.to_string(), name);
+    o.fallback = vec![fallback];
+    o.start = Viewpoint::new(at + Vec3::Z * 0.6, std::f32::consts::PI);
+    let c = actors::join(o).await.expect("join");
+    let acts = c.acts();
+    let sat = acts
+        .act(Intent::Sit {
+            chair: Some(chair.into()),
+        })
+        .await;
+    assert!(applied(&sat), "{name} sits: {sat:?}");
+    let drew = acts.act(stroke(y)).await;
+    assert!(applied(&drew), "{name} draws: {drew:?}");
+    c
+}
+
+fn strokes_by(room: &world::objects::Room, id: u64) -> usize {
+    room.boards["board"]
+        .strokes
+        .iter()
+        .flatten()
+        .filter(|s| s.author == id)
+        .count()
+}
+
+#[actix_rt::test]
+async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_and_strokes() {
+    let Some(nats) = nats_server() else { return };
+    let (mut h1, u1) = cluster_host(&nats.url, "h1");
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let (_h3, u3) = cluster_host(&nats.url, "h3");
+    let mut cy = standing(&u3, "cy", Viewpoint::new(Vec3::new(0.0, 0.0, 3.0), 0.0)).await;
+    // Two members of h1, each sitting and with a stroke drawn: ada falls
+    // back on h2 at once; bo's fallback (h2 too) cannot be reached until
+    // h3 has told cy that bo left.
+    let gate = Gate::closed_before(&u2).await;
+    let mut ada = sitter(&u1, u2.clone(), "ada", "chair1", 0.2).await;
+    let mut bo = sitter(&u1, gate.url(), "bo", "chair2", 0.4).await;
+    let (ada_id, bo_id) = (ada.id(), bo.id());
+    let c = cy.acts();
+    until("cy to see both strokes and seats", 10, || {
+        let room = c.room();
+        strokes_by(&room, ada_id) == 1
+            && strokes_by(&room, bo_id) == 1
+            && room.seat_of(ada_id) == Some("chair1")
+            && room.seat_of(bo_id) == Some("chair2")
+    })
+    .await;
+    while cy.next_event(Duration::from_millis(50)).await.is_some() {}
+
+    let killed = Instant::now();
+    h1.child.kill().unwrap();
+    let back = ada
+        .wait_for(Duration::from_secs(5), |e| {
+            matches!(e, actors::ClientEvent::Reconnected { .. })
+        })
+        .await
+        .expect("ada reconnects to h2");
+    eprintln!(
+        "ada back on h2 {:.2} s after SIGKILL",
+        killed.elapsed().as_secs_f64()
+    );
+    assert_eq!(
+        back,
+        actors::ClientEvent::Reconnected {
+            id: ada_id,
+            resumed: true
+        },
+        "ada keeps her avatar id on h2"
+    );
+    assert_eq!(ada.report().host, u2, "ada is on h2 now");
+    // cy is told that bo left within the cluster's timeout...
+    let left = cy
+        .wait_for(Duration::from_secs_f64(TIMEOUT_S + 2.0), is_left(bo_id))
+        .await;
+    let after = killed.elapsed().as_secs_f64();
+    assert!(left.is_some(), "cy was not told that bo left");
+    eprintln!("cy told of bo's departure {after:.2} s after SIGKILL (timeout {TIMEOUT_S} s)");
+    assert!(after <= TIMEOUT_S + 0.3, "cy told after {after:.2} s");
+    // ...and then, once bo reaches h2, sees the same member come back.
+    gate.open();
+    let back = bo
+        .wait_for(Duration::from_secs(8), |e| {
+            matches!(e, actors::ClientEvent::Reconnected { .. })
+        })
+        .await
+        .expect("bo reconnects through the gate to h2");
+    assert_eq!(
+        back,
+        actors::ClientEvent::Reconnected {
+            id: bo_id,
+            resumed: true
+        },
+        "bo keeps his avatar id on h2"
+    );
+    let mut seen = Vec::new();
+    let joined = cy
+        .wait_for(
+            Duration::from_secs(5),
+            |e| matches!(e, actors::ClientEvent::MemberJoined { name, .. } if name == "bo"),
+        )
+        .await;
+    seen.extend(joined.clone());
+    assert!(
+        matches!(joined, Some(actors::ClientEvent::MemberJoined { id, .. }) if id == bo_id),
+        "cy sees bo back as the same member: {joined:?}"
+    );
+    // cy was never told ada left or joined: to cy she never went away.
+    while let Some(e) = cy.next_event(Duration::from_millis(300)).await {
+        seen.push(e);
+    }
+    assert!(
+        !seen.iter().any(|e| matches!(e,
+            actors::ClientEvent::MemberLeft { id, .. } | actors::ClientEvent::MemberJoined { id, .. }
+                if *id == ada_id)),
+        "cy heard nothing of ada: {seen:?}"
+    );
+    // Both kept their seats and their strokes, on every host left.
+    let late = standing(&u2, "late", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    for (who, room) in [
+        ("cy", c.room()),
+        ("late (h2)", late.welcome().room.clone()),
+        ("ada", ada.acts().room()),
+        ("bo", bo.acts().room()),
+    ] {
+        assert_eq!(room.seat_of(ada_id), Some("chair1"), "{who}'s room");
+        assert_eq!(room.seat_of(bo_id), Some("chair2"), "{who}'s room");
+        assert_eq!(strokes_by(&room, ada_id), 1, "{who}'s room");
+        assert_eq!(strokes_by(&room, bo_id), 1, "{who}'s room");
+    }
+    let names: Vec<(u64, String)> = late
+        .welcome()
+        .members
+        .iter()
+        .map(|m| (m.id, m.name.clone()))
+        .collect();
+    for (id, name) in [(ada_id, "ada"), (bo_id, "bo")] {
+        assert!(
+            names.contains(&(id, name.to_string())),
+            "h2 lists {name} once, as {id}: {names:?}"
+        );
+    }
+    assert_eq!(names.len(), 3, "{names:?}");
+    // And they take part from there: a stroke of ada's reaches cy.
+    let got = ada.acts().act(stroke(0.6)).await;
+    assert!(applied(&got), "{got:?}");
+    until("cy to see ada's new stroke", 5, || {
+        strokes_by(&c.room(), ada_id) == 2
+    })
+    .await;
+}
+
+/// Says a hello with `resume` at `url` and returns the welcome's `resumed`
+/// or the rejection's message.
+async fn resume_at(url: &str, resume: &str) -> Result<bool, String> {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let hello = net::Hello {
+        protocol: net::PROTOCOL_VERSION,
+        name: "eve".into(),
+        token: None,
+        encoding: net::Encoding::Binary,
+        avatar: None,
+        watch: false,
+        resume: Some(resume.to_string()),
+        password: None,
+    };
+    let frame = net::encode(&net::ClientMsg::Hello(hello), net::Encoding::Binary).unwrap();
+    let net::OwnedFrame::Binary(bytes) = frame else {
+        panic!("binary hello")
+    };
+    ws.send(Message::Binary(bytes.into())).await.unwrap();
+    let limits = net::Limits {
+        max_message_bytes: usize::MAX,
+    };
+    loop {
+        let msg = tokio::time::timeout(Duration::from_secs(5), ws.next())
+            .await
+            .expect("an answer")
+            .expect("the connection stays")
+            .unwrap();
+        let Message::Binary(b) = msg else { continue };
+        match net::decode::<net::ServerMsg>(net::Frame::Binary(&b), None, &limits).unwrap() {
+            net::ServerMsg::Welcome(w) => {
+                // Keep the winner's connection open a moment: closing it
+                // would make the member away, which is not the point.
+                tokio::time::sleep(Duration::from_millis(300)).await;
+                return Ok(w.resumed);
+            }
+            net::ServerMsg::Reject(r) => return Err(r.message),
+            _ => {}
+        }
+    }
+}
+
+#[actix_rt::test]
+async fn one_token_at_two_hosts_at_once_resumes_one_connection() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = cluster_host(&nats.url, "h1");
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let (_h3, u3) = cluster_host(&nats.url, "h3");
+    let mut o = JoinOptions::new(u1.clone(), "eve");
+    o.reconnect = false;
+    let eve = actors::join(o).await.expect("join");
+    let token = eve.welcome().resume_token.clone();
+    let id = eve.id();
+    // A member on each of the other hosts, who lists eve once their host
+    // has heard of her.
+    let w2 = standing(&u2, "w2", Viewpoint::new(Vec3::ZERO, 0.0)).await;
+    let w3 = standing(&u3, "w3", Viewpoint::new(Vec3::X, 0.0)).await;
+    let knows = |w: &ClientHandle| w.report().peers.iter().any(|p| p.id == id && p.present);
+    until("h2 and h3 to know eve", 10, || knows(&w2) && knows(&w3)).await;
+    let (a, b) = tokio::join!(resume_at(&u2, &token), resume_at(&u3, &token));
+    eprintln!("h2: {a:?}; h3: {b:?}");
+    let won: Vec<bool> = [&a, &b].iter().map(|r| matches!(r, Ok(true))).collect();
+    assert_eq!(
+        won.iter().filter(|w| **w).count(),
+        1,
+        "exactly one connection takes eve back: {a:?} {b:?}"
+    );
+    let lost = if won[0] { &b } else { &a };
+    assert!(
+        matches!(lost, Err(m) if m.contains("taken back on another connection")),
+        "the other is refused, saying why: {lost:?}"
+    );
+    drop((eve, w2, w3));
 }

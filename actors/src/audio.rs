@@ -471,6 +471,11 @@ impl Handler<Forget> for Audio {
         {
             return;
         }
+        // The end of a session here does not forget a talker of another
+        // host: it resumed there, and its session here closes after.
+        if msg.conn != 0 && !self.outs.contains_key(&msg.id) && self.remote.contains_key(&msg.id) {
+            return;
+        }
         self.hub.leave(msg.id);
         self.outs.remove(&msg.id);
         self.remote.remove(&msg.id);

@@ -13,7 +13,10 @@
 //! for as long as the host holds members for a resume (the welcome's
 //! `resume_window_ms`). Within it, it comes back as the same avatar, on its
 //! seat, where it stood; a host that no longer knows the token (restarted,
-//! or the window passed) takes it in afresh, and the report says so.
+//! or the window passed) takes it in afresh, and the report says so. With
+//! fallback hosts (a cluster's, [`JoinOptions::fallback`]) it tries the
+//! host it was on, then each fallback in turn: the token works on any host
+//! of the zone.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -67,6 +70,10 @@ pub struct JoinOptions {
     /// Reconnect by itself when the connection drops (see the module
     /// docs); `false` ends the client instead.
     pub reconnect: bool,
+    /// Other hosts of the same zone (a cluster, docs/cluster.md) to
+    /// reconnect to when `url`'s is gone: tried in turn after it, each
+    /// with the resume token, which works on any host of the zone.
+    pub fallback: Vec<String>,
 }
 
 impl JoinOptions {
@@ -87,6 +94,7 @@ impl JoinOptions {
             uplink: None,
             password: None,
             reconnect: true,
+            fallback: Vec::new(),
         }
     }
 }
@@ -303,6 +311,10 @@ enum WriterCmd {
 /// Joins a host and starts piloting. Must run inside an actix system.
 pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let url = mend_url(&opts.url)?;
+    let mut urls = vec![url.clone()];
+    for u in &opts.fallback {
+        urls.push(mend_url(u)?);
+    }
     // Open the voice files first: a missing WAV should fail the join, not
     // a minute into it.
     let phone = Phone::open(opts.mic.as_ref(), opts.speaker.as_ref())?;
@@ -399,7 +411,8 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             voice_ticks: 0,
             ping_sent: None,
             link: Link {
-                url,
+                urls,
+                at: 0,
                 hello,
                 connect_timeout,
                 reconnect,
@@ -682,7 +695,10 @@ pub(crate) struct Client {
 
 /// What it takes to connect again, and where reconnecting stands.
 struct Link {
-    url: String,
+    /// The host joined first, then the fallbacks.
+    urls: Vec<String>,
+    /// Which of `urls` the connection is (or was last) on.
+    at: usize,
     hello: Hello,
     connect_timeout: Duration,
     reconnect: bool,
@@ -741,14 +757,28 @@ impl Client {
         self.link.attempt += 1;
         let mut hello = self.link.hello.clone();
         hello.resume = Some(self.link.resume_token.clone());
-        let url = self.link.url.clone();
+        // The host it was on first (the drop may have been the network's),
+        // then each fallback in turn.
+        let n = self.link.urls.len();
+        let at = (self.link.at + self.link.attempt as usize - 1) % n;
+        let url = self.link.urls[at].clone();
         let within = self.link.connect_timeout.min(Duration::from_secs(5));
         let attempt = async move {
             tokio::time::sleep(delay).await;
             handshake(&url, &hello, within).await
         };
-        ctx.spawn(attempt.into_actor(self).map(|res, act, ctx| match res {
-            Ok(back) => act.reconnected(back, ctx),
+        ctx.spawn(attempt.into_actor(self).map(move |res, act, ctx| match res {
+            Ok(back) => {
+                act.link.at = at;
+                act.reconnected(back, ctx);
+            }
+            // A host going away may leave others of the zone to try.
+            Err(JoinError::Rejected(r))
+                if act.link.urls.len() > 1 && r.reason == net::RejectReason::ShuttingDown =>
+            {
+                tracing::debug!(url = %act.link.urls[at], "that host is shutting down; trying the next");
+                act.reconnect(ctx);
+            }
             Err(JoinError::Rejected(r)) => {
                 act.error(format!("the host would not take us back: {}", r.message));
                 act.finish("connection lost".into(), ctx);
@@ -783,6 +813,7 @@ impl Client {
         {
             let mut t = tally(&self.shared);
             t.report.reconnects += 1;
+            t.report.host.clone_from(&self.link.urls[self.link.at]);
             t.report.bytes_sent += sent;
             t.report.bytes_received += received;
             if !welcome.resumed {

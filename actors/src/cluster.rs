@@ -28,7 +28,7 @@ use world::objects::Applied;
 
 /// The version of [`Envelope`]'s shape; hosts of another version are
 /// ignored (with a warning), not misread.
-pub const CLUSTER_FORMAT: u16 = 2;
+pub const CLUSTER_FORMAT: u16 = 3;
 
 /// Largest bus message read, bytes (a beat lists every member of a host).
 pub const MAX_BUS_BYTES: usize = 1 << 20;
@@ -148,6 +148,11 @@ pub enum BusEvent {
         timestamp: u32,
         packet: Vec<u8>,
     },
+    /// A member came back here with its resume token (from another host,
+    /// alive or dead, or from this one): it is this host's now. The
+    /// membership's record says so first ([`crate::held`]), so of two
+    /// hosts only one ever says this of a member at a time.
+    Took(Member),
 }
 
 /// One bus message: who says it, in which format.
@@ -204,7 +209,7 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
             .iter()
             .filter_map(|m| m.state.map(|state| PeerState { id: m.id, state }))
             .collect(),
-        BusEvent::Joined(m) => m
+        BusEvent::Joined(m) | BusEvent::Took(m) => m
             .state
             .map(|state| PeerState { id: m.id, state })
             .into_iter()
@@ -247,8 +252,15 @@ pub enum Change {
     /// it sat).
     Leave(MemberLeft),
     /// A remote member is gone with its host (silent, or said goodbye):
-    /// nobody on that host will stand it up.
+    /// nobody on that host will stand it up, and it may come back to any
+    /// host within the resume window.
     Gone(MemberLeft),
+    /// A member this host knew of from no other host (one of its own, one
+    /// gone with its host, or a stranger) came back on another host.
+    Took(Member),
+    /// A remote member moved from one other host to another, with its
+    /// resume token: the same member, nothing to tell anyone.
+    Moved(Member),
 }
 
 #[derive(Debug)]
@@ -315,6 +327,7 @@ impl Peers {
                 }
             }
             BusEvent::Joined(m) => out.extend(self.add_member(&host, m)),
+            BusEvent::Took(m) => out.push(self.took(&host, m)),
             BusEvent::Left(l) => out.extend(self.drop_member(&host, l.id, l.reason)),
             BusEvent::State(s) => {
                 if self.owner.get(&s.id) == Some(&host) {
@@ -344,6 +357,35 @@ impl Peers {
                 (h, changes)
             })
             .collect()
+    }
+
+    /// This host took member `id` back (it came back here with its resume
+    /// token): no other host holds it any more, whatever they last said.
+    pub fn take(&mut self, id: AvatarId) {
+        if let Some(h) = self.owner.remove(&id)
+            && let Some(h) = self.hosts.get_mut(&h)
+        {
+            h.members.remove(&id);
+        }
+    }
+
+    /// `host` took member `m` back: it is that host's now.
+    fn took(&mut self, host: &str, m: Member) -> Change {
+        let before = self.owner.insert(m.id, host.to_string());
+        if let Some(h) = self.hosts.get_mut(host) {
+            h.members.insert(m.id);
+        }
+        match before {
+            None => Change::Took(m),
+            Some(old) => {
+                if let Some(h) = self.hosts.get_mut(&old)
+                    && old != host
+                {
+                    h.members.remove(&m.id);
+                }
+                Change::Moved(m)
+            }
+        }
     }
 
     fn add_member(&mut self, host: &str, m: Member) -> Option<Change> {
@@ -438,6 +480,8 @@ pub struct ZoneLink {
     pub log: crate::zonelog::LogSide,
     pub ids: IdBlock,
     pub peers: Peers,
+    /// The zone's memberships, so that a member may come back to any host.
+    pub members: crate::held::Members,
     /// How often this host beats (a third of the timeout).
     pub beat_every: Duration,
 }
@@ -513,6 +557,7 @@ impl Link {
                     subject,
                     reason: e.to_string(),
                 })?;
+        let members = crate::held::Members::open(&client, &cfg.zone, &cfg.url).await?;
         let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base).await?;
         let room = opened.room.clone();
         let (log_side, log) =
@@ -525,6 +570,7 @@ impl Link {
             log: log_side,
             ids: IdBlock::new(block),
             peers: Peers::new(&cfg.host_id, cfg.timeout),
+            members,
             beat_every: cfg.timeout / 3,
         };
         Ok((
@@ -932,6 +978,77 @@ mod tests {
         let bye = p.heard(env("h3", BusEvent::Bye), 2.6);
         assert_eq!(bye.len(), 1);
         assert_eq!(p.hosts().count(), 0);
+    }
+
+    #[test]
+    fn a_member_taken_back_moves_between_hosts_without_leaving() {
+        let mut p = Peers::new("me", Duration::from_secs(3));
+        p.heard(
+            env(
+                "h2",
+                BusEvent::Beat {
+                    members: vec![member(1, "a")],
+                },
+            ),
+            0.0,
+        );
+        // h3 takes h2's member back: moved, not left and joined.
+        assert_eq!(
+            p.heard(env("h3", BusEvent::Took(member(1, "a"))), 0.1),
+            [Change::Moved(member(1, "a"))]
+        );
+        assert_eq!(p.owner(1), Some("h3"));
+        // h2's later beat without it, or its leave, is no news of it now.
+        assert!(
+            p.heard(env("h2", BusEvent::Beat { members: vec![] }), 0.2)
+                .is_empty()
+        );
+        assert!(
+            p.heard(
+                env(
+                    "h2",
+                    BusEvent::Left(MemberLeft {
+                        id: 1,
+                        reason: LeaveReason::Disconnected
+                    })
+                ),
+                0.3
+            )
+            .is_empty()
+        );
+        // And h2 dying takes nothing of h3's with it.
+        assert!(
+            p.expire(3.25)
+                .iter()
+                .all(|(h, c)| h != "h2" || c.is_empty())
+        );
+        // A member nobody else held (ours, or one gone with its host) is
+        // named as taken, for the zone to sort out.
+        assert_eq!(
+            p.heard(env("h3", BusEvent::Took(member(2, "b"))), 3.3),
+            [Change::Took(member(2, "b"))]
+        );
+        // This host taking one back: no other host holds it any more.
+        p.take(2);
+        assert_eq!(p.owner(2), None);
+        assert!(
+            p.heard(
+                env(
+                    "h3",
+                    BusEvent::Left(MemberLeft {
+                        id: 2,
+                        reason: LeaveReason::Left
+                    })
+                ),
+                3.4
+            )
+            .is_empty()
+        );
+        let bytes = encode("h3", &BusEvent::Took(member(2, "b")));
+        assert_eq!(
+            decode(&bytes).unwrap(),
+            env("h3", BusEvent::Took(member(2, "b")))
+        );
     }
 
     #[test]

@@ -9,6 +9,7 @@ pub mod audio;
 pub mod avatars;
 pub mod client;
 pub mod cluster;
+pub mod held;
 pub mod host;
 pub mod load;
 pub mod outbox;

@@ -8,7 +8,9 @@
 //! *away* for the zone's resume window, its avatar id, seat and place kept,
 //! until a hello with that token brings it back. Being away is a state of a
 //! connection to this host, so a member elsewhere is never away here: its
-//! own host holds it. The Zone actor is a thin shell over this; `H` is
+//! own host holds it. In a cluster a member moves between here and
+//! elsewhere when it resumes on another host ([`Roster::take_here`],
+//! [`Roster::send_elsewhere`]). The Zone actor is a thin shell over this; `H` is
 //! whatever reaches a member (an actor recipient in the host, anything in
 //! tests).
 
@@ -177,6 +179,54 @@ impl<H> Roster<H> {
         match old {
             Link::Here { handle, .. } => Some((handle, away)),
             Link::Elsewhere => None,
+        }
+    }
+
+    /// A member of another host comes back here (with its resume token):
+    /// connected here now, on `conn`, resumable with `token`. False if it
+    /// is not a member elsewhere.
+    pub fn take_here(&mut self, id: AvatarId, handle: H, conn: u64, token: String) -> bool {
+        match self.members.get_mut(&id) {
+            Some(m) if matches!(m.link, Link::Elsewhere) => {
+                m.link = Link::here(handle, conn, token);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// A member here went back to another host (with its resume token):
+    /// elsewhere now. Returns the handle it had and whether it was away
+    /// (if not, that connection is still open and should be closed);
+    /// `None` if it is not a member here.
+    pub fn send_elsewhere(&mut self, id: AvatarId) -> Option<(H, bool)> {
+        let m = self.members.get_mut(&id)?;
+        if !matches!(m.link, Link::Here { .. }) {
+            return None;
+        }
+        match std::mem::replace(&mut m.link, Link::Elsewhere) {
+            Link::Here { handle, away, .. } => Some((handle, away)),
+            Link::Elsewhere => None,
+        }
+    }
+
+    /// A member's public view (name, avatar, latest state).
+    #[must_use]
+    pub fn member(&self, id: AvatarId) -> Option<Member> {
+        self.members.get(&id).map(|m| Member {
+            id,
+            name: m.name.clone(),
+            state: m.state,
+            avatar: m.avatar.clone(),
+        })
+    }
+
+    /// The connection a member here is on (away or not).
+    #[must_use]
+    pub fn current_conn(&self, id: AvatarId) -> Option<u64> {
+        match self.members.get(&id).map(|m| &m.link) {
+            Some(Link::Here { conn, .. }) => Some(*conn),
+            _ => None,
         }
     }
 
@@ -517,5 +567,32 @@ mod tests {
         assert_eq!(r.resumable(&h), None);
         // Its name is taken all the same.
         assert!(matches!(r.admit(&h), Err(RejectReason::BadName(_))));
+    }
+
+    #[test]
+    fn a_member_moves_between_here_and_elsewhere_with_its_resume() {
+        let mut r: Roster<u8> = Roster::new(10, None);
+        r.insert(1, "a".into(), None, body(), Link::here(7, 100, "t".into()));
+        r.insert(2, "b".into(), None, body(), Link::Elsewhere);
+        assert_eq!(r.current_conn(1), Some(100));
+        assert_eq!(r.current_conn(2), None);
+        // A member here that resumed on another host: elsewhere, its open
+        // connection handed back to be closed.
+        assert_eq!(r.send_elsewhere(1), Some((7, false)));
+        assert!(!r.is_here(1) && r.contains(1));
+        assert_eq!(r.send_elsewhere(1), None);
+        assert_eq!(r.handle(1), None);
+        // One of another host that resumed here: reached here, on its new
+        // connection, with its new token.
+        assert!(r.take_here(2, 9, 101, "u".into()));
+        assert!(!r.take_here(2, 9, 101, "u".into()), "only from elsewhere");
+        assert_eq!(r.handle(2), Some(&9));
+        assert!(r.is_current(2, 101));
+        let mut h = hello("b", None);
+        h.resume = Some("u".into());
+        assert_eq!(r.resumable(&h), Some(2));
+        h.resume = Some("t".into());
+        assert_eq!(r.resumable(&h), None);
+        assert_eq!(r.member(2).map(|m| m.name), Some("b".to_string()));
     }
 }

@@ -13,8 +13,11 @@
 //! ([`crate::roster::Link`]); the zone reaches only those here, through
 //! `Recipient<Outbound>`. One here whose connection drops is held away for
 //! the resume window (its avatar brought to rest where it stood, on its
-//! seat if it sat) and comes back with its resume token; a member of
-//! another host is held by that host, never by this one.
+//! seat if it sat) and comes back with its resume token. In a cluster the
+//! token works on any host ([`crate::held`]): a member of another host may
+//! come back here (taken over, with nobody told), one of this host's may
+//! come back on another (then it is elsewhere here), and the members of a
+//! host that died are held here for the resume window, seat kept.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -274,6 +277,20 @@ pub struct Zone {
     /// The mixer, told of the other hosts' members (where they stand, when
     /// they go) so that this host's listeners hear them placed.
     audio: Option<Addr<crate::audio::Audio>>,
+    /// Members of hosts that died, held for the resume window: they may
+    /// come back to any host with their resume token, on their seat.
+    orphans: std::collections::BTreeMap<AvatarId, Orphan>,
+}
+
+/// A member whose host died, as it was when the host fell silent.
+#[derive(Debug, Clone)]
+struct Orphan {
+    member: Member,
+    /// As the rules saw it last (to stand it up if it does not come back).
+    actor: RoomActor,
+    host: String,
+    /// Zone time (seconds) after which it is gone for good.
+    until_s: f64,
 }
 
 impl Zone {
@@ -299,6 +316,7 @@ impl Zone {
             default_body: Arc::new(world::hanim::default_avatar().body),
             cluster: None,
             audio: None,
+            orphans: std::collections::BTreeMap::new(),
         }
     }
 
@@ -361,18 +379,56 @@ impl Zone {
         for (host, changes) in link.peers.expire(now) {
             tracing::warn!(host = %host, members = changes.len(), "cluster host fell silent; its members are gone");
             for c in changes {
-                self.remote_change(c);
+                self.remote_change(c, &host);
+            }
+        }
+        self.expire_orphans(now);
+    }
+
+    /// Members of dead hosts not back within the resume window are gone
+    /// for good: the first host left stands them up and forgets their
+    /// memberships.
+    fn expire_orphans(&mut self, now: f64) {
+        let Some(link) = &self.cluster else {
+            return;
+        };
+        let gone: Vec<AvatarId> = self
+            .orphans
+            .iter()
+            .filter(|(_, o)| o.until_s <= now)
+            .map(|(id, _)| *id)
+            .collect();
+        let first = link.peers.first();
+        for id in gone {
+            let Some(o) = self.orphans.remove(&id) else {
+                continue;
+            };
+            tracing::info!(id, name = %o.member.name, "a member of a dead host did not come back");
+            if first {
+                if self.room.seat_of(id).is_some() {
+                    link.log.put(o.actor, 0, Intent::Stand);
+                }
+                link.members.release(id, &o.host);
             }
         }
     }
 
-    /// Applies what the bus said about a member of another host.
-    fn remote_change(&mut self, change: Change) {
+    /// Applies what the bus said about a member of another host (`host`).
+    fn remote_change(&mut self, change: Change, host: &str) {
         match change {
             Change::Join(m) => {
+                if self.roster.is_here(m.id) {
+                    // Ours, whatever that host says (it has not heard that
+                    // we took it back yet).
+                    if let Some(link) = &mut self.cluster {
+                        link.peers.take(m.id);
+                    }
+                    return;
+                }
                 if self.roster.contains(m.id) {
                     return;
                 }
+                self.orphans.remove(&m.id);
                 let body = self.default_body.clone();
                 self.animator.add(m.id, &body);
                 self.relay.join(m.id);
@@ -403,11 +459,76 @@ impl Zone {
             }
             // Its host stands it up (through the log) if it sat.
             Change::Leave(l) => self.remove_member(l.id, l.reason, false),
-            // Nobody on its host can: the first host left does.
+            // Nobody on its host can stand it up; it may come back to any
+            // host within the resume window, on its seat: held till then
+            // (the first host left stands it up if it does not).
             Change::Gone(l) => {
-                let first = self.cluster.as_ref().is_some_and(|c| c.peers.first());
-                self.remove_member(l.id, l.reason, first);
+                let window = self.cfg.resume_window.as_secs_f64();
+                if window > 0.0
+                    && let Some(member) = self.roster.member(l.id)
+                {
+                    let orphan = Orphan {
+                        actor: self.actor(l.id),
+                        member,
+                        host: host.to_string(),
+                        until_s: self.now_s() + window,
+                    };
+                    self.orphans.insert(l.id, orphan);
+                    self.remove_member(l.id, l.reason, false);
+                } else {
+                    let first = self.cluster.as_ref().is_some_and(|c| c.peers.first());
+                    self.remove_member(l.id, l.reason, first);
+                }
             }
+            Change::Took(m) => {
+                if self.roster.is_here(m.id) {
+                    self.send_elsewhere(m.id, host);
+                    if let Some(state) = m.state {
+                        self.take_state(m.id, state);
+                    }
+                } else {
+                    self.remote_change(Change::Join(m), host);
+                }
+            }
+            Change::Moved(m) => {
+                if let Some(audio) = &self.audio {
+                    audio.do_send(crate::audio::RemoteTalker {
+                        id: m.id,
+                        host: host.to_string(),
+                    });
+                }
+                if let Some(state) = m.state {
+                    self.take_state(m.id, state);
+                }
+            }
+        }
+    }
+
+    /// A member of this host came back on another (`host`) with its resume
+    /// token: it is that host's now. Nobody is told it left, since it did
+    /// not; a connection it still had here is closed.
+    fn send_elsewhere(&mut self, id: AvatarId, host: &str) {
+        let conn = self.roster.current_conn(id);
+        let Some((old, was_away)) = self.roster.send_elsewhere(id) else {
+            return;
+        };
+        tracing::info!(id, host, was_away, "member resumed on another host");
+        if !was_away {
+            old.do_send(Outbound::Close(Closing {
+                reason: format!(
+                    "you reconnected to host '{host}' of this zone; this connection is closed"
+                ),
+            }));
+        }
+        self.watchers.remove(&id);
+        if let Some(audio) = &self.audio {
+            if let Some(conn) = conn {
+                audio.do_send(crate::audio::Forget { id, conn });
+            }
+            audio.do_send(crate::audio::RemoteTalker {
+                id,
+                host: host.to_string(),
+            });
         }
     }
 
@@ -485,6 +606,9 @@ impl Zone {
     fn depart(&mut self, id: AvatarId, reason: LeaveReason) {
         self.remove_member(id, reason, true);
         self.say(BusEvent::Left(MemberLeft { id, reason }));
+        if let Some(link) = &self.cluster {
+            link.members.release(id, &link.host_id);
+        }
     }
 
     /// Holds a member whose connection `conn` dropped for a resume: it no
@@ -681,16 +805,166 @@ impl Actor for Zone {
 }
 
 impl Handler<Join> for Zone {
-    type Result = Result<Welcome, Reject>;
+    type Result = ResponseActFuture<Self, Result<Welcome, Reject>>;
 
     /// Admits the member, tells the others, and answers with the welcome
-    /// holding everyone else's latest state.
+    /// holding everyone else's latest state. In a cluster, a hello with a
+    /// resume token first claims the membership in the zone's bucket
+    /// ([`crate::held`]): it may be held by any host, and of two claims
+    /// at once one wins.
     fn handle(&mut self, msg: Join, _ctx: &mut Self::Context) -> Self::Result {
+        let claim = match (&self.cluster, msg.hello.resume.as_deref()) {
+            (Some(link), Some(token)) if !self.closing => crate::held::token_id(token).map(|id| {
+                (
+                    link.members.clone(),
+                    link.host_id.clone(),
+                    id,
+                    token.to_string(),
+                )
+            }),
+            _ => None,
+        };
+        let Some((members, host, id, token)) = claim else {
+            return Box::pin(fut::ready(self.join_now(msg)));
+        };
+        let new_token = crate::held::token(id);
+        let claimed = async move {
+            let got = members.claim(id, &token, &new_token, &host).await;
+            (got, new_token)
+        };
+        Box::pin(
+            claimed
+                .into_actor(self)
+                .map(move |(got, new_token), act, _| act.join_claimed(msg, id, got, new_token)),
+        )
+    }
+}
+
+impl Zone {
+    /// A resuming hello after its claim: the member back here (from this
+    /// host, another, or a dead one), or a fresh join when nobody holds it.
+    fn join_claimed(
+        &mut self,
+        mut msg: Join,
+        id: AvatarId,
+        got: crate::held::Claim,
+        token: String,
+    ) -> Result<Welcome, Reject> {
+        use crate::held::Claim;
+        if self.closing {
+            return Err(Reject::new(RejectReason::ShuttingDown));
+        }
+        match got {
+            Claim::Won => {}
+            Claim::NotHeld => return self.join_now(msg),
+            Claim::Lost | Claim::Superseded => {
+                tracing::info!(id, outcome = ?got, "a resume token another connection used first");
+                return Err(Reject::new(RejectReason::TakenBack));
+            }
+            Claim::Failed(why) => {
+                tracing::error!(id, error = %why, "cannot claim a membership");
+                return Err(Reject::new(RejectReason::HostFailure(format!(
+                    "cannot reach the zone's memberships ({why}); try again"
+                ))));
+            }
+        }
+        self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
+        if self.roster.is_here(id) {
+            return self.resume(id, msg, token);
+        }
+        if self.roster.contains(id) {
+            return self.take_over(id, msg, token);
+        }
+        if let Some(orphan) = self.orphans.remove(&id) {
+            return Ok(self.take_orphan(orphan, msg, token));
+        }
+        // The record outlived its member (gone for good meanwhile): this
+        // host's claim is void, and the hello joins afresh.
+        if let Some(link) = &self.cluster {
+            link.members.release(id, &link.host_id);
+        }
+        msg.hello.resume = None;
+        self.join_now(msg)
+    }
+
+    /// A member of another (live or not yet silent) host back here: this
+    /// host's now, for everyone else the same member as before.
+    fn take_over(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
+        let vanished = || Reject::new(RejectReason::HostFailure("the member vanished".into()));
+        if !self.roster.take_here(id, msg.out, msg.conn, token.clone()) {
+            return Err(vanished());
+        }
+        if let Some(link) = &mut self.cluster {
+            link.peers.take(id);
+        }
+        if let Some(audio) = &self.audio {
+            // A remote talker until now: its session here listens anew.
+            audio.do_send(crate::audio::Forget { id, conn: 0 });
+        }
+        if msg.hello.watch {
+            self.watchers.insert(id);
+        }
+        let member = self.roster.member(id).ok_or_else(vanished)?;
+        tracing::info!(id, name = %member.name, "member resumed from another host");
+        self.say(BusEvent::Took(member.clone()));
+        let members = self.roster.snapshot_except(id);
+        Ok(self.welcome(id, member.name, members, token, true))
+    }
+
+    /// A member of a dead host back here within the resume window: the
+    /// same id, name and seat, where it stood; this host's members hear
+    /// it come back, and the other hosts take it as this host's.
+    fn take_orphan(&mut self, orphan: Orphan, msg: Join, token: String) -> Welcome {
+        let Orphan { member: m, .. } = orphan;
+        let id = m.id;
+        if let Some(audio) = &self.audio {
+            audio.do_send(crate::audio::Forget { id, conn: 0 });
+        }
+        let body = self.default_body.clone();
+        self.animator.add(id, &body);
+        self.relay.join(id);
+        if msg.hello.watch {
+            self.watchers.insert(id);
+        }
+        let member = self.roster.insert(
+            id,
+            m.name.clone(),
+            m.avatar.clone(),
+            body,
+            Link::here(msg.out, msg.conn, token.clone()),
+        );
+        tracing::info!(id, name = %m.name, "member of a dead host resumed here");
+        self.broadcast_except(id, ServerMsg::MemberJoined(member));
+        if let Some(state) = m.state {
+            self.take_state(id, state);
+        }
+        let announced = self.roster.member(id).unwrap_or(m);
+        self.say(BusEvent::Took(announced.clone()));
+        let members = self.roster.snapshot_except(id);
+        self.welcome(id, announced.name, members, token, true)
+    }
+
+    /// A resume token for member `id`: in a cluster one that names it, with
+    /// its record put in the zone's bucket, so it works on any host.
+    fn fresh_token(&self, id: AvatarId) -> String {
+        match &self.cluster {
+            Some(link) => {
+                let token = crate::held::token(id);
+                link.members.put(id, &link.host_id, &token);
+                token
+            }
+            None => resume_token(),
+        }
+    }
+
+    /// Admits a hello now: a member here resuming, or a new member.
+    fn join_now(&mut self, msg: Join) -> Result<Welcome, Reject> {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
         if let Some(id) = self.roster.resumable(&msg.hello) {
-            return self.resume(id, msg);
+            let token = self.fresh_token(id);
+            return self.resume(id, msg, token);
         }
         // The token, capacity and name first: nobody gets a file parsed
         // before they may join.
@@ -744,7 +1018,7 @@ impl Handler<Join> for Zone {
         if msg.hello.watch {
             self.watchers.insert(id);
         }
-        let token = resume_token();
+        let token = self.fresh_token(id);
         let member = self.roster.insert(
             id,
             name.clone(),
@@ -788,9 +1062,8 @@ impl Zone {
     /// A member back on a new connection with its resume token: the same
     /// avatar, seat and place; the others are told nothing, since to them
     /// it never left. A connection it still had is closed.
-    fn resume(&mut self, id: AvatarId, msg: Join) -> Result<Welcome, Reject> {
+    fn resume(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
         self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
-        let token = resume_token();
         let (old, was_away) = self
             .roster
             .resume(id, msg.out, msg.conn, token.clone())
@@ -1137,6 +1410,7 @@ impl Handler<FromBus> for Zone {
             }
             _ => None,
         };
+        let host = env.host.clone();
         let changes = link.peers.heard(env, now);
         if let Some(applied) = gesture {
             if let Some(g) = &applied.gesture {
@@ -1149,7 +1423,7 @@ impl Handler<FromBus> for Zone {
             }
         }
         for change in changes {
-            self.remote_change(change);
+            self.remote_change(change, &host);
         }
     }
 }

@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 11;
+pub const PROTOCOL_VERSION: u16 = 12;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); textured or finely meshed
@@ -354,6 +354,10 @@ pub enum RejectReason {
         "your avatar file was refused: {0}; check it with `livingspace avatar inspect FILE`, or join without --avatar"
     )]
     BadAvatar(String),
+    #[error(
+        "this membership was taken back on another connection with the same resume token (at the same moment, or just before): that connection has it; close it first, or join afresh under another name"
+    )]
+    TakenBack,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]

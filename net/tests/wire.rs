@@ -101,6 +101,7 @@ fn reject_reason() -> impl Strategy<Value = RejectReason> {
         Just(RejectReason::ShuttingDown),
         text().prop_map(RejectReason::HostFailure),
         text().prop_map(RejectReason::BadAvatar),
+        Just(RejectReason::TakenBack),
     ]
 }
 
@@ -542,8 +543,9 @@ fn hello_version_is_read_from_any_hello() {
         assert_eq!(is_foreign_hello(f.as_frame()), Some(99));
     }
     // A future hello with other fields still names its version.
-    let future = r#"{"hello":{"protocol":12,"nickname":"x","avatar":"..."}}"#;
-    assert_eq!(is_foreign_hello(Frame::Text(future)), Some(12));
+    let next = PROTOCOL_VERSION + 1;
+    let future = format!(r#"{{"hello":{{"protocol":{next},"nickname":"x","avatar":"..."}}}}"#);
+    assert_eq!(is_foreign_hello(Frame::Text(&future)), Some(next));
     let ping = encode(&ClientMsg::Ping(Ping { nonce: 0 }), Encoding::Binary).unwrap();
     assert_eq!(hello_version(ping.as_frame()), None);
 }
