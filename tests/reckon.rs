@@ -160,8 +160,8 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// bytes of the best DIS model, on average over the clips, within the
 /// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
 /// locomotion error within twice the threshold. Not met yet: on these clips
-/// `ours` sends 0.64–0.97 × the best DIS model's updates (0.86 on average,
-/// 0.90 of the bytes) and is within both thresholds on none of them; even a
+/// `ours` sends 0.57–0.97 × the best DIS model's updates (0.84 on average,
+/// 0.87 of the bytes) and is within both thresholds on none of them; even a
 /// perfect choice among its forecasts would leave 131_01, 102_01 and Bandai
 /// at about 0.75–0.8 (docs/reckoning.md, "What worked, what did not"). Run
 /// with `--ignored --nocapture` for the table.

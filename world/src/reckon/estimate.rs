@@ -2,14 +2,17 @@
 //! samples that come at any rate.
 //!
 //! Derivatives come from a least-squares quadratic over a short window
-//! (noisy one-frame differences cost updates). The stride comes from a
-//! joint fit over the last stride of a trend (quadratic) plus the first two
-//! harmonics of the stride frequency, for the heading and each axis of the
-//! root. The stride period starts from how people walk — the cadence the
-//! mocap relation of [`crate::anim::gait::MOCAP`] gives at this speed for a
-//! leg as long as the root is high — and is refined to the period, within
-//! ±15% of that, whose fit leaves the least residual (measured in units of
-//! the update thresholds). Evaluated at the newest sample the fit has no
+//! (noisy one-frame differences cost updates). The stride comes from a fit
+//! over the last two strides of a trend plus the first two harmonics of the
+//! stride frequency: in time for the heading (quadratic trend) and the
+//! root's height, and in the walker's path frame for the floor position
+//! (along the trend heading, the sway about it turning with it), so that a
+//! stride carries through a turn. The stride period starts from how people
+//! walk — the cadence the mocap relation of [`crate::anim::gait::MOCAP`]
+//! gives at this speed for a leg as long as the root is high — and is
+//! refined to the period, within ±15% of that, whose fit in time leaves the
+//! least residual (measured in units of the update thresholds; the same
+//! search on the path-frame fit sent more on the clips). Evaluated at the newest sample the fit has no
 //! lag: the trend is the locomotion, the harmonics are the sway (see
 //! [`crate::state::Gait`]).
 
@@ -67,6 +70,22 @@ const KEEP_S: f64 = 4.5;
 const RESEARCH_S: f64 = 0.5;
 /// Yaw sway smaller than this is no stride (radians): people sway 5–20°.
 const MIN_YAW_SWAY: f64 = 1.0 * std::f64::consts::PI / 180.0;
+
+/// The floor part of a stride fitted in the walker's path frame
+/// ([`Estimator::path_fit`]), at the newest sample.
+#[derive(Debug, Clone, Copy)]
+struct PathFit {
+    /// Floor position of the trend, (x, z), metres.
+    pos: (f64, f64),
+    /// Speed along the trend heading, m/s, and its rate, m/s².
+    speed: f64,
+    speed_rate: f64,
+    /// Sideways speed (to the walker's left), m/s.
+    drift: f64,
+    /// Lateral (left) and forward sway, `[cos, sin, cos 2, sin 2]`, metres.
+    lateral: [f64; 4],
+    forward: [f64; 4],
+}
 
 #[derive(Debug, Clone, Copy)]
 struct Row {
@@ -236,7 +255,10 @@ impl Estimator {
             self.period = self.search_period(prior);
         }
         let period = self.period?;
-        let (fit, misfit) = self.fit(period)?;
+        // The heading's trend and sway, and the vertical bob, from the fit
+        // in time; the floor position from the fit in the path frame.
+        let (mut fit, _) = self.fit(period)?;
+        let (path, misfit) = self.path_fit(period, &fit)?;
         // A walk that does not repeat (turning, stopping, fidgeting) has no
         // sway worth forecasting: leave it to the circle.
         if misfit > MAX_GAIT_MISFIT {
@@ -251,16 +273,29 @@ impl Estimator {
             return None;
         }
         let h = fit[3][0];
-        // Rotate the world-frame position harmonics into the walking frame
-        // at the newest sample: +X the walker's left, +Z its front.
+        // The walking frame at the newest sample: +X the walker's left, +Z
+        // its front.
         let left = DVec3::new(h.cos(), 0.0, -h.sin());
         let fwd = DVec3::new(h.sin(), 0.0, h.cos());
         let mut sway = [[0.0f32; 4]; 3];
         for k in 0..4 {
-            let v = DVec3::new(fit[0][3 + k], fit[1][3 + k], fit[2][3 + k]);
-            sway[0][k] = v.dot(left) as f32;
-            sway[1][k] = v.y as f32;
-            sway[2][k] = v.dot(fwd) as f32;
+            sway[0][k] = path.lateral[k] as f32;
+            sway[1][k] = fit[1][3 + k] as f32;
+            sway[2][k] = path.forward[k] as f32;
+        }
+        // The locomotion at the newest sample: along the trend heading at
+        // the path's speed (plus its drift), turning with the heading's
+        // trend rate (d fwd/dθ = left).
+        let turn = fit[3][1];
+        let vel = fwd * path.speed + left * path.drift;
+        let acc = fwd * path.speed_rate + left * (path.speed * turn);
+        for (axis, (p, (v, a))) in [
+            (0, (path.pos.0, (vel.x, acc.x))),
+            (2, (path.pos.1, (vel.z, acc.z))),
+        ] {
+            fit[axis][0] = p;
+            fit[axis][1] = v;
+            fit[axis][2] = a / 2.0;
         }
         let yaw = [fit[3][3], fit[3][4], fit[3][5], fit[3][6]].map(|c| c as f32);
         Some(GaitFit {
@@ -277,8 +312,8 @@ impl Estimator {
         })
     }
 
-    /// Trend plus two harmonics over the last stride, for x, y, z and
-    /// heading; with the misfit in threshold units (mean square).
+    /// Trend plus two harmonics in time over the last two strides, for x,
+    /// y, z and heading; with the misfit in threshold units (mean square).
     fn fit(&self, period: f64) -> Option<([[f64; 7]; 4], f64)> {
         let last = self.hist.back()?;
         let window = FIT_STRIDES * period;
@@ -332,6 +367,118 @@ impl Estimator {
             misfit += (dp.length() / POS_UNIT).powi(2) + (dh / YAW_UNIT).powi(2);
         }
         Some((c, misfit / rows.len() as f64))
+    }
+
+    /// The floor position in the walker's path frame, over the window of
+    /// [`Self::fit`]: the trend heading `θ(τ)` of the heading fit (`world`)
+    /// carries the walk, at speed `v₀ + v₁·τ` along it plus a constant
+    /// sideways drift, and the sway about it (lateral and forward harmonics
+    /// in the frame `θ(τ)` turns), so a stride learnt on a straight stretch
+    /// carries through a turn, as the drones forecast it (in the frame of
+    /// the predicted heading). A fit in world axes would need a trend of x
+    /// and z over two strides, which no quadratic gives for an arc. With the
+    /// misfit of the whole stride (the vertical and heading of `world`), in
+    /// threshold units, mean square.
+    fn path_fit(&self, period: f64, world: &[[f64; 7]; 4]) -> Option<(PathFit, f64)> {
+        let last = self.hist.back()?;
+        let window = FIT_STRIDES * period;
+        let w = std::f64::consts::TAU / period;
+        let rows: Vec<&Row> = self
+            .hist
+            .iter()
+            .rev()
+            .take_while(|r| last.t - r.t <= window)
+            .collect();
+        if rows.len() < 14 {
+            return None;
+        }
+        let c = &world[3];
+        let theta = |tau: f64| c[0] + c[1] * tau + c[2] * tau * tau;
+        // (left, front) in the floor plane as (x, z) pairs.
+        let frame = |tau: f64| {
+            let (s, co) = theta(tau).sin_cos();
+            ([co, -s], [s, co])
+        };
+        let harmonics = |tau: f64| {
+            [
+                (w * tau).cos(),
+                (w * tau).sin(),
+                (2.0 * w * tau).cos(),
+                (2.0 * w * tau).sin(),
+            ]
+        };
+        // The integrals from the newest sample back to each sample (τ ≤ 0)
+        // of front, τ·front and left, by the trapezoid rule on a grid a
+        // quarter of the sample interval.
+        const SUB: usize = 4;
+        let mut integrals = Vec::with_capacity(rows.len());
+        let mut sum = [[0.0f64; 2]; 3];
+        let mut prev = 0.0;
+        let integrand = |s: f64| {
+            let (l, f) = frame(s);
+            [f, [s * f[0], s * f[1]], l]
+        };
+        for r in &rows {
+            let tau = r.t - last.t;
+            for k in 0..SUB {
+                let a = prev + (tau - prev) * k as f64 / SUB as f64;
+                let b = prev + (tau - prev) * (k + 1) as f64 / SUB as f64;
+                let (fa, fb) = (integrand(a), integrand(b));
+                for (j, sj) in sum.iter_mut().enumerate() {
+                    for (d, sd) in sj.iter_mut().enumerate() {
+                        *sd += 0.5 * (fa[j][d] + fb[j][d]) * (b - a);
+                    }
+                }
+            }
+            prev = tau;
+            integrals.push(sum);
+        }
+        // One row per floor axis d (0: x, 1: z).
+        let basis = |i: usize, tau: f64, d: usize| -> [f64; 13] {
+            let (l, f) = frame(tau);
+            let h = harmonics(tau);
+            let mut row = [0.0; 13];
+            row[d] = 1.0;
+            row[2] = integrals[i][0][d];
+            row[3] = integrals[i][1][d];
+            row[4] = integrals[i][2][d];
+            for k in 0..4 {
+                row[5 + k] = l[d] * h[k];
+                row[9 + k] = f[d] * h[k];
+            }
+            row
+        };
+        let mut n = Normal::<13>::default();
+        for (i, r) in rows.iter().enumerate() {
+            let tau = r.t - last.t;
+            n.add(&basis(i, tau, 0), r.pos.x, 1.0);
+            n.add(&basis(i, tau, 1), r.pos.z, 1.0);
+        }
+        let x = n.solve(1e-10)?;
+        let mut misfit = 0.0;
+        for (i, r) in rows.iter().enumerate() {
+            let tau = r.t - last.t;
+            let at = |row: [f64; 13]| row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
+            let h = harmonics(tau);
+            let b7 = [1.0, tau, tau * tau, h[0], h[1], h[2], h[3]];
+            let at7 = |c: &[f64; 7]| c.iter().zip(b7).map(|(c, b)| c * b).sum::<f64>();
+            let dp = DVec3::new(
+                r.pos.x - at(basis(i, tau, 0)),
+                r.pos.y - at7(&world[1]),
+                r.pos.z - at(basis(i, tau, 1)),
+            );
+            let dh = r.heading - at7(&world[3]);
+            misfit += (dp.length() / POS_UNIT).powi(2) + (dh / YAW_UNIT).powi(2);
+        }
+        let fit = PathFit {
+            pos: (x[0], x[1]),
+            speed: x[2],
+            speed_rate: x[3],
+            drift: x[4],
+            lateral: [x[5], x[6], x[7], x[8]],
+            forward: [x[9], x[10], x[11], x[12]],
+        };
+        Some((fit, misfit / rows.len() as f64))
     }
 
     /// The period within ±15% of `prior` whose fit leaves least misfit.
@@ -425,6 +572,51 @@ mod tests {
             (f64::from(off.y) - 0.02 * (2.0 * w * t).cos()).abs() < 0.003,
             "{off}"
         );
+    }
+
+    /// A stride learnt through a turn is forecast turning with the walker:
+    /// a swaying walk on a 3 m circle (50° of arc over the two strides the
+    /// fit spans), forecast a quarter and half a stride ahead as the drones
+    /// do (measured: 1.7 mm and 0.3° off half a stride ahead; fitted in
+    /// world axes, as before, 9.5 cm).
+    #[test]
+    fn a_swaying_walk_round_a_bend_is_forecast_in_its_path_frame() {
+        use super::super::predict::{Model, predict};
+        use crate::state::{AvatarState, yaw_quat};
+        let (period, speed, radius) = (1.1, 1.2f32, 3.0f32);
+        let w = std::f64::consts::TAU / period;
+        let turn = speed / radius;
+        let walker = |t: f64| {
+            let loco =
+                super::super::predict::along_circle(Vec3::ZERO, Vec3::Z * speed, turn, t as f32);
+            let heading = turn * t as f32;
+            let (left, _) = super::super::predict::frame(heading);
+            let lat = 0.025 * (w * t).cos();
+            let yaw = 0.1 * (w * t).sin();
+            (
+                loco + left * lat as f32 + Vec3::Y * 0.95,
+                heading + yaw as f32,
+            )
+        };
+        let mut e = Estimator::new();
+        feed(&mut e, walker, 3.0);
+        let g = e.gait().expect("a gait round the bend");
+        let state = AvatarState {
+            time_us: 3_000_000,
+            pos_world: g.loco.pos,
+            orientation: yaw_quat(g.loco.heading as f32),
+            velocity_world: g.loco.vel,
+            angular_velocity_world: Vec3::Y * g.loco.yaw_rate,
+            curvature: super::super::pilot::curvature(g.loco.vel, g.loco.acc),
+            ..AvatarState::default()
+        };
+        for ahead in [0.25, 0.5] {
+            let t = 3.0 + ahead * period;
+            let (p, h) = predict(Model::Ours, &state, Some(&g.gait), (t * 1e6).round() as u64);
+            let (want_p, want_h) = walker(t);
+            let (dp, dh) = ((p - want_p).length(), (h - want_h).abs().to_degrees());
+            assert!(dp < 0.01 && dh < 1.0, "{ahead} stride ahead: {dp} m, {dh}°");
+        }
     }
 
     #[test]

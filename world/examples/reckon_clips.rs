@@ -1,0 +1,92 @@
+//! Scratch analysis of dead reckoning on the walking clips (issue 4): per
+//! clip, the updates of each DIS model and of `ours`, their errors, the ratio
+//! of `ours` to the best DIS model, and which threshold each of `ours`'
+//! threshold updates was sent for (position, heading, or both, at the sample
+//! or at the next one, which the pilot sends a sample early for).
+//!
+//!     cargo run -p world --example reckon_clips
+//!
+//! Bytes are left to `livingspace reckon` and tests/reckon.rs, which have
+//! the wire encoding; this counts updates only.
+
+use world::reckon::sim::{Link, Trajectory, simulate};
+use world::reckon::{Model, PilotReckoner, Policy, Reason};
+use world::sample::wrap_angle;
+
+/// `ours`' threshold updates by what was over: (position, heading, both).
+fn why(traj: &Trajectory) -> (u32, u32, u32) {
+    let policy = Policy::default();
+    let mut p = PilotReckoner::new(Model::Ours, policy);
+    let mut counts = (0, 0, 0);
+    for (k, s) in traj.samples.iter().enumerate() {
+        let t_us = (s.t_s * 1e6).round() as u64;
+        // Over now, or (sent a sample early) over at the next sample.
+        let next = traj.samples.get(k + 1).unwrap_or(s);
+        let over = |at: &world::reckon::estimate::Sample| {
+            let (pp, ph) = p.predicted((at.t_s * 1e6).round() as u64)?;
+            let dp = (pp - at.pos).length() > policy.pos_threshold_m;
+            let dh = wrap_angle(ph - at.heading).abs().to_degrees() > policy.deg_threshold;
+            (dp || dh).then_some((dp, dh))
+        };
+        let cause = over(s).or_else(|| over(next));
+        if p.sample(t_us, s.pos, s.heading)
+            .is_some_and(|u| u.reason == Reason::Threshold)
+        {
+            match cause {
+                Some((true, false)) => counts.0 += 1,
+                Some((false, true)) => counts.1 += 1,
+                _ => counts.2 += 1,
+            }
+        }
+    }
+    counts
+}
+
+fn main() {
+    let Some(files) = world::testdata::files(
+        "bvh",
+        &[
+            "walk.bvh",
+            "walk_stop.bvh",
+            "turn.bvh",
+            "turn-left_normal_001.bvh",
+        ],
+    ) else {
+        eprintln!("no test data (see world::testdata)");
+        return;
+    };
+    let size = |_: &world::AvatarState| 0usize;
+    let mut ratios = vec![];
+    for f in files {
+        let clip = world::bvh::Clip::load(&f, world::bvh::Units::Auto).unwrap();
+        let traj = Trajectory::from_clip(&clip, 60.0);
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        println!("{name} ({:.1} s)", traj.duration_s());
+        let mut best = f64::MAX;
+        for m in [Model::Fpw, Model::Rpw, Model::Rvw, Model::Ours] {
+            let r = simulate(&traj, m, Policy::default(), Link::default(), &size);
+            println!(
+                "  {:6} {:6.2}/s pos95 {:.3} head95 {:.2} {:?}",
+                r.model,
+                r.updates_per_s,
+                r.pos_err_p95_m,
+                r.heading_err_p95_deg,
+                r.updates_by_reason
+            );
+            if m == Model::Ours {
+                ratios.push(r.updates_per_s / best);
+            } else {
+                best = best.min(r.updates_per_s);
+            }
+        }
+        let (pos, head, both) = why(&traj);
+        println!(
+            "  ours' threshold updates for position {pos}, heading {head}, both {both}; ratio {:.2}",
+            ratios.last().unwrap()
+        );
+    }
+    println!(
+        "mean ratio of updates {:.3}",
+        ratios.iter().sum::<f64>() / ratios.len() as f64
+    );
+}
