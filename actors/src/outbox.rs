@@ -235,6 +235,9 @@ struct Inner<T> {
     outbox: Outbox<T>,
     /// No more pushes; the writer ends after what is queued.
     closed: bool,
+    /// A push found the member behind: later pushes are dropped until the
+    /// session, told once, closes the outlet with its goodbye.
+    gave_up: bool,
     /// The writer ends now, whatever is queued or half-written.
     aborted: bool,
 }
@@ -246,6 +249,7 @@ impl<T> Outlet<T> {
             inner: Mutex::new(Inner {
                 outbox: Outbox::new(limits),
                 closed: false,
+                gave_up: false,
                 aborted: false,
             }),
             wake: Notify::new(),
@@ -261,13 +265,19 @@ impl<T> Outlet<T> {
     }
 
     /// Queues a message for the writer (see [`Outbox::push`]); after
-    /// [`Outlet::close`] it is dropped.
+    /// [`Outlet::close`] it is dropped. Errs once, for the push that finds
+    /// the member behind: whoever gets the error tells the session, and
+    /// every push after it is dropped (the session, the zone and the mixer
+    /// all push here, and the member needs telling only once).
     pub fn push(&self, kind: Kind, item: T) -> Result<(), Behind> {
         let mut inner = self.lock();
-        if inner.closed {
+        if inner.closed || inner.gave_up {
             return Ok(());
         }
-        inner.outbox.push(kind, item, Instant::now())?;
+        if let Err(behind) = inner.outbox.push(kind, item, Instant::now()) {
+            inner.gave_up = true;
+            return Err(behind);
+        }
         drop(inner);
         self.wake.notify_one();
         Ok(())
@@ -459,6 +469,32 @@ mod tests {
         assert_eq!(drain_all(&mut o), ["a2"]);
         o.push(Kind::Voice, "v", t0 + Duration::from_secs(60))
             .unwrap();
+    }
+
+    #[tokio::test]
+    async fn a_member_found_behind_is_reported_once_and_still_gets_its_goodbye() {
+        let outlet = std::sync::Arc::new(Outlet::new(limits()));
+        for c in ["c1", "c2", "c3"] {
+            outlet.push(Kind::Control, c).unwrap();
+        }
+        // The zone's push finds it behind; the session's next one, and the
+        // zone's after it, are dropped without a second report.
+        assert_eq!(
+            outlet.push(Kind::Control, "c4"),
+            Err(Behind::TooManyWaiting { waiting: 3 })
+        );
+        outlet.push(Kind::Control, "c5").unwrap();
+        outlet.push(Kind::Latest(Key::Avatar(1)), "a1").unwrap();
+        // The session, told, drops what waits and says why.
+        outlet.close(["why", "close"], false);
+        let got = std::sync::Arc::new(Mutex::new(Vec::new()));
+        let into = got.clone();
+        let sink = futures_util::sink::unfold((), move |(), item: &'static str| {
+            into.lock().unwrap().push(item);
+            async { Ok::<_, ()>(()) }
+        });
+        drain(outlet, Box::pin(sink)).await;
+        assert_eq!(*got.lock().unwrap(), ["why", "close"]);
     }
 
     #[tokio::test]

@@ -1,17 +1,28 @@
-//! A message the zone sends to many members, encoded once for them all.
+//! What the zone sends members, and how it reaches them.
 //!
 //! The zone relays each avatar state to every member whose interest it
-//! meets — tens of them in a full room — and each member's session used to
-//! encode it afresh (an allocation and a copy per receiver, on the
-//! sessions' threads). An [`Outgoing`] carries the message with its frame in
-//! each encoding, made by the first session that needs it and shared by
-//! the others: axum's `Message` holds `Bytes`, so each receiver's copy is a
-//! reference count, not a buffer.
+//! meets — a hundred and more in a full room. An [`Outgoing`] carries the
+//! message with its frame in each encoding, made the first time a receiver
+//! needs it and shared by the others: axum's `Message` holds `Bytes`, so
+//! each receiver's copy is a reference count, not a buffer.
+//!
+//! A [`Conn`] is a member's connection as the zone holds it: the zone puts
+//! the frame straight into the connection's bounded queue ([`Outlet`]),
+//! which the socket's writer drains. A relayed state used to go to the
+//! receiver's session actor first (a message across threads per receiver
+//! — about 200,000 a second in a room of a thousand — and a turn of the
+//! session's thread before the writer saw it); now a burst of states to one
+//! receiver wakes its writer once. The session is told only what it must
+//! act on: a closing notice, or that the member fell behind.
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
+use actix::Recipient;
 use axum::extract::ws::Message;
-use net::{Encoding, OwnedFrame, ServerMsg};
+use net::{Closing, Encoding, OwnedFrame, ServerMsg};
+
+use crate::outbox::{Key, Kind, Outlet};
+use crate::zone::Outbound;
 
 #[derive(Debug)]
 pub struct Outgoing {
@@ -49,6 +60,51 @@ impl Outgoing {
                 .map_err(|e| e.to_string())
         })
         .clone()
+    }
+}
+
+/// How a message may be thinned in a member's outbox.
+#[must_use]
+pub fn kind_of(msg: &ServerMsg) -> Kind {
+    match msg {
+        ServerMsg::State(p) => Kind::Latest(Key::Avatar(p.id)),
+        ServerMsg::Poses(_) => Kind::Latest(Key::Poses),
+        ServerMsg::DroneEcho(_) => Kind::Latest(Key::Echo),
+        _ => Kind::Control,
+    }
+}
+
+/// A member's connection, as the zone reaches it.
+#[derive(Clone)]
+pub struct Conn {
+    /// The member's session: told to close, or that the member fell
+    /// behind.
+    pub session: Recipient<Outbound>,
+    /// The queue the connection's writer drains.
+    pub outlet: Arc<Outlet<Message>>,
+    /// The encoding the member chose in its hello.
+    pub encoding: Encoding,
+}
+
+impl Conn {
+    /// Queues `out` for the member, in its encoding. A member found behind
+    /// is left to its session, which disconnects it with the reason (the
+    /// outlet drops what comes after).
+    pub fn send(&self, out: &Outgoing) {
+        match out.frame(self.encoding) {
+            Ok(frame) => {
+                if let Err(behind) = self.outlet.push(kind_of(out.msg()), frame) {
+                    self.session.do_send(Outbound::Behind(behind));
+                }
+            }
+            Err(e) => tracing::error!(error = %e, "cannot encode a message for a member"),
+        }
+    }
+
+    /// Tells the member the host is closing its connection, and why; the
+    /// session sends the notice and closes.
+    pub fn close(&self, closing: Closing) {
+        self.session.do_send(Outbound::Close(closing));
     }
 }
 

@@ -30,8 +30,8 @@ use world::steer::Steer;
 
 use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
-use crate::outbox::{Behind, Key, Kind, OutboxLimits, Outlet};
-use crate::outgoing::{Outgoing, to_message};
+use crate::outbox::{Behind, Kind, OutboxLimits, Outlet};
+use crate::outgoing::{Conn, to_message};
 use crate::rate::{Limited, Limiter, RateLimits};
 use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
 
@@ -246,16 +246,7 @@ impl Session {
 
     fn send(&mut self, msg: &ServerMsg, encoding: Encoding, ctx: &mut Context<Self>) {
         match encode(msg, encoding) {
-            Ok(f) => self.send_raw(kind_of_server(msg), to_message(f), ctx),
-            Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
-        }
-    }
-
-    /// A message the zone sends to many: its bytes are shared, encoded by
-    /// whichever of their sessions came first.
-    fn send_shared(&mut self, out: &Outgoing, encoding: Encoding, ctx: &mut Context<Self>) {
-        match out.frame(encoding) {
-            Ok(m) => self.send_raw(kind_of_server(out.msg()), m, ctx),
+            Ok(f) => self.send_raw(crate::outgoing::kind_of(msg), to_message(f), ctx),
             Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
         }
     }
@@ -435,7 +426,13 @@ impl Session {
             );
         }
         self.encoding = Some(enc);
-        let out = ctx.address().recipient();
+        // The zone writes to this connection's queue itself (the welcome
+        // first), and tells the session only what it must act on.
+        let out = Conn {
+            session: ctx.address().recipient(),
+            outlet: self.out.clone(),
+            encoding: enc,
+        };
         let zone = self.zone.clone();
         let conn = self.conn;
         // An avatar is parsed on the blocking pool, after the zone has said
@@ -489,7 +486,6 @@ impl Session {
                                 conn: act.conn,
                             });
                         }
-                        act.send(&ServerMsg::Welcome(welcome), enc, ctx);
                     }
                     Err(reject) => act.reject(reject.reason, enc, ctx),
                 }),
@@ -585,16 +581,6 @@ impl Session {
             tracing::debug!(peer = %self.peer, limit = %what, "rate limited");
             self.reply_error(ErrorCode::RateLimited, what.to_string(), enc, ctx);
         }
-    }
-}
-
-/// How a message may be thinned in the outbox.
-fn kind_of_server(msg: &ServerMsg) -> Kind {
-    match msg {
-        ServerMsg::State(p) => Kind::Latest(Key::Avatar(p.id)),
-        ServerMsg::Poses(_) => Kind::Latest(Key::Poses),
-        ServerMsg::DroneEcho(_) => Kind::Latest(Key::Echo),
-        _ => Kind::Control,
     }
 }
 
@@ -696,12 +682,15 @@ impl Handler<Outbound> for Session {
     fn handle(&mut self, msg: Outbound, ctx: &mut Self::Context) {
         let Some(enc) = self.encoding else { return };
         match msg {
-            Outbound::Msg(m) => self.send_shared(&m, enc, ctx),
             Outbound::Close(closing) => {
                 let reason = closing.reason.clone();
                 self.send(&ServerMsg::Closing(closing), enc, ctx);
                 self.close(close_code::GOING_AWAY, &reason, ctx);
             }
+            // Found by the zone's push; the session's own pushes find it
+            // themselves (`send_raw`).
+            Outbound::Behind(behind) if self.writing => self.fall_behind(behind, ctx),
+            Outbound::Behind(_) => {}
         }
     }
 }

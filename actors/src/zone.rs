@@ -11,8 +11,8 @@
 //!
 //! A member is connected here or to another host of a cluster
 //! ([`crate::roster::Link`]); the zone reaches only those here, through
-//! `Recipient<Outbound>`. One here whose connection drops is held away for
-//! the resume window (its avatar brought to rest where it stood, on its
+//! their connections' queues ([`Conn`]). One here whose connection drops
+//! is held away for the resume window (its avatar brought to rest where it stood, on its
 //! seat if it sat) and comes back with its resume token. In a cluster the
 //! token works on any host ([`crate::held`]): a member of another host may
 //! come back here (taken over, with nobody told), one of this host's may
@@ -35,28 +35,21 @@ use world::{AvatarId, AvatarState};
 
 use crate::avatars;
 use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
-use crate::outgoing::Outgoing;
+use crate::outbox::Behind;
+use crate::outgoing::{Conn, Outgoing};
 use crate::roster::{Link, Roster};
 use crate::store::Store;
 use crate::zonelog::{Answer, FromLog};
 
-/// What the zone sends a member.
+/// What a member's session must act on. (Messages for the member go
+/// straight into its connection's queue: [`Conn::send`].)
 #[derive(Message, Debug, Clone)]
 #[rtype(result = "()")]
 pub enum Outbound {
-    /// Deliver this message: shared by everyone it goes to, and encoded
-    /// once for them all ([`Outgoing`]).
-    Msg(Arc<Outgoing>),
     /// Deliver this closing notice, then close the connection.
     Close(Closing),
-}
-
-impl Outbound {
-    /// A message to send (to one member or, cloned, to many).
-    #[must_use]
-    pub fn msg(msg: ServerMsg) -> Self {
-        Outbound::Msg(Arc::new(Outgoing::new(msg)))
-    }
+    /// The member's queue is past its bounds: disconnect it, saying why.
+    Behind(Behind),
 }
 
 /// A session's hello, for admission.
@@ -64,7 +57,9 @@ impl Outbound {
 #[rtype(result = "Result<Welcome, Reject>")]
 pub struct Join {
     pub hello: net::Hello,
-    pub out: Recipient<Outbound>,
+    /// The connection, which the zone sends the welcome and everything
+    /// after it through.
+    pub out: Conn,
     /// The hello's avatar, already checked off the zone's thread (see
     /// [`Admissible`]); when `None` and the hello carries one, the zone
     /// checks it itself.
@@ -257,7 +252,7 @@ pub struct Zone {
     cfg: ZoneConfig,
     /// `None` once closed.
     store: Option<Store>,
-    roster: Roster<Recipient<Outbound>>,
+    roster: Roster<Conn>,
     closing: bool,
     joins: u64,
     states_relayed: u64,
@@ -341,12 +336,12 @@ impl Zone {
 
     /// The member's session, when it is connected to this host (not away,
     /// not on another host).
-    fn local(&self, id: AvatarId) -> Option<&Recipient<Outbound>> {
+    fn local(&self, id: AvatarId) -> Option<&Conn> {
         self.roster.handle(id)
     }
 
     /// Every member connected to this host.
-    fn locals(&self) -> impl Iterator<Item = &Recipient<Outbound>> {
+    fn locals(&self) -> impl Iterator<Item = &Conn> {
         self.roster.handles()
     }
 
@@ -514,11 +509,11 @@ impl Zone {
         };
         tracing::info!(id, host, was_away, "member resumed on another host");
         if !was_away {
-            old.do_send(Outbound::Close(Closing {
+            old.close(Closing {
                 reason: format!(
                     "you reconnected to host '{host}' of this zone; this connection is closed"
                 ),
-            }));
+            });
         }
         self.watchers.remove(&id);
         if let Some(audio) = &self.audio {
@@ -557,10 +552,10 @@ impl Zone {
     /// now.
     fn relay_state(&mut self, id: AvatarId, state: AvatarState, now: f64) {
         let to = self.relay.update(id, &state, now);
-        let out = Outbound::msg(ServerMsg::State(PeerState { id, state }));
+        let out = Outgoing::new(ServerMsg::State(PeerState { id, state }));
         for to in to {
             if let Some(h) = self.local(to) {
-                h.do_send(out.clone());
+                h.send(&out);
                 self.states_relayed += 1;
             }
         }
@@ -662,7 +657,7 @@ impl Zone {
                 .filter(|s| self.relay.hears(*id, s.id))
                 .copied()
                 .collect();
-            out.do_send(Outbound::msg(ServerMsg::Poses(net::PoseFrame {
+            out.send(&Outgoing::new(ServerMsg::Poses(net::PoseFrame {
                 time_ms,
                 avatars,
                 speaking,
@@ -680,15 +675,15 @@ impl Zone {
             .filter_map(|(id, d)| Some((*id, d.pose(now)?.0)))
             .collect();
         let due = self.relay.tick(now, positions);
-        let mut msgs: HashMap<AvatarId, Outbound> = HashMap::new();
+        let mut msgs: HashMap<AvatarId, Outgoing> = HashMap::new();
         for (to, about) in due {
             let (Some(out), Some(state)) = (self.local(to), self.roster.state(about)) else {
                 continue;
             };
             let msg = msgs
                 .entry(about)
-                .or_insert_with(|| Outbound::msg(ServerMsg::State(PeerState { id: about, state })));
-            out.do_send(msg.clone());
+                .or_insert_with(|| Outgoing::new(ServerMsg::State(PeerState { id: about, state })));
+            out.send(msg);
             self.states_relayed += 1;
         }
     }
@@ -747,9 +742,9 @@ impl Zone {
         if matches!(intent, Intent::Express { .. }) {
             self.say(BusEvent::Gesture(applied.clone()));
         }
-        let msg = Outbound::msg(ServerMsg::Changed(applied.clone()));
+        let msg = Outgoing::new(ServerMsg::Changed(applied.clone()));
         for out in self.locals() {
-            out.do_send(msg.clone());
+            out.send(&msg);
         }
         Ok(applied)
     }
@@ -761,7 +756,7 @@ impl Zone {
             let (Some((pos_world, heading)), Some(out)) = (drone.pose(now), self.local(*id)) else {
                 continue;
             };
-            out.do_send(Outbound::msg(ServerMsg::DroneEcho(DroneEcho {
+            out.send(&Outgoing::new(ServerMsg::DroneEcho(DroneEcho {
                 time_us: drone.sender_time_us(now),
                 pos_world,
                 heading,
@@ -770,10 +765,10 @@ impl Zone {
     }
 
     fn broadcast_except(&self, id: AvatarId, msg: ServerMsg) -> u64 {
-        let msg = Outbound::msg(msg);
+        let msg = Outgoing::new(msg);
         let mut n = 0;
         for out in self.roster.others(id) {
-            out.do_send(msg.clone());
+            out.send(&msg);
             n += 1;
         }
         n
@@ -891,6 +886,7 @@ impl Zone {
     /// host's now, for everyone else the same member as before.
     fn take_over(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
         let vanished = || Reject::new(RejectReason::HostFailure("the member vanished".into()));
+        let out = msg.out.clone();
         if !self.roster.take_here(id, msg.out, msg.conn, token.clone()) {
             return Err(vanished());
         }
@@ -908,7 +904,7 @@ impl Zone {
         tracing::info!(id, name = %member.name, "member resumed from another host");
         self.say(BusEvent::Took(member.clone()));
         let members = self.roster.snapshot_except(id);
-        Ok(self.welcome(id, member.name, members, token, true))
+        Ok(self.welcome(&out, id, member.name, members, token, true))
     }
 
     /// A member of a dead host back here within the resume window: the
@@ -926,6 +922,7 @@ impl Zone {
         if msg.hello.watch {
             self.watchers.insert(id);
         }
+        let out = msg.out.clone();
         let member = self.roster.insert(
             id,
             m.name.clone(),
@@ -941,7 +938,7 @@ impl Zone {
         let announced = self.roster.member(id).unwrap_or(m);
         self.say(BusEvent::Took(announced.clone()));
         let members = self.roster.snapshot_except(id);
-        self.welcome(id, announced.name, members, token, true)
+        self.welcome(&out, id, announced.name, members, token, true)
     }
 
     /// A resume token for member `id`: in a cluster one that names it, with
@@ -1019,6 +1016,7 @@ impl Zone {
             self.watchers.insert(id);
         }
         let token = self.fresh_token(id);
+        let out = msg.out.clone();
         let member = self.roster.insert(
             id,
             name.clone(),
@@ -1030,20 +1028,23 @@ impl Zone {
         tracing::info!(id, name = %name, avatar = hash.as_deref().unwrap_or("default"), members = self.roster.len(), "member joined");
         self.say(BusEvent::Joined(member.clone()));
         self.broadcast_except(id, ServerMsg::MemberJoined(member));
-        Ok(self.welcome(id, name, members, token, false))
+        Ok(self.welcome(&out, id, name, members, token, false))
     }
 }
 
 impl Zone {
+    /// The welcome, queued for the member before anything else the zone
+    /// sends it (the session learns it from the answer to its join).
     fn welcome(
         &self,
+        out: &Conn,
         id: AvatarId,
         name: String,
         members: Vec<Member>,
         resume_token: String,
         resumed: bool,
     ) -> Welcome {
-        Welcome {
+        let welcome = Welcome {
             protocol: PROTOCOL_VERSION,
             you: id,
             name,
@@ -1056,7 +1057,9 @@ impl Zone {
             resume_token,
             resumed,
             resume_window_ms: u32::try_from(self.cfg.resume_window.as_millis()).unwrap_or(u32::MAX),
-        }
+        };
+        out.send(&Outgoing::new(ServerMsg::Welcome(welcome.clone())));
+        welcome
     }
 
     /// A member back on a new connection with its resume token: the same
@@ -1064,14 +1067,15 @@ impl Zone {
     /// it never left. A connection it still had is closed.
     fn resume(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
         self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
+        let out = msg.out.clone();
         let (old, was_away) = self
             .roster
             .resume(id, msg.out, msg.conn, token.clone())
             .ok_or_else(|| Reject::new(RejectReason::HostFailure("the member vanished".into())))?;
         if !was_away {
-            old.do_send(Outbound::Close(Closing {
+            old.close(Closing {
                 reason: "you reconnected on another connection; this one is closed".into(),
-            }));
+            });
         }
         if msg.hello.watch {
             self.watchers.insert(id);
@@ -1084,7 +1088,7 @@ impl Zone {
             .unwrap_or_default();
         tracing::info!(id, name = %name, was_away, "member resumed");
         let members = self.roster.snapshot_except(id);
-        Ok(self.welcome(id, name, members, token, true))
+        Ok(self.welcome(&out, id, name, members, token, true))
     }
 }
 
@@ -1187,7 +1191,7 @@ impl Zone {
             },
         };
         if let Some(out) = self.local(a.member) {
-            out.do_send(Outbound::msg(ServerMsg::Outcome(net::IntentOutcome {
+            out.send(&Outgoing::new(ServerMsg::Outcome(net::IntentOutcome {
                 seq: a.seq,
                 outcome,
             })));
@@ -1250,9 +1254,9 @@ impl Handler<FromLog> for Zone {
                             self.animator
                                 .gesture(applied.actor, g, &self.room, &self.drones, now);
                         }
-                        let out = Outbound::msg(ServerMsg::Changed(applied));
+                        let out = Outgoing::new(ServerMsg::Changed(applied));
                         for h in self.locals() {
-                            h.do_send(out.clone());
+                            h.send(&out);
                         }
                     }
                     Err(why) => {
@@ -1324,7 +1328,7 @@ impl Handler<Shutdown> for Zone {
         self.closing = true;
         let notice = Closing { reason: msg.reason };
         for out in self.locals() {
-            out.do_send(Outbound::Close(notice.clone()));
+            out.close(notice.clone());
         }
         self.say(BusEvent::Bye);
         self.locals().count()
@@ -1417,9 +1421,9 @@ impl Handler<FromBus> for Zone {
                 self.animator
                     .gesture(applied.actor, g, &self.room, &self.drones, now);
             }
-            let out = Outbound::msg(ServerMsg::Changed(applied));
+            let out = Outgoing::new(ServerMsg::Changed(applied));
             for h in self.locals() {
-                h.do_send(out.clone());
+                h.send(&out);
             }
         }
         for change in changes {
