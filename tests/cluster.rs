@@ -675,3 +675,150 @@ async fn one_token_at_two_hosts_at_once_resumes_one_connection() {
     );
     drop((eve, w2, w3));
 }
+
+/// Watches `url` as `name` (a hello with `watch`) until a pose frame shows
+/// each of `ids` as `enough` wants them (or 15 s have passed); returns each
+/// one's joints (relative to its root, as the frame has them), in mm, as
+/// last seen.
+async fn joints_seen(
+    url: &str,
+    name: &str,
+    ids: &[u64],
+    enough: impl Fn(&[Vec<[i32; 3]>]) -> bool,
+) -> Vec<Vec<[i32; 3]>> {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let hello = net::Hello {
+        protocol: net::PROTOCOL_VERSION,
+        name: name.into(),
+        token: None,
+        encoding: net::Encoding::Binary,
+        avatar: None,
+        watch: true,
+        resume: None,
+        password: None,
+    };
+    let net::OwnedFrame::Binary(bytes) =
+        net::encode(&net::ClientMsg::Hello(hello), net::Encoding::Binary).unwrap()
+    else {
+        panic!("binary hello")
+    };
+    ws.send(Message::Binary(bytes.into())).await.unwrap();
+    let limits = net::Limits {
+        max_message_bytes: usize::MAX,
+    };
+    let deadline = Instant::now() + Duration::from_secs(15);
+    // The host may dress a remote member a moment after it first shows it
+    // (the file comes from the cluster's store).
+    let mut last = Vec::new();
+    while Instant::now() < deadline {
+        let Ok(Some(Ok(Message::Binary(b)))) =
+            tokio::time::timeout(Duration::from_secs(5), ws.next()).await
+        else {
+            continue;
+        };
+        let Ok(net::ServerMsg::Poses(frame)) =
+            net::decode::<net::ServerMsg>(net::Frame::Binary(&b), None, &limits)
+        else {
+            continue;
+        };
+        let found: Option<Vec<Vec<[i32; 3]>>> = ids
+            .iter()
+            .map(|id| {
+                let a = frame.avatars.iter().find(|a| a.id == *id)?;
+                Some(a.joints_mm.iter().map(|j| j.map(i32::from)).collect())
+            })
+            .collect();
+        if let Some(f) = found {
+            last = f;
+            if enough(&last) {
+                break;
+            }
+        }
+    }
+    assert!(!last.is_empty(), "{name} never saw {ids:?} posed");
+    last
+}
+
+/// The largest difference between two bodies' joints, mm.
+fn farthest(a: &[[i32; 3]], b: &[[i32; 3]]) -> i32 {
+    assert_eq!(a.len(), b.len(), "the same joints");
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).max().unwrap_or(0))
+        .max()
+        .unwrap_or(0)
+}
+
+#[actix_rt::test]
+async fn a_member_wears_its_own_avatar_on_every_host() {
+    let Some(nats) = nats_server() else { return };
+    let Some(path) = world::testdata::require("hanim_x3d/BoxMan.x3d") else {
+        return;
+    };
+    let file = std::fs::read(path).unwrap();
+    let hash = actors::avatars::content_hash(&file);
+    let (_h1, u1) = cluster_host(&nats.url, "h1");
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let mut o = placed(&u1, "ada", 1.0, 0.0, 0.0);
+    o.avatar = Some(file.clone());
+    let ada = actors::join(o).await.expect("ada joins h1 wearing BoxMan");
+    let bob = actors::join(placed(&u2, "bob", -1.0, 0.0, 0.0))
+        .await
+        .unwrap();
+    until("bob to hear what ada wears", 10, || {
+        bob.report()
+            .peers
+            .iter()
+            .any(|p| p.id == ada.id() && p.avatar.as_deref() == Some(hash.as_str()))
+    })
+    .await;
+
+    // h2 serves ada's file, byte for byte, though she joined h1.
+    let http = u2.replace("ws://", "http://").replace("/ws", "");
+    let got = tokio::task::spawn_blocking({
+        let url = format!("{http}/avatars/{hash}");
+        move || fetch(&url)
+    })
+    .await
+    .unwrap();
+    assert_eq!(got.0, 200, "GET /avatars/HASH on h2");
+    assert!(got.1 == file, "h2 serves ada's file as she sent it");
+
+    // And h2's viewers see her body, not the default: her joints there are
+    // h1's, and far from the default body bob wears.
+    let on_h1 = joints_seen(&u1, "w1", &[ada.id()], |_| true).await;
+    let on_h2 = joints_seen(&u2, "w2", &[ada.id(), bob.id()], |j| {
+        farthest(&j[0], &on_h1[0]) <= 10
+    })
+    .await;
+    let (ada_h1, ada_h2, bob_h2) = (&on_h1[0], &on_h2[0], &on_h2[1]);
+    let same = farthest(ada_h1, ada_h2);
+    let apart = farthest(ada_h2, bob_h2);
+    println!("ada on h1 vs h2: {same} mm apart at most; ada vs the default body on h2: {apart} mm");
+    assert!(same <= 10, "ada's body on h2 is h1's: {same} mm");
+    assert!(
+        apart >= 30,
+        "ada does not wear the default on h2: {apart} mm"
+    );
+}
+
+/// A plain HTTP GET: status and body.
+fn fetch(url: &str) -> (u16, Vec<u8>) {
+    use std::io::{Read, Write};
+    let rest = url.trim_start_matches("http://");
+    let (addr, path) = rest.split_at(rest.find('/').unwrap());
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut all = Vec::new();
+    s.read_to_end(&mut all).unwrap();
+    let split = all.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
+    let head = String::from_utf8_lossy(&all[..split]).into_owned();
+    let status = head.split_whitespace().nth(1).unwrap().parse().unwrap();
+    (status, all[split + 4..].to_vec())
+}

@@ -482,6 +482,8 @@ pub struct ZoneLink {
     pub peers: Peers,
     /// The zone's memberships, so that a member may come back to any host.
     pub members: crate::held::Members,
+    /// The zone's avatar files, so that a member wears its own on every host.
+    pub avatars: crate::shared_avatars::Avatars,
     /// How often this host beats (a third of the timeout).
     pub beat_every: Duration,
 }
@@ -558,6 +560,7 @@ impl Link {
                     reason: e.to_string(),
                 })?;
         let members = crate::held::Members::open(&client, &cfg.zone, &cfg.url).await?;
+        let avatars = crate::shared_avatars::Avatars::open(&client, &cfg.url).await?;
         let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base).await?;
         let room = opened.room.clone();
         let (log_side, log) =
@@ -571,6 +574,7 @@ impl Link {
             ids: IdBlock::new(block),
             peers: Peers::new(&cfg.host_id, cfg.timeout),
             members,
+            avatars,
             beat_every: cfg.timeout / 3,
         };
         Ok((

@@ -23,7 +23,7 @@ use crate::audio::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
 use crate::outbox::Outlet;
 use crate::session::{Session, SessionConfig};
 use crate::store::{Store, StoreError};
-use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
+use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
 
 /// Everything `livingspace host` can be told.
 #[derive(Debug, Clone)]
@@ -245,6 +245,10 @@ struct App {
     page: Option<Arc<str>>,
     conns: Arc<Connections>,
     origins: Arc<Vec<String>>,
+    /// In a cluster, the zone's avatar files: one this host has not got
+    /// yet is served from there (a remote member's, asked for before the
+    /// zone has fetched it).
+    avatars: Option<crate::shared_avatars::Avatars>,
 }
 
 /// A running host. Dropping it without [`Host::shutdown`] leaves the server
@@ -320,6 +324,7 @@ impl Host {
             }
         });
         let zone = zone.with_audio(audio.clone());
+        let shared_avatars = link.as_ref().map(|(_, z)| z.avatars.clone());
         let (zone, link) = match link {
             Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
             None => (zone, None),
@@ -344,6 +349,7 @@ impl Host {
             session_threads.iter().map(Arbiter::handle).collect()
         };
         let app = App {
+            avatars: shared_avatars,
             zone: zone.clone(),
             audio: audio.clone(),
             clock,
@@ -652,7 +658,28 @@ async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Respon
         )
             .into_response();
     }
-    match app.zone.send(GetAvatar { hash }).await {
+    let found = match app.zone.send(GetAvatar { hash: hash.clone() }).await {
+        Ok(None) => match &app.avatars {
+            // Waiting for a file still on its way only if a member wears
+            // it: a stranger's guess is answered at once.
+            Some(shared) => match shared
+                .get(
+                    &hash,
+                    app.zone.send(Wears { hash: hash.clone() }).await == Ok(true),
+                )
+                .await
+            {
+                Ok(bytes) => Ok(Some(bytes)),
+                Err(e) => {
+                    tracing::debug!(error = %e, "avatar not in the cluster's store");
+                    Ok(None)
+                }
+            },
+            None => Ok(None),
+        },
+        other => other,
+    };
+    match found {
         Ok(Some(bytes)) => (
             [
                 (header::CONTENT_TYPE, crate::avatars::media_type(&bytes)),

@@ -19,6 +19,7 @@ pub mod procstat;
 pub mod rate;
 pub mod roster;
 pub mod session;
+pub mod shared_avatars;
 pub mod store;
 pub mod zone;
 pub mod zonelog;

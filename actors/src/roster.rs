@@ -323,6 +323,20 @@ impl<H> Roster<H> {
         member
     }
 
+    /// A member wears `body` from now on (its avatar's, once this host has
+    /// the file); false if it is not a member.
+    pub fn set_body(&mut self, id: AvatarId, body: Arc<Body>) -> bool {
+        self.members.get_mut(&id).map(|m| m.body = body).is_some()
+    }
+
+    /// Does some member wear the avatar file `hash`?
+    #[must_use]
+    pub fn wears(&self, hash: &str) -> bool {
+        self.members
+            .values()
+            .any(|m| m.avatar.as_deref() == Some(hash))
+    }
+
     /// The body a member wears.
     #[must_use]
     pub fn body(&self, id: AvatarId) -> Option<Arc<Body>> {

@@ -84,11 +84,28 @@ pub struct GetAvatar {
     pub hash: String,
 }
 
+/// Does some member of the zone wear the avatar file `hash`?
+#[derive(Message, Debug)]
+#[rtype(result = "bool")]
+pub struct Wears {
+    pub hash: String,
+}
+
 /// The body a member wears (the default avatar's when it brought none).
 #[derive(Message, Debug)]
 #[rtype(result = "Option<std::sync::Arc<world::body::Body>>")]
 pub struct GetBody {
     pub id: AvatarId,
+}
+
+/// The avatar file a member wears, fetched from the cluster's store and
+/// checked, for the zone to keep and the member's drone to wear.
+#[derive(Message)]
+#[rtype(result = "()")]
+pub struct RemoteAvatar {
+    pub id: AvatarId,
+    pub bytes: Vec<u8>,
+    pub accepted: avatars::Accepted,
 }
 
 /// A member's intent, for the zone to apply in its one order.
@@ -275,6 +292,8 @@ pub struct Zone {
     /// Members of hosts that died, held for the resume window: they may
     /// come back to any host with their resume token, on their seat.
     orphans: std::collections::BTreeMap<AvatarId, Orphan>,
+    /// This zone's address, for the tasks it starts to answer to.
+    me: Option<Addr<Zone>>,
 }
 
 /// A member whose host died, as it was when the host fell silent.
@@ -312,6 +331,7 @@ impl Zone {
             cluster: None,
             audio: None,
             orphans: std::collections::BTreeMap::new(),
+            me: None,
         }
     }
 
@@ -435,6 +455,9 @@ impl Zone {
                     Link::Elsewhere,
                 );
                 tracing::info!(id = m.id, name = %m.name, "remote member joined");
+                if let Some(hash) = &m.avatar {
+                    self.fetch_avatar(m.id, hash);
+                }
                 if let (Some(audio), Some(host)) = (
                     &self.audio,
                     self.cluster.as_ref().and_then(|c| c.peers.owner(m.id)),
@@ -497,6 +520,50 @@ impl Zone {
                 }
             }
         }
+    }
+
+    /// Dresses member `id` in the avatar file `hash`: from this host's
+    /// store if it has it, else from the cluster's
+    /// ([`crate::shared_avatars`]); checked off the zone's thread, then
+    /// worn ([`RemoteAvatar`]). Until then, and if it cannot be had (said
+    /// in a warning), the member wears the default body here.
+    fn fetch_avatar(&self, id: AvatarId, hash: &str) {
+        let (Some(link), Some(me)) = (&self.cluster, self.me.clone()) else {
+            return;
+        };
+        let kept = self
+            .store
+            .as_ref()
+            .and_then(|s| s.avatar(hash).ok().flatten());
+        let (avatars, hash) = (link.avatars.clone(), hash.to_string());
+        tokio::spawn(async move {
+            let bytes = match kept {
+                Some(b) => b,
+                None => match avatars.get(&hash, true).await {
+                    Ok(b) => b,
+                    Err(e) => {
+                        tracing::warn!(id, error = %e, "a remote member's avatar is not to be had; it wears the default here");
+                        return;
+                    }
+                },
+            };
+            let checked = tokio::task::spawn_blocking(move || {
+                let accepted = avatars::check(&bytes);
+                (bytes, accepted)
+            })
+            .await;
+            match checked {
+                Ok((bytes, Ok(accepted))) => me.do_send(RemoteAvatar {
+                    id,
+                    bytes,
+                    accepted,
+                }),
+                Ok((_, Err(why))) => {
+                    tracing::warn!(id, %why, "a remote member's avatar does not load here; it wears the default")
+                }
+                Err(e) => tracing::warn!(id, error = %e, "checking a remote avatar failed"),
+            }
+        });
     }
 
     /// A member of this host came back on another (`host`) with its resume
@@ -779,6 +846,7 @@ impl Actor for Zone {
     type Context = Context<Self>;
 
     fn started(&mut self, ctx: &mut Self::Context) {
+        self.me = Some(ctx.address());
         ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
         ctx.run_interval(ANIMATE_EVERY, |act, _| {
             let now = act.now_s();
@@ -931,6 +999,9 @@ impl Zone {
             Link::here(msg.out, msg.conn, token.clone()),
         );
         tracing::info!(id, name = %m.name, "member of a dead host resumed here");
+        if let Some(hash) = &m.avatar {
+            self.fetch_avatar(id, hash);
+        }
         self.broadcast_except(id, ServerMsg::MemberJoined(member));
         if let Some(state) = m.state {
             self.take_state(id, state);
@@ -1005,6 +1076,15 @@ impl Zone {
                     tracing::error!(error = %e, "cannot keep an avatar file");
                     Reject::new(RejectReason::HostFailure(e.to_string()))
                 })?;
+                if let Some(link) = &self.cluster {
+                    let (avatars, hash, bytes) =
+                        (link.avatars.clone(), accepted.hash.clone(), bytes.clone());
+                    tokio::spawn(async move {
+                        if let Err(e) = avatars.put(&hash, &bytes).await {
+                            tracing::warn!(hash, error = %e, "cannot share an avatar file: the other hosts show the default");
+                        }
+                    });
+                }
                 (Some(accepted.hash), accepted.body)
             }
             None => (None, self.default_body.clone()),
@@ -1272,6 +1352,36 @@ impl Handler<FromLog> for Zone {
     }
 }
 
+impl Handler<RemoteAvatar> for Zone {
+    type Result = ();
+
+    /// Keeps a remote member's avatar file (served from here too now) and
+    /// has the host's drone of it wear its body, if it is still a member
+    /// wearing that file.
+    fn handle(&mut self, msg: RemoteAvatar, _ctx: &mut Self::Context) {
+        let RemoteAvatar {
+            id,
+            bytes,
+            accepted,
+        } = msg;
+        let wears = self
+            .roster
+            .member(id)
+            .is_some_and(|m| m.avatar.as_deref() == Some(accepted.hash.as_str()));
+        if let Some(store) = &self.store
+            && let Err(e) = store.put_avatar(&accepted.hash, &bytes)
+        {
+            tracing::warn!(error = %e, "cannot keep a remote member's avatar file");
+        }
+        if !wears {
+            return;
+        }
+        self.animator.add(id, &accepted.body);
+        self.roster.set_body(id, accepted.body);
+        tracing::debug!(id, hash = %accepted.hash, "a remote member wears its avatar here");
+    }
+}
+
 impl Handler<crate::audio::SpeakerLevels> for Zone {
     type Result = ();
 
@@ -1387,6 +1497,14 @@ impl Handler<GetAvatar> for Zone {
                 None
             }
         }
+    }
+}
+
+impl Handler<Wears> for Zone {
+    type Result = bool;
+
+    fn handle(&mut self, msg: Wears, _ctx: &mut Self::Context) -> bool {
+        self.roster.wears(&msg.hash)
     }
 }
 
