@@ -8,10 +8,12 @@
 //! outside it sees [`Encoder`] and [`Decoder`], which own their state and
 //! free it on drop.
 //!
-//! Voice settings are fixed here, once: VOIP application, in-band FEC on
+//! Voice settings are fixed here, once ([`EncoderConfig::voice_up`],
+//! [`EncoderConfig::mix_down`]). Up, VOIP application with in-band FEC on
 //! (each packet carries a low-rate copy of the previous one, which the
-//! jitter buffer uses when a packet is lost) with the expected loss the
-//! encoder plans for, and packet-loss concealment on the decoder side.
+//! host's jitter buffer uses when a packet is lost) for the expected loss
+//! the encoder plans for; down, CELT alone without FEC (see `mix_down`);
+//! packet-loss concealment on the decoder side.
 #![allow(unsafe_code)] // the one FFI-shaped boundary; see the module docs
 
 use std::num::NonZeroU32;
@@ -93,6 +95,39 @@ impl Channels {
     }
 }
 
+/// What libopus tunes its encoder for (`OPUS_APPLICATION_*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Application {
+    /// Speech: favours SILK and its features (FEC, DTX) — the voice path.
+    Voip,
+    /// Fidelity to any signal: favours CELT.
+    Audio,
+    /// CELT only, whatever the signal and rate, with the shortest
+    /// look-ahead (2.5 ms instead of 6.5 ms); no SILK, so no in-band FEC.
+    LowDelay,
+}
+
+/// What the encoder is told the signal is (`OPUS_SET_SIGNAL`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Signal {
+    /// Speech: SILK or hybrid mode up to higher bit rates.
+    Voice,
+    /// libopus decides (its own speech/music estimate, at complexity 7 and
+    /// above; below, it assumes a mix).
+    Auto,
+}
+
+/// The widest audio band the encoder may code (`OPUS_SET_MAX_BANDWIDTH`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bandwidth {
+    /// Up to 8 kHz (SILK alone at 16 kHz).
+    Wideband,
+    /// Up to 12 kHz.
+    SuperWideband,
+    /// Up to 20 kHz.
+    Fullband,
+}
+
 /// How an encoder is set up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EncoderConfig {
@@ -100,10 +135,16 @@ pub struct EncoderConfig {
     pub frame: FrameMs,
     /// Target bit rate, bits per second.
     pub bitrate: u32,
+    /// In-band FEC: each packet carries a low-rate copy of the previous
+    /// one (SILK and hybrid modes only).
+    pub fec: bool,
     /// Loss the encoder plans its FEC for, percent.
     pub expected_loss_percent: u8,
     /// 0 (fastest) to 10 (best).
     pub complexity: u8,
+    pub application: Application,
+    pub signal: Signal,
+    pub max_bandwidth: Bandwidth,
 }
 
 /// One setting an encoder takes, as both backends apply it.
@@ -113,7 +154,8 @@ enum Setting {
     InbandFec(bool),
     ExpectedLossPercent(i32),
     Complexity(i32),
-    SignalVoice,
+    Signal(Signal),
+    MaxBandwidth(Bandwidth),
 }
 
 impl Setting {
@@ -124,7 +166,8 @@ impl Setting {
             Self::InbandFec(_) => "in-band FEC",
             Self::ExpectedLossPercent(_) => "expected packet loss",
             Self::Complexity(_) => "complexity",
-            Self::SignalVoice => "signal",
+            Self::Signal(_) => "signal",
+            Self::MaxBandwidth(_) => "maximum bandwidth",
         }
     }
 }
@@ -132,13 +175,14 @@ impl Setting {
 impl EncoderConfig {
     /// What an encoder for this configuration is set to, in order: one
     /// list, so that both backends encode alike.
-    fn settings(&self) -> [Setting; 5] {
+    fn settings(&self) -> [Setting; 6] {
         [
             Setting::Bitrate(self.bitrate.min(512_000) as i32),
-            Setting::InbandFec(true),
+            Setting::InbandFec(self.fec),
             Setting::ExpectedLossPercent(i32::from(self.expected_loss_percent.min(100))),
             Setting::Complexity(i32::from(self.complexity.min(10))),
-            Setting::SignalVoice,
+            Setting::Signal(self.signal),
+            Setting::MaxBandwidth(self.max_bandwidth),
         ]
     }
 
@@ -150,22 +194,37 @@ impl EncoderConfig {
             channels: Channels::Mono,
             frame: FrameMs::Twenty,
             bitrate: 24_000,
+            fec: true,
             expected_loss_percent: 10,
             complexity: 5,
+            application: Application::Voip,
+            signal: Signal::Voice,
+            max_bandwidth: Bandwidth::Fullband,
         }
     }
 
-    /// A listener's mix: stereo, 64 kb/s. At 48 kb/s SILK narrows the
-    /// stereo image (the 440 Hz test of tests/voice.rs loses 2–4 dB of
-    /// its level difference); at 64 kb/s it keeps the panner's.
+    /// A listener's mix: stereo, 64 kb/s, CELT alone (the low-delay
+    /// application), no FEC. Measured (`cargo bench -p audio --bench
+    /// encode`, docs/voice.md): with FEC planned for loss libopus codes
+    /// this mix in hybrid mode, SILK's two channels plus CELT, at 350 µs
+    /// a frame (complexity 5; 200 µs at 1); CELT alone takes 100 µs, keeps
+    /// the full band and the panner's stereo image (at 48 kb/s SILK
+    /// narrowed it by 2–4 dB), and looks ahead 2.5 ms instead of 6.5. FEC
+    /// buys nothing on the way down: the mix travels over the listener's
+    /// WebSocket (TCP), which loses nothing; a frame the host's outbox
+    /// drops for a slow reader is concealed by the listener's decoder.
     #[must_use]
     pub fn mix_down() -> Self {
         Self {
             channels: Channels::Stereo,
             frame: FrameMs::Twenty,
             bitrate: 64_000,
-            expected_loss_percent: 10,
+            fec: false,
+            expected_loss_percent: 0,
             complexity: 5,
+            application: Application::LowDelay,
+            signal: Signal::Voice,
+            max_bandwidth: Bandwidth::Fullband,
         }
     }
 }
@@ -250,19 +309,26 @@ impl Encoder {
                 message: e.to_string(),
             }
         };
-        let mut c = opus::Encoder::new(
-            SAMPLE_RATE,
-            c_channels(cfg.channels),
-            opus::Application::Voip,
-        )
-        .map_err(create)?;
+        let application = match cfg.application {
+            Application::Voip => opus::Application::Voip,
+            Application::Audio => opus::Application::Audio,
+            Application::LowDelay => opus::Application::LowDelay,
+        };
+        let mut c = opus::Encoder::new(SAMPLE_RATE, c_channels(cfg.channels), application)
+            .map_err(create)?;
         for s in cfg.settings() {
             match s {
                 Setting::Bitrate(b) => c.set_bitrate(opus::Bitrate::Bits(b)),
                 Setting::InbandFec(on) => c.set_inband_fec(on),
                 Setting::ExpectedLossPercent(p) => c.set_packet_loss_perc(p),
                 Setting::Complexity(x) => c.set_complexity(x),
-                Setting::SignalVoice => c.set_signal(opus::Signal::Voice),
+                Setting::Signal(Signal::Voice) => c.set_signal(opus::Signal::Voice),
+                Setting::Signal(Signal::Auto) => c.set_signal(opus::Signal::Auto),
+                Setting::MaxBandwidth(b) => c.set_max_bandwidth(match b {
+                    Bandwidth::Wideband => opus::Bandwidth::Wideband,
+                    Bandwidth::SuperWideband => opus::Bandwidth::Superwideband,
+                    Bandwidth::Fullband => opus::Bandwidth::Fullband,
+                }),
             }
             .map_err(setting(s.what()))?;
         }
@@ -282,7 +348,11 @@ impl Encoder {
             unsafe_libopus::opus_encoder_create(
                 SAMPLE_RATE as i32,
                 cfg.channels.count().get() as i32,
-                unsafe_libopus::OPUS_APPLICATION_VOIP,
+                match cfg.application {
+                    Application::Voip => unsafe_libopus::OPUS_APPLICATION_VOIP,
+                    Application::Audio => unsafe_libopus::OPUS_APPLICATION_AUDIO,
+                    Application::LowDelay => unsafe_libopus::OPUS_APPLICATION_RESTRICTED_LOWDELAY,
+                },
                 &raw mut err,
             )
         };
@@ -309,9 +379,20 @@ impl Encoder {
                     (unsafe_libopus::OPUS_SET_PACKET_LOSS_PERC_REQUEST, p)
                 }
                 Setting::Complexity(x) => (unsafe_libopus::OPUS_SET_COMPLEXITY_REQUEST, x),
-                Setting::SignalVoice => (
+                Setting::Signal(signal) => (
                     unsafe_libopus::OPUS_SET_SIGNAL_REQUEST,
-                    unsafe_libopus::OPUS_SIGNAL_VOICE,
+                    match signal {
+                        Signal::Voice => unsafe_libopus::OPUS_SIGNAL_VOICE,
+                        Signal::Auto => unsafe_libopus::OPUS_AUTO,
+                    },
+                ),
+                Setting::MaxBandwidth(b) => (
+                    unsafe_libopus::OPUS_SET_MAX_BANDWIDTH_REQUEST,
+                    match b {
+                        Bandwidth::Wideband => unsafe_libopus::OPUS_BANDWIDTH_WIDEBAND,
+                        Bandwidth::SuperWideband => unsafe_libopus::OPUS_BANDWIDTH_SUPERWIDEBAND,
+                        Bandwidth::Fullband => unsafe_libopus::OPUS_BANDWIDTH_FULLBAND,
+                    },
                 ),
             };
             enc.set(s.what(), request, value)?;
@@ -710,6 +791,24 @@ pub(crate) mod tests {
         }
         let db = 10.0 * (l / r).log10();
         assert!((db - 20.0).abs() < 3.0, "left/right {db} dB, sent 20 dB");
+    }
+
+    /// The downlink's cost rests on its mode (`EncoderConfig::mix_down`):
+    /// CELT for every mix, even one voice straight ahead (a mono-like mix
+    /// at 64 kb/s, which VOIP without FEC would code in hybrid mode).
+    #[test]
+    fn the_downlink_is_celt_whatever_the_mix() {
+        let mut enc = Encoder::new(EncoderConfig::mix_down()).unwrap();
+        assert!(enc.lookahead() <= 120, "low delay: {}", enc.lookahead());
+        for f in 0..20 {
+            let ahead: Vec<f32> = sine(180.0, 960, f * 960)
+                .iter()
+                .flat_map(|&x| [x, x])
+                .collect();
+            let p = enc.encode(&ahead).unwrap();
+            assert!(p[0] >> 3 >= 16, "frame {f}: TOC config {}", p[0] >> 3);
+            assert!(!has_fec(&p));
+        }
     }
 
     #[test]

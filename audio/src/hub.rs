@@ -108,6 +108,12 @@ pub struct Hub {
     ticks: u64,
     /// Threads the per-listener mix and encode run on.
     threads: usize,
+    /// Worker threads that panicked, and the first one's cause.
+    worker_failures: u64,
+    first_failure: Option<String>,
+    /// Tests make the workers panic to see their share mixed anyway.
+    #[cfg(test)]
+    fail_workers: bool,
 }
 
 impl Hub {
@@ -119,7 +125,19 @@ impl Hub {
             members: BTreeMap::new(),
             ticks: 0,
             threads: 1,
+            worker_failures: 0,
+            first_failure: None,
+            #[cfg(test)]
+            fail_workers: false,
         }
+    }
+
+    /// How many times a worker thread panicked mixing its share of the
+    /// listeners, and why the first one did (its share was then mixed on
+    /// the ticking thread, see [`Hub::tick`]).
+    #[must_use]
+    pub fn worker_failures(&self) -> (u64, Option<&str>) {
+        (self.worker_failures, self.first_failure.as_deref())
     }
 
     /// Runs the listeners' mixes and encodes on `n` threads (the host uses
@@ -276,22 +294,55 @@ impl Hub {
             .filter_map(|(id, m)| poses.get(id).map(|(head, _)| (*id, *head, m)))
             .collect();
         let chunk = work.len().div_ceil(self.threads).max(1);
-        let results: Vec<Vec<(Id, MixedFrame)>> = if self.threads > 1 && work.len() > 1 {
-            // The first part on this thread, the others on threads of
-            // their own for this tick.
-            std::thread::scope(|s| {
-                let mut parts = work.chunks_mut(chunk);
-                let first = parts.next().unwrap_or_default();
-                let handles: Vec<_> = parts
-                    .map(|part| s.spawn(move || mix_part(mixer, part, timestamp)))
-                    .collect();
-                let mut results = vec![mix_part(mixer, first, timestamp)];
-                results.extend(handles.into_iter().map(|h| h.join().unwrap_or_default()));
-                results
-            })
-        } else {
-            vec![mix_part(mixer, &mut work, timestamp)]
-        };
+        #[cfg(test)]
+        let fail = self.fail_workers;
+        #[cfg(not(test))]
+        let fail = false;
+        let mut results: Vec<Result<Vec<(Id, MixedFrame)>, String>> =
+            if self.threads > 1 && work.len() > 1 {
+                // The first part on this thread, the others on threads of
+                // their own for this tick.
+                std::thread::scope(|s| {
+                    let mut parts = work.chunks_mut(chunk);
+                    let first = parts.next().unwrap_or_default();
+                    let handles: Vec<_> = parts
+                        .map(|part| {
+                            s.spawn(move || {
+                                assert!(!fail, "a worker made to fail (test)");
+                                mix_part(mixer, part, timestamp)
+                            })
+                        })
+                        .collect();
+                    let mut results = vec![Ok(mix_part(mixer, first, timestamp))];
+                    results.extend(
+                        handles
+                            .into_iter()
+                            .map(|h| h.join().map_err(|e| panic_message(e.as_ref()))),
+                    );
+                    results
+                })
+            } else {
+                vec![Ok(mix_part(mixer, &mut work, timestamp))]
+            };
+        // A worker that panicked (a bug) must not silently drop its share
+        // of the listeners' frames: say so (the first time, with its
+        // cause; the count goes on in `worker_failures`) and mix that
+        // share here. A bug that strikes every time then panics here too,
+        // as it would on one thread, instead of muting a part of the room.
+        for (i, r) in results.iter_mut().enumerate() {
+            let Err(cause) = r else { continue };
+            self.worker_failures += 1;
+            if self.first_failure.is_none() {
+                tracing::error!(
+                    "a mixer worker panicked ({cause}); its {} listener(s) are mixed on the ticking thread",
+                    work[i * chunk..].len().min(chunk)
+                );
+                self.first_failure = Some(cause.clone());
+            }
+            let end = ((i + 1) * chunk).min(work.len());
+            *r = Ok(mix_part(mixer, &mut work[i * chunk..end], timestamp));
+        }
+        let results = results.into_iter().flatten();
         for (id, frame) in results.into_iter().flatten() {
             stats.listeners_served += 1;
             stats.encodes += 1;
@@ -299,6 +350,15 @@ impl Hub {
         }
         stats
     }
+}
+
+/// What a panic said, for the log.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".to_string())
 }
 
 fn mix_part(
@@ -441,8 +501,36 @@ mod tests {
 
     #[test]
     fn threads_give_the_same_frames() {
+        assert_eq!(six_listening(1, false).0, six_listening(3, false).0);
+    }
+
+    /// A worker that panics is told of and its listeners are mixed anyway,
+    /// the frames the same as on one thread.
+    #[test]
+    fn a_panicking_worker_loses_no_listener_frames() {
+        let (frames, failures) = six_listening(3, true);
+        assert_eq!(frames, six_listening(1, false).0);
+        // Two workers each tick (the ticking thread mixes the first
+        // part), six ticks.
+        assert_eq!(failures.0, 12, "{failures:?}");
+        assert!(
+            failures
+                .1
+                .as_ref()
+                .is_some_and(|c| c.contains("made to fail")),
+            "{failures:?}"
+        );
+    }
+
+    /// How many workers failed, and the first one's cause.
+    type Failures = (u64, Option<String>);
+
+    /// Six listeners on `threads`, member 1 talking for six ticks: the
+    /// frames sent, and the workers' failures.
+    fn six_listening(threads: usize, fail: bool) -> (Vec<(Id, MixedFrame)>, Failures) {
         let run = |threads| {
             let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+            hub.fail_workers = fail;
             hub.set_threads(threads);
             for id in 1..=6 {
                 hub.join(id);
@@ -457,9 +545,10 @@ mod tests {
                 hub.push(1, t as u16, t * 20_000, t * 20_000, p).unwrap();
                 hub.tick(t * 20_000, |id, f| frames.push((id, f)));
             }
-            frames
+            let (n, cause) = hub.worker_failures();
+            (frames, (n, cause.map(str::to_string)))
         };
-        assert_eq!(run(1), run(3));
+        run(threads)
     }
 
     #[test]

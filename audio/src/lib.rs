@@ -20,7 +20,10 @@ pub mod source;
 pub mod spatial;
 pub mod wav;
 
-pub use codec::{Backend, Channels, CodecError, Decoded, Decoder, Encoder, EncoderConfig, FrameMs};
+pub use codec::{
+    Application, Backend, Bandwidth, Channels, CodecError, Decoded, Decoder, Encoder,
+    EncoderConfig, FrameMs, Signal,
+};
 pub use jitter::{JitterBuffer, JitterConfig, JitterStats, Playout};
 pub use mixer::{Listener, MixConfig, MixInfo, Mixer, Talker};
 pub use source::{Sink, SinkSpec, Source, SourceError, SourceSpec};

@@ -13,7 +13,9 @@ use std::collections::HashMap;
 
 use glam::Vec3;
 
-use crate::spatial::{DistanceModel, HeadModel, HeadPose, SpeakerSignal, Voice, geometry};
+use crate::spatial::{
+    DistanceModel, Geometry, HeadModel, HeadPose, SpeakerSignal, Voice, geometry,
+};
 
 /// Who is who: avatar ids.
 pub type Id = u64;
@@ -77,6 +79,8 @@ pub struct MixInfo {
 pub struct Limiter {
     gain: f32,
     ceiling: f32,
+    /// Each block's gain, reused from frame to frame.
+    need: Vec<f32>,
 }
 
 /// Samples per limiter block (1 ms).
@@ -85,7 +89,11 @@ const BLOCK: usize = 48;
 impl Limiter {
     #[must_use]
     pub fn new(ceiling: f32) -> Self {
-        Self { gain: 1.0, ceiling }
+        Self {
+            gain: 1.0,
+            ceiling,
+            need: Vec::new(),
+        }
     }
 
     #[must_use]
@@ -97,23 +105,28 @@ impl Limiter {
     pub fn process(&mut self, stereo: &mut [f32]) {
         let frames = stereo.len() / 2;
         let blocks = frames.div_ceil(BLOCK);
-        let need: Vec<f32> = (0..blocks)
-            .map(|b| {
-                let s = &stereo[2 * b * BLOCK..(2 * ((b + 1) * BLOCK).min(frames))];
-                let peak = s.iter().fold(0.0f32, |m, x| m.max(x.abs()));
-                if peak > self.ceiling {
-                    self.ceiling / peak
-                } else {
-                    1.0
-                }
-            })
-            .collect();
+        let mut need = std::mem::take(&mut self.need);
+        need.clear();
+        need.extend((0..blocks).map(|b| {
+            let s = &stereo[2 * b * BLOCK..(2 * ((b + 1) * BLOCK).min(frames))];
+            let peak = s.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+            if peak > self.ceiling {
+                self.ceiling / peak
+            } else {
+                1.0
+            }
+        }));
         // Attack: reach a block's gain by its start (the previous block
         // ramps down); release: about 50 ms.
         let release = 1.0 - (-1.0 / (0.05 * 48_000.0f32)).exp();
         for b in 0..blocks {
             let target = need[b].min(need.get(b + 1).copied().unwrap_or(1.0));
             let (start, end) = (b * BLOCK, ((b + 1) * BLOCK).min(frames));
+            if target == 1.0 && self.gain == 1.0 {
+                // Nothing to limit and no gain to recover: the samples
+                // pass as they are (none is above the ceiling).
+                continue;
+            }
             let ramp_from = self.gain;
             for i in start..end {
                 if target < ramp_from {
@@ -121,6 +134,11 @@ impl Limiter {
                     self.gain = ramp_from + (target - ramp_from) * t;
                 } else {
                     self.gain += (target - self.gain) * release;
+                    if (target - self.gain).abs() < 1e-6 {
+                        // Within 10⁻⁵ dB: land on it (f32 would creep
+                        // towards it forever).
+                        self.gain = target;
+                    }
                 }
                 let g = self.gain.min(need[b]);
                 for c in 0..2 {
@@ -131,6 +149,7 @@ impl Limiter {
                 }
             }
         }
+        self.need = need;
     }
 }
 
@@ -141,7 +160,8 @@ impl Limiter {
 pub struct ListenerMix {
     voices: HashMap<Id, Voice>,
     limiter: Limiter,
-    ranked: Vec<(f32, Id, f32)>,
+    /// (loudness, speaker, gain, where it is), reused from tick to tick.
+    ranked: Vec<(f32, Id, f32, Geometry)>,
 }
 
 impl ListenerMix {
@@ -235,7 +255,7 @@ impl Mixer {
             }
             let g = geometry(&listener.head, *mouth);
             if let Some(gain) = cfg.distance.gain(g.distance) {
-                state.ranked.push((rms * gain, id, gain));
+                state.ranked.push((rms * gain, id, gain, g));
             }
         }
         if state.ranked.is_empty() {
@@ -249,19 +269,17 @@ impl Mixer {
         let ranked = &state.ranked;
         state
             .voices
-            .retain(|id, _| ranked.iter().any(|(_, r, _)| r == id));
+            .retain(|id, _| ranked.iter().any(|(_, r, _, _)| r == id));
         out.fill(0.0);
         let mut speakers = Vec::with_capacity(ranked.len());
         let mut total = 0.0;
-        for &(_, id, gain) in ranked {
-            let (signal, mouth, _) = &self.signals[&id];
-            let g = geometry(&listener.head, *mouth);
-            let cues = cfg.head.cues(&g, gain);
+        for &(_, id, gain, g) in ranked {
+            let (signal, _, _) = &self.signals[&id];
             let e = state
                 .voices
                 .entry(id)
                 .or_default()
-                .render(&cfg.head, signal, cues, out);
+                .render_at(&cfg.head, signal, &g, gain, out);
             total += e;
             speakers.push((id, e));
         }

@@ -274,13 +274,51 @@ impl SpeakerSignal {
         let c = -0.5 * y0 + 0.5 * y2;
         ((a * t + b) * t + c) * t + y1
     }
+
+    /// Fills `out` with samples `start`, `start + 1`, … of the current
+    /// frame, sample `i` delayed by `delay0 + (i + 1)·ddelay` samples (the
+    /// glide from the frame's start; its step comes before each sample). A delay that does not glide has the same fractional part
+    /// throughout: one set of interpolation weights, then a plain 4-tap
+    /// filter.
+    fn delayed(&self, start: usize, delay0: f32, ddelay: f32, out: &mut [f32]) {
+        if ddelay == 0.0 {
+            let pos = ((HISTORY + start) as f32 - delay0).max(1.0);
+            let i = pos as usize;
+            if i + out.len() + 2 <= self.buf.len() && (HISTORY + start) as f32 - delay0 >= 1.0 {
+                let t = pos - i as f32;
+                // Catmull-Rom as weights on y0..y3 (the `at` polynomial
+                // expanded in t).
+                let (t2, t3) = (t * t, t * t * t);
+                let w0 = -0.5 * t3 + t2 - 0.5 * t;
+                let w1 = 1.5 * t3 - 2.5 * t2 + 1.0;
+                let w2 = -1.5 * t3 + 2.0 * t2 + 0.5 * t;
+                let w3 = 0.5 * t3 - 0.5 * t2;
+                let w = &self.buf[i - 1..i + out.len() + 2];
+                for (j, o) in out.iter_mut().enumerate() {
+                    *o = w0 * w[j] + w1 * w[j + 1] + w2 * w[j + 2] + w3 * w[j + 3];
+                }
+                return;
+            }
+        }
+        for (j, o) in out.iter_mut().enumerate() {
+            let i = start + j;
+            *o = self.at(i, delay0 + (i + 1) as f32 * ddelay);
+        }
+    }
 }
+
+/// Samples the panner works on at a time: its delayed signals sit in two
+/// stack buffers this long, in L1 cache, between the passes.
+const BLOCK: usize = 64;
 
 /// The state one source keeps at one listener: last cues (for the glide)
 /// and the head-shadow filters' memories.
 #[derive(Debug, Clone, Default)]
 pub struct Voice {
     prev: Option<Cues>,
+    /// The geometry and gain `prev` was computed from, so that a source
+    /// that has not moved (nor its listener) reuses its cues.
+    placed: Option<(Geometry, f32)>,
     /// (x[n−1], y[n−1]) per ear.
     left: (f32, f32),
     right: (f32, f32),
@@ -294,9 +332,43 @@ impl Voice {
         Self::default()
     }
 
+    /// The cues for a source at `g` heard with `gain`: [`HeadModel::cues`],
+    /// or the last frame's cues again when neither has changed (a source
+    /// and listener standing still, the common case: the cues take
+    /// several transcendental functions).
+    #[must_use]
+    pub fn cues(&self, head: &HeadModel, g: &Geometry, gain: f32) -> Cues {
+        match (self.placed, self.prev) {
+            (Some((pg, pgain)), Some(c)) if pg == *g && pgain == gain => c,
+            _ => head.cues(g, gain),
+        }
+    }
+
+    /// As [`Voice::render`], placed by geometry: the cues come from
+    /// [`Voice::cues`] and are remembered with the geometry.
+    pub fn render_at(
+        &mut self,
+        head: &HeadModel,
+        signal: &SpeakerSignal,
+        g: &Geometry,
+        gain: f32,
+        out: &mut [f32],
+    ) -> f32 {
+        let cues = self.cues(head, g, gain);
+        let e = self.render(head, signal, cues, out);
+        self.placed = Some((*g, gain));
+        e
+    }
+
     /// Adds the current frame of `signal`, placed by `cues` (gliding from
     /// the previous frame's), into the interleaved stereo `out`. Returns
     /// the energy it added.
+    ///
+    /// Per block of [`BLOCK`] samples, two passes: the ears' fractional
+    /// delays (with the same delay across the frame, one set of four
+    /// Catmull-Rom weights for the whole frame, a loop the compiler
+    /// vectorises), then the recursive filters, whose four independent
+    /// recurrences (two ears, head shadow and shelf) run side by side.
     pub fn render(
         &mut self,
         head: &HeadModel,
@@ -306,6 +378,7 @@ impl Voice {
     ) -> f32 {
         let from = self.prev.unwrap_or(cues);
         self.prev = Some(cues);
+        self.placed = None;
         let n = signal.frame_len().min(out.len() / 2);
         let k = head.k();
         let a1 = (1.0 - k) / (1.0 + k);
@@ -316,8 +389,8 @@ impl Voice {
         // the head-shadow numerator's α enters as α·K/(1+K).
         let ramp = |a: f32, b: f32| (a, (b - a) * step);
         let (mut g, dg) = ramp(from.gain, cues.gain);
-        let (mut dl, ddl) = ramp(from.delay_left, cues.delay_left);
-        let (mut dr, ddr) = ramp(from.delay_right, cues.delay_right);
+        let (dl, ddl) = ramp(from.delay_left, cues.delay_left);
+        let (dr, ddr) = ramp(from.delay_right, cues.delay_right);
         let (mut al, dal) = ramp(from.alpha_left * k * inv, cues.alpha_left * k * inv);
         let (mut ar, dar) = ramp(from.alpha_right * k * inv, cues.alpha_right * k * inv);
         let (mut fl, dfl) = ramp(from.lf_left, cues.lf_left);
@@ -326,27 +399,32 @@ impl Voice {
         let (mut xr, mut yr) = self.right;
         let (mut lpl, mut lpr) = self.lp;
         let mut energy = 0.0;
-        for (i, o) in out[..2 * n].chunks_exact_mut(2).enumerate() {
-            g += dg;
-            dl += ddl;
-            dr += ddr;
-            al += dal;
-            ar += dar;
-            fl += dfl;
-            fr += dfr;
-            let sl = signal.at(i, dl);
-            let sr = signal.at(i, dr);
-            // y = ((1 + αK) x + (1 − αK) x₁) / (1 + K) − a₁ y₁
-            let l = inv * (sl + xl) + al * (sl - xl) - a1 * yl;
-            let r = inv * (sr + xr) + ar * (sr - xr) - a1 * yr;
-            (xl, yl, xr, yr) = (sl, l, sr, r);
-            lpl += (l - lpl) * lp_coef;
-            lpr += (r - lpr) * lp_coef;
-            let ol = (l + fl * lpl) * g;
-            let or = (r + fr * lpr) * g;
-            o[0] += ol;
-            o[1] += or;
-            energy += ol * ol + or * or;
+        let (mut sl, mut sr) = ([0.0f32; BLOCK], [0.0f32; BLOCK]);
+        let mut start = 0;
+        while start < n {
+            let m = BLOCK.min(n - start);
+            signal.delayed(start, dl, ddl, &mut sl[..m]);
+            signal.delayed(start, dr, ddr, &mut sr[..m]);
+            let o = &mut out[2 * start..2 * (start + m)];
+            for ((o, &sl), &sr) in o.chunks_exact_mut(2).zip(&sl[..m]).zip(&sr[..m]) {
+                g += dg;
+                al += dal;
+                ar += dar;
+                fl += dfl;
+                fr += dfr;
+                // y = ((1 + αK) x + (1 − αK) x₁) / (1 + K) − a₁ y₁
+                let l = inv * (sl + xl) + al * (sl - xl) - a1 * yl;
+                let r = inv * (sr + xr) + ar * (sr - xr) - a1 * yr;
+                (xl, yl, xr, yr) = (sl, l, sr, r);
+                lpl += (l - lpl) * lp_coef;
+                lpr += (r - lpr) * lp_coef;
+                let ol = (l + fl * lpl) * g;
+                let or = (r + fr * lpr) * g;
+                o[0] += ol;
+                o[1] += or;
+                energy += ol * ol + or * or;
+            }
+            start += m;
         }
         // Flush denormals: a silent voice must not slow the filters down.
         let tiny = |v: f32| if v.abs() < 1e-20 { 0.0 } else { v };
@@ -475,6 +553,73 @@ mod tests {
             (db - want).abs() < 0.5,
             "{db} dB at 10 kHz, analog model {want}"
         );
+    }
+
+    /// The panner as it was first written, one sample at a time: the
+    /// reference the block-wise [`Voice::render`] must match.
+    fn render_per_sample(
+        v: &mut Voice,
+        head: &HeadModel,
+        signal: &SpeakerSignal,
+        cues: Cues,
+        out: &mut [f32],
+    ) {
+        let from = v.prev.unwrap_or(cues);
+        v.prev = Some(cues);
+        let n = signal.frame_len();
+        let k = head.k();
+        let (a1, inv) = ((1.0 - k) / (1.0 + k), 1.0 / (1.0 + k));
+        let step = 1.0 / n as f32;
+        let lp_coef = 1.0 - (-std::f32::consts::TAU * head.lf_shelf_hz / SAMPLE_RATE as f32).exp();
+        let lerp = |a: f32, b: f32, i: usize| a + (b - a) * step * (i + 1) as f32;
+        let ((mut xl, mut yl), (mut xr, mut yr), (mut lpl, mut lpr)) = (v.left, v.right, v.lp);
+        for i in 0..n {
+            let g = lerp(from.gain, cues.gain, i);
+            let sl = signal.at(i, lerp(from.delay_left, cues.delay_left, i));
+            let sr = signal.at(i, lerp(from.delay_right, cues.delay_right, i));
+            let al = lerp(from.alpha_left, cues.alpha_left, i) * k * inv;
+            let ar = lerp(from.alpha_right, cues.alpha_right, i) * k * inv;
+            let l = inv * (sl + xl) + al * (sl - xl) - a1 * yl;
+            let r = inv * (sr + xr) + ar * (sr - xr) - a1 * yr;
+            (xl, yl, xr, yr) = (sl, l, sr, r);
+            lpl += (l - lpl) * lp_coef;
+            lpr += (r - lpr) * lp_coef;
+            out[2 * i] += (l + lerp(from.lf_left, cues.lf_left, i) * lpl) * g;
+            out[2 * i + 1] += (r + lerp(from.lf_right, cues.lf_right, i) * lpr) * g;
+        }
+        (v.left, v.right, v.lp) = ((xl, yl), (xr, yr), (lpl, lpr));
+    }
+
+    #[test]
+    fn the_block_wise_panner_matches_the_per_sample_one() {
+        let head = HeadModel::default();
+        let mut sig = SpeakerSignal::new(960);
+        let (mut fast, mut slow) = (Voice::new(), Voice::new());
+        let mut worst = 0.0f32;
+        for f in 0..12 {
+            sig.push(&crate::codec::tests::sine(330.0, 960, f * 960));
+            // Still for four frames, then walking round, then still again.
+            let az = match f {
+                0..4 => -60.0f32,
+                4..8 => -60.0 + 35.0 * (f - 3) as f32,
+                _ => 80.0,
+            };
+            let g = Geometry {
+                azimuth: az.to_radians(),
+                elevation: 0.1,
+                distance: 1.5,
+            };
+            let cues = head.cues(&g, 0.7);
+            let (mut a, mut b) = (vec![0.0; 1920], vec![0.0; 1920]);
+            fast.render(&head, &sig, cues, &mut a);
+            render_per_sample(&mut slow, &head, &sig, cues, &mut b);
+            for (x, y) in a.iter().zip(&b) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        // Rounding only (the signal peaks at 0.5 and the shadow boosts it
+        // by at most 6 dB).
+        assert!(worst < 1e-4, "differs by {worst}");
     }
 
     #[test]
