@@ -195,6 +195,11 @@ struct HostArgs {
     /// gone, with its participants.
     #[arg(long, default_value_t = 3.0, requires = "cluster")]
     cluster_timeout: f64,
+    /// How long a host waits for JetStream to ack an intent it put in the
+    /// zone's log before it sends it again (twice; JetStream stores it
+    /// once); one never acked is answered when it turns up in the log.
+    #[arg(long, default_value_t = 5.0, requires = "cluster")]
+    cluster_ack_timeout: f64,
     /// Snapshot the room after every this many entries of the zone's log
     /// (a host starting later loads the latest and replays the rest).
     #[arg(long, default_value_t = actors::zonelog::SNAPSHOT_EVERY, requires = "cluster",
@@ -591,6 +596,7 @@ async fn host(a: HostArgs) -> Result<()> {
                 zone: a.zone,
                 timeout,
                 snapshot_every: a.snapshot_every,
+                ack_timeout: seconds(a.cluster_ack_timeout, "--cluster-ack-timeout")?,
             })
         }
         None => None,

@@ -822,3 +822,65 @@ fn fetch(url: &str) -> (u16, Vec<u8>) {
     let status = head.split_whitespace().nth(1).unwrap().parse().unwrap();
     (status, all[split + 4..].to_vec())
 }
+
+#[actix_rt::test]
+async fn an_intent_whose_ack_is_lost_is_answered_by_the_log() {
+    let Some(nats) = nats_server() else { return };
+    // Acks are waited for 0.2 s, three times: the server stalled for a
+    // second loses them all, and stores each entry once it goes on.
+    let host = |id| {
+        start_host(&[
+            "--cluster",
+            &nats.url,
+            "--host-id",
+            id,
+            "--cluster-timeout",
+            "5",
+            "--cluster-ack-timeout",
+            "0.2",
+        ])
+    };
+    let (h1, u1) = host("h1");
+    let (_h2, u2) = host("h2");
+    let ada = standing(&u1, "ada", Viewpoint::new(Vec3::new(0.0, 0.0, 1.0), 0.0)).await;
+    let bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(1.0, 0.0, 1.0), 0.0)).await;
+    until("the hosts to see each other's members placed", 10, || {
+        seen(&ada, bob.id()).1.is_some() && seen(&bob, ada.id()).1.is_some()
+    })
+    .await;
+    let (a, b) = (ada.acts(), bob.acts());
+    nats.stall();
+    let acting = {
+        let (a, b) = (a.clone(), b.clone());
+        tokio::spawn(async move { tokio::join!(a.act(stroke(0.2)), b.act(stroke(0.6))) })
+    };
+    tokio::time::sleep(Duration::from_millis(1200)).await;
+    nats.go_on();
+    let (x, y) = tokio::time::timeout(Duration::from_secs(15), acting)
+        .await
+        .expect("both answered")
+        .unwrap();
+    assert!(applied(&x), "applied, as the log has it: {x:?}");
+    assert!(applied(&y), "applied, as the log has it: {y:?}");
+    until("both members to be told of both strokes", 10, || {
+        changes(&ada).len() >= 2 && changes(&bob).len() >= 2
+    })
+    .await;
+    assert_eq!(changes(&ada), changes(&bob), "one order");
+    assert_eq!(a.room(), b.room());
+    assert_eq!(
+        a.room().boards["board"]
+            .strokes
+            .iter()
+            .map(Vec::len)
+            .sum::<usize>(),
+        2,
+        "each stored once, though sent three times"
+    );
+    // The acks really were lost (the host says so).
+    let log = h1.stderr.lock().unwrap().clone();
+    assert!(
+        log.contains("did not ack an intent"),
+        "the acks were lost: {log}"
+    );
+}

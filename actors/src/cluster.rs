@@ -511,6 +511,9 @@ pub struct ClusterConfig {
     pub timeout: Duration,
     /// Snapshot the room after every this many entries of the zone's log.
     pub snapshot_every: u64,
+    /// How long a publish to the zone's log waits for JetStream's ack
+    /// before it is sent again (docs/cluster.md).
+    pub ack_timeout: Duration,
 }
 
 /// A bus message from another host, for the Zone.
@@ -563,8 +566,13 @@ impl Link {
         let avatars = crate::shared_avatars::Avatars::open(&client, &cfg.url).await?;
         let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base).await?;
         let room = opened.room.clone();
-        let (log_side, log) =
-            crate::zonelog::split(opened, &cfg.host_id, block, cfg.snapshot_every);
+        let (log_side, log) = crate::zonelog::split(
+            opened,
+            &cfg.host_id,
+            block,
+            cfg.snapshot_every,
+            cfg.ack_timeout,
+        );
         let (tx, rx) = mpsc::unbounded_channel();
         tracing::info!(url = %cfg.url, host = %cfg.host_id, zone = %cfg.zone, block, "joined the cluster");
         let zone_side = ZoneLink {

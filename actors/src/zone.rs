@@ -398,6 +398,13 @@ impl Zone {
             }
         }
         self.expire_orphans(now);
+        let refused = match &mut self.cluster {
+            Some(link) => link.log.ledger.expire(now),
+            None => Vec::new(),
+        };
+        for a in refused {
+            self.answer(a);
+        }
     }
 
     /// Members of dead hosts not back within the resume window are gone
@@ -1287,25 +1294,26 @@ impl Handler<FromLog> for Zone {
     /// this host's members; this host's own entries answered to their
     /// members once stored and applied ([`crate::zonelog::Ledger`]).
     fn handle(&mut self, msg: FromLog, _ctx: &mut Self::Context) {
+        let now = self.now_s();
         let Some(link) = &mut self.cluster else {
             return;
         };
         let answer = match msg {
-            FromLog::Stored {
-                stream_seq,
-                member,
-                seq,
-            } => link.log.ledger.stored(stream_seq, member, seq),
-            FromLog::NotStored {
+            FromLog::Stored { n, member, seq } => link.log.ledger.stored(n, member, seq),
+            FromLog::Unconfirmed {
+                n,
                 member,
                 seq,
                 reason,
-            } => Some(Answer {
-                member,
-                seq,
-                result: Err(Refusal::HostFailure(reason)),
-            }),
-            FromLog::Entry { stream_seq, entry } => {
+            } => {
+                tracing::debug!(n, member, seq, %reason, "intent not acked; waiting for its entry");
+                link.log.ledger.unconfirmed(n, member, seq, now)
+            }
+            FromLog::Entry {
+                stream_seq,
+                entry,
+                msg_id,
+            } => {
                 // Entries before the one caught up with at start are in
                 // the room already.
                 if stream_seq <= link.log.applied_seq {
@@ -1315,18 +1323,19 @@ impl Handler<FromLog> for Zone {
                 let result = crate::zonelog::apply_entry(&mut self.room, &entry);
                 let own = link.log.ours(&entry);
                 link.log.maybe_snapshot(stream_seq, own, &self.room);
-                let answer = own
-                    .then(|| {
+                let answer = link
+                    .log
+                    .own_number(&entry, msg_id.as_deref())
+                    .and_then(|n| {
                         link.log.ledger.applied(
-                            stream_seq,
+                            n,
                             Answer {
                                 member: entry.actor.id,
                                 seq: entry.seq,
                                 result: result.clone(),
                             },
                         )
-                    })
-                    .flatten();
+                    });
                 match result {
                     Ok(applied) => {
                         if let Some(g) = &applied.gesture {

@@ -140,49 +140,102 @@ pub struct Answer {
     pub result: Result<Applied, Refusal>,
 }
 
-/// This host's entries in flight: each is answered once both JetStream's
-/// ack (it is stored) and its turn in the log (its outcome) have come,
-/// whichever comes last. Both name the entry by its stream sequence.
+/// How long an intent whose publish JetStream never acked (the ack was
+/// lost or late, though the entry may be stored) waits for its entry to
+/// come round in the log before it is refused.
+pub const UNCONFIRMED_WAIT_S: f64 = 10.0;
+
+/// This host's entries in flight, by the number this run gave each
+/// ([`LogSide::put`]; it travels as the entry's `Nats-Msg-Id`): each is
+/// answered once both JetStream's ack (it is stored) and its turn in the
+/// log (its outcome) have come, whichever comes last.
 ///
-/// Acks come in the order the entries were published (one connection, one
-/// publisher), which is their order in the log; so an applied entry older
-/// than the latest ack will never be acked (its publish failed after all,
-/// and its member was told so) and is dropped.
+/// When the ack does not come (the publish timed out, even after retries
+/// with the same message id, which JetStream stores once), the entry may
+/// still be in the log: then its turn answers it, with what the room made
+/// of it, as on every host. Only one not seen in the log within
+/// [`UNCONFIRMED_WAIT_S`] is refused. The outcome follows the log.
 #[derive(Debug, Default)]
 pub struct Ledger {
     acked: BTreeMap<u64, (AvatarId, u32)>,
     applied: BTreeMap<u64, Answer>,
+    /// Not acked: `(member, seq, refused after this zone time)`.
+    unconfirmed: BTreeMap<u64, (AvatarId, u32, f64)>,
+    /// Refused as unconfirmed: if one turns up after all, nobody is
+    /// answered again.
+    gave_up: std::collections::BTreeSet<u64>,
 }
 
 impl Ledger {
-    /// JetStream stored `member`'s intent `seq` as entry `stream_seq`.
-    pub fn stored(&mut self, stream_seq: u64, member: AvatarId, seq: u32) -> Option<Answer> {
-        self.applied = self.applied.split_off(&stream_seq);
-        match self.applied.remove(&stream_seq) {
+    /// JetStream stored entry `n`, `member`'s intent `seq`.
+    pub fn stored(&mut self, n: u64, member: AvatarId, seq: u32) -> Option<Answer> {
+        match self.applied.remove(&n) {
             Some(a) => Some(a),
             None => {
-                self.acked.insert(stream_seq, (member, seq));
+                self.acked.insert(n, (member, seq));
                 None
             }
         }
     }
 
-    /// This host's entry `stream_seq` came round in the log with this
-    /// outcome.
-    pub fn applied(&mut self, stream_seq: u64, answer: Answer) -> Option<Answer> {
-        match self.acked.remove(&stream_seq) {
-            Some(_) => Some(answer),
+    /// JetStream did not ack entry `n` at `now_s`: answered when it comes
+    /// round in the log (if it came already, now).
+    pub fn unconfirmed(
+        &mut self,
+        n: u64,
+        member: AvatarId,
+        seq: u32,
+        now_s: f64,
+    ) -> Option<Answer> {
+        match self.applied.remove(&n) {
+            Some(a) => Some(a),
             None => {
-                self.applied.insert(stream_seq, answer);
+                self.unconfirmed
+                    .insert(n, (member, seq, now_s + UNCONFIRMED_WAIT_S));
                 None
             }
         }
+    }
+
+    /// This host's entry `n` came round in the log with this outcome.
+    pub fn applied(&mut self, n: u64, answer: Answer) -> Option<Answer> {
+        if self.acked.remove(&n).is_some() || self.unconfirmed.remove(&n).is_some() {
+            return Some(answer);
+        }
+        if self.gave_up.remove(&n) {
+            return None;
+        }
+        self.applied.insert(n, answer);
+        None
+    }
+
+    /// Unconfirmed entries not seen in the log by `now_s`: refused, as not
+    /// stored. (If one turns up later all the same, it applies on every
+    /// host, and its member sees it as a `changed`.)
+    pub fn expire(&mut self, now_s: f64) -> Vec<Answer> {
+        let late: Vec<u64> = self
+            .unconfirmed
+            .iter()
+            .filter(|(_, (_, _, until))| *until <= now_s)
+            .map(|(n, _)| *n)
+            .collect();
+        self.gave_up.extend(late.iter().copied());
+        late.into_iter()
+            .filter_map(|n| self.unconfirmed.remove(&n))
+            .map(|(member, seq, _)| Answer {
+                member,
+                seq,
+                result: Err(Refusal::HostFailure(format!(
+                    "the zone's log did not confirm it within {UNCONFIRMED_WAIT_S} s; try again"
+                ))),
+            })
+            .collect()
     }
 
     /// Entries waiting for their ack or their turn.
     #[must_use]
     pub fn waiting(&self) -> usize {
-        self.acked.len() + self.applied.len()
+        self.acked.len() + self.applied.len() + self.unconfirmed.len()
     }
 }
 
@@ -190,29 +243,36 @@ impl Ledger {
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
 pub enum FromLog {
-    /// The next entry, in the log's order.
-    Entry { stream_seq: u64, entry: LogEntry },
-    /// JetStream stored this member's intent as entry `stream_seq`.
-    Stored {
+    /// The next entry, in the log's order, with its message id.
+    Entry {
         stream_seq: u64,
-        member: AvatarId,
-        seq: u32,
+        entry: LogEntry,
+        msg_id: Option<String>,
     },
-    /// JetStream did not store it: the member is refused.
-    NotStored {
+    /// JetStream stored this run's entry `n` (this member's intent).
+    Stored { n: u64, member: AvatarId, seq: u32 },
+    /// JetStream did not ack entry `n`: it may be stored all the same.
+    Unconfirmed {
+        n: u64,
         member: AvatarId,
         seq: u32,
         reason: String,
     },
 }
 
-/// A member's intent for the log, encoded.
+/// A member's intent for the log, encoded, with this run's number for it.
 #[derive(Debug)]
 struct ToLog {
+    n: u64,
+    msg_id: String,
     member: AvatarId,
     seq: u32,
     bytes: Vec<u8>,
 }
+
+/// How many times an unacked publish is sent again (with the same message
+/// id, so JetStream stores it once) before it is left to the log.
+const PUBLISH_TRIES: u32 = 3;
 
 /// The Zone's side of the log.
 #[derive(Debug)]
@@ -227,6 +287,8 @@ pub struct LogSide {
     pub snapshot_every: u64,
     tx: mpsc::UnboundedSender<ToLog>,
     snapshots: mpsc::UnboundedSender<Vec<u8>>,
+    /// The next entry's number in this run.
+    next: std::sync::atomic::AtomicU64,
 }
 
 impl LogSide {
@@ -242,13 +304,33 @@ impl LogSide {
             actor,
             intent,
         };
+        let n = self.next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.tx
             .send(ToLog {
+                n,
+                msg_id: self.msg_id(n),
                 member: actor.id,
                 seq,
                 bytes: encode_entry(&entry),
             })
             .is_ok()
+    }
+
+    /// The message id of this run's entry `n`: unique in the zone, so that
+    /// JetStream stores a publish sent again once.
+    fn msg_id(&self, n: u64) -> String {
+        format!("{}.{}.{n}", self.host_id, self.run)
+    }
+
+    /// This run's number for an entry, from its message id; `None` for
+    /// another host's or run's.
+    #[must_use]
+    pub fn own_number(&self, entry: &LogEntry, msg_id: Option<&str>) -> Option<u64> {
+        if !self.ours(entry) {
+            return None;
+        }
+        let prefix = format!("{}.{}.", self.host_id, self.run);
+        msg_id?.strip_prefix(prefix.as_str())?.parse().ok()
     }
 
     /// Is this entry one this run of this host put in for a member?
@@ -409,7 +491,13 @@ pub async fn open(
 }
 
 /// The Zone's side of an opened log, and what [`start`] needs.
-pub fn split(opened: Opened, host_id: &str, run: u64, snapshot_every: u64) -> (LogSide, LogTasks) {
+pub fn split(
+    opened: Opened,
+    host_id: &str,
+    run: u64,
+    snapshot_every: u64,
+    ack_timeout: Duration,
+) -> (LogSide, LogTasks) {
     let (tx, rx) = mpsc::unbounded_channel();
     let (snap_tx, snap_rx) = mpsc::unbounded_channel();
     (
@@ -421,11 +509,13 @@ pub fn split(opened: Opened, host_id: &str, run: u64, snapshot_every: u64) -> (L
             snapshot_every,
             tx,
             snapshots: snap_tx,
+            next: std::sync::atomic::AtomicU64::new(0),
         },
         LogTasks {
             opened,
             rx,
             snap_rx,
+            ack_timeout,
         },
     )
 }
@@ -435,6 +525,8 @@ pub struct LogTasks {
     opened: Opened,
     rx: mpsc::UnboundedReceiver<ToLog>,
     snap_rx: mpsc::UnboundedReceiver<Vec<u8>>,
+    /// How long a publish's ack is waited for.
+    ack_timeout: Duration,
 }
 
 impl LogTasks {
@@ -452,6 +544,7 @@ impl LogTasks {
             opened,
             mut rx,
             mut snap_rx,
+            ack_timeout,
         } = self;
         let Opened {
             js,
@@ -469,26 +562,36 @@ impl LogTasks {
             loop {
                 tokio::select! {
                     next = rx.recv() => {
-                        let Some(ToLog { member, seq, bytes }) = next else { break };
-                        let ack = js.publish(subject.clone(), bytes.into()).await;
+                        let Some(ToLog { n, msg_id, member, seq, bytes }) = next else { break };
+                        let first = publish(&js, &subject, &msg_id, bytes.clone()).await;
+                        let (js, subject) = (js.clone(), subject.clone());
                         acks.push_back(async move {
-                            let stored = match ack {
-                                Ok(ack) => ack.await.map(|a| a.sequence).map_err(|e| e.to_string()),
-                                Err(e) => Err(e.to_string()),
+                            let mut ack = first;
+                            let mut tries = 1;
+                            let stored = loop {
+                                let got = match ack {
+                                    Ok(ack) => match tokio::time::timeout(ack_timeout, ack).await {
+                                        Ok(Ok(a)) => Ok(a.sequence),
+                                        Ok(Err(e)) => Err(e.to_string()),
+                                        Err(_) => Err(format!("no ack within {ack_timeout:?}")),
+                                    },
+                                    Err(e) => Err(e),
+                                };
+                                if got.is_ok() || tries >= PUBLISH_TRIES {
+                                    break got;
+                                }
+                                tries += 1;
+                                ack = publish(&js, &subject, &msg_id, bytes.clone()).await;
                             };
-                            (member, seq, stored)
+                            (n, member, seq, stored)
                         });
                     }
-                    Some((member, seq, stored)) = acks.next(), if !acks.is_empty() => {
+                    Some((n, member, seq, stored)) = acks.next(), if !acks.is_empty() => {
                         let msg = match stored {
-                            Ok(stream_seq) => FromLog::Stored { stream_seq, member, seq },
+                            Ok(_) => FromLog::Stored { n, member, seq },
                             Err(reason) => {
-                                tracing::error!(%reason, "the zone's log did not store an intent");
-                                FromLog::NotStored {
-                                    member,
-                                    seq,
-                                    reason: format!("the zone's log did not store it: {reason}"),
-                                }
+                                tracing::warn!(%reason, "the zone's log did not ack an intent; its entry answers it if it was stored");
+                                FromLog::Unconfirmed { n, member, seq, reason }
                             }
                         };
                         if acks_to.send(msg).await.is_err() {
@@ -522,8 +625,17 @@ impl LogTasks {
                         continue;
                     }
                 };
+                let msg_id = msg
+                    .headers
+                    .as_ref()
+                    .and_then(|h| h.get(async_nats::header::NATS_MESSAGE_ID))
+                    .map(|v| v.as_str().to_string());
                 if zone
-                    .send(FromLog::Entry { stream_seq, entry })
+                    .send(FromLog::Entry {
+                        stream_seq,
+                        entry,
+                        msg_id,
+                    })
                     .await
                     .is_err()
                 {
@@ -540,6 +652,23 @@ impl LogTasks {
             }
         });
     }
+}
+
+/// Publishes one entry under its message id; answers with the ack to await.
+async fn publish(
+    js: &jetstream::Context,
+    subject: &str,
+    msg_id: &str,
+    bytes: Vec<u8>,
+) -> Result<jetstream::context::PublishAckFuture, String> {
+    js.send_publish(
+        subject.to_string(),
+        jetstream::message::PublishMessage::build()
+            .payload(bytes.into())
+            .message_id(msg_id),
+    )
+    .await
+    .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
@@ -664,12 +793,36 @@ mod tests {
         assert_eq!(l.applied(6, answer(7, 2)), None);
         assert_eq!(l.stored(6, 7, 2), Some(answer(7, 2)));
         assert_eq!(l.waiting(), 0);
-        // An entry whose publish was reported failed but got stored after
-        // all: applied, never acked; the next ack drops it.
-        assert_eq!(l.applied(8, answer(7, 3)), None);
+        // Acks in another order than the turns: each is paired by number.
         assert_eq!(l.stored(9, 7, 4), None);
-        assert_eq!(l.waiting(), 1);
+        assert_eq!(l.applied(8, answer(7, 3)), None);
         assert_eq!(l.applied(9, answer(7, 4)), Some(answer(7, 4)));
+        assert_eq!(l.stored(8, 7, 3), Some(answer(7, 3)));
+        assert_eq!(l.waiting(), 0);
+    }
+
+    #[test]
+    fn an_unacked_entry_is_answered_by_the_log_or_refused_in_time() {
+        let mut l = Ledger::default();
+        // No ack, but the entry was stored: its turn answers it, with the
+        // room's outcome, whichever comes first.
+        assert_eq!(l.unconfirmed(1, 7, 1, 0.0), None);
+        assert_eq!(l.applied(1, answer(7, 1)), Some(answer(7, 1)));
+        assert_eq!(l.applied(2, answer(7, 2)), None);
+        assert_eq!(l.unconfirmed(2, 7, 2, 0.5), Some(answer(7, 2)));
+        assert_eq!(l.waiting(), 0);
+        // Not stored: refused once the wait is over, not before.
+        assert_eq!(l.unconfirmed(3, 7, 3, 1.0), None);
+        assert!(l.expire(1.0 + UNCONFIRMED_WAIT_S - 0.1).is_empty());
+        let refused = l.expire(1.0 + UNCONFIRMED_WAIT_S);
+        assert_eq!(refused.len(), 1);
+        assert_eq!((refused[0].member, refused[0].seq), (7, 3));
+        assert!(
+            matches!(&refused[0].result, Err(Refusal::HostFailure(m)) if m.contains("did not confirm")),
+            "{refused:?}"
+        );
+        // Turning up later all the same, it is answered to nobody again.
+        assert_eq!(l.applied(3, answer(7, 3)), None);
         assert_eq!(l.waiting(), 0);
     }
 }

@@ -55,6 +55,27 @@ pub fn nats_server() -> Option<Nats> {
     })
 }
 
+impl Nats {
+    /// Stops the server in its tracks (SIGSTOP): it takes nothing in and
+    /// answers nothing until [`Nats::go_on`], as a stalled server would.
+    pub fn stall(&self) {
+        self.signal("-STOP");
+    }
+
+    /// Lets a stalled server go on (SIGCONT): it reads what waited.
+    pub fn go_on(&self) {
+        self.signal("-CONT");
+    }
+
+    fn signal(&self, which: &str) {
+        let ok = Command::new("kill")
+            .args([which, &self.child.id().to_string()])
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "kill {which} nats-server");
+    }
+}
+
 impl Drop for Nats {
     fn drop(&mut self) {
         let _ = self.child.kill();
