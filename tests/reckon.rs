@@ -109,15 +109,7 @@ fn a_bad_link_keeps_the_locomotion_close_and_never_jumps() {
 
 /// The motion-capture walks, at (5 cm, 3°) and no latency.
 fn clip_table() -> Option<Vec<(String, Metrics, Metrics)>> {
-    let files = world::testdata::files(
-        "bvh",
-        &[
-            "walk.bvh",
-            "walk_stop.bvh",
-            "turn.bvh",
-            "turn-left_normal_001.bvh",
-        ],
-    )?;
+    let files = world::testdata::walking_clips()?;
     let mut rows = Vec::new();
     for f in files {
         let clip = world::bvh::Clip::load(&f, world::bvh::Units::Auto).unwrap();

@@ -43,15 +43,7 @@ fn why(traj: &Trajectory) -> (u32, u32, u32) {
 }
 
 fn main() {
-    let Some(files) = world::testdata::files(
-        "bvh",
-        &[
-            "walk.bvh",
-            "walk_stop.bvh",
-            "turn.bvh",
-            "turn-left_normal_001.bvh",
-        ],
-    ) else {
+    let Some(files) = world::testdata::walking_clips() else {
         eprintln!("no test data (see world::testdata)");
         return;
     };

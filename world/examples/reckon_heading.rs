@@ -103,15 +103,7 @@ fn held(c: &Clip, f: &dyn Fn(f64) -> f64, k: usize, end: usize) -> f64 {
 }
 
 fn main() {
-    let Some(files) = world::testdata::files(
-        "bvh",
-        &[
-            "walk.bvh",
-            "walk_stop.bvh",
-            "turn.bvh",
-            "turn-left_normal_001.bvh",
-        ],
-    ) else {
+    let Some(files) = world::testdata::walking_clips() else {
         eprintln!("no test data (see world::testdata)");
         return;
     };

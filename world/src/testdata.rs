@@ -77,6 +77,21 @@ pub fn files(dir: &str, exts: &[&str]) -> Option<Vec<PathBuf>> {
     Some(out)
 }
 
+/// The walking clips that dead reckoning's goal (issue 4) is measured on,
+/// as the endings of their names in `bvh/`.
+pub const WALKING_CLIPS: [&str; 4] = [
+    "walk.bvh",
+    "walk_stop.bvh",
+    "turn.bvh",
+    "turn-left_normal_001.bvh",
+];
+
+/// The files of [`WALKING_CLIPS`], sorted; `None` as for [`require`].
+#[must_use]
+pub fn walking_clips() -> Option<Vec<PathBuf>> {
+    files("bvh", &WALKING_CLIPS)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

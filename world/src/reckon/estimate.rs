@@ -71,6 +71,23 @@ const RESEARCH_S: f64 = 0.5;
 /// Yaw sway smaller than this is no stride (radians): people sway 5–20°.
 const MIN_YAW_SWAY: f64 = 1.0 * std::f64::consts::PI / 180.0;
 
+/// The first two harmonics of angular frequency `w` at `tau`:
+/// `[cos, sin, cos 2, sin 2]`.
+fn harmonics(w: f64, tau: f64) -> [f64; 4] {
+    [
+        (w * tau).cos(),
+        (w * tau).sin(),
+        (2.0 * w * tau).cos(),
+        (2.0 * w * tau).sin(),
+    ]
+}
+
+/// A stride fit's basis in time: a quadratic trend and [`harmonics`].
+fn time_basis(w: f64, tau: f64) -> [f64; 7] {
+    let h = harmonics(w, tau);
+    [1.0, tau, tau * tau, h[0], h[1], h[2], h[3]]
+}
+
 /// The floor part of a stride fitted in the walker's path frame
 /// ([`Estimator::path_fit`]), at the newest sample.
 #[derive(Debug, Clone, Copy)]
@@ -312,11 +329,24 @@ impl Estimator {
         })
     }
 
+    /// The samples a stride fit spans, newest first: the last
+    /// [`FIT_STRIDES`] strides, or `None` with too few for its unknowns.
+    fn stride_rows(&self, period: f64) -> Option<Vec<&Row>> {
+        let last = self.hist.back()?;
+        let window = FIT_STRIDES * period;
+        let rows: Vec<&Row> = self
+            .hist
+            .iter()
+            .rev()
+            .take_while(|r| last.t - r.t <= window)
+            .collect();
+        (rows.len() >= 14).then_some(rows)
+    }
+
     /// Trend plus two harmonics in time over the last two strides, for x,
     /// y, z and heading; with the misfit in threshold units (mean square).
     fn fit(&self, period: f64) -> Option<([[f64; 7]; 4], f64)> {
         let last = self.hist.back()?;
-        let window = FIT_STRIDES * period;
         let w = std::f64::consts::TAU / period;
         let mut ns = [
             Normal::<7>::default(),
@@ -324,26 +354,8 @@ impl Estimator {
             Normal::default(),
             Normal::default(),
         ];
-        let rows: Vec<&Row> = self
-            .hist
-            .iter()
-            .rev()
-            .take_while(|r| last.t - r.t <= window)
-            .collect();
-        if rows.len() < 14 {
-            return None;
-        }
-        let basis = |tau: f64| {
-            [
-                1.0,
-                tau,
-                tau * tau,
-                (w * tau).cos(),
-                (w * tau).sin(),
-                (2.0 * w * tau).cos(),
-                (2.0 * w * tau).sin(),
-            ]
-        };
+        let rows = self.stride_rows(period)?;
+        let basis = |tau: f64| time_basis(w, tau);
         for r in &rows {
             let b = basis(r.t - last.t);
             for (n, y) in ns.iter_mut().zip([r.pos.x, r.pos.y, r.pos.z, r.heading]) {
@@ -381,31 +393,14 @@ impl Estimator {
     /// threshold units, mean square.
     fn path_fit(&self, period: f64, world: &[[f64; 7]; 4]) -> Option<(PathFit, f64)> {
         let last = self.hist.back()?;
-        let window = FIT_STRIDES * period;
         let w = std::f64::consts::TAU / period;
-        let rows: Vec<&Row> = self
-            .hist
-            .iter()
-            .rev()
-            .take_while(|r| last.t - r.t <= window)
-            .collect();
-        if rows.len() < 14 {
-            return None;
-        }
+        let rows = self.stride_rows(period)?;
         let c = &world[3];
         let theta = |tau: f64| c[0] + c[1] * tau + c[2] * tau * tau;
         // (left, front) in the floor plane as (x, z) pairs.
         let frame = |tau: f64| {
             let (s, co) = theta(tau).sin_cos();
             ([co, -s], [s, co])
-        };
-        let harmonics = |tau: f64| {
-            [
-                (w * tau).cos(),
-                (w * tau).sin(),
-                (2.0 * w * tau).cos(),
-                (2.0 * w * tau).sin(),
-            ]
         };
         // The integrals from the newest sample back to each sample (τ ≤ 0)
         // of front, τ·front and left, by the trapezoid rule on a grid a
@@ -436,7 +431,7 @@ impl Estimator {
         // One row per floor axis d (0: x, 1: z).
         let basis = |i: usize, tau: f64, d: usize| -> [f64; 13] {
             let (l, f) = frame(tau);
-            let h = harmonics(tau);
+            let h = harmonics(w, tau);
             let mut row = [0.0; 13];
             row[d] = 1.0;
             row[2] = integrals[i][0][d];
@@ -459,8 +454,7 @@ impl Estimator {
         for (i, r) in rows.iter().enumerate() {
             let tau = r.t - last.t;
             let at = |row: [f64; 13]| row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
-            let h = harmonics(tau);
-            let b7 = [1.0, tau, tau * tau, h[0], h[1], h[2], h[3]];
+            let b7 = time_basis(w, tau);
             let at7 = |c: &[f64; 7]| c.iter().zip(b7).map(|(c, b)| c * b).sum::<f64>();
             let dp = DVec3::new(
                 r.pos.x - at(basis(i, tau, 0)),
