@@ -1,9 +1,9 @@
 //! The mixer's speed goals of issue 5, as tests that run the documented
 //! measurements (`cargo bench -p audio --bench mixer -- summary` and
 //! `cargo bench -p audio --bench latency`) and read what they print. They
-//! build the benches in release and take minutes, and are not met on the
-//! shared 2-core machine they were measured on (figures in the issue's
-//! closing note), so they are ignored; run them on a quiet machine with
+//! build the benches in release and take minutes, and most are not met on
+//! the shared 2-core machine they were measured on (figures in each
+//! reason and in docs/voice.md), so they are ignored; run them on a quiet machine with
 //! `cargo test --test voice_goals -- --ignored --test-threads 1`.
 
 use std::process::Command;
@@ -40,7 +40,7 @@ fn mixer_row(summary: &str, n: u32) -> (f64, f64, f64) {
 }
 
 #[test]
-#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; on a quiet machine 1.26-1.47 x on one thread (met at 100 and 200 members, not at 10 and 50)"]
+#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; with the CELT downlink 1.28-1.39 x on one thread in one run at load average 5-6.7 (met at 10 members only; the floor shrank 3.5x, the mixing 3.5x, the rest of the tick not); before it, 1.26-1.47 x on a quiet machine"]
 fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
     let s = bench("mixer", &["summary"]);
     for n in [10, 50, 100, 200] {
@@ -53,17 +53,23 @@ fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core, 200 on two; not met: on a quiet machine 43 ms for 100 on one thread, 48 ms for 200 on two (a stereo encode is 310 us here)"]
-fn goal_100_members_fit_a_tick_on_one_core_and_200_on_two() {
+#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core; holds here with the CELT downlink and the block-wise panner (14.2 ms in one run at load average 5-6.7; 14.9 and 16.8 ms in two at 3.6-3.9; 43 ms before), left ignored for a quiet re-measure (it builds the benches in release)"]
+fn goal_100_members_fit_a_tick_on_one_core() {
     let s = bench("mixer", &["summary"]);
     let (one, _, _) = mixer_row(&s, 100);
-    let (_, two, _) = mixer_row(&s, 200);
     assert!(one <= 20.0, "100 members: {one} ms on one thread\n{s}");
+}
+
+#[test]
+#[ignore = "goal (issue 5): 200 members mixed within one 20 ms tick on two cores; not met here: 33.2 ms on two threads in one run at load average 5-6.7 (26.8 and 28.3 ms at 3.6-3.9), the second core busy with other builds; its work is a 27 ms codec floor and 8 ms of mixing, about 18 ms on two free cores: re-measure quietly"]
+fn goal_200_members_fit_a_tick_on_two_cores() {
+    let s = bench("mixer", &["summary"]);
+    let (_, two, _) = mixer_row(&s, 200);
     assert!(two <= 20.0, "200 members: {two} ms on two threads\n{s}");
 }
 
 #[test]
-#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met: 185 ms on a quiet machine, the tick taking 38 ms of its 20"]
+#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met: 183 ms at load average 5 with the CELT downlink (tick work p99 53 ms, lag p99 148 ms; the tick's median is 14 ms on one thread), 185 ms on a quiet machine before it, the tick taking 38 ms of its 20"]
 fn goal_server_added_latency_p99_under_25_ms_with_100_members() {
     let s = bench("latency", &["100"]);
     let line = s
