@@ -597,6 +597,10 @@ async fn host(a: HostArgs) -> Result<()> {
                 timeout,
                 snapshot_every: a.snapshot_every,
                 ack_timeout: seconds(a.cluster_ack_timeout, "--cluster-ack-timeout")?,
+                world: a.world.as_ref().map_or_else(
+                    || "the built-in conference room".to_string(),
+                    |p| p.display().to_string(),
+                ),
             })
         }
         None => None,

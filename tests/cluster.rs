@@ -884,3 +884,69 @@ async fn an_intent_whose_ack_is_lost_is_answered_by_the_log() {
         "the acks were lost: {log}"
     );
 }
+
+#[actix_rt::test]
+async fn a_host_with_another_world_file_is_refused_naming_both() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = cluster_host(&nats.url, "h1");
+    let dir = tempfile::tempdir().unwrap();
+    // A copy of the built-in room elsewhere is the same world...
+    let same = dir.path().join("same.toml");
+    std::fs::write(&same, world::scene::CONFERENCE_ROOM).unwrap();
+    let (_h2, u2) = start_host(&[
+        "--cluster",
+        &nats.url,
+        "--host-id",
+        "h2",
+        "--heartbeat",
+        "0.2",
+        "--world",
+        same.to_str().unwrap(),
+    ]);
+    let ada = standing(&u1, "ada", Viewpoint::new(Vec3::ZERO, 0.0)).await;
+    let bob = standing(&u2, "bob", Viewpoint::new(Vec3::X, 0.0)).await;
+    until("the two hosts to serve one zone", 10, || {
+        seen(&ada, bob.id()).1.is_some()
+    })
+    .await;
+    // ...and one room renamed is not: that host does not start.
+    let other = dir.path().join("other.toml");
+    std::fs::write(
+        &other,
+        world::scene::CONFERENCE_ROOM
+            .replace("name = \"Conference room\"", "name = \"Another room\""),
+    )
+    .unwrap();
+    assert_ne!(
+        std::fs::read_to_string(&other).unwrap(),
+        world::scene::CONFERENCE_ROOM
+    );
+    let p = Proc::spawn(&[
+        "host",
+        "--bind",
+        "127.0.0.1:0",
+        "--data",
+        "memory",
+        "--cluster",
+        &nats.url,
+        "--host-id",
+        "h3",
+        "--world",
+        other.to_str().unwrap(),
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(
+        !status.success(),
+        "a host with another world started: {err}"
+    );
+    assert!(
+        err.contains("other.toml")
+            && err.contains("the built-in conference room")
+            && err.contains("same world file")
+            && err.contains("--world"),
+        "the refusal names both worlds and the fix: {err}"
+    );
+    // The zone goes on as before.
+    let n = seen(&ada, bob.id()).0;
+    until("ada to keep seeing bob", 5, || seen(&ada, bob.id()).0 > n).await;
+}

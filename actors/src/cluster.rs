@@ -76,6 +76,16 @@ pub enum ClusterError {
         crate::zonelog::LOG_FORMAT
     )]
     LogFormat { theirs: u16 },
+    #[error(
+        "zone '{zone}' is served from the world {theirs_file} (sha256 {theirs_hash}), and this host loads {ours_file} (sha256 {ours_hash}): every host of a zone must load the same world file; start this host with that one (--world), or, to give the zone a new world, stop all its hosts and delete its log and records (nats stream rm LIVINGSPACE_LOG_{zone}; nats kv del livingspace-rooms {zone}; nats kv del livingspace-rooms {zone}.world)"
+    )]
+    WorldMismatch {
+        zone: String,
+        ours_file: String,
+        ours_hash: String,
+        theirs_file: String,
+        theirs_hash: String,
+    },
 }
 
 /// Checks a host id or zone name: it becomes one token of a subject.
@@ -514,6 +524,9 @@ pub struct ClusterConfig {
     /// How long a publish to the zone's log waits for JetStream's ack
     /// before it is sent again (docs/cluster.md).
     pub ack_timeout: Duration,
+    /// The world file this host loaded, as its messages name it (every
+    /// host of a zone must load the same).
+    pub world: String,
 }
 
 /// A bus message from another host, for the Zone.
@@ -564,7 +577,8 @@ impl Link {
                 })?;
         let members = crate::held::Members::open(&client, &cfg.zone, &cfg.url).await?;
         let avatars = crate::shared_avatars::Avatars::open(&client, &cfg.url).await?;
-        let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base).await?;
+        let world = crate::zonelog::WorldId::of(&base, &cfg.world);
+        let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base, &world).await?;
         let room = opened.room.clone();
         let (log_side, log) = crate::zonelog::split(
             opened,

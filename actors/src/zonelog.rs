@@ -70,6 +70,76 @@ pub struct Snapshot {
     pub room: Room,
 }
 
+/// Which world a zone's hosts load: the SHA-256 of the room the world file
+/// describes (as parsed, so two copies of one file agree wherever they
+/// lie) and the file's name, for messages. The zone's first host records
+/// it (key `ZONE.world` in [`ROOMS_BUCKET`]); a host with another world is
+/// refused at start, before it takes anyone in, since it would apply the
+/// zone's log to another room.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WorldId {
+    pub sha256: String,
+    pub file: String,
+}
+
+impl WorldId {
+    #[must_use]
+    pub fn of(room: &Room, file: &str) -> Self {
+        use sha2::{Digest, Sha256};
+        let bytes = postcard::to_allocvec(room).unwrap_or_default();
+        Self {
+            sha256: Sha256::digest(&bytes)
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect(),
+            file: file.to_string(),
+        }
+    }
+
+    /// This host (`self`) may serve a zone recorded as `theirs`.
+    pub fn check(&self, zone: &str, theirs: &WorldId) -> Result<(), ClusterError> {
+        if self.sha256 == theirs.sha256 {
+            return Ok(());
+        }
+        Err(ClusterError::WorldMismatch {
+            zone: zone.to_string(),
+            ours_file: self.file.clone(),
+            ours_hash: self.sha256.clone(),
+            theirs_file: theirs.file.clone(),
+            theirs_hash: theirs.sha256.clone(),
+        })
+    }
+}
+
+/// Records the zone's world if none is, else checks this host's against
+/// it.
+async fn check_world(
+    kv: &jetstream::kv::Store,
+    zone: &str,
+    ours: &WorldId,
+    url: &str,
+) -> Result<(), ClusterError> {
+    let key = format!("{zone}.world");
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
+        url: url.to_string(),
+        reason: e.to_string(),
+    };
+    let bytes = postcard::to_allocvec(ours).unwrap_or_default();
+    // Of two first hosts at once, one creates it and the other reads it.
+    for _ in 0..3 {
+        if let Some(found) = kv.get(key.as_str()).await.map_err(|e| js_err(&e))? {
+            let theirs: WorldId = postcard::from_bytes(&found)
+                .map_err(|e| ClusterError::Malformed(format!("the zone's world record: {e}")))?;
+            return ours.check(zone, &theirs);
+        }
+        if kv.create(key.as_str(), bytes.clone().into()).await.is_ok() {
+            tracing::info!(zone, world = %ours.file, sha256 = %ours.sha256, "this host recorded the zone's world");
+            return Ok(());
+        }
+    }
+    Err(js_err(&"cannot read or record the zone's world"))
+}
+
 /// Encodes a log entry (its format first).
 #[must_use]
 pub fn encode_entry(entry: &LogEntry) -> Vec<u8> {
@@ -387,6 +457,7 @@ pub async fn open(
     zone: &str,
     url: &str,
     base: Room,
+    world: &WorldId,
 ) -> Result<Opened, ClusterError> {
     let js = jetstream::new(client.clone());
     let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
@@ -414,6 +485,7 @@ pub async fn open(
         url,
     )
     .await?;
+    check_world(&snapshots, zone, world, url).await?;
     let last = stream
         .get_info()
         .await
@@ -799,6 +871,22 @@ mod tests {
         assert_eq!(l.applied(9, answer(7, 4)), Some(answer(7, 4)));
         assert_eq!(l.stored(8, 7, 3), Some(answer(7, 3)));
         assert_eq!(l.waiting(), 0);
+    }
+
+    #[test]
+    fn a_world_is_known_by_its_room_not_its_files_name() {
+        let room = world::scene::conference_room();
+        let ours = WorldId::of(&room, "a.toml");
+        assert!(ours.check("main", &WorldId::of(&room, "b.toml")).is_ok());
+        let mut other = room;
+        other.name = "Another".into();
+        let theirs = WorldId::of(&other, "b.toml");
+        let e = ours.check("main", &theirs).unwrap_err().to_string();
+        assert!(
+            e.contains("a.toml") && e.contains("b.toml") && e.contains(&theirs.sha256),
+            "{e}"
+        );
+        assert!(e.contains("LIVINGSPACE_LOG_main"), "{e}");
     }
 
     #[test]
