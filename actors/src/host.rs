@@ -22,6 +22,7 @@ use tokio::sync::oneshot;
 use crate::audio::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
 use crate::outbox::Outlet;
 use crate::session::{Session, SessionConfig};
+use crate::spread::{Spread, thread_of};
 use crate::store::{Store, StoreError};
 use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
 
@@ -75,9 +76,10 @@ pub struct HostConfig {
     /// WebSocket besides the host's own (`--allow-origin`). A request
     /// without an Origin header (any non-browser client) is always let in.
     pub allowed_origins: Vec<String>,
-    /// Threads (actix arbiters) the sessions run on, taken in turn: their
-    /// decoding, encoding and socket writes leave the zone's thread. 1
-    /// keeps everything on the zone's thread.
+    /// Threads (actix arbiters) the sessions run on, each connection on
+    /// the one whose reactor watches its socket (`crate::spread`): their
+    /// reads, decoding and socket writes leave the zone's thread. 1 keeps
+    /// everything on the zone's thread.
     pub session_threads: usize,
 }
 
@@ -235,9 +237,9 @@ struct App {
     zone: Addr<Zone>,
     audio: Addr<Audio>,
     clock: MixerClock,
-    /// Where sessions run, in turn.
+    /// Where sessions run: each on the one its socket is watched by
+    /// ([`thread_of`]).
     arbiters: Arc<[ArbiterHandle]>,
-    next_arbiter: Arc<std::sync::atomic::AtomicUsize>,
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
     writers: Arc<()>,
@@ -343,10 +345,11 @@ impl Host {
         } else {
             Vec::new()
         };
-        let arbiters: Arc<[ArbiterHandle]> = if session_threads.is_empty() {
+        let own: Arc<[ArbiterHandle]> = session_threads.iter().map(Arbiter::handle).collect();
+        let arbiters: Arc<[ArbiterHandle]> = if own.is_empty() {
             Arc::new([Arbiter::current()])
         } else {
-            session_threads.iter().map(Arbiter::handle).collect()
+            own.clone()
         };
         let app = App {
             avatars: shared_avatars,
@@ -354,7 +357,6 @@ impl Host {
             audio: audio.clone(),
             clock,
             arbiters,
-            next_arbiter: Arc::default(),
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
             page: cfg.viewer_page.map(|p| Arc::from(fill_page(p))),
@@ -377,12 +379,10 @@ impl Host {
             .route("/stats", get(stats_json))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
-        // No Nagle: avatar states and voice frames are small and due now.
-        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
-            if let Err(e) = tcp.set_nodelay(true) {
-                tracing::debug!(error = %e, "cannot set TCP_NODELAY");
-            }
-        });
+        // Each connection's socket is watched by its session's thread
+        // (`crate::spread`); the no-op tap gives handlers the peer's
+        // address (axum's `ConnectInfo` for a listener of our own).
+        let listener = axum::serve::ListenerExt::tap_io(Spread::new(listener, own), |_| {});
         let server = tokio::spawn(async move {
             axum::serve(
                 listener,
@@ -554,12 +554,9 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
     let outlet = Arc::new(Outlet::new(app.session.outbox));
     let token = app.writers.clone();
     let tx = outlet.clone();
-    let turn = app
-        .next_arbiter
-        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let arbiter = app.arbiters[turn % app.arbiters.len()].clone();
-    // The session and its writer share a thread: a message goes from one
-    // to the other without crossing threads.
+    let arbiter = app.arbiters[thread_of(peer, app.arbiters.len())].clone();
+    // The session and its writer share a thread, the one whose reactor
+    // watches the socket: a frame read, a message written, wake no other.
     arbiter.spawn(async move {
         let _token = token;
         // The connection counts as open until its writer is done.

@@ -20,6 +20,7 @@ pub mod rate;
 pub mod roster;
 pub mod session;
 pub mod shared_avatars;
+pub mod spread;
 pub mod store;
 pub mod zone;
 pub mod zonelog;
