@@ -1,9 +1,9 @@
 //! The load figures issue 8 asks for, as tests that run the documented
 //! measurement (docs/load.md) and check its report. They need the release
 //! build (`cargo build --release --bin livingspace --example floor`), take
-//! minutes, and are not met yet on the shared 2-core machine they were
-//! measured on (docs/load.md says why), so they are ignored; run them on a
-//! quiet machine with `cargo test --test load_goals -- --ignored
+//! minutes, and were not shown to hold on the shared 2-core machine they
+//! were measured on (docs/load.md says why), so they are ignored; run them
+//! on a quiet machine with `cargo test --test load_goals -- --ignored
 //! --test-threads 1`.
 
 use std::process::Command;
@@ -45,13 +45,13 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; not met: 2.45 on a quiet machine (host 9.9 ms, floor 4.0 ms), and it swings from 0.36 to 6.5 when others build (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; held in both runs at main 23b41be (0.97, 1.26: host 5.6 and 6.6 ms, load average 2-3.9), but so did the build before (1.37, 1.89) that measured 2.45 on a quiet machine: re-measure there (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; at the limit in one quiet run (2.00: host 133 ms, floor 66 ms, the load sharing the 2 cores), not shown to hold (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; 1.78 at main 23b41be (host 44 ms, floor 25 ms, load average 2.9-3.6; the build before: 1.78, host 63 ms), within 2 but not clearly, the load sharing the 2 cores (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
