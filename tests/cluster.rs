@@ -950,3 +950,78 @@ async fn a_host_with_another_world_file_is_refused_naming_both() {
     let n = seen(&ada, bob.id()).0;
     until("ada to keep seeing bob", 5, || seen(&ada, bob.id()).0 > n).await;
 }
+
+/// A stroke of the most points a stroke may have (16 KiB in the room).
+fn long_stroke(i: usize) -> Intent {
+    let n = world::objects::slideboard::MAX_STROKE_POINTS;
+    let y = 0.05 + 0.9 * (i as f32 % 90.0) / 90.0;
+    Intent::Stroke {
+        board: "board".into(),
+        points: (0..n)
+            .map(|k| Vec2::new(0.05 + 0.9 * k as f32 / n as f32, y))
+            .collect(),
+        colour: [200, 0, 0],
+        width: 0.005,
+    }
+}
+
+#[actix_rt::test]
+async fn a_room_over_a_mebibyte_is_snapshotted_and_the_log_trimmed_behind_it() {
+    let Some(nats) = nats_server() else { return };
+    let log_host = |id| {
+        start_host(&[
+            "--cluster",
+            &nats.url,
+            "--host-id",
+            id,
+            "--snapshot-every",
+            "10",
+            "--max-bytes-per-s",
+            "100000000",
+            "--max-strokes-per-min",
+            "100000",
+        ])
+    };
+    let (h1, u1) = log_host("h1");
+    let ada = standing(&u1, "ada", Viewpoint::new(Vec3::new(0.0, 0.0, 1.0), 0.0)).await;
+    let a = ada.acts();
+    // 80 strokes of 2,048 points: a room of about 1.3 MiB.
+    for i in 0..80 {
+        let got = a.act(long_stroke(i)).await;
+        assert!(applied(&got), "stroke {i}: {got:?}");
+    }
+    // Each point is two f32s in the snapshot's encoding.
+    let points: usize = a.room().boards["board"]
+        .strokes
+        .iter()
+        .flatten()
+        .map(|s| s.points.len())
+        .sum();
+    assert!(points * 8 > 1 << 20, "the room holds {points} points");
+    until(
+        "the log to be trimmed behind the snapshot at entry 80",
+        10,
+        || {
+            h1.stderr.lock().unwrap().lines().any(|l| {
+                l.contains("trimmed the zone's log")
+                    && l.contains("snapshot=80")
+                    && l.contains("below=71")
+            })
+        },
+    )
+    .await;
+    // A host started now can only have the room from the snapshot (the
+    // entries before 71 are gone), and has it all.
+    let (h2, u2) = log_host("h2");
+    let bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(1.0, 0.0, 1.0), 0.0)).await;
+    assert_eq!(bob.acts().room(), a.room(), "the late host's room is ada's");
+    let caught = h2.stderr.lock().unwrap().clone();
+    let line = caught
+        .lines()
+        .find(|l| l.contains("room caught up"))
+        .unwrap_or_else(|| panic!("the late host says how it caught up: {caught}"));
+    assert!(
+        line.contains("from_snapshot=80") && line.contains("replayed=0"),
+        "{line}"
+    );
+}

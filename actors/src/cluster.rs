@@ -748,6 +748,35 @@ async fn reserve_block(client: &async_nats::Client, url: &str) -> Result<u64, Cl
     ))
 }
 
+/// A JetStream object store, made if it is not there yet: its stream is
+/// made here with the settings `create_object_store` would use, but
+/// tolerating a stream another host made first.
+pub(crate) async fn object_bucket(
+    js: &async_nats::jetstream::Context,
+    bucket: &str,
+    description: &str,
+    url: &str,
+) -> Result<async_nats::jetstream::object_store::ObjectStore, ClusterError> {
+    use async_nats::jetstream;
+    let stream = jetstream::stream::Config {
+        name: format!("OBJ_{bucket}"),
+        description: Some(description.to_string()),
+        subjects: vec![format!("$O.{bucket}.C.>"), format!("$O.{bucket}.M.>")],
+        discard: jetstream::stream::DiscardPolicy::New,
+        allow_rollup: true,
+        allow_direct: true,
+        ..Default::default()
+    };
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
+        url: url.to_string(),
+        reason: e.to_string(),
+    };
+    js.get_or_create_stream(stream)
+        .await
+        .map_err(|e| js_err(&e))?;
+    js.get_object_store(bucket).await.map_err(|e| js_err(&e))
+}
+
 /// A JetStream KV bucket, made if it is not there yet. Its stream is made
 /// here as the KV convention has it, rather than through
 /// `create_key_value`: that asks for the account's info first, which this

@@ -56,29 +56,16 @@ pub enum FetchError {
 }
 
 impl Avatars {
-    /// Opens (or makes) the object store. Its stream is made here with the
-    /// settings `create_object_store` would use, but tolerating a stream
-    /// another host made first.
+    /// Opens (or makes) the object store.
     pub async fn open(client: &async_nats::Client, url: &str) -> Result<Self, ClusterError> {
-        use async_nats::jetstream;
-        let js = jetstream::new(client.clone());
-        let stream = jetstream::stream::Config {
-            name: format!("OBJ_{BUCKET}"),
-            description: Some("livingspace: avatar files by content hash".to_string()),
-            subjects: vec![format!("$O.{BUCKET}.C.>"), format!("$O.{BUCKET}.M.>")],
-            discard: jetstream::stream::DiscardPolicy::New,
-            allow_rollup: true,
-            allow_direct: true,
-            ..Default::default()
-        };
-        let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
-            url: url.to_string(),
-            reason: e.to_string(),
-        };
-        js.get_or_create_stream(stream)
-            .await
-            .map_err(|e| js_err(&e))?;
-        let store = js.get_object_store(BUCKET).await.map_err(|e| js_err(&e))?;
+        let js = async_nats::jetstream::new(client.clone());
+        let store = crate::cluster::object_bucket(
+            &js,
+            BUCKET,
+            "livingspace: avatar files by content hash",
+            url,
+        )
+        .await?;
         Ok(Self { store })
     }
 

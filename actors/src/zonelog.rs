@@ -40,6 +40,13 @@ pub const LOG_FORMAT: u16 = 1;
 /// the zone's name).
 pub const ROOMS_BUCKET: &str = "livingspace-rooms";
 
+/// The JetStream object store holding each zone's latest room snapshot
+/// (object: the zone's name), chunked, so a room of any size is kept.
+pub const SNAPSHOTS_BUCKET: &str = "livingspace-snapshots";
+
+/// Largest snapshot read, bytes (a room of many drawn slides).
+pub const MAX_SNAPSHOT_BYTES: usize = 64 << 20;
+
 /// How often, in log entries, the room is snapshotted by default.
 pub const SNAPSHOT_EVERY: u64 = 200;
 
@@ -150,7 +157,7 @@ pub fn encode_entry(entry: &LogEntry) -> Vec<u8> {
 /// Decodes a log entry, bounding its size and refusing a non-finite actor.
 /// (The intent's own values are the room's to judge, as a member's are.)
 pub fn decode_entry(bytes: &[u8]) -> Result<LogEntry, ClusterError> {
-    let rest = check_format(bytes)?;
+    let rest = check_format(bytes, MAX_BUS_BYTES)?;
     let entry: LogEntry =
         postcard::from_bytes(rest).map_err(|e| ClusterError::Malformed(e.to_string()))?;
     let a = &entry.actor;
@@ -174,12 +181,12 @@ pub fn encode_snapshot(snapshot: &Snapshot) -> Vec<u8> {
 }
 
 pub fn decode_snapshot(bytes: &[u8]) -> Result<Snapshot, ClusterError> {
-    let rest = check_format(bytes)?;
+    let rest = check_format(bytes, MAX_SNAPSHOT_BYTES)?;
     postcard::from_bytes(rest).map_err(|e| ClusterError::Malformed(e.to_string()))
 }
 
-fn check_format(bytes: &[u8]) -> Result<&[u8], ClusterError> {
-    if bytes.len() > MAX_BUS_BYTES {
+fn check_format(bytes: &[u8], max: usize) -> Result<&[u8], ClusterError> {
+    if bytes.len() > max {
         return Err(ClusterError::TooLarge(bytes.len()));
     }
     let (format, rest): (u16, &[u8]) =
@@ -356,7 +363,7 @@ pub struct LogSide {
     /// Snapshot the room after every this many entries.
     pub snapshot_every: u64,
     tx: mpsc::UnboundedSender<ToLog>,
-    snapshots: mpsc::UnboundedSender<Vec<u8>>,
+    snapshots: mpsc::UnboundedSender<(u64, Vec<u8>)>,
     /// The next entry's number in this run.
     next: std::sync::atomic::AtomicU64,
 }
@@ -418,7 +425,7 @@ impl LogSide {
                 seq: stream_seq,
                 room: room.clone(),
             });
-            let _ = self.snapshots.send(bytes);
+            let _ = self.snapshots.send((stream_seq, bytes));
         }
     }
 }
@@ -439,7 +446,8 @@ pub struct Opened {
     js: jetstream::Context,
     subject: String,
     zone: String,
-    snapshots: jetstream::kv::Store,
+    snapshots: jetstream::object_store::ObjectStore,
+    stream: jetstream::stream::Stream,
     messages: jetstream::consumer::pull::Ordered,
 }
 
@@ -478,22 +486,35 @@ pub async fn open(
         })
         .await
         .map_err(|e| js_err(&e))?;
-    let snapshots = kv_bucket(
+    let rooms = kv_bucket(
         &js,
         ROOMS_BUCKET,
+        "livingspace: each zone's world (and, before snapshots moved, its room)",
+        url,
+    )
+    .await?;
+    check_world(&rooms, zone, world, url).await?;
+    let snapshots = crate::cluster::object_bucket(
+        &js,
+        SNAPSHOTS_BUCKET,
         "livingspace: each zone's latest room snapshot",
         url,
     )
     .await?;
-    check_world(&snapshots, zone, world, url).await?;
-    let last = stream
-        .get_info()
-        .await
-        .map_err(|e| js_err(&e))?
-        .state
-        .last_sequence;
+    let state = stream.get_info().await.map_err(|e| js_err(&e))?.state;
+    let (first, last) = (state.first_sequence, state.last_sequence);
     let (mut seq, mut room) = (0, base.clone());
-    match snapshots.get(zone).await {
+    let latest = match read_snapshot(&snapshots, zone).await {
+        Ok(Some(bytes)) => Ok(Some(bytes)),
+        // A zone snapshotted by an older build: its room is in the KV.
+        Ok(None) => rooms
+            .get(zone)
+            .await
+            .map(|b| b.map(|b| b.to_vec()))
+            .map_err(|e| e.to_string()),
+        Err(e) => Err(e),
+    };
+    match latest {
         Ok(Some(bytes)) => match decode_snapshot(&bytes) {
             Ok(s) if s.seq <= last => (seq, room) = (s.seq, s.room),
             Ok(s) => tracing::warn!(
@@ -509,6 +530,11 @@ pub async fn open(
         Err(e) => {
             tracing::warn!(error = %e, "cannot read the room snapshot; replaying the log from its start")
         }
+    }
+    if seq < last && first > seq + 1 {
+        return Err(js_err(&format!(
+            "the zone's log begins at entry {first}, but the room it has a snapshot of is at entry {seq}: the entries between are gone, and this host cannot rebuild the room (restore the snapshot object '{zone}' in {SNAPSHOTS_BUCKET}, or start the zone afresh)"
+        )));
     }
     let from = seq;
     let consumer = stream
@@ -558,6 +584,7 @@ pub async fn open(
         subject,
         zone: zone.to_string(),
         snapshots,
+        stream,
         messages,
     })
 }
@@ -571,7 +598,7 @@ pub fn split(
     ack_timeout: Duration,
 ) -> (LogSide, LogTasks) {
     let (tx, rx) = mpsc::unbounded_channel();
-    let (snap_tx, snap_rx) = mpsc::unbounded_channel();
+    let (snap_tx, snap_rx) = mpsc::unbounded_channel::<(u64, Vec<u8>)>();
     (
         LogSide {
             host_id: host_id.to_string(),
@@ -588,6 +615,7 @@ pub fn split(
             rx,
             snap_rx,
             ack_timeout,
+            snapshot_every,
         },
     )
 }
@@ -596,9 +624,10 @@ pub fn split(
 pub struct LogTasks {
     opened: Opened,
     rx: mpsc::UnboundedReceiver<ToLog>,
-    snap_rx: mpsc::UnboundedReceiver<Vec<u8>>,
+    snap_rx: mpsc::UnboundedReceiver<(u64, Vec<u8>)>,
     /// How long a publish's ack is waited for.
     ack_timeout: Duration,
+    snapshot_every: u64,
 }
 
 impl LogTasks {
@@ -617,13 +646,16 @@ impl LogTasks {
             mut rx,
             mut snap_rx,
             ack_timeout,
+            snapshot_every,
         } = self;
         let Opened {
             js,
             subject,
             zone: zone_name,
             snapshots,
+            stream,
             mut messages,
+            seq: caught_up,
             ..
         } = opened;
         let acks_to = zone.clone();
@@ -674,6 +706,10 @@ impl LogTasks {
             }
         });
         tokio::spawn(async move {
+            // The last entry this host has read: a later one that does not
+            // follow it means entries were trimmed (a snapshot interval
+            // behind) before this host read them.
+            let mut read_to = caught_up;
             while let Some(msg) = messages.next().await {
                 let msg = match msg {
                     Ok(m) => m,
@@ -689,6 +725,14 @@ impl LogTasks {
                         continue;
                     }
                 };
+                if stream_seq > read_to + 1 {
+                    tracing::error!(
+                        missing_from = read_to + 1,
+                        missing_to = stream_seq - 1,
+                        "entries of the zone's log were trimmed before this host read them, so its room may differ from the other hosts': restart this host (it loads the latest snapshot)"
+                    );
+                }
+                read_to = read_to.max(stream_seq);
                 let entry = match decode_entry(&msg.payload) {
                     Ok(entry) => entry,
                     Err(e) => {
@@ -717,13 +761,67 @@ impl LogTasks {
             tracing::debug!("the zone's log reader ended");
         });
         tokio::spawn(async move {
-            while let Some(bytes) = snap_rx.recv().await {
-                if let Err(e) = snapshots.put(zone_name.as_str(), bytes.into()).await {
+            while let Some((seq, bytes)) = snap_rx.recv().await {
+                let mut reader = bytes.as_slice();
+                if let Err(e) = snapshots.put(zone_name.as_str(), &mut reader).await {
                     tracing::warn!(error = %e, "cannot keep a room snapshot (later hosts replay more of the log)");
+                    continue;
+                }
+                // Entries up to the snapshot before this one are no longer
+                // needed by anyone: a host starting now loads this one, and
+                // a running host is never a whole snapshot interval behind.
+                let keep_from = trim_point(seq, snapshot_every);
+                if keep_from > 1 {
+                    match stream.purge().sequence(keep_from).await {
+                        Ok(p) => tracing::info!(
+                            snapshot = seq,
+                            below = keep_from,
+                            purged = p.purged,
+                            "trimmed the zone's log"
+                        ),
+                        Err(e) => tracing::warn!(error = %e, "cannot trim the zone's log"),
+                    }
                 }
             }
         });
     }
+}
+
+/// The first entry to keep once the room is snapshotted at `seq`: those of
+/// the last snapshot interval before it stay, for a host still reading
+/// them.
+#[must_use]
+pub fn trim_point(seq: u64, every: u64) -> u64 {
+    seq.saturating_sub(every) + 1
+}
+
+/// The zone's latest snapshot from the object store, bounded.
+async fn read_snapshot(
+    store: &jetstream::object_store::ObjectStore,
+    zone: &str,
+) -> Result<Option<Vec<u8>>, String> {
+    use jetstream::object_store::InfoErrorKind;
+    use tokio::io::AsyncReadExt;
+    match store.info(zone).await {
+        Ok(i) if i.deleted => return Ok(None),
+        Ok(i) if i.size > MAX_SNAPSHOT_BYTES => {
+            return Err(format!(
+                "a snapshot of {} bytes, over the limit of {MAX_SNAPSHOT_BYTES}",
+                i.size
+            ));
+        }
+        Ok(_) => {}
+        Err(e) if e.kind() == InfoErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e.to_string()),
+    }
+    let object = store.get(zone).await.map_err(|e| e.to_string())?;
+    let mut bytes = Vec::new();
+    object
+        .take(u64::try_from(MAX_SNAPSHOT_BYTES).unwrap_or(u64::MAX) + 1)
+        .read_to_end(&mut bytes)
+        .await
+        .map_err(|e| e.to_string())?;
+    Ok(Some(bytes))
 }
 
 /// Publishes one entry under its message id; answers with the ack to await.
@@ -746,6 +844,13 @@ async fn publish(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_log_keeps_the_last_interval_behind_a_snapshot() {
+        assert_eq!(trim_point(80, 10), 71);
+        assert_eq!(trim_point(200, 200), 1, "the first snapshot trims nothing");
+        assert_eq!(trim_point(5, 10), 1);
+    }
     use glam::{Vec2, Vec3};
 
     fn entry(id: AvatarId, seq: u32, intent: Intent) -> LogEntry {
