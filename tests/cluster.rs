@@ -26,16 +26,23 @@ use world::{Driver, Viewpoint};
 const TIMEOUT_S: f64 = 2.0;
 
 fn cluster_host(nats: &str, id: &str) -> (Proc, String) {
-    start_host(&[
-        "--cluster",
+    cluster_host_with(
         nats,
-        "--host-id",
         id,
-        "--cluster-timeout",
-        &TIMEOUT_S.to_string(),
-        "--heartbeat",
-        "0.2",
-    ])
+        &[
+            "--cluster-timeout",
+            &TIMEOUT_S.to_string(),
+            "--heartbeat",
+            "0.2",
+        ],
+    )
+}
+
+/// A host of the cluster at `nats` named `id`, with these flags besides.
+fn cluster_host_with(nats: &str, id: &str, extra: &[&str]) -> (Proc, String) {
+    let mut args = vec!["--cluster", nats, "--host-id", id];
+    args.extend_from_slice(extra);
+    start_host(&args)
 }
 
 async fn walker(url: &str, name: &str, x: f32) -> ClientHandle {
@@ -192,18 +199,18 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
     // loads one and replays the rest. A dead host's sitter keeps its seat
     // for the resume window (a second here) before it is stood up.
     let log_host = |id| {
-        start_host(&[
-            "--cluster",
+        cluster_host_with(
             &nats.url,
-            "--host-id",
             id,
-            "--cluster-timeout",
-            &TIMEOUT_S.to_string(),
-            "--snapshot-every",
-            "7",
-            "--resume-window",
-            "1",
-        ])
+            &[
+                "--cluster-timeout",
+                &TIMEOUT_S.to_string(),
+                "--snapshot-every",
+                "7",
+                "--resume-window",
+                "1",
+            ],
+        )
     };
     let (_h1, u1) = log_host("h1");
     let (mut h2, u2) = log_host("h2");
@@ -829,16 +836,11 @@ async fn an_intent_whose_ack_is_lost_is_answered_by_the_log() {
     // Acks are waited for 0.2 s, three times: the server stalled for a
     // second loses them all, and stores each entry once it goes on.
     let host = |id| {
-        start_host(&[
-            "--cluster",
+        cluster_host_with(
             &nats.url,
-            "--host-id",
             id,
-            "--cluster-timeout",
-            "5",
-            "--cluster-ack-timeout",
-            "0.2",
-        ])
+            &["--cluster-timeout", "5", "--cluster-ack-timeout", "0.2"],
+        )
     };
     let (h1, u1) = host("h1");
     let (_h2, u2) = host("h2");
@@ -893,16 +895,11 @@ async fn a_host_with_another_world_file_is_refused_naming_both() {
     // A copy of the built-in room elsewhere is the same world...
     let same = dir.path().join("same.toml");
     std::fs::write(&same, world::scene::CONFERENCE_ROOM).unwrap();
-    let (_h2, u2) = start_host(&[
-        "--cluster",
+    let (_h2, u2) = cluster_host_with(
         &nats.url,
-        "--host-id",
         "h2",
-        "--heartbeat",
-        "0.2",
-        "--world",
-        same.to_str().unwrap(),
-    ]);
+        &["--heartbeat", "0.2", "--world", same.to_str().unwrap()],
+    );
     let ada = standing(&u1, "ada", Viewpoint::new(Vec3::ZERO, 0.0)).await;
     let bob = standing(&u2, "bob", Viewpoint::new(Vec3::X, 0.0)).await;
     until("the two hosts to serve one zone", 10, || {
@@ -969,18 +966,18 @@ fn long_stroke(i: usize) -> Intent {
 async fn a_room_over_a_mebibyte_is_snapshotted_and_the_log_trimmed_behind_it() {
     let Some(nats) = nats_server() else { return };
     let log_host = |id| {
-        start_host(&[
-            "--cluster",
+        cluster_host_with(
             &nats.url,
-            "--host-id",
             id,
-            "--snapshot-every",
-            "10",
-            "--max-bytes-per-s",
-            "100000000",
-            "--max-strokes-per-min",
-            "100000",
-        ])
+            &[
+                "--snapshot-every",
+                "10",
+                "--max-bytes-per-s",
+                "100000000",
+                "--max-strokes-per-min",
+                "100000",
+            ],
+        )
     };
     let (h1, u1) = log_host("h1");
     let ada = standing(&u1, "ada", Viewpoint::new(Vec3::new(0.0, 0.0, 1.0), 0.0)).await;

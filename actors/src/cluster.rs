@@ -748,6 +748,16 @@ async fn reserve_block(client: &async_nats::Client, url: &str) -> Result<u64, Cl
     ))
 }
 
+impl ClusterError {
+    /// A JetStream call at `url` that failed with `e`.
+    pub(crate) fn jetstream(url: &str, e: &dyn std::fmt::Display) -> Self {
+        Self::JetStream {
+            url: url.to_string(),
+            reason: e.to_string(),
+        }
+    }
+}
+
 /// A JetStream object store, made if it is not there yet: its stream is
 /// made here with the settings `create_object_store` would use, but
 /// tolerating a stream another host made first.
@@ -767,10 +777,7 @@ pub(crate) async fn object_bucket(
         allow_direct: true,
         ..Default::default()
     };
-    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
-        url: url.to_string(),
-        reason: e.to_string(),
-    };
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
     js.get_or_create_stream(stream)
         .await
         .map_err(|e| js_err(&e))?;
@@ -800,10 +807,7 @@ pub(crate) async fn kv_bucket(
         discard: jetstream::stream::DiscardPolicy::New,
         ..Default::default()
     };
-    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
-        url: url.to_string(),
-        reason: e.to_string(),
-    };
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
     js.get_or_create_stream(stream)
         .await
         .map_err(|e| js_err(&e))?;

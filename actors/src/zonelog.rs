@@ -127,10 +127,7 @@ async fn check_world(
     url: &str,
 ) -> Result<(), ClusterError> {
     let key = format!("{zone}.world");
-    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
-        url: url.to_string(),
-        reason: e.to_string(),
-    };
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
     let bytes = postcard::to_allocvec(ours).unwrap_or_default();
     // Of two first hosts at once, one creates it and the other reads it.
     for _ in 0..3 {
@@ -468,10 +465,7 @@ pub async fn open(
     world: &WorldId,
 ) -> Result<Opened, ClusterError> {
     let js = jetstream::new(client.clone());
-    let js_err = |e: &dyn std::fmt::Display| ClusterError::JetStream {
-        url: url.to_string(),
-        reason: e.to_string(),
-    };
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
     let (subject, stream_name) = names(zone);
     let stream = js
         .get_or_create_stream(jetstream::stream::Config {
