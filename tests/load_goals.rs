@@ -45,19 +45,19 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; held in both runs at main 23b41be (0.97, 1.26: host 5.6 and 6.6 ms, load average 2-3.9), but so did the build before (1.37, 1.89) that measured 2.45 on a quiet machine: re-measure there (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; at the edge: three quiet runs at main 23b41be gave 2.06, 1.89, 1.22 (host 6.6-8.1 ms, floor 3.4-5.4 ms; was 2.45), and every host run has one state near 390 ms the floor never shows (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; 1.78 at main 23b41be (host 44 ms, floor 25 ms, load average 2.9-3.6; the build before: 1.78, host 63 ms), within 2 but not clearly, the load sharing the 2 cores (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; met in one quiet run at main 23b41be: 0.82 (host 70.4 ms, floor 86.2 ms; was 2.00), left ignored as a timed load run (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine p99 16.6 ms and every mixer tick overran (one stereo encode per listener; docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine at main 23b41be p99 16.2 ms, 94.5% of mixer ticks overran, server-added p99 210 ms (the mixer alone fits 20 ms on two cores; beside the relay and the load it does not; docs/load.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];

@@ -40,7 +40,7 @@ fn mixer_row(summary: &str, n: u32) -> (f64, f64, f64) {
 }
 
 #[test]
-#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; with the CELT downlink 1.28-1.39 x on one thread in one run at load average 5-6.7 (met at 10 members only; the floor shrank 3.5x, the mixing 3.5x, the rest of the tick not); before it, 1.26-1.47 x on a quiet machine"]
+#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; not met: on a quiet machine at main 23b41be, one thread 1.24 / 1.32 / 1.37 / 1.31 x at 10 / 50 / 100 / 200 (two threads 0.81-0.89 x the one-thread floor); the panner's ~4 ms at 100 members is what is left above the codec calls"]
 fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
     let s = bench("mixer", &["summary"]);
     for n in [10, 50, 100, 200] {
@@ -53,7 +53,7 @@ fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core; holds here with the CELT downlink and the block-wise panner (14.2 ms in one run at load average 5-6.7; 14.9 and 16.8 ms in two at 3.6-3.9; 43 ms before), left ignored for a quiet re-measure (it builds the benches in release)"]
+#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core; met on a quiet machine at main 23b41be (15.2 ms on one thread; 43 ms before the CELT downlink), left ignored because it builds the benches in release and times them: the figure belongs to `cargo bench -p audio --bench mixer -- summary`"]
 fn goal_100_members_fit_a_tick_on_one_core() {
     let s = bench("mixer", &["summary"]);
     let (one, _, _) = mixer_row(&s, 100);
@@ -61,7 +61,7 @@ fn goal_100_members_fit_a_tick_on_one_core() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): 200 members mixed within one 20 ms tick on two cores; not met here: 33.2 ms on two threads in one run at load average 5-6.7 (26.8 and 28.3 ms at 3.6-3.9), the second core busy with other builds; its work is a 27 ms codec floor and 8 ms of mixing, about 18 ms on two free cores: re-measure quietly"]
+#[ignore = "goal (issue 5): 200 members mixed within one 20 ms tick on two cores; met by 0.4 ms on a quiet machine at main 23b41be (19.6 ms on two threads; 48 ms before the CELT downlink), left ignored because it builds the benches in release and times them, and the margin is thin"]
 fn goal_200_members_fit_a_tick_on_two_cores() {
     let s = bench("mixer", &["summary"]);
     let (_, two, _) = mixer_row(&s, 200);
@@ -69,7 +69,7 @@ fn goal_200_members_fit_a_tick_on_two_cores() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met: 183 ms at load average 5 with the CELT downlink (tick work p99 53 ms, lag p99 148 ms; the tick's median is 14 ms on one thread), 185 ms on a quiet machine before it, the tick taking 38 ms of its 20"]
+#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; not met: 47.8 ms on a quiet machine at main 23b41be (median 20.2 ms; p99 of its parts: tick work 21.6 ms against a 9.2 ms median, wait for the tick 24.9 ms: one packet in a hundred waits a whole frame)"]
 fn goal_server_added_latency_p99_under_25_ms_with_100_members() {
     let s = bench("latency", &["100"]);
     let line = s
