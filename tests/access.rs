@@ -112,6 +112,103 @@ async fn each_rate_limit_is_enforced_with_a_reason_and_others_are_unaffected() {
     still_flowing(&obs, w.id()).await;
 }
 
+fn short_stroke(y: f32) -> world::objects::Intent {
+    world::objects::Intent::Stroke {
+        board: "board".into(),
+        points: vec![glam::Vec2::new(0.1, y), glam::Vec2::new(0.2, y)],
+        colour: [0, 0, 0],
+        width: 0.01,
+    }
+}
+
+#[actix_rt::test]
+async fn a_stroke_over_the_limit_is_refused_with_when_to_retry() {
+    // 6 strokes a minute: a burst of one, then one every 10 s.
+    let host = host_with(|c| c.session.rates = limits(0, 0, 6, 0)).await;
+    let ada = client(&host, "ada").await;
+    let acts = ada.acts();
+    let first = tokio::time::timeout(SOON, acts.act(short_stroke(0.2)))
+        .await
+        .expect("an outcome for the first stroke");
+    assert!(
+        matches!(first, Some(net::Outcome::Applied { .. })),
+        "{first:?}"
+    );
+    // The second waits for no timeout: it is answered at once.
+    let second = tokio::time::timeout(SOON, acts.act(short_stroke(0.4)))
+        .await
+        .expect("an outcome for the stroke over the limit, not silence");
+    match second {
+        Some(net::Outcome::Refused {
+            reason:
+                world::objects::Refusal::RateLimited {
+                    limit,
+                    retry_after_ms,
+                },
+            message,
+        }) => {
+            assert!(limit.contains("6 strokes a minute"), "{limit}");
+            assert!(
+                (9_000..=10_000).contains(&retry_after_ms),
+                "the bucket refills one stroke in 10 s: {retry_after_ms} ms"
+            );
+            assert!(message.contains("send it again in"), "{message}");
+        }
+        other => panic!("refused as rate limited, not {other:?}"),
+    }
+    let row = ada.report().actions[1].clone();
+    assert_eq!(row.result, "refused", "{row:?}");
+    // Nothing of it reached the board.
+    let board = &ada.report().boards["board"];
+    assert_eq!(board.strokes, 1, "{board:?}");
+}
+
+#[actix_rt::test]
+async fn an_intent_dropped_unread_gives_up_after_the_act_timeout() {
+    // 40 messages a second: the client's pings and states stay under it,
+    // a burst of intents does not, and what is over is dropped unread.
+    let host = host_with(|c| c.session.rates = limits(40, 0, 0, 0)).await;
+    let mut o = opts(&host, "ada");
+    o.act_timeout = Duration::from_secs(1);
+    let ada = actors::join(o).await.expect("join");
+    let acts = ada.acts();
+    let wave = || world::objects::Intent::Express {
+        gesture: world::objects::Expression::Wave,
+    };
+    let all = futures_util::future::join_all((0..80).map(|_| acts.act(wave())));
+    let outcomes = tokio::time::timeout(Duration::from_secs(5), all)
+        .await
+        .expect("every act ends: answered, or given up on after its timeout");
+    let answered = outcomes.iter().filter(|o| o.is_some()).count();
+    assert!(answered >= 1, "the burst's first intents are answered");
+    assert!(
+        answered < 80,
+        "the burst's rest was dropped unread: {answered} of 80 answered"
+    );
+    let report = ada.report();
+    let unanswered: Vec<_> = report
+        .actions
+        .iter()
+        .filter(|a| a.result == "unanswered")
+        .collect();
+    assert_eq!(unanswered.len(), 80 - answered, "{:?}", report.actions);
+    for a in unanswered {
+        let why = a.reason.as_deref().unwrap_or("");
+        assert!(why.contains("no outcome within 1 s"), "{why}");
+    }
+    // The member goes on being served.
+    let again = tokio::time::timeout(SOON, async {
+        loop {
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            if acts.act(wave()).await.is_some() {
+                return;
+            }
+        }
+    })
+    .await;
+    assert!(again.is_ok(), "an intent after the burst is answered");
+}
+
 #[actix_rt::test]
 async fn a_persistent_flood_is_closed_and_the_others_told_why() {
     let host = host_with(|c| c.session.rates = limits(50, 0, 0, 0)).await;

@@ -3,7 +3,7 @@
 //! order, and the `join --script` timeline.
 
 use std::collections::{BTreeMap, HashMap};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use glam::Vec2;
@@ -21,7 +21,8 @@ pub struct ActionReport {
     pub t_s: f64,
     /// The intent, as JSON.
     pub intent: serde_json::Value,
-    /// `applied`, `refused`, or `unanswered` (the connection ended first).
+    /// `applied`, `refused`, or `unanswered` (the connection ended first,
+    /// or no outcome came within the client's act timeout: `reason` says).
     pub result: String,
     pub object: Option<String>,
     pub version: Option<u64>,
@@ -112,13 +113,53 @@ pub(crate) fn changed(shared: &Shared, a: Applied) {
 }
 
 /// Intents awaiting their outcome.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub(crate) struct Pending {
     next: u32,
-    waiting: HashMap<u32, (usize, oneshot::Sender<Outcome>)>,
+    /// Seq to the report's row, the caller, and when it was sent.
+    waiting: HashMap<u32, (usize, oneshot::Sender<Outcome>, Instant)>,
+    /// How long an intent may wait for its outcome.
+    timeout: Duration,
 }
 
 impl Pending {
+    pub(crate) fn new(timeout: Duration) -> Self {
+        Self {
+            next: 0,
+            waiting: HashMap::new(),
+            timeout,
+        }
+    }
+
+    /// Gives up on intents that have waited longer than the timeout: the
+    /// host answers every intent it reads, but one it drops unread (over
+    /// its message or byte rate, before decoding) or loses in a crash never
+    /// gets an outcome. The report keeps each as `unanswered`, with why;
+    /// the caller gets `None`.
+    pub(crate) fn expire(&mut self, shared: &Shared, now: Instant) {
+        let timeout = self.timeout;
+        let late: Vec<u32> = self
+            .waiting
+            .iter()
+            .filter(|(_, (_, _, at))| now.saturating_duration_since(*at) >= timeout)
+            .map(|(seq, _)| *seq)
+            .collect();
+        if late.is_empty() {
+            return;
+        }
+        let mut t = tally(shared);
+        for seq in late {
+            if let Some((row, _, _)) = self.waiting.remove(&seq)
+                && let Some(a) = t.report.actions.get_mut(row)
+            {
+                a.reason = Some(format!(
+                    "no outcome within {:.0} s (a host drops, unread, what comes over its message or byte rate)",
+                    timeout.as_secs_f64()
+                ));
+            }
+        }
+    }
+
     /// Drops every intent still waiting: its connection is gone, so its
     /// outcome will not come (the report keeps it as "unanswered", and the
     /// caller gets `None`).
@@ -127,7 +168,7 @@ impl Pending {
     }
 
     pub(crate) fn resolve(&mut self, shared: &Shared, o: IntentOutcome) {
-        let Some((row, tx)) = self.waiting.remove(&o.seq) else {
+        let Some((row, tx, _)) = self.waiting.remove(&o.seq) else {
             return;
         };
         if let Some(a) = tally(shared).report.actions.get_mut(row) {
@@ -179,7 +220,8 @@ impl Handler<Act> for Client {
             seq,
             intent: msg.intent,
         })) {
-            self.acts.waiting.insert(seq, (row, msg.reply));
+            let sent = Instant::now();
+            self.acts.waiting.insert(seq, (row, msg.reply, sent));
         }
     }
 }
@@ -197,7 +239,8 @@ impl Acts {
     }
 
     /// Sends an intent and waits for its outcome (`None` if the connection
-    /// ended first).
+    /// ended first or no outcome came within [`crate::JoinOptions`]'
+    /// `act_timeout`).
     pub async fn act(&self, intent: Intent) -> Option<Outcome> {
         let (reply, rx) = oneshot::channel();
         self.addr.send(Act { intent, reply }).await.ok()?;

@@ -74,6 +74,10 @@ pub struct JoinOptions {
     /// reconnect to when `url`'s is gone: tried in turn after it, each
     /// with the resume token, which works on any host of the zone.
     pub fallback: Vec<String>,
+    /// How long an intent waits for its outcome before `act` gives up with
+    /// `None` (the host answers every intent it reads; one it drops unread
+    /// over a rate limit gets no answer).
+    pub act_timeout: Duration,
 }
 
 impl JoinOptions {
@@ -95,6 +99,7 @@ impl JoinOptions {
             password: None,
             reconnect: true,
             fallback: Vec::new(),
+            act_timeout: Duration::from_secs(30),
         }
     }
 }
@@ -374,7 +379,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let resume_window = Duration::from_millis(u64::from(welcome.resume_window_ms));
     let resume_token = welcome.resume_token.clone();
     let (reconnect, client_writer) = (opts.reconnect, writer.clone());
-    let connect_timeout = opts.connect_timeout;
+    let (connect_timeout, act_timeout) = (opts.connect_timeout, opts.act_timeout);
     let (ev_tx, ev_rx) = mpsc::unbounded_channel();
     let heartbeat = Duration::from_millis(u64::from(welcome.heartbeat_ms.max(100)));
     let host_timeout = Duration::from_millis(u64::from(welcome.timeout_ms.max(500)));
@@ -403,7 +408,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             host_timeout,
             nonce: 0,
             pilot: pilot.recipient(),
-            acts: crate::acts::Pending::default(),
+            acts: crate::acts::Pending::new(act_timeout),
             phone: Some(phone),
             uplink,
             t0: Instant::now(),
@@ -1101,6 +1106,7 @@ impl Actor for Client {
         // A ping at once: its pong times the voice clock to the mixer.
         self.ping();
         ctx.run_interval(self.heartbeat, |act, ctx| {
+            act.acts.expire(&act.shared, Instant::now());
             if act.link.reconnecting.is_some() {
                 return;
             }

@@ -44,6 +44,19 @@ impl TokenBucket {
             false
         }
     }
+
+    /// How long until `n` tokens are there (zero if they are now).
+    #[must_use]
+    pub fn wait(&self, n: f64, now: Instant) -> Duration {
+        let dt = now.saturating_duration_since(self.last).as_secs_f64();
+        let tokens = (self.tokens + dt * self.per_s).min(self.burst);
+        let short = n.min(self.burst) - tokens;
+        if short <= 0.0 {
+            Duration::ZERO
+        } else {
+            Duration::from_secs_f64(short / self.per_s)
+        }
+    }
 }
 
 /// What a connection may send. Zero turns a limit off.
@@ -168,6 +181,14 @@ impl Limiter {
         Ok(())
     }
 
+    /// How long until a stroke would pass the stroke limit again.
+    #[must_use]
+    pub fn stroke_wait(&self, now: Instant) -> Duration {
+        self.strokes
+            .as_ref()
+            .map_or(Duration::ZERO, |b| b.wait(1.0, now))
+    }
+
     /// True when this breach should be told to the sender (the first, then
     /// at most every [`REPORT_EVERY`] per kind).
     pub fn should_report(&mut self, what: Limited, now: Instant) -> bool {
@@ -203,6 +224,20 @@ mod tests {
         // One request bigger than the bucket passes from a full bucket only.
         assert!(b.take(50.0, ms(t0, 120_000)));
         assert!(!b.take(50.0, ms(t0, 120_100)));
+    }
+
+    #[test]
+    fn a_bucket_says_how_long_until_it_would_pass() {
+        let t0 = Instant::now();
+        let mut b = TokenBucket::new(2.0, 1.0, t0);
+        assert_eq!(b.wait(1.0, t0), Duration::ZERO);
+        assert!(b.take(1.0, t0));
+        let about = |d: Duration, ms: f64| (d.as_secs_f64() * 1e3 - ms).abs() < 0.01;
+        assert!(about(b.wait(1.0, t0), 500.0));
+        assert!(about(b.wait(1.0, ms(t0, 200)), 300.0));
+        assert!(!b.take(1.0, ms(t0, 200)));
+        assert_eq!(b.wait(1.0, ms(t0, 500)), Duration::ZERO);
+        assert!(b.take(1.0, ms(t0, 500)));
     }
 
     #[test]

@@ -10,7 +10,9 @@
 //! disconnected with [`LeaveReason::Behind`] (see [`crate::outbox`]). Every
 //! frame a member sends is counted against its rate limits
 //! ([`crate::rate`]); a breach is answered with [`ErrorCode::RateLimited`]
-//! now and then, and counts as a strike.
+//! now and then, and counts as a strike. An intent over its limit is also
+//! answered, every time, with its outcome: refused, `rate_limited`, with
+//! when to send it again.
 
 use std::collections::VecDeque;
 use std::net::SocketAddr;
@@ -21,11 +23,11 @@ use actix::prelude::*;
 use axum::extract::ws::{CloseFrame, Message};
 use net::codec::is_foreign_hello;
 use net::{
-    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, HostPong, LeaveReason, Limits, Reject,
-    RejectReason, ServerMsg, WireMessage, decode, encode,
+    ClientMsg, Encoding, ErrorCode, ErrorMsg, Frame, HostPong, IntentOutcome, LeaveReason, Limits,
+    Outcome, Reject, RejectReason, ServerMsg, WireMessage, decode, encode,
 };
 use world::AvatarId;
-use world::objects::Intent;
+use world::objects::{Intent, Refusal};
 use world::steer::Steer;
 
 use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
@@ -537,6 +539,21 @@ impl Session {
                 if matches!(msg.intent, Intent::Stroke { .. })
                     && let Err(limited) = self.limiter.stroke(now)
                 {
+                    // The intent gets its outcome like any other, so a
+                    // sender waiting on it hears why and when to retry.
+                    let retry = self.limiter.stroke_wait(now);
+                    let reason = Refusal::RateLimited {
+                        limit: limited.to_string(),
+                        retry_after_ms: u64::try_from(retry.as_millis()).unwrap_or(u64::MAX).max(1),
+                    };
+                    let outcome = IntentOutcome {
+                        seq: msg.seq,
+                        outcome: Outcome::Refused {
+                            message: reason.to_string(),
+                            reason,
+                        },
+                    };
+                    self.send(&ServerMsg::Outcome(outcome), enc, ctx);
                     return self.limited(limited, now, enc, ctx);
                 }
                 self.zone.do_send(ApplyIntent { id, msg });

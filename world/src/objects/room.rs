@@ -290,6 +290,11 @@ pub enum Refusal {
         "the strokes on '{board}' are others': in this zone a stroke is cleared only by whoever drew it (a world file with [strokes] clear = \"everyone\" lets anyone clear a slide)"
     )]
     NotYourStrokes { board: String },
+    /// Over one of the host's per-connection rate limits (protocol 13): the
+    /// intent was dropped before the zone saw it. `limit` names the limit;
+    /// the same intent sent again after `retry_after_ms` would pass it.
+    #[error("{limit}; send it again in {retry_after_ms} ms or later")]
+    RateLimited { limit: String, retry_after_ms: u64 },
 }
 
 /// Who may clear a slide's strokes (the world file's `[strokes] clear`).
