@@ -888,7 +888,7 @@ async fn an_intent_whose_ack_is_lost_is_answered_by_the_log() {
 }
 
 #[actix_rt::test]
-async fn a_host_with_another_world_file_is_refused_naming_both() {
+async fn a_host_with_another_world_file_or_resume_window_is_refused_naming_both() {
     let Some(nats) = nats_server() else { return };
     let (_h1, u1) = cluster_host(&nats.url, "h1");
     let dir = tempfile::tempdir().unwrap();
@@ -942,6 +942,30 @@ async fn a_host_with_another_world_file_is_refused_naming_both() {
             && err.contains("same world file")
             && err.contains("--world"),
         "the refusal names both worlds and the fix: {err}"
+    );
+    // Nor does one that would hold dropped members for another time than
+    // the zone's hosts do (30 s, the default).
+    let p = Proc::spawn(&[
+        "host",
+        "--bind",
+        "127.0.0.1:0",
+        "--data",
+        "memory",
+        "--cluster",
+        &nats.url,
+        "--host-id",
+        "h4",
+        "--resume-window",
+        "10",
+    ]);
+    let (status, err) = p.wait(20);
+    assert!(
+        !status.success(),
+        "a host with another resume window started: {err}"
+    );
+    assert!(
+        err.contains("for 30 s") && err.contains("for 10 s") && err.contains("--resume-window 30"),
+        "the refusal names both windows and the fix: {err}"
     );
     // The zone goes on as before.
     let n = seen(&ada, bob.id()).0;

@@ -86,6 +86,14 @@ pub enum ClusterError {
         theirs_file: String,
         theirs_hash: String,
     },
+    #[error(
+        "zone '{zone}' holds a member whose connection dropped for {theirs_s} s (--resume-window), and this host would for {ours_s} s: every host of a zone must hold members as long, since a member may resume on any of them; start this host with --resume-window {theirs_s}, or, to change the zone's window, stop all its hosts and delete the record (nats kv del livingspace-rooms {zone}.resume_window_ms)"
+    )]
+    ResumeWindowMismatch {
+        zone: String,
+        ours_s: f64,
+        theirs_s: f64,
+    },
 }
 
 /// Checks a host id or zone name: it becomes one token of a subject.
@@ -550,9 +558,12 @@ impl Link {
     /// catches up with the zone's log from `base` (the world file's room);
     /// returns the link, the Zone's side of it, and the room as of the
     /// log's end.
+    /// `resume_window` is how long this host holds a member whose
+    /// connection dropped; every host of the zone must hold them as long.
     pub async fn connect(
         cfg: ClusterConfig,
         base: world::objects::Room,
+        resume_window: Duration,
     ) -> Result<(Link, ZoneLink, world::objects::Room), ClusterError> {
         check_name("host id", &cfg.host_id)?;
         let subjects = Subjects::new(&cfg.zone)?;
@@ -578,7 +589,8 @@ impl Link {
         let members = crate::held::Members::open(&client, &cfg.zone, &cfg.url).await?;
         let avatars = crate::shared_avatars::Avatars::open(&client, &cfg.url).await?;
         let world = crate::zonelog::WorldId::of(&base, &cfg.world);
-        let opened = crate::zonelog::open(&client, &cfg.zone, &cfg.url, base, &world).await?;
+        let opened =
+            crate::zonelog::open(&client, &cfg.zone, &cfg.url, base, &world, resume_window).await?;
         let room = opened.room.clone();
         let (log_side, log) = crate::zonelog::split(
             opened,

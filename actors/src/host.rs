@@ -286,7 +286,7 @@ impl Host {
         let (link, room) = match cfg.cluster.clone() {
             Some(c) => {
                 let (link, zone_side, room) =
-                    crate::cluster::Link::connect(c, cfg.room.clone()).await?;
+                    crate::cluster::Link::connect(c, cfg.room.clone(), cfg.resume_window).await?;
                 (Some((link, zone_side)), room)
             }
             None => (None, crate::zone::restore(cfg.room.clone(), &store)?),

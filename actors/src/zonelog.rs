@@ -118,6 +118,26 @@ impl WorldId {
     }
 }
 
+/// Records `ours` under `key` if nothing is there yet, else returns what
+/// is (of two first hosts at once, one creates it and the other reads it).
+async fn recorded_or(
+    kv: &jetstream::kv::Store,
+    key: &str,
+    ours: Vec<u8>,
+    url: &str,
+) -> Result<Option<Vec<u8>>, ClusterError> {
+    let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
+    for _ in 0..3 {
+        if let Some(found) = kv.get(key).await.map_err(|e| js_err(&e))? {
+            return Ok(Some(found.to_vec()));
+        }
+        if kv.create(key, ours.clone().into()).await.is_ok() {
+            return Ok(None);
+        }
+    }
+    Err(js_err(&format!("cannot read or record {key}")))
+}
+
 /// Records the zone's world if none is, else checks this host's against
 /// it.
 async fn check_world(
@@ -126,22 +146,65 @@ async fn check_world(
     ours: &WorldId,
     url: &str,
 ) -> Result<(), ClusterError> {
-    let key = format!("{zone}.world");
-    let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
     let bytes = postcard::to_allocvec(ours).unwrap_or_default();
-    // Of two first hosts at once, one creates it and the other reads it.
-    for _ in 0..3 {
-        if let Some(found) = kv.get(key.as_str()).await.map_err(|e| js_err(&e))? {
+    match recorded_or(kv, &format!("{zone}.world"), bytes, url).await? {
+        Some(found) => {
             let theirs: WorldId = postcard::from_bytes(&found)
                 .map_err(|e| ClusterError::Malformed(format!("the zone's world record: {e}")))?;
-            return ours.check(zone, &theirs);
+            ours.check(zone, &theirs)
         }
-        if kv.create(key.as_str(), bytes.clone().into()).await.is_ok() {
+        None => {
             tracing::info!(zone, world = %ours.file, sha256 = %ours.sha256, "this host recorded the zone's world");
-            return Ok(());
+            Ok(())
         }
     }
-    Err(js_err(&"cannot read or record the zone's world"))
+}
+
+/// Records how long the zone holds an away member for a resume (key
+/// `ZONE.resume_window_ms`, milliseconds in decimal) if no host has yet,
+/// else checks this host's against it: a member resumes on any host of
+/// the zone, so each must hold it as long.
+async fn check_resume_window(
+    kv: &jetstream::kv::Store,
+    zone: &str,
+    ours: Duration,
+    url: &str,
+) -> Result<(), ClusterError> {
+    let ours_ms = u64::try_from(ours.as_millis()).unwrap_or(u64::MAX);
+    let key = format!("{zone}.resume_window_ms");
+    match recorded_or(kv, &key, ours_ms.to_string().into_bytes(), url).await? {
+        Some(found) => {
+            let theirs_ms: u64 = std::str::from_utf8(&found)
+                .ok()
+                .and_then(|t| t.trim().parse().ok())
+                .ok_or_else(|| {
+                    ClusterError::Malformed(format!("the zone's {key} record is not a number"))
+                })?;
+            resume_windows_agree(zone, ours_ms, theirs_ms)
+        }
+        None => {
+            tracing::info!(
+                zone,
+                resume_window_ms = ours_ms,
+                "this host recorded the zone's resume window"
+            );
+            Ok(())
+        }
+    }
+}
+
+/// This host's resume window (`ours_ms`) against the zone's.
+pub fn resume_windows_agree(zone: &str, ours_ms: u64, theirs_ms: u64) -> Result<(), ClusterError> {
+    if ours_ms == theirs_ms {
+        return Ok(());
+    }
+    #[allow(clippy::cast_precision_loss)]
+    let secs = |ms: u64| ms as f64 / 1e3;
+    Err(ClusterError::ResumeWindowMismatch {
+        zone: zone.to_string(),
+        ours_s: secs(ours_ms),
+        theirs_s: secs(theirs_ms),
+    })
 }
 
 /// Encodes a log entry (its format first).
@@ -463,6 +526,7 @@ pub async fn open(
     url: &str,
     base: Room,
     world: &WorldId,
+    resume_window: Duration,
 ) -> Result<Opened, ClusterError> {
     let js = jetstream::new(client.clone());
     let js_err = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
@@ -488,6 +552,7 @@ pub async fn open(
     )
     .await?;
     check_world(&rooms, zone, world, url).await?;
+    check_resume_window(&rooms, zone, resume_window, url).await?;
     let snapshots = crate::cluster::object_bucket(
         &js,
         SNAPSHOTS_BUCKET,
@@ -986,6 +1051,19 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("LIVINGSPACE_LOG_main"), "{e}");
+    }
+
+    #[test]
+    fn hosts_of_a_zone_hold_dropped_members_as_long() {
+        assert!(resume_windows_agree("main", 30_000, 30_000).is_ok());
+        let e = resume_windows_agree("main", 500, 30_000)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("for 30 s") && e.contains("for 0.5 s") && e.contains("--resume-window 30"),
+            "{e}"
+        );
+        assert!(e.contains("main.resume_window_ms"), "{e}");
     }
 
     #[test]
