@@ -145,6 +145,14 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
             ours.updates_per_s <= best.updates_per_s,
             "{name}: {ours:#?}\n{best:#?}"
         );
+        // Where the walk is a walk (not a run, not fidgeting on the spot),
+        // the drones' glides keep its errors within the thresholds.
+        if name.starts_with("cmu_02_01") || name.starts_with("bandai") {
+            assert!(
+                ours.pos_err_p95_m <= 0.05 && ours.heading_err_p95_deg <= 3.0,
+                "{name}: {ours:#?}"
+            );
+        }
     }
 }
 
@@ -153,10 +161,13 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
 /// locomotion error within twice the threshold. Not met yet: on these clips
 /// `ours` sends 0.57–0.97 × the best DIS model's updates (0.84 on average,
-/// 0.87 of the bytes) and is within both thresholds on none of them; even a
-/// perfect choice among its forecasts would leave 131_01, 102_01 and Bandai
-/// at about 0.75–0.8 (docs/reckoning.md, "What worked, what did not"). Run
-/// with `--ignored --nocapture` for the table.
+/// 0.87 of the bytes) and is within both thresholds on two of them (02_01
+/// and Bandai; 131_01 is 0.01° over in heading, 102_01, a run at 3–3.8 m/s,
+/// 3 cm and 0.46° over); even a perfect choice among its forecasts would
+/// leave 131_01, 102_01 and Bandai at about 0.75–0.8, and an error budget
+/// (the goal being on a p95) saves nothing on clips this short
+/// (docs/reckoning.md, "What worked, what did not"). Run with `--ignored
+/// --nocapture` for the table.
 #[test]
 #[ignore = "issue 4's goal is not met yet; this prints the table and fails"]
 fn on_the_mocap_walks_ours_sends_half_the_updates_of_the_best_dis_model() {

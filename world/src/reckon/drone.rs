@@ -10,12 +10,17 @@
 //!
 //! Convergence: when an update arrives, the difference between what the
 //! drone was showing and what the new update predicts for the same instant
-//! becomes an offset, position and velocity both (`o₀ + o₁·τ`), that decays
-//! to zero as `(1 − τ/T)²`. The drawn path stays continuous and so does its
-//! velocity, but for the deliberate pull `2·o₀/T` towards the new
-//! prediction: the error starts shrinking at once (a smoothstep would let
-//! it linger), and `T` — at least `blend_s`, default 250 ms, longer for big
-//! corrections — keeps that pull under about 0.8 cm per 60 Hz frame.
+//! becomes an offset, position and velocity both (`o₀ + o₁·τ`), whose parts
+//! decay to zero as `(1 − τ/T)²` and `(1 − τ/T_v)²`. The drawn path stays
+//! continuous and so does its velocity, but for the deliberate pull `2·o₀/T`
+//! towards the new prediction: the error starts shrinking at once (a
+//! smoothstep would let it linger), and `T` — at least `blend_s`, default
+//! 250 ms, longer for big corrections — keeps that pull under about 0.8 cm
+//! per 60 Hz frame. The velocity part lets go sooner (`T_v` at least
+//! 100 ms, longer when that would change a frame's step by more than the
+//! position part leaves of 0.95 cm). A heading correction glides the same
+//! way over at least 50 ms, never turning the body more than 180°/s faster
+//! than the prediction.
 
 use std::collections::VecDeque;
 
@@ -34,13 +39,34 @@ const BLEND_S_PER_M: f64 = 4.2;
 const EPS_S: f64 = 0.004;
 /// Longest glide, seconds.
 const MAX_BLEND_S: f64 = 1.5;
-/// Glide of a heading correction, seconds. Headings converge faster than
-/// positions: a correction is at most a few degrees (the threshold), and a
-/// walker's hips swing at about 100°/s with every stride, so a 3° correction
-/// over 0.1 s (at most 60°/s more for a moment) is well within what the body
-/// does anyway, while a 250 ms glide would keep most of the error for a
-/// quarter of a second after every update.
-pub const HEADING_BLEND_S: f64 = 0.1;
+/// Shortest glide of a heading correction, seconds. Headings converge
+/// faster than positions: a correction is at most a few degrees (the
+/// threshold), and a walker's hips swing at about 100°/s with every stride,
+/// so a 3° correction over 50 ms (at most 120°/s more for a frame or two) is
+/// within what the body does anyway, while a longer glide keeps the error
+/// on screen: over 250 ms it alone put every model's `head95` over 3° on
+/// the CMU walks, and 50 ms instead of 100 lowers `ours`' by 0.3–0.65° at no
+/// cost in updates. Bigger corrections glide longer
+/// ([`MAX_GLIDE_TURN_RATE`]).
+pub const HEADING_BLEND_S: f64 = 0.05;
+/// Fastest extra turn a heading glide may show, rad/s (the pull of an
+/// offset `o` over `T` starts at `2·o/T`, so `T ≥ 2·o/ω`): half a turn a
+/// second, about as fast as a person turns on the spot.
+pub const MAX_GLIDE_TURN_RATE: f64 = std::f64::consts::PI;
+/// Shortest glide of the velocity part of a correction, seconds. The
+/// drawn velocity stays continuous, but the old velocity it carries is
+/// let go of sooner than the position offset: kept for the whole 250 ms
+/// it carried the drawn path on along the old velocity (an accelerating
+/// walker left behind by 1–4 cm beyond the prediction's own error).
+pub const VELOCITY_BLEND_S: f64 = 0.1;
+/// Largest change of step a correction may make in one 60 Hz frame, metres:
+/// the position part's pull changes the step by `2·o₀/T·Δt` at once, the
+/// velocity part's fade by about `2·o₁/T_v·Δt²` (half its starting
+/// `4·o₁/T_v`, over the frame), and the velocity part glides as quickly as
+/// what the position part leaves of this allows.
+const MAX_STEP_CHANGE_M: f64 = 0.0095;
+/// A 60 Hz frame, seconds.
+const FRAME_S: f64 = 1.0 / 60.0;
 /// How fast the clock estimate may change, seconds per second.
 const CLOCK_SLEW: f64 = 0.05;
 /// Updates over which the smallest delay is taken.
@@ -121,7 +147,13 @@ pub struct Drone {
     blend_start: f64,
     blend_dur: f64,
     heading_blend_dur: f64,
+    velocity_blend_dur: f64,
+    /// Shortest glide of a position correction, seconds.
     pub blend_s: f64,
+    /// Shortest glide of a heading correction, seconds.
+    pub heading_blend_s: f64,
+    /// Shortest glide of the velocity part of a correction, seconds.
+    pub velocity_blend_s: f64,
 }
 
 /// `(pos, heading)` of `f` differentiated at `t`.
@@ -147,7 +179,10 @@ impl Drone {
             blend_start: 0.0,
             blend_dur: DEFAULT_BLEND_S,
             heading_blend_dur: HEADING_BLEND_S,
+            velocity_blend_dur: VELOCITY_BLEND_S,
             blend_s: DEFAULT_BLEND_S,
+            heading_blend_s: HEADING_BLEND_S,
+            velocity_blend_s: VELOCITY_BLEND_S,
         }
     }
 
@@ -216,7 +251,17 @@ impl Drone {
                 let base = if left > 0.0 { left } else { self.blend_s };
                 self.blend_dur = base.max(by_size).min(MAX_BLEND_S);
                 let left = self.heading_blend_dur - elapsed;
-                self.heading_blend_dur = if left > 0.0 { left } else { HEADING_BLEND_S };
+                let base = if left > 0.0 {
+                    left
+                } else {
+                    self.heading_blend_s
+                };
+                let by_rate = 2.0 * f64::from(self.offset_heading.abs()) / MAX_GLIDE_TURN_RATE;
+                self.heading_blend_dur = base.max(by_rate).min(MAX_BLEND_S);
+                let pull = 2.0 * f64::from(self.offset_pos.length()) / self.blend_dur * FRAME_S;
+                let room = (MAX_STEP_CHANGE_M - pull).max(0.001);
+                let by_accel = 2.0 * f64::from(self.offset_vel.length()) * FRAME_S * FRAME_S / room;
+                self.velocity_blend_dur = self.velocity_blend_s.max(by_accel).min(self.blend_dur);
                 self.blend_start = local_s;
             }
             _ => {
@@ -274,9 +319,10 @@ impl Drone {
             ((1.0 - u) * (1.0 - u)) as f32
         };
         let (w, wh) = (fade(self.blend_dur), fade(self.heading_blend_dur));
+        let wv = fade(self.velocity_blend_dur);
         let tau = tau as f32;
         Some((
-            p + (self.offset_pos + self.offset_vel * tau) * w,
+            p + self.offset_pos * w + self.offset_vel * tau * wv,
             h + (self.offset_heading + self.offset_yaw_rate * tau) * wh,
         ))
     }
@@ -364,7 +410,7 @@ mod tests {
     }
 
     #[test]
-    fn a_heading_correction_glides_in_a_tenth_of_a_second() {
+    fn a_heading_correction_glides_in_fifty_milliseconds() {
         let mut d = Drone::new(Model::Rpw);
         d.receive(walking(0, 0.0), 0.0);
         // At 1 s the sender faces 3° further left than predicted.
@@ -380,5 +426,57 @@ mod tests {
         // ... and is on it after the heading's glide, while the position
         // (unchanged here) keeps its own, longer schedule.
         assert!((deg(1.0 + HEADING_BLEND_S) - 3.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_big_heading_correction_never_spins_the_body() {
+        let mut d = Drone::new(Model::Rpw);
+        d.receive(walking(0, 0.0), 0.0);
+        // The sender faces 30° further left than predicted (a lost update).
+        let mut s = walking(1_000_000, 1.0);
+        s.orientation = yaw_quat(30f32.to_radians());
+        d.receive(s, 1.0);
+        let mut worst = 0.0f64;
+        for k in 0..60 {
+            let (a, b) = (1.0 + f64::from(k) / 600.0, 1.0 + f64::from(k + 1) / 600.0);
+            let turn = f64::from(d.pose(b).unwrap().1 - d.pose(a).unwrap().1) * 600.0;
+            worst = worst.max(turn.abs());
+        }
+        assert!(
+            worst <= MAX_GLIDE_TURN_RATE * 1.001,
+            "turned at {:.0}°/s",
+            worst.to_degrees()
+        );
+        assert!((d.pose(2.0).unwrap().1.to_degrees() - 30.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_old_velocity_is_let_go_of_sooner_than_the_offset_and_never_jumps() {
+        let mut d = Drone::new(Model::Fpw);
+        d.receive(walking(0, 0.0), 0.0);
+        // At 1 s the walker is where predicted but twice as fast.
+        let mut s = walking(1_000_000, 1.0);
+        s.velocity_world = Vec3::Z * 2.0;
+        let (mut prev, mut prev_step, mut worst) = (None::<Vec3>, None::<Vec3>, 0.0f32);
+        for k in 0..120 {
+            let t = f64::from(k) / 60.0 + 0.5;
+            if k == 30 {
+                d.receive(s, t);
+            }
+            let (p, _) = d.pose(t).unwrap();
+            if let Some(q) = prev {
+                let step = p - q;
+                if let Some(s) = prev_step {
+                    worst = worst.max((step - s).length());
+                }
+                prev_step = Some(step);
+            }
+            prev = Some(p);
+        }
+        assert!(worst <= 0.01, "a frame's step changed by {worst} m");
+        // 150 ms on, the drone is on the new line: kept over the position's
+        // 250 ms, the old velocity would leave it 2.4 cm behind.
+        let (p, _) = d.pose(1.15).unwrap();
+        assert!((p.z - 1.3).abs() < 0.005, "{p}");
     }
 }

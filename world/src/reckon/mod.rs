@@ -19,5 +19,5 @@ pub mod sim;
 pub mod trajectory;
 
 pub use drone::Drone;
-pub use pilot::{PilotReckoner, Policy, Reason, Update};
+pub use pilot::{Budget, PilotReckoner, Policy, Reason, Update};
 pub use predict::{Model, predict};

@@ -46,6 +46,26 @@ const BACKCAST_S: f64 = 1.0;
 /// takes it only when it would have held longer.
 const QUICK_WINDOW_S: f64 = 0.1;
 
+/// An error budget for the update policy, off by default (measured in
+/// `world/examples/reckon_budget.rs`, docs/reckoning.md). The goal of issue 4
+/// is on the 95th percentile of the drones' error, so a pilot may let a
+/// share of the frames the drones draw go over a threshold: it counts them
+/// (its mirror of the drones draws exactly what they draw when nothing is
+/// lost) and sends at `high` × the thresholds while fewer than `share` of
+/// the frames so far were over, at `low` × while more were. `high` above 1
+/// spends the budget on drifts that may come back by themselves; `low`
+/// below 1 sends early once the glides after updates have spent it. On the
+/// walking clips neither pays: see the docs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    /// Share of the frames drawn that may be over a threshold.
+    pub share: f64,
+    /// The drift, in thresholds, that sends while within the share...
+    pub high: f32,
+    /// ... and while over it.
+    pub low: f32,
+}
+
 /// Why an update was sent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reason {
@@ -92,6 +112,12 @@ pub struct PilotReckoner {
     mirror: Drone,
     /// Direct control's last input: body-frame velocity and turn rate.
     last_input: Option<(Vec3, f32)>,
+    budget: Option<Budget>,
+    /// Frames the drones drew since the first update (one a sample), and
+    /// how many of them were over the position and the heading threshold.
+    frames: u64,
+    over_pos: u64,
+    over_heading: u64,
 }
 
 fn us_to_s(t_us: u64) -> f64 {
@@ -136,7 +162,63 @@ impl PilotReckoner {
             last_sample: None,
             last_input: None,
             mirror: Drone::new(model),
+            budget: None,
+            frames: 0,
+            over_pos: 0,
+            over_heading: 0,
         }
+    }
+
+    /// This pilot with an error budget (or none, the default).
+    #[must_use]
+    pub fn with_budget(mut self, budget: Option<Budget>) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// This pilot for drones that glide other than by default (the
+    /// shortest glides of position, heading and velocity, seconds; see
+    /// [`Drone`]): its mirror of them must draw what they draw.
+    #[must_use]
+    pub fn with_glide(mut self, blend_s: f64, heading_blend_s: f64, velocity_blend_s: f64) -> Self {
+        self.mirror.blend_s = blend_s;
+        self.mirror.heading_blend_s = heading_blend_s;
+        self.mirror.velocity_blend_s = velocity_blend_s;
+        self
+    }
+
+    /// Drift of (`p`, `h`) from (`pos`, `heading`), in thresholds.
+    fn off(&self, p: Vec3, h: f32, pos: Vec3, heading: f32) -> (f32, f32) {
+        (
+            (p - pos).length() / self.policy.pos_threshold_m,
+            wrap_angle(h - heading).abs().to_degrees() / self.policy.deg_threshold,
+        )
+    }
+
+    /// Counts the frame the drones draw at this sample.
+    fn tally(&mut self, t_us: u64, pos: Vec3, heading: f32) {
+        let Some((p, h)) = self.mirror.pose(us_to_s(t_us)) else {
+            return;
+        };
+        let (dp, dh) = self.off(p, h, pos, heading);
+        self.frames += 1;
+        self.over_pos += u64::from(dp > 1.0);
+        self.over_heading += u64::from(dh > 1.0);
+    }
+
+    /// The drift, in thresholds, at which position and heading send.
+    fn scales(&self) -> (f32, f32) {
+        let Some(b) = self.budget else {
+            return (1.0, 1.0);
+        };
+        let room = |over: u64| {
+            if (over + 1) as f64 <= b.share * self.frames as f64 {
+                b.high
+            } else {
+                b.low
+            }
+        };
+        (room(self.over_pos), room(self.over_heading))
     }
 
     #[must_use]
@@ -164,11 +246,9 @@ impl PilotReckoner {
         let Some((p, h)) = self.predicted(t_us) else {
             return Some(Reason::First);
         };
-        let over = |p: Vec3, h: f32, pos: Vec3, heading: f32| {
-            (p - pos).length() > self.policy.pos_threshold_m
-                || wrap_angle(h - heading).abs().to_degrees() > self.policy.deg_threshold
-        };
-        if over(p, h, pos, heading) {
+        let (sp, sh) = self.scales();
+        let over = |e: (f32, f32)| e.0 > sp || e.1 > sh;
+        if over(self.off(p, h, pos, heading)) {
             return Some(Reason::Threshold);
         }
         // Send a sample early rather than a sample late: if the drift will
@@ -180,7 +260,7 @@ impl PilotReckoner {
         ) && let Some((pn, hn)) = self.predicted(t_us + dt_us)
         {
             let dt = dt_us as f32 * 1e-6;
-            if over(pn, hn, pos + kin.vel * dt, heading + kin.yaw_rate * dt) {
+            if over(self.off(pn, hn, pos + kin.vel * dt, heading + kin.yaw_rate * dt)) {
                 return Some(Reason::Threshold);
             }
         }
@@ -219,6 +299,9 @@ impl PilotReckoner {
             pos,
             heading,
         });
+        if self.sent.is_some() {
+            self.tally(t_us, pos, heading);
+        }
         let step = self.est.step_velocity().unwrap_or(Vec3::ZERO);
         let step_speed = Vec3::new(step.x, 0.0, step.z).length();
         if self.sent.is_none() {

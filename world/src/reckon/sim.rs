@@ -96,9 +96,26 @@ pub fn simulate(
     link: Link,
     encoded_len: &dyn Fn(&AvatarState) -> usize,
 ) -> Metrics {
+    simulate_with(
+        traj,
+        PilotReckoner::new(model, policy),
+        Drone::new(model),
+        link,
+        encoded_len,
+    )
+}
+
+/// [`simulate`] with a pilot and a drone set up by the caller (the
+/// analysis examples try other settings of them).
+pub fn simulate_with(
+    traj: &Trajectory,
+    mut pilot: PilotReckoner,
+    mut drone: Drone,
+    link: Link,
+    encoded_len: &dyn Fn(&AvatarState) -> usize,
+) -> Metrics {
+    let model = pilot.model();
     let loco = traj.lowpass(0.5);
-    let mut pilot = PilotReckoner::new(model, policy);
-    let mut drone = Drone::new(model);
     // splitmix64 of the seed: every seed its own stream, never zero.
     let mut z = link.seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -270,5 +287,28 @@ mod tests {
         let m = run("walk:1.3", Model::Ours, link);
         assert!(m.loco_err_p95_m <= 0.10, "{m:#?}");
         assert!(m.max_jump_per_frame_m <= 0.01, "{m:#?}");
+    }
+
+    #[test]
+    fn a_spent_error_budget_makes_the_pilot_send_early() {
+        let traj = Trajectory::synthetic("walk:1.3").unwrap();
+        let with = |budget| {
+            let pilot = PilotReckoner::new(Model::Rpw, Policy::default()).with_budget(budget);
+            simulate_with(&traj, pilot, Drone::new(Model::Rpw), Link::default(), &size)
+        };
+        let plain = with(None);
+        // No share at all: from the first frame over a threshold on, the
+        // pilot sends at half the thresholds.
+        let strict = with(Some(super::super::pilot::Budget {
+            share: 0.0,
+            high: 1.0,
+            low: 0.5,
+        }));
+        assert!(strict.updates > plain.updates, "{strict:#?}\n{plain:#?}");
+        assert!(
+            strict.pos_err_p95_m < plain.pos_err_p95_m
+                && strict.heading_err_p95_deg < plain.heading_err_p95_deg,
+            "{strict:#?}\n{plain:#?}"
+        );
     }
 }
