@@ -162,8 +162,8 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// locomotion error within twice the threshold. Not met yet: on these clips
 /// `ours` sends 0.57–0.97 × the best DIS model's updates (0.84 on average,
 /// 0.87 of the bytes) and is within both thresholds on two of them (02_01
-/// and Bandai; 131_01 is 0.01° over in heading, 102_01, a run at 3–3.8 m/s,
-/// 3 cm and 0.46° over); even a perfect choice among its forecasts would
+/// and Bandai; 131_01 is 0.3 mm over in position, 102_01, a run at
+/// 3–3.8 m/s, 3 cm and 0.45° over); even a perfect choice among its forecasts would
 /// leave 131_01, 102_01 and Bandai at about 0.75–0.8, and an error budget
 /// (the goal being on a p95) saves nothing on clips this short
 /// (docs/reckoning.md, "What worked, what did not"). Run with `--ignored

@@ -5,7 +5,7 @@
 //! `head95/headmax`, `*` where over a threshold.
 //!
 //!     cargo run -p world --example reckon_budget -- SHARES HIGH:LOW,.. POS:HEADING,.. VELOCITY,..
-//!     cargo run -p world --example reckon_budget -- 0,0.035 1:0.8,1.5:0.7 0.25:0.05 0.1
+//!     cargo run -p world --example reckon_budget -- 0,0.035 1:0.8,1.5:0.7 0.25:0.033 0.1
 //!
 //! (a share of 0 is no budget; glides are the drones' shortest, seconds).
 
@@ -51,7 +51,7 @@ fn main() {
             (a.parse().unwrap(), b.parse().unwrap())
         })
         .collect();
-    let glides: Vec<(f64, f64)> = arg(3, "0.25:0.05")
+    let glides: Vec<(f64, f64)> = arg(3, "0.25:0.033")
         .split(',')
         .map(|g| {
             let (a, b) = g.split_once(':').unwrap();
@@ -95,7 +95,7 @@ fn main() {
                             let ok = m.pos_err_p95_m <= 0.05 && m.heading_err_p95_deg <= 3.0;
                             within += usize::from(ok);
                             line += &format!(
-                                " | {name} {r:.2} {:.3}/{:.3}m {:.2}/{:.2}°{}",
+                                " | {name} {r:.2} {:.4}/{:.3}m {:.2}/{:.2}°{}",
                                 m.pos_err_p95_m,
                                 m.pos_err_max_m,
                                 m.heading_err_p95_deg,

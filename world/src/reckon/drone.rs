@@ -19,7 +19,7 @@
 //! per 60 Hz frame. The velocity part lets go sooner (`T_v` at least
 //! 100 ms, longer when that would change a frame's step by more than the
 //! position part leaves of 0.95 cm). A heading correction glides the same
-//! way over at least 50 ms, never turning the body more than 180°/s faster
+//! way over at least two frames (33 ms), never turning the body more than 180°/s faster
 //! than the prediction.
 
 use std::collections::VecDeque;
@@ -42,13 +42,13 @@ const MAX_BLEND_S: f64 = 1.5;
 /// Shortest glide of a heading correction, seconds. Headings converge
 /// faster than positions: a correction is at most a few degrees (the
 /// threshold), and a walker's hips swing at about 100°/s with every stride,
-/// so a 3° correction over 50 ms (at most 120°/s more for a frame or two) is
+/// so a 3° correction over two frames (at most 180°/s more for a moment) is
 /// within what the body does anyway, while a longer glide keeps the error
 /// on screen: over 250 ms it alone put every model's `head95` over 3° on
-/// the CMU walks, and 50 ms instead of 100 lowers `ours`' by 0.3–0.65° at no
+/// the CMU walks, and 33 ms instead of 100 lowers `ours`' by 0.3–0.7° at no
 /// cost in updates. Bigger corrections glide longer
 /// ([`MAX_GLIDE_TURN_RATE`]).
-pub const HEADING_BLEND_S: f64 = 0.05;
+pub const HEADING_BLEND_S: f64 = 1.0 / 30.0;
 /// Fastest extra turn a heading glide may show, rad/s (the pull of an
 /// offset `o` over `T` starts at `2·o/T`, so `T ≥ 2·o/ω`): half a turn a
 /// second, about as fast as a person turns on the spot.
@@ -410,7 +410,7 @@ mod tests {
     }
 
     #[test]
-    fn a_heading_correction_glides_in_fifty_milliseconds() {
+    fn a_heading_correction_glides_in_two_frames() {
         let mut d = Drone::new(Model::Rpw);
         d.receive(walking(0, 0.0), 0.0);
         // At 1 s the sender faces 3° further left than predicted.
