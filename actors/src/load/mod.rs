@@ -294,7 +294,7 @@ async fn run_one(
             seed: cfg.seed,
             press_every: cfg.press_every,
             near_m: cfg.near_m,
-            here: Vec3::ZERO,
+            joined_at: Instant::now(),
             walk: Wanderer::new(
                 cfg.seed.wrapping_mul(1_000_003).wrapping_add(i as u64),
                 Vec3::ZERO,
@@ -631,8 +631,8 @@ struct Participant {
     seed: u64,
     press_every: Duration,
     near_m: f32,
-    /// Where this participant stood at its last sample.
-    here: Vec3,
+    /// When it joined: its walk's clock starts here.
+    joined_at: Instant,
     walk: Wanderer,
     shared: Arc<Shared>,
 }
@@ -779,7 +779,8 @@ impl Participant {
         );
         let mut seq = 0u32;
         let mut reset_board = false;
-        let joined_at = Instant::now();
+        self.joined_at = Instant::now();
+        let joined_at = self.joined_at;
         let mut last_sent = Instant::now();
         let wake = tokio::time::sleep_until(tokio::time::Instant::now());
         tokio::pin!(wake);
@@ -817,7 +818,6 @@ impl Participant {
                         sh.count(&sh.walker_changes, changes);
                     }
                     let (vp, v, w) = self.walk.at(t);
-                    self.here = vp.pos_world;
                     let now = sh.now_us();
                     if let Some(u) = pilot.direct(now, vp.pos_world, vp.heading, v, w) {
                         self.send(ws, &ClientMsg::State(u.state)).await?;
@@ -939,9 +939,19 @@ impl Participant {
             sh.updates_received.fetch_add(1, Ordering::Relaxed);
             let us = now_us.saturating_sub(s.time_us);
             sh.latency_all.record(us);
-            // A metre's slack: the host judges by positions a moment old.
-            let (a, b) = (s.pos_world, self.here);
-            if Vec3::new(a.x - b.x, 0.0, a.z - b.z).length() <= self.near_m - 1.0 {
+            // Where this participant stands now, not at its last wake (a
+            // third of a second and half a metre ago, or more): the host
+            // holds back a far state it judged beyond `near_m`, and a
+            // receiver placed by its last wake took some of those for near
+            // ones, 300-400 ms late. A metre's slack still: the host judges
+            // by where the receiver's drone stood at its last pass.
+            let here = self
+                .walk
+                .at(self.joined_at.elapsed().as_secs_f32())
+                .0
+                .pos_world;
+            let d = Vec3::new(s.pos_world.x - here.x, 0.0, s.pos_world.z - here.z).length();
+            if d <= self.near_m - 1.0 {
                 sh.latency.record(us);
             }
         }
