@@ -270,16 +270,36 @@ impl<T> Outlet<T> {
     /// every push after it is dropped (the session, the zone and the mixer
     /// all push here, and the member needs telling only once).
     pub fn push(&self, kind: Kind, item: T) -> Result<(), Behind> {
+        self.push_all([(kind, item)])
+    }
+
+    /// Queues several messages, in order, under one lock and with one wake
+    /// of the writer (see [`Outlet::push`]: the same rules, each message
+    /// its own). The zone's periodic passes send a member dozens of states
+    /// at once; one by one, each was a lock that the writer on another
+    /// thread contends for, and each could wake it.
+    pub fn push_all(&self, items: impl IntoIterator<Item = (Kind, T)>) -> Result<(), Behind> {
         let mut inner = self.lock();
         if inner.closed || inner.gave_up {
             return Ok(());
         }
-        if let Err(behind) = inner.outbox.push(kind, item, Instant::now()) {
-            inner.gave_up = true;
-            return Err(behind);
+        let now = Instant::now();
+        let mut pushed = false;
+        for (kind, item) in items {
+            if let Err(behind) = inner.outbox.push(kind, item, now) {
+                inner.gave_up = true;
+                drop(inner);
+                if pushed {
+                    self.wake.notify_one();
+                }
+                return Err(behind);
+            }
+            pushed = true;
         }
         drop(inner);
-        self.wake.notify_one();
+        if pushed {
+            self.wake.notify_one();
+        }
         Ok(())
     }
 
@@ -495,6 +515,40 @@ mod tests {
         });
         drain(outlet, Box::pin(sink)).await;
         assert_eq!(*got.lock().unwrap(), ["why", "close"]);
+    }
+
+    #[test]
+    fn pushed_together_as_pushed_apart() {
+        let (apart, together) = (Outlet::new(limits()), Outlet::new(limits()));
+        let items = [
+            (Kind::Latest(Key::Avatar(1)), "a1"),
+            (Kind::Control, "c1"),
+            (Kind::Latest(Key::Avatar(1)), "a2"),
+            (Kind::Voice, "v1"),
+            (Kind::Control, "c2"),
+            (Kind::Control, "c3"),
+            (Kind::Control, "c4"),
+            (Kind::Control, "c5"),
+        ];
+        let mut first_err = None;
+        for (k, i) in items {
+            if let Err(e) = apart.push(k, i) {
+                first_err.get_or_insert(e);
+            }
+        }
+        // The fourth control message finds the member behind; what follows
+        // is dropped, and the error is told once.
+        assert_eq!(
+            together.push_all(items),
+            Err(Behind::TooManyWaiting { waiting: 3 })
+        );
+        assert_eq!(first_err, Some(Behind::TooManyWaiting { waiting: 3 }));
+        assert_eq!(together.push_all(items), Ok(()));
+        let drained =
+            |o: &Outlet<&'static str>| std::iter::from_fn(|| o.try_pop()).collect::<Vec<_>>();
+        assert_eq!(drained(&apart), ["a2", "c1", "v1", "c2", "c3"]);
+        assert_eq!(drained(&together), ["a2", "c1", "v1", "c2", "c3"]);
+        assert_eq!(together.stats().replaced, 1);
     }
 
     #[tokio::test]

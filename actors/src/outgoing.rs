@@ -91,13 +91,23 @@ impl Conn {
     /// is left to its session, which disconnects it with the reason (the
     /// outlet drops what comes after).
     pub fn send(&self, out: &Outgoing) {
-        match out.frame(self.encoding) {
-            Ok(frame) => {
-                if let Err(behind) = self.outlet.push(kind_of(out.msg()), frame) {
-                    self.session.do_send(Outbound::Behind(behind));
+        self.send_all([out]);
+    }
+
+    /// Queues several messages for the member at once: one lock of its
+    /// queue and one wake of its writer (see [`Outlet::push_all`]).
+    pub fn send_all<'a>(&self, outs: impl IntoIterator<Item = &'a Outgoing>) {
+        let frames = outs
+            .into_iter()
+            .filter_map(|out| match out.frame(self.encoding) {
+                Ok(frame) => Some((kind_of(out.msg()), frame)),
+                Err(e) => {
+                    tracing::error!(error = %e, "cannot encode a message for a member");
+                    None
                 }
-            }
-            Err(e) => tracing::error!(error = %e, "cannot encode a message for a member"),
+            });
+        if let Err(behind) = self.outlet.push_all(frames) {
+            self.session.do_send(Outbound::Behind(behind));
         }
     }
 

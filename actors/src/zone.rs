@@ -253,8 +253,14 @@ const ANIMATE_EVERY: Duration = Duration::from_millis(33);
 const POSES_EVERY: Duration = Duration::from_millis(50);
 
 /// How often the relay looks at where everyone stands: who came into
-/// someone's range, whose held-back state is due.
+/// someone's range.
 const INTEREST_EVERY: Duration = Duration::from_millis(250);
+
+/// How often the relay sends the held-back states whose interval is up:
+/// often, so that each goes out soon after its own interval, and the far
+/// band's traffic (most of a full room's) flows evenly instead of in a
+/// burst per [`INTEREST_EVERY`] that the near band's states queue behind.
+const FAR_EVERY: Duration = Duration::from_millis(20);
 
 /// Speaker levels older than this (seconds) are not shown.
 const SPEAKING_STALE_S: f64 = 0.5;
@@ -739,8 +745,8 @@ impl Zone {
         }
     }
 
-    /// The relay's periodic pass: held-back states now due, and the latest
-    /// state of every avatar that came into someone's range.
+    /// The relay's periodic pass: the latest state of every avatar that
+    /// came into someone's range.
     fn interest_tick(&mut self) {
         let now = self.now_s();
         let positions: Vec<(AvatarId, glam::Vec3)> = self
@@ -748,17 +754,38 @@ impl Zone {
             .iter()
             .filter_map(|(id, d)| Some((*id, d.pose(now)?.0)))
             .collect();
-        let due = self.relay.tick(now, positions);
+        let came = self.relay.tick(positions);
+        self.send_latest(came);
+    }
+
+    /// Held-back states whose interval is up.
+    fn far_pass(&mut self) {
+        let due = self.relay.due(self.now_s());
+        self.send_latest(due);
+    }
+
+    /// Sends each `(to, about)`: `about`'s latest state to `to`, encoded
+    /// once for all its receivers and queued for each receiver at once.
+    fn send_latest(&mut self, mut pairs: Vec<(AvatarId, AvatarId)>) {
+        if pairs.is_empty() {
+            return;
+        }
+        pairs.sort_unstable();
         let mut msgs: HashMap<AvatarId, Outgoing> = HashMap::new();
-        for (to, about) in due {
-            let (Some(out), Some(state)) = (self.local(to), self.roster.state(about)) else {
+        for (to, abouts) in pairs.chunk_by(|a, b| a.0 == b.0).map(|c| (c[0].0, c)) {
+            let Some(out) = self.roster.handle(to) else {
                 continue;
             };
-            let msg = msgs
-                .entry(about)
-                .or_insert_with(|| Outgoing::new(ServerMsg::State(PeerState { id: about, state })));
-            out.send(msg);
-            self.states_relayed += 1;
+            for (_, about) in abouts {
+                if let Some(state) = self.roster.state(*about) {
+                    msgs.entry(*about).or_insert_with(|| {
+                        Outgoing::new(ServerMsg::State(PeerState { id: *about, state }))
+                    });
+                }
+            }
+            let batch: Vec<&Outgoing> = abouts.iter().filter_map(|(_, a)| msgs.get(a)).collect();
+            self.states_relayed += batch.len() as u64;
+            out.send_all(batch);
         }
     }
 
@@ -866,6 +893,7 @@ impl Actor for Zone {
         });
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
         ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
+        ctx.run_interval(FAR_EVERY, |act, _| act.far_pass());
         if let Some(link) = &self.cluster {
             ctx.run_interval(link.beat_every, |act, _| act.beat());
             ctx.run_interval(EXPIRE_EVERY, |act, _| act.expire_hosts());

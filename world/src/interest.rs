@@ -7,8 +7,9 @@
 //!
 //! - within `near_m`, every update, at once;
 //! - out to `radius_m`, at most one update per `far_interval_s`: the latest
-//!   one held back goes out when the interval is up (at the zone's next
-//!   [`Relay::tick`]), so a far avatar never keeps showing an old state;
+//!   one held back goes out when the interval is up ([`Relay::due`], which
+//!   the zone asks every few tens of milliseconds), so a far avatar never
+//!   keeps showing an old state;
 //! - beyond `radius_m`, nothing.
 //!
 //! A change of motion (a start or a stop: what animation works from) goes at
@@ -19,7 +20,7 @@
 //! position, and sends what it answers; this module knows nothing of
 //! sessions or messages.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 
 use glam::{Vec2, Vec3};
 
@@ -141,7 +142,7 @@ impl Relay {
 
     /// A member's new state at zone time `now_s`: who gets it now (never
     /// `from` itself). Those in the far band whose interval is not up get
-    /// it at a later [`Relay::tick`].
+    /// it from [`Relay::due`] when it is.
     pub fn update(&mut self, from: AvatarId, state: &AvatarState, now_s: f64) -> Vec<AvatarId> {
         let cfg = self.cfg;
         let Some(me) = self.members.get_mut(&from) else {
@@ -183,12 +184,11 @@ impl Relay {
     }
 
     /// The zone's periodic pass at `now_s`, with where every drone stands
-    /// now: returns `(to, about)` for each latest state to send — held ones
-    /// whose interval is up, and avatars that came into someone's range
-    /// since the last tick.
+    /// now: returns `(to, about)` for each avatar that came into someone's
+    /// range since the last pass (both ways), whose latest state `to`
+    /// should get now. Held states are [`Relay::due`]'s.
     pub fn tick(
         &mut self,
-        now_s: f64,
         positions: impl IntoIterator<Item = (AvatarId, Vec3)>,
     ) -> Vec<(AvatarId, AvatarId)> {
         for (id, p) in positions {
@@ -217,31 +217,53 @@ impl Relay {
                 }
             }
         }
-        // Looked up for every held state and receiver below: a set, since a
-        // search of `out` made a tick of a thousand members take seconds.
-        let came: HashSet<(AvatarId, AvatarId)> = out.iter().copied().collect();
-        // Held states whose interval is up go to everyone in range who
-        // lacks them.
-        for (about, pa, _) in &placed {
-            let m = self.members.get_mut(about).expect("placed members exist");
-            if !m.held || now_s - m.far_sent_s < f64::from(cfg.far_interval_s) {
-                continue;
+        // Those get the latest state now: a held one is not theirs to wait
+        // for.
+        for (to, about) in &out {
+            if let Some(m) = self.members.get_mut(about)
+                && m.held
+                && let Err(i) = m.got_latest.binary_search(to)
+            {
+                m.got_latest.insert(i, *to);
             }
-            for (to, pb, _) in &placed {
-                if to != about
-                    && pa.distance(*pb) <= cfg.radius_m
-                    && m.got_latest.binary_search(to).is_err()
-                    && !came.contains(&(*to, *about))
-                {
-                    out.push((*to, *about));
-                }
-            }
-            m.held = false;
-            m.got_latest.clear();
-            m.far_sent_s = now_s;
         }
         for m in self.members.values_mut() {
             m.pos_at_tick = m.pos;
+        }
+        out
+    }
+
+    /// Held states whose interval is up at `now_s`: `(to, about)` for each
+    /// receiver in range that lacks `about`'s latest state.
+    ///
+    /// The zone asks often (every few tens of milliseconds), so each held
+    /// state goes out soon after its own interval is up. Asked only at
+    /// [`Relay::tick`]'s pace, every interval up since the last pass went
+    /// out in one burst — nine in ten of the states a full room relays,
+    /// four times a second — and the near band's states, due at once,
+    /// waited behind it in the zone, the writers and the receivers.
+    pub fn due(&mut self, now_s: f64) -> Vec<(AvatarId, AvatarId)> {
+        let cfg = self.cfg;
+        let ready: Vec<(AvatarId, Vec2)> = self
+            .members
+            .iter()
+            .filter(|(_, m)| m.held && now_s - m.far_sent_s >= f64::from(cfg.far_interval_s))
+            .filter_map(|(id, m)| Some((*id, m.pos?)))
+            .collect();
+        let mut out = Vec::new();
+        for (about, pa) in ready {
+            for (to, other) in &self.members {
+                if *to != about
+                    && other.pos.is_some_and(|pb| pa.distance(pb) <= cfg.radius_m)
+                    && self.members[&about].got_latest.binary_search(to).is_err()
+                {
+                    out.push((*to, about));
+                }
+            }
+            let m = self.members.get_mut(&about).expect("ready members exist");
+            m.held = false;
+            m.got_latest.clear();
+            m.far_sent_s = now_s;
         }
         out
     }
@@ -275,11 +297,11 @@ mod tests {
             r.join(id);
             r.update(id, &still(x), 0.0);
         }
-        r.tick(0.0, []);
+        r.tick([]);
         r
     }
 
-    fn sorted(mut v: Vec<AvatarId>) -> Vec<AvatarId> {
+    fn sorted<T: Ord>(mut v: Vec<T>) -> Vec<T> {
         v.sort_unstable();
         v
     }
@@ -293,12 +315,12 @@ mod tests {
         assert_eq!(r.update(1, &still(0.2), 0.4), [2]);
         // The held state goes to the far band once the interval is up, not
         // before; never beyond the radius.
-        assert!(r.tick(0.5, []).is_empty());
-        assert_eq!(r.tick(1.0, []), [(3, 1)]);
-        assert!(r.tick(1.5, []).is_empty(), "sent once");
+        assert!(r.due(0.5).is_empty());
+        assert_eq!(r.due(1.0), [(3, 1)]);
+        assert!(r.due(1.5).is_empty(), "sent once");
         // After the interval, an update goes to the whole range at once.
         assert_eq!(sorted(r.update(1, &still(0.3), 2.1)), [2, 3]);
-        assert!(r.tick(2.5, []).is_empty());
+        assert!(r.due(2.5).is_empty());
         assert!(r.hears(3, 1) && !r.hears(4, 1) && !r.hears(1, 4));
     }
 
@@ -313,7 +335,7 @@ mod tests {
         assert_eq!(r.update(1, &at(0.3, MotionState::Walking), 0.4), [2]);
         assert_eq!(sorted(r.update(1, &still(0.4), 0.5)), [2, 3]);
         // The stop itself was sent to all: nothing held back.
-        assert!(r.tick(2.0, []).is_empty());
+        assert!(r.due(2.0).is_empty());
     }
 
     #[test]
@@ -322,16 +344,16 @@ mod tests {
         // 4 walks from 30 m to 15 m: now within the radius of 1 and 2 (3
         // was at the radius already, 20 m away).
         let drones = [(4, Vec3::new(15.0, 0.0, 0.0))];
-        let mut got = r.tick(0.25, drones);
+        let mut got = r.tick(drones);
         got.sort_unstable();
         assert_eq!(got, [(1, 4), (2, 4), (4, 1), (4, 2)]);
         // Once in range, no repeat.
-        assert!(r.tick(0.5, drones).is_empty());
+        assert!(r.tick(drones).is_empty());
         // Out and in again: fresh again.
-        r.tick(0.75, [(4, Vec3::new(50.0, 0.0, 0.0))]);
-        assert!(r.tick(1.0, [(4, Vec3::new(50.0, 0.0, 0.0))]).is_empty());
+        r.tick([(4, Vec3::new(50.0, 0.0, 0.0))]);
+        assert!(r.tick([(4, Vec3::new(50.0, 0.0, 0.0))]).is_empty());
         // Back at 19 m on the other side: in range of 1 only.
-        let mut got = r.tick(1.25, [(4, Vec3::new(-19.0, 0.0, 0.0))]);
+        let mut got = r.tick([(4, Vec3::new(-19.0, 0.0, 0.0))]);
         got.sort_unstable();
         assert_eq!(got, [(1, 4), (4, 1)]);
     }
@@ -345,8 +367,9 @@ mod tests {
         assert!(!r.update(9, &still(0.0), 0.4).contains(&4));
         // Its first tick placed is not a "came into range" for anyone.
         assert!(
-            r.tick(0.5, [])
+            r.tick([])
                 .iter()
+                .chain(&r.due(0.5))
                 .all(|(to, about)| *to != 9 && *about != 9)
         );
     }
@@ -356,9 +379,37 @@ mod tests {
         let mut r = room();
         r.update(1, &still(0.1), 0.2);
         r.leave(3);
-        assert!(r.tick(1.0, []).is_empty(), "3 left; 2 had it already");
+        assert!(r.due(1.0).is_empty(), "3 left; 2 had it already");
         assert_eq!(r.update(3, &still(1.0), 1.1), Vec::<AvatarId>::new());
         assert_eq!(r.position(3), None);
+    }
+
+    #[test]
+    fn a_held_state_skips_who_came_into_range_and_got_it_then() {
+        let mut r = room();
+        // 1's state is held for 3 (far band, interval not up).
+        assert_eq!(r.update(1, &still(0.1), 0.2), [2]);
+        // 4 comes into 1's range: it gets 1's latest state at once...
+        assert_eq!(
+            sorted(r.tick([(4, Vec3::new(15.0, 0.0, 0.0))])),
+            [(1, 4), (2, 4), (4, 1), (4, 2)]
+        );
+        // ...and not again when the held one goes to the far band.
+        assert_eq!(r.due(1.0), [(3, 1)]);
+    }
+
+    #[test]
+    fn held_states_go_out_when_their_own_interval_is_up() {
+        let mut r = room();
+        // 1's interval runs from 0.0 (its first state, in `room`); 3's
+        // from its start at 0.3, which went to all.
+        assert_eq!(r.update(1, &still(0.1), 0.2), [2]);
+        let walk = |x| at(x, MotionState::Walking);
+        assert_eq!(sorted(r.update(3, &walk(10.0), 0.3)), [1, 2, 4]);
+        assert_eq!(r.update(3, &walk(10.1), 0.5), Vec::<AvatarId>::new());
+        assert_eq!(r.due(1.0), [(3, 1)], "1's interval is up, 3's not");
+        assert!(r.due(1.2).is_empty());
+        assert_eq!(sorted(r.due(1.3)), [(1, 3), (2, 3), (4, 3)]);
     }
 
     #[test]
