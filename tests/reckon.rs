@@ -165,7 +165,7 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// and Bandai; 131_01 is 0.3 mm over in position, 102_01, a run at
 /// 3–3.8 m/s, 3 cm and 0.45° over); even a perfect choice among its forecasts would
 /// leave 131_01, 102_01 and Bandai at about 0.75–0.8, and an error budget
-/// (the goal being on a p95) saves nothing on clips this short
+/// (the goal being on a p95) saves nothing: its 5% is 3 frames a second
 /// (docs/reckoning.md, "What worked, what did not"). Run with `--ignored
 /// --nocapture` for the table.
 #[test]
