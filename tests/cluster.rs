@@ -407,29 +407,25 @@ async fn a_listener_hears_a_talker_of_another_host_on_the_side_it_stands() {
 }
 
 /// A door in front of a host that shuts every connection at once until it
-/// is opened, then passes them through: a fallback host that cannot be
-/// reached for a while.
+/// is opened to a host, then passes them through: a fallback host that
+/// cannot be reached for a while, or one URL in front of hosts that are
+/// replaced (a load balancer), opened to a host started later.
 struct Gate {
     addr: std::net::SocketAddr,
-    open: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    to: std::sync::Arc<std::sync::Mutex<Option<std::net::SocketAddr>>>,
 }
 
 impl Gate {
-    async fn closed_before(url: &str) -> Gate {
-        let to: std::net::SocketAddr = url
-            .trim_start_matches("ws://")
-            .trim_end_matches("/ws")
-            .parse()
-            .unwrap();
+    async fn closed() -> Gate {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
-        let open = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let is_open = open.clone();
+        let to = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let target = to.clone();
         tokio::spawn(async move {
             while let Ok((mut inbound, _)) = listener.accept().await {
-                if !is_open.load(std::sync::atomic::Ordering::SeqCst) {
+                let Some(to) = *target.lock().unwrap() else {
                     continue; // dropped: closed at once
-                }
+                };
                 tokio::spawn(async move {
                     if let Ok(mut outbound) = tokio::net::TcpStream::connect(to).await {
                         let _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await;
@@ -437,15 +433,21 @@ impl Gate {
                 });
             }
         });
-        Gate { addr, open }
+        Gate { addr, to }
     }
 
     fn url(&self) -> String {
         format!("ws://{}/ws", self.addr)
     }
 
-    fn open(&self) {
-        self.open.store(true, std::sync::atomic::Ordering::SeqCst);
+    /// From now on, connections pass through to the host at `url`.
+    fn open_to(&self, url: &str) {
+        let to = url
+            .trim_start_matches("ws://")
+            .trim_end_matches("/ws")
+            .parse()
+            .unwrap();
+        *self.to.lock().unwrap() = Some(to);
     }
 }
 
@@ -489,7 +491,7 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
     // Two members of h1, each sitting and with a stroke drawn: ada falls
     // back on h2 at once; bo's fallback (h2 too) cannot be reached until
     // h3 has told cy that bo left.
-    let gate = Gate::closed_before(&u2).await;
+    let gate = Gate::closed().await;
     let mut ada = sitter(&u1, u2.clone(), "ada", "chair1", 0.2).await;
     let mut bo = sitter(&u1, gate.url(), "bo", "chair2", 0.4).await;
     let (ada_id, bo_id) = (ada.id(), bo.id());
@@ -534,7 +536,7 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
     eprintln!("cy told of bo's departure {after:.2} s after SIGKILL (timeout {TIMEOUT_S} s)");
     assert!(after <= TIMEOUT_S + 0.3, "cy told after {after:.2} s");
     // ...and then, once bo reaches h2, sees the same member come back.
-    gate.open();
+    gate.open_to(&u2);
     let back = bo
         .wait_for(Duration::from_secs(8), |e| {
             matches!(e, actors::ClientEvent::Reconnected { .. })
@@ -602,6 +604,180 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
     assert!(applied(&got), "{got:?}");
     until("cy to see ada's new stroke", 5, || {
         strokes_by(&c.room(), ada_id) == 2
+    })
+    .await;
+}
+
+#[actix_rt::test]
+async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
+    let Some(nats) = nats_server() else { return };
+    // A window the test outlasts, to see that the host that held ada as
+    // an orphan lets her go rather than stand her up at its end.
+    const WINDOW_S: f64 = 15.0;
+    let with_window = |id: &str| {
+        cluster_host_with(
+            &nats.url,
+            id,
+            &[
+                "--cluster-timeout",
+                &TIMEOUT_S.to_string(),
+                "--heartbeat",
+                "0.2",
+                "--resume-window",
+                &WINDOW_S.to_string(),
+            ],
+        )
+    };
+    let (mut h1, u1) = with_window("h1");
+    let (_h2, u2) = with_window("h2");
+    let mut bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(0.0, 0.0, 3.0), 0.0)).await;
+    // ada's only fallback is one URL in front of replaceable hosts, which
+    // leads nowhere until the host that replaces h1 is up.
+    let gate = Gate::closed().await;
+    let mut ada = sitter(&u1, gate.url(), "ada", "chair1", 0.2).await;
+    let ada_id = ada.id();
+    let b = bob.acts();
+    until("bob to see ada's stroke and seat", 10, || {
+        let room = b.room();
+        strokes_by(&room, ada_id) == 1 && room.seat_of(ada_id) == Some("chair1")
+    })
+    .await;
+    while bob.next_event(Duration::from_millis(50)).await.is_some() {}
+
+    let killed = Instant::now();
+    h1.child.kill().unwrap();
+    let left = bob
+        .wait_for(Duration::from_secs_f64(TIMEOUT_S + 2.0), is_left(ada_id))
+        .await;
+    assert!(left.is_some(), "bob was not told that ada left");
+    // h3 starts after h2 has noticed: it never heard of ada.
+    let (_h3, u3) = with_window("h3");
+    gate.open_to(&u3);
+    let back = ada
+        .wait_for(Duration::from_secs(20), |e| {
+            matches!(e, actors::ClientEvent::Reconnected { .. })
+        })
+        .await
+        .expect("ada reconnects to h3");
+    eprintln!(
+        "ada back on h3, started after h1 died, {:.2} s after SIGKILL",
+        killed.elapsed().as_secs_f64()
+    );
+    assert_eq!(
+        back,
+        actors::ClientEvent::Reconnected {
+            id: ada_id,
+            resumed: true
+        },
+        "ada keeps her avatar id on h3"
+    );
+    let report = ada.report();
+    assert_eq!(report.host, gate.url());
+    assert_eq!((report.id, report.name.as_str()), (ada_id, "ada"));
+    assert!(
+        !report.errors.iter().any(|e| e.contains("joined afresh")),
+        "{:?}",
+        report.errors
+    );
+    let room = ada.acts().room();
+    assert_eq!(room.seat_of(ada_id), Some("chair1"), "ada's welcome on h3");
+    assert_eq!(strokes_by(&room, ada_id), 1, "ada's welcome on h3");
+    // bob sees the same member come back, and her pilot's next state.
+    let joined = bob
+        .wait_for(Duration::from_secs(5), |e| {
+            matches!(e, actors::ClientEvent::MemberJoined { .. })
+        })
+        .await;
+    assert_eq!(
+        joined,
+        Some(actors::ClientEvent::MemberJoined {
+            id: ada_id,
+            name: "ada".into()
+        }),
+        "bob sees ada back as the same member"
+    );
+    until("bob to see a state of ada's from h3", 10, || {
+        seen(&bob, ada_id).0 >= 1
+    })
+    .await;
+    let chair = world::scene::conference_room().chairs["chair1"].position;
+    let at = Vec3::from(seen(&bob, ada_id).1.unwrap());
+    assert!(
+        (at - (chair + Vec3::Z * 0.6)).length() < 0.1,
+        "bob sees ada where her pilot is: {at}"
+    );
+    // A member of h3 lists her once, under her name, on her seat.
+    let late = standing(&u3, "late", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    let names: Vec<(u64, String)> = late
+        .welcome()
+        .members
+        .iter()
+        .map(|m| (m.id, m.name.clone()))
+        .collect();
+    assert!(names.contains(&(ada_id, "ada".into())), "{names:?}");
+    assert_eq!(
+        names.iter().filter(|(_, n)| n == "ada").count(),
+        1,
+        "{names:?}"
+    );
+    assert_eq!(late.welcome().room.seat_of(ada_id), Some("chair1"));
+    // She takes part from there: a stroke of hers reaches bob.
+    let got = ada.acts().act(stroke(0.6)).await;
+    assert!(applied(&got), "{got:?}");
+    until("bob to see ada's new stroke", 5, || {
+        strokes_by(&b.room(), ada_id) == 2
+    })
+    .await;
+    // Past the window h2 held her for as an orphan: nobody stood her up.
+    let window_end = Duration::from_secs_f64(TIMEOUT_S + WINDOW_S + 1.0);
+    tokio::time::sleep(window_end.saturating_sub(killed.elapsed())).await;
+    let l = late.acts();
+    for (who, room) in [
+        ("bob", b.room()),
+        ("late", l.room()),
+        ("ada", ada.acts().room()),
+    ] {
+        assert_eq!(
+            room.seat_of(ada_id),
+            Some("chair1"),
+            "{who}'s room after the window"
+        );
+    }
+    let mut stray = Vec::new();
+    while let Some(e) = bob.next_event(Duration::from_millis(100)).await {
+        if is_left(ada_id)(&e) {
+            stray.push(e);
+        }
+    }
+    assert!(stray.is_empty(), "bob was told ada left again: {stray:?}");
+}
+
+#[actix_rt::test]
+async fn a_token_whose_host_died_alone_joins_afresh_on_a_later_host_and_frees_its_seat() {
+    let Some(nats) = nats_server() else { return };
+    let (mut h1, u1) = cluster_host(&nats.url, "h1");
+    let mut o = JoinOptions::new(u1.clone(), "ada");
+    o.reconnect = false;
+    let ada = actors::join(o).await.expect("join");
+    let (ada_id, token) = (ada.id(), ada.welcome().resume_token.clone());
+    let sat = ada
+        .acts()
+        .act(Intent::Sit {
+            chair: Some("chair1".into()),
+        })
+        .await;
+    assert!(applied(&sat), "{sat:?}");
+    // h1 dies with nobody to notice; h2 starts later on the same zone.
+    h1.child.kill().unwrap();
+    drop(ada);
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let got = resume_at(&u2, &token).await;
+    assert_eq!(got, Ok(false), "the token joins afresh, with no error");
+    // Nobody holds ada: the chair she held is free again.
+    let cy = standing(&u2, "cy", Viewpoint::new(Vec3::ZERO, 0.0)).await;
+    let c = cy.acts();
+    until("chair1 to be free", 10, || {
+        c.room().seat_of(ada_id).is_none()
     })
     .await;
 }

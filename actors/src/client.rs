@@ -36,7 +36,7 @@ use world::{AvatarId, Driver, Viewpoint};
 use ::audio::phone::{Phone, PhoneError, PhoneStats};
 use ::audio::{SinkSpec, SourceSpec};
 
-use crate::pilot::{DroneError, Echo, Pilot, PilotState};
+use crate::pilot::{DroneError, Echo, Pilot, PilotState, Resend};
 
 /// How to join, and how to move once in.
 #[derive(Debug, Clone)]
@@ -407,7 +407,8 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             heartbeat,
             host_timeout,
             nonce: 0,
-            pilot: pilot.recipient(),
+            pilot: pilot.clone().recipient(),
+            resend: pilot.recipient(),
             acts: crate::acts::Pending::new(act_timeout),
             phone: Some(phone),
             uplink,
@@ -684,6 +685,8 @@ pub(crate) struct Client {
     host_timeout: Duration,
     nonce: u64,
     pilot: Recipient<Echo>,
+    /// Asks the pilot for a state at once, on a new connection.
+    resend: Recipient<Resend>,
     pub(crate) acts: crate::acts::Pending,
     /// `None` once the connection is over (the sink is closed).
     phone: Option<Phone>,
@@ -842,6 +845,10 @@ impl Client {
             }
             t.room = welcome.room.clone();
         }
+        // The host may hold no state of us (a fresh member, or one that
+        // never knew us and took us in from our record): where we are goes
+        // at once, not at the pilot's next heartbeat.
+        let _ = self.resend.try_send(Resend);
         tracing::info!(id = welcome.you, resumed = welcome.resumed, "reconnected");
         let _ = self.events.send(ClientEvent::Reconnected {
             id: welcome.you,

@@ -314,6 +314,12 @@ impl Peers {
         self.owner.get(&id).map(String::as_str)
     }
 
+    /// How long a host may stay silent before it is taken as dead, s.
+    #[must_use]
+    pub fn timeout_s(&self) -> f64 {
+        self.timeout_s
+    }
+
     /// Hosts heard from and not yet timed out.
     pub fn hosts(&self) -> impl Iterator<Item = &str> {
         self.hosts.keys().map(String::as_str)

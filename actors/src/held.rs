@@ -15,6 +15,15 @@
 //! the same token at once, one writes first and the other's write is
 //! refused ([`Claim::Lost`]), so one connection wins, wherever they are.
 //!
+//! The record also carries what a host needs to take the member in without
+//! ever having known it — its name and avatar (written at admission) and,
+//! once a live host found the member's host dead, when that was
+//! (`orphaned_at_ms`, set by the first host to notice, with a
+//! compare-and-set). A host started after the member's host died (it missed
+//! that host's beats, so the member is in neither its roster nor its
+//! orphans) takes a member whose record says orphaned within the resume
+//! window in as its orphan: the same id, name, avatar and seat.
+//!
 //! The plain parts — the token's shape, the record and its coding — are
 //! here with unit tests; [`Members`] is the thin async part over the
 //! bucket.
@@ -29,8 +38,10 @@ use crate::cluster::ClusterError;
 /// The JetStream KV bucket of memberships.
 pub const BUCKET: &str = "livingspace-members";
 
-/// The version of [`Record`]'s shape.
-pub const RECORD_FORMAT: u16 = 1;
+/// The version of [`Record`]'s shape. Format 1 (holder and token hash
+/// only) is still read; a build that reads only format 1 takes a format 2
+/// record for none (its member joins afresh there).
+pub const RECORD_FORMAT: u16 = 2;
 
 /// A fresh cluster resume token for member `id`: its id in hex, a dash,
 /// and 128 random bits from the OS-seeded generator, in hex.
@@ -71,16 +82,66 @@ pub struct Record {
     pub host: String,
     /// [`token_hash`] of the member's current token.
     pub token_sha256: String,
+    /// The member's name; `None` in a record of format 1.
+    pub name: Option<String>,
+    /// Content hash of the avatar file it wears (in the object store
+    /// `livingspace-avatars`); `None` for the default body.
+    pub avatar: Option<String>,
+    /// When (unix ms) a live host found `host` dead, the member with it:
+    /// it may resume on any host within the resume window from then.
+    pub orphaned_at_ms: Option<u64>,
+}
+
+/// Format 1's shape, read and brought up to date.
+#[derive(Deserialize)]
+struct RecordV1 {
+    _format: u16,
+    host: String,
+    token_sha256: String,
 }
 
 impl Record {
+    /// The record of a member admitted on `host` with `token`, under
+    /// `name`, wearing `avatar`.
     #[must_use]
-    pub fn new(host: &str, token: &str) -> Self {
+    pub fn new(host: &str, token: &str, name: &str, avatar: Option<&str>) -> Self {
         Self {
             format: RECORD_FORMAT,
             host: host.to_string(),
             token_sha256: token_hash(token),
+            name: Some(name.to_string()),
+            avatar: avatar.map(str::to_string),
+            orphaned_at_ms: None,
         }
+    }
+
+    /// The membership as `host` holds it after taking it back with a new
+    /// token: the same member, held again, so orphaned no longer. A record
+    /// without a name (format 1) takes `known`'s, when the host knew the
+    /// member.
+    #[must_use]
+    pub fn taken(&self, host: &str, token: &str, known: Option<&Known>) -> Self {
+        let (name, avatar) = match (&self.name, known) {
+            (None, Some(k)) => (Some(k.name.clone()), k.avatar.clone()),
+            _ => (self.name.clone(), self.avatar.clone()),
+        };
+        Self {
+            format: RECORD_FORMAT,
+            host: host.to_string(),
+            token_sha256: token_hash(token),
+            name,
+            avatar,
+            orphaned_at_ms: None,
+        }
+    }
+
+    /// Was this member's host found dead within `window` before `now_ms`
+    /// (unix ms)? Then it is an orphan still, which any host may take in.
+    #[must_use]
+    pub fn orphaned_within(&self, window: std::time::Duration, now_ms: u64) -> bool {
+        let window_ms = u64::try_from(window.as_millis()).unwrap_or(u64::MAX);
+        self.orphaned_at_ms
+            .is_some_and(|at| now_ms.saturating_sub(at) < window_ms)
     }
 
     /// Does `token` open this membership? (Compared without an early exit.)
@@ -96,13 +157,44 @@ impl Record {
         postcard::to_allocvec(self).unwrap_or_default()
     }
 
-    /// `None` for bytes of another format or none at all (such a record
-    /// opens nothing: the member joins afresh).
+    /// `None` for bytes of an unknown format or none at all (such a record
+    /// opens nothing: the member joins afresh). Format 1 is read as a
+    /// record of no name, avatar or orphaning.
     #[must_use]
     pub fn decode(bytes: &[u8]) -> Option<Self> {
-        let r: Self = postcard::from_bytes(bytes).ok()?;
-        (r.format == RECORD_FORMAT).then_some(r)
+        let (format, _): (u16, _) = postcard::take_from_bytes(bytes).ok()?;
+        match format {
+            1 => {
+                let r: RecordV1 = postcard::from_bytes(bytes).ok()?;
+                Some(Self {
+                    format: RECORD_FORMAT,
+                    host: r.host,
+                    token_sha256: r.token_sha256,
+                    name: None,
+                    avatar: None,
+                    orphaned_at_ms: None,
+                })
+            }
+            RECORD_FORMAT => postcard::from_bytes(bytes).ok(),
+            _ => None,
+        }
     }
+}
+
+/// What the claiming host knows of the member already (it is in its
+/// roster or among its orphans), for a record that does not say.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Known {
+    pub name: String,
+    pub avatar: Option<String>,
+}
+
+/// Unix time in ms, as records hold it.
+#[must_use]
+pub fn unix_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
 }
 
 /// The bucket's key of member `id` in `zone`.
@@ -114,8 +206,9 @@ pub fn key(zone: &str, id: AvatarId) -> String {
 /// What came of presenting a token at this host.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Claim {
-    /// The membership is this host's now, under the new token.
-    Won,
+    /// The membership is this host's now, under the new token; the record
+    /// it replaced says who the member is and whether it was orphaned.
+    Won(Record),
     /// No record of this member (never one, or the member is gone).
     NotHeld,
     /// The member's record opens with another token now: another
@@ -136,6 +229,23 @@ enum Write {
     /// A member gone for good: its record is deleted if `host` still holds
     /// it (another host may have taken it back meanwhile).
     Release { id: AvatarId, host: String },
+    /// `host` was found dead at `at_ms`: the member's record says so, if
+    /// it still names `host` and no other host said so first.
+    Orphaned {
+        id: AvatarId,
+        host: String,
+        at_ms: u64,
+    },
+}
+
+/// What came of forgetting an orphan at the resume window's end.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Expired {
+    /// Its record was deleted (or already gone): nobody holds it, and its
+    /// seat, if it sat, is to be freed.
+    Gone,
+    /// Another host took it back meanwhile: it is that host's member.
+    Held,
 }
 
 /// The zone's memberships in the bucket.
@@ -175,6 +285,9 @@ impl Members {
                     Write::Release { id, host } => {
                         release(&store, &key(&zone_name, id), &host).await;
                     }
+                    Write::Orphaned { id, host, at_ms } => {
+                        orphaned(&store, &key(&zone_name, id), &host, at_ms).await;
+                    }
                 }
             }
         });
@@ -185,9 +298,10 @@ impl Members {
         })
     }
 
-    /// Records member `id`, admitted afresh on `host` with `token`.
-    pub fn put(&self, id: AvatarId, host: &str, token: &str) {
-        let record = Record::new(host, token);
+    /// Records member `id`, admitted afresh on `host` with `token` under
+    /// `name`, wearing `avatar`.
+    pub fn put(&self, id: AvatarId, host: &str, token: &str, name: &str, avatar: Option<&str>) {
+        let record = Record::new(host, token, name, avatar);
         if self.writes.send(Write::Put { id, record }).is_err() {
             tracing::debug!(id, "membership writer gone; record dropped");
         }
@@ -201,30 +315,132 @@ impl Members {
         }
     }
 
+    /// Says that member `id`'s host `host` was found dead at `at_ms` (unix
+    /// ms), unless another host said so first or the member was taken back.
+    pub fn orphaned(&self, id: AvatarId, host: &str, at_ms: u64) {
+        let host = host.to_string();
+        if self
+            .writes
+            .send(Write::Orphaned { id, host, at_ms })
+            .is_err()
+        {
+            tracing::debug!(id, "membership writer gone; orphaning dropped");
+        }
+    }
+
     /// Takes membership `id` for `host` with `token`, handing it over to
     /// `new_token`: a compare-and-set on the record's revision, so that one
-    /// claim of two made at once wins.
-    pub async fn claim(&self, id: AvatarId, token: &str, new_token: &str, host: &str) -> Claim {
+    /// claim of two made at once wins. A write in between that changed
+    /// only the orphaning (the token still opens it) is no rival claim:
+    /// the claim is made again on the newer revision.
+    pub async fn claim(
+        &self,
+        id: AvatarId,
+        token: &str,
+        new_token: &str,
+        host: &str,
+        known: Option<Known>,
+    ) -> Claim {
         use async_nats::jetstream::kv::Operation;
         let key = key(&self.zone, id);
-        let entry = match self.kv.entry(key.clone()).await {
-            Ok(Some(e)) if e.operation == Operation::Put => e,
-            Ok(_) => return Claim::NotHeld,
-            Err(e) => return Claim::Failed(e.to_string()),
-        };
-        match Record::decode(&entry.value) {
-            Some(r) if r.opens(token) => {}
-            Some(_) => return Claim::Superseded,
-            None => return Claim::NotHeld,
-        }
-        let next = Record::new(host, new_token).encode();
-        match self.kv.update(key, next.into(), entry.revision).await {
-            Ok(_) => Claim::Won,
-            Err(e) if e.kind() == async_nats::jetstream::kv::UpdateErrorKind::WrongLastRevision => {
-                Claim::Lost
+        // One try, and one more per orphaning written meanwhile (every
+        // live host of the zone may try to write it once).
+        for _ in 0..4 {
+            let entry = match self.kv.entry(key.clone()).await {
+                Ok(Some(e)) if e.operation == Operation::Put => e,
+                Ok(_) => return Claim::NotHeld,
+                Err(e) => return Claim::Failed(e.to_string()),
+            };
+            let old = match Record::decode(&entry.value) {
+                Some(r) if r.opens(token) => r,
+                Some(_) => return Claim::Superseded,
+                None => return Claim::NotHeld,
+            };
+            let next = old.taken(host, new_token, known.as_ref()).encode();
+            match self
+                .kv
+                .update(key.clone(), next.into(), entry.revision)
+                .await
+            {
+                Ok(_) => return Claim::Won(old),
+                Err(e)
+                    if e.kind()
+                        == async_nats::jetstream::kv::UpdateErrorKind::WrongLastRevision => {}
+                Err(e) => return Claim::Failed(e.to_string()),
             }
-            Err(e) => Claim::Failed(e.to_string()),
         }
+        Claim::Lost
+    }
+
+    /// Forgets orphan `id` of the dead host `host` at the resume window's
+    /// end: its record is deleted, with a compare-and-set, if it still
+    /// names `host` (else another host took it back: [`Expired::Held`]).
+    /// The bucket not answering counts as gone (said in a warning): a
+    /// member nobody could take back meanwhile, since claims go through
+    /// the bucket too.
+    pub async fn expire(&self, id: AvatarId, host: &str) -> Expired {
+        use async_nats::jetstream::kv::Operation;
+        let key = key(&self.zone, id);
+        // One try, and one more per write in between that left the record
+        // with `host` (another host's orphaning).
+        for _ in 0..4 {
+            let entry = match self.kv.entry(key.clone()).await {
+                Ok(Some(e)) if e.operation == Operation::Put => e,
+                Ok(_) => return Expired::Gone,
+                Err(e) => {
+                    tracing::warn!(id, error = %e, "cannot read an orphan's membership; taking it as gone");
+                    return Expired::Gone;
+                }
+            };
+            if Record::decode(&entry.value).is_some_and(|r| r.host != host) {
+                return Expired::Held;
+            }
+            if kv_delete(&self.kv, &key, entry.revision).await {
+                return Expired::Gone;
+            }
+        }
+        tracing::warn!(
+            id,
+            "an orphan's membership kept changing; taking it as gone"
+        );
+        Expired::Gone
+    }
+}
+
+/// Deletes `key` if it is still at `revision`; false if it was written
+/// meanwhile (or the bucket did not answer).
+async fn kv_delete(kv: &async_nats::jetstream::kv::Store, key: &str, revision: u64) -> bool {
+    match kv.delete_expect_revision(key, Some(revision)).await {
+        Ok(()) => true,
+        Err(e) => {
+            tracing::debug!(key, error = %e, "membership not deleted (written meanwhile?)");
+            false
+        }
+    }
+}
+
+/// Marks `key`'s member orphaned at `at_ms`, if its record still names the
+/// dead `host` and no other host marked it first (a compare-and-set: of
+/// the hosts that notice, the first write stands).
+async fn orphaned(kv: &async_nats::jetstream::kv::Store, key: &str, host: &str, at_ms: u64) {
+    use async_nats::jetstream::kv::Operation;
+    let entry = match kv.entry(key.to_string()).await {
+        Ok(Some(e)) if e.operation == Operation::Put => e,
+        Ok(_) => return,
+        Err(e) => {
+            tracing::warn!(key, error = %e, "cannot read a membership to mark it orphaned: a host that never knew it cannot take it in");
+            return;
+        }
+    };
+    let Some(mut r) = Record::decode(&entry.value) else {
+        return;
+    };
+    if r.host != host || r.orphaned_at_ms.is_some() {
+        return;
+    }
+    r.orphaned_at_ms = Some(at_ms);
+    if let Err(e) = kv.update(key, r.encode().into(), entry.revision).await {
+        tracing::debug!(key, error = %e, "orphaning not written (another host wrote first, or a claim)");
     }
 }
 
@@ -243,9 +459,7 @@ async fn release(kv: &async_nats::jetstream::kv::Store, key: &str, host: &str) {
     if Record::decode(&entry.value).is_some_and(|r| r.host != host) {
         return;
     }
-    if let Err(e) = kv.delete_expect_revision(key, Some(entry.revision)).await {
-        tracing::debug!(key, error = %e, "membership not released (taken back meanwhile?)");
-    }
+    kv_delete(kv, key, entry.revision).await;
 }
 
 #[cfg(test)]
@@ -278,7 +492,7 @@ mod tests {
     #[test]
     fn a_record_opens_with_its_token_only_and_round_trips() {
         let t = token(9);
-        let r = Record::new("h1", &t);
+        let r = Record::new("h1", &t, "ada", Some("ab12"));
         assert!(r.opens(&t));
         assert!(!r.opens(&token(9)));
         assert!(!r.opens(""));
@@ -289,5 +503,80 @@ mod tests {
         assert_eq!(Record::decode(&other.encode()), None);
         assert_eq!(Record::decode(&[1, 2, 3]), None);
         assert_eq!(key("main", 42), "main.42");
+    }
+
+    #[test]
+    fn a_format_1_record_is_read_as_one_without_name_or_orphaning() {
+        #[derive(Serialize)]
+        struct V1<'a> {
+            format: u16,
+            host: &'a str,
+            token_sha256: &'a str,
+        }
+        let t = token(7);
+        let hash = token_hash(&t);
+        let bytes = postcard::to_allocvec(&V1 {
+            format: 1,
+            host: "h1",
+            token_sha256: &hash,
+        })
+        .unwrap();
+        let r = Record::decode(&bytes).expect("format 1 is read");
+        assert_eq!(r.format, RECORD_FORMAT);
+        assert_eq!(r.host, "h1");
+        assert!(r.opens(&t));
+        assert_eq!((r.name.as_deref(), r.avatar.as_deref()), (None, None));
+        assert_eq!(r.orphaned_at_ms, None);
+        // Taken back by a host that knew the member, it gains its name and
+        // avatar; by one that did not, it stays nameless.
+        let known = Known {
+            name: "ada".into(),
+            avatar: Some("ff00".into()),
+        };
+        let t2 = token(7);
+        let by_knower = r.taken("h2", &t2, Some(&known));
+        assert_eq!(by_knower.name.as_deref(), Some("ada"));
+        assert_eq!(by_knower.avatar.as_deref(), Some("ff00"));
+        assert!(by_knower.opens(&t2) && !by_knower.opens(&t));
+        assert_eq!(r.taken("h2", &t2, None).name, None);
+        // What format 2 writes, format 2 reads; a format it does not know
+        // opens nothing, nor do truncated bytes.
+        let v2 = by_knower.encode();
+        assert_eq!(Record::decode(&v2), Some(by_knower));
+        assert_eq!(Record::decode(&v2[..v2.len() - 1]), None);
+        let mut v3 = v2;
+        v3[0] = 3;
+        assert_eq!(Record::decode(&v3), None);
+    }
+
+    #[test]
+    fn an_orphaned_record_is_taken_with_its_member_and_the_window_counts_from_the_orphaning() {
+        let t = token(11);
+        let mut r = Record::new("h1", &t, "ada", Some("ab12"));
+        let window = std::time::Duration::from_secs(30);
+        assert!(!r.orphaned_within(window, 1_000_000), "never orphaned");
+        r.orphaned_at_ms = Some(1_000_000);
+        assert!(r.orphaned_within(window, 1_000_000));
+        assert!(r.orphaned_within(window, 1_029_999));
+        assert!(
+            !r.orphaned_within(window, 1_030_000),
+            "the window has passed"
+        );
+        // A clock a little behind the orphaning host's is within it too.
+        assert!(r.orphaned_within(window, 999_000));
+        assert_eq!(Record::decode(&r.encode()), Some(r.clone()));
+        // Taken back: the same member, held by the new host, orphaned no
+        // longer (whatever the claimer thought it knew).
+        let t2 = token(11);
+        let other = Known {
+            name: "eve".into(),
+            avatar: None,
+        };
+        let taken = r.taken("h3", &t2, Some(&other));
+        assert_eq!(taken.host, "h3");
+        assert_eq!(taken.name.as_deref(), Some("ada"));
+        assert_eq!(taken.avatar.as_deref(), Some("ab12"));
+        assert_eq!(taken.orphaned_at_ms, None);
+        assert!(taken.opens(&t2) && !taken.opens(&t));
     }
 }

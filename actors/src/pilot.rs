@@ -31,6 +31,12 @@ pub struct PilotState(pub AvatarState);
 #[rtype(result = "()")]
 pub struct Echo(pub DroneEcho);
 
+/// Send the next sample whatever its drift (the client is on a new
+/// connection, to a host that may hold no state of this avatar).
+#[derive(Message, Debug, Clone, Copy)]
+#[rtype(result = "()")]
+pub struct Resend;
+
 /// How far the host's drone was from the truth at one echo.
 #[derive(Message, Debug, Clone, Copy)]
 #[rtype(result = "()")]
@@ -126,5 +132,13 @@ impl Handler<Echo> for Pilot {
             pos_m: (e.pos_world - truth.pos_world).length(),
             heading_deg: wrap_angle(e.heading - truth.heading).abs().to_degrees(),
         });
+    }
+}
+
+impl Handler<Resend> for Pilot {
+    type Result = ();
+
+    fn handle(&mut self, _msg: Resend, _ctx: &mut Self::Context) {
+        self.reckoner.resend();
     }
 }

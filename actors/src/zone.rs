@@ -392,7 +392,7 @@ impl Zone {
     }
 
     /// Drops the members of hosts fallen silent.
-    fn expire_hosts(&mut self) {
+    fn expire_hosts(&mut self, ctx: &mut Context<Self>) {
         let now = self.now_s();
         let Some(link) = &mut self.cluster else {
             return;
@@ -403,7 +403,7 @@ impl Zone {
                 self.remote_change(c, &host);
             }
         }
-        self.expire_orphans(now);
+        self.expire_orphans(now, ctx);
         let refused = match &mut self.cluster {
             Some(link) => link.log.ledger.expire(now),
             None => Vec::new(),
@@ -414,30 +414,44 @@ impl Zone {
     }
 
     /// Members of dead hosts not back within the resume window are gone
-    /// for good: the first host left stands them up and forgets their
-    /// memberships.
-    fn expire_orphans(&mut self, now: f64) {
+    /// for good: the first host left forgets their memberships and stands
+    /// them up — unless one was taken back meanwhile (by a host that never
+    /// knew it, through its record, its `Took` maybe not here yet).
+    fn expire_orphans(&mut self, now: f64, ctx: &mut Context<Self>) {
         let Some(link) = &self.cluster else {
             return;
         };
+        let (first, members) = (link.peers.first(), link.members.clone());
         let gone: Vec<AvatarId> = self
             .orphans
             .iter()
             .filter(|(_, o)| o.until_s <= now)
             .map(|(id, _)| *id)
             .collect();
-        let first = link.peers.first();
         for id in gone {
             let Some(o) = self.orphans.remove(&id) else {
                 continue;
             };
             tracing::info!(id, name = %o.member.name, "a member of a dead host did not come back");
-            if first {
-                if self.room.seat_of(id).is_some() {
+            if !first {
+                continue;
+            }
+            let members = members.clone();
+            let expired = async move { members.expire(id, &o.host).await };
+            ctx.spawn(expired.into_actor(self).map(move |expired, act, _| {
+                if expired == crate::held::Expired::Held || act.roster.contains(id) {
+                    tracing::info!(
+                        id,
+                        "a member of a dead host was taken back at the window's end"
+                    );
+                    return;
+                }
+                if let Some(link) = &act.cluster
+                    && act.room.seat_of(id).is_some()
+                {
                     link.log.put(o.actor, 0, Intent::Stand);
                 }
-                link.members.release(id, &o.host);
-            }
+            }));
         }
     }
 
@@ -505,10 +519,20 @@ impl Zone {
                         until_s: self.now_s() + window,
                     };
                     self.orphans.insert(l.id, orphan);
+                    // So that a host that never heard of it (started
+                    // after its host died) may take it in too.
+                    if let Some(link) = &self.cluster {
+                        link.members.orphaned(l.id, host, crate::held::unix_ms());
+                    }
                     self.remove_member(l.id, l.reason, false);
                 } else {
                     let first = self.cluster.as_ref().is_some_and(|c| c.peers.first());
                     self.remove_member(l.id, l.reason, first);
+                    if let Some(link) = &self.cluster
+                        && first
+                    {
+                        link.members.release(l.id, host);
+                    }
                 }
             }
             Change::Took(m) => {
@@ -896,7 +920,7 @@ impl Actor for Zone {
         ctx.run_interval(FAR_EVERY, |act, _| act.far_pass());
         if let Some(link) = &self.cluster {
             ctx.run_interval(link.beat_every, |act, _| act.beat());
-            ctx.run_interval(EXPIRE_EVERY, |act, _| act.expire_hosts());
+            ctx.run_interval(EXPIRE_EVERY, |act, ctx| act.expire_hosts(ctx));
             self.beat();
         }
     }
@@ -918,16 +942,33 @@ impl Handler<Join> for Zone {
                     link.host_id.clone(),
                     id,
                     token.to_string(),
+                    link.peers.timeout_s(),
                 )
             }),
             _ => None,
         };
-        let Some((members, host, id, token)) = claim else {
+        let Some((members, host, id, token, timeout_s)) = claim else {
             return Box::pin(fut::ready(self.join_now(msg)));
         };
+        let known = self
+            .roster
+            .member(id)
+            .or_else(|| self.orphans.get(&id).map(|o| o.member.clone()))
+            .map(|m| crate::held::Known {
+                name: m.name,
+                avatar: m.avatar,
+            });
+        // A host that has listened to the bus for less than the cluster's
+        // timeout may not have heard every live host's beat yet: it cannot
+        // tell a member of a live host it has not heard of from one whose
+        // host died unnoticed. A resume waits until it can.
+        let unsure = Duration::from_secs_f64((timeout_s - self.now_s()).max(0.0));
         let new_token = crate::held::token(id);
         let claimed = async move {
-            let got = members.claim(id, &token, &new_token, &host).await;
+            if !unsure.is_zero() {
+                tokio::time::sleep(unsure).await;
+            }
+            let got = members.claim(id, &token, &new_token, &host, known).await;
             (got, new_token)
         };
         Box::pin(
@@ -952,8 +993,8 @@ impl Zone {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
-        match got {
-            Claim::Won => {}
+        let old = match got {
+            Claim::Won(old) => old,
             Claim::NotHeld => return self.join_now(msg),
             Claim::Lost | Claim::Superseded => {
                 tracing::info!(id, outcome = ?got, "a resume token another connection used first");
@@ -965,7 +1006,7 @@ impl Zone {
                     "cannot reach the zone's memberships ({why}); try again"
                 ))));
             }
-        }
+        };
         self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
         if self.roster.is_here(id) {
             return self.resume(id, msg, token);
@@ -974,12 +1015,32 @@ impl Zone {
             return self.take_over(id, msg, token);
         }
         if let Some(orphan) = self.orphans.remove(&id) {
-            return Ok(self.take_orphan(orphan, msg, token));
+            return Ok(self.take_orphan(orphan.member, msg, token));
         }
-        // The record outlived its member (gone for good meanwhile): this
-        // host's claim is void, and the hello joins afresh.
+        // A member of a host that died before this one heard of it: an
+        // orphan all the same, while its record says so.
+        if let (Some(name), true) = (
+            &old.name,
+            old.orphaned_within(self.cfg.resume_window, crate::held::unix_ms()),
+        ) {
+            let member = Member {
+                id,
+                name: name.clone(),
+                state: None,
+                avatar: old.avatar.clone(),
+            };
+            return Ok(self.take_orphan(member, msg, token));
+        }
+        // The record outlived its member (gone for good meanwhile, or its
+        // host died with nobody left to notice): this host's claim is
+        // void, and the hello joins afresh. A seat the member still holds
+        // in the room, nobody will free but this host.
         if let Some(link) = &self.cluster {
+            tracing::info!(id, holder = %old.host, "a resume token of a member nobody holds; joining afresh");
             link.members.release(id, &link.host_id);
+            if self.room.seat_of(id).is_some() {
+                link.log.put(self.actor(id), 0, Intent::Stand);
+            }
         }
         msg.hello.resume = None;
         self.join_now(msg)
@@ -1011,10 +1072,11 @@ impl Zone {
     }
 
     /// A member of a dead host back here within the resume window: the
-    /// same id, name and seat, where it stood; this host's members hear
-    /// it come back, and the other hosts take it as this host's.
-    fn take_orphan(&mut self, orphan: Orphan, msg: Join, token: String) -> Welcome {
-        let Orphan { member: m, .. } = orphan;
+    /// same id, name and seat, where it stood (as this host held it, or,
+    /// when it never knew the member, where its pilot says next); this
+    /// host's members hear it come back, and the other hosts take it as
+    /// this host's.
+    fn take_orphan(&mut self, m: Member, msg: Join, token: String) -> Welcome {
         let id = m.id;
         if let Some(audio) = &self.audio {
             audio.do_send(crate::audio::Forget { id, conn: 0 });
@@ -1049,11 +1111,13 @@ impl Zone {
 
     /// A resume token for member `id`: in a cluster one that names it, with
     /// its record put in the zone's bucket, so it works on any host.
-    fn fresh_token(&self, id: AvatarId) -> String {
+    /// Its record holds what another host needs to take the member in
+    /// without having known it: `name` and `avatar`.
+    fn fresh_token(&self, id: AvatarId, name: &str, avatar: Option<&str>) -> String {
         match &self.cluster {
             Some(link) => {
                 let token = crate::held::token(id);
-                link.members.put(id, &link.host_id, &token);
+                link.members.put(id, &link.host_id, &token, name, avatar);
                 token
             }
             None => resume_token(),
@@ -1066,7 +1130,12 @@ impl Zone {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
         if let Some(id) = self.roster.resumable(&msg.hello) {
-            let token = self.fresh_token(id);
+            let (name, avatar) = self
+                .roster
+                .member(id)
+                .map(|m| (m.name, m.avatar))
+                .unwrap_or_default();
+            let token = self.fresh_token(id, &name, avatar.as_deref());
             return self.resume(id, msg, token);
         }
         // The token, capacity and name first: nobody gets a file parsed
@@ -1130,7 +1199,7 @@ impl Zone {
         if msg.hello.watch {
             self.watchers.insert(id);
         }
-        let token = self.fresh_token(id);
+        let token = self.fresh_token(id, &name, hash.as_deref());
         let out = msg.out.clone();
         let member = self.roster.insert(
             id,

@@ -118,6 +118,8 @@ pub struct PilotReckoner {
     frames: u64,
     over_pos: u64,
     over_heading: u64,
+    /// The next sample is sent whatever its drift ([`PilotReckoner::resend`]).
+    resend: bool,
 }
 
 fn us_to_s(t_us: u64) -> f64 {
@@ -166,7 +168,16 @@ impl PilotReckoner {
             frames: 0,
             over_pos: 0,
             over_heading: 0,
+            resend: false,
         }
+    }
+
+    /// Sends the next sample whatever its drift, as a heartbeat due early:
+    /// for a host that holds no state of this avatar (its client resumed
+    /// on a host that never knew it), which would otherwise show nothing
+    /// of it until the next heartbeat.
+    pub fn resend(&mut self) {
+        self.resend = true;
     }
 
     /// This pilot with an error budget (or none, the default).
@@ -251,6 +262,9 @@ impl PilotReckoner {
         if over(self.off(p, h, pos, heading)) {
             return Some(Reason::Threshold);
         }
+        if self.resend {
+            return Some(Reason::Heartbeat);
+        }
         // Send a sample early rather than a sample late: if the drift will
         // pass the threshold by the next sample (the walker carried on at
         // its current rates), send now, so the drones never show it.
@@ -285,6 +299,7 @@ impl PilotReckoner {
         self.sent = Some(state);
         self.mirror.receive(state, us_to_s(state.time_us));
         self.last_sent_us = state.time_us;
+        self.resend = false;
         Update { state, reason }
     }
 
@@ -616,6 +631,29 @@ mod tests {
             "a repair must not leave the drones' stride to chance: {:?}",
             u.state
         );
+    }
+
+    #[test]
+    fn a_resend_sends_the_next_sample_once_where_the_avatar_is() {
+        let at = Vec3::new(1.0, 0.0, 2.0);
+        let mut p = PilotReckoner::new(Model::Ours, Policy::default());
+        let sent = run(&mut p, 2.0, |_| (at, 0.5));
+        assert_eq!(
+            sent.len(),
+            1,
+            "standing still, the first update only: {sent:?}"
+        );
+        p.resend();
+        let u = p
+            .sample(2_100_000, at, 0.5)
+            .expect("the next sample is sent");
+        assert_eq!(u.reason, Reason::Heartbeat);
+        assert_eq!(
+            u.state.time_us, 2_100_000,
+            "sent fresh, in the pilot's clock"
+        );
+        assert!((u.state.pos_world - at).length() < 1e-4, "{:?}", u.state);
+        assert_eq!(p.sample(2_120_000, at, 0.5), None, "once");
     }
 
     #[test]
