@@ -472,6 +472,31 @@ async fn sitter(url: &str, fallback: String, name: &str, chair: &str, y: f32) ->
     c
 }
 
+/// Waits for `c` to reconnect and checks that it came back as member `id`,
+/// resumed (`what` says who and where, for the messages).
+async fn back_as(c: &mut ClientHandle, id: u64, within: Duration, what: &str) {
+    let back = c
+        .wait_for(within, |e| {
+            matches!(e, actors::ClientEvent::Reconnected { .. })
+        })
+        .await
+        .unwrap_or_else(|| panic!("{what}: no reconnection within {within:?}"));
+    assert_eq!(
+        back,
+        actors::ClientEvent::Reconnected { id, resumed: true },
+        "{what}: back with the same avatar id, resumed"
+    );
+}
+
+/// The members `c`'s welcome listed: ids and names.
+fn listed(c: &ClientHandle) -> Vec<(u64, String)> {
+    c.welcome()
+        .members
+        .iter()
+        .map(|m| (m.id, m.name.clone()))
+        .collect()
+}
+
 fn strokes_by(room: &world::objects::Room, id: u64) -> usize {
     room.boards["board"]
         .strokes
@@ -508,23 +533,10 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
 
     let killed = Instant::now();
     h1.child.kill().unwrap();
-    let back = ada
-        .wait_for(Duration::from_secs(5), |e| {
-            matches!(e, actors::ClientEvent::Reconnected { .. })
-        })
-        .await
-        .expect("ada reconnects to h2");
+    back_as(&mut ada, ada_id, Duration::from_secs(5), "ada on h2").await;
     eprintln!(
         "ada back on h2 {:.2} s after SIGKILL",
         killed.elapsed().as_secs_f64()
-    );
-    assert_eq!(
-        back,
-        actors::ClientEvent::Reconnected {
-            id: ada_id,
-            resumed: true
-        },
-        "ada keeps her avatar id on h2"
     );
     assert_eq!(ada.report().host, u2, "ada is on h2 now");
     // cy is told that bo left within the cluster's timeout...
@@ -537,20 +549,13 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
     assert!(after <= TIMEOUT_S + 0.3, "cy told after {after:.2} s");
     // ...and then, once bo reaches h2, sees the same member come back.
     gate.open_to(&u2);
-    let back = bo
-        .wait_for(Duration::from_secs(8), |e| {
-            matches!(e, actors::ClientEvent::Reconnected { .. })
-        })
-        .await
-        .expect("bo reconnects through the gate to h2");
-    assert_eq!(
-        back,
-        actors::ClientEvent::Reconnected {
-            id: bo_id,
-            resumed: true
-        },
-        "bo keeps his avatar id on h2"
-    );
+    back_as(
+        &mut bo,
+        bo_id,
+        Duration::from_secs(8),
+        "bo through the gate to h2",
+    )
+    .await;
     let mut seen = Vec::new();
     let joined = cy
         .wait_for(
@@ -586,12 +591,7 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
         assert_eq!(strokes_by(&room, ada_id), 1, "{who}'s room");
         assert_eq!(strokes_by(&room, bo_id), 1, "{who}'s room");
     }
-    let names: Vec<(u64, String)> = late
-        .welcome()
-        .members
-        .iter()
-        .map(|m| (m.id, m.name.clone()))
-        .collect();
+    let names = listed(&late);
     for (id, name) in [(ada_id, "ada"), (bo_id, "bo")] {
         assert!(
             names.contains(&(id, name.to_string())),
@@ -653,23 +653,10 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
     // h3 starts after h2 has noticed: it never heard of ada.
     let (_h3, u3) = with_window("h3");
     gate.open_to(&u3);
-    let back = ada
-        .wait_for(Duration::from_secs(20), |e| {
-            matches!(e, actors::ClientEvent::Reconnected { .. })
-        })
-        .await
-        .expect("ada reconnects to h3");
+    back_as(&mut ada, ada_id, Duration::from_secs(20), "ada on h3").await;
     eprintln!(
         "ada back on h3, started after h1 died, {:.2} s after SIGKILL",
         killed.elapsed().as_secs_f64()
-    );
-    assert_eq!(
-        back,
-        actors::ClientEvent::Reconnected {
-            id: ada_id,
-            resumed: true
-        },
-        "ada keeps her avatar id on h3"
     );
     let report = ada.report();
     assert_eq!(report.host, gate.url());
@@ -708,12 +695,7 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
     );
     // A member of h3 lists her once, under her name, on her seat.
     let late = standing(&u3, "late", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
-    let names: Vec<(u64, String)> = late
-        .welcome()
-        .members
-        .iter()
-        .map(|m| (m.id, m.name.clone()))
-        .collect();
+    let names = listed(&late);
     assert!(names.contains(&(ada_id, "ada".into())), "{names:?}");
     assert_eq!(
         names.iter().filter(|(_, n)| n == "ada").count(),

@@ -341,14 +341,13 @@ impl Members {
         host: &str,
         known: Option<Known>,
     ) -> Claim {
-        use async_nats::jetstream::kv::Operation;
         let key = key(&self.zone, id);
         // One try, and one more per orphaning written meanwhile (every
         // live host of the zone may try to write it once).
         for _ in 0..4 {
-            let entry = match self.kv.entry(key.clone()).await {
-                Ok(Some(e)) if e.operation == Operation::Put => e,
-                Ok(_) => return Claim::NotHeld,
+            let entry = match live_entry(&self.kv, &key).await {
+                Ok(Some(e)) => e,
+                Ok(None) => return Claim::NotHeld,
                 Err(e) => return Claim::Failed(e.to_string()),
             };
             let old = match Record::decode(&entry.value) {
@@ -379,14 +378,13 @@ impl Members {
     /// member nobody could take back meanwhile, since claims go through
     /// the bucket too.
     pub async fn expire(&self, id: AvatarId, host: &str) -> Expired {
-        use async_nats::jetstream::kv::Operation;
         let key = key(&self.zone, id);
         // One try, and one more per write in between that left the record
         // with `host` (another host's orphaning).
         for _ in 0..4 {
-            let entry = match self.kv.entry(key.clone()).await {
-                Ok(Some(e)) if e.operation == Operation::Put => e,
-                Ok(_) => return Expired::Gone,
+            let entry = match live_entry(&self.kv, &key).await {
+                Ok(Some(e)) => e,
+                Ok(None) => return Expired::Gone,
                 Err(e) => {
                     tracing::warn!(id, error = %e, "cannot read an orphan's membership; taking it as gone");
                     return Expired::Gone;
@@ -407,6 +405,32 @@ impl Members {
     }
 }
 
+/// The record's entry at `key`; `None` when there is none (never put, or
+/// deleted).
+async fn live_entry(
+    kv: &async_nats::jetstream::kv::Store,
+    key: &str,
+) -> Result<Option<async_nats::jetstream::kv::Entry>, async_nats::jetstream::kv::EntryError> {
+    use async_nats::jetstream::kv::Operation;
+    Ok(kv
+        .entry(key.to_string())
+        .await?
+        .filter(|e| e.operation == Operation::Put))
+}
+
+/// [`live_entry`], with a warning naming what it was read for when the
+/// bucket does not answer.
+async fn entry_or_warn(
+    kv: &async_nats::jetstream::kv::Store,
+    key: &str,
+    to: &str,
+) -> Option<async_nats::jetstream::kv::Entry> {
+    live_entry(kv, key).await.unwrap_or_else(|e| {
+        tracing::warn!(key, error = %e, "cannot read a membership to {to}");
+        None
+    })
+}
+
 /// Deletes `key` if it is still at `revision`; false if it was written
 /// meanwhile (or the bucket did not answer).
 async fn kv_delete(kv: &async_nats::jetstream::kv::Store, key: &str, revision: u64) -> bool {
@@ -423,14 +447,14 @@ async fn kv_delete(kv: &async_nats::jetstream::kv::Store, key: &str, revision: u
 /// dead `host` and no other host marked it first (a compare-and-set: of
 /// the hosts that notice, the first write stands).
 async fn orphaned(kv: &async_nats::jetstream::kv::Store, key: &str, host: &str, at_ms: u64) {
-    use async_nats::jetstream::kv::Operation;
-    let entry = match kv.entry(key.to_string()).await {
-        Ok(Some(e)) if e.operation == Operation::Put => e,
-        Ok(_) => return,
-        Err(e) => {
-            tracing::warn!(key, error = %e, "cannot read a membership to mark it orphaned: a host that never knew it cannot take it in");
-            return;
-        }
+    let Some(entry) = entry_or_warn(
+        kv,
+        key,
+        "mark it orphaned: a host that never knew it cannot take it in",
+    )
+    .await
+    else {
+        return;
     };
     let Some(mut r) = Record::decode(&entry.value) else {
         return;
@@ -447,14 +471,8 @@ async fn orphaned(kv: &async_nats::jetstream::kv::Store, key: &str, host: &str, 
 /// Deletes `key` if its record names `host`, with a compare-and-set on its
 /// revision (so a claim by another host in between is kept).
 async fn release(kv: &async_nats::jetstream::kv::Store, key: &str, host: &str) {
-    use async_nats::jetstream::kv::Operation;
-    let entry = match kv.entry(key.to_string()).await {
-        Ok(Some(e)) if e.operation == Operation::Put => e,
-        Ok(_) => return,
-        Err(e) => {
-            tracing::warn!(key, error = %e, "cannot read a membership to release it");
-            return;
-        }
+    let Some(entry) = entry_or_warn(kv, key, "release it").await else {
+        return;
     };
     if Record::decode(&entry.value).is_some_and(|r| r.host != host) {
         return;
