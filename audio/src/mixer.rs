@@ -14,7 +14,8 @@ use std::collections::HashMap;
 use glam::Vec3;
 
 use crate::spatial::{
-    DistanceModel, Geometry, HeadModel, HeadPose, SpeakerSignal, Voice, geometry,
+    DistanceModel, EarFilters, EarSums, Geometry, HeadModel, HeadPose, SpeakerSignal, Voice,
+    geometry,
 };
 
 /// Who is who: avatar ids.
@@ -66,7 +67,9 @@ pub struct Listener {
 /// What one listener's mix held.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MixInfo {
-    /// (speaker, share of the mix's energy in [0, 1]), loudest first.
+    /// (speaker, share of the mix's energy in [0, 1]: each voice's energy at
+    /// the ears before the head's shadow, `spatial::Voice::accumulate`),
+    /// loudest first.
     pub speakers: Vec<(Id, f32)>,
     /// Gain the limiter applied at the frame's end (1 = none).
     pub limiter_gain: f32,
@@ -154,11 +157,14 @@ impl Limiter {
 }
 
 /// What one listener's mix keeps from tick to tick: each voice's panner
-/// state and the limiter. Separate from the [`Mixer`] so that listeners
-/// can be mixed on several threads at once.
+/// state, the ear filters all its voices share, and the limiter. Separate
+/// from the [`Mixer`] so that listeners can be mixed on several threads at
+/// once.
 #[derive(Debug)]
 pub struct ListenerMix {
     voices: HashMap<Id, Voice>,
+    ears: EarFilters,
+    sums: EarSums,
     limiter: Limiter,
     /// (loudness, speaker, gain, where it is), reused from tick to tick.
     ranked: Vec<(f32, Id, f32, Geometry)>,
@@ -169,6 +175,8 @@ impl ListenerMix {
     pub fn new(cfg: &MixConfig) -> Self {
         Self {
             voices: HashMap::new(),
+            ears: EarFilters::default(),
+            sums: EarSums::default(),
             limiter: Limiter::new(cfg.ceiling),
             ranked: Vec::new(),
         }
@@ -259,7 +267,9 @@ impl Mixer {
             }
         }
         if state.ranked.is_empty() {
+            // Nothing is sent: the next mix starts afresh.
             state.voices.clear();
+            state.ears = EarFilters::default();
             return None;
         }
         state
@@ -271,18 +281,22 @@ impl Mixer {
             .voices
             .retain(|id, _| ranked.iter().any(|(_, r, _, _)| r == id));
         out.fill(0.0);
+        state.sums.clear(cfg.frame);
         let mut speakers = Vec::with_capacity(ranked.len());
         let mut total = 0.0;
         for &(_, id, gain, g) in ranked {
             let (signal, _, _) = &self.signals[&id];
-            let e = state
-                .voices
-                .entry(id)
-                .or_default()
-                .render_at(&cfg.head, signal, &g, gain, out);
+            let e = state.voices.entry(id).or_default().accumulate_at(
+                &cfg.head,
+                signal,
+                &g,
+                gain,
+                &mut state.sums,
+            );
             total += e;
             speakers.push((id, e));
         }
+        state.ears.finish(&cfg.head, &mut state.sums, out);
         state.limiter.process(out);
         for s in &mut speakers {
             s.1 = if total > 0.0 { s.1 / total } else { 0.0 };

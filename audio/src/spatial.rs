@@ -204,6 +204,12 @@ impl HeadModel {
     fn k(&self) -> f32 {
         SAMPLE_RATE as f32 * self.radius_m / self.speed_of_sound
     }
+
+    /// The low shelf's one-pole low-pass coefficient `c`
+    /// (`lp = lp₁ + c·(x − lp₁)`, corner at `lf_shelf_hz`).
+    fn lp_coef(&self) -> f32 {
+        1.0 - (-std::f32::consts::TAU * self.lf_shelf_hz / SAMPLE_RATE as f32).exp()
+    }
 }
 
 /// Render parameters for one source at one listener, for one instant.
@@ -226,6 +232,8 @@ pub struct Cues {
 pub struct SpeakerSignal {
     buf: Vec<f32>,
     frame: usize,
+    /// The current frame's energy (sum of squares).
+    energy: f32,
 }
 
 impl SpeakerSignal {
@@ -234,6 +242,7 @@ impl SpeakerSignal {
         Self {
             buf: vec![0.0; HISTORY + frame],
             frame,
+            energy: 0.0,
         }
     }
 
@@ -245,6 +254,13 @@ impl SpeakerSignal {
         let n = pcm.len().min(dst.len());
         dst[..n].copy_from_slice(&pcm[..n]);
         dst[n..].fill(0.0);
+        self.energy = self.current().iter().map(|x| x * x).sum();
+    }
+
+    /// The current frame's energy, the sum of its samples' squares.
+    #[must_use]
+    pub fn energy(&self) -> f32 {
+        self.energy
     }
 
     /// The current frame.
@@ -307,23 +323,206 @@ impl SpeakerSignal {
     }
 }
 
-/// Samples the panner works on at a time: its delayed signals sit in two
-/// stack buffers this long, in L1 cache, between the passes.
+/// Samples the panner works on at a time: a voice's delayed signals sit
+/// in a stack buffer this long, in L1 cache, between its passes.
 const BLOCK: usize = 64;
 
+/// `1, 2, …, BLOCK` as floats: a glide's steps within a block (converting
+/// an integer index per sample would not vectorise).
+const STEPS: [f32; BLOCK] = {
+    let mut s = [0.0; BLOCK];
+    let mut i = 0;
+    while i < BLOCK {
+        s[i] = (i + 1) as f32;
+        i += 1;
+    }
+    s
+};
+
+/// A parameter gliding across the frame: its value at sample `i` is
+/// `v0 + (i + 1)·dv`.
+#[derive(Debug, Clone, Copy)]
+struct Glide {
+    v0: f32,
+    dv: f32,
+}
+
+impl Glide {
+    fn new(from: f32, to: f32, step: f32) -> Self {
+        Self {
+            v0: from,
+            dv: (to - from) * step,
+        }
+    }
+
+    /// Its value before the block starting at sample `start`: the block's
+    /// sample `j` has `base + STEPS[j]·dv`.
+    fn base(self, start: usize) -> f32 {
+        self.v0 + start as f32 * self.dv
+    }
+}
+
+/// What every voice of one listener's mix adds, per ear, ahead of the
+/// filters' poles (see [`Voice::accumulate`]): `direct` is the head
+/// shadow's numerator output times the voice's gain, `shelf` the same
+/// times the voice's low-shelf amount. One frame each; [`EarFilters`]
+/// turns them into the listener's stereo frame.
+#[derive(Debug, Clone, Default)]
+pub struct EarSums {
+    direct_l: Vec<f32>,
+    shelf_l: Vec<f32>,
+    direct_r: Vec<f32>,
+    shelf_r: Vec<f32>,
+    /// The filters' working buffer.
+    scratch: Vec<f32>,
+}
+
+impl EarSums {
+    /// Empties the sums for a frame of `n` samples.
+    pub fn clear(&mut self, n: usize) {
+        for v in [
+            &mut self.direct_l,
+            &mut self.shelf_l,
+            &mut self.direct_r,
+            &mut self.shelf_r,
+        ] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+    }
+}
+
+/// A listener's ear filters: the poles of the head shadow and of the low
+/// shelf, which are the same for every voice (they depend on the head
+/// alone), so that they run once per listener on the sum of its voices
+/// instead of once per voice. State: each recursion's last output.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EarFilters {
+    /// Left ear: the head shadow's direct and shelf paths, and the shelf's
+    /// low-pass; then the right ear's.
+    left: (f32, f32, f32),
+    right: (f32, f32, f32),
+}
+
+impl EarFilters {
+    /// Runs the poles over `sums` (one frame per ear, consumed) and adds
+    /// the result into the interleaved stereo `out`:
+    /// `ear = H(direct) + LP(H(shelf))`, with `H` the head shadow's pole
+    /// `y = x − a₁·y₁` and `LP` the shelf's low-pass
+    /// `lp = lp₁ + c·(x − lp₁)`.
+    pub fn finish(&mut self, head: &HeadModel, sums: &mut EarSums, out: &mut [f32]) {
+        let k = head.k();
+        let pole = -(1.0 - k) / (1.0 + k);
+        let c = head.lp_coef();
+        let n = sums.direct_l.len().min(out.len() / 2);
+        let w = &mut sums.scratch;
+        for (v, y) in [
+            (&mut sums.direct_l, &mut self.left.0),
+            (&mut sums.shelf_l, &mut self.left.1),
+            (&mut sums.direct_r, &mut self.right.0),
+            (&mut sums.shelf_r, &mut self.right.1),
+        ] {
+            one_pole(pole, &mut v[..n], y, w);
+        }
+        for (v, y) in [
+            (&mut sums.shelf_l, &mut self.left.2),
+            (&mut sums.shelf_r, &mut self.right.2),
+        ] {
+            for x in &mut v[..n] {
+                *x *= c;
+            }
+            one_pole(1.0 - c, &mut v[..n], y, w);
+        }
+        let it = out[..2 * n]
+            .chunks_exact_mut(2)
+            .zip(&sums.direct_l[..n])
+            .zip(&sums.shelf_l[..n])
+            .zip(&sums.direct_r[..n])
+            .zip(&sums.shelf_r[..n]);
+        for ((((o, &dl), &ll), &dr), &lr) in it {
+            o[0] += dl + ll;
+            o[1] += dr + lr;
+        }
+        // Flush denormals: a silent mix must not slow the filters down.
+        let tiny = |v: &mut f32| {
+            if v.abs() < 1e-20 {
+                *v = 0.0;
+            }
+        };
+        for v in [
+            &mut self.left.0,
+            &mut self.left.1,
+            &mut self.left.2,
+            &mut self.right.0,
+            &mut self.right.1,
+            &mut self.right.2,
+        ] {
+            tiny(v);
+        }
+    }
+}
+
+/// The recursion `y[n] = x[n] + p·y[n−1]` over `v` in place, `y_prev`
+/// the output before it (moved on), `w` a scratch buffer. Four samples at
+/// a time: unrolled four steps it is
+/// `y[n] = x[n] + p·x[n−1] + p²·x[n−2] + p³·x[n−3] + p⁴·y[n−4]`, a filter
+/// the compiler vectorises and then four recursions side by side, one
+/// multiply-add on the chain per four samples instead of one per sample
+/// (one at a time, these chains were most of the panner's time). The
+/// vectors' four lanes are all real samples: left to pair two chains
+/// itself, the compiler filled the spare lanes with stale values that the
+/// pole shrank into denormals, ten times slower.
+fn one_pole(p: f32, v: &mut [f32], y_prev: &mut f32, w: &mut Vec<f32>) {
+    let n = v.len();
+    let (p2, p3) = (p * p, p * p * p);
+    let p4 = p2 * p2;
+    // The filter, from the inputs (before any is overwritten).
+    w.clear();
+    w.resize(n, 0.0);
+    for j in 4..n {
+        w[j] = v[j] + p * v[j - 1] + p2 * v[j - 2] + p3 * v[j - 3];
+    }
+    // The first four one at a time, from the output before them.
+    let mut y = *y_prev;
+    for x in &mut v[..n.min(4)] {
+        y = *x + p * y;
+        *x = y;
+    }
+    if n > 4 {
+        let whole = 4 + (n - 4) / 4 * 4;
+        let mut prev = [v[0], v[1], v[2], v[3]];
+        for (wc, yc) in w[4..whole]
+            .chunks_exact(4)
+            .zip(v[4..whole].chunks_exact_mut(4))
+        {
+            for k in 0..4 {
+                prev[k] = wc[k] + p4 * prev[k];
+                yc[k] = prev[k];
+            }
+        }
+        y = prev[3];
+        for x in &mut v[whole..] {
+            y = *x + p * y;
+            *x = y;
+        }
+    }
+    *y_prev = y;
+}
+
 /// The state one source keeps at one listener: last cues (for the glide)
-/// and the head-shadow filters' memories.
+/// and each ear's last delayed sample (the head shadow's numerator reads
+/// one sample back).
 #[derive(Debug, Clone, Default)]
 pub struct Voice {
     prev: Option<Cues>,
     /// The geometry and gain `prev` was computed from, so that a source
     /// that has not moved (nor its listener) reuses its cues.
     placed: Option<(Geometry, f32)>,
-    /// (x[n−1], y[n−1]) per ear.
-    left: (f32, f32),
-    right: (f32, f32),
-    /// Low-shelf low-pass memories per ear.
-    lp: (f32, f32),
+    x_left: f32,
+    x_right: f32,
+    /// The ear filters and sums of [`Voice::render`], a voice rendered on
+    /// its own (the mixer keeps one set per listener instead).
+    alone: Option<Box<(EarFilters, EarSums)>>,
 }
 
 impl Voice {
@@ -344,31 +543,126 @@ impl Voice {
         }
     }
 
-    /// As [`Voice::render`], placed by geometry: the cues come from
+    /// As [`Voice::accumulate`], placed by geometry: the cues come from
     /// [`Voice::cues`] and are remembered with the geometry.
-    pub fn render_at(
+    pub fn accumulate_at(
         &mut self,
         head: &HeadModel,
         signal: &SpeakerSignal,
         g: &Geometry,
         gain: f32,
-        out: &mut [f32],
+        sums: &mut EarSums,
     ) -> f32 {
         let cues = self.cues(head, g, gain);
-        let e = self.render(head, signal, cues, out);
+        let e = self.accumulate(head, signal, cues, sums);
         self.placed = Some((*g, gain));
         e
     }
 
     /// Adds the current frame of `signal`, placed by `cues` (gliding from
-    /// the previous frame's), into the interleaved stereo `out`. Returns
-    /// the energy it added.
+    /// the previous frame's), into a listener's `sums`, ahead of the ear
+    /// filters' poles ([`EarFilters::finish`] runs those once for all the
+    /// listener's voices: the poles depend on the head alone, and the
+    /// filters are linear). Returns the voice's energy at the ears before
+    /// the head's shadow (its gain squared times its delayed signal's
+    /// energy, both ears), which ranks the voices' shares of the mix.
     ///
-    /// Per block of [`BLOCK`] samples, two passes: the ears' fractional
-    /// delays (with the same delay across the frame, one set of four
-    /// Catmull-Rom weights for the whole frame, a loop the compiler
-    /// vectorises), then the recursive filters, whose four independent
-    /// recurrences (two ears, head shadow and shelf) run side by side.
+    /// Per block of [`BLOCK`] samples and per ear, two passes, each a loop
+    /// the compiler vectorises: the fractional delay (with the same delay
+    /// across the frame, one set of four Catmull-Rom weights for the whole
+    /// frame), then the head shadow's numerator, gliding,
+    /// `((1 + αK) x + (1 − αK) x₁) / (1 + K)`, times the gain (and the
+    /// shelf amount), into the sums. The gain and the shelf amount glide
+    /// on the filters' input rather than their output: the same for a
+    /// source that stands still, and as smooth for one that moves.
+    pub fn accumulate(
+        &mut self,
+        head: &HeadModel,
+        signal: &SpeakerSignal,
+        cues: Cues,
+        sums: &mut EarSums,
+    ) -> f32 {
+        let from = self.prev.unwrap_or(cues);
+        self.prev = Some(cues);
+        self.placed = None;
+        let n = signal.frame_len().min(sums.direct_l.len());
+        let k = head.k();
+        let inv = 1.0 / (1.0 + k);
+        // Every parameter moves by a fixed step per sample (the glide);
+        // the head-shadow numerator's α enters as α·K/(1+K).
+        let step = 1.0 / n.max(1) as f32;
+        let gain = Glide::new(from.gain, cues.gain, step);
+        let ears = [
+            (
+                Glide::new(from.delay_left, cues.delay_left, step),
+                Glide::new(from.alpha_left * k * inv, cues.alpha_left * k * inv, step),
+                Glide::new(from.lf_left, cues.lf_left, step),
+            ),
+            (
+                Glide::new(from.delay_right, cues.delay_right, step),
+                Glide::new(from.alpha_right * k * inv, cues.alpha_right * k * inv, step),
+                Glide::new(from.lf_right, cues.lf_right, step),
+            ),
+        ];
+        let mut s = [0.0f32; BLOCK + 1];
+        // A source and listener standing still: nothing glides, and the
+        // numerator is two fixed taps (the common case, and a third of
+        // the work).
+        let still = from == cues;
+        for (e, (delay, alpha, shelf)) in ears.into_iter().enumerate() {
+            let (x_prev, direct, shelved) = if e == 0 {
+                (&mut self.x_left, &mut sums.direct_l, &mut sums.shelf_l)
+            } else {
+                (&mut self.x_right, &mut sums.direct_r, &mut sums.shelf_r)
+            };
+            let mut start = 0;
+            while start < n {
+                let m = BLOCK.min(n - start);
+                s[0] = *x_prev;
+                signal.delayed(start, delay.v0, delay.dv, &mut s[1..=m]);
+                *x_prev = s[m];
+                let d = &mut direct[start..start + m];
+                let sh = &mut shelved[start..start + m];
+                let it = d.iter_mut().zip(sh.iter_mut()).zip(&s[1..=m]).zip(&s[..m]);
+                if still {
+                    // u = g·((inv + α')·x + (inv − α')·x₁).
+                    let (g, a, f) = (gain.v0, alpha.v0, shelf.v0);
+                    let (b0, b1) = (g * (inv + a), g * (inv - a));
+                    for (((d, sh), &x), &x1) in it {
+                        let u = b0 * x + b1 * x1;
+                        *d += u;
+                        *sh += f * u;
+                    }
+                } else {
+                    let (a0, da) = (alpha.base(start), alpha.dv);
+                    let (f0, df) = (shelf.base(start), shelf.dv);
+                    let (g0, dg) = (gain.base(start), gain.dv);
+                    for ((((d, sh), &x), &x1), &t) in it.zip(&STEPS[..m]) {
+                        let u = (g0 + t * dg) * (inv * (x + x1) + (a0 + t * da) * (x - x1));
+                        *d += u;
+                        *sh += (f0 + t * df) * u;
+                    }
+                }
+                start += m;
+            }
+        }
+        // Denormals: a silent voice must not slow anything down.
+        for x in [&mut self.x_left, &mut self.x_right] {
+            if x.abs() < 1e-20 {
+                *x = 0.0;
+            }
+        }
+        // The frame's energy at both ears before the head's shadow: the
+        // mean of the squared gain over a linear glide, times the signal's
+        // energy, twice (the ears' delays move it by a few samples).
+        let (g0, g1) = (from.gain, cues.gain);
+        2.0 * (g0 * g0 + g0 * g1 + g1 * g1) / 3.0 * signal.energy()
+    }
+
+    /// Adds the current frame of `signal`, placed by `cues`, into the
+    /// interleaved stereo `out`: a voice on its own, with ear filters of
+    /// its own ([`Voice::accumulate`] then [`EarFilters::finish`]).
+    /// Returns the energy it added.
     pub fn render(
         &mut self,
         head: &HeadModel,
@@ -376,62 +670,18 @@ impl Voice {
         cues: Cues,
         out: &mut [f32],
     ) -> f32 {
-        let from = self.prev.unwrap_or(cues);
-        self.prev = Some(cues);
-        self.placed = None;
         let n = signal.frame_len().min(out.len() / 2);
-        let k = head.k();
-        let a1 = (1.0 - k) / (1.0 + k);
-        let inv = 1.0 / (1.0 + k);
-        let step = 1.0 / n.max(1) as f32;
-        let lp_coef = 1.0 - (-std::f32::consts::TAU * head.lf_shelf_hz / SAMPLE_RATE as f32).exp();
-        // Every parameter moves by a fixed step per sample (the glide);
-        // the head-shadow numerator's α enters as α·K/(1+K).
-        let ramp = |a: f32, b: f32| (a, (b - a) * step);
-        let (mut g, dg) = ramp(from.gain, cues.gain);
-        let (dl, ddl) = ramp(from.delay_left, cues.delay_left);
-        let (dr, ddr) = ramp(from.delay_right, cues.delay_right);
-        let (mut al, dal) = ramp(from.alpha_left * k * inv, cues.alpha_left * k * inv);
-        let (mut ar, dar) = ramp(from.alpha_right * k * inv, cues.alpha_right * k * inv);
-        let (mut fl, dfl) = ramp(from.lf_left, cues.lf_left);
-        let (mut fr, dfr) = ramp(from.lf_right, cues.lf_right);
-        let (mut xl, mut yl) = self.left;
-        let (mut xr, mut yr) = self.right;
-        let (mut lpl, mut lpr) = self.lp;
-        let mut energy = 0.0;
-        let (mut sl, mut sr) = ([0.0f32; BLOCK], [0.0f32; BLOCK]);
-        let mut start = 0;
-        while start < n {
-            let m = BLOCK.min(n - start);
-            signal.delayed(start, dl, ddl, &mut sl[..m]);
-            signal.delayed(start, dr, ddr, &mut sr[..m]);
-            let o = &mut out[2 * start..2 * (start + m)];
-            for ((o, &sl), &sr) in o.chunks_exact_mut(2).zip(&sl[..m]).zip(&sr[..m]) {
-                g += dg;
-                al += dal;
-                ar += dar;
-                fl += dfl;
-                fr += dfr;
-                // y = ((1 + αK) x + (1 − αK) x₁) / (1 + K) − a₁ y₁
-                let l = inv * (sl + xl) + al * (sl - xl) - a1 * yl;
-                let r = inv * (sr + xr) + ar * (sr - xr) - a1 * yr;
-                (xl, yl, xr, yr) = (sl, l, sr, r);
-                lpl += (l - lpl) * lp_coef;
-                lpr += (r - lpr) * lp_coef;
-                let ol = (l + fl * lpl) * g;
-                let or = (r + fr * lpr) * g;
-                o[0] += ol;
-                o[1] += or;
-                energy += ol * ol + or * or;
-            }
-            start += m;
+        let mut alone = self.alone.take().unwrap_or_default();
+        let (filters, sums) = &mut *alone;
+        sums.clear(n);
+        self.accumulate(head, signal, cues, sums);
+        let mut mine = vec![0.0; 2 * n];
+        filters.finish(head, sums, &mut mine);
+        for (o, m) in out.iter_mut().zip(&mine) {
+            *o += m;
         }
-        // Flush denormals: a silent voice must not slow the filters down.
-        let tiny = |v: f32| if v.abs() < 1e-20 { 0.0 } else { v };
-        self.left = (tiny(xl), tiny(yl));
-        self.right = (tiny(xr), tiny(yr));
-        self.lp = (tiny(lpl), tiny(lpr));
-        energy
+        self.alone = Some(alone);
+        mine.iter().map(|x| x * x).sum()
     }
 }
 
@@ -555,10 +805,20 @@ mod tests {
         );
     }
 
-    /// The panner as it was first written, one sample at a time: the
-    /// reference the block-wise [`Voice::render`] must match.
+    /// The panner one sample at a time, straight from the module's
+    /// formulas: the reference the block-wise [`Voice::render`] must
+    /// match. The gain and the shelf amount glide on the filters' input.
+    #[derive(Default)]
+    struct PerSample {
+        prev: Option<Cues>,
+        /// Per ear: the last delayed sample, the head shadow's direct and
+        /// shelf paths, the shelf's low-pass.
+        left: (f32, f32, f32, f32),
+        right: (f32, f32, f32, f32),
+    }
+
     fn render_per_sample(
-        v: &mut Voice,
+        v: &mut PerSample,
         head: &HeadModel,
         signal: &SpeakerSignal,
         cues: Cues,
@@ -570,56 +830,77 @@ mod tests {
         let k = head.k();
         let (a1, inv) = ((1.0 - k) / (1.0 + k), 1.0 / (1.0 + k));
         let step = 1.0 / n as f32;
-        let lp_coef = 1.0 - (-std::f32::consts::TAU * head.lf_shelf_hz / SAMPLE_RATE as f32).exp();
+        let c = 1.0 - (-std::f32::consts::TAU * head.lf_shelf_hz / SAMPLE_RATE as f32).exp();
         let lerp = |a: f32, b: f32, i: usize| a + (b - a) * step * (i + 1) as f32;
-        let ((mut xl, mut yl), (mut xr, mut yr), (mut lpl, mut lpr)) = (v.left, v.right, v.lp);
         for i in 0..n {
             let g = lerp(from.gain, cues.gain, i);
-            let sl = signal.at(i, lerp(from.delay_left, cues.delay_left, i));
-            let sr = signal.at(i, lerp(from.delay_right, cues.delay_right, i));
-            let al = lerp(from.alpha_left, cues.alpha_left, i) * k * inv;
-            let ar = lerp(from.alpha_right, cues.alpha_right, i) * k * inv;
-            let l = inv * (sl + xl) + al * (sl - xl) - a1 * yl;
-            let r = inv * (sr + xr) + ar * (sr - xr) - a1 * yr;
-            (xl, yl, xr, yr) = (sl, l, sr, r);
-            lpl += (l - lpl) * lp_coef;
-            lpr += (r - lpr) * lp_coef;
-            out[2 * i] += (l + lerp(from.lf_left, cues.lf_left, i) * lpl) * g;
-            out[2 * i + 1] += (r + lerp(from.lf_right, cues.lf_right, i) * lpr) * g;
+            for (ch, ear) in [&mut v.left, &mut v.right].into_iter().enumerate() {
+                let (d, alpha, f) = if ch == 0 {
+                    (
+                        lerp(from.delay_left, cues.delay_left, i),
+                        lerp(from.alpha_left, cues.alpha_left, i),
+                        lerp(from.lf_left, cues.lf_left, i),
+                    )
+                } else {
+                    (
+                        lerp(from.delay_right, cues.delay_right, i),
+                        lerp(from.alpha_right, cues.alpha_right, i),
+                        lerp(from.lf_right, cues.lf_right, i),
+                    )
+                };
+                let x = signal.at(i, d);
+                // y = ((1 + αK) x + (1 − αK) x₁) / (1 + K) − a₁ y₁, on the
+                // gained input, and again on the shelf's share of it.
+                let u = g * ((1.0 + alpha * k) * x + (1.0 - alpha * k) * ear.0) * inv;
+                ear.0 = x;
+                ear.1 = u - a1 * ear.1;
+                ear.2 = f * u - a1 * ear.2;
+                ear.3 += (ear.2 - ear.3) * c;
+                out[2 * i + ch] += ear.1 + ear.3;
+            }
         }
-        (v.left, v.right, v.lp) = ((xl, yl), (xr, yr), (lpl, lpr));
     }
 
     #[test]
     fn the_block_wise_panner_matches_the_per_sample_one() {
-        let head = HeadModel::default();
-        let mut sig = SpeakerSignal::new(960);
-        let (mut fast, mut slow) = (Voice::new(), Voice::new());
-        let mut worst = 0.0f32;
-        for f in 0..12 {
-            sig.push(&crate::codec::tests::sine(330.0, 960, f * 960));
-            // Still for four frames, then walking round, then still again.
-            let az = match f {
-                0..4 => -60.0f32,
-                4..8 => -60.0 + 35.0 * (f - 3) as f32,
-                _ => 80.0,
-            };
-            let g = Geometry {
-                azimuth: az.to_radians(),
-                elevation: 0.1,
-                distance: 1.5,
-            };
-            let cues = head.cues(&g, 0.7);
-            let (mut a, mut b) = (vec![0.0; 1920], vec![0.0; 1920]);
-            fast.render(&head, &sig, cues, &mut a);
-            render_per_sample(&mut slow, &head, &sig, cues, &mut b);
-            for (x, y) in a.iter().zip(&b) {
-                worst = worst.max((x - y).abs());
+        // 960: 20 ms, whole blocks; 482: a last block of 34 samples, whose
+        // last two the recursions take one at a time.
+        for frame in [960, 482] {
+            let head = HeadModel::default();
+            let mut sig = SpeakerSignal::new(frame);
+            let (mut fast, mut slow) = (Voice::new(), PerSample::default());
+            let mut worst = 0.0f32;
+            let mut energy = (0.0f32, 0.0f32);
+            for f in 0..12 {
+                sig.push(&crate::codec::tests::sine(330.0, frame, f * frame));
+                // Still for four frames, then walking round, then still again.
+                let az = match f {
+                    0..4 => -60.0f32,
+                    4..8 => -60.0 + 35.0 * (f - 3) as f32,
+                    _ => 80.0,
+                };
+                let g = Geometry {
+                    azimuth: az.to_radians(),
+                    elevation: 0.1,
+                    distance: 1.5,
+                };
+                let cues = head.cues(&g, 0.7);
+                let (mut a, mut b) = (vec![0.0; 2 * frame], vec![0.0; 2 * frame]);
+                energy.0 += fast.render(&head, &sig, cues, &mut a);
+                render_per_sample(&mut slow, &head, &sig, cues, &mut b);
+                energy.1 += b.iter().map(|x| x * x).sum::<f32>();
+                for (x, y) in a.iter().zip(&b) {
+                    worst = worst.max((x - y).abs());
+                }
             }
+            // Rounding only (the signal peaks at 0.5 and the shadow boosts
+            // it by at most 6 dB).
+            assert!(worst < 1e-4, "frame {frame}: differs by {worst}");
+            assert!(
+                (energy.0 / energy.1 - 1.0).abs() < 1e-4,
+                "frame {frame}: energy {energy:?}"
+            );
         }
-        // Rounding only (the signal peaks at 0.5 and the shadow boosts it
-        // by at most 6 dB).
-        assert!(worst < 1e-4, "differs by {worst}");
     }
 
     #[test]
