@@ -16,6 +16,7 @@
 //! little below and ahead of it.
 
 use std::collections::BTreeMap;
+use std::sync::{Mutex, PoisonError};
 
 use glam::Vec3;
 use world::AvatarState;
@@ -33,6 +34,10 @@ pub const MOUTH_BELOW_EYES: f32 = 0.1;
 pub const MOUTH_AHEAD: f32 = 0.08;
 /// Mix metadata goes out with every this many frames.
 pub const METADATA_EVERY: u64 = 10;
+/// Listeners a mixer thread takes at a time: few enough that the threads
+/// share a tick's work evenly, enough that each chunk's mixes run
+/// together before its encodes (see `mix_part`).
+const CHUNK: usize = 8;
 
 /// The head and mouth of an avatar whose root stands at `root` facing
 /// `heading` (yaw about +Y, 0 faces +Z).
@@ -293,54 +298,72 @@ impl Hub {
             .filter(|(_, m)| m.listens)
             .filter_map(|(id, m)| poses.get(id).map(|(head, _)| (*id, *head, m)))
             .collect();
-        let chunk = work.len().div_ceil(self.threads).max(1);
         #[cfg(test)]
         let fail = self.fail_workers;
         #[cfg(not(test))]
         let fail = false;
-        let mut results: Vec<Result<Vec<(Id, MixedFrame)>, String>> =
-            if self.threads > 1 && work.len() > 1 {
-                // The first part on this thread, the others on threads of
-                // their own for this tick.
-                std::thread::scope(|s| {
-                    let mut parts = work.chunks_mut(chunk);
-                    let first = parts.next().unwrap_or_default();
-                    let handles: Vec<_> = parts
-                        .map(|part| {
-                            s.spawn(move || {
+        let mut results: Vec<Option<Vec<(Id, MixedFrame)>>> =
+            if self.threads > 1 && work.len() > CHUNK {
+                // The listeners in small chunks, handed out one at a time to
+                // whichever thread is free: this one and the others started
+                // for this tick. A thread that gets no core for a while (the
+                // machine is busy, or the scheduler put it behind this one)
+                // then takes fewer chunks instead of holding up the tick with
+                // a fixed share (a fixed half each made the tick's p99 twice
+                // its median).
+                let chunks = work.len().div_ceil(CHUNK);
+                let queue = Mutex::new(work.chunks_mut(CHUNK).enumerate());
+                let done = Mutex::new(vec![None; chunks]);
+                let run = || {
+                    loop {
+                        // The guard goes at the end of this statement: a
+                        // panicking mix never holds the lock.
+                        let next = queue.lock().unwrap_or_else(PoisonError::into_inner).next();
+                        let Some((i, part)) = next else { break };
+                        let frames = mix_part(mixer, part, timestamp);
+                        done.lock().unwrap_or_else(PoisonError::into_inner)[i] = Some(frames);
+                    }
+                };
+                let failures = std::thread::scope(|s| {
+                    let handles: Vec<_> = (1..self.threads)
+                        .map(|_| {
+                            s.spawn(|| {
                                 assert!(!fail, "a worker made to fail (test)");
-                                mix_part(mixer, part, timestamp)
+                                run();
                             })
                         })
                         .collect();
-                    let mut results = vec![Ok(mix_part(mixer, first, timestamp))];
-                    results.extend(
-                        handles
-                            .into_iter()
-                            .map(|h| h.join().map_err(|e| panic_message(e.as_ref()))),
-                    );
-                    results
-                })
+                    run();
+                    handles
+                        .into_iter()
+                        .filter_map(|h| h.join().err().map(|e| panic_message(e.as_ref())))
+                        .collect::<Vec<_>>()
+                });
+                // A worker that panicked (a bug) must not silently drop its
+                // listeners' frames: say so (the first time, with its cause;
+                // the count goes on in `worker_failures`). The chunk it held
+                // is mixed again below, on this thread.
+                for cause in failures {
+                    self.worker_failures += 1;
+                    if self.first_failure.is_none() {
+                        tracing::error!(
+                            "a mixer worker panicked ({cause}); the other threads mix its listeners"
+                        );
+                        self.first_failure = Some(cause);
+                    }
+                }
+                done.into_inner().unwrap_or_else(PoisonError::into_inner)
             } else {
-                vec![Ok(mix_part(mixer, &mut work, timestamp))]
+                vec![Some(mix_part(mixer, &mut work, timestamp))]
             };
-        // A worker that panicked (a bug) must not silently drop its share
-        // of the listeners' frames: say so (the first time, with its
-        // cause; the count goes on in `worker_failures`) and mix that
-        // share here. A bug that strikes every time then panics here too,
-        // as it would on one thread, instead of muting a part of the room.
+        // A chunk left unmixed by a panicking worker: mixed here. A bug
+        // that strikes every time then panics here too, as it would on one
+        // thread, instead of muting a part of the room.
         for (i, r) in results.iter_mut().enumerate() {
-            let Err(cause) = r else { continue };
-            self.worker_failures += 1;
-            if self.first_failure.is_none() {
-                tracing::error!(
-                    "a mixer worker panicked ({cause}); its {} listener(s) are mixed on the ticking thread",
-                    work[i * chunk..].len().min(chunk)
-                );
-                self.first_failure = Some(cause.clone());
+            if r.is_none() {
+                let end = ((i + 1) * CHUNK).min(work.len());
+                *r = Some(mix_part(mixer, &mut work[i * CHUNK..end], timestamp));
             }
-            let end = ((i + 1) * chunk).min(work.len());
-            *r = Ok(mix_part(mixer, &mut work[i * chunk..end], timestamp));
         }
         let results = results.into_iter().flatten();
         for (id, frame) in results.into_iter().flatten() {
@@ -501,17 +524,21 @@ mod tests {
 
     #[test]
     fn threads_give_the_same_frames() {
-        assert_eq!(six_listening(1, false).0, six_listening(3, false).0);
+        let (one, _) = many_listening(1, false);
+        // Everyone but the talker, from the third tick (the jitter buffer
+        // waits for three packets to measure the jitter).
+        assert_eq!(one.len(), 4 * 19);
+        assert_eq!(one, many_listening(3, false).0);
     }
 
     /// A worker that panics is told of and its listeners are mixed anyway,
     /// the frames the same as on one thread.
     #[test]
     fn a_panicking_worker_loses_no_listener_frames() {
-        let (frames, failures) = six_listening(3, true);
-        assert_eq!(frames, six_listening(1, false).0);
-        // Two workers each tick (the ticking thread mixes the first
-        // part), six ticks.
+        let (frames, failures) = many_listening(3, true);
+        assert_eq!(frames, many_listening(1, false).0);
+        // Two workers each tick (the ticking thread mixes every chunk
+        // then), six ticks.
         assert_eq!(failures.0, 12, "{failures:?}");
         assert!(
             failures
@@ -525,16 +552,16 @@ mod tests {
     /// How many workers failed, and the first one's cause.
     type Failures = (u64, Option<String>);
 
-    /// Six listeners on `threads`, member 1 talking for six ticks: the
-    /// frames sent, and the workers' failures.
-    fn six_listening(threads: usize, fail: bool) -> (Vec<(Id, MixedFrame)>, Failures) {
+    /// Twenty listeners (three chunks) on `threads`, member 1 talking for
+    /// six ticks: the frames sent, and the workers' failures.
+    fn many_listening(threads: usize, fail: bool) -> (Vec<(Id, MixedFrame)>, Failures) {
         let run = |threads| {
             let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
             hub.fail_workers = fail;
             hub.set_threads(threads);
-            for id in 1..=6 {
+            for id in 1..=20 {
                 hub.join(id);
-                hub.pose(id, at(id as f32), 0);
+                hub.pose(id, at(id as f32 * 0.5), 0);
             }
             let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
             let mut frames = Vec::new();
