@@ -8,15 +8,17 @@
 //!
 //! The host runs it on an arbiter (thread) of its own, so that a tick's
 //! few milliseconds of mixing never hold up the sessions, and the
-//! sessions' work never delays a tick. Ticks are timed to the frame
-//! boundary of the wall clock (a timer per tick, not a polling interval).
+//! sessions' work never delays a tick. A tick runs as soon as every
+//! talker's frame for it is in, within `audio::clock::EARLY_US` of its
+//! due time, and at the latest when it is due: the frame boundary of the
+//! wall clock (a timer per tick, not a polling interval).
 //!
 //! Server-added latency, per decoded packet: from its arrival (stamped by
 //! the session that read it off the socket) to its mixes leaving, in
-//! three parts: the wait for its tick (the jitter buffer's depth, whole
-//! frames, plus the phase between the talker's clock and the mixer's,
-//! under a frame), the tick's lag behind its due time (timer and
-//! scheduling), and the tick's own work (decode, mix, encode).
+//! three parts: the wait for its tick (the other talkers' frames of that
+//! tick, or its due time; plus the jitter buffer's depth beyond one
+//! frame), the tick's lag behind its due time (timer and scheduling), and
+//! the tick's own work (decode, mix, encode).
 //!
 //! In a cluster (docs/cluster.md, "Voice"), each frame a member of this
 //! host sends is also put on the bus, once; the other hosts' frames come
@@ -343,6 +345,16 @@ impl Audio {
         ctx.run_later(wait, |act, ctx| act.catch_up(ctx));
     }
 
+    /// Runs the next tick now if every talker's frame for it is in and
+    /// it is nearly due (`audio::clock::may_tick_early`); else its timer
+    /// runs it when due.
+    fn tick_if_ready(&mut self) {
+        let due = (self.stats.ticks + 1) * FRAME_US;
+        if ::audio::clock::may_tick_early(self.now_us(), due, self.hub.ready()) {
+            self.tick();
+        }
+    }
+
     fn tick(&mut self) {
         let started = Instant::now();
         let started_us = self.now_us();
@@ -384,7 +396,8 @@ impl Audio {
             if self.latency_us.len() >= 3000 {
                 self.latency_us.pop_front();
             }
-            let due = now.max(at);
+            // An early tick is due when it starts.
+            let due = now.min(started_us).max(at);
             self.latency_us.push_back(Latency {
                 total: left.saturating_sub(at),
                 wait: due - at,
@@ -503,6 +516,7 @@ impl Handler<RemoteVoice> for Audio {
         }
         self.stats.bus_frames_in += 1;
         self.take(msg.id, msg.seq, msg.timestamp, msg.packet, msg.arrived);
+        self.tick_if_ready();
     }
 }
 
@@ -537,6 +551,7 @@ impl Handler<VoiceIn> for Audio {
             self.stats.bus_frames_out += 1;
         }
         self.take(id, frame.seq, frame.timestamp, frame.packet, arrived);
+        self.tick_if_ready();
     }
 }
 

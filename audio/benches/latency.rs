@@ -4,11 +4,13 @@
 //!
 //! `cargo bench -p audio --bench latency` (add `-- 200` for another member
 //! count). N members on a 10 m disc, all listening, eight talking, the
-//! mixer (`audio::hub::Hub`, the machine's cores) ticking every 20 ms on
-//! the wall clock as the Audio actor does. A sender thread plays the eight
+//! mixer (`audio::hub::Hub`, the machine's cores) ticking as the Audio
+//! actor does: as soon as every talker's frame is in, within
+//! `audio::clock::EARLY_US` of the tick's due time, else when it is due
+//! (every 20 ms of the wall clock). A sender thread plays the eight
 //! talkers, each sending a frame every 20 ms of its own clock, and stamps
-//! each packet as it hands it over; the mixer queues what has come before
-//! each tick. Two runs of 10 s each:
+//! each packet as it hands it over; the mixer takes each packet as it
+//! comes. Two runs of 10 s each:
 //!
 //! - aligned: each talker times its frames to land `audio::clock::MARGIN_US`
 //!   before the mixer's tick, as clients do from the host's pongs;
@@ -16,8 +18,12 @@
 //!   own phase), as before that.
 //!
 //! Printed per run: the median and p99 of the total, and the p99 of its
-//! parts: the wait for the tick (jitter-buffer depth and phase), the tick's
-//! lag behind its due time, and the tick's work.
+//! parts: the wait for the tick (the other talkers' frames, or the due
+//! time; and jitter-buffer depth), the tick's lag behind its due time, and
+//! the tick's work; then the tick's work by part, median and p99 over the
+//! ticks: the decodes, the poses and the talkers' signals, the listeners'
+//! mixes and encodes on the mixer's threads, and the rest (handing the
+//! frames out).
 
 mod common;
 use common::state_of;
@@ -26,7 +32,7 @@ use std::sync::mpsc;
 use std::thread;
 use std::time::{Duration, Instant};
 
-use audio::clock::MARGIN_US;
+use audio::clock::{MARGIN_US, may_tick_early};
 use audio::codec::{Encoder, EncoderConfig};
 use audio::hub::Hub;
 use audio::jitter::JitterConfig;
@@ -103,15 +109,42 @@ fn run(n: u64, aligned: bool) {
     let micros =
         |i: Instant| u64::try_from(i.saturating_duration_since(t0).as_micros()).unwrap_or(0);
     let (mut total, mut wait, mut lag, mut work) = (vec![], vec![], vec![], vec![]);
+    let (mut decode, mut place, mut mix, mut rest) = (vec![], vec![], vec![], vec![]);
+    let push = |hub: &mut Hub, (id, seq, pkt, at): Arrival| {
+        let media = u64::from(seq) * FRAME_US;
+        hub.push(id, seq, media, micros(at), pkt).unwrap();
+    };
+    let mut early = 0;
     for tick in 1..=frames + 1 {
         let due = tick * FRAME_US;
-        sleep_until(t0 + Duration::from_micros(due));
-        let started = Instant::now();
-        for (id, seq, pkt, at) in rx.try_iter() {
-            let at = micros(at);
-            let media = u64::from(seq) * FRAME_US;
-            hub.push(id, seq, media, at, pkt).unwrap();
+        let deadline = t0 + Duration::from_micros(due);
+        // Take the packets as they come, until every talker's is in
+        // (near the due time) or the tick is due.
+        loop {
+            if may_tick_early(micros(Instant::now()), due, hub.ready()) {
+                early += 1;
+                break;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            match rx.recv_timeout(left) {
+                Ok(a) => push(&mut hub, a),
+                Err(mpsc::RecvTimeoutError::Timeout) => break,
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    sleep_until(deadline);
+                    break;
+                }
+            }
         }
+        if !hub.ready() {
+            // Due: what has come meanwhile goes in too.
+            for a in rx.try_iter() {
+                push(&mut hub, a);
+            }
+        }
+        let started = Instant::now();
         let stats = hub.tick(due, |_, f| {
             std::hint::black_box(f);
         });
@@ -120,15 +153,25 @@ fn run(n: u64, aligned: bool) {
         // The first second settles the jitter buffers.
         if tick > 50 {
             for at in stats.arrivals_us {
-                let due = due.max(at);
+                // An early tick is due when it starts.
+                let due = due.min(started).max(at);
                 total.push(left - at);
                 wait.push(due - at);
                 lag.push(started.saturating_sub(due));
                 work.push(left - started.max(due));
             }
+            decode.push(stats.decode_us);
+            place.push(stats.place_us);
+            mix.push(stats.mix_us);
+            let parts = stats.decode_us + stats.place_us + stats.mix_us;
+            rest.push((left - started).saturating_sub(parts));
         }
     }
     sender.join().unwrap();
+    let streams = hub.streams();
+    let held: Vec<usize> = streams.values().map(|s| s.depth).collect();
+    let concealed: u64 = streams.values().map(|s| s.stats.concealed).sum();
+    let skipped: u64 = streams.values().map(|s| s.stats.skipped).sum();
     let count = total.len();
     println!(
         "{n} members, {TALKERS} talking, {threads} threads, talkers {}: server-added latency median {:.1} ms, p99 {:.1} ms over {count} packets; p99 of its parts: wait for the tick {:.1} ms, tick lag {:.1} ms, tick work {:.1} ms",
@@ -142,6 +185,20 @@ fn run(n: u64, aligned: bool) {
         quantile(&mut wait, 0.99) as f64 / 1e3,
         quantile(&mut lag, 0.99) as f64 / 1e3,
         quantile(&mut work, 0.99) as f64 / 1e3,
+    );
+    let ms = |v: &mut Vec<u64>, q: f64| quantile(v, q) as f64 / 1e3;
+    println!(
+        "  the talkers' jitter buffers at the end: depths {held:?}, {concealed} frames concealed, {skipped} skipped to shrink\n  tick work by part, median / p99 over {} ticks ({early} of {} ran early, when every talker's frame was in): decodes {:.2} / {:.2} ms, poses and signals {:.2} / {:.2} ms, mixes and encodes {:.2} / {:.2} ms, the rest {:.2} / {:.2} ms",
+        mix.len(),
+        frames + 1,
+        ms(&mut decode, 0.5),
+        ms(&mut decode, 0.99),
+        ms(&mut place, 0.5),
+        ms(&mut place, 0.99),
+        ms(&mut mix, 0.5),
+        ms(&mut mix, 0.99),
+        ms(&mut rest, 0.5),
+        ms(&mut rest, 0.99),
     );
 }
 

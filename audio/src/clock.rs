@@ -11,9 +11,38 @@
 //! microphone, to the talker's capture buffer (the same total), and for a
 //! simulated source it is gone.
 
-/// Margin a frame should land before the mixer's tick, microseconds: the
-/// timers of both ends (about a millisecond each) and scheduling noise.
-pub const MARGIN_US: u64 = 5_000;
+/// Margin a frame should land before the mixer's tick is due,
+/// microseconds: the timers of both ends (about a millisecond each) and
+/// scheduling noise. The mixer ticks as soon as every talker's frame is
+/// in ([`may_tick_early`]), so the margin costs no latency: the wider it
+/// is, the fewer frames miss their tick (a frame that does waits a frame
+/// more, and its stream's jitter buffer holds a frame more for a second).
+pub const MARGIN_US: u64 = 10_000;
+
+/// How long before its due time a mixer tick may run, microseconds, once
+/// every talker's frame for it has come (`audio::hub::Hub::ready`): more
+/// than [`MARGIN_US`] and the realignment's slack ([`REALIGN_US`]), so that
+/// frames timed to the mixer are mixed the moment they land; less than a
+/// frame, so that streams whose jitter buffers always hold their next
+/// frame cannot run the mixer ahead of its clock.
+pub const EARLY_US: u64 = 15_000;
+
+// Frames timed to the mixer land within the window, and the window is
+// under a frame (20 ms).
+const _: () = assert!(EARLY_US > MARGIN_US + REALIGN_US && EARLY_US < 20_000);
+
+/// Whether the tick due at `due_us` should run now, at `now_us` (the same
+/// clock): every talker's frame is in (`ready`) and the due time is at most
+/// [`EARLY_US`] away. Otherwise it runs at its due time, without the
+/// frames still missing (their streams conceal or wait a frame).
+///
+/// A well-made conferencing server mixes as soon as the frames are in: a
+/// tick on a fixed clock makes each frame wait for it, a whole frame for
+/// one that lands just after a tick.
+#[must_use]
+pub fn may_tick_early(now_us: u64, due_us: u64, ready: bool) -> bool {
+    ready && now_us + EARLY_US >= due_us
+}
 
 /// Off by more than this, microseconds, the talker moves its clock; less,
 /// and it stays put (a round trip's noise must not shake it).
@@ -79,6 +108,15 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_tick_runs_early_only_when_every_frame_is_in_and_it_is_nearly_due() {
+        let due = 1_000_000;
+        assert!(may_tick_early(due - EARLY_US, due, true));
+        assert!(may_tick_early(due - 1, due, true));
+        assert!(!may_tick_early(due - EARLY_US - 1, due, true));
+        assert!(!may_tick_early(due - 1, due, false));
     }
 
     #[test]

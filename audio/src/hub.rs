@@ -17,6 +17,7 @@
 
 use std::collections::BTreeMap;
 use std::sync::{Mutex, PoisonError};
+use std::time::Instant;
 
 use glam::Vec3;
 use world::AvatarState;
@@ -79,6 +80,13 @@ pub struct TickStats {
     /// Each talker's loudness this tick: the RMS of its decoded frame
     /// (full scale 1.0), for speaking indicators.
     pub levels: Vec<(Id, f32)>,
+    /// Where the tick's time went, microseconds: the talkers' jitter
+    /// buffers and decodes; the members' poses and the talkers' signals
+    /// (`Mixer::begin`); the listeners' mixes and encodes, on every
+    /// thread, from the first chunk taken to the last one done.
+    pub decode_us: u64,
+    pub place_us: u64,
+    pub mix_us: u64,
 }
 
 /// One talker's incoming stream, as its jitter buffer sees it.
@@ -238,10 +246,37 @@ impl Hub {
         Ok(jb.push(seq, media_us, arrival_us, packet))
     }
 
+    /// Whether every talker's next frame is in: each stream that is
+    /// playing holds the frame the next tick plays, and one at least is
+    /// playing. The host's mixer then runs that tick at once instead of
+    /// waiting for its due time (`clock::may_tick_early`).
+    ///
+    /// Only while every playing stream is steady (its jitter, measured over
+    /// sixteen packets at least, calls for one frame,
+    /// `JitterBuffer::steady`): a stream under jitter holds
+    /// frames to give late packets time to come, measured against ticks
+    /// at their due times, and ticks run early would take that time away
+    /// (under 30 ms of jitter, a tick 15 ms early concealed three frames
+    /// in a row of a stream that lost one: tests/voice.rs).
+    #[must_use]
+    pub fn ready(&self) -> bool {
+        let mut any = false;
+        for (jb, _) in self.members.values().filter_map(|m| m.talk.as_ref()) {
+            if jb.playing() {
+                if !jb.next_ready() || !jb.steady() {
+                    return false;
+                }
+                any = true;
+            }
+        }
+        any
+    }
+
     /// One 20 ms tick at host time `now_us`: decode, mix, encode; `send`
     /// gets every listener's frame (listeners who hear nobody get none).
     pub fn tick(&mut self, now_us: u64, mut send: impl FnMut(Id, MixedFrame)) -> TickStats {
         let mut stats = TickStats::default();
+        let began = Instant::now();
         for (id, m) in &mut self.members {
             m.talking = false;
             let Some((jb, dec)) = m.talk.as_mut() else {
@@ -266,6 +301,7 @@ impl Hub {
                 .levels
                 .push((*id, (energy / m.pcm.len().max(1) as f32).sqrt()));
         }
+        let decoded = Instant::now();
         let poses: BTreeMap<Id, (HeadPose, Vec3)> = self
             .members
             .iter()
@@ -292,6 +328,7 @@ impl Hub {
         self.ticks += 1;
         let timestamp = (self.ticks * self.mixer.config().frame as u64) as u32;
         let mixer = &self.mixer;
+        let placed = Instant::now();
         let mut work: Vec<(Id, HeadPose, &mut Member)> = self
             .members
             .iter_mut()
@@ -365,6 +402,13 @@ impl Hub {
                 *r = Some(mix_part(mixer, &mut work[i * CHUNK..end], timestamp));
             }
         }
+        let mixed = Instant::now();
+        let micros = |a: Instant, b: Instant| {
+            u64::try_from(b.saturating_duration_since(a).as_micros()).unwrap_or(u64::MAX)
+        };
+        stats.decode_us = micros(began, decoded);
+        stats.place_us = micros(decoded, placed);
+        stats.mix_us = micros(placed, mixed);
         let results = results.into_iter().flatten();
         for (id, frame) in results.into_iter().flatten() {
             stats.listeners_served += 1;
@@ -520,6 +564,45 @@ mod tests {
         assert!(got.get(&1).copied().unwrap_or(0) >= 15, "{got:?}");
         assert_eq!(got.get(&2), None);
         assert_eq!(got.get(&3), None);
+    }
+
+    #[test]
+    fn a_tick_is_ready_once_every_playing_talker_has_its_next_frame() {
+        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        for id in 1..=3 {
+            hub.join(id);
+            hub.pose(id, at(id as f32), 0);
+        }
+        let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+        let p = enc.encode(&[0.1; 960]).unwrap();
+        // Nobody talks yet: nothing to wait for, the tick runs when due.
+        assert!(!hub.ready());
+        // Two talkers start (their jitter buffers take three packets to
+        // begin playing, and sixteen to know their jitter).
+        for t in 0..18u64 {
+            for id in [1, 2] {
+                hub.push(id, t as u16, t * 20_000, t * 20_000, p.clone())
+                    .unwrap();
+            }
+            hub.tick(t * 20_000, |_, _| {});
+            assert!(!hub.ready(), "tick {t}");
+        }
+        // Both played their newest frame; the next ones are missing.
+        hub.push(1, 18, 360_000, 360_000, p.clone()).unwrap();
+        assert!(!hub.ready(), "talker 2's frame is still to come");
+        hub.push(2, 18, 360_000, 361_000, p.clone()).unwrap();
+        assert!(hub.ready());
+        hub.tick(360_000, |_, _| {});
+        assert!(!hub.ready());
+        // A jittery talker's ticks stay on the clock, its frames in or not.
+        for t in 19..40u64 {
+            let wobble = if t % 2 == 0 { 0 } else { 35_000 };
+            hub.push(1, t as u16, t * 20_000, t * 20_000, p.clone())
+                .unwrap();
+            hub.push(2, t as u16, t * 20_000, t * 20_000 + wobble, p.clone())
+                .unwrap();
+        }
+        assert!(!hub.ready(), "{:?}", hub.streams());
     }
 
     #[test]

@@ -221,6 +221,22 @@ impl JitterBuffer {
         self.next.is_some()
     }
 
+    /// True once the stream's jitter is known (its estimate has taken its
+    /// first sixteen packets) and calls for one frame: a steady stream,
+    /// whose packets each play at the first tick after they come.
+    #[must_use]
+    pub fn steady(&self) -> bool {
+        self.jitter_samples >= 16 && self.target_depth() == 1
+    }
+
+    /// True when the frame the next [`JitterBuffer::pop`] plays has come
+    /// (the stream is playing and holds it): a mixer need not wait for
+    /// this stream before its tick.
+    #[must_use]
+    pub fn next_ready(&self) -> bool {
+        self.next.is_some_and(|n| self.packets.contains_key(&n))
+    }
+
     fn unwrap_seq(&mut self, seq: Seq) -> i64 {
         let u = match self.last_seq {
             None => i64::from(seq),
