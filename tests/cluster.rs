@@ -650,6 +650,13 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
         .wait_for(Duration::from_secs_f64(TIMEOUT_S + 2.0), is_left(ada_id))
         .await;
     assert!(left.is_some(), "bob was not told that ada left");
+    // h2 holds her for the window, name and all.
+    let clash = actors::join(JoinOptions::new(u2.clone(), "Ada")).await;
+    assert!(
+        matches!(&clash, Err(e) if e.to_string().contains("taken")),
+        "a new 'Ada' on the host holding ada: {:?}",
+        clash.as_ref().map(|c| c.id())
+    );
     // h3 starts after h2 has noticed: it never heard of ada.
     let (_h3, u3) = with_window("h3");
     gate.open_to(&u3);

@@ -1109,6 +1109,22 @@ impl Zone {
         self.welcome(&out, id, announced.name, members, token, true)
     }
 
+    /// Refuses a new member the name of a member of a dead host held here
+    /// for the resume window: it may come back under it.
+    fn not_an_orphans(&self, name: &str) -> Result<(), Reject> {
+        let lower = name.to_lowercase();
+        if self
+            .orphans
+            .values()
+            .any(|o| o.member.name.to_lowercase() == lower)
+        {
+            return Err(Reject::new(RejectReason::BadName(net::NameProblem::Taken(
+                name.to_string(),
+            ))));
+        }
+        Ok(())
+    }
+
     /// A resume token for member `id`: in a cluster one that names it, with
     /// its record put in the zone's bucket, so it works on any host.
     /// Its record holds what another host needs to take the member in
@@ -1141,6 +1157,7 @@ impl Zone {
         // The token, capacity and name first: nobody gets a file parsed
         // before they may join.
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
+        self.not_an_orphans(&name)?;
         let worn = match (&msg.hello.avatar, msg.checked) {
             (None, _) => None,
             (Some(bytes), Some(accepted)) => Some((accepted, bytes)),
@@ -1583,10 +1600,8 @@ impl Handler<Admissible> for Zone {
         if self.roster.resumable(&msg.hello).is_some() {
             return self.roster.admit_resume(&msg.hello).map_err(Reject::new);
         }
-        self.roster
-            .admit(&msg.hello)
-            .map(|_| ())
-            .map_err(Reject::new)
+        let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
+        self.not_an_orphans(&name)
     }
 }
 
