@@ -659,10 +659,11 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
     );
     // h3 starts after h2 has noticed: it never heard of ada.
     let (_h3, u3) = with_window("h3");
+    let h3_up = killed.elapsed().as_secs_f64();
     gate.open_to(&u3);
     back_as(&mut ada, ada_id, Duration::from_secs(20), "ada on h3").await;
     eprintln!(
-        "ada back on h3, started after h1 died, {:.2} s after SIGKILL",
+        "ada back on h3 {:.2} s after SIGKILL (h3 up at {h3_up:.2} s)",
         killed.elapsed().as_secs_f64()
     );
     let report = ada.report();

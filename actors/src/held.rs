@@ -328,6 +328,13 @@ impl Members {
         }
     }
 
+    /// Member `id`'s record as it stands, without claiming it; `None` when
+    /// there is none or the bucket does not answer (the claim will say).
+    pub async fn peek(&self, id: AvatarId) -> Option<Record> {
+        let entry = live_entry(&self.kv, &key(&self.zone, id)).await.ok()??;
+        Record::decode(&entry.value)
+    }
+
     /// Takes membership `id` for `host` with `token`, handing it over to
     /// `new_token`: a compare-and-set on the record's revision, so that one
     /// claim of two made at once wins. A write in between that changed

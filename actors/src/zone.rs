@@ -942,12 +942,12 @@ impl Handler<Join> for Zone {
                     link.host_id.clone(),
                     id,
                     token.to_string(),
-                    link.peers.timeout_s(),
+                    link.peers.timeout_s() + link.beat_every.as_secs_f64(),
                 )
             }),
             _ => None,
         };
-        let Some((members, host, id, token, timeout_s)) = claim else {
+        let Some((members, host, id, token, settled_s)) = claim else {
             return Box::pin(fut::ready(self.join_now(msg)));
         };
         let known = self
@@ -961,11 +961,25 @@ impl Handler<Join> for Zone {
         // A host that has listened to the bus for less than the cluster's
         // timeout may not have heard every live host's beat yet: it cannot
         // tell a member of a live host it has not heard of from one whose
-        // host died unnoticed. A resume waits until it can.
-        let unsure = Duration::from_secs_f64((timeout_s - self.now_s()).max(0.0));
+        // host died unnoticed. The resume of a member it does not know
+        // (and whose record does not say orphaned) waits until it can, and
+        // a beat longer: a host that died just before this one started has
+        // been found silent by the others by then, and its members'
+        // records marked orphaned.
+        let unsure = if known.is_some() {
+            Duration::ZERO
+        } else {
+            Duration::from_secs_f64((settled_s - self.now_s()).max(0.0))
+        };
+        let window = self.cfg.resume_window;
         let new_token = crate::held::token(id);
         let claimed = async move {
-            if !unsure.is_zero() {
+            if !unsure.is_zero()
+                && !members
+                    .peek(id)
+                    .await
+                    .is_some_and(|r| r.orphaned_within(window, crate::held::unix_ms()))
+            {
                 tokio::time::sleep(unsure).await;
             }
             let got = members.claim(id, &token, &new_token, &host, known).await;
