@@ -454,10 +454,23 @@ impl Gate {
 /// Joins `url` standing by `chair`, with `fallback` hosts, sits and draws a
 /// stroke (both acknowledged).
 async fn sitter(url: &str, fallback: String, name: &str, chair: &str, y: f32) -> ClientHandle {
+    sitter_wearing(url, fallback, name, chair, y, None).await
+}
+
+/// [`sitter`], wearing the avatar file `avatar`.
+async fn sitter_wearing(
+    url: &str,
+    fallback: String,
+    name: &str,
+    chair: &str,
+    y: f32,
+    avatar: Option<Vec<u8>>,
+) -> ClientHandle {
     let room = world::scene::conference_room();
     let at = room.chairs[chair].position;
     let mut o = JoinOptions::new(url.to_string(), name);
     o.fallback = vec![fallback];
+    o.avatar = avatar;
     o.start = Viewpoint::new(at + Vec3::Z * 0.6, std::f32::consts::PI);
     let c = actors::join(o).await.expect("join");
     let acts = c.acts();
@@ -634,7 +647,10 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
     // ada's only fallback is one URL in front of replaceable hosts, which
     // leads nowhere until the host that replaces h1 is up.
     let gate = Gate::closed().await;
-    let mut ada = sitter(&u1, gate.url(), "ada", "chair1", 0.2).await;
+    // She wears her own avatar when the test data is there.
+    let file = world::testdata::require("hanim_x3d/BoxMan.x3d").map(|p| std::fs::read(p).unwrap());
+    let hash = file.as_deref().map(actors::avatars::content_hash);
+    let mut ada = sitter_wearing(&u1, gate.url(), "ada", "chair1", 0.2, file.clone()).await;
     let ada_id = ada.id();
     let b = bob.acts();
     until("bob to see ada's stroke and seat", 10, || {
@@ -711,6 +727,29 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
         "{names:?}"
     );
     assert_eq!(late.welcome().room.seat_of(ada_id), Some("chair1"));
+    // In her own avatar, which h3 serves though it never saw her join.
+    let listed_ada = late
+        .welcome()
+        .members
+        .iter()
+        .find(|m| m.id == ada_id)
+        .cloned();
+    assert_eq!(
+        listed_ada.and_then(|m| m.avatar),
+        hash,
+        "what h3 says ada wears"
+    );
+    if let (Some(file), Some(hash)) = (file, &hash) {
+        let url = format!(
+            "{}/avatars/{hash}",
+            u3.replace("ws://", "http://").replace("/ws", "")
+        );
+        let (status, body) = tokio::task::spawn_blocking(move || fetch(&url))
+            .await
+            .unwrap();
+        assert_eq!(status, 200);
+        assert!(body == file, "h3 serves ada's file byte for byte");
+    }
     // She takes part from there: a stroke of hers reaches bob.
     let got = ada.acts().act(stroke(0.6)).await;
     assert!(applied(&got), "{got:?}");
