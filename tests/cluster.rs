@@ -1061,7 +1061,20 @@ async fn an_intent_whose_ack_is_lost_is_answered_by_the_log() {
         let (a, b) = (a.clone(), b.clone());
         tokio::spawn(async move { tokio::join!(a.act(stroke(0.2)), b.act(stroke(0.6))) })
     };
-    tokio::time::sleep(Duration::from_millis(1200)).await;
+    // Stalled for 1.2 s, and on until h1 has given its ack up: under load
+    // the intent may reach h1 late in the stall, and an ack waited for
+    // after it would not be lost.
+    let stalled = Instant::now();
+    while stalled.elapsed() < Duration::from_millis(1200)
+        || !h1.stderr.lock().unwrap().contains("did not ack an intent")
+    {
+        assert!(
+            stalled.elapsed() < Duration::from_secs(8),
+            "h1 did not give up on an ack within 8 s of the stall: {}",
+            h1.stderr.lock().unwrap()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     nats.go_on();
     let (x, y) = tokio::time::timeout(Duration::from_secs(15), acting)
         .await
