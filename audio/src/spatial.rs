@@ -316,9 +316,52 @@ impl SpeakerSignal {
                 return;
             }
         }
-        for (j, o) in out.iter_mut().enumerate() {
-            let i = start + j;
-            *o = self.at(i, delay0 + (i + 1) as f32 * ddelay);
+        // A gliding delay: in runs of samples whose tap position's whole
+        // part moves on by one sample each (its fraction `t` then moves by
+        // −ddelay per sample), the four taps are consecutive and the
+        // weights a cubic in a `t` that steps linearly: a loop the
+        // compiler vectorises. A delay glides by a few samples a frame at
+        // most, so the runs are long; where a run would leave the signal,
+        // the per-sample interpolation takes over.
+        let mut j = 0;
+        while j < out.len() {
+            let i_frame = start + j;
+            let pos = (HISTORY + i_frame) as f32 - (delay0 + (i_frame + 1) as f32 * ddelay);
+            if pos < 1.0 || ddelay.abs() > 0.5 {
+                out[j] = self.at(i_frame, delay0 + (i_frame + 1) as f32 * ddelay);
+                j += 1;
+                continue;
+            }
+            let base = pos as usize;
+            let t0 = pos - base as f32;
+            // Samples until `t` leaves [0, 1).
+            let steps = if ddelay > 0.0 {
+                t0 / ddelay
+            } else if ddelay < 0.0 {
+                (1.0 - t0) / -ddelay
+            } else {
+                f32::INFINITY
+            };
+            let run = (steps.max(0.0).min((out.len() - j) as f32) as usize)
+                .max(1)
+                .min(out.len() - j)
+                .min(self.buf.len().saturating_sub(base + 2));
+            if run == 0 {
+                out[j] = self.at(i_frame, delay0 + (i_frame + 1) as f32 * ddelay);
+                j += 1;
+                continue;
+            }
+            let w = &self.buf[base - 1..base + run + 2];
+            for (k, o) in out[j..j + run].iter_mut().enumerate() {
+                let t = t0 - k as f32 * ddelay;
+                let (t2, t3) = (t * t, t * t * t);
+                let w0 = -0.5 * t3 + t2 - 0.5 * t;
+                let w1 = 1.5 * t3 - 2.5 * t2 + 1.0;
+                let w2 = -1.5 * t3 + 2.0 * t2 + 0.5 * t;
+                let w3 = 0.5 * t3 - 0.5 * t2;
+                *o = w0 * w[k] + w1 * w[k + 1] + w2 * w[k + 2] + w3 * w[k + 3];
+            }
+            j += run;
         }
     }
 }
@@ -476,8 +519,8 @@ fn one_pole(p: f32, v: &mut [f32], y_prev: &mut f32, w: &mut Vec<f32>) {
     let n = v.len();
     let (p2, p3) = (p * p, p * p * p);
     let p4 = p2 * p2;
-    // The filter, from the inputs (before any is overwritten).
-    w.clear();
+    // The filter, from the inputs (before any is overwritten); `w[4..]`
+    // is written before it is read, so it needs no clearing.
     w.resize(n, 0.0);
     for j in 4..n {
         w[j] = v[j] + p * v[j - 1] + p2 * v[j - 2] + p3 * v[j - 3];
