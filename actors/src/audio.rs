@@ -170,6 +170,11 @@ pub struct AudioStats {
     pub latency_wait_p99_us: u64,
     pub tick_lag_p99_us: u64,
     pub tick_work_p99_us: u64,
+    /// The mixes' encoder complexity now, and how many times the mixer
+    /// has stepped it (`audio::governor`: down while its ticks take most
+    /// of a frame, up once they have room).
+    pub encoder_complexity: u8,
+    pub complexity_steps: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
@@ -228,6 +233,7 @@ pub(crate) fn until_frame(t0: Instant, n: u64) -> Duration {
 
 pub struct Audio {
     hub: Hub,
+    governor: ::audio::governor::Governor,
     t0: Instant,
     /// Each listener's session, and the connection it is on.
     outs: BTreeMap<AvatarId, (u64, Recipient<VoiceOut>)>,
@@ -261,6 +267,7 @@ impl Audio {
         hub.set_threads(cfg.threads);
         Self {
             hub,
+            governor: ::audio::governor::Governor::new(FRAME_US),
             t0: clock.0,
             outs: BTreeMap::new(),
             stats: AudioStats::default(),
@@ -388,8 +395,16 @@ impl Audio {
         }
         self.served.0 = self.served.0.max(t.listeners_served);
         self.served.1 = self.served.1.max(t.talkers);
-        self.tick_us
-            .push(u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX));
+        let work_us = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
+        self.tick_us.push(work_us);
+        if let Some(c) = self.governor.observe(work_us) {
+            self.hub.set_complexity(c);
+            tracing::info!(
+                complexity = c,
+                "the mixes' encoder complexity stepped (ticks took {} µs, of a {FRAME_US} µs frame)",
+                work_us
+            );
+        }
         // The mixes have left (handed to the sessions' writers) now.
         let left = self.now_us();
         for at in t.arrivals_us {
@@ -560,6 +575,8 @@ impl Handler<GetAudioStats> for Audio {
 
     fn handle(&mut self, _msg: GetAudioStats, _ctx: &mut Self::Context) -> Self::Result {
         let mut stats = self.stats.clone();
+        stats.encoder_complexity = self.governor.complexity();
+        stats.complexity_steps = self.governor.steps();
         let parts;
         (stats.latency_p50_us, stats.latency_p99_us, parts) = self.latency_quantiles();
         [

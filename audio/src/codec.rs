@@ -436,6 +436,23 @@ impl Encoder {
         self.cfg
     }
 
+    /// Changes the encoder's complexity (0–10) from the next frame on.
+    pub fn set_complexity(&mut self, complexity: u8) -> Result<(), CodecError> {
+        let c = i32::from(complexity.min(10));
+        #[cfg(feature = "libopus")]
+        if let Some(e) = self.c.as_mut() {
+            e.set_complexity(c).map_err(|e| CodecError::Setting {
+                what: "complexity",
+                message: e.to_string(),
+            })?;
+            self.cfg.complexity = complexity.min(10);
+            return Ok(());
+        }
+        self.set("complexity", unsafe_libopus::OPUS_SET_COMPLEXITY_REQUEST, c)?;
+        self.cfg.complexity = complexity.min(10);
+        Ok(())
+    }
+
     /// Samples (per channel) the decoder's output lags the input: the
     /// pre-skip of an Ogg Opus file.
     #[must_use]
@@ -771,6 +788,18 @@ pub(crate) mod tests {
             "decoded rms {level}"
         );
         assert!(enc.lookahead() > 0);
+    }
+
+    #[test]
+    fn the_complexity_changes_between_frames() {
+        let mut enc = Encoder::new(EncoderConfig::mix_down()).unwrap();
+        let pcm = vec![0.1; 1920];
+        assert!(!enc.encode(&pcm).unwrap().is_empty());
+        enc.set_complexity(0).unwrap();
+        assert_eq!(enc.config().complexity, 0);
+        assert!(!enc.encode(&pcm).unwrap().is_empty());
+        enc.set_complexity(42).unwrap();
+        assert_eq!(enc.config().complexity, 10);
     }
 
     #[test]

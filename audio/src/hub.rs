@@ -121,6 +121,8 @@ pub struct Hub {
     ticks: u64,
     /// Threads the per-listener mix and encode run on.
     threads: usize,
+    /// The mixes' encoder complexity (`governor`).
+    complexity: u8,
     /// Worker threads that panicked, and the first one's cause.
     worker_failures: u64,
     first_failure: Option<String>,
@@ -138,6 +140,7 @@ impl Hub {
             members: BTreeMap::new(),
             ticks: 0,
             threads: 1,
+            complexity: EncoderConfig::mix_down().complexity,
             worker_failures: 0,
             first_failure: None,
             #[cfg(test)]
@@ -157,6 +160,12 @@ impl Hub {
     /// the machine's cores; 1 keeps everything on the caller's thread).
     pub fn set_threads(&mut self, n: usize) {
         self.threads = n.max(1);
+    }
+
+    /// Encodes the mixes at `complexity` from the next tick on (the Audio
+    /// actor steps it with `audio::governor::Governor`).
+    pub fn set_complexity(&mut self, complexity: u8) {
+        self.complexity = complexity;
     }
 
     #[must_use]
@@ -328,6 +337,7 @@ impl Hub {
         self.ticks += 1;
         let timestamp = (self.ticks * self.mixer.config().frame as u64) as u32;
         let mixer = &self.mixer;
+        let complexity = self.complexity;
         let placed = Instant::now();
         let mut work: Vec<(Id, HeadPose, &mut Member)> = self
             .members
@@ -357,7 +367,7 @@ impl Hub {
                         // panicking mix never holds the lock.
                         let next = queue.lock().unwrap_or_else(PoisonError::into_inner).next();
                         let Some((i, part)) = next else { break };
-                        let frames = mix_part(mixer, part, timestamp);
+                        let frames = mix_part(mixer, part, timestamp, complexity);
                         done.lock().unwrap_or_else(PoisonError::into_inner)[i] = Some(frames);
                     }
                 };
@@ -391,7 +401,7 @@ impl Hub {
                 }
                 done.into_inner().unwrap_or_else(PoisonError::into_inner)
             } else {
-                vec![Some(mix_part(mixer, &mut work, timestamp))]
+                vec![Some(mix_part(mixer, &mut work, timestamp, complexity))]
             };
         // A chunk left unmixed by a panicking worker: mixed here. A bug
         // that strikes every time then panics here too, as it would on one
@@ -399,7 +409,12 @@ impl Hub {
         for (i, r) in results.iter_mut().enumerate() {
             if r.is_none() {
                 let end = ((i + 1) * CHUNK).min(work.len());
-                *r = Some(mix_part(mixer, &mut work[i * CHUNK..end], timestamp));
+                *r = Some(mix_part(
+                    mixer,
+                    &mut work[i * CHUNK..end],
+                    timestamp,
+                    complexity,
+                ));
             }
         }
         let mixed = Instant::now();
@@ -432,6 +447,7 @@ fn mix_part(
     mixer: &Mixer,
     part: &mut [(Id, HeadPose, &mut Member)],
     timestamp: u32,
+    complexity: u8,
 ) -> Vec<(Id, MixedFrame)> {
     // Mix everyone first, then encode: the talkers' signals stay in cache
     // through all the mixes instead of being evicted by each encoder's
@@ -451,7 +467,11 @@ fn mix_part(
     for ((id, _, m), info) in part.iter_mut().zip(infos) {
         let Some(info) = info else { continue };
         if m.encoder.is_none() {
-            match Encoder::new(EncoderConfig::mix_down()) {
+            let cfg = EncoderConfig {
+                complexity,
+                ..EncoderConfig::mix_down()
+            };
+            match Encoder::new(cfg) {
                 Ok(e) => m.encoder = Some(e),
                 Err(_) => continue,
             }
@@ -459,6 +479,10 @@ fn mix_part(
         let Some(enc) = m.encoder.as_mut() else {
             continue;
         };
+        if enc.config().complexity != complexity {
+            // A setting libopus refuses leaves the encoder as it was.
+            let _ = enc.set_complexity(complexity);
+        }
         let Ok(packet) = enc.encode(&m.out) else {
             continue;
         };

@@ -9,6 +9,7 @@ pub mod clock;
 pub mod codec;
 #[cfg(feature = "device")]
 pub mod device;
+pub mod governor;
 pub mod hub;
 pub mod jitter;
 pub mod link;
