@@ -45,19 +45,19 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; at the edge on the quiet machine before the far band was spread (main 23b41be: 2.06, 1.89, 1.22); after it (main 9a44393) within 2 in five runs on a busy machine (0.87, 1.09, 1.30, 0.22, 1.73, load average 4-9), not yet re-measured quietly; the 390 ms state was the load's, fixed (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; at the edge on the quiet machine before the far band was spread (main 23b41be: 2.06, 1.89, 1.22); after it within 2 in all eight runs: 1.03, 0.89, 1.12 at main 066674e (load average 2.9-5.5; host p99 5.1-5.9 ms), 0.87-1.73 in five on a busy machine; left ignored as a timed load run for the quiet re-measure; the 390 ms state was the load's, fixed (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; met in one quiet run at main 23b41be: 0.82 (host 70.4 ms, floor 86.2 ms; was 2.00); at main 9a44393 on a busy machine the load fell behind against the floor (no ratio; host p99 129 ms); left ignored as a timed load run (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; met in one quiet run at main 23b41be: 0.82 (host 70.4 ms, floor 86.2 ms; was 2.00); at main 066674e 0.13 (host 54.3 ms; the floor's 410 ms mostly the load's own lag); left ignored as a timed load run (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine at main 23b41be p99 16.2 ms, 94.5% of mixer ticks overran, server-added p99 210 ms; at main 9a44393 (load average 4) p99 21.6 ms, 85.5% overran (the mixer alone fits 20 ms on two cores; beside the relay and the load it does not; the mixer at nice 10 gave the relay 12.5-18.7 ms and the mixer 97.5% overruns; docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine at main 23b41be p99 16.2 ms, 94.5% of mixer ticks overran, server-added p99 210 ms; at main 066674e p99 18.7 ms, 93.9% overran, server-added p99 207 ms (the mixer alone fits 20 ms on two cores; beside the relay and the load it does not; the mixer at nice 10 gave the relay 12.5-18.7 ms and the mixer 97.5% overruns; docs/load.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
