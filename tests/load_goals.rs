@@ -57,7 +57,7 @@ fn goal_1000_clients_relay_p99_within_twice_the_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine at main 23b41be p99 16.2 ms, 94.5% of mixer ticks overran, server-added p99 210 ms; at main 066674e p99 18.7 ms, 93.9% overran, server-added p99 207 ms (the mixer alone fits 20 ms on two cores; beside the relay and the load it does not; the mixer at nice 10 gave the relay 12.5-18.7 ms and the mixer 97.5% overruns; docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine at main 23b41be p99 16.2 ms, 94.5% of mixer ticks overran, server-added p99 210 ms; at main 066674e p99 18.7 ms, 93.9% overran, server-added p99 207 ms (the mixer alone fits 20 ms on two cores; beside the relay and the load it does not; the mixer at nice 10 gave the relay 12.5-18.7 ms and the mixer 97.5% overruns; docs/load.md); at main 8bf2a05 (the panner 2.1-2.4x cheaper, ticks when the frames are in, the encoder complexity stepped down under load) on the busy machine (load average 4-6, the host given 69% of a core) 81.5% overran, tick median 19.6 ms, relay p99 72.5 ms, no errors (docs/voice.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
