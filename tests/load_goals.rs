@@ -45,19 +45,19 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; at the edge on the quiet machine before the far band was spread (main 23b41be: 2.06, 1.89, 1.22); after it within 2 in all eight runs: 1.03, 0.89, 1.12 at main 066674e (load average 2.9-5.5; host p99 5.1-5.9 ms), 0.87-1.73 in five on a busy machine; left ignored as a timed load run for the quiet re-measure; the 390 ms state was the load's, fixed (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main b189ba6 1.64 and 1.06 (host p99 4.40 / 3.11 ms, floor 2.69 / 2.94 ms, load average 0.4-0.8), 0.89-1.12 at 066674e; was 2.06 / 1.89 / 1.22 at 23b41be; left ignored as a timed load run that needs the release build (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; needs the release build and a quiet machine; met in one quiet run at main 23b41be: 0.82 (host 70.4 ms, floor 86.2 ms; was 2.00); at main 066674e 0.13 (host 54.3 ms; the floor's 410 ms mostly the load's own lag); left ignored as a timed load run (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main b189ba6 0.56 (host 15.7 ms, floor 28.0 ms); 0.82 at 23b41be; left ignored as a timed load run that needs the release build (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on a quiet machine at main 23b41be p99 16.2 ms, 94.5% of mixer ticks overran, server-added p99 210 ms; at main 066674e p99 18.7 ms, 93.9% overran, server-added p99 207 ms (the mixer alone fits 20 ms on two cores; beside the relay and the load it does not; the mixer at nice 10 gave the relay 12.5-18.7 ms and the mixer 97.5% overruns; docs/load.md); at main 8bf2a05 (the panner 2.1-2.4x cheaper, ticks when the frames are in, the encoder complexity stepped down under load) on the busy machine (load average 4-6, the host given 69% of a core) 81.5% overran, tick median 19.6 ms, relay p99 72.5 ms, no errors (docs/voice.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on the quiet machine at main b189ba6 (60 s) p99 11.75 ms, 2.07% of mixer ticks overran (62 of 3,001), server-added p99 48.3 ms, no errors, host 112% CPU; was p99 16.2 ms and 94.5% overruns at 23b41be (docs/load.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];

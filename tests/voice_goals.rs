@@ -40,7 +40,7 @@ fn mixer_row(summary: &str, n: u32) -> (f64, f64, f64) {
 }
 
 #[test]
-#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; held in three runs on the busy shared machine at main 8bf2a05 (one thread 1.13 / 1.20 / 1.21 / 1.20, 1.19 / 1.05 / 1.22 / 1.21, 1.16 / 1.16 / 1.26 / 1.14 x at 10 / 50 / 100 / 200; was 1.24-1.37 quiet at 23b41be), by as little as 0.04, so left ignored until a quiet run shows the margin (docs/voice.md)"]
+#[ignore = "goal (issue 5): a mixer tick within 1.3 x its codec floor at 10-200 members; met on the quiet machine at main b189ba6 (one thread 1.13 / 1.20 / 1.21 / 1.21 x at 10 / 50 / 100 / 200, load average 0.3; was 1.24-1.37 at 23b41be); left ignored because it builds the benches in release and times them: the figure belongs to `cargo bench -p audio --bench mixer -- summary`"]
 fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
     let s = bench("mixer", &["summary"]);
     for n in [10, 50, 100, 200] {
@@ -53,7 +53,7 @@ fn goal_a_mixer_tick_costs_at_most_1_3_times_its_codec_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core; met (12.5 ms on one thread on the busy machine at main 8bf2a05; 15.2 ms quiet at 23b41be; 43 ms before the CELT downlink), left ignored because it builds the benches in release and times them: the figure belongs to `cargo bench -p audio --bench mixer -- summary`"]
+#[ignore = "goal (issue 5): 100 members mixed within one 20 ms tick on one core; met: 12.3 ms on one thread on the quiet machine at main b189ba6 (15.2 ms at 23b41be; 43 ms before the CELT downlink); left ignored because it builds the benches in release and times them: the figure belongs to `cargo bench -p audio --bench mixer -- summary`"]
 fn goal_100_members_fit_a_tick_on_one_core() {
     let s = bench("mixer", &["summary"]);
     let (one, _, _) = mixer_row(&s, 100);
@@ -61,7 +61,7 @@ fn goal_100_members_fit_a_tick_on_one_core() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): 200 members mixed within one 20 ms tick on two cores; met by 0.4 ms on a quiet machine at main 23b41be (19.6 ms on two threads; 48 ms before the CELT downlink); not shown on the busy machine at main 8bf2a05 (the second core was taken: two threads no faster than one, 24.6-37.0 ms), left ignored because it builds the benches in release and times them"]
+#[ignore = "goal (issue 5): 200 members mixed within one 20 ms tick on two cores; met: 13.8 ms on two threads on the quiet machine at main b189ba6 (19.6 ms at 23b41be; 48 ms before the CELT downlink); left ignored because it builds the benches in release and times them: the figure belongs to `cargo bench -p audio --bench mixer -- summary`"]
 fn goal_200_members_fit_a_tick_on_two_cores() {
     let s = bench("mixer", &["summary"]);
     let (_, two, _) = mixer_row(&s, 200);
@@ -69,7 +69,7 @@ fn goal_200_members_fit_a_tick_on_two_cores() {
 }
 
 #[test]
-#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; held once of three runs on the busy machine at main 8bf2a05 (p99 20.0 ms, median 11.0, wait p99 4.5 ms: the mixer ticks when the frames are in; 86.2 and 196.6 ms when the mixes took over a frame and the ticks fell behind); was 47.8 ms quiet at 23b41be; left ignored until a quiet run shows the margin (docs/voice.md)"]
+#[ignore = "goal (issue 5): server-added latency p99 under 25 ms with 100 members; met for talkers timed to the mixer, as `join` times them (quiet machine, main b189ba6: median 13.0 ms, p99 18.3 ms, wait p99 0.2 ms; was 47.8 ms at 23b41be); talkers at free phases (the browser page does not time its frames): p99 51.4 ms; left ignored because it builds the bench in release and times it: the figure belongs to `cargo bench -p audio --bench latency`"]
 fn goal_server_added_latency_p99_under_25_ms_with_100_members() {
     let s = bench("latency", &["100"]);
     let line = s
