@@ -1105,6 +1105,26 @@ async fn an_intent_whose_ack_is_lost_is_answered_by_the_log() {
     );
 }
 
+/// Starts a host of the cluster at `nats` with `extra` flags that its zone
+/// must refuse: it exits unsuccessfully, and this is what it said.
+fn refused_to_start(nats: &str, id: &str, extra: &[&str]) -> String {
+    let mut args = vec![
+        "host",
+        "--bind",
+        "127.0.0.1:0",
+        "--data",
+        "memory",
+        "--cluster",
+        nats,
+        "--host-id",
+        id,
+    ];
+    args.extend_from_slice(extra);
+    let (status, err) = Proc::spawn(&args).wait(20);
+    assert!(!status.success(), "a host with {extra:?} started: {err}");
+    err
+}
+
 #[actix_rt::test]
 async fn a_host_with_another_world_file_or_resume_window_is_refused_naming_both() {
     let Some(nats) = nats_server() else { return };
@@ -1136,24 +1156,7 @@ async fn a_host_with_another_world_file_or_resume_window_is_refused_naming_both(
         std::fs::read_to_string(&other).unwrap(),
         world::scene::CONFERENCE_ROOM
     );
-    let p = Proc::spawn(&[
-        "host",
-        "--bind",
-        "127.0.0.1:0",
-        "--data",
-        "memory",
-        "--cluster",
-        &nats.url,
-        "--host-id",
-        "h3",
-        "--world",
-        other.to_str().unwrap(),
-    ]);
-    let (status, err) = p.wait(20);
-    assert!(
-        !status.success(),
-        "a host with another world started: {err}"
-    );
+    let err = refused_to_start(&nats.url, "h3", &["--world", other.to_str().unwrap()]);
     assert!(
         err.contains("other.toml")
             && err.contains("the built-in conference room")
@@ -1163,24 +1166,7 @@ async fn a_host_with_another_world_file_or_resume_window_is_refused_naming_both(
     );
     // Nor does one that would hold dropped members for another time than
     // the zone's hosts do (30 s, the default).
-    let p = Proc::spawn(&[
-        "host",
-        "--bind",
-        "127.0.0.1:0",
-        "--data",
-        "memory",
-        "--cluster",
-        &nats.url,
-        "--host-id",
-        "h4",
-        "--resume-window",
-        "10",
-    ]);
-    let (status, err) = p.wait(20);
-    assert!(
-        !status.success(),
-        "a host with another resume window started: {err}"
-    );
+    let err = refused_to_start(&nats.url, "h4", &["--resume-window", "10"]);
     assert!(
         err.contains("for 30 s") && err.contains("for 10 s") && err.contains("--resume-window 30"),
         "the refusal names both windows and the fix: {err}"

@@ -358,19 +358,17 @@ mod tests {
         );
     }
 
-    #[test]
-    fn corrections_glide_without_jumps() {
-        let mut d = Drone::new(Model::Fpw);
-        d.receive(walking(0, 0.0), 0.0);
-        // At 1 s the sender says it is 30 cm behind the prediction.
-        let mut prev: Option<Vec3> = None;
-        let mut prev_step: Option<Vec3> = None;
-        let mut worst = 0.0f32;
-        for k in 0..180 {
-            let t = k as f64 / 60.0;
-            if k == 60 {
-                d.receive(walking(1_000_000, 0.7), t);
-            }
+    /// The drone's poses at `times`, with `at(drone, frame, time)` run
+    /// before each: the largest change of the per-frame step, in metres
+    /// (a jump shows as a step that differs from the one before it).
+    fn worst_step_change(
+        d: &mut Drone,
+        times: impl Iterator<Item = f64>,
+        mut at: impl FnMut(&mut Drone, usize, f64),
+    ) -> f32 {
+        let (mut prev, mut prev_step, mut worst) = (None::<Vec3>, None::<Vec3>, 0.0f32);
+        for (k, t) in times.enumerate() {
+            at(d, k, t);
             let (p, _) = d.pose(t).unwrap();
             if let Some(q) = prev {
                 let step = p - q;
@@ -381,6 +379,19 @@ mod tests {
             }
             prev = Some(p);
         }
+        worst
+    }
+
+    #[test]
+    fn corrections_glide_without_jumps() {
+        let mut d = Drone::new(Model::Fpw);
+        d.receive(walking(0, 0.0), 0.0);
+        // At 1 s the sender says it is 30 cm behind the prediction.
+        let worst = worst_step_change(&mut d, (0..180).map(|k| f64::from(k) / 60.0), |d, k, t| {
+            if k == 60 {
+                d.receive(walking(1_000_000, 0.7), t);
+            }
+        });
         assert!(worst < 0.01, "a frame jumped {worst} m");
         // And it has converged onto the new line.
         let (p, _) = d.pose(3.0).unwrap();
@@ -457,22 +468,18 @@ mod tests {
         // At 1 s the walker is where predicted but twice as fast.
         let mut s = walking(1_000_000, 1.0);
         s.velocity_world = Vec3::Z * 2.0;
-        let (mut prev, mut prev_step, mut worst) = (None::<Vec3>, None::<Vec3>, 0.0f32);
-        for k in 0..120 {
-            let t = f64::from(k) / 60.0 + 0.5;
-            if k == 30 {
-                d.receive(s, t);
-            }
-            let (p, _) = d.pose(t).unwrap();
-            if let Some(q) = prev {
-                let step = p - q;
-                if let Some(s) = prev_step {
-                    worst = worst.max((step - s).length());
+        let mut s = Some(s);
+        let worst = worst_step_change(
+            &mut d,
+            (0..120).map(|k| f64::from(k) / 60.0 + 0.5),
+            |d, k, t| {
+                if k == 30
+                    && let Some(s) = s.take()
+                {
+                    d.receive(s, t);
                 }
-                prev_step = Some(step);
-            }
-            prev = Some(p);
-        }
+            },
+        );
         assert!(worst <= 0.01, "a frame's step changed by {worst} m");
         // 150 ms on, the drone is on the new line: kept over the position's
         // 250 ms, the old velocity would leave it 2.4 cm behind.
