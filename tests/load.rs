@@ -111,6 +111,11 @@ async fn the_hosts_stats_endpoint_answers() {
     assert_eq!((s.members, s.pid), (1, std::process::id()));
     assert!(s.usage.is_some());
     assert!(s.voice.ticks > 0 || s.voice.overruns == 0);
+    // An idle mixer encodes at the downlink's own complexity.
+    assert_eq!(
+        (s.voice.encoder_complexity, s.voice.complexity_steps),
+        (5, 0)
+    );
     c.leave("done").await;
 }
 

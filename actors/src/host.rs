@@ -607,6 +607,13 @@ pub struct VoiceCounters {
     /// Server-added latency over the latest 3000 packets, microseconds.
     pub latency_p50_us: u64,
     pub latency_p99_us: u64,
+    /// The mixes' encoder complexity now (`audio::governor`: 5, stepped
+    /// down to 1 and 0 while the ticks take most of a frame), and how many
+    /// times it has stepped.
+    #[serde(default)]
+    pub encoder_complexity: u8,
+    #[serde(default)]
+    pub complexity_steps: u64,
 }
 
 impl HostStats {
@@ -629,6 +636,8 @@ impl HostStats {
                 bus_frames_in: a.bus_frames_in,
                 latency_p50_us: a.latency_p50_us,
                 latency_p99_us: a.latency_p99_us,
+                encoder_complexity: a.encoder_complexity,
+                complexity_steps: a.complexity_steps,
             },
         })
     }

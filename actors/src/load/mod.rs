@@ -386,6 +386,11 @@ async fn run_one(
         };
         if server == Server::Host && talkers > 0 {
             voice.server_added_p99_ms = Some(a.voice.latency_p99_us as f64 / 1000.0);
+            voice.encoder_complexity = Some(a.voice.encoder_complexity);
+            voice.complexity_steps = a
+                .voice
+                .complexity_steps
+                .saturating_sub(b.voice.complexity_steps);
         }
         server_process = process_figures(b, a, window_s);
     }
@@ -536,6 +541,8 @@ fn sum_stats(each: &[crate::HostStats]) -> crate::HostStats {
         t.bus_frames_out += v.bus_frames_out;
         t.latency_p50_us = t.latency_p50_us.max(v.latency_p50_us);
         t.latency_p99_us = t.latency_p99_us.max(v.latency_p99_us);
+        t.encoder_complexity = t.encoder_complexity.min(v.encoder_complexity);
+        t.complexity_steps += v.complexity_steps;
     }
     total
 }

@@ -162,6 +162,12 @@ pub struct VoiceFigures {
     pub mixer_overruns: u64,
     /// Overruns per tick in the window, percent.
     pub mixer_overrun_percent: f64,
+    /// The mixes' encoder complexity at the window's end (the lowest of
+    /// the hosts'), and how often it stepped in the window.
+    #[serde(default)]
+    pub encoder_complexity: Option<u8>,
+    #[serde(default)]
+    pub complexity_steps: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -254,6 +260,12 @@ fn run_summary(r: &RunReport) -> String {
             v.mixer_ticks,
             v.mixer_overrun_percent
         );
+        if let Some(c) = v.encoder_complexity {
+            s += &format!(
+                "  mixes encoded at complexity {c} at the end ({} steps in the window)\n",
+                v.complexity_steps
+            );
+        }
     }
     if r.actors > 0 {
         let i = &r.intents;
@@ -372,7 +384,11 @@ mod tests {
         });
         r.p99_ratio = Some(1.5);
         r.host.warnings.push("the load process fell behind".into());
+        r.host.talkers = 8;
+        r.host.voice.encoder_complexity = Some(1);
+        r.host.voice.complexity_steps = 2;
         let s = r.summary();
+        assert!(s.contains("complexity 1 at the end (2 steps"), "{s}");
         assert!(s.contains("WARNING: the load process fell behind"), "{s}");
         assert!(s.contains("course changes/s"), "{s}");
         assert!(s.contains("relay latency within"), "{s}");
