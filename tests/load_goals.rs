@@ -57,7 +57,7 @@ fn goal_1000_clients_relay_p99_within_twice_the_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; not met: on the quiet machine at main b189ba6 (60 s) p99 11.75 ms, 2.07% of mixer ticks overran (62 of 3,001), server-added p99 48.3 ms, no errors, host 112% CPU; was p99 16.2 ms and 94.5% overruns at 23b41be (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; held in two of three quiet 60 s runs at the session end (main 825728a: p99 7.62 and 7.19 ms, overruns 0.17%, no errors, mixes at complexity 0; main b189ba6: p99 11.75 ms, overruns 2.07%), so not yet every time; was p99 16.2 ms and 94.5% overruns at 23b41be (docs/load.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
