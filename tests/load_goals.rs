@@ -57,7 +57,7 @@ fn goal_1000_clients_relay_p99_within_twice_the_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; held in two of three quiet 60 s runs at the session end (main 825728a: p99 7.62 and 7.19 ms, overruns 0.17%, no errors, mixes at complexity 0; main b189ba6: p99 11.75 ms, overruns 2.07%), so not yet every time; was p99 16.2 ms and 94.5% overruns at 23b41be (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; at the edge: held in three of five quiet 60 s runs at the session end (p99 7.62 / 7.19 / 7.84 ms with 0.17% overruns; missed with 11.75 ms and 2.07%, and with 8.81 ms and 1.07% at complexity 0 with no governor step in the window); was p99 16.2 ms and 94.5% overruns at 23b41be (docs/load.md)"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
