@@ -84,12 +84,7 @@ async fn each_rate_limit_is_enforced_with_a_reason_and_others_are_unaffected() {
     for seq in 1..=3 {
         ink.send(&ClientMsg::Intent(net::IntentMsg {
             seq,
-            intent: world::objects::Intent::Stroke {
-                board: "board".into(),
-                points: vec![glam::Vec2::new(0.1, 0.1), glam::Vec2::new(0.2, 0.2)],
-                colour: [0, 0, 0],
-                width: 0.01,
-            },
+            intent: short_stroke(0.1),
         }))
         .await;
     }
