@@ -252,7 +252,64 @@ async fn the_page_takes_part_and_native_members_see_it() {
         )
         .await;
     assert!(v.is_object(), "voice failed: {v}");
-    println!("the page's voice: {v}");
+    println!("the page's voice: {}", v["clock"]);
+    // Its frames are timed to the mixer, as `join`'s are: the host's pongs
+    // give the page the mixer's phase. Set half a frame off, the page's send
+    // clock comes back to it at the next pong, and the host sees the page's
+    // frames land in the window before its ticks, where Ada's (a `join`)
+    // land.
+    page.wait_for(
+        "window.livingspace.voice.clock.phase !== null",
+        "the page's send clock timed to the mixer",
+        10,
+    )
+    .await;
+    let realigned = page
+        .eval(
+            "(c => { c.phase = (c.phase + 10000) % 20000; return c.realigned; })(window.livingspace.voice.clock)",
+        )
+        .await
+        .as_u64()
+        .unwrap();
+    page.wait_for(
+        &format!("window.livingspace.voice.clock.realigned > {realigned}"),
+        "the page's send clock back on the mixer's phase",
+        10,
+    )
+    .await;
+    // The host's leads are over its latest 250 frames (5 s).
+    tokio::time::sleep(Duration::from_millis(5500)).await;
+    let stats = page.eval("fetch('/stats').then(r => r.json())").await;
+    let clock = page.eval("window.livingspace.voice.clock").await;
+    let ada = page
+        .eval("[...window.livingspace.names()].find(([, n]) => n === 'Ada')[0]")
+        .await;
+    let streams = &stats["voice"]["streams"];
+    let lead = |id: &Value, q: &str| {
+        streams[id.to_string()][format!("lead_{q}_us")]
+            .as_u64()
+            .unwrap_or_else(|| panic!("no stream {id} at the host: {streams}"))
+    };
+    println!(
+        "the page's send clock {clock}; its frames land before the tick (p10, p50, p90) {} / {} / {} µs, Ada's {} / {} / {} µs",
+        lead(&me, "p10"),
+        lead(&me, "p50"),
+        lead(&me, "p90"),
+        lead(&ada, "p10"),
+        lead(&ada, "p50"),
+        lead(&ada, "p90"),
+    );
+    // A frame that lands within the early tick's window (audio::clock::
+    // EARLY_US before the tick is due) is mixed the moment it lands; one
+    // that lands just after a tick waits a whole frame. The page's median
+    // is `join`'s, within what the page's busier thread adds to its sends
+    // (at a free phase it would stand anywhere in the frame).
+    let early = i64::try_from(audio::clock::EARLY_US).unwrap();
+    let (page_lead, join_lead) = (lead(&me, "p50") as i64, lead(&ada, "p50") as i64);
+    assert!(
+        page_lead > 0 && page_lead <= early && (page_lead - join_lead).abs() <= 4_000,
+        "the page's frames land {page_lead} µs before the tick (median), Ada's {join_lead}: {streams}"
+    );
     // Muted, nothing goes; holding T talks anyway.
     page.eval("document.getElementById('mute').click()").await;
     tokio::time::sleep(Duration::from_millis(300)).await;

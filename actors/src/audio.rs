@@ -177,7 +177,7 @@ pub struct AudioStats {
     pub complexity_steps: u64,
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct StreamStats {
     pub received: u64,
     pub played: u64,
@@ -189,7 +189,22 @@ pub struct StreamStats {
     pub depth: u32,
     /// Its interarrival jitter, microseconds.
     pub jitter_us: u64,
+    /// How long before the mixer's next tick was due its latest packets
+    /// (up to [`LEADS_KEPT`]) arrived, microseconds, at the 10th, 50th and
+    /// 90th percentiles: a talker timed to the mixer lands
+    /// `audio::clock::MARGIN_US` before (`join` and the browser page do);
+    /// one at a free phase anywhere in 0–20 ms.
+    #[serde(default)]
+    pub lead_p10_us: u64,
+    #[serde(default)]
+    pub lead_p50_us: u64,
+    #[serde(default)]
+    pub lead_p90_us: u64,
 }
+
+/// Packets per talker whose lead before the tick [`StreamStats`] reports
+/// (five seconds of frames).
+pub const LEADS_KEPT: usize = 250;
 
 /// Stop the clock (the host is shutting down).
 #[derive(Message, Debug)]
@@ -253,6 +268,8 @@ pub struct Audio {
     /// hosts' talkers (by their host).
     bus: Option<mpsc::UnboundedSender<BusEvent>>,
     remote: BTreeMap<AvatarId, String>,
+    /// Each talker's latest packets' leads before the tick (a ring).
+    leads: BTreeMap<AvatarId, std::collections::VecDeque<u64>>,
 }
 
 impl Audio {
@@ -279,6 +296,7 @@ impl Audio {
             levels_sent: false,
             bus: None,
             remote: BTreeMap::new(),
+            leads: BTreeMap::new(),
         }
     }
 
@@ -296,6 +314,11 @@ impl Audio {
         let now = u64::try_from(arrived.saturating_duration_since(self.t0).as_micros())
             .unwrap_or(u64::MAX);
         let media_us = u64::from(timestamp) * 1_000 / 48;
+        let leads = self.leads.entry(id).or_default();
+        if leads.len() >= LEADS_KEPT {
+            leads.pop_front();
+        }
+        leads.push_back(FRAME_US - now % FRAME_US);
         if let Err(e) = self.hub.push(id, seq, media_us, now, packet) {
             tracing::warn!(id, error = %e, "cannot take a voice stream");
         }
@@ -507,6 +530,7 @@ impl Handler<Forget> for Audio {
         self.hub.leave(msg.id);
         self.outs.remove(&msg.id);
         self.remote.remove(&msg.id);
+        self.leads.remove(&msg.id);
     }
 }
 
@@ -590,6 +614,18 @@ impl Handler<GetAudioStats> for Audio {
             .into_iter()
             .map(|(id, info)| {
                 let s = info.stats;
+                let mut leads: Vec<u64> = self
+                    .leads
+                    .get(&id)
+                    .map(|l| l.iter().copied().collect())
+                    .unwrap_or_default();
+                leads.sort_unstable();
+                let lead = |q: f64| {
+                    leads
+                        .get(((leads.len().max(1) - 1) as f64 * q).round() as usize)
+                        .copied()
+                        .unwrap_or(0)
+                };
                 (
                     id,
                     StreamStats {
@@ -601,6 +637,9 @@ impl Handler<GetAudioStats> for Audio {
                         longest_conceal_run: s.longest_conceal_run,
                         depth: u32::try_from(info.depth).unwrap_or(u32::MAX),
                         jitter_us: (info.jitter_ms * 1e3).round() as u64,
+                        lead_p10_us: lead(0.1),
+                        lead_p50_us: lead(0.5),
+                        lead_p90_us: lead(0.9),
                     },
                 )
             })

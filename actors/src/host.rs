@@ -614,6 +614,10 @@ pub struct VoiceCounters {
     pub encoder_complexity: u8,
     #[serde(default)]
     pub complexity_steps: u64,
+    /// Each talker's stream as the mixer's jitter buffer saw it, by
+    /// avatar id: counters, and when its packets land before the tick.
+    #[serde(default)]
+    pub streams: std::collections::BTreeMap<world::AvatarId, crate::audio::StreamStats>,
 }
 
 impl HostStats {
@@ -638,6 +642,7 @@ impl HostStats {
                 latency_p99_us: a.latency_p99_us,
                 encoder_complexity: a.encoder_complexity,
                 complexity_steps: a.complexity_steps,
+                streams: a.streams,
             },
         })
     }
@@ -708,10 +713,22 @@ async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Respon
 /// can never leave the page speaking an old one.
 pub const PAGE_PROTOCOL: &str = "{{PROTOCOL_VERSION}}";
 
-/// The page as served: every [`PAGE_PROTOCOL`] replaced by the version.
+/// The page as served: every [`PAGE_PROTOCOL`] replaced by the version,
+/// and the voice clock's constants (`audio::clock`: the margin a frame
+/// should land before the mixer's tick, and how far off the page's send
+/// clock may be before it moves) by this build's, so that the page times
+/// its frames as `join` does.
 #[must_use]
 pub fn fill_page(page: &str) -> String {
     page.replace(PAGE_PROTOCOL, &net::PROTOCOL_VERSION.to_string())
+        .replace(
+            "{{VOICE_MARGIN_US}}",
+            &::audio::clock::MARGIN_US.to_string(),
+        )
+        .replace(
+            "{{VOICE_REALIGN_US}}",
+            &::audio::clock::REALIGN_US.to_string(),
+        )
 }
 
 async fn viewer_page(State(app): State<App>) -> Html<String> {
@@ -764,6 +781,13 @@ mod tests {
             page,
             format!("const PROTOCOL = {};\n", net::PROTOCOL_VERSION)
         );
+        let page = fill_page(include_str!("../../src/web/index.html"));
+        assert!(!page.contains("{{"), "a placeholder left in the page");
+        assert!(page.contains(&format!(
+            "MARGIN_US = {}, REALIGN_US = {};",
+            ::audio::clock::MARGIN_US,
+            ::audio::clock::REALIGN_US
+        )));
     }
 
     #[test]
