@@ -2,7 +2,9 @@
 //! clip, the updates of each DIS model and of `ours`, their errors, the ratio
 //! of `ours` to the best DIS model, and which threshold each of `ours`'
 //! threshold updates was sent for (position, heading, or both, at the sample
-//! or at the next one, which the pilot sends a sample early for).
+//! or at the next one, which the pilot sends a sample early for), and what
+//! the walker was doing then (on the spot, turning, walking).
+//! `POS=M DEG=D` set the thresholds (default 0.05 m, 3°).
 //!
 //!     cargo run -p world --example reckon_clips
 //!
@@ -13,11 +15,32 @@ use world::reckon::sim::{Link, Trajectory, simulate};
 use world::reckon::{Model, PilotReckoner, Policy, Reason};
 use world::sample::wrap_angle;
 
-/// `ours`' threshold updates by what was over: (position, heading, both).
-fn why(traj: &Trajectory) -> (u32, u32, u32) {
-    let policy = Policy::default();
+fn policy() -> Policy {
+    let env = |k: &str, d: f32| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    Policy {
+        pos_threshold_m: env("POS", 0.05),
+        deg_threshold: env("DEG", 3.0),
+        ..Policy::default()
+    }
+}
+
+/// Below this speed over half a second the walker is on the spot, m/s.
+const SLOW_M_S: f32 = 0.3;
+/// Above this turn over a second a walker is turning, °/s.
+const TURNING_DEG_S: f32 = 30.0;
+
+/// `ours`' threshold updates by what was over (position, heading, both),
+/// and by what the walker was doing (on the spot, walking and turning,
+/// walking otherwise).
+fn why(traj: &Trajectory) -> ((u32, u32, u32), [u32; 3]) {
+    let policy = policy();
     let mut p = PilotReckoner::new(Model::Ours, policy);
-    let mut counts = (0, 0, 0);
+    let mut counts = ((0, 0, 0), [0; 3]);
     for (k, s) in traj.samples.iter().enumerate() {
         let t_us = (s.t_s * 1e6).round() as u64;
         // Over now, or (sent a sample early) over at the next sample.
@@ -32,6 +55,29 @@ fn why(traj: &Trajectory) -> (u32, u32, u32) {
         if p.sample(t_us, s.pos, s.heading)
             .is_some_and(|u| u.reason == Reason::Threshold)
         {
+            // What the walker was doing: its speed over the last half
+            // second, its turn over the last second (about a stride, so
+            // that the sway cancels).
+            let rate = |back: usize, f: &dyn Fn(&world::reckon::estimate::Sample) -> f32| {
+                let lo = traj.samples[k.saturating_sub(back)];
+                f(&lo) / (s.t_s - lo.t_s).max(1e-3) as f32
+            };
+            let speed = rate(30, &|lo| {
+                let d = s.pos - lo.pos;
+                glam::Vec3::new(d.x, 0.0, d.z).length()
+            });
+            let turn = rate(60, &|lo| {
+                wrap_angle(s.heading - lo.heading).abs().to_degrees()
+            });
+            let doing = if speed < SLOW_M_S {
+                &mut counts.1[0]
+            } else if turn > TURNING_DEG_S {
+                &mut counts.1[1]
+            } else {
+                &mut counts.1[2]
+            };
+            *doing += 1;
+            let counts = &mut counts.0;
             match cause {
                 Some((true, false)) => counts.0 += 1,
                 Some((false, true)) => counts.1 += 1,
@@ -56,7 +102,7 @@ fn main() {
         println!("{name} ({:.1} s)", traj.duration_s());
         let mut best = f64::MAX;
         for m in [Model::Fpw, Model::Rpw, Model::Rvw, Model::Ours] {
-            let r = simulate(&traj, m, Policy::default(), Link::default(), &size);
+            let r = simulate(&traj, m, policy(), Link::default(), &size);
             println!(
                 "  {:6} {:6.2}/s pos95 {:.3} head95 {:.2} {:?}",
                 r.model,
@@ -71,10 +117,13 @@ fn main() {
                 best = best.min(r.updates_per_s);
             }
         }
-        let (pos, head, both) = why(&traj);
+        let ((pos, head, both), [spot, turning, walking]) = why(&traj);
         println!(
             "  ours' threshold updates for position {pos}, heading {head}, both {both}; ratio {:.2}",
             ratios.last().unwrap()
+        );
+        println!(
+            "  ... sent on the spot (under {SLOW_M_S} m/s over 0.5 s) {spot}, walking and turning (over {TURNING_DEG_S}°/s over 1 s) {turning}, walking otherwise {walking}"
         );
     }
     println!(
