@@ -58,8 +58,39 @@ pub fn nats_server() -> Option<Nats> {
 impl Nats {
     /// Stops the server in its tracks (SIGSTOP): it takes nothing in and
     /// answers nothing until [`Nats::go_on`], as a stalled server would.
+    ///
+    /// `kill` returns once the signal is queued; the process stops only
+    /// when one of its threads next runs and takes it, and on a loaded
+    /// machine its other threads can go on answering meanwhile (seen: an
+    /// ack 2 ms after `kill -STOP` returned, at load average 15). So this
+    /// returns only once every thread of the server is stopped.
     pub fn stall(&self) {
         self.signal("-STOP");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !self.stopped() {
+            assert!(
+                Instant::now() < deadline,
+                "nats-server did not stop within 10 s of SIGSTOP"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Whether every thread of the server is stopped (state `T` in
+    /// `/proc/PID/task/TID/stat`).
+    fn stopped(&self) -> bool {
+        let tasks = format!("/proc/{}/task", self.child.id());
+        let Ok(dir) = std::fs::read_dir(&tasks) else {
+            return false;
+        };
+        dir.flatten().all(|t| {
+            std::fs::read_to_string(t.path().join("stat")).is_ok_and(|stat| {
+                // "TID (COMM) STATE ...": COMM may hold spaces and ')'.
+                stat.rsplit_once(')')
+                    .and_then(|(_, rest)| rest.split_whitespace().next())
+                    .is_some_and(|state| state == "T" || state == "t")
+            })
+        })
     }
 
     /// Lets a stalled server go on (SIGCONT): it reads what waited.
