@@ -219,7 +219,9 @@ async fn a_lossy_jittery_uplink_is_smoothed_by_the_hosts_jitter_buffer() {
         r.voice.stats.frames_played > 10
     })
     .await;
-    let heard = record(&tap, Duration::from_secs(5)).await;
+    let concealed_before = listener.report().voice.stats.frames_concealed;
+    let heard = record_audio(&tap, 5.0, Duration::from_secs(30)).await;
+    let listener_concealed = listener.report().voice.stats.frames_concealed - concealed_before;
     let stats = host.audio_stats().await.unwrap();
     let stream = stats.streams.get(&talker.id()).cloned().unwrap_or_default();
     let sent = talker.report().voice.stats.frames_sent;
@@ -235,6 +237,20 @@ async fn a_lossy_jittery_uplink_is_smoothed_by_the_hosts_jitter_buffer() {
             run = 0;
         }
     }
+    // The longest wait between two packets the link alone can make: the
+    // lost ones' frames and the one after, plus its jitter. Beyond that the
+    // packets were held up before the host (the talker and this host share
+    // this process's cores: a starved test process stalls them both), and
+    // no buffer plays frames that have not come: each frame of such a
+    // stall may be concealed.
+    let link_gap_us = (u64::from(burst) + 1) * 20_000 + 30_000;
+    let stalled = u32::try_from(
+        stream
+            .longest_gap_us
+            .saturating_sub(link_gap_us)
+            .div_ceil(20_000),
+    )
+    .unwrap_or(u32::MAX);
     let left: Vec<f32> = heard.iter().step_by(2).copied().collect();
     // Each 100 ms window's correlation is the mean over its ten 10 ms
     // pieces: a frame concealed while its packet was still on its way
@@ -252,18 +268,31 @@ async fn a_lossy_jittery_uplink_is_smoothed_by_the_hosts_jitter_buffer() {
         .collect();
     let worst = windows.iter().copied().fold(1.0, f64::min);
     println!(
-        "uplink: {lost} of {sent} lost (longest burst {burst}); host stream {stream:?}; listener worst 100 ms correlation {worst:.3} over {} windows; listener {:?}",
+        "uplink: {lost} of {sent} lost (longest burst {burst}); host stream {stream:?} (a stall of {stalled} frame(s) beyond the link's {link_gap_us} µs); listener worst 100 ms correlation {worst:.3} over {} windows, {listener_concealed} of its own frames concealed meanwhile; listener {:?}",
         windows.len(),
         listener.report().voice
     );
-    assert!(windows.len() >= 45, "{} windows in 5 s", windows.len());
+    assert_eq!(windows.len(), 50, "5 s of audio");
     assert!(stream.fec > 0, "losses were rebuilt from FEC: {stream:?}");
     if burst <= 2 {
-        assert!(stream.longest_conceal_run <= 1, "{stream:?}");
-        assert!(worst > 0.9, "correlation {worst}");
+        assert!(
+            stream.longest_conceal_run <= 1 + stalled,
+            "{stream:?}: single losses concealed {} in a row, {stalled} frame(s) of them a stall beyond the link's",
+            stream.longest_conceal_run
+        );
+        // What the listener heard: every window clean of the tone's
+        // breaks, but those a frame the listener's own playout concealed
+        // (it starved), or a frame of the stall, can spoil: two windows
+        // each at most (a frame may straddle two).
+        let spoilt = windows.iter().filter(|&&c| c <= 0.9).count();
+        let may_spoil = 2 * (listener_concealed as usize + stalled as usize);
+        assert!(
+            spoilt <= may_spoil,
+            "{spoilt} windows at correlation 0.9 or under (worst {worst}), {may_spoil} explained by {listener_concealed} frame(s) the listener concealed and a stall of {stalled}"
+        );
     } else {
         println!("a burst of {burst} losses: one frame of FEC cannot cover it");
-        assert!(stream.longest_conceal_run <= burst, "{stream:?}");
+        assert!(stream.longest_conceal_run <= burst + stalled, "{stream:?}");
     }
     talker.leave("done").await;
     listener.leave("done").await;

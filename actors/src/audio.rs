@@ -200,6 +200,19 @@ pub struct StreamStats {
     pub lead_p50_us: u64,
     #[serde(default)]
     pub lead_p90_us: u64,
+    /// The longest wait between two of its packets' arrivals, microseconds:
+    /// a frame's 20 ms, the link's jitter, and any stall before the mixer
+    /// (the sender's, the network's, or this host's sessions').
+    #[serde(default)]
+    pub longest_gap_us: u64,
+}
+
+/// When a talker's packets arrived, for [`StreamStats`].
+#[derive(Debug, Default)]
+struct Arrivals {
+    leads: std::collections::VecDeque<u64>,
+    last_us: Option<u64>,
+    longest_gap_us: u64,
 }
 
 /// Packets per talker whose lead before the tick [`StreamStats`] reports
@@ -268,8 +281,9 @@ pub struct Audio {
     /// hosts' talkers (by their host).
     bus: Option<mpsc::UnboundedSender<BusEvent>>,
     remote: BTreeMap<AvatarId, String>,
-    /// Each talker's latest packets' leads before the tick (a ring).
-    leads: BTreeMap<AvatarId, std::collections::VecDeque<u64>>,
+    /// Each talker's latest packets' leads before the tick (a ring), its
+    /// latest arrival and its longest gap between arrivals.
+    leads: BTreeMap<AvatarId, Arrivals>,
 }
 
 impl Audio {
@@ -314,11 +328,15 @@ impl Audio {
         let now = u64::try_from(arrived.saturating_duration_since(self.t0).as_micros())
             .unwrap_or(u64::MAX);
         let media_us = u64::from(timestamp) * 1_000 / 48;
-        let leads = self.leads.entry(id).or_default();
-        if leads.len() >= LEADS_KEPT {
-            leads.pop_front();
+        let a = self.leads.entry(id).or_default();
+        if a.leads.len() >= LEADS_KEPT {
+            a.leads.pop_front();
         }
-        leads.push_back(FRAME_US - now % FRAME_US);
+        a.leads.push_back(FRAME_US - now % FRAME_US);
+        if let Some(last) = a.last_us {
+            a.longest_gap_us = a.longest_gap_us.max(now.saturating_sub(last));
+        }
+        a.last_us = Some(a.last_us.map_or(now, |l| l.max(now)));
         if let Err(e) = self.hub.push(id, seq, media_us, now, packet) {
             tracing::warn!(id, error = %e, "cannot take a voice stream");
         }
@@ -614,10 +632,9 @@ impl Handler<GetAudioStats> for Audio {
             .into_iter()
             .map(|(id, info)| {
                 let s = info.stats;
-                let mut leads: Vec<u64> = self
-                    .leads
-                    .get(&id)
-                    .map(|l| l.iter().copied().collect())
+                let arrivals = self.leads.get(&id);
+                let mut leads: Vec<u64> = arrivals
+                    .map(|a| a.leads.iter().copied().collect())
                     .unwrap_or_default();
                 leads.sort_unstable();
                 let lead = |q: f64| {
@@ -640,6 +657,7 @@ impl Handler<GetAudioStats> for Audio {
                         lead_p10_us: lead(0.1),
                         lead_p50_us: lead(0.5),
                         lead_p90_us: lead(0.9),
+                        longest_gap_us: arrivals.map_or(0, |a| a.longest_gap_us),
                     },
                 )
             })

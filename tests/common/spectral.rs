@@ -44,6 +44,27 @@ pub fn balance_db(stereo: &[f32], hz: f64) -> f64 {
     10.0 * (power(stereo, 0, hz) / power(stereo, 1, hz).max(1e-30)).log10()
 }
 
+/// The next `seconds` of audio `tap` records (48 kHz stereo), however
+/// long the listener takes to play them: a listener starved of the CPU
+/// plays late and skips, and a wall-clock window would hold less. Panics
+/// if they take more than `patience`.
+pub async fn record_audio(tap: &Tap, seconds: f64, patience: Duration) -> Vec<f32> {
+    let want = (seconds * 48_000.0 * 2.0) as usize;
+    tap.lock().unwrap().clear();
+    let deadline = tokio::time::Instant::now() + patience;
+    while tap.lock().unwrap().len() < want {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "{} of {want} samples in {patience:?}",
+            tap.lock().unwrap().len()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let mut heard = std::mem::take(&mut *tap.lock().unwrap());
+    heard.truncate(want);
+    heard
+}
+
 /// What `tap` records over the next `d`.
 pub async fn record(tap: &Tap, d: Duration) -> Vec<f32> {
     tap.lock().unwrap().clear();
