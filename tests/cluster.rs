@@ -212,7 +212,7 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
             ],
         )
     };
-    let (_h1, u1) = log_host("h1");
+    let (h1, u1) = log_host("h1");
     let (mut h2, u2) = log_host("h2");
     let room = world::scene::conference_room();
     let chair = room.chairs["chair2"].position;
@@ -275,6 +275,21 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
     // once the resume window has passed without him.
     let got = b.act(stroke(0.9)).await;
     assert!(applied(&got), "{got:?}");
+    // The snapshot after entry 14 is written by that entry's host (either),
+    // after the entry's turn and apart from the acks: 20-80 ms after this
+    // ack in ten runs at load average 16 (h2's in four), and a host killed
+    // before it is stored leaves the late host the one after entry 7. Only
+    // once it is stored (and the log trimmed below it) does h2 die.
+    until("the snapshot after entry 14 to be stored", 10, || {
+        [&h1, &h2].iter().any(|h| {
+            h.stderr
+                .lock()
+                .unwrap()
+                .lines()
+                .any(|l| l.contains("trimmed the zone's log") && l.contains("snapshot=14"))
+        })
+    })
+    .await;
     h2.child.kill().unwrap();
     let mut ada = ada;
     let left = ada
