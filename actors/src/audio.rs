@@ -164,6 +164,13 @@ pub struct AudioStats {
     /// Ticks that missed their frame: began more than a frame after it was
     /// due, took longer than a frame, or were skipped to catch up.
     pub overruns: u64,
+    /// The overruns by kind: ticks that began more than a frame late (the
+    /// thread got no core, or the ticks before it ran long), ticks whose
+    /// own work took more than a frame, and ticks skipped to catch up. A
+    /// tick both late and long counts in both.
+    pub overruns_late: u64,
+    pub overruns_long: u64,
+    pub ticks_skipped: u64,
     /// Its parts over the same packets (99th percentiles, microseconds):
     /// arrival to its tick's due time (jitter buffer and phase), the
     /// tick's start behind its due time, and the tick's work.
@@ -384,6 +391,7 @@ impl Audio {
         let due = self.now_us() / FRAME_US;
         if due > self.stats.ticks + 5 {
             self.stats.overruns += due - 1 - self.stats.ticks;
+            self.stats.ticks_skipped += due - 1 - self.stats.ticks;
             self.stats.ticks = due - 1;
         }
         while self.stats.ticks < due {
@@ -431,8 +439,27 @@ impl Audio {
         self.levels(&t.levels);
         // A tick is due once the wall clock reaches its frame's time.
         let late_us = started_us.saturating_sub(now);
-        if late_us > FRAME_US || started.elapsed() > Duration::from_micros(FRAME_US) {
-            self.stats.overruns += 1;
+        let (late, long) = (
+            late_us > FRAME_US,
+            started.elapsed() > Duration::from_micros(FRAME_US),
+        );
+        self.stats.overruns += u64::from(late || long);
+        self.stats.overruns_late += u64::from(late);
+        self.stats.overruns_long += u64::from(long);
+        if late || long {
+            // `RUST_LOG=actors::audio=debug` traces each one, to tell a
+            // thread kept from its core from a tick with too much to do.
+            tracing::debug!(
+                tick = now / FRAME_US,
+                late_us,
+                work_us = started.elapsed().as_micros() as u64,
+                decode_us = t.decode_us,
+                place_us = t.place_us,
+                mix_us = t.mix_us,
+                listeners = t.listeners_served,
+                talkers = t.talkers,
+                "a mixer tick overran"
+            );
         }
         self.served.0 = self.served.0.max(t.listeners_served);
         self.served.1 = self.served.1.max(t.talkers);

@@ -12,6 +12,13 @@
 //! stereo mix encode at each encoder complexity. `cargo bench -p audio
 //! --bench mixer -- summary` prints only the summary (criterion's filter
 //! matches none of its own benchmarks).
+//!
+//! Then the case the load runs (issue 8): 200 members walking (every
+//! voice's delays glide), 8 talking, the mixes at the encoder complexity
+//! the governor holds a busy host at (0), on the 10 m disc (everyone hears
+//! all eight) and at the load's density (a listener hears a few, some
+//! none). `cargo bench -p audio --bench mixer -- walking` prints only
+//! that; `LIVINGSPACE_BENCH_ROUNDS` sets its rounds (few, under callgrind).
 
 mod common;
 use common::state_of;
@@ -19,12 +26,13 @@ use common::state_of;
 use std::hint::black_box;
 
 use audio::codec::{Channels, Decoder, Encoder, EncoderConfig, FrameMs};
-use audio::hub::Hub;
 use audio::hub::head_and_mouth;
+use audio::hub::{Hub, TickStats};
 use audio::jitter::JitterConfig;
 use audio::mixer::{Listener, ListenerMix, MixConfig, Mixer, Talker};
 use criterion::{BenchmarkId, Criterion, criterion_group};
 use glam::Vec3;
+use world::AvatarState;
 
 const TALKERS: u64 = 8;
 
@@ -322,10 +330,159 @@ fn summary() {
     }
 }
 
+/// Member `id` walking: round a circle of `radius_m` about its own
+/// spot (`spot`), at 1.2 m/s, so that its drone (which predicts along the
+/// curve) moves it every tick, as the load's walkers move.
+fn walking_state(spot: Vec3, id: u64) -> AvatarState {
+    const SPEED: f32 = 1.2;
+    let radius_m = 1.0 + (id % 3) as f32 * 0.5;
+    // Each starts at its own point of its circle, heading along it.
+    let a = id as f32 * 0.7;
+    let (s, c) = a.sin_cos();
+    AvatarState {
+        pos_world: spot + Vec3::new(radius_m * c, 0.0, radius_m * s),
+        velocity_world: Vec3::new(-s, 0.0, c) * SPEED,
+        angular_velocity_world: Vec3::Y * (SPEED / radius_m),
+        curvature: 1.0 / radius_m,
+        motion: world::MotionState::Walking,
+        ..AvatarState::default()
+    }
+}
+
+/// Member `id` of `n` in the load's hall (docs/load.md): on a sunflower
+/// spiral at the load's density (one per 16 m², a disc of 32 m radius at
+/// 200), so that, with the talkers spread through it, a listener hears
+/// a few talkers and some hear none, as in `livingspace load`.
+fn hall_spot(id: u64, n: u64) -> Vec3 {
+    let a = id as f32 * 2.399;
+    let radius_m = (16.0 * n as f32 / std::f32::consts::PI).sqrt();
+    let r = radius_m * (id as f32 / n as f32).sqrt();
+    Vec3::new(r * a.cos(), 0.0, r * a.sin())
+}
+
+/// Where the walking case's members walk.
+#[derive(Debug, Clone, Copy)]
+enum Layout {
+    /// The 10 m disc of the other rows: every listener hears all eight.
+    Disc,
+    /// The load's density, the talkers spread through the crowd.
+    Hall,
+}
+
+/// The talkers' ids: the first eight on the disc; on the hall's spiral,
+/// one in each eighth of it, from the middle out.
+fn talker_ids(layout: Layout, n: u64) -> Vec<u64> {
+    match layout {
+        Layout::Disc => (1..=TALKERS).collect(),
+        Layout::Hall => (0..TALKERS).map(|k| 1 + n / 16 + k * n / TALKERS).collect(),
+    }
+}
+
+/// N members walking in `layout`, eight talking (primed), encoding at
+/// `complexity` on `threads`.
+fn walking_hub(
+    n: u64,
+    layout: Layout,
+    complexity: u8,
+    threads: usize,
+    packets: &[Vec<Vec<u8>>],
+) -> (Hub, u64) {
+    let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+    hub.set_threads(threads);
+    hub.set_complexity(complexity);
+    for id in 1..=n {
+        let spot = match layout {
+            Layout::Disc => state_of(id, n).pos_world,
+            Layout::Hall => hall_spot(id, n),
+        };
+        hub.join(id);
+        hub.pose(id, walking_state(spot, id), 0);
+    }
+    let ids = talker_ids(layout, n);
+    let mut t = 0;
+    for _ in 0..4 {
+        walking_tick(&mut hub, packets, &ids, &mut t);
+    }
+    (hub, t)
+}
+
+fn walking_tick(hub: &mut Hub, packets: &[Vec<Vec<u8>>], ids: &[u64], t: &mut u64) -> TickStats {
+    for (id, p) in ids.iter().zip(packets) {
+        let pkt = p[*t as usize % FRAMES].clone();
+        hub.push(*id, *t as u16, *t * 20_000, *t * 20_000, pkt)
+            .unwrap();
+    }
+    let s = hub.tick(*t * 20_000, |_, f| {
+        black_box(f);
+    });
+    *t += 1;
+    s
+}
+
+/// The walking case: medians of interleaved rounds, one thread and two.
+fn walking() {
+    let rounds: usize = std::env::var("LIVINGSPACE_BENCH_ROUNDS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(40);
+    let packets = talker_packets();
+    println!(
+        "\nmixer, walking: 200 members walking, 8 talking, medians of {rounds} interleaved rounds"
+    );
+    println!(
+        "{:>6} {:>10} {:>10} {:>12} {:>12} {:>14} {:>12}",
+        "layout",
+        "complexity",
+        "listeners",
+        "tick 1 thr",
+        "tick 2 thr",
+        "mixes 1 thr",
+        "fits 20 ms"
+    );
+    let n = 200;
+    for (layout, complexity) in [(Layout::Disc, 0u8), (Layout::Hall, 0), (Layout::Hall, 5)] {
+        let ids = talker_ids(layout, n);
+        let (mut one, mut t1) = walking_hub(n, layout, complexity, 1, &packets);
+        let (mut two, mut t2) = walking_hub(n, layout, complexity, 2, &packets);
+        let (mut a, mut b, mut mix) = (vec![], vec![], vec![]);
+        let mut served = 0;
+        for _ in 0..rounds {
+            let t = std::time::Instant::now();
+            let s = walking_tick(&mut one, &packets, &ids, &mut t1);
+            a.push(t.elapsed().as_secs_f64());
+            assert_eq!(s.decodes as u64, TALKERS);
+            mix.push(s.mix_us as f64 * 1e-6);
+            served = served.max(s.listeners_served);
+            let t = std::time::Instant::now();
+            walking_tick(&mut two, &packets, &ids, &mut t2);
+            b.push(t.elapsed().as_secs_f64());
+        }
+        let (a, b, mix) = (median_us(&mut a), median_us(&mut b), median_us(&mut mix));
+        let fits = match (a <= 20_000.0, b <= 20_000.0) {
+            (true, _) => "on 1 thread",
+            (false, true) => "on 2 threads",
+            (false, false) => "no",
+        };
+        println!(
+            "{:>6} {complexity:>10} {served:>10} {:>9.2} ms {:>9.2} ms {:>11.2} ms {fits:>12}",
+            format!("{layout:?}").to_lowercase(),
+            a / 1e3,
+            b / 1e3,
+            mix / 1e3,
+        );
+    }
+}
+
 criterion_group!(benches, bench);
 
 fn main() {
+    // `walking` alone skips criterion's setup too (callgrind runs it).
+    if std::env::args().any(|a| a == "walking") {
+        walking();
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     summary();
+    walking();
 }

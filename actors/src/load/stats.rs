@@ -162,6 +162,15 @@ pub struct VoiceFigures {
     pub mixer_overruns: u64,
     /// Overruns per tick in the window, percent.
     pub mixer_overrun_percent: f64,
+    /// The overruns by kind: ticks begun more than a frame late, ticks
+    /// whose work took more than a frame (a tick may be both), ticks
+    /// skipped to catch up.
+    #[serde(default)]
+    pub overruns_late: u64,
+    #[serde(default)]
+    pub overruns_long: u64,
+    #[serde(default)]
+    pub ticks_skipped: u64,
     /// The mixes' encoder complexity at the window's end (the lowest of
     /// the hosts'), and how often it stepped in the window.
     #[serde(default)]
@@ -251,14 +260,17 @@ fn run_summary(r: &RunReport) -> String {
     if r.talkers > 0 {
         let v = &r.voice;
         s += &format!(
-            "  voice: {} frames sent, {} received; server-added p99 {}; mixer overruns {} of {} ticks ({:.2}%)\n",
+            "  voice: {} frames sent, {} received; server-added p99 {}; mixer overruns {} of {} ticks ({:.2}%: {} began late, {} ran long, {} skipped)\n",
             v.frames_sent,
             v.frames_received,
             v.server_added_p99_ms
                 .map_or_else(|| "unknown".into(), |x| format!("{x:.2} ms")),
             v.mixer_overruns,
             v.mixer_ticks,
-            v.mixer_overrun_percent
+            v.mixer_overrun_percent,
+            v.overruns_late,
+            v.overruns_long,
+            v.ticks_skipped
         );
         if let Some(c) = v.encoder_complexity {
             s += &format!(
@@ -387,7 +399,14 @@ mod tests {
         r.host.talkers = 8;
         r.host.voice.encoder_complexity = Some(1);
         r.host.voice.complexity_steps = 2;
+        (r.host.voice.mixer_overruns, r.host.voice.mixer_ticks) = (5, 3000);
+        r.host.voice.mixer_overrun_percent = 100.0 * 5.0 / 3000.0;
+        (r.host.voice.overruns_late, r.host.voice.overruns_long) = (4, 2);
         let s = r.summary();
+        assert!(
+            s.contains("overruns 5 of 3000 ticks (0.17%: 4 began late, 2 ran long, 0 skipped)"),
+            "{s}"
+        );
         assert!(s.contains("complexity 1 at the end (2 steps"), "{s}");
         assert!(s.contains("WARNING: the load process fell behind"), "{s}");
         assert!(s.contains("course changes/s"), "{s}");
