@@ -1,6 +1,7 @@
 //! The load figures issue 8 asks for, as tests that run the documented
 //! measurement (docs/load.md) and check its report. They need the release
-//! build (`cargo build --release --bin livingspace --example floor`), take
+//! build (`cargo build --release --features libopus --bin livingspace
+//! --example floor`: the host a full room wants, docs/voice.md), take
 //! minutes, and were not shown to hold on the shared 2-core machine they
 //! were measured on (docs/load.md says why), so they are ignored; run them
 //! on a quiet machine with `cargo test --test load_goals -- --ignored
