@@ -235,6 +235,9 @@ pub enum HostError {
 #[derive(Clone)]
 struct App {
     zone: Addr<Zone>,
+    /// Who is connected and where, as the zone publishes it: each session
+    /// relays its member's near band from it.
+    nearby: Arc<crate::nearby::Nearby>,
     audio: Addr<Audio>,
     clock: MixerClock,
     /// Where sessions run: each on the one its socket is watched by
@@ -331,6 +334,7 @@ impl Host {
             Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
             None => (zone, None),
         };
+        let nearby = zone.nearby();
         let zone = zone_ctx.run(zone);
         if let Some(link) = link {
             link.start(
@@ -352,6 +356,7 @@ impl Host {
             own.clone()
         };
         let app = App {
+            nearby,
             avatars: shared_avatars,
             zone: zone.clone(),
             audio: audio.clone(),
@@ -565,6 +570,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
     });
     let App {
         zone,
+        nearby,
         audio,
         clock,
         session,
@@ -572,7 +578,9 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
     } = app;
     Session::start_in_arbiter(&arbiter, move |ctx| {
         ctx.add_stream(stream);
-        Session::new(zone, session, tx, peer).with_audio(audio, clock)
+        Session::new(zone, session, tx, peer)
+            .with_audio(audio, clock)
+            .with_nearby(nearby)
     });
 }
 

@@ -12,6 +12,7 @@ pub mod cluster;
 pub mod held;
 pub mod host;
 pub mod load;
+pub mod nearby;
 pub mod outbox;
 pub mod outgoing;
 pub mod pilot;

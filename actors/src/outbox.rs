@@ -102,6 +102,9 @@ pub struct OutboxStats {
 
 struct Slot<T> {
     kind: Kind,
+    /// A latest-only message's place in its key's order (an avatar
+    /// state's `time_us`), 0 when it has none.
+    order: u64,
     at: Instant,
     item: T,
 }
@@ -137,6 +140,22 @@ impl<T> Outbox<T> {
     /// waiting one in place; a voice frame beyond the bound is dropped.
     /// Errs when the member is behind (the item is not queued).
     pub fn push(&mut self, kind: Kind, item: T, now: Instant) -> Result<(), Behind> {
+        self.push_ordered(kind, 0, item, now)
+    }
+
+    /// [`Outbox::push`] for a latest-only item that has a place in its
+    /// key's order (an avatar state's `time_us`): one older than its key's
+    /// waiting one is dropped instead of replacing it. A state reaches a
+    /// member from two threads — the sender's session (the near band) and
+    /// the zone (the rest, held states, newcomers to its range) — and the
+    /// zone's may be the older one.
+    pub fn push_ordered(
+        &mut self,
+        kind: Kind,
+        order: u64,
+        item: T,
+        now: Instant,
+    ) -> Result<(), Behind> {
         if let Some(front) = self.queue.front() {
             let waited = now.saturating_duration_since(front.at);
             if waited > self.limits.max_behind {
@@ -152,7 +171,10 @@ impl<T> Outbox<T> {
                     if let Some(slot) = self.queue.get_mut(i) {
                         // The old one's place, so it goes out no later than
                         // it would have; its age stays, so a stall shows.
-                        slot.item = item;
+                        if order >= slot.order {
+                            slot.item = item;
+                            slot.order = order;
+                        }
                         self.stats.replaced += 1;
                         return Ok(());
                     }
@@ -177,6 +199,7 @@ impl<T> Outbox<T> {
         }
         self.queue.push_back(Slot {
             kind,
+            order,
             at: now,
             item,
         });
@@ -279,14 +302,23 @@ impl<T> Outlet<T> {
     /// at once; one by one, each was a lock that the writer on another
     /// thread contends for, and each could wake it.
     pub fn push_all(&self, items: impl IntoIterator<Item = (Kind, T)>) -> Result<(), Behind> {
+        self.push_all_ordered(items.into_iter().map(|(kind, item)| (kind, 0, item)))
+    }
+
+    /// [`Outlet::push_all`] with each item's place in its key's order
+    /// ([`Outbox::push_ordered`]).
+    pub fn push_all_ordered(
+        &self,
+        items: impl IntoIterator<Item = (Kind, u64, T)>,
+    ) -> Result<(), Behind> {
         let mut inner = self.lock();
         if inner.closed || inner.gave_up {
             return Ok(());
         }
         let now = Instant::now();
         let mut pushed = false;
-        for (kind, item) in items {
-            if let Err(behind) = inner.outbox.push(kind, item, now) {
+        for (kind, order, item) in items {
+            if let Err(behind) = inner.outbox.push_ordered(kind, order, item, now) {
                 inner.gave_up = true;
                 drop(inner);
                 if pushed {
@@ -318,6 +350,7 @@ impl<T> Outlet<T> {
             inner.outbox.control += 1;
             inner.outbox.queue.push_back(Slot {
                 kind: Kind::Control,
+                order: 0,
                 at: Instant::now(),
                 item,
             });
@@ -435,6 +468,25 @@ mod tests {
         // Once sent, a key's next message queues anew, at the back.
         o.push(Kind::Latest(Key::Avatar(1)), "a4", now).unwrap();
         assert_eq!(drain_all(&mut o), ["joined", "b1", "a4"]);
+    }
+
+    #[test]
+    fn an_older_state_from_another_thread_does_not_replace_a_newer_one() {
+        let now = Instant::now();
+        let mut o = Outbox::new(limits());
+        let a = Kind::Latest(Key::Avatar(1));
+        // The sender's session queued state 200; the zone's state 100 of
+        // the same avatar comes after it: dropped, 200 keeps its place.
+        o.push_ordered(a, 200, "a200", now).unwrap();
+        o.push_ordered(Kind::Control, 0, "joined", now).unwrap();
+        o.push_ordered(a, 100, "a100", now).unwrap();
+        assert_eq!(o.len(), 2);
+        o.push_ordered(a, 300, "a300", now).unwrap();
+        assert_eq!(drain_all(&mut o), ["a300", "joined"]);
+        // Once sent, the order starts afresh: a client whose clock went
+        // back (a new pilot) is not shut out.
+        o.push_ordered(a, 5, "a5", now).unwrap();
+        assert_eq!(drain_all(&mut o), ["a5"]);
     }
 
     #[test]

@@ -74,6 +74,16 @@ pub fn kind_of(msg: &ServerMsg) -> Kind {
     }
 }
 
+/// A latest-only message's place in its key's order: an avatar state's
+/// `time_us` (the sender's pilot clock, which the drones order by too).
+#[must_use]
+pub fn order_of(msg: &ServerMsg) -> u64 {
+    match msg {
+        ServerMsg::State(p) => p.state.time_us,
+        _ => 0,
+    }
+}
+
 /// A member's connection, as the zone reaches it.
 #[derive(Clone)]
 pub struct Conn {
@@ -100,13 +110,13 @@ impl Conn {
         let frames = outs
             .into_iter()
             .filter_map(|out| match out.frame(self.encoding) {
-                Ok(frame) => Some((kind_of(out.msg()), frame)),
+                Ok(frame) => Some((kind_of(out.msg()), order_of(out.msg()), frame)),
                 Err(e) => {
                     tracing::error!(error = %e, "cannot encode a message for a member");
                     None
                 }
             });
-        if let Err(behind) = self.outlet.push_all(frames) {
+        if let Err(behind) = self.outlet.push_all_ordered(frames) {
             self.session.do_send(Outbound::Behind(behind));
         }
     }

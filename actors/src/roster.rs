@@ -84,6 +84,9 @@ pub struct Roster<H> {
     capacity: usize,
     token: Option<String>,
     password: Option<String>,
+    /// Bumped by every change of who is a member or where one is
+    /// connected, so a copy of the roster can tell it is out of date.
+    generation: u64,
 }
 
 /// Compares without an early exit, so the time taken does not tell an
@@ -105,6 +108,7 @@ impl<H> Roster<H> {
             capacity,
             token,
             password: None,
+            generation: 0,
         }
     }
 
@@ -171,6 +175,7 @@ impl<H> Roster<H> {
         conn: u64,
         token: String,
     ) -> Option<(H, bool)> {
+        self.generation += 1;
         let m = self.members.get_mut(&id)?;
         let Link::Here { away, .. } = m.link else {
             return None;
@@ -186,6 +191,7 @@ impl<H> Roster<H> {
     /// connected here now, on `conn`, resumable with `token`. False if it
     /// is not a member elsewhere.
     pub fn take_here(&mut self, id: AvatarId, handle: H, conn: u64, token: String) -> bool {
+        self.generation += 1;
         match self.members.get_mut(&id) {
             Some(m) if matches!(m.link, Link::Elsewhere) => {
                 m.link = Link::here(handle, conn, token);
@@ -200,6 +206,7 @@ impl<H> Roster<H> {
     /// (if not, that connection is still open and should be closed);
     /// `None` if it is not a member here.
     pub fn send_elsewhere(&mut self, id: AvatarId) -> Option<(H, bool)> {
+        self.generation += 1;
         let m = self.members.get_mut(&id)?;
         if !matches!(m.link, Link::Here { .. }) {
             return None;
@@ -241,6 +248,7 @@ impl<H> Roster<H> {
     /// Marks a member here away (its connection `conn` dropped); false if
     /// that is not its current connection (or it is elsewhere).
     pub fn set_away(&mut self, id: AvatarId, conn: u64) -> bool {
+        self.generation += 1;
         match self.members.get_mut(&id).map(|m| &mut m.link) {
             Some(Link::Here { conn: c, away, .. }) if *c == conn => {
                 *away = true;
@@ -304,6 +312,7 @@ impl<H> Roster<H> {
         body: Arc<Body>,
         link: Link<H>,
     ) -> Member {
+        self.generation += 1;
         let member = Member {
             id,
             name: name.clone(),
@@ -344,6 +353,7 @@ impl<H> Roster<H> {
     }
 
     pub fn remove(&mut self, id: AvatarId) -> Option<Entry<H>> {
+        self.generation += 1;
         self.members.remove(&id)
     }
 
@@ -392,6 +402,20 @@ impl<H> Roster<H> {
     #[must_use]
     pub fn handle(&self, id: AvatarId) -> Option<&H> {
         self.members.get(&id).and_then(|m| m.link.reach())
+    }
+
+    /// Changes with every change of who is a member or where one is
+    /// connected (the same number: nothing changed).
+    #[must_use]
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// Everyone connected here, with their handles.
+    pub fn reachable(&self) -> impl Iterator<Item = (AvatarId, &H)> {
+        self.members
+            .iter()
+            .filter_map(|(id, m)| Some((*id, m.link.reach()?)))
     }
 
     /// Handles of everyone connected here.

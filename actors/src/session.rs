@@ -32,6 +32,7 @@ use world::steer::Steer;
 
 use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
 use crate::avatars;
+use crate::nearby::Nearby;
 use crate::outbox::{Behind, Kind, OutboxLimits, Outlet};
 use crate::outgoing::{Conn, to_message};
 use crate::rate::{Limited, Limiter, RateLimits};
@@ -145,6 +146,9 @@ pub struct Session {
     look: (f32, f32),
     clock: Option<MixerClock>,
     limiter: Limiter,
+    /// Who is connected here and where, as the zone published it: this
+    /// member's states go to its near band from this thread.
+    nearby: Option<Arc<Nearby>>,
 }
 
 impl Session {
@@ -177,7 +181,16 @@ impl Session {
             steer_t0: Instant::now(),
             look: (0.0, 0.0),
             clock: None,
+            nearby: None,
         }
+    }
+
+    /// Relays this member's states to its near band itself, from `nearby`
+    /// (see [`crate::nearby`]); without it, the zone relays them all.
+    #[must_use]
+    pub fn with_nearby(mut self, nearby: Arc<Nearby>) -> Self {
+        self.nearby = Some(nearby);
+        self
     }
 
     /// A pilot update, native or the host's own: to the mixer (where the
@@ -186,7 +199,12 @@ impl Session {
         if let Some(audio) = &self.audio {
             audio.do_send(Pose { id, state });
         }
-        self.zone.do_send(UpdateState { id, state });
+        // The near band from here, at once; the zone sends the rest.
+        let sent = self
+            .nearby
+            .as_ref()
+            .map_or_else(Vec::new, |n| n.relay(id, &self.out, state));
+        self.zone.do_send(UpdateState { id, state, sent });
     }
 
     fn steer_time_us(&self) -> u64 {

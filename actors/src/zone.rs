@@ -35,6 +35,7 @@ use world::{AvatarId, AvatarState};
 
 use crate::avatars;
 use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
+use crate::nearby::Nearby;
 use crate::outbox::Behind;
 use crate::outgoing::{Conn, Outgoing};
 use crate::roster::{Link, Roster};
@@ -143,6 +144,9 @@ pub struct Leave {
 pub struct UpdateState {
     pub id: AvatarId,
     pub state: AvatarState,
+    /// Who the member's session has sent it to already, sorted (its near
+    /// band, [`crate::nearby`]).
+    pub sent: Vec<AvatarId>,
 }
 
 /// Tell every member the host is going away, and admit nobody new.
@@ -300,6 +304,11 @@ pub struct Zone {
     orphans: std::collections::BTreeMap<AvatarId, Orphan>,
     /// This zone's address, for the tasks it starts to answer to.
     me: Option<Addr<Zone>>,
+    /// Who is connected here and where, for the sessions' threads to relay
+    /// the near band from.
+    nearby: Arc<Nearby>,
+    /// The roster's generation [`Zone::nearby`] was last told of.
+    nearby_generation: Option<u64>,
 }
 
 /// A member whose host died, as it was when the host fell silent.
@@ -320,6 +329,8 @@ impl Zone {
             Roster::new(cfg.capacity, cfg.token.clone()).with_password(cfg.password.clone());
         let room = cfg.room.clone();
         Self {
+            nearby: Arc::new(Nearby::new(cfg.interest.near_m)),
+            nearby_generation: None,
             relay: Relay::new(cfg.interest),
             speaking: (Vec::new(), 0.0),
             room,
@@ -347,6 +358,34 @@ impl Zone {
     pub fn with_audio(mut self, audio: Addr<crate::audio::Audio>) -> Self {
         self.audio = Some(audio);
         self
+    }
+
+    /// Who is connected here and where they stand, as the zone publishes
+    /// it for the sessions (see [`crate::nearby`]).
+    #[must_use]
+    pub fn nearby(&self) -> Arc<Nearby> {
+        self.nearby.clone()
+    }
+
+    /// Tells [`Zone::nearby`] where everyone connected here stands now,
+    /// and who that is if it changed.
+    fn publish_nearby(&mut self) {
+        let generation = self.roster.generation();
+        if self.nearby_generation != Some(generation) {
+            self.nearby_generation = Some(generation);
+            self.nearby.publish_conns(
+                self.roster
+                    .reachable()
+                    .map(|(id, conn)| (id, conn.clone()))
+                    .collect(),
+            );
+        }
+        self.nearby.publish_places(
+            self.roster
+                .reachable()
+                .filter_map(|(id, _)| Some((id, self.relay.position(id)?)))
+                .collect(),
+        );
     }
 
     fn remote(&self, id: AvatarId) -> bool {
@@ -496,11 +535,11 @@ impl Zone {
                 }
                 self.broadcast_except(m.id, ServerMsg::MemberJoined(member));
                 if let Some(state) = m.state {
-                    self.take_state(m.id, state);
+                    self.take_state(m.id, state, &[]);
                 }
             }
             Change::State(s) => {
-                self.take_state(s.id, s.state);
+                self.take_state(s.id, s.state, &[]);
             }
             // Its host stands it up (through the log) if it sat.
             Change::Leave(l) => self.remove_member(l.id, l.reason, false),
@@ -539,7 +578,7 @@ impl Zone {
                 if self.roster.is_here(m.id) {
                     self.send_elsewhere(m.id, host);
                     if let Some(state) = m.state {
-                        self.take_state(m.id, state);
+                        self.take_state(m.id, state, &[]);
                     }
                 } else {
                     self.remote_change(Change::Join(m), host);
@@ -553,7 +592,7 @@ impl Zone {
                     });
                 }
                 if let Some(state) = m.state {
-                    self.take_state(m.id, state);
+                    self.take_state(m.id, state, &[]);
                 }
             }
         }
@@ -633,7 +672,8 @@ impl Zone {
 
     /// Keeps a member's latest state and relays it to the local members
     /// whose interest it meets now (the relay holds it back for the rest).
-    fn take_state(&mut self, id: AvatarId, state: AvatarState) -> bool {
+    /// `sent` (sorted) have it already.
+    fn take_state(&mut self, id: AvatarId, state: AvatarState, sent: &[AvatarId]) -> bool {
         if !self.roster.update(id, state) {
             return false;
         }
@@ -648,14 +688,15 @@ impl Zone {
         {
             audio.do_send(crate::audio::Pose { id, state });
         }
-        self.relay_state(id, state, now);
+        self.relay_state(id, state, now, sent);
         true
     }
 
     /// Sends a member's state to the local members whose interest it meets
-    /// now.
-    fn relay_state(&mut self, id: AvatarId, state: AvatarState, now: f64) {
-        let to = self.relay.update(id, &state, now);
+    /// now, less `sent` (sorted), who have it.
+    fn relay_state(&mut self, id: AvatarId, state: AvatarState, now: f64, sent: &[AvatarId]) {
+        self.states_relayed += sent.len() as u64;
+        let to = self.relay.update_sent(id, &state, now, sent);
         let out = Outgoing::new(ServerMsg::State(PeerState { id, state }));
         for to in to {
             if let Some(h) = self.local(to) {
@@ -724,7 +765,7 @@ impl Zone {
             return;
         };
         self.roster.update(id, rest);
-        self.relay_state(id, rest, now);
+        self.relay_state(id, rest, now, &[]);
         self.say(BusEvent::State(PeerState { id, state: rest }));
     }
 
@@ -786,6 +827,7 @@ impl Zone {
     fn far_pass(&mut self) {
         let due = self.relay.due(self.now_s());
         self.send_latest(due);
+        self.publish_nearby();
     }
 
     /// Sends each `(to, about)`: `about`'s latest state to `to`, encoded
@@ -1115,7 +1157,7 @@ impl Zone {
         }
         self.broadcast_except(id, ServerMsg::MemberJoined(member));
         if let Some(state) = m.state {
-            self.take_state(id, state);
+            self.take_state(id, state, &[]);
         }
         let announced = self.roster.member(id).unwrap_or(m);
         self.say(BusEvent::Took(announced.clone()));
@@ -1347,7 +1389,7 @@ impl Handler<UpdateState> for Zone {
     /// Keeps the latest state for late joiners, relays it to those whose
     /// interest it meets now, and tells the other hosts.
     fn handle(&mut self, msg: UpdateState, _ctx: &mut Self::Context) {
-        if self.local(msg.id).is_some() && self.take_state(msg.id, msg.state) {
+        if self.local(msg.id).is_some() && self.take_state(msg.id, msg.state, &msg.sent) {
             self.say(BusEvent::State(PeerState {
                 id: msg.id,
                 state: msg.state,

@@ -75,8 +75,28 @@ impl Interest {
     }
 }
 
-fn floor(p: Vec3) -> Vec2 {
+/// Where a position stands on the floor (the plane the bands are measured
+/// on).
+#[must_use]
+pub fn floor(p: Vec3) -> Vec2 {
     Vec2::new(p.x, p.z)
+}
+
+/// The members of `places` (each with where it stands on the floor) within
+/// `near_m` of `pos_world`, `from` itself left out: those that get `from`'s
+/// state at once. The near band of [`Relay::update`], for a thread that
+/// relays from a copy of the places instead of the relay itself.
+pub fn near_band(
+    places: &[(AvatarId, Vec2)],
+    from: AvatarId,
+    pos_world: Vec3,
+    near_m: f32,
+) -> impl Iterator<Item = AvatarId> + '_ {
+    let here = floor(pos_world);
+    places
+        .iter()
+        .filter(move |(id, p)| *id != from && p.distance(here) <= near_m)
+        .map(|(id, _)| *id)
 }
 
 #[derive(Debug, Default)]
@@ -144,6 +164,20 @@ impl Relay {
     /// `from` itself). Those in the far band whose interval is not up get
     /// it from [`Relay::due`] when it is.
     pub fn update(&mut self, from: AvatarId, state: &AvatarState, now_s: f64) -> Vec<AvatarId> {
+        self.update_sent(from, state, now_s, &[])
+    }
+
+    /// [`Relay::update`] for a state that `sent` (sorted) have had already
+    /// (the near band as the sender's session thread saw it,
+    /// [`near_band`]): who else gets it now. `sent` count as having it, so
+    /// a held state does not go to them again.
+    pub fn update_sent(
+        &mut self,
+        from: AvatarId,
+        state: &AvatarState,
+        now_s: f64,
+        sent: &[AvatarId],
+    ) -> Vec<AvatarId> {
         let cfg = self.cfg;
         let Some(me) = self.members.get_mut(&from) else {
             return Vec::new();
@@ -156,7 +190,7 @@ impl Relay {
         let mut to = Vec::new();
         let mut far_left = false;
         for (id, other) in &self.members {
-            if *id == from {
+            if *id == from || sent.binary_search(id).is_ok() {
                 continue;
             }
             let Some(p) = other.pos else {
@@ -178,6 +212,7 @@ impl Relay {
         me.got_latest.clear();
         if far_left {
             me.got_latest.extend_from_slice(&to);
+            me.got_latest.extend_from_slice(sent);
             me.got_latest.sort_unstable();
         }
         to
@@ -410,6 +445,36 @@ mod tests {
         assert_eq!(r.due(1.0), [(3, 1)], "1's interval is up, 3's not");
         assert!(r.due(1.2).is_empty());
         assert_eq!(sorted(r.due(1.3)), [(1, 3), (2, 3), (4, 3)]);
+    }
+
+    #[test]
+    fn the_near_band_decided_elsewhere_is_not_sent_again_nor_held_for() {
+        let mut r = room();
+        let places: Vec<(AvatarId, Vec2)> = [(1, 0.0), (2, 3.0), (3, 10.0), (4, 30.0)]
+            .map(|(id, x)| (id, Vec2::new(x, 0.0)))
+            .to_vec();
+        let near: Vec<AvatarId> = near_band(&places, 1, Vec3::new(0.1, 0.0, 0.0), 5.0).collect();
+        assert_eq!(
+            near,
+            [2],
+            "the sender itself is left out, and so are 3 and 4"
+        );
+        // 2 has it: nobody else is due it now, and the held state goes to 3
+        // alone when the interval is up.
+        assert!(r.update_sent(1, &still(0.1), 0.2, &near).is_empty());
+        assert_eq!(r.due(1.0), [(3, 1)]);
+        // A start goes to the whole range at once, less who has it.
+        assert_eq!(
+            r.update_sent(1, &at(0.2, MotionState::Walking), 1.1, &near),
+            [3]
+        );
+        // One the session took for near and the zone for far (their views
+        // of where it stands differ a little) has it: not held for it.
+        assert!(
+            r.update_sent(1, &at(0.3, MotionState::Walking), 1.2, &[2, 3])
+                .is_empty()
+        );
+        assert!(r.due(3.0).is_empty());
     }
 
     #[test]
