@@ -101,3 +101,66 @@ impl Nearby {
         sent
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use actix::prelude::*;
+    use net::Encoding;
+
+    use crate::outbox::OutboxLimits;
+    use crate::zone::Outbound;
+
+    struct Sink;
+    impl Actor for Sink {
+        type Context = Context<Self>;
+    }
+    impl Handler<Outbound> for Sink {
+        type Result = ();
+        fn handle(&mut self, _: Outbound, _: &mut Self::Context) {}
+    }
+
+    fn conn(session: &Addr<Sink>) -> Conn {
+        Conn {
+            session: session.clone().recipient(),
+            outlet: Arc::new(Outlet::new(OutboxLimits::default())),
+            encoding: Encoding::Binary,
+        }
+    }
+
+    fn at(x: f32) -> AvatarState {
+        AvatarState {
+            pos_world: glam::Vec3::new(x, 0.0, 0.0),
+            time_us: 7,
+            ..AvatarState::default()
+        }
+    }
+
+    #[actix_rt::test]
+    async fn the_near_band_gets_the_state_from_the_senders_thread_and_nobody_else() {
+        let session = Sink.start();
+        let nearby = Nearby::new(8.0);
+        let conns: HashMap<AvatarId, Conn> = (1..=4).map(|id| (id, conn(&session))).collect();
+        nearby.publish_conns(conns.clone());
+        // 1 the sender, 2 near, 3 beyond near_m, 4 not placed yet (the
+        // zone's to reach: it hears everyone).
+        nearby.publish_places(vec![
+            (1, Vec2::ZERO),
+            (2, Vec2::new(5.0, 0.0)),
+            (3, Vec2::new(9.0, 0.0)),
+        ]);
+        assert_eq!(nearby.relay(1, &conns[&1].outlet, at(1.0)), [2]);
+        assert_eq!(conns[&2].outlet.queued(), 1);
+        for id in [1, 3, 4] {
+            assert_eq!(conns[&id].outlet.queued(), 0, "{id} got nothing");
+        }
+        // A connection that is not the member's (one it has since
+        // replaced by resuming) relays nothing this way.
+        let stale = Arc::new(Outlet::new(OutboxLimits::default()));
+        assert!(nearby.relay(1, &stale, at(1.0)).is_empty());
+        // Nor does a member the zone has not published (a newcomer, or
+        // one gone): the zone relays its states itself.
+        assert!(nearby.relay(9, &conns[&1].outlet, at(1.0)).is_empty());
+        assert_eq!(conns[&2].outlet.queued(), 1);
+    }
+}

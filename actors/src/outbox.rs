@@ -372,6 +372,12 @@ impl<T> Outlet<T> {
         self.lock().outbox.stats()
     }
 
+    /// How many messages wait to be written.
+    #[must_use]
+    pub fn queued(&self) -> usize {
+        self.lock().outbox.len()
+    }
+
     /// The next message, waiting for one; `None` when the writer should
     /// end.
     async fn next(&self) -> Option<T> {
