@@ -147,7 +147,7 @@ mod tests {
         nearby.publish_places(vec![
             (1, Vec2::ZERO),
             (2, Vec2::new(5.0, 0.0)),
-            (3, Vec2::new(9.0, 0.0)),
+            (3, Vec2::new(10.0, 0.0)),
         ]);
         assert_eq!(nearby.relay(1, &conns[&1].outlet, at(1.0)), [2]);
         assert_eq!(conns[&2].outlet.queued(), 1);

@@ -7,7 +7,10 @@
 //! is between updates, and once a second tells each member where its own
 //! drone stands, so a pilot can measure what the others see. States are
 //! relayed by interest ([`world::interest`]): everything of near avatars,
-//! less of far ones, nothing beyond the zone's radius.
+//! less of far ones, nothing beyond the zone's radius. A local member's
+//! near band has its states from the member's own session, at once
+//! ([`crate::nearby`], from the places and connections the zone publishes
+//! every pass); the zone sends everyone else.
 //!
 //! A member is connected here or to another host of a cluster
 //! ([`crate::roster::Link`]); the zone reaches only those here, through
