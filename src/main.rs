@@ -211,6 +211,11 @@ struct HostArgs {
     /// default: one per core. 1 runs them on the zone's thread.
     #[arg(long)]
     session_threads: Option<usize>,
+    /// Threads the voice mixer's per-listener mixes and encodes run on;
+    /// default: one per core. 1 keeps every tick on the mixer's own
+    /// thread, leaving the other cores to the relay (docs/voice.md).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..64))]
+    mixer_threads: Option<u64>,
 }
 
 /// What each connection may do, and who may connect (docs/access.md).
@@ -622,6 +627,14 @@ async fn host(a: HostArgs) -> Result<()> {
         session_threads: a
             .session_threads
             .unwrap_or(HostConfig::default().session_threads),
+        voice: actors::audio::VoiceConfig {
+            threads: a
+                .mixer_threads
+                .map_or(actors::audio::VoiceConfig::default().threads, |n| {
+                    usize::try_from(n).unwrap_or(1)
+                }),
+            ..actors::audio::VoiceConfig::default()
+        },
         password,
         resume_window,
         ..HostConfig::default()

@@ -1,8 +1,9 @@
 //! The Audio actor: the host's mixer on a 20 ms clock (../shared/DESIGN.md,
 //! "Processes"). Sessions hand it their members' voice frames and avatar
 //! states; every tick it runs [`audio::hub::Hub`] (jitter buffers, decodes,
-//! one spatial mix and encode per listener who hears anyone) and sends each
-//! mix to its listener's session as a voice frame. Once a minute it logs
+//! one spatial mix and encode per listener who hears anyone) and puts each
+//! mix, as a voice frame, straight into its listener's connection queue
+//! (`outgoing::Conn`, which the socket's writer drains). Once a minute it logs
 //! the tick time (median, p99), the server-added latency and how many it
 //! served.
 //!
@@ -27,7 +28,6 @@
 //! host's own, and never mixed for.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use ::audio::hub::Hub;
@@ -40,6 +40,7 @@ use tokio::sync::mpsc;
 use world::{AvatarId, AvatarState};
 
 use crate::cluster::BusEvent;
+use crate::outgoing::Conn;
 
 /// One voice frame, microseconds.
 const FRAME_US: u64 = 20_000;
@@ -64,18 +65,18 @@ impl Default for VoiceConfig {
     }
 }
 
-/// A voice frame for a listener's session to send as it is.
-#[derive(Message, Debug, Clone)]
-#[rtype(result = "()")]
-pub struct VoiceOut(pub Arc<Vec<u8>>);
-
-/// A member joined (or resumed): it listens through `out`, its session on
-/// connection `conn`.
+/// A member joined (or resumed): it listens through `out`, its
+/// connection `conn`. The mixer puts each of its mixes straight into the
+/// connection's queue, as the zone does its states (`outgoing::Conn`): a
+/// frame used to go to the listener's session actor first, a message
+/// across threads and a copy of the frame per listener per tick (9,000 a
+/// second at 181 listeners), on the session threads that also relay
+/// every avatar state.
 #[derive(Message)]
 #[rtype(result = "()")]
 pub struct Listen {
     pub id: AvatarId,
-    pub out: Recipient<VoiceOut>,
+    pub out: Conn,
     pub conn: u64,
 }
 
@@ -270,8 +271,8 @@ pub struct Audio {
     hub: Hub,
     governor: ::audio::governor::Governor,
     t0: Instant,
-    /// Each listener's session, and the connection it is on.
-    outs: BTreeMap<AvatarId, (u64, Recipient<VoiceOut>)>,
+    /// Each listener's connection (its id, and its queue).
+    outs: BTreeMap<AvatarId, (u64, Conn)>,
     stats: AudioStats,
     /// Tick durations, microseconds, since the last log line.
     tick_us: Vec<u64>,
@@ -433,7 +434,7 @@ impl Audio {
             .encode();
             stats.frames_out += 1;
             *stats.bytes_to.entry(id).or_default() += bytes.len() as u64;
-            out.do_send(VoiceOut(Arc::new(bytes)));
+            out.send_voice(bytes);
         });
         self.stats.ticks += 1;
         self.levels(&t.levels);

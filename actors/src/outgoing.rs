@@ -121,6 +121,14 @@ impl Conn {
         }
     }
 
+    /// Queues one of the mixer's voice frames for the member (dropped past
+    /// the queue's voice bound, as the outbox's rules say).
+    pub fn send_voice(&self, frame: Vec<u8>) {
+        if let Err(behind) = self.outlet.push(Kind::Voice, Message::Binary(frame.into())) {
+            self.session.do_send(Outbound::Behind(behind));
+        }
+    }
+
     /// Tells the member the host is closing its connection, and why; the
     /// session sends the notice and closes.
     pub fn close(&self, closing: Closing) {

@@ -30,7 +30,7 @@ use world::AvatarId;
 use world::objects::{Intent, Refusal};
 use world::steer::Steer;
 
-use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn, VoiceOut};
+use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn};
 use crate::avatars;
 use crate::nearby::Nearby;
 use crate::outbox::{Behind, Kind, OutboxLimits, Outlet};
@@ -500,9 +500,15 @@ impl Session {
                             welcome.reckoning,
                         ));
                         if let Some(audio) = &act.audio {
+                            // The mixer queues the member's mixes
+                            // itself, as the zone does its states.
                             audio.do_send(Listen {
                                 id: welcome.you,
-                                out: ctx.address().recipient(),
+                                out: Conn {
+                                    session: ctx.address().recipient(),
+                                    outlet: act.out.clone(),
+                                    encoding: enc,
+                                },
                                 conn: act.conn,
                             });
                         }
@@ -726,21 +732,6 @@ impl Handler<Outbound> for Session {
             // themselves (`send_raw`).
             Outbound::Behind(behind) if self.writing => self.fall_behind(behind, ctx),
             Outbound::Behind(_) => {}
-        }
-    }
-}
-
-impl Handler<VoiceOut> for Session {
-    type Result = ();
-
-    /// Sends the listener's mix as it came from the mixer.
-    fn handle(&mut self, msg: VoiceOut, ctx: &mut Self::Context) {
-        if matches!(self.phase, Phase::Joined(_)) {
-            self.send_raw(
-                Kind::Voice,
-                Message::Binary(msg.0.as_ref().clone().into()),
-                ctx,
-            );
         }
     }
 }
