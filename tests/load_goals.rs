@@ -46,19 +46,19 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main b189ba6 1.64 and 1.06 (host p99 4.40 / 3.11 ms, floor 2.69 / 2.94 ms, load average 0.4-0.8), 0.89-1.12 at 066674e; was 2.06 / 1.89 / 1.22 at 23b41be; left ignored as a timed load run that needs the release build (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main 94ffb2e (--features libopus) 1.00 (host p99 3.70 ms, floor 3.70 ms, load average 1.7-2.3); at b189ba6 1.64 and 1.06; left ignored as a timed load run that needs the release build (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main b189ba6 0.56 (host 15.7 ms, floor 28.0 ms); 0.82 at 23b41be; left ignored as a timed load run that needs the release build (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main 94ffb2e (--features libopus) 0.50 (host 20.9 ms, floor 41.9 ms); 0.56 at b189ba6; left ignored as a timed load run that needs the release build (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; at the edge: held in three of five quiet 60 s runs at the session end (p99 7.62 / 7.19 / 7.84 ms with 0.17% overruns; missed with 11.75 ms and 2.07%, and with 8.81 ms and 1.07% at complexity 0 with no governor step in the window); was p99 16.2 ms and 94.5% overruns at 23b41be (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; met in eight of eight quiet 60 s runs at main 94ffb2e built with --features libopus (p99 5.55-9.88 ms, median 6.6; overruns 0.03-0.70%; no errors; load average 1.3-3.1); was three of five at fad5c70 (docs/load.md); left ignored as a timed load run that needs the release build"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
