@@ -58,7 +58,7 @@ fn goal_1000_clients_relay_p99_within_twice_the_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; met in eight of eight quiet 60 s runs at main 94ffb2e built with --features libopus (p99 5.55-9.88 ms, median 6.6; overruns 0.03-0.70%; no errors; load average 1.3-3.1); was three of five at fad5c70 (docs/load.md); left ignored as a timed load run that needs the release build"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; close: at main 94ffb2e built with --features libopus, met in ten of ten quiet 60 s host-and-load runs (p99 5.55-9.88 ms, overruns 0-0.70%, no errors) but missed in this test's one quiet run (p99 12.10 ms, 1.90%); three of five at fad5c70 (docs/load.md); left ignored as a timed load run that needs the release build"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];

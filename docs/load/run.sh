@@ -21,7 +21,10 @@ logs=${TMPDIR:-/tmp}
 host=$!
 "$bin/examples/floor" --bind 127.0.0.1:$floor_port >"$logs/load-floor.log" 2>&1 &
 floor=$!
-trap 'kill $host $floor 2>/dev/null || true' EXIT
+# Wait for both to exit, so that a run straight after (tests/load_goals.rs
+# runs three) finds the ports free: a floor still closing made the next
+# one fail to bind, and that run's load met a refused connection.
+trap 'kill $host $floor 2>/dev/null; wait $host $floor 2>/dev/null || true' EXIT
 sleep 1
 "$bin/livingspace" load ws://127.0.0.1:$host_port/ws \
     --floor ws://127.0.0.1:$floor_port/ --floor-pid $floor \
