@@ -7,9 +7,9 @@
 //! `LAGS=6,12,18` (the default) sets the lags, in samples, of that choice.
 use world::reckon::sim::Trajectory;
 
-#[path = "support/normal_eq.rs"]
-mod normal_eq;
-use normal_eq::solve;
+#[path = "support/study.rs"]
+mod study;
+use study::solve;
 
 struct Clip {
     t: Vec<f64>,
@@ -92,25 +92,8 @@ fn main() {
         let traj = Trajectory::from_clip(&clip, 60.0);
         let name = f.file_name().unwrap().to_string_lossy()[..12].to_string();
         let s = &traj.samples;
-        let mut h = vec![f64::from(s[0].heading)];
-        for w in s.windows(2) {
-            h.push(
-                h.last().unwrap()
-                    + f64::from(world::sample::wrap_angle(w[1].heading - w[0].heading)),
-            );
-        }
-        // Cadence prior from the mean floor speed over the last second.
-        let period = (0..s.len())
-            .map(|k| {
-                let lo = (0..=k).find(|&i| s[k].t_s - s[i].t_s <= 1.0).unwrap();
-                let d = s[k].pos - s[lo].pos;
-                let dt = (s[k].t_s - s[lo].t_s).max(1e-3) as f32;
-                let speed = (glam::Vec3::new(d.x, 0.0, d.z).length() / dt).max(0.3);
-                let spm = world::anim::gait::MOCAP
-                    .cadence_steps_per_min(speed, s[k].pos.y.clamp(0.5, 1.3));
-                (120.0 / f64::from(spm)).clamp(0.6, 2.0)
-            })
-            .collect();
+        let h = study::unwrapped_heading(s);
+        let period = study::cadence_period(s);
         let c = Clip {
             t: s.iter().map(|x| x.t_s).collect(),
             h,

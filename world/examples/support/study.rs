@@ -1,0 +1,68 @@
+//! What the scratch studies (world/examples/reckon_heading.rs,
+//! reckon_turn.rs) share, by `#[path]`: not an example of its own.
+
+use world::reckon::estimate::Sample;
+
+/// Least squares by normal equations (small n).
+pub fn solve(rows: &[(Vec<f64>, f64)]) -> Option<Vec<f64>> {
+    let n = rows.first()?.0.len();
+    if rows.len() < n + 2 {
+        return None;
+    }
+    let mut a = vec![vec![0.0; n]; n];
+    let mut y = vec![0.0; n];
+    for (b, v) in rows {
+        for p in 0..n {
+            y[p] += b[p] * v;
+            for q in 0..n {
+                a[p][q] += b[p] * b[q];
+            }
+        }
+    }
+    for c in 0..n {
+        let piv = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        a.swap(c, piv);
+        y.swap(c, piv);
+        if a[c][c].abs() < 1e-12 {
+            return None;
+        }
+        let (pivot_row, pivot_y) = (a[c].clone(), y[c]);
+        for (r, (row, yr)) in a.iter_mut().zip(y.iter_mut()).enumerate() {
+            if r != c {
+                let f = row[c] / pivot_row[c];
+                for (x, p) in row.iter_mut().zip(&pivot_row) {
+                    *x -= f * p;
+                }
+                *yr -= f * pivot_y;
+            }
+        }
+    }
+    Some((0..n).map(|i| y[i] / a[i][i]).collect())
+}
+
+/// The facing, unwrapped (radians, continuous through ±π), per sample.
+pub fn unwrapped_heading(s: &[Sample]) -> Vec<f64> {
+    let mut h = vec![f64::from(s[0].heading)];
+    for w in s.windows(2) {
+        h.push(
+            h.last().unwrap() + f64::from(world::sample::wrap_angle(w[1].heading - w[0].heading)),
+        );
+    }
+    h
+}
+
+/// The stride period (s) per sample: the cadence prior from the mean floor
+/// speed over the last second.
+pub fn cadence_period(s: &[Sample]) -> Vec<f64> {
+    (0..s.len())
+        .map(|k| {
+            let lo = (0..=k).find(|&i| s[k].t_s - s[i].t_s <= 1.0).unwrap();
+            let d = s[k].pos - s[lo].pos;
+            let dt = (s[k].t_s - s[lo].t_s).max(1e-3) as f32;
+            let speed = (glam::Vec3::new(d.x, 0.0, d.z).length() / dt).max(0.3);
+            let spm =
+                world::anim::gait::MOCAP.cadence_steps_per_min(speed, s[k].pos.y.clamp(0.5, 1.3));
+            (120.0 / f64::from(spm)).clamp(0.6, 2.0)
+        })
+        .collect()
+}
