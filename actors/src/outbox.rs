@@ -263,6 +263,12 @@ struct Inner<T> {
     gave_up: bool,
     /// The writer ends now, whatever is queued or half-written.
     aborted: bool,
+    /// The writer is to write what waits: a push woke it, or deferred
+    /// messages were called for ([`Outlet::wake_deferred`]). Cleared when
+    /// the queue runs empty; while it is false, what waits was deferred.
+    due: bool,
+    /// When the first of the deferred messages waiting was queued.
+    deferred_since: Option<Instant>,
 }
 
 impl<T> Outlet<T> {
@@ -274,6 +280,8 @@ impl<T> Outlet<T> {
                 closed: false,
                 gave_up: false,
                 aborted: false,
+                due: false,
+                deferred_since: None,
             }),
             wake: Notify::new(),
         }
@@ -311,28 +319,78 @@ impl<T> Outlet<T> {
         &self,
         items: impl IntoIterator<Item = (Kind, u64, T)>,
     ) -> Result<(), Behind> {
+        self.queue(items, true)
+    }
+
+    /// [`Outlet::push_all_ordered`] without waking the writer: the
+    /// messages go out with the next write a woken push makes (a voice
+    /// frame, a near avatar's state, a control message), or when
+    /// [`Outlet::wake_deferred`] calls for them. For what may wait some
+    /// tens of milliseconds — the far band's states, two a second from
+    /// each of a hundred avatars and more — so that they share the
+    /// member's writes instead of each costing a write, a wake of the
+    /// writer and one of the reader at the other end.
+    pub fn push_all_deferred(
+        &self,
+        items: impl IntoIterator<Item = (Kind, u64, T)>,
+    ) -> Result<(), Behind> {
+        self.queue(items, false)
+    }
+
+    fn queue(
+        &self,
+        items: impl IntoIterator<Item = (Kind, u64, T)>,
+        wake: bool,
+    ) -> Result<(), Behind> {
         let mut inner = self.lock();
         if inner.closed || inner.gave_up {
             return Ok(());
         }
         let now = Instant::now();
         let mut pushed = false;
+        let mut result = Ok(());
         for (kind, order, item) in items {
             if let Err(behind) = inner.outbox.push_ordered(kind, order, item, now) {
                 inner.gave_up = true;
-                drop(inner);
-                if pushed {
-                    self.wake.notify_one();
-                }
-                return Err(behind);
+                result = Err(behind);
+                break;
             }
             pushed = true;
         }
+        let wake = wake && pushed;
+        if wake {
+            inner.due = true;
+        } else if pushed && !inner.due {
+            inner.deferred_since.get_or_insert(now);
+        }
         drop(inner);
-        if pushed {
+        if wake {
             self.wake.notify_one();
         }
-        Ok(())
+        result
+    }
+
+    /// Has the writer write the deferred messages waiting
+    /// ([`Outlet::push_all_deferred`]) if the first of them has waited
+    /// `longer_than`. Whoever defers calls this for its bound: the zone,
+    /// at each of its 20 ms passes. Answers whether deferred messages
+    /// still wait for a later call (none do once a write is due: it
+    /// takes them all).
+    pub fn wake_deferred(&self, longer_than: Duration) -> bool {
+        let mut inner = self.lock();
+        if inner.due || inner.outbox.is_empty() || inner.closed {
+            return false;
+        }
+        let Some(since) = inner.deferred_since else {
+            return false;
+        };
+        if since.elapsed() < longer_than {
+            return true;
+        }
+        inner.due = true;
+        drop(inner);
+        self.wake.notify_one();
+        false
     }
 
     /// Queues the last messages; the writer closes the socket after them.
@@ -356,6 +414,7 @@ impl<T> Outlet<T> {
             });
         }
         inner.closed = true;
+        inner.due = true;
         drop(inner);
         self.wake.notify_one();
     }
@@ -387,11 +446,13 @@ impl<T> Outlet<T> {
                 if inner.aborted {
                     return None;
                 }
-                if let Some(item) = inner.outbox.pop() {
-                    return Some(item);
-                }
-                if inner.closed {
-                    return None;
+                if inner.due || inner.closed {
+                    if let Some(item) = Self::pop_locked(&mut inner) {
+                        return Some(item);
+                    }
+                    if inner.closed {
+                        return None;
+                    }
                 }
             }
             self.wake.notified().await;
@@ -404,7 +465,17 @@ impl<T> Outlet<T> {
         if inner.aborted {
             return None;
         }
-        inner.outbox.pop()
+        Self::pop_locked(&mut inner)
+    }
+
+    /// Pops the next message; the queue run empty, nothing is due.
+    fn pop_locked(inner: &mut Inner<T>) -> Option<T> {
+        let item = inner.outbox.pop();
+        if inner.outbox.is_empty() {
+            inner.due = false;
+            inner.deferred_since = None;
+        }
+        item
     }
 
     async fn aborted(&self) {
@@ -625,6 +696,93 @@ mod tests {
         outlet.push(Kind::Control, "after").unwrap();
         writer.await.unwrap();
         assert_eq!(*got.lock().unwrap(), ["hello", "echo", "bye"]);
+    }
+
+    #[tokio::test]
+    async fn deferred_messages_wait_for_a_woken_write_and_keep_their_place() {
+        let outlet = std::sync::Arc::new(Outlet::new(limits()));
+        // Each write the sink is given is one batch: what one wake drained.
+        let writes = std::sync::Arc::new(Mutex::new(vec![Vec::new()]));
+        let into = writes.clone();
+        let sink = futures_util::sink::unfold((), move |(), item: &'static str| {
+            into.lock().unwrap().last_mut().unwrap().push(item);
+            async { Ok::<_, ()>(()) }
+        });
+        let into = writes.clone();
+        let sink = Box::pin(FlushMarks {
+            inner: Box::pin(sink),
+            writes: into,
+        });
+        let writer = tokio::spawn(drain(outlet.clone(), sink));
+        let far = |s| (Kind::Latest(Key::Avatar(9)), 0, s);
+        outlet.push_all_deferred([far("far1")]).unwrap();
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        assert_eq!(
+            writes.lock().unwrap().concat(),
+            Vec::<&str>::new(),
+            "nothing woke the writer"
+        );
+        // A voice frame takes the deferred state with it, in one write, in
+        // the order they were queued.
+        outlet.push(Kind::Voice, "voice").unwrap();
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        assert_eq!(*writes.lock().unwrap(), [vec!["far1", "voice"], vec![]]);
+        // Called for once they have waited long enough, deferred states
+        // go out on their own.
+        outlet.push_all_deferred([far("far2")]).unwrap();
+        assert!(
+            outlet.wake_deferred(Duration::from_secs(60)),
+            "still waiting"
+        );
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        assert_eq!(writes.lock().unwrap().concat(), ["far1", "voice"]);
+        assert!(!outlet.wake_deferred(Duration::from_millis(20)));
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        assert_eq!(writes.lock().unwrap().concat(), ["far1", "voice", "far2"]);
+        assert!(!outlet.wake_deferred(Duration::ZERO), "nothing waits");
+        // A close writes what was deferred before the goodbye.
+        outlet.push_all_deferred([far("far3")]).unwrap();
+        outlet.close(["bye"], true);
+        writer.await.unwrap();
+        assert_eq!(
+            writes.lock().unwrap().concat(),
+            ["far1", "voice", "far2", "far3", "bye"]
+        );
+    }
+
+    /// A sink that starts a new write at each flush.
+    struct FlushMarks<S> {
+        inner: std::pin::Pin<Box<S>>,
+        writes: std::sync::Arc<Mutex<Vec<Vec<&'static str>>>>,
+    }
+
+    impl<S: Sink<&'static str, Error = ()>> Sink<&'static str> for FlushMarks<S> {
+        type Error = ();
+        fn poll_ready(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<Result<(), ()>> {
+            self.inner.as_mut().poll_ready(cx)
+        }
+        fn start_send(mut self: std::pin::Pin<&mut Self>, item: &'static str) -> Result<(), ()> {
+            self.inner.as_mut().start_send(item)
+        }
+        fn poll_flush(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<Result<(), ()>> {
+            let r = self.inner.as_mut().poll_flush(cx);
+            if r.is_ready() {
+                self.writes.lock().unwrap().push(Vec::new());
+            }
+            r
+        }
+        fn poll_close(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<Result<(), ()>> {
+            self.inner.as_mut().poll_close(cx)
+        }
     }
 
     #[tokio::test]

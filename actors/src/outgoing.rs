@@ -107,6 +107,24 @@ impl Conn {
     /// Queues several messages for the member at once: one lock of its
     /// queue and one wake of its writer (see [`Outlet::push_all`]).
     pub fn send_all<'a>(&self, outs: impl IntoIterator<Item = &'a Outgoing>) {
+        self.queue(outs, true);
+    }
+
+    /// Queues messages that may wait for the member's next write
+    /// ([`Outlet::push_all_deferred`]); the caller has them written within
+    /// its bound with [`Conn::wake_deferred`].
+    pub fn send_deferred<'a>(&self, outs: impl IntoIterator<Item = &'a Outgoing>) {
+        self.queue(outs, false);
+    }
+
+    /// Has the member's deferred messages written if the first has waited
+    /// `longer_than`; answers whether some still wait
+    /// ([`Outlet::wake_deferred`]).
+    pub fn wake_deferred(&self, longer_than: std::time::Duration) -> bool {
+        self.outlet.wake_deferred(longer_than)
+    }
+
+    fn queue<'a>(&self, outs: impl IntoIterator<Item = &'a Outgoing>, wake: bool) {
         let frames = outs
             .into_iter()
             .filter_map(|out| match out.frame(self.encoding) {
@@ -116,7 +134,12 @@ impl Conn {
                     None
                 }
             });
-        if let Err(behind) = self.outlet.push_all_ordered(frames) {
+        let queued = if wake {
+            self.outlet.push_all_ordered(frames)
+        } else {
+            self.outlet.push_all_deferred(frames)
+        };
+        if let Err(behind) = queued {
             self.session.do_send(Outbound::Behind(behind));
         }
     }

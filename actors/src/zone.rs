@@ -269,6 +269,18 @@ const INTEREST_EVERY: Duration = Duration::from_millis(250);
 /// burst per [`INTEREST_EVERY`] that the near band's states queue behind.
 const FAR_EVERY: Duration = Duration::from_millis(20);
 
+/// How long a far-band state may wait for its receiver's next write before
+/// the zone has it written (at its next [`FAR_EVERY`] pass: 40–60 ms),
+/// against
+/// the band's half a second between updates, which the drones predict
+/// across in the sender's time anyway. Nine in ten of a full room's states
+/// are the far band's; sent on their own, each was a write, a wake of the
+/// writer and one of the reader at the other end, and the near band's
+/// states, due at once, queued behind them on both cores (docs/load.md,
+/// "Deferred far states"). Waiting, most go out with a voice frame or a
+/// near state the member gets anyway.
+const DEFER_FOR: Duration = Duration::from_millis(40);
+
 /// Speaker levels older than this (seconds) are not shown.
 const SPEAKING_STALE_S: f64 = 0.5;
 
@@ -286,6 +298,10 @@ pub struct Zone {
     closing: bool,
     joins: u64,
     states_relayed: u64,
+    /// Members sent far-band states that may wait for their next write
+    /// (`Conn::send_deferred`): [`Zone::far_pass`] has them written once
+    /// they have waited [`DEFER_FOR`].
+    deferred: std::collections::HashSet<AvatarId>,
     drones: HashMap<AvatarId, Drone>,
     t0: Instant,
     /// Worn by members who bring no avatar.
@@ -345,6 +361,7 @@ impl Zone {
             closing: false,
             joins: 0,
             states_relayed: 0,
+            deferred: std::collections::HashSet::new(),
             drones: HashMap::new(),
             t0: Instant::now(),
             default_body: Arc::new(world::hanim::default_avatar().body),
@@ -699,12 +716,19 @@ impl Zone {
     /// now, less `sent` (sorted), who have it.
     fn relay_state(&mut self, id: AvatarId, state: AvatarState, now: f64, sent: &[AvatarId]) {
         self.states_relayed += sent.len() as u64;
-        let to = self.relay.update_sent(id, &state, now, sent);
+        let fanout = self.relay.fanout(id, &state, now, sent);
         let out = Outgoing::new(ServerMsg::State(PeerState { id, state }));
-        for to in to {
+        for to in fanout.now {
             if let Some(h) = self.local(to) {
                 h.send(&out);
                 self.states_relayed += 1;
+            }
+        }
+        for to in fanout.far {
+            if let Some(h) = self.roster.handle(to) {
+                h.send_deferred([&out]);
+                self.states_relayed += 1;
+                self.deferred.insert(to);
             }
         }
     }
@@ -823,19 +847,27 @@ impl Zone {
             .filter_map(|(id, d)| Some((*id, d.pose(now)?.0)))
             .collect();
         let came = self.relay.tick(positions);
-        self.send_latest(came);
+        self.send_latest(came, false);
     }
 
-    /// Held-back states whose interval is up.
+    /// Held-back states whose interval is up, deferred; and the deferred
+    /// states that have waited [`DEFER_FOR`], written.
     fn far_pass(&mut self) {
+        let roster = &self.roster;
+        self.deferred.retain(|id| {
+            roster
+                .handle(*id)
+                .is_some_and(|h| h.wake_deferred(DEFER_FOR))
+        });
         let due = self.relay.due(self.now_s());
-        self.send_latest(due);
+        self.send_latest(due, true);
         self.publish_nearby();
     }
 
     /// Sends each `(to, about)`: `about`'s latest state to `to`, encoded
-    /// once for all its receivers and queued for each receiver at once.
-    fn send_latest(&mut self, mut pairs: Vec<(AvatarId, AvatarId)>) {
+    /// once for all its receivers and queued for each receiver at once;
+    /// with `defer`, for its next write ([`DEFER_FOR`]).
+    fn send_latest(&mut self, mut pairs: Vec<(AvatarId, AvatarId)>, defer: bool) {
         if pairs.is_empty() {
             return;
         }
@@ -854,7 +886,12 @@ impl Zone {
             }
             let batch: Vec<&Outgoing> = abouts.iter().filter_map(|(_, a)| msgs.get(a)).collect();
             self.states_relayed += batch.len() as u64;
-            out.send_all(batch);
+            if defer {
+                out.send_deferred(batch);
+                self.deferred.insert(to);
+            } else {
+                out.send_all(batch);
+            }
         }
     }
 

@@ -12,9 +12,11 @@
 //!   keeps showing an old state;
 //! - beyond `radius_m`, nothing.
 //!
-//! A change of motion (a start or a stop: what animation works from) goes at
-//! once to everyone in range, and an avatar that comes into range is sent
-//! its latest state straight away. A member that has not yet said where it
+//! A change of motion (a start or a stop: what animation works from) goes
+//! to everyone in range with the state that makes it, never held for the
+//! interval ([`Relay::fanout`] tells the zone which receivers must have it
+//! at once and which with their next write), and an avatar that comes
+//! into range is sent its latest state straight away. A member that has not yet said where it
 //! is hears everyone, as it did before it had a place. The Zone actor feeds
 //! a [`Relay`] every update and, a few times a second, every drone's
 //! position, and sends what it answers; this module knows nothing of
@@ -115,6 +117,16 @@ struct Seen {
     got_latest: Vec<AvatarId>,
 }
 
+/// Who gets a state now, by how soon ([`Relay::fanout`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Fanout {
+    /// At once: within `near_m`, and the unplaced.
+    pub now: Vec<AvatarId>,
+    /// In the far band, the interval up or the motion changed: soon, not
+    /// necessarily at once.
+    pub far: Vec<AvatarId>,
+}
+
 /// Who should hear of whom: the plain-code half of the zone's relay.
 #[derive(Debug)]
 pub struct Relay {
@@ -178,30 +190,52 @@ impl Relay {
         now_s: f64,
         sent: &[AvatarId],
     ) -> Vec<AvatarId> {
+        let Fanout { mut now, far } = self.fanout(from, state, now_s, sent);
+        now.extend(far);
+        now
+    }
+
+    /// [`Relay::update_sent`], told apart by how soon each must have it:
+    /// [`Fanout::now`], at once (the near band, and those not yet placed);
+    /// [`Fanout::far`], the far band, whose interval is up or to whom this
+    /// is a start or a stop: theirs may wait some tens of milliseconds for
+    /// the receiver's next write (their drones predict from the state's own
+    /// time, and across half a second between updates anyway).
+    pub fn fanout(
+        &mut self,
+        from: AvatarId,
+        state: &AvatarState,
+        now_s: f64,
+        sent: &[AvatarId],
+    ) -> Fanout {
         let cfg = self.cfg;
         let Some(me) = self.members.get_mut(&from) else {
-            return Vec::new();
+            return Fanout::default();
         };
         let pos = floor(state.pos_world);
         let urgent = me.motion != Some(state.motion);
         me.motion = Some(state.motion);
         me.pos = Some(pos);
         let all = urgent || now_s - me.far_sent_s >= f64::from(cfg.far_interval_s);
-        let mut to = Vec::new();
+        let mut out = Fanout::default();
         let mut far_left = false;
         for (id, other) in &self.members {
             if *id == from || sent.binary_search(id).is_ok() {
                 continue;
             }
             let Some(p) = other.pos else {
-                to.push(*id);
+                out.now.push(*id);
                 continue;
             };
             let d = p.distance(pos);
-            if d <= cfg.near_m || (all && d <= cfg.radius_m) {
-                to.push(*id);
+            if d <= cfg.near_m {
+                out.now.push(*id);
             } else if d <= cfg.radius_m {
-                far_left = true;
+                if all {
+                    out.far.push(*id);
+                } else {
+                    far_left = true;
+                }
             }
         }
         let me = self.members.get_mut(&from).expect("looked up above");
@@ -211,11 +245,11 @@ impl Relay {
         me.held = far_left;
         me.got_latest.clear();
         if far_left {
-            me.got_latest.extend_from_slice(&to);
+            me.got_latest.extend_from_slice(&out.now);
             me.got_latest.extend_from_slice(sent);
             me.got_latest.sort_unstable();
         }
-        to
+        out
     }
 
     /// The zone's periodic pass at `now_s`, with where every drone stands
@@ -357,6 +391,40 @@ mod tests {
         assert_eq!(sorted(r.update(1, &still(0.3), 2.1)), [2, 3]);
         assert!(r.due(2.5).is_empty());
         assert!(r.hears(3, 1) && !r.hears(4, 1) && !r.hears(1, 4));
+    }
+
+    #[test]
+    fn the_far_band_may_wait_for_its_share_of_a_state() {
+        let mut r = room();
+        let f = |now: &[AvatarId], far: &[AvatarId]| Fanout {
+            now: now.to_vec(),
+            far: far.to_vec(),
+        };
+        assert_eq!(r.fanout(1, &still(0.1), 0.2, &[]), f(&[2], &[]));
+        // The interval up: the far band's share may wait.
+        assert_eq!(r.fanout(1, &still(0.2), 1.2, &[]), f(&[2], &[3]));
+        // A start goes to the whole range, the far band's share with the
+        // far band's next write, and starts the interval again.
+        assert_eq!(
+            r.fanout(1, &at(0.3, MotionState::Walking), 1.3, &[]),
+            f(&[2], &[3])
+        );
+        assert_eq!(
+            r.fanout(1, &at(0.4, MotionState::Walking), 1.4, &[]),
+            f(&[2], &[])
+        );
+        assert_eq!(r.due(2.2), []);
+        assert_eq!(r.due(2.4), [(3, 1)]);
+        // Told apart, the same members as `update_sent` answers.
+        let mut twin = room();
+        for (t, x) in [(0.2, 0.1), (1.2, 0.2), (2.4, 0.4), (2.6, 0.5)] {
+            let Fanout { mut now, far } = r.fanout(2, &still(x + 3.0), t, &[1]);
+            now.extend(far);
+            assert_eq!(
+                sorted(now),
+                sorted(twin.update_sent(2, &still(x + 3.0), t, &[1]))
+            );
+        }
     }
 
     #[test]
