@@ -41,7 +41,8 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
     assert_eq!(f(&r, &["host", "error_count"]), 0.0, "{r}");
     assert!(
         host <= 2.0 * floor,
-        "host p99 {host} ms, floor p99 {floor} ms"
+        "host p99 {host} ms, floor p99 {floor} ms; the machine: {}",
+        r["host"]["machine"]
     );
 }
 
@@ -63,8 +64,14 @@ fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
     assert_eq!(f(h, &["error_count"]), 0.0, "{h}");
+    // What the hypervisor took from the machine meanwhile, for a reader
+    // of a failure (docs/load.md, "Stolen time").
+    let machine = &h["machine"];
     let p99 = f(h, &["relay_latency", "p99_ms"]);
-    assert!(p99 < 10.0, "relay p99 {p99} ms");
+    assert!(p99 < 10.0, "relay p99 {p99} ms; the machine: {machine}");
     let overruns = f(h, &["voice", "mixer_overrun_percent"]);
-    assert!(overruns <= 1.0, "{overruns}% of the mixer's ticks overran");
+    assert!(
+        overruns <= 1.0,
+        "{overruns}% of the mixer's ticks overran; the machine: {machine}"
+    );
 }

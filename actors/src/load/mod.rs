@@ -345,11 +345,15 @@ async fn run_one(
     );
     tokio::time::sleep(cfg.warmup).await;
     let before = probe(cfg, urls, server).await;
+    let machine_before = crate::procstat::machine();
     let t0 = Instant::now();
     shared.measuring.store(true, Ordering::Relaxed);
     tokio::time::sleep(cfg.duration).await;
     shared.measuring.store(false, Ordering::Relaxed);
     let window_s = t0.elapsed().as_secs_f64();
+    let machine = machine_before
+        .zip(crate::procstat::machine())
+        .and_then(|(a, b)| crate::procstat::MachineFigures::between(a, b));
     let after = probe(cfg, urls, server).await;
     let _ = stop_tx.send(true);
     // Each thread ends within a few seconds of the stop (it gives its
@@ -413,6 +417,7 @@ async fn run_one(
     let warnings: Vec<String> =
         stats::fell_behind(walker_updates_per_s, walker_changes_per_s, &load_wake_lag)
             .into_iter()
+            .chain(machine.as_ref().and_then(stats::starved))
             .collect();
     for w in &warnings {
         tracing::warn!(server = ?server, "{w}");
@@ -459,6 +464,7 @@ async fn run_one(
         errors,
         server_process,
         per_host,
+        machine,
     })
 }
 

@@ -149,6 +149,10 @@ pub struct RunReport {
     /// With several hosts: each one's process.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub per_host: Vec<ProcessFigures>,
+    /// The whole machine over the window (Linux): how busy, and how much
+    /// of it the hypervisor gave to other machines.
+    #[serde(default)]
+    pub machine: Option<crate::procstat::MachineFigures>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -302,6 +306,12 @@ fn run_summary(r: &RunReport) -> String {
         }
         s += "\n";
     }
+    if let Some(m) = &r.machine {
+        s += &format!(
+            "  machine ({} cores): {:.0}% busy, {:.0}% idle, {:.1}% stolen by the hypervisor\n",
+            m.cores, m.busy_percent, m.idle_percent, m.steal_percent
+        );
+    }
     for w in &r.warnings {
         s += &format!("  WARNING: {w}\n");
     }
@@ -315,6 +325,24 @@ fn run_summary(r: &RunReport) -> String {
 /// Fewer updates than this share of the course changes asked means the load
 /// process fell behind.
 pub const KEPT_UP: f64 = 0.9;
+
+/// A warning when the hypervisor took a noticeable share of the machine
+/// in the window: the latencies then measure cores it did not have.
+#[must_use]
+pub fn starved(m: &crate::procstat::MachineFigures) -> Option<String> {
+    (m.steal_percent >= STEAL_WARN_PERCENT).then(|| {
+        format!(
+            "the hypervisor took {:.1}% of this machine's cores during the window: the \
+             latencies and overruns measured a starved machine (run again when `steal` in \
+             /proc/stat stays still)",
+            m.steal_percent
+        )
+    })
+}
+
+/// Stolen time, percent of the machine, from which a run is said to have
+/// been starved (2% of two cores is a core gone for 0.4 s a minute).
+pub const STEAL_WARN_PERCENT: f64 = 2.0;
 
 /// The warning for a load that sent fewer updates than its walkers' paths
 /// asked for (see [`KEPT_UP`]), if it did.
@@ -379,6 +407,14 @@ mod tests {
             "{w}"
         );
         assert_eq!(fell_behind(0.95, 1.0, &lag), None);
+        let machine = |steal_percent| crate::procstat::MachineFigures {
+            cores: 2,
+            busy_percent: 60.0,
+            idle_percent: 40.0 - steal_percent,
+            steal_percent,
+        };
+        assert!(starved(&machine(4.5)).expect("a warning").contains("4.5%"));
+        assert_eq!(starved(&machine(0.3)), None);
         // More than asked (heartbeats) is fine; nothing asked, nothing to say.
         assert_eq!(fell_behind(12.0, 3.0, &lag), None);
         assert_eq!(fell_behind(0.0, 0.0, &lag), None);
