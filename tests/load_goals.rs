@@ -2,9 +2,10 @@
 //! measurement (docs/load.md) and check its report. They need the release
 //! build (`cargo build --release --features libopus --bin livingspace
 //! --example floor`: the host a full room wants, docs/voice.md), take
-//! minutes, and were not shown to hold on the shared 2-core machine they
-//! were measured on (docs/load.md says why), so they are ignored; run them
-//! on a quiet machine with `cargo test --test load_goals -- --ignored
+//! minutes, and hold only on a machine whose cores are its own (docs/load.md:
+//! other engineers' builds, or the hypervisor's stolen time, which the
+//! report gives, make them miss), so they are ignored; run them on a quiet
+//! machine with `cargo test --test load_goals -- --ignored
 //! --test-threads 1`.
 
 use std::process::Command;
@@ -47,19 +48,19 @@ fn p99_within_twice_the_floor(clients: u32, rate: u32) {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main 94ffb2e (--features libopus) 1.00 (host p99 3.70 ms, floor 3.70 ms, load average 1.7-2.3); at b189ba6 1.64 and 1.06; left ignored as a timed load run that needs the release build (docs/load.md)"]
+#[ignore = "goal (issue 8): 200 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main 77aedae (--features libopus) 0.25 (host p99 2.47 ms, floor 9.88 ms); 1.00 at 94ffb2e; left ignored as a timed load run that needs the release build (docs/load.md)"]
 fn goal_200_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(200, 3);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main 94ffb2e (--features libopus) 0.50 (host 20.9 ms, floor 41.9 ms); 0.56 at b189ba6; left ignored as a timed load run that needs the release build (docs/load.md)"]
+#[ignore = "goal (issue 8): 1,000 clients, relay p99 within 2 x the floor's; met: on the quiet machine at main 77aedae (--features libopus) 0.24 (host 11.75 ms, floor 48.4 ms); 0.50 at 94ffb2e; left ignored as a timed load run that needs the release build (docs/load.md)"]
 fn goal_1000_clients_relay_p99_within_twice_the_floor() {
     p99_within_twice_the_floor(1000, 1);
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; close: at main 94ffb2e built with --features libopus, met in ten of ten quiet 60 s host-and-load runs (p99 5.55-9.88 ms, overruns 0-0.70%, no errors) but missed in this test's one quiet run (p99 12.10 ms, 1.90%); three of five at fad5c70 (docs/load.md); left ignored as a timed load run that needs the release build"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; met: at main 77aedae built with --features libopus, in five of five runs of this test on the quiet machine (p99 5.39-5.71 ms, overruns 0-0.13%, no errors, 0.2-1.2% of the machine stolen); runs with 6.6-19.5% stolen by the hypervisor miss, as every build's do (docs/load.md, \"Stolen time\"); left ignored as a timed load run that needs the release build"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
