@@ -49,6 +49,10 @@ async fn a_small_load_run_measures_everything_without_errors() {
         "{r:?}"
     );
     assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    // The whole machine over the window, the hypervisor's share with it.
+    let m = r.machine.expect("the machine's figures (Linux)");
+    let all = m.busy_percent + m.idle_percent + m.steal_percent;
+    assert!(m.cores >= 1 && (all - 100.0).abs() < 1e-6, "{m:?}");
     assert!(r.load_wake_lag.samples > 0, "{:?}", r.load_wake_lag);
     assert!(r.voice.frames_sent >= 2 * 100, "{:?}", r.voice);
     assert!(r.voice.frames_received > 0, "{:?}", r.voice);

@@ -417,9 +417,12 @@ async fn run_one(
     let warnings: Vec<String> =
         stats::fell_behind(walker_updates_per_s, walker_changes_per_s, &load_wake_lag)
             .into_iter()
-            .chain(machine.as_ref().and_then(stats::starved))
             .collect();
-    for w in &warnings {
+    for w in warnings
+        .iter()
+        .cloned()
+        .chain(machine.as_ref().and_then(stats::starved))
+    {
         tracing::warn!(server = ?server, "{w}");
     }
     let errors = shared

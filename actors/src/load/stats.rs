@@ -311,6 +311,11 @@ fn run_summary(r: &RunReport) -> String {
             "  machine ({} cores): {:.0}% busy, {:.0}% idle, {:.1}% stolen by the hypervisor\n",
             m.cores, m.busy_percent, m.idle_percent, m.steal_percent
         );
+        // Not one of the report's `warnings`, which say the load itself
+        // fell behind: this is the machine's doing, and the figures show it.
+        if let Some(w) = starved(m) {
+            s += &format!("  WARNING: {w}\n");
+        }
     }
     for w in &r.warnings {
         s += &format!("  WARNING: {w}\n");
