@@ -60,7 +60,7 @@ fn goal_1000_clients_relay_p99_within_twice_the_floor() {
 }
 
 #[test]
-#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; met: at main 77aedae built with --features libopus, in five of five runs of this test on the quiet machine (p99 5.39-5.71 ms, overruns 0-0.13%, no errors, 0.2-1.2% of the machine stolen); runs with 6.6-19.5% stolen by the hypervisor miss, as every build's do (docs/load.md, \"Stolen time\"); left ignored as a timed load run that needs the release build"]
+#[ignore = "goal (issue 8): 200 clients with 8 talking, p99 under 10 ms, mixer overruns at most 1%, no errors; met: at main 77aedae built with --features libopus, in seven of seven runs of this test on the quiet machine (p99 5.09-6.05 ms, overruns 0-0.13%, no errors, 0.2-1.5% of the machine stolen); runs with 6.6-19.5% stolen by the hypervisor miss, as every build's do (docs/load.md, \"Stolen time\"); left ignored as a timed load run that needs the release build"]
 fn goal_200_clients_8_talking_p99_under_10_ms() {
     let r = measure(200, 8, 3, 60);
     let h = &r["host"];
