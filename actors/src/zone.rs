@@ -271,9 +271,8 @@ const FAR_EVERY: Duration = Duration::from_millis(20);
 
 /// How long a far-band state may wait for its receiver's next write before
 /// the zone has it written (at its next [`FAR_EVERY`] pass: 40–60 ms),
-/// against
-/// the band's half a second between updates, which the drones predict
-/// across in the sender's time anyway. Nine in ten of a full room's states
+/// against the band's half a second between updates, which the drones
+/// predict across in the sender's time anyway. Nine in ten of a full room's states
 /// are the far band's; sent on their own, each was a write, a wake of the
 /// writer and one of the reader at the other end, and the near band's
 /// states, due at once, queued behind them on both cores (docs/load.md,
@@ -725,7 +724,7 @@ impl Zone {
             }
         }
         for to in fanout.far {
-            if let Some(h) = self.roster.handle(to) {
+            if let Some(h) = self.local(to) {
                 h.send_deferred([&out]);
                 self.states_relayed += 1;
                 self.deferred.insert(to);
