@@ -140,6 +140,41 @@ pub struct SpeakerLevels(pub Vec<net::Speaking>);
 /// Ticks (of 20 ms) between speaker levels: ten a second.
 pub const LEVELS_EVERY_TICKS: u64 = 5;
 
+/// Mixer ticks that missed their frame, by kind: ticks that began more
+/// than a frame late (the thread got no core, or the ticks before it ran
+/// long), ticks whose own work took more than a frame, and ticks skipped
+/// to catch up. A tick both late and long counts in both. Kept by the
+/// mixer ([`AudioStats`]), reported by `/stats`, and differenced over a
+/// window by `livingspace load`; flattened into each, so the fields keep
+/// their names in JSON.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct OverrunKinds {
+    pub overruns_late: u64,
+    pub overruns_long: u64,
+    pub ticks_skipped: u64,
+}
+
+impl OverrunKinds {
+    /// What was counted between `before` and `self`.
+    #[must_use]
+    pub fn since(self, before: Self) -> Self {
+        Self {
+            overruns_late: self.overruns_late.saturating_sub(before.overruns_late),
+            overruns_long: self.overruns_long.saturating_sub(before.overruns_long),
+            ticks_skipped: self.ticks_skipped.saturating_sub(before.ticks_skipped),
+        }
+    }
+}
+
+impl std::ops::AddAssign for OverrunKinds {
+    fn add_assign(&mut self, o: Self) {
+        self.overruns_late += o.overruns_late;
+        self.overruns_long += o.overruns_long;
+        self.ticks_skipped += o.ticks_skipped;
+    }
+}
+
 /// Counters for tests and status lines.
 #[derive(Message, Debug)]
 #[rtype(result = "AudioStats")]
@@ -165,13 +200,9 @@ pub struct AudioStats {
     /// Ticks that missed their frame: began more than a frame after it was
     /// due, took longer than a frame, or were skipped to catch up.
     pub overruns: u64,
-    /// The overruns by kind: ticks that began more than a frame late (the
-    /// thread got no core, or the ticks before it ran long), ticks whose
-    /// own work took more than a frame, and ticks skipped to catch up. A
-    /// tick both late and long counts in both.
-    pub overruns_late: u64,
-    pub overruns_long: u64,
-    pub ticks_skipped: u64,
+    /// The overruns by kind.
+    #[serde(flatten)]
+    pub overrun_kinds: OverrunKinds,
     /// Its parts over the same packets (99th percentiles, microseconds):
     /// arrival to its tick's due time (jitter buffer and phase), the
     /// tick's start behind its due time, and the tick's work.
@@ -392,7 +423,7 @@ impl Audio {
         let due = self.now_us() / FRAME_US;
         if due > self.stats.ticks + 5 {
             self.stats.overruns += due - 1 - self.stats.ticks;
-            self.stats.ticks_skipped += due - 1 - self.stats.ticks;
+            self.stats.overrun_kinds.ticks_skipped += due - 1 - self.stats.ticks;
             self.stats.ticks = due - 1;
         }
         while self.stats.ticks < due {
@@ -445,8 +476,8 @@ impl Audio {
             started.elapsed() > Duration::from_micros(FRAME_US),
         );
         self.stats.overruns += u64::from(late || long);
-        self.stats.overruns_late += u64::from(late);
-        self.stats.overruns_long += u64::from(long);
+        self.stats.overrun_kinds.overruns_late += u64::from(late);
+        self.stats.overrun_kinds.overruns_long += u64::from(long);
         if late || long {
             // `RUST_LOG=actors::audio=debug` traces each one, to tell a
             // thread kept from its core from a tick with too much to do.

@@ -603,15 +603,9 @@ pub struct HostStats {
 pub struct VoiceCounters {
     pub ticks: u64,
     pub overruns: u64,
-    /// The overruns by kind (`actors::audio::AudioStats`): ticks begun
-    /// more than a frame late, ticks whose work took more than a frame
-    /// (a tick may be both), ticks skipped to catch up.
-    #[serde(default)]
-    pub overruns_late: u64,
-    #[serde(default)]
-    pub overruns_long: u64,
-    #[serde(default)]
-    pub ticks_skipped: u64,
+    /// The overruns by kind.
+    #[serde(flatten)]
+    pub overrun_kinds: crate::audio::OverrunKinds,
     pub frames_in: u64,
     pub frames_out: u64,
     /// In a cluster: this host's talkers' frames put on the bus (once each,
@@ -651,9 +645,7 @@ impl HostStats {
             voice: VoiceCounters {
                 ticks: a.ticks,
                 overruns: a.overruns,
-                overruns_late: a.overruns_late,
-                overruns_long: a.overruns_long,
-                ticks_skipped: a.ticks_skipped,
+                overrun_kinds: a.overrun_kinds,
                 frames_in: a.frames_in,
                 frames_out: a.frames_out,
                 bus_frames_out: a.bus_frames_out,

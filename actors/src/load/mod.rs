@@ -383,9 +383,7 @@ async fn run_one(
     if let (Some(b), Some(a)) = (&before, &after) {
         voice.mixer_ticks = a.voice.ticks.saturating_sub(b.voice.ticks);
         voice.mixer_overruns = a.voice.overruns.saturating_sub(b.voice.overruns);
-        voice.overruns_late = a.voice.overruns_late.saturating_sub(b.voice.overruns_late);
-        voice.overruns_long = a.voice.overruns_long.saturating_sub(b.voice.overruns_long);
-        voice.ticks_skipped = a.voice.ticks_skipped.saturating_sub(b.voice.ticks_skipped);
+        voice.overrun_kinds = a.voice.overrun_kinds.since(b.voice.overrun_kinds);
         voice.mixer_overrun_percent = if voice.mixer_ticks > 0 {
             100.0 * voice.mixer_overruns as f64 / voice.mixer_ticks as f64
         } else {
@@ -547,9 +545,7 @@ fn sum_stats(each: &[crate::HostStats]) -> crate::HostStats {
         let (t, v) = (&mut total.voice, &s.voice);
         t.ticks += v.ticks;
         t.overruns += v.overruns;
-        t.overruns_late += v.overruns_late;
-        t.overruns_long += v.overruns_long;
-        t.ticks_skipped += v.ticks_skipped;
+        t.overrun_kinds += v.overrun_kinds;
         t.frames_in += v.frames_in;
         t.frames_out += v.frames_out;
         t.bus_frames_in += v.bus_frames_in;

@@ -166,15 +166,9 @@ pub struct VoiceFigures {
     pub mixer_overruns: u64,
     /// Overruns per tick in the window, percent.
     pub mixer_overrun_percent: f64,
-    /// The overruns by kind: ticks begun more than a frame late, ticks
-    /// whose work took more than a frame (a tick may be both), ticks
-    /// skipped to catch up.
-    #[serde(default)]
-    pub overruns_late: u64,
-    #[serde(default)]
-    pub overruns_long: u64,
-    #[serde(default)]
-    pub ticks_skipped: u64,
+    /// The overruns in the window by kind.
+    #[serde(flatten)]
+    pub overrun_kinds: crate::audio::OverrunKinds,
     /// The mixes' encoder complexity at the window's end (the lowest of
     /// the hosts'), and how often it stepped in the window.
     #[serde(default)]
@@ -272,9 +266,9 @@ fn run_summary(r: &RunReport) -> String {
             v.mixer_overruns,
             v.mixer_ticks,
             v.mixer_overrun_percent,
-            v.overruns_late,
-            v.overruns_long,
-            v.ticks_skipped
+            v.overrun_kinds.overruns_late,
+            v.overrun_kinds.overruns_long,
+            v.overrun_kinds.ticks_skipped
         );
         if let Some(c) = v.encoder_complexity {
             s += &format!(
@@ -442,7 +436,11 @@ mod tests {
         r.host.voice.complexity_steps = 2;
         (r.host.voice.mixer_overruns, r.host.voice.mixer_ticks) = (5, 3000);
         r.host.voice.mixer_overrun_percent = 100.0 * 5.0 / 3000.0;
-        (r.host.voice.overruns_late, r.host.voice.overruns_long) = (4, 2);
+        r.host.voice.overrun_kinds = crate::audio::OverrunKinds {
+            overruns_late: 4,
+            overruns_long: 2,
+            ticks_skipped: 0,
+        };
         let s = r.summary();
         assert!(
             s.contains("overruns 5 of 3000 ticks (0.17%: 4 began late, 2 ran long, 0 skipped)"),
