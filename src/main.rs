@@ -289,7 +289,9 @@ struct JoinArgs {
     /// The zone's password, if it has one.
     #[arg(long)]
     password: Option<String>,
-    /// How to move: still, line:SPEED, circle:RADIUS:SPEED (metres, m/s).
+    /// How to move: still, line:SPEED, circle:RADIUS:SPEED (metres, m/s; a
+    /// negative radius circles to the right) or bvh:FILE (the root of a
+    /// motion capture clip, looped).
     #[arg(long, default_value = "still")]
     drive: Driver,
     /// Where to start: X,Z[,HEADING_DEGREES] on the floor.
