@@ -109,52 +109,31 @@ fn taps(c: &Clip, k: usize) -> Vec<f64> {
 }
 
 /// Least squares of the change over the next 1..=AHEAD samples on `taps`,
-/// over every sample of `clips` (ridge `1e-4` × rows on the diagonal).
+/// over every sample of `clips`, ridged (`1e-4` × rows on the diagonal,
+/// as one row per input of that weight and no value): `weights[m][p]` is
+/// output m's weight on input p.
 fn learn(clips: &[&Clip]) -> Vec<Vec<f64>> {
     let n = TAPS + 1;
-    let mut a = vec![vec![0.0; n]; n];
-    let mut y = vec![vec![0.0; AHEAD]; n];
-    let mut rows = 0.0;
-    for c in clips {
-        for k in TAPS.max(FIRST)..c.h.len().saturating_sub(AHEAD) {
-            let x = taps(c, k);
-            for p in 0..n {
-                for q in 0..n {
-                    a[p][q] += x[p] * x[q];
-                }
-                for (m, v) in y[p].iter_mut().enumerate() {
-                    *v += x[p] * (c.h[k + m + 1] - c.h[k]);
-                }
-            }
-            rows += 1.0;
-        }
-    }
-    for (p, row) in a.iter_mut().enumerate() {
-        row[p] += 1e-4 * rows;
-    }
-    // Gauss-Jordan, every output at once.
-    for col in 0..n {
-        let piv = (col..n)
-            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-            .unwrap();
-        a.swap(col, piv);
-        y.swap(col, piv);
-        let (prow, py) = (a[col].clone(), y[col].clone());
-        for r in 0..n {
-            if r != col {
-                let f = a[r][col] / prow[col];
-                for (v, p) in a[r].iter_mut().zip(&prow) {
-                    *v -= f * p;
-                }
-                for (v, p) in y[r].iter_mut().zip(&py) {
-                    *v -= f * p;
-                }
-            }
-        }
-    }
-    // weights[m][p]: output m's weight on input p.
+    let inputs: Vec<(Vec<f64>, &Clip, usize)> = clips
+        .iter()
+        .flat_map(|c| {
+            (TAPS.max(FIRST)..c.h.len().saturating_sub(AHEAD)).map(move |k| (taps(c, k), *c, k))
+        })
+        .collect();
+    let ridge = (1e-4 * inputs.len() as f64).sqrt();
     (0..AHEAD)
-        .map(|m| (0..n).map(|p| y[p][m] / a[p][p]).collect())
+        .map(|m| {
+            let rows: Vec<(Vec<f64>, f64)> = inputs
+                .iter()
+                .map(|(x, c, k)| (x.clone(), c.h[k + m + 1] - c.h[*k]))
+                .chain((0..n).map(|p| {
+                    let mut e = vec![0.0; n];
+                    e[p] = ridge;
+                    (e, 0.0)
+                }))
+                .collect();
+            solve(&rows).expect("the ridge keeps the fit solvable")
+        })
         .collect()
 }
 
