@@ -45,19 +45,6 @@ struct Clip {
     h: Vec<f64>,
 }
 
-/// Rate and acceleration of a quadratic fitted over the last `w` s.
-fn quad(c: &Clip, k: usize, w: f64) -> Option<(f64, f64)> {
-    let lo = (0..=k).find(|&i| c.t[k] - c.t[i] <= w + 1e-9)?;
-    let rows: Vec<_> = (lo..=k)
-        .map(|i| {
-            let x = c.t[i] - c.t[k];
-            (vec![1.0, x, x * x], c.h[i])
-        })
-        .collect();
-    let x = solve(&rows)?;
-    Some((x[1], 2.0 * x[2]))
-}
-
 /// Samples after k that the forecast `f` (heading change after `m`
 /// samples) keeps within the threshold.
 fn held(c: &Clip, k: usize, f: impl Fn(usize) -> f64) -> usize {
@@ -184,16 +171,17 @@ fn main() {
                 .filter(|o| o.name != c.name)
                 .collect::<Vec<_>>(),
         );
-        let rpw_rate: Vec<f64> = (0..c.h.len())
-            .map(|k| quad(c, k, 0.2).map_or(0.0, |q| q.0))
-            .collect();
+        // The 0.2 s fit at every sample: RPW's rate and the curvature.
+        let (rpw_rate, accel): (Vec<f64>, Vec<f64>) = (0..c.h.len())
+            .map(|k| study::quadratic(&c.t, &c.h, k, 0.2).unwrap_or((0.0, 0.0)))
+            .unzip();
         let rpw_hold = |k: usize| held(c, k, |m| rpw_rate[k] * m as f64 * dt);
         let ks = FIRST..c.h.len();
         let n = ks.len() as f64;
         let mean = |f: &dyn Fn(usize) -> usize| ks.clone().map(f).sum::<usize>() as f64 * dt / n;
         let centred = |hh: f64| {
             mean(&|k| {
-                let (r, a) = quad(c, k, 0.2).unwrap();
+                let (r, a) = (rpw_rate[k], accel[k]);
                 // The minimax line to h0 + r τ + a τ²/2 over [0, hh].
                 let off = -a * hh * hh / 16.0;
                 let rate = r + 0.5 * a * hh;
@@ -222,9 +210,6 @@ fn main() {
         };
         // Sent early: past `alpha` of the threshold where the 0.2 s fit's
         // curvature is under `gamma`.
-        let accel: Vec<f64> = (0..c.h.len())
-            .map(|k| quad(c, k, 0.2).map_or(0.0, |q| q.1))
-            .collect();
         for (g, &gamma) in GAMMAS.iter().enumerate() {
             for (a, &alpha) in ALPHAS.iter().enumerate() {
                 let (mut u, mut sends) = (12, 1);

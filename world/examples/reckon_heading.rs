@@ -31,12 +31,13 @@ fn forecast(c: &Clip, f: Fam, k: usize) -> Option<Box<dyn Fn(f64) -> f64>> {
     let h0 = c.h[k];
     let om = std::f64::consts::TAU / c.period[k];
     let harm = f.harm;
-    let window = if harm == 0 { f.w } else { f.w * c.period[k] };
+    if harm == 0 {
+        let (r, _) = study::quadratic(&c.t, &c.h, k, f.w)?;
+        return Some(Box::new(move |tau| h0 + r * tau));
+    }
+    let window = f.w * c.period[k];
     let lo = (0..=k).find(|&i| t0 - c.t[i] <= window + 1e-9)?;
     let basis = move |tau: f64| -> Vec<f64> {
-        if harm == 0 {
-            return vec![1.0, tau, tau * tau];
-        }
         let mut b = vec![1.0, tau];
         for m in 1..=harm {
             let m = m as f64;
@@ -47,10 +48,6 @@ fn forecast(c: &Clip, f: Fam, k: usize) -> Option<Box<dyn Fn(f64) -> f64>> {
     };
     let rows: Vec<_> = (lo..=k).map(|i| (basis(c.t[i] - t0), c.h[i])).collect();
     let x = solve(&rows)?;
-    if harm == 0 {
-        let r = x[1];
-        return Some(Box::new(move |tau| h0 + r * tau));
-    }
     let at = move |tau: f64| basis(tau).iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
     let off = h0 - at(0.0);
     Some(Box::new(move |tau| off + at(tau)))

@@ -64,15 +64,7 @@ impl Clip {
 
     /// Rate at sample k of a quadratic fit of `y` over the last `w` s.
     fn rate(&self, y: &[f64], k: usize, w: f64) -> Option<(f64, f64)> {
-        let lo = self.since(k, w);
-        let rows: Vec<_> = (lo..=k)
-            .map(|i| {
-                let tau = self.t[i] - self.t[k];
-                (vec![1.0, tau, tau * tau], y[i])
-            })
-            .collect();
-        let x = solve(&rows)?;
-        Some((x[1], 2.0 * x[2]))
+        study::quadratic(&self.t, y, k, w)
     }
 
     /// Path turn rate at k from a quadratic of the floor position over w.

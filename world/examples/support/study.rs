@@ -40,6 +40,20 @@ pub fn solve(rows: &[(Vec<f64>, f64)]) -> Option<Vec<f64>> {
     Some((0..n).map(|i| y[i] / a[i][i]).collect())
 }
 
+/// Rate and acceleration at sample k of a quadratic fitted to `y` (times
+/// `t`, seconds) over the last `w` seconds.
+pub fn quadratic(t: &[f64], y: &[f64], k: usize, w: f64) -> Option<(f64, f64)> {
+    let lo = (0..=k).find(|&i| t[k] - t[i] <= w + 1e-9)?;
+    let rows: Vec<_> = (lo..=k)
+        .map(|i| {
+            let tau = t[i] - t[k];
+            (vec![1.0, tau, tau * tau], y[i])
+        })
+        .collect();
+    let x = solve(&rows)?;
+    Some((x[1], 2.0 * x[2]))
+}
+
 /// The facing, unwrapped (radians, continuous through ±π), per sample.
 pub fn unwrapped_heading(s: &[Sample]) -> Vec<f64> {
     let mut h = vec![f64::from(s[0].heading)];
