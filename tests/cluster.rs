@@ -543,10 +543,13 @@ async fn a_killed_hosts_members_resume_on_another_host_with_their_identity_seat_
     let mut cy = standing(&u3, "cy", Viewpoint::new(Vec3::new(0.0, 0.0, 3.0), 0.0)).await;
     // Two members of h1, each sitting and with a stroke drawn: ada falls
     // back on h2 at once; bo's fallback (h2 too) cannot be reached until
-    // h3 has told cy that bo left.
+    // h3 has told cy that bo left. bo wears his own avatar (when the test
+    // data is there): a hello with a file is checked before it is parsed,
+    // and h2, holding bo as its orphan, must not refuse him his own name.
     let gate = Gate::closed().await;
+    let file = world::testdata::require("hanim_x3d/BoxMan.x3d").map(|p| std::fs::read(p).unwrap());
     let mut ada = sitter(&u1, u2.clone(), "ada", "chair1", 0.2).await;
-    let mut bo = sitter(&u1, gate.url(), "bo", "chair2", 0.4).await;
+    let mut bo = sitter_wearing(&u1, gate.url(), "bo", "chair2", 0.4, file).await;
     let (ada_id, bo_id) = (ada.id(), bo.id());
     let c = cy.acts();
     until("cy to see both strokes and seats", 10, || {
@@ -811,9 +814,21 @@ async fn a_token_whose_host_died_alone_joins_afresh_on_a_later_host_and_frees_it
         })
         .await;
     assert!(applied(&sat), "{sat:?}");
+    // eve sits too, and never comes back.
+    let mut o = JoinOptions::new(u1.clone(), "eve");
+    o.reconnect = false;
+    let eve = actors::join(o).await.expect("join");
+    let eve_id = eve.id();
+    let sat = eve
+        .acts()
+        .act(Intent::Sit {
+            chair: Some("chair2".into()),
+        })
+        .await;
+    assert!(applied(&sat), "{sat:?}");
     // h1 dies with nobody to notice; h2 starts later on the same zone.
     h1.child.kill().unwrap();
-    drop(ada);
+    drop((ada, eve));
     let (_h2, u2) = cluster_host(&nats.url, "h2");
     let got = resume_at(&u2, &token).await;
     assert_eq!(got, Ok(false), "the token joins afresh, with no error");
@@ -824,6 +839,104 @@ async fn a_token_whose_host_died_alone_joins_afresh_on_a_later_host_and_frees_it
         c.room().seat_of(ada_id).is_none()
     })
     .await;
+    // eve's record is one nobody holds: h2 forgets it and frees her chair
+    // once it has heard the bus long enough to know no live host holds her.
+    assert_eq!(cy.welcome().room.seat_of(eve_id), Some("chair2"));
+    until("chair2 to be free", 15, || {
+        c.room().seat_of(eve_id).is_none()
+    })
+    .await;
+}
+
+#[actix_rt::test]
+async fn a_dead_hosts_orphan_keeps_its_name_on_a_late_host_and_is_stood_up_there_when_its_holder_dies_too()
+ {
+    let Some(nats) = nats_server() else { return };
+    const WINDOW_S: f64 = 6.0;
+    let with_window = |id: &str| {
+        cluster_host_with(
+            &nats.url,
+            id,
+            &[
+                "--cluster-timeout",
+                &TIMEOUT_S.to_string(),
+                "--heartbeat",
+                "0.2",
+                "--resume-window",
+                &WINDOW_S.to_string(),
+            ],
+        )
+    };
+    let (mut h1, u1) = with_window("h1");
+    let (mut h2, u2) = with_window("h2");
+    let mut bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(0.0, 0.0, 3.0), 0.0)).await;
+    let mut o = JoinOptions::new(u1.clone(), "ada");
+    o.reconnect = false;
+    o.start = Viewpoint::new(
+        world::scene::conference_room().chairs["chair1"].position + Vec3::Z * 0.6,
+        std::f32::consts::PI,
+    );
+    let ada = actors::join(o).await.expect("join");
+    let ada_id = ada.id();
+    let sat = ada
+        .acts()
+        .act(Intent::Sit {
+            chair: Some("chair1".into()),
+        })
+        .await;
+    assert!(applied(&sat), "{sat:?}");
+    let b = bob.acts();
+    until("bob to see ada sit", 10, || {
+        b.room().seat_of(ada_id) == Some("chair1")
+    })
+    .await;
+    while bob.next_event(Duration::from_millis(50)).await.is_some() {}
+
+    // h1 dies; h2 holds ada as its orphan for the window.
+    let killed = Instant::now();
+    h1.child.kill().unwrap();
+    drop(ada);
+    let left = bob
+        .wait_for(Duration::from_secs_f64(TIMEOUT_S + 2.0), is_left(ada_id))
+        .await;
+    assert!(left.is_some(), "bob was not told that ada left");
+    // h3 starts after h2 noticed: it never heard of ada, but her record
+    // says she may come back, so her name is hers there too.
+    let (_h3, u3) = with_window("h3");
+    let clash = actors::join(JoinOptions::new(u3.clone(), "ADA")).await;
+    assert!(
+        matches!(&clash, Err(e) if e.to_string().contains("taken")),
+        "a new 'ADA' on a host started after ada's died: {:?}",
+        clash.as_ref().map(|c| c.id())
+    );
+    // Then h2, the only host that held her, dies too, within the window.
+    drop(bob);
+    h2.child.kill().unwrap();
+    let h2_killed = killed.elapsed().as_secs_f64();
+    assert!(h2_killed < WINDOW_S, "h2 died within the window");
+    let cy = standing(&u3, "cy", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    assert_eq!(
+        cy.welcome().room.seat_of(ada_id),
+        Some("chair1"),
+        "her seat is kept while she may come back"
+    );
+    // Past the window, h3 — the first host left, which never held her —
+    // stands her up and gives her name back.
+    let c = cy.acts();
+    until("h3 to free ada's chair", 30, || {
+        c.room().seat_of(ada_id).is_none()
+    })
+    .await;
+    let freed = killed.elapsed().as_secs_f64();
+    eprintln!(
+        "ada's chair freed {freed:.2} s after h1's SIGKILL (h2 killed at {h2_killed:.2} s, window {WINDOW_S} s)"
+    );
+    assert!(
+        freed >= TIMEOUT_S + WINDOW_S - 0.5,
+        "freed at {freed:.2} s, before her window was over"
+    );
+    let again = actors::join(JoinOptions::new(u3.clone(), "Ada")).await;
+    assert!(again.is_ok(), "the name is free again: {:?}", again.err());
 }
 
 /// Says a hello with `resume` at `url` and returns the welcome's `resumed`

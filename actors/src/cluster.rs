@@ -510,6 +510,9 @@ pub struct ZoneLink {
     pub avatars: crate::shared_avatars::Avatars,
     /// How often this host beats (a third of the timeout).
     pub beat_every: Duration,
+    /// Every membership record of the zone, kept up to date by the
+    /// bucket's watch.
+    pub records: crate::held::Mirror,
 }
 
 impl ZoneLink {
@@ -557,6 +560,7 @@ pub struct Link {
     rx: mpsc::UnboundedReceiver<BusEvent>,
     subscriber: async_nats::Subscriber,
     log: crate::zonelog::LogTasks,
+    records: crate::held::Watching,
 }
 
 impl Link {
@@ -593,6 +597,7 @@ impl Link {
                     reason: e.to_string(),
                 })?;
         let members = crate::held::Members::open(&client, &cfg.zone, &cfg.url).await?;
+        let (records, watching) = members.mirror(&cfg.url).await?;
         let avatars = crate::shared_avatars::Avatars::open(&client, &cfg.url).await?;
         let world = crate::zonelog::WorldId::of(&base, &cfg.world);
         let opened =
@@ -616,6 +621,7 @@ impl Link {
             members,
             avatars,
             beat_every: cfg.timeout / 3,
+            records,
         };
         Ok((
             Link {
@@ -625,6 +631,7 @@ impl Link {
                 rx,
                 subscriber,
                 log,
+                records: watching,
             },
             zone_side,
             room,
@@ -632,7 +639,8 @@ impl Link {
     }
 
     /// Runs the tasks: the Zone's events onto the bus, the bus's messages
-    /// from other hosts into the Zone, and the log's ([`crate::zonelog`]).
+    /// from other hosts into the Zone, the log's ([`crate::zonelog`]), and
+    /// the watch on the zone's membership records (`records`).
     /// They end when the Zone's publisher is dropped or the connection
     /// closes.
     /// Voice frames go straight to the mixer (`voice`), not through the
@@ -642,6 +650,7 @@ impl Link {
         zone: Recipient<FromBus>,
         log: Recipient<crate::zonelog::FromLog>,
         voice: Recipient<crate::audio::RemoteVoice>,
+        records: Recipient<crate::held::RecordSeen>,
     ) {
         let Link {
             client,
@@ -650,8 +659,10 @@ impl Link {
             mut rx,
             mut subscriber,
             log: log_tasks,
+            records: watching,
         } = self;
         log_tasks.start(log);
+        watching.start(records);
         let subject = subjects.host(&cfg.host_id);
         let host = cfg.host_id.clone();
         let publisher = client.clone();

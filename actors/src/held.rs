@@ -412,6 +412,206 @@ impl Members {
     }
 }
 
+/// A change to a record of the zone's, as the bucket's watch tells it, for
+/// the Zone's [`Mirror`]: `None` when the record was deleted.
+#[derive(actix::Message, Debug)]
+#[rtype(result = "()")]
+pub struct RecordSeen {
+    pub id: AvatarId,
+    pub record: Option<Record>,
+}
+
+/// The member a key of zone `zone`'s names; `None` for another zone's.
+#[must_use]
+pub fn key_id(zone: &str, key: &str) -> Option<AvatarId> {
+    key.strip_prefix(zone)?.strip_prefix('.')?.parse().ok()
+}
+
+impl Members {
+    /// Every record of the zone as it stands, and a watch on its changes
+    /// from before the reading began (so nothing written meanwhile is
+    /// missed), for [`Mirror`]. Read once, when the host starts.
+    pub async fn mirror(&self, url: &str) -> Result<(Mirror, Watching), ClusterError> {
+        use futures_util::StreamExt;
+        let failed = |e: &dyn std::fmt::Display| ClusterError::jetstream(url, e);
+        let watch = self
+            .kv
+            .watch(format!("{}.>", self.zone))
+            .await
+            .map_err(|e| failed(&e))?;
+        let mut keys = self.kv.keys().await.map_err(|e| failed(&e))?;
+        let mut mirror = Mirror::default();
+        while let Some(key) = keys.next().await {
+            let key = key.map_err(|e| failed(&e))?;
+            let Some(id) = key_id(&self.zone, &key) else {
+                continue;
+            };
+            let entry = live_entry(&self.kv, &key).await.map_err(|e| failed(&e))?;
+            if let Some(record) = entry.and_then(|e| Record::decode(&e.value)) {
+                mirror.seen(id, Some(record));
+            }
+        }
+        Ok((
+            mirror,
+            Watching {
+                watch,
+                zone: self.zone.clone(),
+            },
+        ))
+    }
+}
+
+/// The watch on the zone's records that keeps a host's [`Mirror`] up to
+/// date (started with the cluster's link).
+pub struct Watching {
+    watch: async_nats::jetstream::kv::Watch,
+    zone: String,
+}
+
+impl Watching {
+    /// Hands every change to `to` until the watch or the Zone ends.
+    pub fn start(self, to: actix::Recipient<RecordSeen>) {
+        use async_nats::jetstream::kv::Operation;
+        use futures_util::StreamExt;
+        let Self { mut watch, zone } = self;
+        tokio::spawn(async move {
+            while let Some(entry) = watch.next().await {
+                let entry = match entry {
+                    Ok(e) => e,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "the watch on the zone's memberships failed; a late host's orphans are tidied no more");
+                        break;
+                    }
+                };
+                let Some(id) = key_id(&zone, &entry.key) else {
+                    continue;
+                };
+                let record = match entry.operation {
+                    Operation::Put => Record::decode(&entry.value),
+                    Operation::Delete | Operation::Purge => None,
+                };
+                if to.send(RecordSeen { id, record }).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+}
+
+/// A host's copy of every membership record of its zone, whoever holds
+/// it, so that it knows the members it never heard of on the bus: it
+/// keeps their names from newcomers while they may still come back
+/// ([`Mirror::holds_name`]), and the first host of the zone forgets them
+/// when nobody will ([`Mirror::sweep`]) — an orphan whose window passed
+/// with no host left that held it, or a record whose host died with
+/// nobody to notice.
+#[derive(Debug, Default)]
+pub struct Mirror {
+    records: std::collections::BTreeMap<AvatarId, Record>,
+    /// Since when (unix ms) each record has been one nobody holds.
+    unclaimed_since: std::collections::BTreeMap<AvatarId, u64>,
+    /// Records being forgotten now (their deletion not yet seen).
+    tidying: std::collections::BTreeSet<AvatarId>,
+}
+
+/// What [`Mirror::sweep`] goes by.
+pub struct Sweep<'a> {
+    pub now_ms: u64,
+    /// The zone's resume window.
+    pub window: std::time::Duration,
+    /// How long a record must have been one nobody holds before it is
+    /// forgotten: long enough for a join's or a claim's news to arrive.
+    pub linger_ms: u64,
+    /// This host's id.
+    pub me: &'a str,
+    /// Is this host the one that forgets (the first of the zone's)?
+    pub act: bool,
+}
+
+impl Mirror {
+    /// Takes in one record as the bucket holds it now.
+    pub fn seen(&mut self, id: AvatarId, record: Option<Record>) {
+        match record {
+            Some(r) => {
+                self.records.insert(id, r);
+            }
+            None => {
+                self.records.remove(&id);
+                self.unclaimed_since.remove(&id);
+                self.tidying.remove(&id);
+            }
+        }
+    }
+
+    /// How many records of the zone this host knows of.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.records.len()
+    }
+
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.records.is_empty()
+    }
+
+    /// Is `name` (any case) that of a member of a dead host, other than
+    /// `except`, that may still come back within `window`, to any host,
+    /// under it?
+    #[must_use]
+    pub fn holds_name(
+        &self,
+        name: &str,
+        except: Option<AvatarId>,
+        window: std::time::Duration,
+        now_ms: u64,
+    ) -> bool {
+        let lower = name.to_lowercase();
+        self.records.iter().any(|(id, r)| {
+            Some(*id) != except
+                && r.orphaned_within(window, now_ms)
+                && r.name.as_ref().is_some_and(|n| n.to_lowercase() == lower)
+        })
+    }
+
+    /// The records to forget now, with the host each names (to delete
+    /// only if it still does): those nobody has held for `linger_ms`. A
+    /// record is held by this host or its orphans when `known` says so,
+    /// by a live host (`live`) that it names and that has not been found
+    /// dead, or by nobody for the rest of its window while it is an orphan
+    /// any host may take in. Returns nothing unless `sweep.act`.
+    pub fn sweep(
+        &mut self,
+        sweep: &Sweep,
+        known: impl Fn(AvatarId) -> bool,
+        live: impl Fn(&str) -> bool,
+    ) -> Vec<(AvatarId, String)> {
+        let mut due = Vec::new();
+        for (id, r) in &self.records {
+            let held = known(*id)
+                || r.orphaned_within(sweep.window, sweep.now_ms)
+                || (r.host != sweep.me && r.orphaned_at_ms.is_none() && live(&r.host));
+            if held {
+                self.unclaimed_since.remove(id);
+                continue;
+            }
+            let since = *self.unclaimed_since.entry(*id).or_insert(sweep.now_ms);
+            if sweep.act
+                && sweep.now_ms.saturating_sub(since) >= sweep.linger_ms
+                && self.tidying.insert(*id)
+            {
+                due.push((*id, r.host.clone()));
+            }
+        }
+        due
+    }
+
+    /// Forgetting `id` is over (it may be forgotten again if its record
+    /// stays).
+    pub fn tidied(&mut self, id: AvatarId) {
+        self.tidying.remove(&id);
+    }
+}
+
 /// The record's entry at `key`; `None` when there is none (never put, or
 /// deleted).
 async fn live_entry(
@@ -603,5 +803,90 @@ mod tests {
         assert_eq!(taken.avatar.as_deref(), Some("ab12"));
         assert_eq!(taken.orphaned_at_ms, None);
         assert!(taken.opens(&t2) && !taken.opens(&t));
+    }
+
+    fn orphan(host: &str, name: &str, at_ms: Option<u64>) -> Record {
+        let mut r = Record::new(host, &token(1), name, None);
+        r.orphaned_at_ms = at_ms;
+        r
+    }
+
+    #[test]
+    fn a_mirror_keeps_an_orphans_name_for_its_window_only() {
+        let window = std::time::Duration::from_secs(30);
+        let mut m = Mirror::default();
+        m.seen(5, Some(orphan("h1", "Ada", Some(1_000_000))));
+        m.seen(6, Some(orphan("h2", "bob", None)));
+        assert!(m.holds_name("ada", None, window, 1_010_000));
+        assert!(m.holds_name("ADA", Some(6), window, 1_029_999));
+        assert!(
+            !m.holds_name("ada", Some(5), window, 1_010_000),
+            "ada herself, coming back"
+        );
+        assert!(
+            !m.holds_name("ada", None, window, 1_030_000),
+            "the window passed"
+        );
+        assert!(
+            !m.holds_name("bob", None, window, 1_010_000),
+            "a live host's member's name is its roster's business"
+        );
+        m.seen(5, None);
+        assert!(!m.holds_name("ada", None, window, 1_010_000), "deleted");
+        assert_eq!(key_id("main", "main.42"), Some(42));
+        assert_eq!(key_id("main", "mainx.42"), None);
+        assert_eq!(key_id("main", "other.42"), None);
+        assert_eq!(key_id("main", "main.x"), None);
+    }
+
+    #[test]
+    fn a_mirror_forgets_only_what_nobody_holds_once_it_has_lingered() {
+        let window = std::time::Duration::from_secs(30);
+        let mut m = Mirror::default();
+        // An orphan of dead h1, its window passing at 1_030_000.
+        m.seen(1, Some(orphan("h1", "ada", Some(1_000_000))));
+        // A live host's member; the same of a host that is not live (its
+        // host died with nobody to notice); one of this host's own that
+        // it does not know (left from an earlier run under its id).
+        m.seen(2, Some(orphan("h2", "bob", None)));
+        m.seen(3, Some(orphan("h9", "cy", None)));
+        m.seen(4, Some(orphan("me", "dee", None)));
+        // One this host knows (in its roster or among its orphans).
+        m.seen(5, Some(orphan("h1", "eve", Some(900_000))));
+        let live = |h: &str| h == "h2";
+        let known = |id| id == 5;
+        let at = |now_ms, act| Sweep {
+            now_ms,
+            window,
+            linger_ms: 3_000,
+            me: "me",
+            act,
+        };
+        assert!(m.sweep(&at(1_010_000, true), known, live).is_empty());
+        // 3 and 4 lingered long enough; the orphan is still in its window.
+        let due = m.sweep(&at(1_013_000, true), known, live);
+        assert_eq!(due, vec![(3, "h9".into()), (4, "me".into())]);
+        // Not handed out twice while they are being forgotten.
+        assert!(m.sweep(&at(1_014_000, true), known, live).is_empty());
+        // The orphan's window passes; a host that does not forget keeps
+        // count but says nothing, and the first host, later, forgets it.
+        assert!(m.sweep(&at(1_030_000, false), known, live).is_empty());
+        assert_eq!(
+            m.sweep(&at(1_033_000, true), known, live),
+            vec![(1, "h1".into())]
+        );
+        // A record taken back meanwhile by a live host is held again: its
+        // count starts over if it is ever unclaimed again.
+        m.tidied(1);
+        m.seen(1, Some(orphan("h2", "ada", None)));
+        assert!(m.sweep(&at(1_040_000, true), known, live).is_empty());
+        m.seen(1, Some(orphan("h7", "ada", None)));
+        assert!(m.sweep(&at(1_042_000, true), known, live).is_empty());
+        // Deleted records are gone from the mirror.
+        for id in [1, 3, 4] {
+            m.seen(id, None);
+        }
+        assert_eq!(m.len(), 2);
+        assert!(m.sweep(&at(1_100_000, true), known, live).is_empty());
     }
 }

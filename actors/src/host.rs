@@ -341,6 +341,7 @@ impl Host {
                 zone.clone().recipient(),
                 zone.clone().recipient(),
                 audio.clone().recipient(),
+                zone.clone().recipient(),
             );
         }
         let writers = Arc::new(());

@@ -513,6 +513,63 @@ impl Zone {
         }
     }
 
+    /// Members this host never held and nobody will take back: an orphan
+    /// whose window passed with no host left that held it (its host died,
+    /// then the host that held it), a record whose host died with nobody
+    /// to notice, one left from an earlier run under this host's id. The
+    /// first host of the zone, once it has heard every live host (as the
+    /// hello of an unknown member waits to), deletes such a record when it
+    /// has stayed so for that long again, and stands its member up if the
+    /// room still seats it.
+    fn tidy_records(&mut self, ctx: &mut Context<Self>) {
+        let now = self.now_s();
+        let window = self.cfg.resume_window;
+        let (roster, orphans) = (&self.roster, &self.orphans);
+        let Some(link) = &mut self.cluster else {
+            return;
+        };
+        let settle = link.peers.timeout_s() + link.beat_every.as_secs_f64();
+        if now < settle {
+            return;
+        }
+        let sweep = crate::held::Sweep {
+            now_ms: crate::held::unix_ms(),
+            window,
+            linger_ms: (settle * 1000.0) as u64,
+            me: &link.host_id,
+            act: link.peers.first(),
+        };
+        let peers = &link.peers;
+        let due = link.records.sweep(
+            &sweep,
+            |id| roster.contains(id) || orphans.contains_key(&id),
+            |h| peers.hosts().any(|p| p == h),
+        );
+        let members = link.members.clone();
+        for (id, holder) in due {
+            let members = members.clone();
+            let expired = async move { members.expire(id, &holder).await };
+            ctx.spawn(expired.into_actor(self).map(move |expired, act, _| {
+                let Some(link) = &mut act.cluster else {
+                    return;
+                };
+                link.records.tidied(id);
+                if expired == crate::held::Expired::Held || act.roster.contains(id) {
+                    return;
+                }
+                let seated = act.room.seat_of(id).is_some();
+                tracing::info!(
+                    id,
+                    seated,
+                    "forgot a member nobody holds (its host and every host that held it gone)"
+                );
+                if seated && let Some(link) = &act.cluster {
+                    link.log.put(act.actor(id), 0, Intent::Stand);
+                }
+            }));
+        }
+    }
+
     /// Applies what the bus said about a member of another host (`host`).
     fn remote_change(&mut self, change: Change, host: &str) {
         match change {
@@ -1002,6 +1059,7 @@ impl Actor for Zone {
         if let Some(link) = &self.cluster {
             ctx.run_interval(link.beat_every, |act, _| act.beat());
             ctx.run_interval(EXPIRE_EVERY, |act, ctx| act.expire_hosts(ctx));
+            ctx.run_interval(link.beat_every, |act, ctx| act.tidy_records(ctx));
             self.beat();
         }
     }
@@ -1206,12 +1264,25 @@ impl Zone {
 
     /// Refuses a new member the name of a member of a dead host held here
     /// for the resume window: it may come back under it.
-    fn not_an_orphans(&self, name: &str) -> Result<(), Reject> {
+    /// So does one that never heard of such a member (started after its
+    /// host died), from its record.
+    /// Not the member `hello`'s resume token names, though: it is that
+    /// member coming back (its token is checked when it is claimed).
+    fn not_an_orphans(&self, name: &str, hello: &net::Hello) -> Result<(), Reject> {
         let lower = name.to_lowercase();
+        let resuming = hello.resume.as_deref().and_then(crate::held::token_id);
         if self
             .orphans
-            .values()
-            .any(|o| o.member.name.to_lowercase() == lower)
+            .iter()
+            .any(|(id, o)| Some(*id) != resuming && o.member.name.to_lowercase() == lower)
+            || self.cluster.as_ref().is_some_and(|link| {
+                link.records.holds_name(
+                    name,
+                    resuming,
+                    self.cfg.resume_window,
+                    crate::held::unix_ms(),
+                )
+            })
         {
             return Err(Reject::new(RejectReason::BadName(net::NameProblem::Taken(
                 name.to_string(),
@@ -1252,7 +1323,7 @@ impl Zone {
         // The token, capacity and name first: nobody gets a file parsed
         // before they may join.
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
-        self.not_an_orphans(&name)?;
+        self.not_an_orphans(&name, &msg.hello)?;
         let worn = match (&msg.hello.avatar, msg.checked) {
             (None, _) => None,
             (Some(bytes), Some(accepted)) => Some((accepted, bytes)),
@@ -1696,7 +1767,7 @@ impl Handler<Admissible> for Zone {
             return self.roster.admit_resume(&msg.hello).map_err(Reject::new);
         }
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
-        self.not_an_orphans(&name)
+        self.not_an_orphans(&name, &msg.hello)
     }
 }
 
@@ -1729,6 +1800,17 @@ impl Handler<GetBody> for Zone {
 
     fn handle(&mut self, msg: GetBody, _ctx: &mut Self::Context) -> Self::Result {
         self.roster.body(msg.id)
+    }
+}
+
+impl Handler<crate::held::RecordSeen> for Zone {
+    type Result = ();
+
+    /// A membership record of the zone written or deleted, by any host.
+    fn handle(&mut self, msg: crate::held::RecordSeen, _ctx: &mut Self::Context) {
+        if let Some(link) = &mut self.cluster {
+            link.records.seen(msg.id, msg.record);
+        }
     }
 }
 
