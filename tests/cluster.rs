@@ -45,6 +45,42 @@ fn cluster_host_with(nats: &str, id: &str, extra: &[&str]) -> (Proc, String) {
     start_host(&args)
 }
 
+/// [`cluster_host`] holding dropped members for `window_s`.
+fn windowed_host(nats: &str, id: &str, window_s: f64) -> (Proc, String) {
+    cluster_host_with(
+        nats,
+        id,
+        &[
+            "--cluster-timeout",
+            &TIMEOUT_S.to_string(),
+            "--heartbeat",
+            "0.2",
+            "--resume-window",
+            &window_s.to_string(),
+        ],
+    )
+}
+
+/// A member of `url` that sits on `chair` (acknowledged) and does not
+/// reconnect when its host goes.
+async fn seated_for_good(url: &str, name: &str, chair: &str) -> ClientHandle {
+    let mut o = JoinOptions::new(url.to_string(), name);
+    o.reconnect = false;
+    o.start = Viewpoint::new(
+        world::scene::conference_room().chairs[chair].position + Vec3::Z * 0.6,
+        std::f32::consts::PI,
+    );
+    let c = actors::join(o).await.expect("join");
+    let sat = c
+        .acts()
+        .act(Intent::Sit {
+            chair: Some(chair.into()),
+        })
+        .await;
+    assert!(applied(&sat), "{name} sits: {sat:?}");
+    c
+}
+
 async fn walker(url: &str, name: &str, x: f32) -> ClientHandle {
     let mut o = JoinOptions::new(url.to_string(), name);
     o.driver = Driver::Circle {
@@ -645,20 +681,7 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
     // A window the test outlasts, to see that the host that held ada as
     // an orphan lets her go rather than stand her up at its end.
     const WINDOW_S: f64 = 15.0;
-    let with_window = |id: &str| {
-        cluster_host_with(
-            &nats.url,
-            id,
-            &[
-                "--cluster-timeout",
-                &TIMEOUT_S.to_string(),
-                "--heartbeat",
-                "0.2",
-                "--resume-window",
-                &WINDOW_S.to_string(),
-            ],
-        )
-    };
+    let with_window = |id: &str| windowed_host(&nats.url, id, WINDOW_S);
     let (mut h1, u1) = with_window("h1");
     let (_h2, u2) = with_window("h2");
     let mut bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(0.0, 0.0, 3.0), 0.0)).await;
@@ -803,29 +826,11 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
 async fn a_token_whose_host_died_alone_joins_afresh_on_a_later_host_and_frees_its_seat() {
     let Some(nats) = nats_server() else { return };
     let (mut h1, u1) = cluster_host(&nats.url, "h1");
-    let mut o = JoinOptions::new(u1.clone(), "ada");
-    o.reconnect = false;
-    let ada = actors::join(o).await.expect("join");
+    let ada = seated_for_good(&u1, "ada", "chair1").await;
     let (ada_id, token) = (ada.id(), ada.welcome().resume_token.clone());
-    let sat = ada
-        .acts()
-        .act(Intent::Sit {
-            chair: Some("chair1".into()),
-        })
-        .await;
-    assert!(applied(&sat), "{sat:?}");
     // eve sits too, and never comes back.
-    let mut o = JoinOptions::new(u1.clone(), "eve");
-    o.reconnect = false;
-    let eve = actors::join(o).await.expect("join");
+    let eve = seated_for_good(&u1, "eve", "chair2").await;
     let eve_id = eve.id();
-    let sat = eve
-        .acts()
-        .act(Intent::Sit {
-            chair: Some("chair2".into()),
-        })
-        .await;
-    assert!(applied(&sat), "{sat:?}");
     // h1 dies with nobody to notice; h2 starts later on the same zone.
     h1.child.kill().unwrap();
     drop((ada, eve));
@@ -853,38 +858,12 @@ async fn a_dead_hosts_orphan_keeps_its_name_on_a_late_host_and_is_stood_up_there
  {
     let Some(nats) = nats_server() else { return };
     const WINDOW_S: f64 = 6.0;
-    let with_window = |id: &str| {
-        cluster_host_with(
-            &nats.url,
-            id,
-            &[
-                "--cluster-timeout",
-                &TIMEOUT_S.to_string(),
-                "--heartbeat",
-                "0.2",
-                "--resume-window",
-                &WINDOW_S.to_string(),
-            ],
-        )
-    };
+    let with_window = |id: &str| windowed_host(&nats.url, id, WINDOW_S);
     let (mut h1, u1) = with_window("h1");
     let (mut h2, u2) = with_window("h2");
     let mut bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(0.0, 0.0, 3.0), 0.0)).await;
-    let mut o = JoinOptions::new(u1.clone(), "ada");
-    o.reconnect = false;
-    o.start = Viewpoint::new(
-        world::scene::conference_room().chairs["chair1"].position + Vec3::Z * 0.6,
-        std::f32::consts::PI,
-    );
-    let ada = actors::join(o).await.expect("join");
+    let ada = seated_for_good(&u1, "ada", "chair1").await;
     let ada_id = ada.id();
-    let sat = ada
-        .acts()
-        .act(Intent::Sit {
-            chair: Some("chair1".into()),
-        })
-        .await;
-    assert!(applied(&sat), "{sat:?}");
     let b = bob.acts();
     until("bob to see ada sit", 10, || {
         b.room().seat_of(ada_id) == Some("chair1")
