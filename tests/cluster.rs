@@ -26,16 +26,20 @@ use world::{Driver, Viewpoint};
 const TIMEOUT_S: f64 = 2.0;
 
 fn cluster_host(nats: &str, id: &str) -> (Proc, String) {
-    cluster_host_with(
-        nats,
-        id,
-        &[
-            "--cluster-timeout",
-            &TIMEOUT_S.to_string(),
-            "--heartbeat",
-            "0.2",
-        ],
-    )
+    timed_host(nats, id, &[])
+}
+
+/// [`cluster_host`] holding dropped members for `window_s`.
+fn windowed_host(nats: &str, id: &str, window_s: f64) -> (Proc, String) {
+    timed_host(nats, id, &["--resume-window", &window_s.to_string()])
+}
+
+/// A host with the test's timeout and heartbeat, and `extra` besides.
+fn timed_host(nats: &str, id: &str, extra: &[&str]) -> (Proc, String) {
+    let timeout = TIMEOUT_S.to_string();
+    let mut args = vec!["--cluster-timeout", &timeout, "--heartbeat", "0.2"];
+    args.extend_from_slice(extra);
+    cluster_host_with(nats, id, &args)
 }
 
 /// A host of the cluster at `nats` named `id`, with these flags besides.
@@ -43,22 +47,6 @@ fn cluster_host_with(nats: &str, id: &str, extra: &[&str]) -> (Proc, String) {
     let mut args = vec!["--cluster", nats, "--host-id", id];
     args.extend_from_slice(extra);
     start_host(&args)
-}
-
-/// [`cluster_host`] holding dropped members for `window_s`.
-fn windowed_host(nats: &str, id: &str, window_s: f64) -> (Proc, String) {
-    cluster_host_with(
-        nats,
-        id,
-        &[
-            "--cluster-timeout",
-            &TIMEOUT_S.to_string(),
-            "--heartbeat",
-            "0.2",
-            "--resume-window",
-            &window_s.to_string(),
-        ],
-    )
 }
 
 /// A member of `url` that sits on `chair` (acknowledged) and does not
