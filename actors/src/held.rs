@@ -526,6 +526,10 @@ pub struct Sweep<'a> {
     pub me: &'a str,
     /// Is this host the one that forgets (the first of the zone's)?
     pub act: bool,
+    /// At most this many records handed out by one sweep (a host that
+    /// finds thousands left by a cluster that died whole forgets them over
+    /// a few sweeps rather than all at once).
+    pub most: usize,
 }
 
 impl Mirror {
@@ -596,6 +600,7 @@ impl Mirror {
             }
             let since = *self.unclaimed_since.entry(*id).or_insert(sweep.now_ms);
             if sweep.act
+                && due.len() < sweep.most
                 && sweep.now_ms.saturating_sub(since) >= sweep.linger_ms
                 && self.tidying.insert(*id)
             {
@@ -861,6 +866,7 @@ mod tests {
             linger_ms: 3_000,
             me: "me",
             act,
+            most: 8,
         };
         assert!(m.sweep(&at(1_010_000, true), known, live).is_empty());
         // 3 and 4 lingered long enough; the orphan is still in its window.
@@ -888,5 +894,14 @@ mod tests {
         }
         assert_eq!(m.len(), 2);
         assert!(m.sweep(&at(1_100_000, true), known, live).is_empty());
+        // Many at once are handed out a few at a time.
+        for id in 100..120 {
+            m.seen(id, Some(orphan("h9", "x", None)));
+        }
+        let counts: Vec<usize> = [1_200_000, 1_203_000, 1_204_000, 1_205_000, 1_206_000]
+            .into_iter()
+            .map(|now_ms| m.sweep(&at(now_ms, true), known, live).len())
+            .collect();
+        assert_eq!(counts, vec![0, 8, 8, 4, 0]);
     }
 }

@@ -289,6 +289,10 @@ const ECHO_EVERY: Duration = Duration::from_secs(1);
 /// How often a cluster's host looks for hosts fallen silent.
 const EXPIRE_EVERY: Duration = Duration::from_millis(50);
 
+/// How many records nobody holds the first host forgets a beat, at most
+/// ([`Zone::tidy_records`]).
+const TIDY_MOST: usize = 64;
+
 pub struct Zone {
     cfg: ZoneConfig,
     /// `None` once closed.
@@ -538,6 +542,7 @@ impl Zone {
             linger_ms: (settle * 1000.0) as u64,
             me: &link.host_id,
             act: link.peers.first(),
+            most: TIDY_MOST,
         };
         let peers = &link.peers;
         let due = link.records.sweep(
