@@ -516,6 +516,15 @@ pub struct ZoneLink {
 }
 
 impl ZoneLink {
+    /// How long (zone time, s) this host must have heard the bus to know
+    /// every live host of the zone: the timeout, and a beat more, by which
+    /// a host that died just before this one started has been found silent
+    /// by the others.
+    #[must_use]
+    pub fn settled_s(&self) -> f64 {
+        self.peers.timeout_s() + self.beat_every.as_secs_f64()
+    }
+
     /// Publishes what this host says (dropped, with a debug line, once the
     /// publishing task is gone at shutdown).
     pub fn say(&self, event: BusEvent) {

@@ -547,17 +547,6 @@ impl Mirror {
         }
     }
 
-    /// How many records of the zone this host knows of.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        self.records.len()
-    }
-
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.records.is_empty()
-    }
-
     /// Is `name` (any case) that of a member of a dead host, other than
     /// `except`, that may still come back within `window`, to any host,
     /// under it?
@@ -892,7 +881,7 @@ mod tests {
         for id in [1, 3, 4] {
             m.seen(id, None);
         }
-        assert_eq!(m.len(), 2);
+        assert_eq!(m.records.len(), 2);
         assert!(m.sweep(&at(1_100_000, true), known, live).is_empty());
         // Many at once are handed out a few at a time.
         for id in 100..120 {

@@ -532,7 +532,7 @@ impl Zone {
         let Some(link) = &mut self.cluster else {
             return;
         };
-        let settle = link.peers.timeout_s() + link.beat_every.as_secs_f64();
+        let settle = link.settled_s();
         if now < settle {
             return;
         }
@@ -1086,7 +1086,7 @@ impl Handler<Join> for Zone {
                     link.host_id.clone(),
                     id,
                     token.to_string(),
-                    link.peers.timeout_s() + link.beat_every.as_secs_f64(),
+                    link.settled_s(),
                 )
             }),
             _ => None,
@@ -1267,12 +1267,11 @@ impl Zone {
         self.welcome(&out, id, announced.name, members, token, true)
     }
 
-    /// Refuses a new member the name of a member of a dead host held here
-    /// for the resume window: it may come back under it.
-    /// So does one that never heard of such a member (started after its
-    /// host died), from its record.
-    /// Not the member `hello`'s resume token names, though: it is that
-    /// member coming back (its token is checked when it is claimed).
+    /// Refuses a new member the name of a member of a dead host that may
+    /// come back under it within the resume window: one held here, or one
+    /// whose record says so (this host may have started after its host
+    /// died). Not to the member `hello`'s resume token names, though: that
+    /// is the member coming back (its token is checked when it is claimed).
     fn not_an_orphans(&self, name: &str, hello: &net::Hello) -> Result<(), Reject> {
         let lower = name.to_lowercase();
         let resuming = hello.resume.as_deref().and_then(crate::held::token_id);
