@@ -823,10 +823,16 @@ async fn a_token_whose_host_died_alone_joins_afresh_on_a_later_host_and_frees_it
     h1.child.kill().unwrap();
     drop((ada, eve));
     let (_h2, u2) = cluster_host(&nats.url, "h2");
+    // cy, at once, finds both chairs taken in h2's room.
+    let cy = standing(&u2, "cy", Viewpoint::new(Vec3::ZERO, 0.0)).await;
+    let seats = &cy.welcome().room;
+    assert_eq!(
+        (seats.seat_of(ada_id), seats.seat_of(eve_id)),
+        (Some("chair1"), Some("chair2"))
+    );
     let got = resume_at(&u2, &token).await;
     assert_eq!(got, Ok(false), "the token joins afresh, with no error");
     // Nobody holds ada: the chair she held is free again.
-    let cy = standing(&u2, "cy", Viewpoint::new(Vec3::ZERO, 0.0)).await;
     let c = cy.acts();
     until("chair1 to be free", 10, || {
         c.room().seat_of(ada_id).is_none()
@@ -834,7 +840,6 @@ async fn a_token_whose_host_died_alone_joins_afresh_on_a_later_host_and_frees_it
     .await;
     // eve's record is one nobody holds: h2 forgets it and frees her chair
     // once it has heard the bus long enough to know no live host holds her.
-    assert_eq!(cy.welcome().room.seat_of(eve_id), Some("chair2"));
     until("chair2 to be free", 15, || {
         c.room().seat_of(eve_id).is_none()
     })
