@@ -483,7 +483,7 @@ impl Zone {
         let Some(link) = &self.cluster else {
             return;
         };
-        let (first, members) = (link.peers.first(), link.members.clone());
+        let first = link.peers.first();
         let gone: Vec<AvatarId> = self
             .orphans
             .iter()
@@ -495,26 +495,47 @@ impl Zone {
                 continue;
             };
             tracing::info!(id, name = %o.member.name, "a member of a dead host did not come back");
-            if !first {
-                continue;
+            if first {
+                self.forget(ctx, id, o.host, Some(o.actor));
             }
-            let members = members.clone();
-            let expired = async move { members.expire(id, &o.host).await };
-            ctx.spawn(expired.into_actor(self).map(move |expired, act, _| {
-                if expired == crate::held::Expired::Held || act.roster.contains(id) {
-                    tracing::info!(
-                        id,
-                        "a member of a dead host was taken back at the window's end"
-                    );
-                    return;
-                }
-                if let Some(link) = &act.cluster
-                    && act.room.seat_of(id).is_some()
-                {
-                    link.log.put(o.actor, 0, Intent::Stand);
-                }
-            }));
         }
+    }
+
+    /// Deletes member `id`'s record if it still names `holder` (a
+    /// compare-and-set: a host that took the member back meanwhile keeps
+    /// it) and, unless it was taken back, stands the member up through the
+    /// log if the room seats it: as `actor` when this host saw it last, else
+    /// where its drone has it.
+    fn forget(
+        &self,
+        ctx: &mut Context<Self>,
+        id: AvatarId,
+        holder: String,
+        actor: Option<RoomActor>,
+    ) {
+        let Some(link) = &self.cluster else {
+            return;
+        };
+        let members = link.members.clone();
+        let expired = async move { members.expire(id, &holder).await };
+        ctx.spawn(expired.into_actor(self).map(move |expired, act, _| {
+            if let Some(link) = &mut act.cluster {
+                link.records.tidied(id);
+            }
+            if expired == crate::held::Expired::Held || act.roster.contains(id) {
+                tracing::info!(
+                    id,
+                    "a member of a dead host was taken back before it was forgotten"
+                );
+                return;
+            }
+            let seated = act.room.seat_of(id).is_some();
+            tracing::info!(id, seated, "forgot a member nobody holds");
+            if seated && let Some(link) = &act.cluster {
+                let actor = actor.unwrap_or_else(|| act.actor(id));
+                link.log.put(actor, 0, Intent::Stand);
+            }
+        }));
     }
 
     /// Members this host never held and nobody will take back: an orphan
@@ -550,28 +571,8 @@ impl Zone {
             |id| roster.contains(id) || orphans.contains_key(&id),
             |h| peers.hosts().any(|p| p == h),
         );
-        let members = link.members.clone();
         for (id, holder) in due {
-            let members = members.clone();
-            let expired = async move { members.expire(id, &holder).await };
-            ctx.spawn(expired.into_actor(self).map(move |expired, act, _| {
-                let Some(link) = &mut act.cluster else {
-                    return;
-                };
-                link.records.tidied(id);
-                if expired == crate::held::Expired::Held || act.roster.contains(id) {
-                    return;
-                }
-                let seated = act.room.seat_of(id).is_some();
-                tracing::info!(
-                    id,
-                    seated,
-                    "forgot a member nobody holds (its host and every host that held it gone)"
-                );
-                if seated && let Some(link) = &act.cluster {
-                    link.log.put(act.actor(id), 0, Intent::Stand);
-                }
-            }));
+            self.forget(ctx, id, holder, None);
         }
     }
 
