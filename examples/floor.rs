@@ -59,7 +59,7 @@ async fn client(tcp: tokio::net::TcpStream, id: u64, peers: Peers) {
     // The host's read buffer (tungstenite zeroes all of it before every
     // read; the 128 KiB default is most of a relay's CPU).
     let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
-        .read_buffer_size(actors::host::READ_BUFFER);
+        .read_buffer_size(actors::READ_BUFFER);
     let Ok(ws) = tokio_tungstenite::accept_async_with_config(tcp, Some(config)).await else {
         return;
     };

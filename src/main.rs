@@ -202,7 +202,7 @@ struct HostArgs {
     cluster_ack_timeout: f64,
     /// Snapshot the room after every this many entries of the zone's log
     /// (a host starting later loads the latest and replays the rest).
-    #[arg(long, default_value_t = actors::zonelog::SNAPSHOT_EVERY, requires = "cluster",
+    #[arg(long, default_value_t = actors::SNAPSHOT_EVERY, requires = "cluster",
           value_parser = clap::value_parser!(u64).range(1..))]
     snapshot_every: u64,
     #[command(flatten)]
@@ -243,17 +243,17 @@ struct AccessArgs {
     allow_origin: Vec<String>,
     /// Messages a connection may send a second (voice included), 0 for no
     /// limit.
-    #[arg(long, default_value_t = actors::rate::RateLimits::default().messages_per_s)]
+    #[arg(long, default_value_t = actors::RateLimits::default().messages_per_s)]
     max_messages_per_s: u32,
     /// Bytes a connection may send a second, 0 for no limit.
-    #[arg(long, default_value_t = actors::rate::RateLimits::default().bytes_per_s)]
+    #[arg(long, default_value_t = actors::RateLimits::default().bytes_per_s)]
     max_bytes_per_s: u32,
     /// Strokes a connection may draw a minute, 0 for no limit.
-    #[arg(long, default_value_t = actors::rate::RateLimits::default().strokes_per_min)]
+    #[arg(long, default_value_t = actors::RateLimits::default().strokes_per_min)]
     max_strokes_per_min: u32,
     /// Voice frames a connection may send a second (a talker sends 50), 0
     /// for no limit.
-    #[arg(long, default_value_t = actors::rate::RateLimits::default().voice_per_s)]
+    #[arg(long, default_value_t = actors::RateLimits::default().voice_per_s)]
     max_voice_per_s: u32,
 }
 
@@ -538,7 +538,7 @@ async fn host(a: HostArgs) -> Result<()> {
         limits: Limits {
             max_message_bytes: a.max_message_bytes,
         },
-        rates: actors::rate::RateLimits {
+        rates: actors::RateLimits {
             messages_per_s: x.max_messages_per_s,
             bytes_per_s: x.max_bytes_per_s,
             strokes_per_min: x.max_strokes_per_min,
@@ -593,11 +593,11 @@ async fn host(a: HostArgs) -> Result<()> {
     let cluster = match a.cluster {
         Some(url) => {
             let host_id = a.host_id.unwrap_or_else(default_host_id);
-            actors::cluster::check_name("--host-id", &host_id)?;
-            actors::cluster::check_name("--zone", &a.zone)?;
+            actors::check_name("--host-id", &host_id)?;
+            actors::check_name("--zone", &a.zone)?;
             let timeout = seconds(a.cluster_timeout, "--cluster-timeout")?;
             println!("cluster: {url} as host '{host_id}', zone '{}'", a.zone);
-            Some(actors::cluster::ClusterConfig {
+            Some(actors::ClusterConfig {
                 url,
                 host_id,
                 zone: a.zone,
@@ -629,13 +629,13 @@ async fn host(a: HostArgs) -> Result<()> {
         session_threads: a
             .session_threads
             .unwrap_or(HostConfig::default().session_threads),
-        voice: actors::audio::VoiceConfig {
+        voice: actors::VoiceConfig {
             threads: a
                 .mixer_threads
-                .map_or(actors::audio::VoiceConfig::default().threads, |n| {
+                .map_or(actors::VoiceConfig::default().threads, |n| {
                     usize::try_from(n).unwrap_or(1)
                 }),
-            ..actors::audio::VoiceConfig::default()
+            ..actors::VoiceConfig::default()
         },
         password,
         resume_window,
@@ -758,11 +758,11 @@ async fn join(a: JoinArgs) -> Result<()> {
                 .as_ref()
                 .map(|p| p.display().to_string())
                 .unwrap_or_default();
-            actors::acts::parse_script(&text, &board).map_err(|e| anyhow::anyhow!("{file}: {e}"))?
+            actors::parse_script(&text, &board).map_err(|e| anyhow::anyhow!("{file}: {e}"))?
         }
         None => Vec::new(),
     };
-    let acting = actors::acts::run_script(handle.acts(), script, started);
+    let acting = actors::run_script(handle.acts(), script, started);
     let w = handle.welcome();
     println!(
         "joined {} as {} (avatar {}); {} other(s) here",
@@ -900,7 +900,7 @@ async fn demo_presenter(host: &Host) -> Result<actors::ClientHandle> {
 
 /// Every 8 s the presenter presses "next", and after the last slide goes
 /// back to the first; each outcome is printed.
-async fn present(acts: actors::acts::Acts) {
+async fn present(acts: actors::Acts) {
     use world::objects::{Intent, SlideTo};
     let mut tick = tokio::time::interval(Duration::from_secs(8));
     tick.tick().await;
@@ -1062,7 +1062,7 @@ fn looped(path: &str, secs: f64) -> Result<world::reckon::sim::Trajectory> {
 #[cfg(test)]
 mod tests {
     use super::VIEWER_PAGE;
-    use actors::host::{PAGE_PROTOCOL, fill_page};
+    use actors::{PAGE_PROTOCOL, fill_page};
 
     #[test]
     fn the_embedded_page_takes_its_protocol_from_the_host() {

@@ -17,8 +17,8 @@ fn limits(
     bytes_per_s: u32,
     strokes_per_min: u32,
     voice_per_s: u32,
-) -> actors::rate::RateLimits {
-    actors::rate::RateLimits {
+) -> actors::RateLimits {
+    actors::RateLimits {
         messages_per_s,
         bytes_per_s,
         strokes_per_min,
@@ -529,7 +529,7 @@ async fn a_slow_hello_is_answered_and_a_silent_connection_still_dropped() {
     assert_eq!(op, 0x8, "{:?}", String::from_utf8_lossy(&why));
     assert_eq!(
         u16::from_be_bytes([why[0], why[1]]),
-        actors::session::close_code::TIMEOUT
+        actors::close_code::TIMEOUT
     );
 }
 
@@ -560,7 +560,7 @@ async fn avatars_are_served_only_under_their_content_hash() {
     let mut o = opts(&host, "worn");
     o.avatar = Some(world::hanim::DEFAULT_AVATAR_X3D.to_vec());
     let _c = actors::join(o).await.unwrap();
-    let hash = actors::avatars::content_hash(world::hanim::DEFAULT_AVATAR_X3D);
+    let hash = actors::content_hash(world::hanim::DEFAULT_AVATAR_X3D);
     let (status, body) = get(&host, &format!("/avatars/{hash}")).await;
     assert_eq!(status, 200, "{body}");
     for path in [

@@ -8,8 +8,8 @@ mod common;
 
 use std::time::Duration;
 
+use actors::GetBody;
 use actors::JoinError;
-use actors::zone::GetBody;
 use common::*;
 use net::{ClientMsg, Encoding, RejectReason, ServerMsg};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -46,7 +46,7 @@ async fn get(host: &actors::Host, path: &str) -> (String, String, Vec<u8>) {
 async fn a_chosen_avatar_is_checked_kept_served_and_announced() {
     let host = host().await;
     let file = real_avatar();
-    let hash = actors::avatars::content_hash(&file);
+    let hash = actors::content_hash(&file);
 
     let mut o = opts(&host, "ada");
     o.avatar = Some(file.clone());

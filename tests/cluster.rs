@@ -11,7 +11,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use actors::acts::ChangeSeen;
+use actors::ChangeSeen;
 use actors::{ClientHandle, JoinOptions};
 use common::is_left;
 use common::nats::nats_server;
@@ -251,7 +251,7 @@ async fn shared_objects_change_in_one_order_on_every_host_and_a_late_host_sees_t
     // Strokes and slide changes from both hosts at once: every one
     // acknowledged, and both members told of all twelve in one order.
     let (a, b) = (ada.acts(), bob.acts());
-    let work = |acts: actors::acts::Acts, base: f32| async move {
+    let work = |acts: actors::Acts, base: f32| async move {
         for i in 0..6u8 {
             let intent = if i % 3 == 2 {
                 Intent::Slide {
@@ -368,7 +368,7 @@ fn placed(url: &str, name: &str, x: f32, z: f32, heading: f32) -> JoinOptions {
     o
 }
 
-async fn voice_counters(url: &str) -> actors::host::VoiceCounters {
+async fn voice_counters(url: &str) -> actors::VoiceCounters {
     actors::load::host_stats(url)
         .await
         .expect("GET /stats")
@@ -678,7 +678,7 @@ async fn a_member_of_a_dead_host_resumes_on_a_host_started_after_it_died() {
     let gate = Gate::closed().await;
     // She wears her own avatar when the test data is there.
     let file = world::testdata::require("hanim_x3d/BoxMan.x3d").map(|p| std::fs::read(p).unwrap());
-    let hash = file.as_deref().map(actors::avatars::content_hash);
+    let hash = file.as_deref().map(actors::content_hash);
     let mut ada = sitter_wearing(&u1, gate.url(), "ada", "chair1", 0.2, file.clone()).await;
     let ada_id = ada.id();
     let b = bob.acts();
@@ -1070,7 +1070,7 @@ async fn a_member_wears_its_own_avatar_on_every_host() {
         return;
     };
     let file = std::fs::read(path).unwrap();
-    let hash = actors::avatars::content_hash(&file);
+    let hash = actors::content_hash(&file);
     let (_h1, u1) = cluster_host(&nats.url, "h1");
     let (_h2, u2) = cluster_host(&nats.url, "h2");
     let mut o = placed(&u1, "ada", 1.0, 0.0, 0.0);

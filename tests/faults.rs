@@ -66,14 +66,14 @@ async fn rtt(raw: &mut Raw, nonce: u64) -> Duration {
 #[actix_rt::test]
 async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
     let host = host_with(|c| {
-        c.session.outbox = actors::outbox::OutboxLimits {
+        c.session.outbox = actors::OutboxLimits {
             max_control: 64,
             max_voice: 10,
             max_behind: Duration::from_secs(3),
         };
         // Its flood of pings is what makes the host write; no rate limits
         // get in the way of that here.
-        c.session.rates = actors::rate::RateLimits {
+        c.session.rates = actors::RateLimits {
             messages_per_s: 0,
             bytes_per_s: 0,
             strokes_per_min: 0,
@@ -176,7 +176,7 @@ async fn a_member_that_stops_reading_is_let_go_and_nobody_else_waits() {
         }
     };
     let close = close.expect("a close frame with a reason");
-    assert_eq!(u16::from(close.code), actors::session::close_code::BEHIND);
+    assert_eq!(u16::from(close.code), actors::close_code::BEHIND);
     assert!(close.reason.contains("fell behind"), "{}", close.reason);
     let error = error.expect("an error before the close");
     assert_eq!(error.code, ErrorCode::Behind);

@@ -327,11 +327,8 @@ async fn a_sitter_who_leaves_is_stood_up_for_everyone() {
     until_room(&watcher, "the chair free again", |r| r.seated.is_empty()).await;
 }
 
-async fn animation(host: &Host, id: u64) -> Option<actors::zone::Animation> {
-    host.zone()
-        .send(actors::zone::GetAnimation { id })
-        .await
-        .unwrap()
+async fn animation(host: &Host, id: u64) -> Option<actors::Animation> {
+    host.zone().send(actors::GetAnimation { id }).await.unwrap()
 }
 
 /// Waits until the host's animation of `id` satisfies `pred`.
@@ -339,7 +336,7 @@ async fn until_animated(
     host: &Host,
     id: u64,
     what: &str,
-    pred: impl Fn(&actors::zone::Animation) -> bool,
+    pred: impl Fn(&actors::Animation) -> bool,
 ) {
     let deadline = tokio::time::Instant::now() + SOON;
     loop {

@@ -181,7 +181,7 @@ async fn head_yaw_deg(host: &actors::Host, id: u64) -> Option<f32> {
     use world::body::Part;
     let a = host
         .zone()
-        .send(actors::zone::GetAnimation { id })
+        .send(actors::GetAnimation { id })
         .await
         .unwrap()?;
     let rel = a.world.rot(Part::Pelvis).inverse() * a.world.rot(Part::Head);

@@ -1,38 +1,56 @@
-//! The actors of livingspace, on actix and tokio: the host side (a Session
-//! per connection, the Zone) and the participant side (a Client owning the
-//! connection, a Pilot sampling the viewpoint). Actor shells stay thin: the
-//! rules live in plain code (`roster`, and the `world` crate).
+//! The actors of livingspace, on actix and tokio: the host of a meeting,
+//! its cluster links, and the participant who joins it. Actor shells stay
+//! thin over plain code with unit tests beside it (the rules of the room
+//! live in the `world` crate).
+//!
+//! # Layout
+//!
+//! - `conn` — what reaches one member: bounded outbox and writer, the
+//!   member's handle, nearby lists, writer threads, rate limits. Imports
+//!   nothing else of this crate.
+//! - `avatars` — checking and hashing avatar files. Imports nothing else of
+//!   this crate.
+//! - `host` — `livingspace host`: the HTTP/WebSocket front door, a Session
+//!   per connection, the Zone, the mixer, animation, roster and store. Uses
+//!   `conn`, `avatars` and `cluster`.
+//! - `cluster` — hosts of one zone over NATS/JetStream: the bus, the
+//!   membership records, the zone's log, shared avatar files. Uses `conn`
+//!   and `avatars`; never `host` (it reaches the host's actors through the
+//!   `Recipient`s it defines).
+//! - `client` — `livingspace join`: connecting, the Client actor, the
+//!   Pilot, acting on the room (`--script`), the report. Uses only the
+//!   `net`, `audio` and `world` crates.
+//! - `load`, `procstat` — the load tool and process figures.
+//!
+//! Modules are private; what other crates use is re-exported here.
 
-pub mod acts;
-pub mod animation;
-pub mod audio;
-pub mod avatars;
-pub mod client;
-pub mod cluster;
-pub mod held;
-pub mod host;
+mod avatars;
+mod client;
+mod cluster;
+mod conn;
+mod host;
 pub mod load;
-pub mod nearby;
-pub mod outbox;
-pub mod outgoing;
-pub mod pilot;
 pub mod procstat;
-pub mod rate;
-pub mod roster;
-pub mod session;
-pub mod shared_avatars;
-pub mod spread;
-pub mod store;
-pub mod zone;
-pub mod zonelog;
 
-pub use audio::{AudioStats, StreamStats, VoiceConfig};
+pub use avatars::content_hash;
+pub use client::acts::{
+    ActionReport, Acts, BoardReport, ChangeSeen, GestureSeen, ScriptAction, parse_script,
+    run_script,
+};
 pub use client::{
     ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, SpeakerShare,
     VoiceReport, join,
 };
-pub use host::{Host, HostConfig, HostError, HostStats};
-pub use session::SessionConfig;
+pub use cluster::log::SNAPSHOT_EVERY;
+pub use cluster::{ClusterConfig, ClusterError, check_name};
+pub use conn::outbox::OutboxLimits;
+pub use conn::rate::RateLimits;
+pub use host::mixer::{AudioStats, OverrunKinds, StreamStats, VoiceConfig};
+pub use host::session::{SessionConfig, close_code};
+pub use host::zone::{Animation, GetAnimation, GetBody};
+pub use host::{
+    Host, HostConfig, HostError, HostStats, PAGE_PROTOCOL, READ_BUFFER, VoiceCounters, fill_page,
+};
 
 /// The wire size of one avatar update as a native client sends it (binary
 /// encoding, with its frame header): what dead reckoning's byte figures

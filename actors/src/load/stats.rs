@@ -168,7 +168,7 @@ pub struct VoiceFigures {
     pub mixer_overrun_percent: f64,
     /// The overruns in the window by kind.
     #[serde(flatten)]
-    pub overrun_kinds: crate::audio::OverrunKinds,
+    pub overrun_kinds: crate::host::mixer::OverrunKinds,
     /// The mixes' encoder complexity at the window's end (the lowest of
     /// the hosts'), and how often it stepped in the window.
     #[serde(default)]
@@ -436,7 +436,7 @@ mod tests {
         r.host.voice.complexity_steps = 2;
         (r.host.voice.mixer_overruns, r.host.voice.mixer_ticks) = (5, 3000);
         r.host.voice.mixer_overrun_percent = 100.0 * 5.0 / 3000.0;
-        r.host.voice.overrun_kinds = crate::audio::OverrunKinds {
+        r.host.voice.overrun_kinds = crate::host::mixer::OverrunKinds {
             overruns_late: 4,
             overruns_long: 2,
             ticks_skipped: 0,

@@ -15,6 +15,10 @@
 //! async part: the NATS connection, the reservation, and two tasks that
 //! carry messages between the bus and the Zone.
 
+pub mod avatars;
+pub mod log;
+pub mod members;
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
@@ -73,7 +77,7 @@ pub enum ClusterError {
     BadValue { host: String, reason: String },
     #[error(
         "an entry of the zone's log in format {theirs}, this host reads {}: run matching livingspace builds",
-        crate::zonelog::LOG_FORMAT
+        crate::cluster::log::LOG_FORMAT
     )]
     LogFormat { theirs: u16 },
     #[error(
@@ -168,7 +172,7 @@ pub enum BusEvent {
     },
     /// A member came back here with its resume token (from another host,
     /// alive or dead, or from this one): it is this host's now. The
-    /// membership's record says so first ([`crate::held`]), so of two
+    /// membership's record says so first ([`crate::cluster::members`]), so of two
     /// hosts only one ever says this of a member at a time.
     Took(Member),
 }
@@ -501,18 +505,18 @@ pub struct ZoneLink {
     /// To the publishing task.
     pub tx: mpsc::UnboundedSender<BusEvent>,
     /// The zone's log of shared-object intents.
-    pub log: crate::zonelog::LogSide,
+    pub log: crate::cluster::log::LogSide,
     pub ids: IdBlock,
     pub peers: Peers,
     /// The zone's memberships, so that a member may come back to any host.
-    pub members: crate::held::Members,
+    pub members: crate::cluster::members::Members,
     /// The zone's avatar files, so that a member wears its own on every host.
-    pub avatars: crate::shared_avatars::Avatars,
+    pub avatars: crate::cluster::avatars::Avatars,
     /// How often this host beats (a third of the timeout).
     pub beat_every: Duration,
     /// Every membership record of the zone, kept up to date by the
     /// bucket's watch.
-    pub records: crate::held::Mirror,
+    pub records: crate::cluster::members::Mirror,
 }
 
 impl ZoneLink {
@@ -568,8 +572,8 @@ pub struct Link {
     cfg: ClusterConfig,
     rx: mpsc::UnboundedReceiver<BusEvent>,
     subscriber: async_nats::Subscriber,
-    log: crate::zonelog::LogTasks,
-    records: crate::held::Watching,
+    log: crate::cluster::log::LogTasks,
+    records: crate::cluster::members::Watching,
 }
 
 impl Link {
@@ -605,14 +609,15 @@ impl Link {
                     subject,
                     reason: e.to_string(),
                 })?;
-        let members = crate::held::Members::open(&client, &cfg.zone, &cfg.url).await?;
+        let members = crate::cluster::members::Members::open(&client, &cfg.zone, &cfg.url).await?;
         let (records, watching) = members.mirror(&cfg.url).await?;
-        let avatars = crate::shared_avatars::Avatars::open(&client, &cfg.url).await?;
-        let world = crate::zonelog::WorldId::of(&base, &cfg.world);
+        let avatars = crate::cluster::avatars::Avatars::open(&client, &cfg.url).await?;
+        let world = crate::cluster::log::WorldId::of(&base, &cfg.world);
         let opened =
-            crate::zonelog::open(&client, &cfg.zone, &cfg.url, base, &world, resume_window).await?;
+            crate::cluster::log::open(&client, &cfg.zone, &cfg.url, base, &world, resume_window)
+                .await?;
         let room = opened.room.clone();
-        let (log_side, log) = crate::zonelog::split(
+        let (log_side, log) = crate::cluster::log::split(
             opened,
             &cfg.host_id,
             block,
@@ -648,7 +653,7 @@ impl Link {
     }
 
     /// Runs the tasks: the Zone's events onto the bus, the bus's messages
-    /// from other hosts into the Zone, the log's ([`crate::zonelog`]), and
+    /// from other hosts into the Zone, the log's ([`crate::cluster::log`]), and
     /// the watch on the zone's membership records (`records`).
     /// They end when the Zone's publisher is dropped or the connection
     /// closes.
@@ -657,9 +662,9 @@ impl Link {
     pub fn start(
         self,
         zone: Recipient<FromBus>,
-        log: Recipient<crate::zonelog::FromLog>,
-        voice: Recipient<crate::audio::RemoteVoice>,
-        records: Recipient<crate::held::RecordSeen>,
+        log: Recipient<crate::cluster::log::FromLog>,
+        voice: Recipient<crate::host::mixer::RemoteVoice>,
+        records: Recipient<crate::cluster::members::RecordSeen>,
     ) {
         let Link {
             client,
@@ -703,7 +708,7 @@ impl Link {
                                 packet,
                             },
                         ..
-                    }) => voice.do_send(crate::audio::RemoteVoice {
+                    }) => voice.do_send(crate::host::mixer::RemoteVoice {
                         host,
                         id,
                         seq,

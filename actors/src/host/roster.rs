@@ -428,11 +428,6 @@ impl<H> Roster<H> {
         self.members.len()
     }
 
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.members.is_empty()
-    }
-
     pub fn names(&self) -> impl Iterator<Item = (AvatarId, &str)> {
         self.members.iter().map(|(id, m)| (*id, m.name.as_str()))
     }

@@ -21,8 +21,8 @@ use actix::Recipient;
 use axum::extract::ws::Message;
 use net::{Closing, Encoding, OwnedFrame, ServerMsg};
 
-use crate::outbox::{Key, Kind, Outlet};
-use crate::zone::Outbound;
+use crate::conn::outbox::{Key, Kind, Outlet};
+use crate::host::zone::Outbound;
 
 #[derive(Debug)]
 pub struct Outgoing {

@@ -9,15 +9,15 @@
 //! relayed by interest ([`world::interest`]): everything of near avatars,
 //! less of far ones, nothing beyond the zone's radius. A local member's
 //! near band has its states from the member's own session, at once
-//! ([`crate::nearby`], from the places and connections the zone publishes
+//! ([`crate::conn::nearby`], from the places and connections the zone publishes
 //! every pass); the zone sends everyone else.
 //!
 //! A member is connected here or to another host of a cluster
-//! ([`crate::roster::Link`]); the zone reaches only those here, through
+//! ([`crate::host::roster::Link`]); the zone reaches only those here, through
 //! their connections' queues ([`Conn`]). One here whose connection drops
 //! is held away for the resume window (its avatar brought to rest where it stood, on its
 //! seat if it sat) and comes back with its resume token. In a cluster the
-//! token works on any host ([`crate::held`]): a member of another host may
+//! token works on any host ([`crate::cluster::members`]): a member of another host may
 //! come back here (taken over, with nobody told), one of this host's may
 //! come back on another (then it is elsewhere here), and the members of a
 //! host that died are held here for the resume window, seat kept.
@@ -37,13 +37,13 @@ use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
 
 use crate::avatars;
+use crate::cluster::log::{Answer, FromLog};
 use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
-use crate::nearby::Nearby;
-use crate::outbox::Behind;
-use crate::outgoing::{Conn, Outgoing};
-use crate::roster::{Link, Roster};
-use crate::store::Store;
-use crate::zonelog::{Answer, FromLog};
+use crate::conn::nearby::Nearby;
+use crate::conn::outbox::Behind;
+use crate::conn::outgoing::{Conn, Outgoing};
+use crate::host::roster::{Link, Roster};
+use crate::host::store::Store;
 
 /// What a member's session must act on. (Messages for the member go
 /// straight into its connection's queue: [`Conn::send`].)
@@ -148,7 +148,7 @@ pub struct UpdateState {
     pub id: AvatarId,
     pub state: AvatarState,
     /// Who the member's session has sent it to already, sorted (its near
-    /// band, [`crate::nearby`]).
+    /// band, [`crate::conn::nearby`]).
     pub sent: Vec<AvatarId>,
 }
 
@@ -234,7 +234,7 @@ fn resume_token() -> String {
 /// The room `world` describes, with every change the store holds replayed
 /// onto it in order. Changes to objects the world no longer has are
 /// skipped, with a warning.
-pub fn restore(mut room: Room, store: &Store) -> Result<Room, crate::store::StoreError> {
+pub fn restore(mut room: Room, store: &Store) -> Result<Room, crate::host::store::StoreError> {
     let changes = store.changes()?;
     let mut skipped = 0;
     for a in &changes {
@@ -310,7 +310,7 @@ pub struct Zone {
     /// Worn by members who bring no avatar.
     default_body: Arc<world::body::Body>,
     room: Room,
-    animator: crate::animation::Animator,
+    animator: crate::host::animation::Animator,
     /// Members who asked for pose frames (the viewer page).
     watchers: std::collections::BTreeSet<AvatarId>,
     relay: Relay,
@@ -320,7 +320,7 @@ pub struct Zone {
     cluster: Option<ZoneLink>,
     /// The mixer, told of the other hosts' members (where they stand, when
     /// they go) so that this host's listeners hear them placed.
-    audio: Option<Addr<crate::audio::Audio>>,
+    audio: Option<Addr<crate::host::mixer::Audio>>,
     /// Members of hosts that died, held for the resume window: they may
     /// come back to any host with their resume token, on their seat.
     orphans: std::collections::BTreeMap<AvatarId, Orphan>,
@@ -356,7 +356,7 @@ impl Zone {
             relay: Relay::new(cfg.interest),
             speaking: (Vec::new(), 0.0),
             room,
-            animator: crate::animation::Animator::default(),
+            animator: crate::host::animation::Animator::default(),
             watchers: std::collections::BTreeSet::new(),
             cfg,
             store: Some(store),
@@ -378,13 +378,13 @@ impl Zone {
     /// Tells `audio` of remote members (a single host's sessions tell it
     /// of their own).
     #[must_use]
-    pub fn with_audio(mut self, audio: Addr<crate::audio::Audio>) -> Self {
+    pub fn with_audio(mut self, audio: Addr<crate::host::mixer::Audio>) -> Self {
         self.audio = Some(audio);
         self
     }
 
     /// Who is connected here and where they stand, as the zone publishes
-    /// it for the sessions (see [`crate::nearby`]).
+    /// it for the sessions (see [`crate::conn::nearby`]).
     #[must_use]
     pub fn nearby(&self) -> Arc<Nearby> {
         self.nearby.clone()
@@ -522,7 +522,7 @@ impl Zone {
             if let Some(link) = &mut act.cluster {
                 link.records.tidied(id);
             }
-            if expired == crate::held::Expired::Held || act.roster.contains(id) {
+            if expired == crate::cluster::members::Expired::Held || act.roster.contains(id) {
                 tracing::info!(
                     id,
                     "a member of a dead host was taken back before it was forgotten"
@@ -557,8 +557,8 @@ impl Zone {
         if now < settle {
             return;
         }
-        let sweep = crate::held::Sweep {
-            now_ms: crate::held::unix_ms(),
+        let sweep = crate::cluster::members::Sweep {
+            now_ms: crate::cluster::members::unix_ms(),
             window,
             linger_ms: (settle * 1000.0) as u64,
             me: &link.host_id,
@@ -610,7 +610,7 @@ impl Zone {
                     &self.audio,
                     self.cluster.as_ref().and_then(|c| c.peers.owner(m.id)),
                 ) {
-                    audio.do_send(crate::audio::RemoteTalker {
+                    audio.do_send(crate::host::mixer::RemoteTalker {
                         id: m.id,
                         host: host.to_string(),
                     });
@@ -643,7 +643,8 @@ impl Zone {
                     // So that a host that never heard of it (started
                     // after its host died) may take it in too.
                     if let Some(link) = &self.cluster {
-                        link.members.orphaned(l.id, host, crate::held::unix_ms());
+                        link.members
+                            .orphaned(l.id, host, crate::cluster::members::unix_ms());
                     }
                     self.remove_member(l.id, l.reason, false);
                 } else {
@@ -668,7 +669,7 @@ impl Zone {
             }
             Change::Moved(m) => {
                 if let Some(audio) = &self.audio {
-                    audio.do_send(crate::audio::RemoteTalker {
+                    audio.do_send(crate::host::mixer::RemoteTalker {
                         id: m.id,
                         host: host.to_string(),
                     });
@@ -682,7 +683,7 @@ impl Zone {
 
     /// Dresses member `id` in the avatar file `hash`: from this host's
     /// store if it has it, else from the cluster's
-    /// ([`crate::shared_avatars`]); checked off the zone's thread, then
+    /// ([`crate::cluster::avatars`]); checked off the zone's thread, then
     /// worn ([`RemoteAvatar`]). Until then, and if it cannot be had (said
     /// in a warning), the member wears the default body here.
     fn fetch_avatar(&self, id: AvatarId, hash: &str) {
@@ -743,9 +744,9 @@ impl Zone {
         self.watchers.remove(&id);
         if let Some(audio) = &self.audio {
             if let Some(conn) = conn {
-                audio.do_send(crate::audio::Forget { id, conn });
+                audio.do_send(crate::host::mixer::Forget { id, conn });
             }
-            audio.do_send(crate::audio::RemoteTalker {
+            audio.do_send(crate::host::mixer::RemoteTalker {
                 id,
                 host: host.to_string(),
             });
@@ -768,7 +769,7 @@ impl Zone {
         if let Some(audio) = &self.audio
             && self.remote(id)
         {
-            audio.do_send(crate::audio::Pose { id, state });
+            audio.do_send(crate::host::mixer::Pose { id, state });
         }
         self.relay_state(id, state, now, sent);
         true
@@ -818,7 +819,7 @@ impl Zone {
             && self.remote(id)
         {
             // A remote talker has no connection here: any number does.
-            audio.do_send(crate::audio::Forget { id, conn: 0 });
+            audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
         }
         self.drones.remove(&id);
         self.animator.remove(id);
@@ -1077,19 +1078,20 @@ impl Handler<Join> for Zone {
     /// Admits the member, tells the others, and answers with the welcome
     /// holding everyone else's latest state. In a cluster, a hello with a
     /// resume token first claims the membership in the zone's bucket
-    /// ([`crate::held`]): it may be held by any host, and of two claims
+    /// ([`crate::cluster::members`]): it may be held by any host, and of two claims
     /// at once one wins.
     fn handle(&mut self, msg: Join, _ctx: &mut Self::Context) -> Self::Result {
         let claim = match (&self.cluster, msg.hello.resume.as_deref()) {
-            (Some(link), Some(token)) if !self.closing => crate::held::token_id(token).map(|id| {
-                (
-                    link.members.clone(),
-                    link.host_id.clone(),
-                    id,
-                    token.to_string(),
-                    link.settled_s(),
-                )
-            }),
+            (Some(link), Some(token)) if !self.closing => crate::cluster::members::token_id(token)
+                .map(|id| {
+                    (
+                        link.members.clone(),
+                        link.host_id.clone(),
+                        id,
+                        token.to_string(),
+                        link.settled_s(),
+                    )
+                }),
             _ => None,
         };
         let Some((members, host, id, token, settled_s)) = claim else {
@@ -1099,7 +1101,7 @@ impl Handler<Join> for Zone {
             .roster
             .member(id)
             .or_else(|| self.orphans.get(&id).map(|o| o.member.clone()))
-            .map(|m| crate::held::Known {
+            .map(|m| crate::cluster::members::Known {
                 name: m.name,
                 avatar: m.avatar,
             });
@@ -1117,13 +1119,13 @@ impl Handler<Join> for Zone {
             Duration::from_secs_f64((settled_s - self.now_s()).max(0.0))
         };
         let window = self.cfg.resume_window;
-        let new_token = crate::held::token(id);
+        let new_token = crate::cluster::members::token(id);
         let claimed = async move {
             if !unsure.is_zero()
                 && !members
                     .peek(id)
                     .await
-                    .is_some_and(|r| r.orphaned_within(window, crate::held::unix_ms()))
+                    .is_some_and(|r| r.orphaned_within(window, crate::cluster::members::unix_ms()))
             {
                 tokio::time::sleep(unsure).await;
             }
@@ -1145,10 +1147,10 @@ impl Zone {
         &mut self,
         mut msg: Join,
         id: AvatarId,
-        got: crate::held::Claim,
+        got: crate::cluster::members::Claim,
         token: String,
     ) -> Result<Welcome, Reject> {
-        use crate::held::Claim;
+        use crate::cluster::members::Claim;
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
@@ -1180,7 +1182,7 @@ impl Zone {
         // orphan all the same, while its record says so.
         if let (Some(name), true) = (
             &old.name,
-            old.orphaned_within(self.cfg.resume_window, crate::held::unix_ms()),
+            old.orphaned_within(self.cfg.resume_window, crate::cluster::members::unix_ms()),
         ) {
             let member = Member {
                 id,
@@ -1218,7 +1220,7 @@ impl Zone {
         }
         if let Some(audio) = &self.audio {
             // A remote talker until now: its session here listens anew.
-            audio.do_send(crate::audio::Forget { id, conn: 0 });
+            audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
         }
         if msg.hello.watch {
             self.watchers.insert(id);
@@ -1238,7 +1240,7 @@ impl Zone {
     fn take_orphan(&mut self, m: Member, msg: Join, token: String) -> Welcome {
         let id = m.id;
         if let Some(audio) = &self.audio {
-            audio.do_send(crate::audio::Forget { id, conn: 0 });
+            audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
         }
         let body = self.default_body.clone();
         self.animator.add(id, &body);
@@ -1275,7 +1277,10 @@ impl Zone {
     /// is the member coming back (its token is checked when it is claimed).
     fn not_an_orphans(&self, name: &str, hello: &net::Hello) -> Result<(), Reject> {
         let lower = name.to_lowercase();
-        let resuming = hello.resume.as_deref().and_then(crate::held::token_id);
+        let resuming = hello
+            .resume
+            .as_deref()
+            .and_then(crate::cluster::members::token_id);
         if self
             .orphans
             .iter()
@@ -1285,7 +1290,7 @@ impl Zone {
                     name,
                     resuming,
                     self.cfg.resume_window,
-                    crate::held::unix_ms(),
+                    crate::cluster::members::unix_ms(),
                 )
             })
         {
@@ -1303,7 +1308,7 @@ impl Zone {
     fn fresh_token(&self, id: AvatarId, name: &str, avatar: Option<&str>) -> String {
         match &self.cluster {
             Some(link) => {
-                let token = crate::held::token(id);
+                let token = crate::cluster::members::token(id);
                 link.members.put(id, &link.host_id, &token, name, avatar);
                 token
             }
@@ -1577,7 +1582,7 @@ impl Handler<FromLog> for Zone {
     /// The zone's log, in its order: each entry applied to the room with
     /// the actor it names, as every host of the zone does, and told to
     /// this host's members; this host's own entries answered to their
-    /// members once stored and applied ([`crate::zonelog::Ledger`]).
+    /// members once stored and applied ([`crate::cluster::log::Ledger`]).
     fn handle(&mut self, msg: FromLog, _ctx: &mut Self::Context) {
         let now = self.now_s();
         let Some(link) = &mut self.cluster else {
@@ -1605,7 +1610,7 @@ impl Handler<FromLog> for Zone {
                     return;
                 }
                 link.log.applied_seq = stream_seq;
-                let result = crate::zonelog::apply_entry(&mut self.room, &entry);
+                let result = crate::cluster::log::apply_entry(&mut self.room, &entry);
                 let own = link.log.ours(&entry);
                 link.log.maybe_snapshot(stream_seq, own, &self.room);
                 let answer = link
@@ -1676,11 +1681,11 @@ impl Handler<RemoteAvatar> for Zone {
     }
 }
 
-impl Handler<crate::audio::SpeakerLevels> for Zone {
+impl Handler<crate::host::mixer::SpeakerLevels> for Zone {
     type Result = ();
 
     /// Keeps who is talking, for the next pose frames.
-    fn handle(&mut self, msg: crate::audio::SpeakerLevels, _ctx: &mut Self::Context) {
+    fn handle(&mut self, msg: crate::host::mixer::SpeakerLevels, _ctx: &mut Self::Context) {
         self.speaking = (msg.0, self.now_s());
     }
 }
@@ -1808,11 +1813,11 @@ impl Handler<GetBody> for Zone {
     }
 }
 
-impl Handler<crate::held::RecordSeen> for Zone {
+impl Handler<crate::cluster::members::RecordSeen> for Zone {
     type Result = ();
 
     /// A membership record of the zone written or deleted, by any host.
-    fn handle(&mut self, msg: crate::held::RecordSeen, _ctx: &mut Self::Context) {
+    fn handle(&mut self, msg: crate::cluster::members::RecordSeen, _ctx: &mut Self::Context) {
         if let Some(link) = &mut self.cluster {
             link.records.seen(msg.id, msg.record);
         }

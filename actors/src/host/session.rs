@@ -7,9 +7,9 @@
 //! Reading is the actor's stream; writing goes through a bounded
 //! [`Outlet`] to a writer task, so a slow socket never blocks the actor and
 //! never makes the host buffer without end: a member that cannot keep up is
-//! disconnected with [`LeaveReason::Behind`] (see [`crate::outbox`]). Every
+//! disconnected with [`LeaveReason::Behind`] (see [`crate::conn::outbox`]). Every
 //! frame a member sends is counted against its rate limits
-//! ([`crate::rate`]); a breach is answered with [`ErrorCode::RateLimited`]
+//! ([`crate::conn::rate`]); a breach is answered with [`ErrorCode::RateLimited`]
 //! now and then, and counts as a strike. An intent over its limit is also
 //! answered, every time, with its outcome: refused, `rate_limited`, with
 //! when to send it again.
@@ -30,13 +30,15 @@ use world::AvatarId;
 use world::objects::{Intent, Refusal};
 use world::steer::Steer;
 
-use crate::audio::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn};
 use crate::avatars;
-use crate::nearby::Nearby;
-use crate::outbox::{Behind, Kind, OutboxLimits, Outlet};
-use crate::outgoing::{Conn, to_message};
-use crate::rate::{Limited, Limiter, RateLimits};
-use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
+use crate::conn::nearby::Nearby;
+use crate::conn::outbox::{Behind, Kind, OutboxLimits, Outlet};
+use crate::conn::outgoing::{Conn, to_message};
+use crate::conn::rate::{Limited, Limiter, RateLimits};
+use crate::host::mixer::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn};
+use crate::host::zone::{
+    Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone,
+};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {
@@ -186,7 +188,7 @@ impl Session {
     }
 
     /// Relays this member's states to its near band itself, from `nearby`
-    /// (see [`crate::nearby`]); without it, the zone relays them all.
+    /// (see [`crate::conn::nearby`]); without it, the zone relays them all.
     #[must_use]
     pub fn with_nearby(mut self, nearby: Arc<Nearby>) -> Self {
         self.nearby = Some(nearby);
@@ -266,7 +268,7 @@ impl Session {
 
     fn send(&mut self, msg: &ServerMsg, encoding: Encoding, ctx: &mut Context<Self>) {
         match encode(msg, encoding) {
-            Ok(f) => self.send_raw(crate::outgoing::kind_of(msg), to_message(f), ctx),
+            Ok(f) => self.send_raw(crate::conn::outgoing::kind_of(msg), to_message(f), ctx),
             Err(e) => tracing::error!(peer = %self.peer, error = %e, "cannot encode"),
         }
     }

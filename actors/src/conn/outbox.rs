@@ -139,6 +139,7 @@ impl<T> Outbox<T> {
     /// Queues `item` at `now`. A latest-only item replaces its key's
     /// waiting one in place; a voice frame beyond the bound is dropped.
     /// Errs when the member is behind (the item is not queued).
+    #[cfg(test)]
     pub fn push(&mut self, kind: Kind, item: T, now: Instant) -> Result<(), Behind> {
         self.push_ordered(kind, 0, item, now)
     }

@@ -2,6 +2,13 @@
 //! the WebSocket endpoint (axum), with a Session actor per connection and
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
+pub mod animation;
+pub mod mixer;
+pub mod roster;
+pub mod session;
+pub mod store;
+pub mod zone;
+
 use std::collections::HashMap;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::path::PathBuf;
@@ -19,12 +26,12 @@ use futures_util::StreamExt;
 use net::Limits;
 use tokio::sync::oneshot;
 
-use crate::audio::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
-use crate::outbox::Outlet;
-use crate::session::{Session, SessionConfig};
-use crate::spread::{Spread, thread_of};
-use crate::store::{Store, StoreError};
-use crate::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
+use crate::conn::outbox::Outlet;
+use crate::conn::spread::{Spread, thread_of};
+use crate::host::mixer::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
+use crate::host::session::{Session, SessionConfig};
+use crate::host::store::{Store, StoreError};
+use crate::host::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
 
 /// Everything `livingspace host` can be told.
 #[derive(Debug, Clone)]
@@ -50,7 +57,7 @@ pub struct HostConfig {
     /// The kernel's send buffer of each connection, bytes; `None` leaves
     /// it to the kernel (which grows it up to `net.ipv4.tcp_wmem`, 4 MiB
     /// here). What a stalled member's socket can hold before the host's own
-    /// bounded queue ([`crate::outbox`]) starts to fill.
+    /// bounded queue ([`crate::conn::outbox`]) starts to fill.
     pub socket_send_buffer: Option<usize>,
     /// The viewer page served at `/` (the binary embeds it), with
     /// [`PAGE_PROTOCOL`] replaced by the protocol this build speaks; `None`
@@ -77,7 +84,7 @@ pub struct HostConfig {
     /// without an Origin header (any non-browser client) is always let in.
     pub allowed_origins: Vec<String>,
     /// Threads (actix arbiters) the sessions run on, each connection on
-    /// the one whose reactor watches its socket (`crate::spread`): their
+    /// the one whose reactor watches its socket (`crate::conn::spread`): their
     /// reads, decoding and socket writes leave the zone's thread. 1 keeps
     /// everything on the zone's thread.
     pub session_threads: usize,
@@ -237,7 +244,7 @@ struct App {
     zone: Addr<Zone>,
     /// Who is connected and where, as the zone publishes it: each session
     /// relays its member's near band from it.
-    nearby: Arc<crate::nearby::Nearby>,
+    nearby: Arc<crate::conn::nearby::Nearby>,
     audio: Addr<Audio>,
     clock: MixerClock,
     /// Where sessions run: each on the one its socket is watched by
@@ -253,7 +260,7 @@ struct App {
     /// In a cluster, the zone's avatar files: one this host has not got
     /// yet is served from there (a remote member's, asked for before the
     /// zone has fetched it).
-    avatars: Option<crate::shared_avatars::Avatars>,
+    avatars: Option<crate::cluster::avatars::Avatars>,
 }
 
 /// A running host. Dropping it without [`Host::shutdown`] leaves the server
@@ -292,7 +299,7 @@ impl Host {
                     crate::cluster::Link::connect(c, cfg.room.clone(), cfg.resume_window).await?;
                 (Some((link, zone_side)), room)
             }
-            None => (None, crate::zone::restore(cfg.room.clone(), &store)?),
+            None => (None, crate::host::zone::restore(cfg.room.clone(), &store)?),
         };
         let s = &cfg.session;
         let zone = Zone::new(
@@ -386,7 +393,7 @@ impl Host {
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
         // Each connection's socket is watched by its session's thread
-        // (`crate::spread`); the no-op tap gives handlers the peer's
+        // (`crate::conn::spread`); the no-op tap gives handlers the peer's
         // address (axum's `ConnectInfo` for a listener of our own).
         let listener = axum::serve::ListenerExt::tap_io(Spread::new(listener, own), |_| {});
         let server = tokio::spawn(async move {
@@ -469,7 +476,7 @@ impl Host {
         }
         let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.server).await;
         let _ = self.zone.send(Close).await;
-        let _ = self.audio.send(crate::audio::Stop).await;
+        let _ = self.audio.send(crate::host::mixer::Stop).await;
         self.audio_arbiter.stop();
         for a in &self.session_threads {
             a.stop();
@@ -567,7 +574,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
         let _token = token;
         // The connection counts as open until its writer is done.
         let _ticket = ticket;
-        crate::outbox::drain(outlet, sink).await;
+        crate::conn::outbox::drain(outlet, sink).await;
     });
     let App {
         zone,
@@ -606,7 +613,7 @@ pub struct VoiceCounters {
     pub overruns: u64,
     /// The overruns by kind.
     #[serde(flatten)]
-    pub overrun_kinds: crate::audio::OverrunKinds,
+    pub overrun_kinds: crate::host::mixer::OverrunKinds,
     pub frames_in: u64,
     pub frames_out: u64,
     /// In a cluster: this host's talkers' frames put on the bus (once each,
@@ -629,7 +636,7 @@ pub struct VoiceCounters {
     /// Each talker's stream as the mixer's jitter buffer saw it, by
     /// avatar id: counters, and when its packets land before the tick.
     #[serde(default)]
-    pub streams: std::collections::BTreeMap<world::AvatarId, crate::audio::StreamStats>,
+    pub streams: std::collections::BTreeMap<world::AvatarId, crate::host::mixer::StreamStats>,
 }
 
 impl HostStats {
@@ -734,13 +741,10 @@ pub const PAGE_PROTOCOL: &str = "{{PROTOCOL_VERSION}}";
 #[must_use]
 pub fn fill_page(page: &str) -> String {
     page.replace(PAGE_PROTOCOL, &net::PROTOCOL_VERSION.to_string())
-        .replace(
-            "{{VOICE_MARGIN_US}}",
-            &::audio::clock::MARGIN_US.to_string(),
-        )
+        .replace("{{VOICE_MARGIN_US}}", &audio::clock::MARGIN_US.to_string())
         .replace(
             "{{VOICE_REALIGN_US}}",
-            &::audio::clock::REALIGN_US.to_string(),
+            &audio::clock::REALIGN_US.to_string(),
         )
 }
 
@@ -794,12 +798,12 @@ mod tests {
             page,
             format!("const PROTOCOL = {};\n", net::PROTOCOL_VERSION)
         );
-        let page = fill_page(include_str!("../../src/web/index.html"));
+        let page = fill_page(include_str!("../../../src/web/index.html"));
         assert!(!page.contains("{{"), "a placeholder left in the page");
         assert!(page.contains(&format!(
             "MARGIN_US = {}, REALIGN_US = {};",
-            ::audio::clock::MARGIN_US,
-            ::audio::clock::REALIGN_US
+            audio::clock::MARGIN_US,
+            audio::clock::REALIGN_US
         )));
     }
 

@@ -18,7 +18,7 @@
 //! the zone no longer holds for its member (replaced by a resume) relays
 //! nothing this way.
 //!
-//! The places are at most one zone pass old ([`crate::zone`]'s 20 ms): a
+//! The places are at most one zone pass old ([`crate::host::zone`]'s 20 ms): a
 //! receiver that has walked into the band since gets the state from the
 //! zone, as before, and one that has walked out has it a little early.
 
@@ -30,8 +30,8 @@ use glam::Vec2;
 use net::{PeerState, ServerMsg};
 use world::{AvatarId, AvatarState};
 
-use crate::outbox::Outlet;
-use crate::outgoing::{Conn, Outgoing};
+use crate::conn::outbox::Outlet;
+use crate::conn::outgoing::{Conn, Outgoing};
 
 /// Who is connected here and where each stands, as the zone last published
 /// it; read by the session threads to relay the near band.
@@ -108,8 +108,8 @@ mod tests {
     use actix::prelude::*;
     use net::Encoding;
 
-    use crate::outbox::OutboxLimits;
-    use crate::zone::Outbound;
+    use crate::conn::outbox::OutboxLimits;
+    use crate::host::zone::Outbound;
 
     struct Sink;
     impl Actor for Sink {

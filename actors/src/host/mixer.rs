@@ -30,17 +30,17 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use ::audio::hub::Hub;
-use ::audio::jitter::JitterConfig;
-use ::audio::mixer::MixConfig;
-use ::audio::spatial::DistanceModel;
 use actix::prelude::*;
+use audio::hub::Hub;
+use audio::jitter::JitterConfig;
+use audio::mixer::MixConfig;
+use audio::spatial::DistanceModel;
 use net::VoiceFrame;
 use tokio::sync::mpsc;
 use world::{AvatarId, AvatarState};
 
 use crate::cluster::BusEvent;
-use crate::outgoing::Conn;
+use crate::conn::outgoing::Conn;
 
 /// One voice frame, microseconds.
 const FRAME_US: u64 = 20_000;
@@ -300,7 +300,7 @@ pub(crate) fn until_frame(t0: Instant, n: u64) -> Duration {
 
 pub struct Audio {
     hub: Hub,
-    governor: ::audio::governor::Governor,
+    governor: audio::governor::Governor,
     t0: Instant,
     /// Each listener's connection (its id, and its queue).
     outs: BTreeMap<AvatarId, (u64, Conn)>,
@@ -337,7 +337,7 @@ impl Audio {
         hub.set_threads(cfg.threads);
         Self {
             hub,
-            governor: ::audio::governor::Governor::new(FRAME_US),
+            governor: audio::governor::Governor::new(FRAME_US),
             t0: clock.0,
             outs: BTreeMap::new(),
             stats: AudioStats::default(),
@@ -438,7 +438,7 @@ impl Audio {
     /// runs it when due.
     fn tick_if_ready(&mut self) {
         let due = (self.stats.ticks + 1) * FRAME_US;
-        if ::audio::clock::may_tick_early(self.now_us(), due, self.hub.ready()) {
+        if audio::clock::may_tick_early(self.now_us(), due, self.hub.ready()) {
             self.tick();
         }
     }

@@ -18,6 +18,9 @@
 //! host it was on, then each fallback in turn: the token works on any host
 //! of the zone.
 
+pub mod acts;
+pub mod pilot;
+
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -33,10 +36,10 @@ use tokio::sync::mpsc;
 use tokio_tungstenite::tungstenite::{self, Message};
 use world::{AvatarId, Driver, Viewpoint};
 
-use ::audio::phone::{Phone, PhoneError, PhoneStats};
-use ::audio::{SinkSpec, SourceSpec};
+use audio::phone::{Phone, PhoneError, PhoneStats};
+use audio::{SinkSpec, SourceSpec};
 
-use crate::pilot::{DroneError, Echo, Pilot, PilotState, Resend};
+use crate::client::pilot::{DroneError, Echo, Pilot, PilotState, Resend};
 
 /// How to join, and how to move once in.
 #[derive(Debug, Clone)]
@@ -64,7 +67,7 @@ pub struct JoinOptions {
     pub speaker: Option<SinkSpec>,
     /// Loses and delays this participant's outgoing voice frames (tests
     /// of the jitter buffer over a real host; leave `None`).
-    pub uplink: Option<::audio::link::LinkConfig>,
+    pub uplink: Option<audio::link::LinkConfig>,
     /// The zone's password, if it has one.
     pub password: Option<String>,
     /// Reconnect by itself when the connection drops (see the module
@@ -204,14 +207,14 @@ pub struct Report {
     /// the host's echoes (`null` before the first).
     pub drone_error: Option<DroneErrorReport>,
     /// Every intent sent, with what became of it.
-    pub actions: Vec<crate::acts::ActionReport>,
+    pub actions: Vec<crate::client::acts::ActionReport>,
     /// Every gesture seen (by anyone, this member included): who did what
     /// to which object.
-    pub gestures_seen: Vec<crate::acts::GestureSeen>,
+    pub gestures_seen: Vec<crate::client::acts::GestureSeen>,
     /// Every change to a shared object seen (gestures aside), in order.
-    pub changes_seen: Vec<crate::acts::ChangeSeen>,
+    pub changes_seen: Vec<crate::client::acts::ChangeSeen>,
     /// Each slideboard as this member last saw it.
-    pub boards: BTreeMap<String, crate::acts::BoardReport>,
+    pub boards: BTreeMap<String, crate::client::acts::BoardReport>,
     pub voice: VoiceReport,
     /// Times the connection dropped and came back.
     pub reconnects: u64,
@@ -386,7 +389,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let policy = welcome.reckoning;
     let (driver, start, sample_hz) = (opts.driver.clone(), opts.start, opts.sample_hz);
     let tally = shared.clone();
-    let uplink = opts.uplink.map(::audio::link::Conditioner::new);
+    let uplink = opts.uplink.map(audio::link::Conditioner::new);
     let addr = Client::start_in_arbiter(&Arbiter::current(), move |ctx| {
         let reading = Some(ctx.add_stream(tagged(stream, 1)));
         let me = ctx.address();
@@ -409,7 +412,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             nonce: 0,
             pilot: pilot.clone().recipient(),
             resend: pilot.recipient(),
-            acts: crate::acts::Pending::new(act_timeout),
+            acts: crate::client::acts::Pending::new(act_timeout),
             phone: Some(phone),
             uplink,
             t0: Instant::now(),
@@ -634,8 +637,8 @@ impl ClientHandle {
     /// A handle for acting on the room (intents), which may be moved to
     /// another task.
     #[must_use]
-    pub fn acts(&self) -> crate::acts::Acts {
-        crate::acts::Acts::new(self.addr.clone(), self.shared.clone())
+    pub fn acts(&self) -> crate::client::acts::Acts {
+        crate::client::acts::Acts::new(self.addr.clone(), self.shared.clone())
     }
 
     pub fn vanish(self) {
@@ -650,7 +653,7 @@ fn snapshot(shared: &Shared) -> Report {
         r.duration_s = t.started.elapsed().as_secs_f64();
     }
     r.peers = t.peers.values().cloned().collect();
-    r.boards = crate::acts::boards(&t.room);
+    r.boards = crate::client::acts::boards(&t.room);
     r.updates_per_s = r.updates_sent as f64 / r.duration_s.max(1e-9);
     if !t.drone_errors.is_empty() {
         let pos: Vec<f32> = t.drone_errors.iter().map(|e| e.0).collect();
@@ -687,10 +690,10 @@ pub(crate) struct Client {
     pilot: Recipient<Echo>,
     /// Asks the pilot for a state at once, on a new connection.
     resend: Recipient<Resend>,
-    pub(crate) acts: crate::acts::Pending,
+    pub(crate) acts: crate::client::acts::Pending,
     /// `None` once the connection is over (the sink is closed).
     phone: Option<Phone>,
-    uplink: Option<::audio::link::Conditioner>,
+    uplink: Option<audio::link::Conditioner>,
     t0: Instant,
     /// Frame 0 of the voice clock: moved to time frames to the host's
     /// mixer (audio::clock).
@@ -871,7 +874,7 @@ impl Client {
         // The next frame at its due time, not on a polling interval: a
         // sender's timing jitter is the host's jitter buffer's depth.
         if self.phone.is_some() {
-            let wait = crate::audio::until_frame(self.voice_t0, self.voice_ticks + 1);
+            let wait = crate::host::mixer::until_frame(self.voice_t0, self.voice_ticks + 1);
             ctx.run_later(wait, |act, ctx| act.voice_catch_up(ctx));
         }
     }
@@ -920,7 +923,7 @@ impl Client {
     /// Times the voice clock so that frames land just before the host's
     /// mixer ticks (audio::clock says why), from a pong to our last ping.
     fn align_voice(&mut self, pong: net::HostPong) {
-        use ::audio::clock::{MARGIN_US, REALIGN_US, phase_offset_us, send_phase_us};
+        use audio::clock::{MARGIN_US, REALIGN_US, phase_offset_us, send_phase_us};
         let Some((nonce, sent)) = self.ping_sent else {
             return;
         };
@@ -1089,7 +1092,7 @@ impl Client {
             ServerMsg::Outcome(o) => self.acts.resolve(&self.shared, o),
             // Only watchers (the viewer page) ask for poses.
             ServerMsg::Poses(_) => {}
-            ServerMsg::Changed(a) => crate::acts::changed(&self.shared, a),
+            ServerMsg::Changed(a) => crate::client::acts::changed(&self.shared, a),
             ServerMsg::DroneEcho(e) => {
                 let _ = self.pilot.try_send(Echo(e));
             }
@@ -1107,9 +1110,12 @@ impl Actor for Client {
     fn started(&mut self, ctx: &mut Self::Context) {
         self.t0 = Instant::now();
         self.voice_t0 = self.t0;
-        ctx.run_later(crate::audio::until_frame(self.voice_t0, 1), |act, ctx| {
-            act.voice_catch_up(ctx);
-        });
+        ctx.run_later(
+            crate::host::mixer::until_frame(self.voice_t0, 1),
+            |act, ctx| {
+                act.voice_catch_up(ctx);
+            },
+        );
         // A ping at once: its pong times the voice clock to the mixer.
         self.ping();
         ctx.run_interval(self.heartbeat, |act, ctx| {
@@ -1210,7 +1216,10 @@ impl StreamHandler<Tagged> for Client {
                 let code = c.as_ref().map(|c| u16::from(c.code));
                 if matches!(
                     code,
-                    Some(crate::session::close_code::TIMEOUT | crate::session::close_code::BEHIND)
+                    Some(
+                        crate::host::session::close_code::TIMEOUT
+                            | crate::host::session::close_code::BEHIND
+                    )
                 ) {
                     return self.connection_lost(format!("host closed the connection: {why}"), ctx);
                 }
