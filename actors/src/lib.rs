@@ -41,8 +41,9 @@ pub use client::{
     ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, SpeakerShare,
     VoiceReport, join,
 };
+pub use cluster::ClusterConfig;
+pub use cluster::error::{ClusterError, check_name};
 pub use cluster::log::SNAPSHOT_EVERY;
-pub use cluster::{ClusterConfig, ClusterError, check_name};
 pub use conn::outbox::OutboxLimits;
 pub use conn::rate::RateLimits;
 pub use host::mixer::{AudioStats, OverrunKinds, StreamStats, VoiceConfig};

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use tokio::io::AsyncReadExt;
 
-use crate::cluster::ClusterError;
+use crate::cluster::error::ClusterError;
 
 /// The JetStream object store of avatar files, by content hash.
 pub const BUCKET: &str = "livingspace-avatars";
@@ -59,7 +59,7 @@ impl Avatars {
     /// Opens (or makes) the object store.
     pub async fn open(client: &async_nats::Client, url: &str) -> Result<Self, ClusterError> {
         let js = async_nats::jetstream::new(client.clone());
-        let store = crate::cluster::object_bucket(
+        let store = crate::cluster::nats::object_bucket(
             &js,
             BUCKET,
             "livingspace: avatar files by content hash",

@@ -29,12 +29,9 @@ use tokio::sync::mpsc;
 use world::AvatarId;
 use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
 
-use crate::cluster::{ClusterError, MAX_BUS_BYTES, kv_bucket};
-
-/// The version of [`LogEntry`]'s and [`Snapshot`]'s shape. A log entry of
-/// another format is skipped by every host alike (so rooms stay alike),
-/// with a warning naming the fix.
-pub const LOG_FORMAT: u16 = 1;
+use crate::cluster::error::ClusterError;
+use crate::cluster::limits::{LOG_FORMAT, MAX_BUS_BYTES};
+use crate::cluster::nats::kv_bucket;
 
 /// The JetStream KV bucket holding each zone's latest room snapshot (key:
 /// the zone's name).
@@ -553,7 +550,7 @@ pub async fn open(
     .await?;
     check_world(&rooms, zone, world, url).await?;
     check_resume_window(&rooms, zone, resume_window, url).await?;
-    let snapshots = crate::cluster::object_bucket(
+    let snapshots = crate::cluster::nats::object_bucket(
         &js,
         SNAPSHOTS_BUCKET,
         "livingspace: each zone's latest room snapshot",

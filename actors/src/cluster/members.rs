@@ -33,7 +33,7 @@ use sha2::{Digest, Sha256};
 use tokio::sync::mpsc;
 use world::AvatarId;
 
-use crate::cluster::ClusterError;
+use crate::cluster::error::ClusterError;
 
 /// The JetStream KV bucket of memberships.
 pub const BUCKET: &str = "livingspace-members";
@@ -264,7 +264,7 @@ impl Members {
         url: &str,
     ) -> Result<Self, ClusterError> {
         let js = async_nats::jetstream::new(client.clone());
-        let kv = crate::cluster::kv_bucket(
+        let kv = crate::cluster::nats::kv_bucket(
             &js,
             BUCKET,
             "livingspace: which host holds each member, and its resume token's hash",

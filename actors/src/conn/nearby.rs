@@ -18,7 +18,7 @@
 //! the zone no longer holds for its member (replaced by a resume) relays
 //! nothing this way.
 //!
-//! The places are at most one zone pass old ([`crate::host::zone`]'s 20 ms): a
+//! The places are at most one zone pass old (the zone's pass, every 20 ms): a
 //! receiver that has walked into the band since gets the state from the
 //! zone, as before, and one that has walked out has it a little early.
 
@@ -109,7 +109,7 @@ mod tests {
     use net::Encoding;
 
     use crate::conn::outbox::OutboxLimits;
-    use crate::host::zone::Outbound;
+    use crate::conn::outgoing::Outbound;
 
     struct Sink;
     impl Actor for Sink {

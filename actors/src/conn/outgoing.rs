@@ -17,12 +17,22 @@
 
 use std::sync::{Arc, OnceLock};
 
-use actix::Recipient;
+use actix::prelude::*;
 use axum::extract::ws::Message;
 use net::{Closing, Encoding, OwnedFrame, ServerMsg};
 
-use crate::conn::outbox::{Key, Kind, Outlet};
-use crate::host::zone::Outbound;
+use crate::conn::outbox::{Behind, Key, Kind, Outlet};
+
+/// What a member's session must act on. (Messages for the member go
+/// straight into its connection's queue: [`Conn::send`].)
+#[derive(Message, Debug, Clone)]
+#[rtype(result = "()")]
+pub enum Outbound {
+    /// Deliver this closing notice, then close the connection.
+    Close(Closing),
+    /// The member's queue is past its bounds: disconnect it, saying why.
+    Behind(Behind),
+}
 
 #[derive(Debug)]
 pub struct Outgoing {

@@ -39,7 +39,7 @@ use net::VoiceFrame;
 use tokio::sync::mpsc;
 use world::{AvatarId, AvatarState};
 
-use crate::cluster::BusEvent;
+use crate::cluster::bus::{BusEvent, RemoteVoice};
 use crate::conn::outgoing::Conn;
 
 /// One voice frame, microseconds.
@@ -115,19 +115,6 @@ pub struct RemoteTalker {
     pub id: AvatarId,
     /// Its host: only that host's frames of it are taken.
     pub host: String,
-}
-
-/// A voice frame of a member of another host, off the bus, and when it
-/// was read.
-#[derive(Message, Debug)]
-#[rtype(result = "()")]
-pub struct RemoteVoice {
-    pub host: String,
-    pub id: AvatarId,
-    pub seq: u16,
-    pub timestamp: u32,
-    pub packet: Vec<u8>,
-    pub arrived: Instant,
 }
 
 /// Who talked in the last [`LEVELS_EVERY_TICKS`] ticks and how loud (the

@@ -236,7 +236,7 @@ pub enum HostError {
     #[error("the zone is not answering: {0}")]
     Zone(#[from] MailboxError),
     #[error(transparent)]
-    Cluster(#[from] crate::cluster::ClusterError),
+    Cluster(#[from] crate::cluster::error::ClusterError),
 }
 
 #[derive(Clone)]

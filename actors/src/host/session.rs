@@ -33,12 +33,10 @@ use world::steer::Steer;
 use crate::avatars;
 use crate::conn::nearby::Nearby;
 use crate::conn::outbox::{Behind, Kind, OutboxLimits, Outlet};
-use crate::conn::outgoing::{Conn, to_message};
+use crate::conn::outgoing::{Conn, Outbound, to_message};
 use crate::conn::rate::{Limited, Limiter, RateLimits};
 use crate::host::mixer::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn};
-use crate::host::zone::{
-    Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone,
-};
+use crate::host::zone::{Admissible, ApplyIntent, Join, Leave, Look, Rtt, UpdateState, Zone};
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {

@@ -37,24 +37,13 @@ use world::reckon::{Drone, Model, Policy};
 use world::{AvatarId, AvatarState};
 
 use crate::avatars;
+use crate::cluster::ZoneLink;
+use crate::cluster::bus::{BusEvent, Change, FromBus};
 use crate::cluster::log::{Answer, FromLog};
-use crate::cluster::{BusEvent, Change, FromBus, ZoneLink};
 use crate::conn::nearby::Nearby;
-use crate::conn::outbox::Behind;
 use crate::conn::outgoing::{Conn, Outgoing};
 use crate::host::roster::{Link, Roster};
 use crate::host::store::Store;
-
-/// What a member's session must act on. (Messages for the member go
-/// straight into its connection's queue: [`Conn::send`].)
-#[derive(Message, Debug, Clone)]
-#[rtype(result = "()")]
-pub enum Outbound {
-    /// Deliver this closing notice, then close the connection.
-    Close(Closing),
-    /// The member's queue is past its bounds: disconnect it, saying why.
-    Behind(Behind),
-}
 
 /// A session's hello, for admission.
 #[derive(Message)]
