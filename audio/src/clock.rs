@@ -11,6 +11,43 @@
 //! microphone, to the talker's capture buffer (the same total), and for a
 //! simulated source it is gone.
 
+use std::time::{Duration, Instant};
+
+/// One voice frame, microseconds: the mixer's tick and every talker's.
+pub const FRAME_US: u64 = 20_000;
+
+/// The mixer's clock: when its frame 0 began. The host's mixer ticks on
+/// it; its sessions read it to tell talkers when the next tick comes.
+#[derive(Debug, Clone, Copy)]
+pub struct MixerClock(Instant);
+
+impl MixerClock {
+    #[must_use]
+    pub fn start() -> Self {
+        Self(Instant::now())
+    }
+
+    /// When frame 0 began.
+    #[must_use]
+    pub fn frame_zero(&self) -> Instant {
+        self.0
+    }
+
+    /// Microseconds from now until the mixer's next tick, under a frame.
+    #[must_use]
+    pub fn tick_in_us(&self) -> u32 {
+        let since = u64::try_from(self.0.elapsed().as_micros()).unwrap_or(0);
+        u32::try_from(FRAME_US - since % FRAME_US).unwrap_or(0)
+    }
+}
+
+/// How long from now until frame `n` of a 20 ms clock started at `t0` is
+/// due (zero when it is already).
+#[must_use]
+pub fn until_frame(t0: Instant, n: u64) -> Duration {
+    (t0 + Duration::from_micros(n * FRAME_US)).saturating_duration_since(Instant::now())
+}
+
 /// Margin a frame should land before the mixer's tick is due,
 /// microseconds: the timers of both ends (about a millisecond each) and
 /// scheduling noise. The mixer ticks as soon as every talker's frame is

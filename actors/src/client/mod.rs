@@ -874,7 +874,7 @@ impl Client {
         // The next frame at its due time, not on a polling interval: a
         // sender's timing jitter is the host's jitter buffer's depth.
         if self.phone.is_some() {
-            let wait = crate::host::mixer::until_frame(self.voice_t0, self.voice_ticks + 1);
+            let wait = audio::clock::until_frame(self.voice_t0, self.voice_ticks + 1);
             ctx.run_later(wait, |act, ctx| act.voice_catch_up(ctx));
         }
     }
@@ -1110,12 +1110,9 @@ impl Actor for Client {
     fn started(&mut self, ctx: &mut Self::Context) {
         self.t0 = Instant::now();
         self.voice_t0 = self.t0;
-        ctx.run_later(
-            crate::host::mixer::until_frame(self.voice_t0, 1),
-            |act, ctx| {
-                act.voice_catch_up(ctx);
-            },
-        );
+        ctx.run_later(audio::clock::until_frame(self.voice_t0, 1), |act, ctx| {
+            act.voice_catch_up(ctx);
+        });
         // A ping at once: its pong times the voice clock to the mixer.
         self.ping();
         ctx.run_interval(self.heartbeat, |act, ctx| {

@@ -31,6 +31,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
+use audio::clock::{FRAME_US, MixerClock, until_frame};
 use audio::hub::Hub;
 use audio::jitter::JitterConfig;
 use audio::mixer::MixConfig;
@@ -43,7 +44,6 @@ use crate::cluster::bus::{BusEvent, RemoteVoice};
 use crate::conn::outgoing::Conn;
 
 /// One voice frame, microseconds.
-const FRAME_US: u64 = 20_000;
 
 /// The zone's voice settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -259,32 +259,6 @@ struct Latency {
     work: u64,
 }
 
-/// The mixer's clock: when its frame 0 began. The Audio actor ticks on
-/// it; sessions read it to tell talkers when the next tick comes.
-#[derive(Debug, Clone, Copy)]
-pub struct MixerClock(Instant);
-
-impl MixerClock {
-    #[must_use]
-    pub fn start() -> Self {
-        Self(Instant::now())
-    }
-
-    /// Microseconds from now until the mixer's next tick, under a frame.
-    #[must_use]
-    pub fn tick_in_us(&self) -> u32 {
-        let since = u64::try_from(self.0.elapsed().as_micros()).unwrap_or(0);
-        u32::try_from(FRAME_US - since % FRAME_US).unwrap_or(0)
-    }
-}
-
-/// How long from now until frame `n` of a 20 ms clock started at `t0` is
-/// due (zero when it is already).
-#[must_use]
-pub(crate) fn until_frame(t0: Instant, n: u64) -> Duration {
-    (t0 + Duration::from_micros(n * FRAME_US)).saturating_duration_since(Instant::now())
-}
-
 pub struct Audio {
     hub: Hub,
     governor: audio::governor::Governor,
@@ -325,7 +299,7 @@ impl Audio {
         Self {
             hub,
             governor: audio::governor::Governor::new(FRAME_US),
-            t0: clock.0,
+            t0: clock.frame_zero(),
             outs: BTreeMap::new(),
             stats: AudioStats::default(),
             tick_us: Vec::new(),

@@ -28,10 +28,11 @@ use tokio::sync::oneshot;
 
 use crate::conn::outbox::Outlet;
 use crate::conn::spread::{Spread, thread_of};
-use crate::host::mixer::{Audio, AudioStats, GetAudioStats, MixerClock, VoiceConfig};
+use crate::host::mixer::{Audio, AudioStats, GetAudioStats, VoiceConfig};
 use crate::host::session::{Session, SessionConfig};
 use crate::host::store::{Store, StoreError};
 use crate::host::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
+use audio::clock::MixerClock;
 
 /// Everything `livingspace host` can be told.
 #[derive(Debug, Clone)]

@@ -35,8 +35,9 @@ use crate::conn::nearby::Nearby;
 use crate::conn::outbox::{Behind, Kind, OutboxLimits, Outlet};
 use crate::conn::outgoing::{Conn, Outbound, to_message};
 use crate::conn::rate::{Limited, Limiter, RateLimits};
-use crate::host::mixer::{Audio, Forget, Listen, MixerClock, Pose, VoiceIn};
+use crate::host::mixer::{Audio, Forget, Listen, Pose, VoiceIn};
 use crate::host::zone::{Admissible, ApplyIntent, Join, Leave, Look, Rtt, UpdateState, Zone};
+use audio::clock::MixerClock;
 
 /// WebSocket close codes we use (RFC 6455 §7.4.1).
 pub mod close_code {
