@@ -33,13 +33,11 @@ pub mod load;
 pub mod procstat;
 
 pub use avatars::content_hash;
-pub use client::acts::{
-    ActionReport, Acts, BoardReport, ChangeSeen, GestureSeen, ScriptAction, parse_script,
-    run_script,
-};
+pub use client::acts::{Acts, ScriptAction, parse_script, run_script};
+pub use client::connect::mend_url;
 pub use client::{
-    ClientEvent, ClientHandle, JoinError, JoinOptions, PeerReport, Report, SpeakerShare,
-    VoiceReport, join,
+    ActionReport, BoardReport, ChangeSeen, ClientEvent, ClientHandle, GestureSeen, JoinError,
+    JoinOptions, PeerReport, Report, SpeakerShare, VoiceReport, join,
 };
 pub use cluster::ClusterConfig;
 pub use cluster::error::{ClusterError, check_name};

@@ -1,79 +1,18 @@
 //! Acting on the room from the participant's side: intents out, outcomes
 //! and changes in, the member's own copy of the room kept in the zone's
-//! order, and the `join --script` timeline.
+//! order, and the `join --script` timeline. Reaches the Client actor only
+//! through a `Recipient<Act>`; uses `client::report`.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use glam::Vec2;
-use net::{ClientMsg, IntentMsg, IntentOutcome, Outcome};
-use serde::Serialize;
+use net::{IntentOutcome, Outcome};
 use tokio::sync::oneshot;
 use world::objects::{Applied, Expression, Gesture, Intent, Room, SlideTo};
 
-use crate::client::{Client, Shared, tally};
-
-/// One intent sent and what became of it.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct ActionReport {
-    /// Seconds since joining.
-    pub t_s: f64,
-    /// The intent, as JSON.
-    pub intent: serde_json::Value,
-    /// `applied`, `refused`, or `unanswered` (the connection ended first,
-    /// or no outcome came within the client's act timeout: `reason` says).
-    pub result: String,
-    pub object: Option<String>,
-    pub version: Option<u64>,
-    pub reason: Option<String>,
-}
-
-/// A gesture someone's avatar played.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct GestureSeen {
-    pub t_s: f64,
-    pub who: u64,
-    pub object: String,
-    /// `press`, `point`, `sit`, `stand`, `wave`, `nod`, `look`.
-    pub gesture: String,
-    pub version: u64,
-}
-
-/// A change to a shared object, in the order it reached the member (the
-/// zone's order): who made it, to which object, the object's version
-/// after it.
-#[derive(Debug, Clone, Serialize, PartialEq, Eq)]
-pub struct ChangeSeen {
-    pub who: u64,
-    pub object: String,
-    pub version: u64,
-}
-
-/// A slideboard as a member last saw it.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct BoardReport {
-    pub slide: u32,
-    /// Strokes on the slide shown.
-    pub strokes: u32,
-    pub version: u64,
-}
-
-pub(crate) fn boards(room: &Room) -> BTreeMap<String, BoardReport> {
-    room.boards
-        .iter()
-        .map(|(id, b)| {
-            (
-                id.clone(),
-                BoardReport {
-                    slide: b.current as u32,
-                    strokes: b.strokes.get(b.current).map_or(0, Vec::len) as u32,
-                    version: room.versions.get(id).copied().unwrap_or(0),
-                },
-            )
-        })
-        .collect()
-}
+use crate::client::report::{ActionReport, ChangeSeen, GestureSeen, Shared, tally};
 
 fn gesture_name(g: &Gesture) -> &'static str {
     match g {
@@ -123,6 +62,29 @@ pub(crate) struct Pending {
 }
 
 impl Pending {
+    /// Numbers an intent about to be sent and gives it a row of the
+    /// report, `unanswered` until its outcome comes: its seq and row.
+    pub(crate) fn number(&mut self, shared: &Shared, intent: &Intent) -> (u32, usize) {
+        let seq = self.next;
+        self.next = self.next.wrapping_add(1);
+        let mut t = tally(shared);
+        let t_s = t.started.elapsed().as_secs_f64();
+        t.report.actions.push(ActionReport {
+            t_s,
+            intent: serde_json::to_value(intent).unwrap_or_default(),
+            result: "unanswered".into(),
+            object: None,
+            version: None,
+            reason: None,
+        });
+        (seq, t.report.actions.len() - 1)
+    }
+
+    /// The intent numbered `seq` went out: its outcome goes to `reply`.
+    pub(crate) fn sent(&mut self, seq: u32, row: usize, reply: oneshot::Sender<Outcome>) {
+        self.waiting.insert(seq, (row, reply, Instant::now()));
+    }
+
     pub(crate) fn new(timeout: Duration) -> Self {
         Self {
             next: 0,
@@ -193,48 +155,19 @@ impl Pending {
 #[derive(Message)]
 #[rtype(result = "()")]
 pub(crate) struct Act {
-    intent: Intent,
-    reply: oneshot::Sender<Outcome>,
-}
-
-impl Handler<Act> for Client {
-    type Result = ();
-
-    fn handle(&mut self, msg: Act, _ctx: &mut Self::Context) {
-        let seq = self.acts.next;
-        self.acts.next = self.acts.next.wrapping_add(1);
-        let row = {
-            let mut t = tally(&self.shared);
-            let t_s = t.started.elapsed().as_secs_f64();
-            t.report.actions.push(ActionReport {
-                t_s,
-                intent: serde_json::to_value(&msg.intent).unwrap_or_default(),
-                result: "unanswered".into(),
-                object: None,
-                version: None,
-                reason: None,
-            });
-            t.report.actions.len() - 1
-        };
-        if self.send(&ClientMsg::Intent(IntentMsg {
-            seq,
-            intent: msg.intent,
-        })) {
-            let sent = Instant::now();
-            self.acts.waiting.insert(seq, (row, msg.reply, sent));
-        }
-    }
+    pub(crate) intent: Intent,
+    pub(crate) reply: oneshot::Sender<Outcome>,
 }
 
 /// Acting on the room, from any task.
 #[derive(Clone)]
 pub struct Acts {
-    addr: Addr<Client>,
+    addr: Recipient<Act>,
     shared: Shared,
 }
 
 impl Acts {
-    pub(crate) fn new(addr: Addr<Client>, shared: Shared) -> Self {
+    pub(crate) fn new(addr: Recipient<Act>, shared: Shared) -> Self {
         Self { addr, shared }
     }
 

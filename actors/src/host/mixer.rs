@@ -43,8 +43,6 @@ use world::{AvatarId, AvatarState};
 use crate::cluster::bus::{BusEvent, RemoteVoice};
 use crate::conn::outgoing::Conn;
 
-/// One voice frame, microseconds.
-
 /// The zone's voice settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VoiceConfig {

@@ -233,14 +233,14 @@ pub async fn run(cfg: &LoadConfig) -> Result<LoadReport, LoadError> {
             "--rate and --spacing must be positive".into(),
         ));
     }
-    let mut urls = vec![crate::client::mend_url(&cfg.url)?];
+    let mut urls = vec![crate::mend_url(&cfg.url)?];
     for u in &cfg.also {
-        urls.push(crate::client::mend_url(u)?);
+        urls.push(crate::mend_url(u)?);
     }
     let host = run_one(cfg, &urls, Server::Host).await?;
     let floor = match &cfg.floor {
         Some(f) => {
-            let f = crate::client::mend_url(f)?;
+            let f = crate::mend_url(f)?;
             Some(run_one(cfg, &[f], Server::Floor).await?)
         }
         None => None,
