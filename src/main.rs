@@ -3,7 +3,7 @@
 //! A thin shell over the crates: it parses arguments, starts an actix system
 //! and calls into `actors`. `anyhow` lives here and nowhere else.
 
-mod animate;
+mod cmd;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -12,8 +12,8 @@ use std::time::Duration;
 use actors::{ClientEvent, Host, HostConfig, JoinOptions, Report, SessionConfig};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
+use cmd::{ReckoningArgs, VIEWER_PAGE, after, animate, announce, interrupted, seconds};
 use net::Limits;
-use world::reckon::Policy;
 use world::{Driver, Viewpoint};
 
 #[derive(Parser)]
@@ -257,20 +257,6 @@ struct AccessArgs {
     max_voice_per_s: u32,
 }
 
-/// A zone's dead-reckoning policy, for `host` and for `reckon`.
-#[derive(Args)]
-struct ReckoningArgs {
-    /// Dead reckoning: position drift that makes a pilot send, metres.
-    #[arg(long, default_value_t = 0.05)]
-    pos_threshold: f32,
-    /// Dead reckoning: heading drift that makes a pilot send, degrees.
-    #[arg(long, default_value_t = 3.0)]
-    deg_threshold: f32,
-    /// Dead reckoning: a pilot sends at least this often, seconds.
-    #[arg(long, default_value_t = 5.0)]
-    heartbeat: f32,
-}
-
 #[derive(Args)]
 struct JoinArgs {
     /// The host's WebSocket endpoint, e.g. ws://127.0.0.1:7878/ws.
@@ -411,45 +397,12 @@ fn parse_start(s: &str) -> Result<Viewpoint, String> {
     }
 }
 
-impl ReckoningArgs {
-    fn policy(&self) -> Result<Policy> {
-        for (v, what) in [
-            (self.pos_threshold, "--pos-threshold"),
-            (self.deg_threshold, "--deg-threshold"),
-            (self.heartbeat, "--heartbeat"),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                bail!("{what} must be a positive number, not {v}");
-            }
-        }
-        Ok(Policy {
-            pos_threshold_m: self.pos_threshold,
-            deg_threshold: self.deg_threshold,
-            heartbeat_s: self.heartbeat,
-        })
-    }
-}
-
-fn seconds(s: f64, what: &str) -> Result<Duration> {
-    Duration::try_from_secs_f64(s)
-        .ok()
-        .filter(|d| !d.is_zero())
-        .with_context(|| format!("{what} must be a positive number of seconds, not {s}"))
-}
-
 fn main() -> Result<()> {
     let cli = Cli::parse();
     if let Cmd::Avatar(a) = &cli.cmd {
         return avatar(a);
     }
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "warn,actors=info,livingspace=info".into()),
-        )
-        .init();
+    cmd::init_logging();
     actix_rt::System::new().block_on(async move {
         match cli.cmd {
             Cmd::Host(a) => host(a).await,
@@ -505,30 +458,6 @@ fn avatar(cmd: &AvatarCmd) -> Result<()> {
             }
             Ok(())
         }
-    }
-}
-
-/// Resolves on Ctrl-C (or SIGTERM on Unix).
-async fn interrupted() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        if let Ok(mut term) = signal(SignalKind::terminate()) {
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-            return;
-        }
-    }
-    let _ = tokio::signal::ctrl_c().await;
-}
-
-/// Resolves after `d`, or never.
-async fn after(d: Option<Duration>) {
-    match d {
-        Some(d) => tokio::time::sleep(d).await,
-        None => std::future::pending().await,
     }
 }
 
@@ -676,17 +605,6 @@ fn platform_data_dir() -> Result<PathBuf> {
         "no HOME or XDG_DATA_HOME to keep the store in; give --data DIR (or --data memory)",
     )?;
     Ok(PathBuf::from(home).join(".local/share/livingspace"))
-}
-
-/// The viewer page (plain JavaScript and canvas, written here, embedded).
-const VIEWER_PAGE: &str = include_str!("web/index.html");
-
-fn announce(host: &Host) {
-    println!(
-        "livingspace host listening on {} (viewer: {})",
-        host.ws_url(),
-        host.viewer_url()
-    );
 }
 
 /// Waits for the client's connection to end, printing who comes and goes.
@@ -1057,21 +975,4 @@ fn looped(path: &str, secs: f64) -> Result<world::reckon::sim::Trajectory> {
         })
         .collect();
     Ok(world::reckon::sim::Trajectory { samples })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::VIEWER_PAGE;
-    use actors::host::{PAGE_PROTOCOL, fill_page};
-
-    #[test]
-    fn the_embedded_page_takes_its_protocol_from_the_host() {
-        assert_eq!(VIEWER_PAGE.matches(PAGE_PROTOCOL).count(), 1);
-        let served = fill_page(VIEWER_PAGE);
-        assert!(
-            served.contains(&format!("const PROTOCOL = {};", net::PROTOCOL_VERSION)),
-            "the served page names another protocol"
-        );
-        assert!(!served.contains(PAGE_PROTOCOL));
-    }
 }
