@@ -12,7 +12,10 @@ use std::time::Duration;
 use actors::{ClientEvent, Host, HostConfig, JoinOptions, Report, SessionConfig};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
-use cmd::{ReckoningArgs, VIEWER_PAGE, after, animate, announce, interrupted, seconds};
+use cmd::{
+    ReckoningArgs, VIEWER_PAGE, after, animate, announce, avatar, interrupted, load, reckon,
+    seconds,
+};
 use net::Limits;
 use world::{Driver, Viewpoint};
 
@@ -37,118 +40,16 @@ enum Cmd {
     Demo(DemoArgs),
     /// Measure dead reckoning on a trajectory: updates sent and the drones'
     /// error, per prediction model.
-    Reckon(ReckonArgs),
+    Reckon(reckon::ReckonArgs),
     /// Render a motion of an avatar to BVH and measure it.
     Animate(animate::AnimateArgs),
     /// Tools for H-Anim avatar files.
     #[command(subcommand)]
-    Avatar(AvatarCmd),
+    Avatar(avatar::AvatarCmd),
     /// Load a host with simulated participants and measure it: relay
     /// latency, voice, bytes, errors, the host's CPU and memory
     /// (docs/load.md).
-    Load(LoadArgs),
-}
-
-#[derive(Args)]
-struct LoadArgs {
-    /// The host's WebSocket URL (`ws://HOST:PORT/ws`).
-    url: String,
-    /// Another host of the same cluster zone (repeatable): participants
-    /// are spread over URL and these in turn, and the hosts' figures
-    /// summed (docs/cluster.md, "Load").
-    #[arg(long, value_name = "ws://HOST:PORT/ws")]
-    also: Vec<String>,
-    /// Simulated participants.
-    #[arg(long, default_value_t = 200)]
-    clients: usize,
-    /// How many of them talk (a simulated voice through Opus).
-    #[arg(long, default_value_t = 0)]
-    talkers: usize,
-    /// How many of them stand at the slideboard and press "next" every 5 s.
-    #[arg(long, default_value_t = 2)]
-    actors: usize,
-    /// Seconds measured, after everyone has joined and a warm-up.
-    #[arg(long, default_value_t = 60.0)]
-    duration: f64,
-    /// Seconds between the last join and the start of measuring.
-    #[arg(long, default_value_t = 5.0)]
-    warmup: f64,
-    /// Course changes (so avatar updates) per walker per second.
-    #[arg(long, default_value_t = 3.0)]
-    rate: f32,
-    /// Floor area per walker, as the side of its square, metres.
-    #[arg(long, default_value_t = 4.0)]
-    spacing: f32,
-    /// Then run the same walkers against this bare relay (the floor:
-    /// `cargo run --release --example floor`), for the figure to compare.
-    #[arg(long)]
-    floor: Option<String>,
-    /// The floor's process id, for its CPU and memory.
-    #[arg(long)]
-    floor_pid: Option<u32>,
-    /// The session's token, if the host wants one.
-    #[arg(long)]
-    token: Option<String>,
-    /// Seeds the walks (the same seed walks the same paths).
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// The host's full-rate interest band (`near_m` in its world file),
-    /// metres: relay latency is judged on receivers this close to the
-    /// sender.
-    #[arg(long, default_value_t = world::interest::Interest::default().near_m)]
-    near: f32,
-    /// Threads the participants run on (default: one per core).
-    #[arg(long)]
-    load_threads: Option<usize>,
-    /// Write the figures as JSON here.
-    #[arg(long)]
-    report: Option<PathBuf>,
-}
-
-#[derive(Subcommand)]
-enum AvatarCmd {
-    /// What an H-Anim file holds: format, joints, the joint serving each body
-    /// part, lengths, eye height, warnings.
-    Inspect {
-        /// A VRML97 (.wrl, .wrz, .wrl.gz) or X3D (.x3d) file, or `default`
-        /// for the built-in avatar.
-        file: PathBuf,
-        /// Print JSON instead of text.
-        #[arg(long)]
-        json: bool,
-    },
-}
-
-#[derive(Args)]
-struct ReckonArgs {
-    /// A BVH file (its root's path and facing), or synthetic:circle:R:SPEED,
-    /// synthetic:line:SPEED, synthetic:stopstart, synthetic:walk:SPEED.
-    #[arg(long)]
-    trajectory: String,
-    /// all, or one of hold, fpw, rpw, rvw, circle, ours.
-    #[arg(long, default_value = "all")]
-    model: String,
-    #[command(flatten)]
-    reckoning: ReckoningArgs,
-    /// One-way latency of the simulated link, ms.
-    #[arg(long, default_value_t = 0.0)]
-    latency_ms: f64,
-    /// Jitter (± uniform) of the simulated link, ms.
-    #[arg(long, default_value_t = 0.0)]
-    jitter_ms: f64,
-    /// Probability that an update is lost, 0 to 1.
-    #[arg(long, default_value_t = 0.0)]
-    loss: f64,
-    /// Seed of the simulated link's randomness (runs repeat exactly).
-    #[arg(long, default_value_t = 0x5eed)]
-    seed: u64,
-    /// Loop a BVH clip for this long, as `join --drive bvh:FILE` does
-    /// (each pass starting where the last ended).
-    #[arg(long)]
-    seconds: Option<f64>,
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    json: bool,
+    Load(load::LoadArgs),
 }
 
 #[derive(Args)]
@@ -400,7 +301,7 @@ fn parse_start(s: &str) -> Result<Viewpoint, String> {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     if let Cmd::Avatar(a) = &cli.cmd {
-        return avatar(a);
+        return avatar::run(a);
     }
     cmd::init_logging();
     actix_rt::System::new().block_on(async move {
@@ -408,9 +309,9 @@ fn main() -> Result<()> {
             Cmd::Host(a) => host(a).await,
             Cmd::Join(a) => join(a).await,
             Cmd::Demo(a) => demo(a).await,
-            Cmd::Reckon(a) => reckon(&a),
+            Cmd::Reckon(a) => reckon::run(&a),
             Cmd::Animate(a) => animate::run(a),
-            Cmd::Load(a) => load(a).await,
+            Cmd::Load(a) => load::run(a).await,
             Cmd::Avatar(_) => unreachable!("handled before the runtime starts"),
         }
     })
@@ -438,27 +339,6 @@ fn avatar_file(path: &std::path::Path) -> Result<Vec<u8>> {
         avatar.warnings.len()
     );
     Ok(bytes)
-}
-
-fn avatar(cmd: &AvatarCmd) -> Result<()> {
-    match cmd {
-        AvatarCmd::Inspect { file, json } => {
-            let (shown, avatar) = if file.as_os_str() == "default" {
-                ("default".to_string(), world::hanim::default_avatar())
-            } else {
-                let a = world::hanim::load_file(file)
-                    .with_context(|| format!("cannot load {} as an avatar", file.display()))?;
-                (file.display().to_string(), a)
-            };
-            let report = world::hanim::Report::new(&shown, &avatar);
-            if *json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
-            } else {
-                print!("{report}");
-            }
-            Ok(())
-        }
-    }
 }
 
 async fn host(a: HostArgs) -> Result<()> {
@@ -853,126 +733,4 @@ async fn present(acts: actors::acts::Acts) {
             None => return,
         }
     }
-}
-
-async fn load(a: LoadArgs) -> Result<()> {
-    let mut cfg = actors::load::LoadConfig {
-        url: a.url,
-        also: a.also,
-        floor: a.floor,
-        floor_pid: a.floor_pid,
-        clients: a.clients,
-        talkers: a.talkers,
-        actors: a.actors.min(a.clients.saturating_sub(a.talkers)),
-        duration: seconds(a.duration, "--duration")?,
-        warmup: Duration::from_secs_f64(a.warmup.max(0.0)),
-        rate_hz: a.rate,
-        spacing_m: a.spacing,
-        token: a.token,
-        seed: a.seed,
-        near_m: a.near,
-        ..actors::load::LoadConfig::default()
-    };
-    if let Some(n) = a.load_threads {
-        cfg.threads = n;
-    }
-    let report = actors::load::run(&cfg).await?;
-    print!("{}", report.summary());
-    if let Some(path) = &a.report {
-        let json = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, json + "\n")
-            .with_context(|| format!("cannot write the report to {}", path.display()))?;
-    }
-    Ok(())
-}
-
-fn reckon(a: &ReckonArgs) -> Result<()> {
-    use world::reckon::Model;
-    use world::reckon::sim::{Link, Trajectory, simulate};
-    let policy = a.reckoning.policy()?;
-    if !(0.0..=1.0).contains(&a.loss) || a.latency_ms < 0.0 || a.jitter_ms < 0.0 {
-        bail!("--loss must lie in 0..1 and --latency-ms, --jitter-ms must not be negative");
-    }
-    let traj = match a.trajectory.strip_prefix("synthetic:") {
-        Some(spec) => Trajectory::synthetic(spec).map_err(anyhow::Error::msg)?,
-        None => match a.seconds {
-            Some(secs) => looped(&a.trajectory, secs)?,
-            None => {
-                let clip = world::bvh::Clip::load(
-                    std::path::Path::new(&a.trajectory),
-                    world::bvh::Units::Auto,
-                )
-                .with_context(|| format!("cannot read the trajectory {}", a.trajectory))?;
-                Trajectory::from_clip(&clip, 60.0)
-            }
-        },
-    };
-    let models: Vec<Model> = if a.model == "all" {
-        Model::ALL.to_vec()
-    } else {
-        vec![a.model.parse().map_err(anyhow::Error::msg)?]
-    };
-    let link = Link {
-        latency_s: a.latency_ms / 1000.0,
-        jitter_s: a.jitter_ms / 1000.0,
-        loss: a.loss,
-        seed: a.seed,
-    };
-    let results: Vec<_> = models
-        .into_iter()
-        .map(|m| simulate(&traj, m, policy, link, &actors::wire_len))
-        .collect();
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&results)?);
-        return Ok(());
-    }
-    println!(
-        "{:7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "model",
-        "upd/s",
-        "bytes/s",
-        "pos95 m",
-        "posmax m",
-        "head95 °",
-        "headmax °",
-        "loco95 m",
-        "lhead95 °",
-        "jump m"
-    );
-    for m in &results {
-        println!(
-            "{:7} {:9.2} {:9.0} {:9.3} {:9.3} {:9.2} {:9.2} {:9.3} {:9.2} {:9.4}",
-            m.model,
-            m.updates_per_s,
-            m.bytes_per_s,
-            m.pos_err_p95_m,
-            m.pos_err_max_m,
-            m.heading_err_p95_deg,
-            m.heading_err_max_deg,
-            m.loco_err_p95_m,
-            m.loco_heading_err_p95_deg,
-            m.max_jump_per_frame_m
-        );
-    }
-    Ok(())
-}
-
-/// A BVH clip looped for `secs` at 60 Hz, exactly as `join --drive bvh:`
-/// walks it.
-fn looped(path: &str, secs: f64) -> Result<world::reckon::sim::Trajectory> {
-    let driver = Driver::bvh(std::path::Path::new(path))?;
-    let start = Viewpoint::new(glam::Vec3::ZERO, 0.0);
-    let n = (secs * 60.0).max(1.0) as u64;
-    let samples = (0..=n)
-        .map(|k| {
-            let t = k as f64 / 60.0;
-            let vp = driver.viewpoint_at(start, t as f32);
-            world::reckon::estimate::Sample {
-                t_s: t,
-                pos: vp.pos_world,
-                heading: vp.heading,
-            }
-        })
-        .collect();
-    Ok(world::reckon::sim::Trajectory { samples })
 }

@@ -13,6 +13,9 @@
 //! - `load`: `livingspace load`, a host loaded with simulated participants.
 
 pub mod animate;
+pub mod avatar;
+pub mod load;
+pub mod reckon;
 
 use std::time::Duration;
 
