@@ -14,6 +14,7 @@
 
 pub mod animate;
 pub mod avatar;
+pub mod host;
 pub mod load;
 pub mod reckon;
 
