@@ -15,6 +15,7 @@
 pub mod animate;
 pub mod avatar;
 pub mod host;
+pub mod join;
 pub mod load;
 pub mod reckon;
 
