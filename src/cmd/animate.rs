@@ -1,5 +1,8 @@
-//! `livingspace animate`: render one motion of an avatar to a BVH file and
-//! print its measurements (see `world::anim::render`).
+//! `livingspace animate`: renders one motion of an avatar (walk, turn, sit,
+//! wave, point, …) to a BVH file and prints its measurements (foot slide,
+//! steps, target error), as text or JSON. Pure computation through
+//! `world::anim::render`; it reads the avatar file named and writes the one
+//! BVH file, nothing more.
 
 use std::path::PathBuf;
 
@@ -58,6 +61,42 @@ fn parse_vec3(s: &str) -> Result<Vec3, String> {
     }
 }
 
+impl AnimateArgs {
+    /// The motion to render, its speeds, turning rate, length and seat
+    /// height checked to lie within what the renderer does.
+    pub fn spec(&self) -> Result<Spec> {
+        for (what, v) in [("--speed", self.speed), ("--sideways", self.sideways)] {
+            if !v.is_finite() || v.abs() > 3.0 {
+                bail!("{what} must be within ±3 m/s, not {v}");
+            }
+        }
+        if !self.turn_rate.is_finite() || self.turn_rate.abs() > 720.0 {
+            bail!("--turn-rate must be within ±720°/s, not {}", self.turn_rate);
+        }
+        if let Some(s) = self.seconds
+            && !(s.is_finite() && s > 0.0 && s <= 600.0)
+        {
+            bail!("--seconds must be more than 0 and at most 600, not {s}");
+        }
+        if !(0.2..=1.0).contains(&self.seat_height) {
+            bail!(
+                "--seat-height must be 0.2 to 1.0 m, not {}",
+                self.seat_height
+            );
+        }
+        Ok(Spec {
+            motion: self.motion,
+            speed: self.speed,
+            sideways: self.sideways,
+            turn_rate_deg: self.turn_rate,
+            target: self.target,
+            seconds: self.seconds,
+            seat_height: self.seat_height,
+            chair_arms: !self.no_chair_arms,
+        })
+    }
+}
+
 pub fn run(a: AnimateArgs) -> Result<()> {
     let body = match &a.avatar {
         Some(path) => {
@@ -70,32 +109,7 @@ pub fn run(a: AnimateArgs) -> Result<()> {
         }
         None => world::hanim::default_avatar().body,
     };
-    for (what, v) in [("--speed", a.speed), ("--sideways", a.sideways)] {
-        if !v.is_finite() || v.abs() > 3.0 {
-            bail!("{what} must be within ±3 m/s, not {v}");
-        }
-    }
-    if !a.turn_rate.is_finite() || a.turn_rate.abs() > 720.0 {
-        bail!("--turn-rate must be within ±720°/s, not {}", a.turn_rate);
-    }
-    if let Some(s) = a.seconds
-        && !(s.is_finite() && s > 0.0 && s <= 600.0)
-    {
-        bail!("--seconds must be more than 0 and at most 600, not {s}");
-    }
-    if !(0.2..=1.0).contains(&a.seat_height) {
-        bail!("--seat-height must be 0.2 to 1.0 m, not {}", a.seat_height);
-    }
-    let spec = Spec {
-        motion: a.motion,
-        speed: a.speed,
-        sideways: a.sideways,
-        turn_rate_deg: a.turn_rate,
-        target: a.target,
-        seconds: a.seconds,
-        seat_height: a.seat_height,
-        chair_arms: !a.no_chair_arms,
-    };
+    let spec = a.spec()?;
     let r = render::render(body, &spec).context("cannot do that motion")?;
     let bvh = r.clip().to_bvh();
     std::fs::write(&a.out, bvh).with_context(|| format!("cannot write {}", a.out.display()))?;
