@@ -80,7 +80,7 @@ struct LoadArgs {
     #[arg(long, default_value_t = 4.0)]
     spacing: f32,
     /// Then run the same walkers against this bare relay (the floor:
-    /// `cargo run --release --example floor`), for the figure to compare.
+    /// `cargo run --release -p livingspace-load --example floor`), for the figure to compare.
     #[arg(long)]
     floor: Option<String>,
     /// The floor's process id, for its CPU and memory.
@@ -938,7 +938,7 @@ async fn present(acts: actors::acts::Acts) {
 }
 
 async fn load(a: LoadArgs) -> Result<()> {
-    let mut cfg = actors::load::LoadConfig {
+    let mut cfg = load::LoadConfig {
         url: a.url,
         also: a.also,
         floor: a.floor,
@@ -953,12 +953,12 @@ async fn load(a: LoadArgs) -> Result<()> {
         token: a.token,
         seed: a.seed,
         near_m: a.near,
-        ..actors::load::LoadConfig::default()
+        ..load::LoadConfig::default()
     };
     if let Some(n) = a.load_threads {
         cfg.threads = n;
     }
-    let report = actors::load::run(&cfg).await?;
+    let report = load::run(&cfg).await?;
     print!("{}", report.summary());
     if let Some(path) = &a.report {
         let json = serde_json::to_string_pretty(&report)?;

@@ -369,10 +369,7 @@ fn placed(url: &str, name: &str, x: f32, z: f32, heading: f32) -> JoinOptions {
 }
 
 async fn voice_counters(url: &str) -> actors::host::VoiceCounters {
-    actors::load::host_stats(url)
-        .await
-        .expect("GET /stats")
-        .voice
+    load::host_stats(url).await.expect("GET /stats").voice
 }
 
 #[actix_rt::test]

@@ -6,8 +6,8 @@ mod common;
 
 use std::time::Duration;
 
-use actors::load::{LoadConfig, run};
 use common::*;
+use load::{LoadConfig, run};
 
 #[actix_rt::test]
 async fn a_small_load_run_measures_everything_without_errors() {
@@ -111,7 +111,7 @@ async fn participants_are_spread_over_every_host_given_and_their_figures_summed(
 async fn the_hosts_stats_endpoint_answers() {
     let host = host().await;
     let c = client(&host, "ada").await;
-    let s = actors::load::host_stats(&host.ws_url()).await.unwrap();
+    let s = load::host_stats(&host.ws_url()).await.unwrap();
     assert_eq!((s.members, s.pid), (1, std::process::id()));
     assert!(s.usage.is_some());
     assert!(s.voice.ticks > 0 || s.voice.overruns == 0);

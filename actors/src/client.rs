@@ -281,7 +281,10 @@ pub(crate) fn tally(shared: &Shared) -> std::sync::MutexGuard<'_, Tally> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-pub(crate) fn mend_url(url: &str) -> Result<String, JoinError> {
+/// A host's address as a WebSocket URL: `ws://HOST:PORT/ws` from
+/// `ws://…`, `http://…` or a bare `HOST:PORT` (the path `/ws` when none is
+/// given); TLS and other schemes are refused with the reason.
+pub fn mend_url(url: &str) -> Result<String, JoinError> {
     let bad = |why: &str| JoinError::Url {
         url: url.to_string(),
         why: why.to_string(),

@@ -11,7 +11,6 @@ pub mod client;
 pub mod cluster;
 pub mod held;
 pub mod host;
-pub mod load;
 pub mod nearby;
 pub mod outbox;
 pub mod outgoing;
@@ -33,6 +32,12 @@ pub use client::{
 };
 pub use host::{Host, HostConfig, HostError, HostStats};
 pub use session::SessionConfig;
+
+// For the load tool (tools/load), which uses this crate from its root only.
+pub use audio::OverrunKinds;
+pub use client::mend_url;
+pub use host::READ_BUFFER;
+pub use procstat::{Usage, usage};
 
 /// The wire size of one avatar update as a native client sends it (binary
 /// encoding, with its frame header): what dead reckoning's byte figures

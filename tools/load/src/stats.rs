@@ -152,7 +152,7 @@ pub struct RunReport {
     /// The whole machine over the window (Linux): how busy, and how much
     /// of it the hypervisor gave to other machines.
     #[serde(default)]
-    pub machine: Option<crate::procstat::MachineFigures>,
+    pub machine: Option<crate::machine::MachineFigures>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -168,7 +168,7 @@ pub struct VoiceFigures {
     pub mixer_overrun_percent: f64,
     /// The overruns in the window by kind.
     #[serde(flatten)]
-    pub overrun_kinds: crate::audio::OverrunKinds,
+    pub overrun_kinds: actors::OverrunKinds,
     /// The mixes' encoder complexity at the window's end (the lowest of
     /// the hosts'), and how often it stepped in the window.
     #[serde(default)]
@@ -328,7 +328,7 @@ pub const KEPT_UP: f64 = 0.9;
 /// A warning when the hypervisor took a noticeable share of the machine
 /// in the window: the latencies then measure cores it did not have.
 #[must_use]
-pub fn starved(m: &crate::procstat::MachineFigures) -> Option<String> {
+pub fn starved(m: &crate::machine::MachineFigures) -> Option<String> {
     (m.steal_percent >= STEAL_WARN_PERCENT).then(|| {
         format!(
             "the hypervisor took {:.1}% of this machine's cores during the window: the \
@@ -406,7 +406,7 @@ mod tests {
             "{w}"
         );
         assert_eq!(fell_behind(0.95, 1.0, &lag), None);
-        let machine = |steal_percent| crate::procstat::MachineFigures {
+        let machine = |steal_percent| crate::machine::MachineFigures {
             cores: 2,
             busy_percent: 60.0,
             idle_percent: 40.0 - steal_percent,
@@ -436,7 +436,7 @@ mod tests {
         r.host.voice.complexity_steps = 2;
         (r.host.voice.mixer_overruns, r.host.voice.mixer_ticks) = (5, 3000);
         r.host.voice.mixer_overrun_percent = 100.0 * 5.0 / 3000.0;
-        r.host.voice.overrun_kinds = crate::audio::OverrunKinds {
+        r.host.voice.overrun_kinds = actors::OverrunKinds {
             overruns_late: 4,
             overruns_long: 2,
             ticks_skipped: 0,

@@ -1,31 +1,5 @@
-//! `livingspace load`: many simulated participants in one process, and the
-//! figures a host is judged by (issue 8, docs/load.md).
-//!
-//! A participant here is lean — one task, no actors — but it speaks the
-//! real protocol through the real codec (`net`) and moves by the real
-//! pilot's dead reckoning (`world::reckon::PilotReckoner`, direct control,
-//! as `join --drive` bots do) along varied paths of `world::drive`
-//! segments ([`walk`]). Some talk, with the real voice path
-//! (`audio::phone`: a simulated source, Opus), and some stand at the
-//! slideboard and press its buttons (intents). The same walkers can be run
-//! against the floor — a bare relay (`examples/floor.rs`) — in the same
-//! command, for the figure to compare with.
-//!
-//! Relay latency is the receiver's clock at receipt minus the state's
-//! `time_us`: every participant of a run takes `time_us` from one clock of
-//! this process, and sends a state the moment its pilot makes it, so that
-//! difference is send to receipt with no clock offset to estimate.
-//!
-//! The participants are spread over several threads (`threads`, one per
-//! core by default), each a current-thread runtime holding every n-th
-//! participant: one thread saturates near a thousand participants, and a
-//! saturated load process would send less than it was asked to and take
-//! its own lateness for the server's. Whether it kept up is in the report:
-//! how many updates the walkers sent for the course changes their paths
-//! asked for, and how late participants woke for their timers.
-
-pub mod stats;
-pub mod walk;
+//! A run: its participants started on their threads, the window
+//! measured, the servers probed before and after, and the report.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -42,9 +16,8 @@ use world::objects::{Intent, SlideTo};
 use world::reckon::{Model, PilotReckoner, Policy};
 use world::{AvatarState, Viewpoint};
 
-use stats::{Histogram, IntentFigures, ProcessFigures, VoiceFigures};
-pub use stats::{LoadReport, RunReport};
-use walk::Wanderer;
+use crate::stats::{self, Histogram, IntentFigures, LoadReport, ProcessFigures, RunReport, VoiceFigures};
+use crate::walk::Wanderer;
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -121,7 +94,7 @@ pub enum LoadError {
     #[error("{0}")]
     Config(String),
     #[error("bad URL: {0}")]
-    Url(#[from] crate::JoinError),
+    Url(#[from] actors::JoinError),
     #[error("nobody could join {url}: {first}")]
     NobodyJoined { url: String, first: String },
     #[error("cannot start the load's threads: {0}")]
@@ -233,14 +206,14 @@ pub async fn run(cfg: &LoadConfig) -> Result<LoadReport, LoadError> {
             "--rate and --spacing must be positive".into(),
         ));
     }
-    let mut urls = vec![crate::client::mend_url(&cfg.url)?];
+    let mut urls = vec![actors::mend_url(&cfg.url)?];
     for u in &cfg.also {
-        urls.push(crate::client::mend_url(u)?);
+        urls.push(actors::mend_url(u)?);
     }
     let host = run_one(cfg, &urls, Server::Host).await?;
     let floor = match &cfg.floor {
         Some(f) => {
-            let f = crate::client::mend_url(f)?;
+            let f = actors::mend_url(f)?;
             Some(run_one(cfg, &[f], Server::Floor).await?)
         }
         None => None,
@@ -345,15 +318,15 @@ async fn run_one(
     );
     tokio::time::sleep(cfg.warmup).await;
     let before = probe(cfg, urls, server).await;
-    let machine_before = crate::procstat::machine();
+    let machine_before = crate::machine::machine();
     let t0 = Instant::now();
     shared.measuring.store(true, Ordering::Relaxed);
     tokio::time::sleep(cfg.duration).await;
     shared.measuring.store(false, Ordering::Relaxed);
     let window_s = t0.elapsed().as_secs_f64();
     let machine = machine_before
-        .zip(crate::procstat::machine())
-        .and_then(|(a, b)| crate::procstat::MachineFigures::between(a, b));
+        .zip(crate::machine::machine())
+        .and_then(|(a, b)| crate::machine::MachineFigures::between(a, b));
     let after = probe(cfg, urls, server).await;
     let _ = stop_tx.send(true);
     // Each thread ends within a few seconds of the stop (it gives its
@@ -510,8 +483,8 @@ fn participants_thread(
 
 /// A process's CPU over the window and its memory at the end.
 fn process_figures(
-    b: &crate::HostStats,
-    a: &crate::HostStats,
+    b: &actors::HostStats,
+    a: &actors::HostStats,
     window_s: f64,
 ) -> Option<ProcessFigures> {
     let (ub, ua) = (b.usage?, a.usage?);
@@ -526,15 +499,15 @@ fn process_figures(
 /// The servers' counters at one moment: each host's, and their sum (CPU
 /// time, memory, mixer ticks and overruns added; the worst latency).
 struct Probe {
-    each: Vec<crate::HostStats>,
-    total: crate::HostStats,
+    each: Vec<actors::HostStats>,
+    total: actors::HostStats,
 }
 
-fn sum_stats(each: &[crate::HostStats]) -> crate::HostStats {
+fn sum_stats(each: &[actors::HostStats]) -> actors::HostStats {
     let mut total = each.first().cloned().unwrap_or_default();
     for s in each.iter().skip(1) {
         total.usage = match (total.usage, s.usage) {
-            (Some(t), Some(u)) => Some(crate::procstat::Usage {
+            (Some(t), Some(u)) => Some(actors::Usage {
                 cpu_s: t.cpu_s + u.cpu_s,
                 rss_bytes: t.rss_bytes + u.rss_bytes,
                 peak_rss_bytes: t.peak_rss_bytes + u.peak_rss_bytes,
@@ -579,12 +552,12 @@ async fn probe(cfg: &LoadConfig, urls: &[String], server: Server) -> Option<Prob
         }
         Server::Floor => {
             let pid = cfg.floor_pid?;
-            match crate::procstat::usage(pid) {
+            match actors::usage(pid) {
                 Ok(u) => {
-                    let total = crate::HostStats {
+                    let total = actors::HostStats {
                         pid,
                         usage: Some(u),
-                        ..crate::HostStats::default()
+                        ..actors::HostStats::default()
                     };
                     Some(Probe {
                         each: vec![total.clone()],
@@ -601,7 +574,7 @@ async fn probe(cfg: &LoadConfig, urls: &[String], server: Server) -> Option<Prob
 }
 
 /// `GET /stats` of the host whose WebSocket is at `ws_url`.
-pub async fn host_stats(ws_url: &str) -> Result<crate::HostStats, String> {
+pub async fn host_stats(ws_url: &str) -> Result<actors::HostStats, String> {
     let rest = ws_url.strip_prefix("ws://").unwrap_or(ws_url);
     let authority = rest.split('/').next().unwrap_or(rest);
     let body = http_get(authority, "/stats").await?;
@@ -697,7 +670,7 @@ impl Participant {
     async fn join(&self) -> Result<(Ws, Joined), String> {
         // No Nagle: a state is small and must leave at once.
         let config = tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
-            .read_buffer_size(crate::host::READ_BUFFER);
+            .read_buffer_size(actors::READ_BUFFER);
         let (mut ws, _) =
             tokio_tungstenite::connect_async_with_config(&self.url, Some(config), true)
                 .await
@@ -997,15 +970,15 @@ fn binary(msg: &ClientMsg) -> Result<Vec<u8>, String> {
 mod tests {
     use super::*;
 
-    fn stats(cpu_s: f64, rss: u64, ticks: u64, p99: u64) -> crate::HostStats {
-        let mut s = crate::HostStats {
-            usage: Some(crate::procstat::Usage {
+    fn stats(cpu_s: f64, rss: u64, ticks: u64, p99: u64) -> actors::HostStats {
+        let mut s = actors::HostStats {
+            usage: Some(actors::Usage {
                 cpu_s,
                 rss_bytes: rss,
                 peak_rss_bytes: 2 * rss,
             }),
             states_relayed: 10,
-            ..crate::HostStats::default()
+            ..actors::HostStats::default()
         };
         s.voice.ticks = ticks;
         s.voice.overruns = 1;

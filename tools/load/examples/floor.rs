@@ -5,7 +5,7 @@
 //! as the host (docs/load.md).
 //!
 //! ```text
-//! cargo run --release --example floor -- --bind 127.0.0.1:7979 [--threads N]
+//! cargo run --release -p livingspace-load --example floor -- --bind 127.0.0.1:7979 [--threads N]
 //! ```
 
 use std::net::SocketAddr;
