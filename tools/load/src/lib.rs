@@ -37,13 +37,23 @@
 //! - `machine`: the whole machine's CPU times from `/proc/stat`.
 //! - [`stats`]: the latency histogram and the report, plain code.
 //! - [`walk`]: the walkers' paths, plain code over `world::drive`.
-//! - `run`: a run, its participants and the servers' probes.
+//! - `config`: what a run is asked to do ([`LoadConfig`]) and its errors.
+//! - `shared`: the counters a run's participants add to; server and role.
+//! - `probe`: the servers' counters (`/stats`, `/proc`) at the window's ends.
+//! - `participant`: one simulated participant, joining and living.
+//! - `run`: a run, its participants on their threads, and the report.
 
+mod config;
 mod machine;
+mod participant;
+mod probe;
 mod run;
+mod shared;
 pub mod stats;
 pub mod walk;
 
+pub use config::{LoadConfig, LoadError};
 pub use machine::MachineFigures;
-pub use run::{LoadConfig, LoadError, host_stats, run};
+pub use probe::host_stats;
+pub use run::run;
 pub use stats::{LoadReport, RunReport};
