@@ -5,7 +5,8 @@
 #
 #   docs/load/run.sh CLIENTS TALKERS RATE SECONDS REPORT.json [load flags...]
 #
-# Build first: cargo build --release --features libopus --bin livingspace --example floor
+# Build first: cargo build --release --features livingspace/libopus -p livingspace \
+#   --bin livingspace -p livingspace-load --example floor
 # (C libopus: the mixer's tick in about two thirds of the time; needs cmake)
 # HOST_FLAGS adds flags to the host (e.g. HOST_FLAGS="--session-threads 1");
 # HOST_BIN runs another build's host (e.g. one saved before a change) under
