@@ -20,7 +20,8 @@
 //! - `client` — `livingspace join`: connecting, the Client actor, the
 //!   Pilot, acting on the room (`--script`), the report. Uses only the
 //!   `net`, `audio` and `world` crates.
-//! - `load`, `procstat` — the load tool and process figures.
+//! - `procstat` — a process's CPU time and memory, from /proc (the host's
+//!   /stats). Imports nothing.
 //!
 //! Modules are private; what other crates use is re-exported here.
 
@@ -29,8 +30,7 @@ mod client;
 mod cluster;
 mod conn;
 mod host;
-pub mod load;
-pub mod procstat;
+mod procstat;
 
 pub use avatars::content_hash;
 pub use client::acts::{Acts, ScriptAction, parse_script, run_script};
@@ -50,6 +50,8 @@ pub use host::zone::{Animation, GetAnimation, GetBody};
 pub use host::{
     Host, HostConfig, HostError, HostStats, PAGE_PROTOCOL, READ_BUFFER, VoiceCounters, fill_page,
 };
+
+pub use procstat::{Usage, usage};
 
 /// The wire size of one avatar update as a native client sends it (binary
 /// encoding, with its frame header): what dead reckoning's byte figures

@@ -1,14 +1,14 @@
 //! `livingspace load`: loads a host (or a cluster's hosts) with simulated
 //! participants and measures it: relay latency, voice, bytes, errors, the
-//! host's CPU and memory (docs/load.md). The work is `actors::load`; this
+//! host's CPU and memory (docs/load.md). The work is the `load` crate (tools/load); this
 //! checks the flags, prints the summary and may write the JSON report.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use actors::load::LoadConfig;
 use anyhow::{Context, Result};
 use clap::Args;
+use load::LoadConfig;
 
 use super::seconds;
 
@@ -43,7 +43,7 @@ pub struct LoadArgs {
     #[arg(long, default_value_t = 4.0)]
     spacing: f32,
     /// Then run the same walkers against this bare relay (the floor:
-    /// `cargo run --release --example floor`), for the figure to compare.
+    /// `cargo run --release -p livingspace-load --example floor`), for the figure to compare.
     #[arg(long)]
     floor: Option<String>,
     /// The floor's process id, for its CPU and memory.
@@ -98,7 +98,7 @@ impl LoadArgs {
 
 pub async fn run(a: LoadArgs) -> Result<()> {
     let cfg = a.config()?;
-    let report = actors::load::run(&cfg).await?;
+    let report = load::run(&cfg).await?;
     print!("{}", report.summary());
     if let Some(path) = &a.report {
         let json = serde_json::to_string_pretty(&report)?;
