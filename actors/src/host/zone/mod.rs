@@ -22,14 +22,17 @@
 //! come back on another (then it is elsewhere here), and the members of a
 //! host that died are held here for the resume window, seat kept.
 
+mod admit;
+mod orphans;
+
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use net::{
-    Closing, DroneEcho, LeaveReason, Member, MemberLeft, PROTOCOL_VERSION, PeerState, Reject,
-    RejectReason, ServerMsg, Welcome,
+    Closing, DroneEcho, LeaveReason, Member, MemberLeft, PeerState, Reject, RejectReason,
+    ServerMsg, Welcome,
 };
 use world::interest::{Interest, Relay};
 use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
@@ -44,6 +47,8 @@ use crate::conn::nearby::Nearby;
 use crate::conn::outgoing::{Conn, Outgoing};
 use crate::host::roster::{Link, Roster};
 use crate::host::store::Store;
+use crate::host::zone::admit::{Entrant, unsure_for};
+use crate::host::zone::orphans::{Orphan, Orphans, tidy_due};
 
 /// A session's hello, for admission.
 #[derive(Message)]
@@ -312,7 +317,7 @@ pub struct Zone {
     audio: Option<Addr<crate::host::mixer::Audio>>,
     /// Members of hosts that died, held for the resume window: they may
     /// come back to any host with their resume token, on their seat.
-    orphans: std::collections::BTreeMap<AvatarId, Orphan>,
+    orphans: Orphans,
     /// This zone's address, for the tasks it starts to answer to.
     me: Option<Addr<Zone>>,
     /// Who is connected here and where, for the sessions' threads to relay
@@ -320,17 +325,6 @@ pub struct Zone {
     nearby: Arc<Nearby>,
     /// The roster's generation [`Zone::nearby`] was last told of.
     nearby_generation: Option<u64>,
-}
-
-/// A member whose host died, as it was when the host fell silent.
-#[derive(Debug, Clone)]
-struct Orphan {
-    member: Member,
-    /// As the rules saw it last (to stand it up if it does not come back).
-    actor: RoomActor,
-    host: String,
-    /// Zone time (seconds) after which it is gone for good.
-    until_s: f64,
 }
 
 impl Zone {
@@ -359,7 +353,7 @@ impl Zone {
             default_body: Arc::new(world::hanim::default_avatar().body),
             cluster: None,
             audio: None,
-            orphans: std::collections::BTreeMap::new(),
+            orphans: Orphans::default(),
             me: None,
         }
     }
@@ -473,19 +467,10 @@ impl Zone {
             return;
         };
         let first = link.peers.first();
-        let gone: Vec<AvatarId> = self
-            .orphans
-            .iter()
-            .filter(|(_, o)| o.until_s <= now)
-            .map(|(id, _)| *id)
-            .collect();
-        for id in gone {
-            let Some(o) = self.orphans.remove(&id) else {
-                continue;
-            };
-            tracing::info!(id, name = %o.member.name, "a member of a dead host did not come back");
+        for o in self.orphans.expire(now) {
+            tracing::info!(id = o.member.id, name = %o.member.name, "a member of a dead host did not come back");
             if first {
-                self.forget(ctx, id, o.host, Some(o.actor));
+                self.forget(ctx, o.member.id, o.host, Some(o.actor));
             }
         }
     }
@@ -555,9 +540,11 @@ impl Zone {
             most: TIDY_MOST,
         };
         let peers = &link.peers;
-        let due = link.records.sweep(
+        let due = tidy_due(
+            &mut link.records,
             &sweep,
-            |id| roster.contains(id) || orphans.contains_key(&id),
+            |id| roster.contains(id),
+            orphans,
             |h| peers.hosts().any(|p| p == h),
         );
         for (id, holder) in due {
@@ -580,21 +567,7 @@ impl Zone {
                 if self.roster.contains(m.id) {
                     return;
                 }
-                self.orphans.remove(&m.id);
-                let body = self.default_body.clone();
-                self.animator.add(m.id, &body);
-                self.relay.join(m.id);
-                let member = self.roster.insert(
-                    m.id,
-                    m.name.clone(),
-                    m.avatar.clone(),
-                    body,
-                    Link::Elsewhere,
-                );
-                tracing::info!(id = m.id, name = %m.name, "remote member joined");
-                if let Some(hash) = &m.avatar {
-                    self.fetch_avatar(m.id, hash);
-                }
+                self.orphans.take(m.id);
                 if let (Some(audio), Some(host)) = (
                     &self.audio,
                     self.cluster.as_ref().and_then(|c| c.peers.owner(m.id)),
@@ -604,10 +577,17 @@ impl Zone {
                         host: host.to_string(),
                     });
                 }
-                self.broadcast_except(m.id, ServerMsg::MemberJoined(member));
-                if let Some(state) = m.state {
-                    self.take_state(m.id, state, &[]);
-                }
+                tracing::info!(id = m.id, name = %m.name, "remote member joined");
+                self.enter(Entrant {
+                    id: m.id,
+                    name: m.name,
+                    avatar: m.avatar,
+                    body: self.default_body.clone(),
+                    link: Link::Elsewhere,
+                    watch: false,
+                    fetch: true,
+                    state: m.state,
+                });
             }
             Change::State(s) => {
                 self.take_state(s.id, s.state, &[]);
@@ -628,7 +608,7 @@ impl Zone {
                         host: host.to_string(),
                         until_s: self.now_s() + window,
                     };
-                    self.orphans.insert(l.id, orphan);
+                    self.orphans.hold(orphan);
                     // So that a host that never heard of it (started
                     // after its host died) may take it in too.
                     if let Some(link) = &self.cluster {
@@ -1089,24 +1069,12 @@ impl Handler<Join> for Zone {
         let known = self
             .roster
             .member(id)
-            .or_else(|| self.orphans.get(&id).map(|o| o.member.clone()))
+            .or_else(|| self.orphans.member(id).cloned())
             .map(|m| crate::cluster::members::Known {
                 name: m.name,
                 avatar: m.avatar,
             });
-        // A host that has listened to the bus for less than the cluster's
-        // timeout may not have heard every live host's beat yet: it cannot
-        // tell a member of a live host it has not heard of from one whose
-        // host died unnoticed. The resume of a member it does not know
-        // (and whose record does not say orphaned) waits until it can, and
-        // a beat longer: a host that died just before this one started has
-        // been found silent by the others by then, and its members'
-        // records marked orphaned.
-        let unsure = if known.is_some() {
-            Duration::ZERO
-        } else {
-            Duration::from_secs_f64((settled_s - self.now_s()).max(0.0))
-        };
+        let unsure = unsure_for(known.is_some(), settled_s, self.now_s());
         let window = self.cfg.resume_window;
         let new_token = crate::cluster::members::token(id);
         let claimed = async move {
@@ -1126,335 +1094,6 @@ impl Handler<Join> for Zone {
                 .into_actor(self)
                 .map(move |(got, new_token), act, _| act.join_claimed(msg, id, got, new_token)),
         )
-    }
-}
-
-impl Zone {
-    /// A resuming hello after its claim: the member back here (from this
-    /// host, another, or a dead one), or a fresh join when nobody holds it.
-    fn join_claimed(
-        &mut self,
-        mut msg: Join,
-        id: AvatarId,
-        got: crate::cluster::members::Claim,
-        token: String,
-    ) -> Result<Welcome, Reject> {
-        use crate::cluster::members::Claim;
-        if self.closing {
-            return Err(Reject::new(RejectReason::ShuttingDown));
-        }
-        let old = match got {
-            Claim::Won(old) => old,
-            Claim::NotHeld => return self.join_now(msg),
-            Claim::Lost | Claim::Superseded => {
-                tracing::info!(id, outcome = ?got, "a resume token another connection used first");
-                return Err(Reject::new(RejectReason::TakenBack));
-            }
-            Claim::Failed(why) => {
-                tracing::error!(id, error = %why, "cannot claim a membership");
-                return Err(Reject::new(RejectReason::HostFailure(format!(
-                    "cannot reach the zone's memberships ({why}); try again"
-                ))));
-            }
-        };
-        self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
-        if self.roster.is_here(id) {
-            return self.resume(id, msg, token);
-        }
-        if self.roster.contains(id) {
-            return self.take_over(id, msg, token);
-        }
-        if let Some(orphan) = self.orphans.remove(&id) {
-            return Ok(self.take_orphan(orphan.member, msg, token));
-        }
-        // A member of a host that died before this one heard of it: an
-        // orphan all the same, while its record says so.
-        if let (Some(name), true) = (
-            &old.name,
-            old.orphaned_within(self.cfg.resume_window, crate::cluster::members::unix_ms()),
-        ) {
-            let member = Member {
-                id,
-                name: name.clone(),
-                state: None,
-                avatar: old.avatar.clone(),
-            };
-            return Ok(self.take_orphan(member, msg, token));
-        }
-        // The record outlived its member (gone for good meanwhile, or its
-        // host died with nobody left to notice): this host's claim is
-        // void, and the hello joins afresh. A seat the member still holds
-        // in the room, nobody will free but this host.
-        if let Some(link) = &self.cluster {
-            tracing::info!(id, holder = %old.host, "a resume token of a member nobody holds; joining afresh");
-            link.members.release(id, &link.host_id);
-            if self.room.seat_of(id).is_some() {
-                link.log.put(self.actor(id), 0, Intent::Stand);
-            }
-        }
-        msg.hello.resume = None;
-        self.join_now(msg)
-    }
-
-    /// A member of another (live or not yet silent) host back here: this
-    /// host's now, for everyone else the same member as before.
-    fn take_over(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
-        let vanished = || Reject::new(RejectReason::HostFailure("the member vanished".into()));
-        let out = msg.out.clone();
-        if !self.roster.take_here(id, msg.out, msg.conn, token.clone()) {
-            return Err(vanished());
-        }
-        if let Some(link) = &mut self.cluster {
-            link.peers.take(id);
-        }
-        if let Some(audio) = &self.audio {
-            // A remote talker until now: its session here listens anew.
-            audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
-        }
-        if msg.hello.watch {
-            self.watchers.insert(id);
-        }
-        let member = self.roster.member(id).ok_or_else(vanished)?;
-        tracing::info!(id, name = %member.name, "member resumed from another host");
-        self.say(BusEvent::Took(member.clone()));
-        let members = self.roster.snapshot_except(id);
-        Ok(self.welcome(&out, id, member.name, members, token, true))
-    }
-
-    /// A member of a dead host back here within the resume window: the
-    /// same id, name and seat, where it stood (as this host held it, or,
-    /// when it never knew the member, where its pilot says next); this
-    /// host's members hear it come back, and the other hosts take it as
-    /// this host's.
-    fn take_orphan(&mut self, m: Member, msg: Join, token: String) -> Welcome {
-        let id = m.id;
-        if let Some(audio) = &self.audio {
-            audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
-        }
-        let body = self.default_body.clone();
-        self.animator.add(id, &body);
-        self.relay.join(id);
-        if msg.hello.watch {
-            self.watchers.insert(id);
-        }
-        let out = msg.out.clone();
-        let member = self.roster.insert(
-            id,
-            m.name.clone(),
-            m.avatar.clone(),
-            body,
-            Link::here(msg.out, msg.conn, token.clone()),
-        );
-        tracing::info!(id, name = %m.name, "member of a dead host resumed here");
-        if let Some(hash) = &m.avatar {
-            self.fetch_avatar(id, hash);
-        }
-        self.broadcast_except(id, ServerMsg::MemberJoined(member));
-        if let Some(state) = m.state {
-            self.take_state(id, state, &[]);
-        }
-        let announced = self.roster.member(id).unwrap_or(m);
-        self.say(BusEvent::Took(announced.clone()));
-        let members = self.roster.snapshot_except(id);
-        self.welcome(&out, id, announced.name, members, token, true)
-    }
-
-    /// Refuses a new member the name of a member of a dead host that may
-    /// come back under it within the resume window: one held here, or one
-    /// whose record says so (this host may have started after its host
-    /// died). Not to the member `hello`'s resume token names, though: that
-    /// is the member coming back (its token is checked when it is claimed).
-    fn not_an_orphans(&self, name: &str, hello: &net::Hello) -> Result<(), Reject> {
-        let lower = name.to_lowercase();
-        let resuming = hello
-            .resume
-            .as_deref()
-            .and_then(crate::cluster::members::token_id);
-        if self
-            .orphans
-            .iter()
-            .any(|(id, o)| Some(*id) != resuming && o.member.name.to_lowercase() == lower)
-            || self.cluster.as_ref().is_some_and(|link| {
-                link.records.holds_name(
-                    name,
-                    resuming,
-                    self.cfg.resume_window,
-                    crate::cluster::members::unix_ms(),
-                )
-            })
-        {
-            return Err(Reject::new(RejectReason::BadName(net::NameProblem::Taken(
-                name.to_string(),
-            ))));
-        }
-        Ok(())
-    }
-
-    /// A resume token for member `id`: in a cluster one that names it, with
-    /// its record put in the zone's bucket, so it works on any host.
-    /// Its record holds what another host needs to take the member in
-    /// without having known it: `name` and `avatar`.
-    fn fresh_token(&self, id: AvatarId, name: &str, avatar: Option<&str>) -> String {
-        match &self.cluster {
-            Some(link) => {
-                let token = crate::cluster::members::token(id);
-                link.members.put(id, &link.host_id, &token, name, avatar);
-                token
-            }
-            None => resume_token(),
-        }
-    }
-
-    /// Admits a hello now: a member here resuming, or a new member.
-    fn join_now(&mut self, msg: Join) -> Result<Welcome, Reject> {
-        if self.closing {
-            return Err(Reject::new(RejectReason::ShuttingDown));
-        }
-        if let Some(id) = self.roster.resumable(&msg.hello) {
-            let (name, avatar) = self
-                .roster
-                .member(id)
-                .map(|m| (m.name, m.avatar))
-                .unwrap_or_default();
-            let token = self.fresh_token(id, &name, avatar.as_deref());
-            return self.resume(id, msg, token);
-        }
-        // The token, capacity and name first: nobody gets a file parsed
-        // before they may join.
-        let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
-        self.not_an_orphans(&name, &msg.hello)?;
-        let worn = match (&msg.hello.avatar, msg.checked) {
-            (None, _) => None,
-            (Some(bytes), Some(accepted)) => Some((accepted, bytes)),
-            (Some(bytes), None) => {
-                let accepted = avatars::check(bytes).map_err(|why| {
-                    tracing::info!(name = %name, %why, "avatar refused");
-                    Reject::new(RejectReason::BadAvatar(why))
-                })?;
-                for w in &accepted.warnings {
-                    tracing::debug!(name = %name, warning = %w, "avatar");
-                }
-                Some((accepted, bytes))
-            }
-        };
-        let store = self
-            .store
-            .as_ref()
-            .ok_or_else(|| Reject::new(RejectReason::ShuttingDown))?;
-        // In a cluster, ids come from this host's reserved block, so that
-        // no two hosts hand out the same one.
-        let id = match &mut self.cluster {
-            Some(link) => link.ids.take().ok_or_else(|| {
-                tracing::error!("this host's block of avatar ids is spent");
-                Reject::new(RejectReason::HostFailure(
-                    "this host's block of avatar ids is spent; restart it to reserve a new one"
-                        .to_string(),
-                ))
-            })?,
-            None => store.next_avatar_id().map_err(|e| {
-                tracing::error!(error = %e, "cannot allocate an avatar id");
-                Reject::new(RejectReason::HostFailure(e.to_string()))
-            })?,
-        };
-        let (hash, body) = match worn {
-            Some((accepted, bytes)) => {
-                store.put_avatar(&accepted.hash, bytes).map_err(|e| {
-                    tracing::error!(error = %e, "cannot keep an avatar file");
-                    Reject::new(RejectReason::HostFailure(e.to_string()))
-                })?;
-                if let Some(link) = &self.cluster {
-                    let (avatars, hash, bytes) =
-                        (link.avatars.clone(), accepted.hash.clone(), bytes.clone());
-                    tokio::spawn(async move {
-                        if let Err(e) = avatars.put(&hash, &bytes).await {
-                            tracing::warn!(hash, error = %e, "cannot share an avatar file: the other hosts show the default");
-                        }
-                    });
-                }
-                (Some(accepted.hash), accepted.body)
-            }
-            None => (None, self.default_body.clone()),
-        };
-        let members = self.roster.snapshot_except(id);
-        self.animator.add(id, &body);
-        self.relay.join(id);
-        if msg.hello.watch {
-            self.watchers.insert(id);
-        }
-        let token = self.fresh_token(id, &name, hash.as_deref());
-        let out = msg.out.clone();
-        let member = self.roster.insert(
-            id,
-            name.clone(),
-            hash.clone(),
-            body,
-            Link::here(msg.out, msg.conn, token.clone()),
-        );
-        self.joins += 1;
-        tracing::info!(id, name = %name, avatar = hash.as_deref().unwrap_or("default"), members = self.roster.len(), "member joined");
-        self.say(BusEvent::Joined(member.clone()));
-        self.broadcast_except(id, ServerMsg::MemberJoined(member));
-        Ok(self.welcome(&out, id, name, members, token, false))
-    }
-}
-
-impl Zone {
-    /// The welcome, queued for the member before anything else the zone
-    /// sends it (the session learns it from the answer to its join).
-    fn welcome(
-        &self,
-        out: &Conn,
-        id: AvatarId,
-        name: String,
-        members: Vec<Member>,
-        resume_token: String,
-        resumed: bool,
-    ) -> Welcome {
-        let welcome = Welcome {
-            protocol: PROTOCOL_VERSION,
-            you: id,
-            name,
-            members,
-            heartbeat_ms: self.cfg.heartbeat_ms,
-            timeout_ms: self.cfg.timeout_ms,
-            max_message_bytes: self.cfg.max_message_bytes,
-            reckoning: self.cfg.reckoning,
-            room: self.room.clone(),
-            resume_token,
-            resumed,
-            resume_window_ms: u32::try_from(self.cfg.resume_window.as_millis()).unwrap_or(u32::MAX),
-        };
-        out.send(&Outgoing::new(ServerMsg::Welcome(welcome.clone())));
-        welcome
-    }
-
-    /// A member back on a new connection with its resume token: the same
-    /// avatar, seat and place; the others are told nothing, since to them
-    /// it never left. A connection it still had is closed.
-    fn resume(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
-        self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
-        let out = msg.out.clone();
-        let (old, was_away) = self
-            .roster
-            .resume(id, msg.out, msg.conn, token.clone())
-            .ok_or_else(|| Reject::new(RejectReason::HostFailure("the member vanished".into())))?;
-        if !was_away {
-            old.close(Closing {
-                reason: "you reconnected on another connection; this one is closed".into(),
-            });
-        }
-        if msg.hello.watch {
-            self.watchers.insert(id);
-        }
-        let name = self
-            .roster
-            .names()
-            .find(|(m, _)| *m == id)
-            .map(|(_, n)| n.to_string())
-            .unwrap_or_default();
-        tracing::info!(id, name = %name, was_away, "member resumed");
-        let members = self.roster.snapshot_except(id);
-        Ok(self.welcome(&out, id, name, members, token, true))
     }
 }
 
@@ -1766,7 +1405,7 @@ impl Handler<Admissible> for Zone {
             return self.roster.admit_resume(&msg.hello).map_err(Reject::new);
         }
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
-        self.not_an_orphans(&name, &msg.hello)
+        self.name_free(&name, &msg.hello)
     }
 }
 
