@@ -1208,10 +1208,7 @@ impl StreamHandler<Tagged> for Client {
                 // Dropped for silence or for falling behind: the network's
                 // fault, so worth coming back.
                 let code = c.as_ref().map(|c| u16::from(c.code));
-                if matches!(
-                    code,
-                    Some(crate::session::close_code::TIMEOUT | crate::session::close_code::BEHIND)
-                ) {
+                if code.is_some_and(net::close::reconnect) {
                     return self.connection_lost(format!("host closed the connection: {why}"), ctx);
                 }
                 return self.finish(format!("host closed the connection: {why}"), ctx);

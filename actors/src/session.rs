@@ -38,18 +38,8 @@ use crate::outgoing::{Conn, to_message};
 use crate::rate::{Limited, Limiter, RateLimits};
 use crate::zone::{Admissible, ApplyIntent, Join, Leave, Look, Outbound, Rtt, UpdateState, Zone};
 
-/// WebSocket close codes we use (RFC 6455 §7.4.1).
-pub mod close_code {
-    pub const NORMAL: u16 = 1000;
-    pub const GOING_AWAY: u16 = 1001;
-    pub const POLICY: u16 = 1008;
-    /// Private range: heard nothing within the heartbeat timeout.
-    pub const TIMEOUT: u16 = 4000;
-    /// Private range: hello refused (the reject message says why).
-    pub const REJECTED: u16 = 4001;
-    /// Private range: the connection fell behind what it had to be sent.
-    pub const BEHIND: u16 = 4002;
-}
+/// WebSocket close codes we use: [`net::close`], shared with the clients.
+pub use net::close as close_code;
 
 /// How often the host samples a pilot it runs from input (60 Hz, as a
 /// native pilot samples its driver).

@@ -8,8 +8,11 @@
 //! naming both. Decoders in [`codec`] bound every size, tell unknown message
 //! kinds from malformed ones and refuse non-finite numbers, so that a
 //! session can answer bad input with an [`ErrorMsg`] instead of panicking.
+//! [`close`] holds the WebSocket close codes and which are worth a
+//! reconnect, for the host, `join` and the page alike.
 //! This crate knows no sockets and no actors (../shared/DESIGN.md, "Wire").
 
+pub mod close;
 pub mod codec;
 pub mod proto;
 pub mod voice;
