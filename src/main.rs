@@ -678,8 +678,9 @@ fn platform_data_dir() -> Result<PathBuf> {
     Ok(PathBuf::from(home).join(".local/share/livingspace"))
 }
 
-/// The viewer page (plain JavaScript and canvas, written here, embedded).
-const VIEWER_PAGE: &str = include_str!("web/index.html");
+/// The viewer page (src/web, plain JavaScript and canvas; `actors::page`
+/// embeds it and serves its modules).
+const VIEWER_PAGE: &str = actors::page::INDEX;
 
 fn announce(host: &Host) {
     println!(
@@ -1057,21 +1058,4 @@ fn looped(path: &str, secs: f64) -> Result<world::reckon::sim::Trajectory> {
         })
         .collect();
     Ok(world::reckon::sim::Trajectory { samples })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::VIEWER_PAGE;
-    use actors::host::{PAGE_PROTOCOL, fill_page};
-
-    #[test]
-    fn the_embedded_page_takes_its_protocol_from_the_host() {
-        assert_eq!(VIEWER_PAGE.matches(PAGE_PROTOCOL).count(), 1);
-        let served = fill_page(VIEWER_PAGE);
-        assert!(
-            served.contains(&format!("const PROTOCOL = {};", net::PROTOCOL_VERSION)),
-            "the served page names another protocol"
-        );
-        assert!(!served.contains(PAGE_PROTOCOL));
-    }
 }

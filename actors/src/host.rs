@@ -52,9 +52,8 @@ pub struct HostConfig {
     /// here). What a stalled member's socket can hold before the host's own
     /// bounded queue ([`crate::outbox`]) starts to fill.
     pub socket_send_buffer: Option<usize>,
-    /// The viewer page served at `/` (the binary embeds it), with
-    /// [`PAGE_PROTOCOL`] replaced by the protocol this build speaks; `None`
-    /// serves a plain status page.
+    /// The viewer page served at `/` ([`crate::page::INDEX`]), its modules
+    /// beside it ([`crate::page::routes`]); `None` serves a plain status page.
     pub viewer_page: Option<&'static str>,
     pub session: SessionConfig,
     /// The zone's voice: distance law, speakers per mix.
@@ -246,7 +245,7 @@ struct App {
     session: Arc<SessionConfig>,
     /// Held by every writer task, so shutdown can wait for them to flush.
     writers: Arc<()>,
-    /// The viewer page as served (with the protocol filled in).
+    /// The viewer page as served.
     page: Option<Arc<str>>,
     conns: Arc<Connections>,
     origins: Arc<Vec<String>>,
@@ -365,7 +364,7 @@ impl Host {
             arbiters,
             session: Arc::new(cfg.session.clone()),
             writers: writers.clone(),
-            page: cfg.viewer_page.map(|p| Arc::from(fill_page(p))),
+            page: cfg.viewer_page.map(Arc::from),
             conns: Arc::new(Connections {
                 max_total: if cfg.max_connections == 0 {
                     cfg.capacity.saturating_add(64)
@@ -383,6 +382,7 @@ impl Host {
             .route("/ws", get(ws_upgrade))
             .route("/avatars/{hash}", get(avatar_file))
             .route("/stats", get(stats_json))
+            .merge(crate::page::routes(cfg.viewer_page.is_some()))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
         // Each connection's socket is watched by its session's thread
@@ -721,29 +721,6 @@ async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Respon
     }
 }
 
-/// Where the viewer page says which protocol it speaks: the host puts
-/// [`net::PROTOCOL_VERSION`] there as it serves the page, so that a bump
-/// can never leave the page speaking an old one.
-pub const PAGE_PROTOCOL: &str = "{{PROTOCOL_VERSION}}";
-
-/// The page as served: every [`PAGE_PROTOCOL`] replaced by the version,
-/// and the voice clock's constants (`audio::clock`: the margin a frame
-/// should land before the mixer's tick, and how far off the page's send
-/// clock may be before it moves) by this build's, so that the page times
-/// its frames as `join` does.
-#[must_use]
-pub fn fill_page(page: &str) -> String {
-    page.replace(PAGE_PROTOCOL, &net::PROTOCOL_VERSION.to_string())
-        .replace(
-            "{{VOICE_MARGIN_US}}",
-            &::audio::clock::MARGIN_US.to_string(),
-        )
-        .replace(
-            "{{VOICE_REALIGN_US}}",
-            &::audio::clock::REALIGN_US.to_string(),
-        )
-}
-
 async fn viewer_page(State(app): State<App>) -> Html<String> {
     if let Some(page) = app.page {
         return Html(page.to_string());
@@ -786,22 +763,6 @@ fn escape_html(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_served_page_speaks_this_builds_protocol() {
-        let page = fill_page("const PROTOCOL = {{PROTOCOL_VERSION}};\n");
-        assert_eq!(
-            page,
-            format!("const PROTOCOL = {};\n", net::PROTOCOL_VERSION)
-        );
-        let page = fill_page(include_str!("../../src/web/index.html"));
-        assert!(!page.contains("{{"), "a placeholder left in the page");
-        assert!(page.contains(&format!(
-            "MARGIN_US = {}, REALIGN_US = {};",
-            ::audio::clock::MARGIN_US,
-            ::audio::clock::REALIGN_US
-        )));
-    }
 
     #[test]
     fn only_the_hosts_own_pages_and_listed_origins_may_open_the_socket() {

@@ -15,6 +15,7 @@ pub mod load;
 pub mod nearby;
 pub mod outbox;
 pub mod outgoing;
+pub mod page;
 pub mod pilot;
 pub mod procstat;
 pub mod rate;
