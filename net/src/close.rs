@@ -10,10 +10,11 @@
 
 /// Said goodbye, or answered a goodbye: done, do not come back.
 pub const NORMAL: u16 = 1000;
-/// The host is shutting down: do not come back (to this host).
+/// After a `closing` (which says why): the host is shutting down, or a
+/// resume took the membership to another connection. Do not come back.
 pub const GOING_AWAY: u16 = 1001;
-/// Refused for what the peer sent (too many errors, a bad frame): do not
-/// come back.
+/// Expelled for what the peer sent (too many errors), or the connection
+/// broke (a frame over the limit): do not come back.
 pub const POLICY: u16 = 1008;
 /// Never sent in a close frame: what a peer sees when the connection ended
 /// without one (the network, a killed process). Worth coming back.
