@@ -45,11 +45,10 @@ pub use cluster::log::SNAPSHOT_EVERY;
 pub use conn::outbox::OutboxLimits;
 pub use conn::rate::RateLimits;
 pub use host::mixer::{AudioStats, OverrunKinds, StreamStats, VoiceConfig};
+pub use host::page::INDEX as VIEWER_PAGE;
 pub use host::session::{SessionConfig, close_code};
 pub use host::zone::{Animation, GetAnimation, GetBody};
-pub use host::{
-    Host, HostConfig, HostError, HostStats, PAGE_PROTOCOL, READ_BUFFER, VoiceCounters, fill_page,
-};
+pub use host::{Host, HostConfig, HostError, HostStats, READ_BUFFER, VoiceCounters};
 
 pub use procstat::{Usage, usage};
 

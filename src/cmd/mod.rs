@@ -82,8 +82,9 @@ pub fn seconds(s: f64, what: &str) -> Result<Duration> {
         .with_context(|| format!("{what} must be a positive number of seconds, not {s}"))
 }
 
-/// The viewer page (plain JavaScript and canvas, written here, embedded).
-pub const VIEWER_PAGE: &str = include_str!("../web/index.html");
+/// The viewer page (src/web, plain JavaScript and canvas; the actors crate
+/// embeds it and serves its modules).
+pub const VIEWER_PAGE: &str = actors::VIEWER_PAGE;
 
 /// Prints where a host listens, for participants and for the viewer.
 pub fn announce(host: &Host) {
@@ -115,22 +116,5 @@ pub async fn after(d: Option<Duration>) {
     match d {
         Some(d) => tokio::time::sleep(d).await,
         None => std::future::pending().await,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::VIEWER_PAGE;
-    use actors::{PAGE_PROTOCOL, fill_page};
-
-    #[test]
-    fn the_embedded_page_takes_its_protocol_from_the_host() {
-        assert_eq!(VIEWER_PAGE.matches(PAGE_PROTOCOL).count(), 1);
-        let served = fill_page(VIEWER_PAGE);
-        assert!(
-            served.contains(&format!("const PROTOCOL = {};", net::PROTOCOL_VERSION)),
-            "the served page names another protocol"
-        );
-        assert!(!served.contains(PAGE_PROTOCOL));
     }
 }
