@@ -62,7 +62,7 @@ impl Animated {
             self.character.advance(dt)
         } else {
             let v = (floor - p0) / dt;
-            let w = world::sample::wrap_angle(h - h0) / dt;
+            let w = world::angle::wrap_angle(h - h0) / dt;
             self.character.track(floor, h, v, w, dt)
         };
         self.posed = true;

@@ -17,8 +17,8 @@ use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use net::DroneEcho;
+use world::angle::wrap_angle;
 use world::reckon::{Model, PilotReckoner, Policy};
-use world::sample::wrap_angle;
 use world::{AvatarState, Driver, Viewpoint};
 
 /// A state the pilot wants sent.

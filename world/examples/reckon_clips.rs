@@ -11,9 +11,9 @@
 //! Bytes are left to `livingspace reckon` and tests/reckon.rs, which have
 //! the wire encoding; this counts updates only.
 
+use world::angle::wrap_angle;
 use world::reckon::sim::{Link, Trajectory, simulate};
 use world::reckon::{Model, PilotReckoner, Policy, Reason};
-use world::sample::wrap_angle;
 
 fn policy() -> Policy {
     let env = |k: &str, d: f32| {

@@ -12,54 +12,10 @@ use std::sync::Arc;
 use glam::Vec3;
 
 use crate::reckon::trajectory::Trajectory;
+use crate::state::Viewpoint;
 
 /// Fastest scripted walk we accept, m/s (a brisk run is about 5).
 pub const MAX_DRIVE_SPEED: f32 = 10.0;
-
-/// Where a participant stands and which way it faces.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Viewpoint {
-    /// Floor position, world frame, metres.
-    pub pos_world: Vec3,
-    /// Yaw about +Y, radians (0 faces +Z, positive turns left towards +X).
-    pub heading: f32,
-}
-
-impl Viewpoint {
-    #[must_use]
-    pub fn new(pos_world: Vec3, heading: f32) -> Self {
-        Self { pos_world, heading }
-    }
-
-    /// Unit vector the viewpoint faces, in the floor plane.
-    #[must_use]
-    pub fn forward(&self) -> Vec3 {
-        Vec3::new(self.heading.sin(), 0.0, self.heading.cos())
-    }
-
-    /// Unit vector to the viewpoint's left, in the floor plane.
-    #[must_use]
-    pub fn left(&self) -> Vec3 {
-        Vec3::new(self.heading.cos(), 0.0, -self.heading.sin())
-    }
-
-    /// A world point in this viewpoint's frame (+X left, +Z ahead).
-    #[must_use]
-    pub fn to_local(&self, p_world: Vec3) -> Vec3 {
-        let d = p_world - self.pos_world;
-        Vec3::new(d.dot(self.left()), d.y, d.dot(self.forward()))
-    }
-
-    /// `local` (a viewpoint in this one's frame) in the world.
-    #[must_use]
-    pub fn compose(&self, local: Viewpoint) -> Viewpoint {
-        let p = self.pos_world
-            + self.left() * local.pos_world.x
-            + Vec3::Y * local.pos_world.y
-            + self.forward() * local.pos_world.z;
-        Viewpoint::new(p, self.heading + local.heading)
-    }
-}
 
 /// A scripted motion, as named on the command line.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,7 +87,7 @@ impl ClipPath {
         let k = (x.floor() as usize).min(n - 1);
         let (a, b) = (self.traj.samples[k], self.traj.samples[(k + 1).min(n - 1)]);
         let u = (x - k as f64).clamp(0.0, 1.0) as f32;
-        let heading = a.heading + crate::sample::wrap_angle(b.heading - a.heading) * u;
+        let heading = a.heading + crate::angle::wrap_angle(b.heading - a.heading) * u;
         base.compose(Viewpoint::new(a.pos.lerp(b.pos, u), heading))
     }
 }

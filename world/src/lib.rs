@@ -7,6 +7,7 @@
 //! rest faces +Z with +X to its left (the H-Anim convention); its heading is
 //! the yaw about +Y that turns +Z onto the direction it faces.
 
+pub mod angle;
 pub mod anim;
 pub mod body;
 pub mod bvh;
@@ -16,14 +17,12 @@ pub mod ik;
 pub mod interest;
 pub mod objects;
 pub mod reckon;
-pub mod sample;
 pub mod scene;
 pub mod state;
 pub mod steer;
 pub mod testdata;
 
-pub use drive::{Driver, DriverParseError, Viewpoint};
-pub use sample::Sampler;
+pub use drive::{Driver, DriverParseError};
 pub use state::{
-    AvatarId, AvatarState, GAIT_UNIT, Gait, MotionState, heading_of, limits, yaw_quat,
+    AvatarId, AvatarState, GAIT_UNIT, Gait, MotionState, Viewpoint, heading_of, limits, yaw_quat,
 };

@@ -1,8 +1,10 @@
-//! The avatar state that dead reckoning needs: what a pilot tells the drones.
+//! The avatar state that dead reckoning needs: what a pilot tells the drones,
+//! and the [`Viewpoint`] (place and facing) a pilot samples it from.
 //!
 //! The wire carries exactly this value (crate `net`), so the fields are those
 //! the predictors of `reckon` consume: position, orientation, their first
-//! derivatives, the path curvature and a coarse motion state.
+//! derivatives, the path curvature and a coarse motion state. Uses nothing
+//! else in the crate.
 
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
@@ -232,6 +234,51 @@ pub fn yaw_quat(yaw: f32) -> Quat {
 pub fn heading_of(q: Quat) -> f32 {
     let fwd = q * Vec3::Z;
     fwd.x.atan2(fwd.z)
+}
+
+/// Where a participant stands and which way it faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Viewpoint {
+    /// Floor position, world frame, metres.
+    pub pos_world: Vec3,
+    /// Yaw about +Y, radians (0 faces +Z, positive turns left towards +X).
+    pub heading: f32,
+}
+
+impl Viewpoint {
+    #[must_use]
+    pub fn new(pos_world: Vec3, heading: f32) -> Self {
+        Self { pos_world, heading }
+    }
+
+    /// Unit vector the viewpoint faces, in the floor plane.
+    #[must_use]
+    pub fn forward(&self) -> Vec3 {
+        Vec3::new(self.heading.sin(), 0.0, self.heading.cos())
+    }
+
+    /// Unit vector to the viewpoint's left, in the floor plane.
+    #[must_use]
+    pub fn left(&self) -> Vec3 {
+        Vec3::new(self.heading.cos(), 0.0, -self.heading.sin())
+    }
+
+    /// A world point in this viewpoint's frame (+X left, +Z ahead).
+    #[must_use]
+    pub fn to_local(&self, p_world: Vec3) -> Vec3 {
+        let d = p_world - self.pos_world;
+        Vec3::new(d.dot(self.left()), d.y, d.dot(self.forward()))
+    }
+
+    /// `local` (a viewpoint in this one's frame) in the world.
+    #[must_use]
+    pub fn compose(&self, local: Viewpoint) -> Viewpoint {
+        let p = self.pos_world
+            + self.left() * local.pos_world.x
+            + Vec3::Y * local.pos_world.y
+            + self.forward() * local.pos_world.z;
+        Viewpoint::new(p, self.heading + local.heading)
+    }
 }
 
 #[cfg(test)]

@@ -11,11 +11,11 @@
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::drive::Viewpoint;
 use crate::objects::Room;
 use crate::objects::room::Bounds;
 use crate::reckon::pilot::{PilotReckoner, Policy, Update};
 use crate::reckon::predict::{Model, along_circle};
+use crate::state::Viewpoint;
 
 /// Walking speed forward, m/s (a comfortable walk).
 pub const WALK_SPEED: f32 = 1.4;
@@ -341,7 +341,7 @@ mod tests {
             let vp = s.viewpoint();
             worst = worst.max((p - vp.pos_world).length());
             assert!(
-                crate::sample::wrap_angle(h - vp.heading).abs() < 1e-3,
+                crate::angle::wrap_angle(h - vp.heading).abs() < 1e-3,
                 "heading off at {t}"
             );
         }

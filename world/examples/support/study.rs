@@ -59,7 +59,7 @@ pub fn unwrapped_heading(s: &[Sample]) -> Vec<f64> {
     let mut h = vec![f64::from(s[0].heading)];
     for w in s.windows(2) {
         h.push(
-            h.last().unwrap() + f64::from(world::sample::wrap_angle(w[1].heading - w[0].heading)),
+            h.last().unwrap() + f64::from(world::angle::wrap_angle(w[1].heading - w[0].heading)),
         );
     }
     h

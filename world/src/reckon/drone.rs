@@ -27,7 +27,7 @@ use std::collections::VecDeque;
 use glam::Vec3;
 
 use super::predict::{Model, predict};
-use crate::sample::wrap_angle;
+use crate::angle::wrap_angle;
 use crate::state::{AvatarState, Gait, yaw_quat};
 
 /// Shortest glide onto a new update, seconds.

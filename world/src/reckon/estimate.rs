@@ -135,7 +135,7 @@ impl Estimator {
             Some(last) if s.t_s <= last.t => return,
             Some(last) => {
                 last.heading
-                    + f64::from(crate::sample::wrap_angle(
+                    + f64::from(crate::angle::wrap_angle(
                         s.heading - last.heading.rem_euclid(std::f64::consts::TAU) as f32,
                     ))
             }

@@ -7,7 +7,7 @@ use glam::Vec3;
 use super::drone::Drone;
 use super::estimate::{Estimator, Sample};
 use super::predict::{Model, frame, predict};
-use crate::sample::wrap_angle;
+use crate::angle::wrap_angle;
 use crate::state::{AvatarState, Gait, MotionState, yaw_quat};
 
 /// Thresholds and heartbeat, per zone (the welcome carries them).

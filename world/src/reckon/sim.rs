@@ -22,7 +22,7 @@ use super::drone::Drone;
 use super::pilot::{PilotReckoner, Policy};
 use super::predict::Model;
 pub use super::trajectory::Trajectory;
-use crate::sample::wrap_angle;
+use crate::angle::wrap_angle;
 use crate::state::AvatarState;
 
 /// The drone's clock runs this far ahead of the sender's, seconds.

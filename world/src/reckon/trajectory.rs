@@ -4,8 +4,8 @@
 use glam::Vec3;
 
 use super::estimate::Sample;
+use crate::angle::wrap_angle;
 use crate::bvh::Clip;
-use crate::sample::wrap_angle;
 
 /// A trajectory sampled at a fixed rate: root position and facing.
 #[derive(Debug, Clone, PartialEq)]
