@@ -23,4 +23,12 @@ mod tests {
         );
         assert!((wrap_angle(-0.1) + 0.1).abs() < 1e-6);
     }
+
+    #[test]
+    fn wrap_angle_wraps_whole_turns() {
+        use std::f32::consts::PI;
+        assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-5);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-6);
+        assert!((wrap_angle(2.0 * PI + 0.25) - 0.25).abs() < 1e-5);
+    }
 }

@@ -14,8 +14,8 @@ use super::gesture::{self, NOD_SECONDS, WAVE_SECONDS};
 use super::locomotion::Locomotion;
 use super::pose::{AnimError, Pose, Rig, World};
 use super::sit::{self, Sitting};
+use crate::angle::wrap_angle;
 use crate::body::Side;
-use crate::bvh::wrap_pi;
 use crate::objects::Chair;
 
 /// Cross-fade time between layers, s.
@@ -200,7 +200,7 @@ impl Character {
         }
         let plan = sit::plan(&self.rig, chair);
         let off = (self.loco.root - plan.stand_root).length();
-        let yaw = wrap_pi(self.loco.heading - plan.heading).abs();
+        let yaw = wrap_angle(self.loco.heading - plan.heading).abs();
         if off > 0.05 || yaw > 0.1 || !self.loco.settled(&self.rig) {
             return Err(AnimError::Refused {
                 motion: "sit",
@@ -238,7 +238,7 @@ impl Character {
         let to = plan.stand_root - self.loco.root;
         let dist = to.length();
         let heading = self.loco.heading;
-        let yaw_err = |h: f32| wrap_pi(h - heading);
+        let yaw_err = |h: f32| wrap_angle(h - heading);
         let rate = |err: f32| (3.0 * err).clamp(-1.6, 1.6);
         if dist > 0.03 {
             // Walk there, facing the way (backing up if it is close behind),

@@ -32,8 +32,8 @@ mod footwork;
 use super::gait::MOCAP;
 use super::limb;
 use super::pose::{Pose, Rig};
+use crate::angle::wrap_angle;
 use crate::body::{Part, Side};
-use crate::bvh::wrap_pi;
 use crate::state::yaw_quat;
 
 const SIDES: [Side; 2] = [Side::Left, Side::Right];
@@ -194,7 +194,7 @@ impl Locomotion {
         let f = &self.feet[i];
         let a = rig.rest(Part::leg(side)[2]);
         let dist_tol = SETTLE_DIST + a.x.hypot(a.z) * yaw_tol;
-        (f.print - want).length() > dist_tol || wrap_pi(f.yaw - self.heading).abs() > yaw_tol
+        (f.print - want).length() > dist_tol || wrap_angle(f.yaw - self.heading).abs() > yaw_tol
     }
 
     /// Step length (m) and stride period (s) at the current velocity.
@@ -340,7 +340,7 @@ impl Locomotion {
                 (None, true) => {
                     // Lift unless stopping and already where it belongs.
                     let at_rest = (foot.print - to).length() < SETTLE_DIST
-                        && wrap_pi(foot.yaw - heading).abs() < SETTLE_YAW;
+                        && wrap_angle(foot.yaw - heading).abs() < SETTLE_YAW;
                     if other_planted && (moving || !at_rest) && psi < duty + 0.1 {
                         let (from_ankle, _) = Self::planted_ankle(rig, side, foot, foot.pitch);
                         foot.swing = Some(Swing {

@@ -153,7 +153,7 @@ fn turning_on_the_spot_twists_first_then_steps() {
     let feet_yaw = crate::state::heading_of(end.rot(Part::LAnkle));
     let body_yaw = crate::state::heading_of(end.rot(Part::Pelvis));
     assert!(
-        crate::bvh::wrap_pi(feet_yaw - body_yaw).abs() < 0.1,
+        crate::angle::wrap_angle(feet_yaw - body_yaw).abs() < 0.1,
         "feet {feet_yaw} body {body_yaw}"
     );
 }
@@ -214,7 +214,7 @@ fn a_curving_walk_and_a_stop_keep_the_feet_planted() {
     let heading = ch.locomotion().heading;
     for ankle in [Part::LAnkle, Part::RAnkle] {
         let yaw = crate::state::heading_of(w.rot(ankle));
-        assert!(crate::bvh::wrap_pi(yaw - heading).abs() < 0.06);
+        assert!(crate::angle::wrap_angle(yaw - heading).abs() < 0.06);
     }
     // It went round: 8 s at 30°/s is 240°.
     assert!(

@@ -36,6 +36,8 @@ mod write;
 
 use glam::{EulerRot, Quat, Vec3};
 
+use crate::angle::wrap_angle;
+
 pub use parse::{MAX_BYTES, MAX_JOINTS, MAX_VALUES};
 pub use write::ClipBuilder;
 
@@ -477,7 +479,7 @@ impl Clip {
             let poses = self.joint_world_poses(f);
             let mut h = self.heading_of(&poses);
             if let Some(&(_, _, prev)) = out.last() {
-                h = prev + wrap_pi(h - prev);
+                h = prev + wrap_angle(h - prev);
             }
             out.push((
                 f as f32 * self.frame_time,
@@ -599,14 +601,6 @@ fn io_err(path: &std::path::Path, e: &std::io::Error) -> BvhError {
         path: path.display().to_string(),
         msg: e.to_string(),
     }
-}
-
-/// `a` wrapped into (−π, π].
-#[must_use]
-pub fn wrap_pi(a: f32) -> f32 {
-    let t = std::f32::consts::TAU;
-    let w = a.rem_euclid(t);
-    if w > std::f32::consts::PI { w - t } else { w }
 }
 
 /// Whether a joint name is a left (`Some(true)`) or right hip / thigh.

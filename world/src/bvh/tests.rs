@@ -42,7 +42,7 @@ fn reads_the_cmu_walk_in_metres() {
     // Walking straight: heading agrees with the direction of travel.
     for a in (0..tr.len() - 60).step_by(60) {
         let d = tr[a + 60].1 - tr[a].1;
-        let err = wrap_pi(d.x.atan2(d.z) - tr[a].2).to_degrees();
+        let err = wrap_angle(d.x.atan2(d.z) - tr[a].2).to_degrees();
         assert!(err.abs() < 20.0, "heading vs travel {err}° at frame {a}");
     }
     let lowest = (0..c.frame_count())
@@ -75,7 +75,7 @@ fn bandai_trajectory_is_on_hips_in_centimetres() {
     for (a, b) in [(0, 15), (tr.len() - 16, tr.len() - 1)] {
         let d = tr[b].1 - tr[a].1;
         let travel = d.x.atan2(d.z);
-        let err = wrap_pi(travel - tr[a].2).to_degrees();
+        let err = wrap_angle(travel - tr[a].2).to_degrees();
         assert!(err.abs() < 25.0, "heading vs travel {err}° at frame {a}");
     }
     // Upright: the head is above the hips in every frame.
@@ -151,7 +151,7 @@ fn no_clip_starts_with_a_snap_of_the_facing() {
         let dt = c.frame_time();
         let worst = tr
             .windows(2)
-            .map(|w| wrap_pi(w[1].2 - w[0].2).abs().to_degrees() / dt)
+            .map(|w| wrap_angle(w[1].2 - w[0].2).abs().to_degrees() / dt)
             .fold(0.0f32, f32::max);
         // A person turns at a few hundred degrees a second at most.
         assert!(worst < 720.0, "{name}: the facing turns at {worst:.0}°/s");
@@ -283,12 +283,4 @@ fn hostile_input_gives_errors_not_panics() {
         Clip::parse(&big, Units::Auto),
         Err(BvhError::TooLarge { .. })
     ));
-}
-
-#[test]
-fn wrap_pi_wraps() {
-    use std::f32::consts::PI;
-    assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-5);
-    assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-6);
-    assert!((wrap_pi(2.0 * PI + 0.25) - 0.25).abs() < 1e-5);
 }

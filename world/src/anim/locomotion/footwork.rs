@@ -4,9 +4,9 @@
 use glam::{Quat, Vec3};
 
 use super::{Foot, Locomotion, SIDES, Swing};
+use crate::angle::wrap_angle;
 use crate::anim::pose::Rig;
 use crate::body::{Part, Side};
-use crate::bvh::wrap_pi;
 use crate::state::yaw_quat;
 
 impl Locomotion {
@@ -84,7 +84,7 @@ impl Locomotion {
                     let end = Vec3::new(land.x, 0.0, land.z);
                     let base_y = s.from_ankle.y + (land.y - s.from_ankle.y) * smooth(s.u / 0.6);
                     let p = start.lerp(end, h) + Vec3::Y * (base_y + lift);
-                    let yaw = s.from_yaw + wrap_pi(s.to_yaw - s.from_yaw) * h;
+                    let yaw = s.from_yaw + wrap_angle(s.to_yaw - s.from_yaw) * h;
                     let pitch = s.from_pitch * (1.0 - smooth(s.u / 0.5))
                         - self.heel_strike() * smooth((s.u - 0.5) / 0.5);
                     (p, yaw_quat(yaw) * Quat::from_rotation_x(pitch))
