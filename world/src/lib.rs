@@ -20,6 +20,7 @@ pub mod reckon;
 pub mod scene;
 pub mod state;
 pub mod steer;
+#[cfg(any(test, feature = "testdata"))]
 pub mod testdata;
 
 pub use drive::{Driver, DriverParseError};

@@ -6,6 +6,11 @@
 //! asks for a file with [`require`]: when it is missing the test is told to
 //! skip (with a line saying which file), unless `LIVINGSPACE_REQUIRE_DATA=1`
 //! (CI sets it), where absence is a failure.
+//!
+//! It reads the environment and the data directory, so it is built only for
+//! the crate's own tests and with feature `testdata`, which other crates
+//! turn on in their `[dev-dependencies]`: not part of the API. Uses nothing
+//! else in the crate.
 
 use std::path::{Path, PathBuf};
 
