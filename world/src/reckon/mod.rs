@@ -9,10 +9,13 @@
 //! - [`drone`]: clock estimation and convergence.
 //! - [`sim`]: a pilot, a link and a drone run over a trajectory, measured.
 //! - [`trajectory`]: motion capture and generated paths to run it on.
+//! - `lsq`: the small least-squares solver the fits share (hidden; public
+//!   for the studies in world/examples).
 
 pub mod drone;
 pub mod estimate;
-mod lsq;
+#[doc(hidden)]
+pub mod lsq;
 pub mod pilot;
 pub mod predict;
 pub mod sim;
