@@ -6,6 +6,26 @@
 //! Axis convention, once for the whole project: metres, Y up. An avatar at
 //! rest faces +Z with +X to its left (the H-Anim convention); its heading is
 //! the yaw about +Y that turns +Z onto the direction it faces.
+//!
+//! # Layout
+//!
+//! One line a module: what it does; what it uses of the crate.
+//!
+//! - `angle` — heading differences the short way ([`angle::wrap_angle`]); uses nothing.
+//! - `state` — the avatar state pilots send, the [`Viewpoint`]; uses nothing.
+//! - `body` — a humanoid at rest reduced to the parts motion needs; uses nothing.
+//! - `ik` — closed-form two-bone IK for legs and arms; uses nothing.
+//! - `bvh` — BVH motion capture read and written, root trajectories; uses angle.
+//! - `hanim` — H-Anim files (VRML97, X3D) reduced to a body; uses body.
+//! - `interest` — who hears of whom, and how often; uses state.
+//! - `objects` — shared objects (chairs, slideboards, sensors, the room); uses state.
+//! - `scene` — the TOML world file and the built-in room; uses interest, objects.
+//! - `anim` — motion computed for a body, layered; uses angle, body, bvh, ik, objects, state.
+//! - `reckon` — dead reckoning: estimator, predictors, pilot, drone; uses angle, anim, bvh, state.
+//! - `drive` — scripted drivers (still, line, circle, a BVH clip); uses angle, bvh, reckon, state.
+//! - `steer` — keys held turned into motion; uses objects, reckon, state.
+//! - `testdata` — where tests find the third-party data (tests and feature
+//!   `testdata` only: it reads the environment); uses nothing.
 
 pub mod angle;
 pub mod anim;
