@@ -134,6 +134,21 @@ mod tests {
     }
 
     #[test]
+    fn solve_rows_is_normal_sized_at_run_time() {
+        let mut n = Normal::<3>::default();
+        let mut rows = Vec::new();
+        for i in 0..20 {
+            let t = f64::from(i) * 0.016 - 0.3;
+            let (row, y) = ([1.0, t, t * t], (3.0 * t).sin());
+            n.add(&row, y, 1.0);
+            rows.push((row.to_vec(), y));
+        }
+        assert_eq!(solve_rows(&rows, 1e-9).unwrap(), n.solve(1e-9).unwrap());
+        assert!(solve_rows(&rows[..2], 0.0).is_none());
+        assert!(solve_rows(&[], 0.0).is_none());
+    }
+
+    #[test]
     fn under_determined_is_none() {
         let mut n = Normal::<3>::default();
         n.add(&[1.0, 0.0, 0.0], 1.0, 1.0);
