@@ -125,7 +125,7 @@ impl Zone {
     /// A member enters: animated, placed for interest, in the roster, its
     /// avatar fetched if it must be, the others told, its state taken.
     /// Answers with the member as the roster holds it.
-    pub(crate) fn enter(&mut self, e: Entrant) -> Member {
+    pub(super) fn enter(&mut self, e: Entrant) -> Member {
         self.animator.add(e.id, &e.body);
         self.relay.join(e.id);
         if e.watch {
@@ -146,7 +146,7 @@ impl Zone {
 
     /// A resuming hello after its claim: the member back here (from this
     /// host, another, or a dead one), or a fresh join when nobody holds it.
-    pub(crate) fn join_claimed(
+    pub(super) fn join_claimed(
         &mut self,
         mut msg: Join,
         id: AvatarId,
@@ -193,7 +193,12 @@ impl Zone {
 
     /// A member of another (live or not yet silent) host back here: this
     /// host's now, for everyone else the same member as before.
-    fn take_over(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
+    pub(super) fn take_over(
+        &mut self,
+        id: AvatarId,
+        msg: Join,
+        token: String,
+    ) -> Result<Welcome, Reject> {
         let vanished = || Reject::new(RejectReason::HostFailure("the member vanished".into()));
         let out = msg.out.clone();
         if !self.roster.take_here(id, msg.out, msg.conn, token.clone()) {
@@ -221,7 +226,7 @@ impl Zone {
     /// when it never knew the member, where its pilot says next); this
     /// host's members hear it come back, and the other hosts take it as
     /// this host's.
-    fn take_orphan(&mut self, m: Member, msg: Join, token: String) -> Welcome {
+    pub(super) fn take_orphan(&mut self, m: Member, msg: Join, token: String) -> Welcome {
         let id = m.id;
         if let Some(audio) = &self.audio {
             audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
@@ -246,7 +251,7 @@ impl Zone {
 
     /// Refuses a new member the name of a member of a dead host that may
     /// come back under it within the resume window ([`name_kept`]).
-    pub(crate) fn name_free(&self, name: &str, hello: &net::Hello) -> Result<(), Reject> {
+    pub(super) fn name_free(&self, name: &str, hello: &net::Hello) -> Result<(), Reject> {
         let records = self.cluster.as_ref().map(|link| &link.records);
         let window = self.cfg.resume_window;
         if name_kept(
@@ -268,7 +273,7 @@ impl Zone {
     /// its record put in the zone's bucket, so it works on any host.
     /// Its record holds what another host needs to take the member in
     /// without having known it: `name` and `avatar`.
-    fn fresh_token(&self, id: AvatarId, name: &str, avatar: Option<&str>) -> String {
+    pub(super) fn fresh_token(&self, id: AvatarId, name: &str, avatar: Option<&str>) -> String {
         match &self.cluster {
             Some(link) => {
                 let token = token(id);
@@ -280,7 +285,7 @@ impl Zone {
     }
 
     /// Admits a hello now: a member here resuming, or a new member.
-    pub(crate) fn join_now(&mut self, msg: Join) -> Result<Welcome, Reject> {
+    pub(super) fn join_now(&mut self, msg: Join) -> Result<Welcome, Reject> {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
@@ -370,7 +375,7 @@ impl Zone {
 
     /// The welcome, queued for the member before anything else the zone
     /// sends it (the session learns it from the answer to its join).
-    fn welcome(
+    pub(super) fn welcome(
         &self,
         out: &Conn,
         id: AvatarId,
@@ -400,7 +405,12 @@ impl Zone {
     /// A member back on a new connection with its resume token: the same
     /// avatar, seat and place; the others are told nothing, since to them
     /// it never left. A connection it still had is closed.
-    fn resume(&mut self, id: AvatarId, msg: Join, token: String) -> Result<Welcome, Reject> {
+    pub(super) fn resume(
+        &mut self,
+        id: AvatarId,
+        msg: Join,
+        token: String,
+    ) -> Result<Welcome, Reject> {
         self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
         let out = msg.out.clone();
         let (old, was_away) = self
