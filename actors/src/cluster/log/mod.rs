@@ -18,7 +18,9 @@
 //! The async parts ([`open`], [`start`]) are thin: the stream, the
 //! catch-up replay, and the tasks between JetStream and the Zone.
 
-use std::collections::BTreeMap;
+mod entry;
+mod ledger;
+
 use std::time::Duration;
 
 use actix::prelude::*;
@@ -27,10 +29,16 @@ use futures_util::StreamExt;
 use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 use world::AvatarId;
-use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
+use world::objects::{Actor as RoomActor, Intent, Room};
 
 use crate::cluster::error::ClusterError;
-use crate::cluster::limits::{LOG_FORMAT, MAX_BUS_BYTES};
+use crate::cluster::limits::MAX_BUS_BYTES;
+pub use crate::cluster::log::entry::apply_entry;
+use crate::cluster::log::entry::{
+    LogEntry, MAX_SNAPSHOT_BYTES, Snapshot, decode_entry, decode_snapshot, encode_entry,
+    encode_snapshot,
+};
+pub use crate::cluster::log::ledger::{Answer, Ledger};
 use crate::cluster::nats::kv_bucket;
 
 /// The JetStream KV bucket holding each zone's latest room snapshot (key:
@@ -41,38 +49,11 @@ pub const ROOMS_BUCKET: &str = "livingspace-rooms";
 /// (object: the zone's name), chunked, so a room of any size is kept.
 pub const SNAPSHOTS_BUCKET: &str = "livingspace-snapshots";
 
-/// Largest snapshot read, bytes (a room of many drawn slides).
-pub const MAX_SNAPSHOT_BYTES: usize = 64 << 20;
-
 /// How often, in log entries, the room is snapshotted by default.
 pub const SNAPSHOT_EVERY: u64 = 200;
 
 /// Longest a host waits for the log while catching up at start.
 const CATCH_UP_WAIT: Duration = Duration::from_secs(30);
-
-/// One entry of the zone's log: a member's intent, as its host put it in.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LogEntry {
-    /// The host that put it in (it answers the member).
-    pub host: String,
-    /// That host's run: the id block it reserved at start, which no other
-    /// run of any host shares, so a restarted host of the same name does
-    /// not take its predecessor's entries for its own.
-    pub run: u64,
-    /// The member's own number for the intent (its outcome carries it).
-    pub seq: u32,
-    /// Who acts, from where, as the member's host saw it: every host
-    /// applies the entry with this actor.
-    pub actor: RoomActor,
-    pub intent: Intent,
-}
-
-/// The room after the log's entries up to `seq` (a stream sequence).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Snapshot {
-    pub seq: u64,
-    pub room: Room,
-}
 
 /// Which world a zone's hosts load: the SHA-256 of the room the world file
 /// describes (as parsed, so two copies of one file agree wherever they
@@ -202,175 +183,6 @@ pub fn resume_windows_agree(zone: &str, ours_ms: u64, theirs_ms: u64) -> Result<
         ours_s: secs(ours_ms),
         theirs_s: secs(theirs_ms),
     })
-}
-
-/// Encodes a log entry (its format first).
-#[must_use]
-pub fn encode_entry(entry: &LogEntry) -> Vec<u8> {
-    // Serializing these types into a Vec cannot fail.
-    postcard::to_allocvec(&(LOG_FORMAT, entry)).unwrap_or_default()
-}
-
-/// Decodes a log entry, bounding its size and refusing a non-finite actor.
-/// (The intent's own values are the room's to judge, as a member's are.)
-pub fn decode_entry(bytes: &[u8]) -> Result<LogEntry, ClusterError> {
-    let rest = check_format(bytes, MAX_BUS_BYTES)?;
-    let entry: LogEntry =
-        postcard::from_bytes(rest).map_err(|e| ClusterError::Malformed(e.to_string()))?;
-    let a = &entry.actor;
-    let finite = a.pos_world.is_finite()
-        && [a.heading, a.shoulder_height, a.shoulder_width, a.reach_m]
-            .iter()
-            .all(|v| v.is_finite());
-    if !finite {
-        return Err(ClusterError::BadValue {
-            host: entry.host,
-            reason: "a non-finite number in a log entry's actor".to_string(),
-        });
-    }
-    Ok(entry)
-}
-
-/// Encodes a room snapshot (its format first).
-#[must_use]
-pub fn encode_snapshot(snapshot: &Snapshot) -> Vec<u8> {
-    postcard::to_allocvec(&(LOG_FORMAT, snapshot)).unwrap_or_default()
-}
-
-pub fn decode_snapshot(bytes: &[u8]) -> Result<Snapshot, ClusterError> {
-    let rest = check_format(bytes, MAX_SNAPSHOT_BYTES)?;
-    postcard::from_bytes(rest).map_err(|e| ClusterError::Malformed(e.to_string()))
-}
-
-fn check_format(bytes: &[u8], max: usize) -> Result<&[u8], ClusterError> {
-    if bytes.len() > max {
-        return Err(ClusterError::TooLarge(bytes.len()));
-    }
-    let (format, rest): (u16, &[u8]) =
-        postcard::take_from_bytes(bytes).map_err(|e| ClusterError::Malformed(e.to_string()))?;
-    if format != LOG_FORMAT {
-        return Err(ClusterError::LogFormat { theirs: format });
-    }
-    Ok(rest)
-}
-
-/// What every host does with every entry, in the log's order. Gestures
-/// (`express`) do not go through the log; one found there is refused, the
-/// same way everywhere.
-pub fn apply_entry(room: &mut Room, entry: &LogEntry) -> Result<Applied, Refusal> {
-    if matches!(entry.intent, Intent::Express { .. }) {
-        return Err(Refusal::HostFailure(
-            "gestures do not go through the zone's log".to_string(),
-        ));
-    }
-    room.apply(&entry.actor, &entry.intent)
-}
-
-/// An intent's outcome, due to its member.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Answer {
-    pub member: AvatarId,
-    pub seq: u32,
-    pub result: Result<Applied, Refusal>,
-}
-
-/// How long an intent whose publish JetStream never acked (the ack was
-/// lost or late, though the entry may be stored) waits for its entry to
-/// come round in the log before it is refused.
-pub const UNCONFIRMED_WAIT_S: f64 = 10.0;
-
-/// This host's entries in flight, by the number this run gave each
-/// ([`LogSide::put`]; it travels as the entry's `Nats-Msg-Id`): each is
-/// answered once both JetStream's ack (it is stored) and its turn in the
-/// log (its outcome) have come, whichever comes last.
-///
-/// When the ack does not come (the publish timed out, even after retries
-/// with the same message id, which JetStream stores once), the entry may
-/// still be in the log: then its turn answers it, with what the room made
-/// of it, as on every host. Only one not seen in the log within
-/// [`UNCONFIRMED_WAIT_S`] is refused. The outcome follows the log.
-#[derive(Debug, Default)]
-pub struct Ledger {
-    acked: BTreeMap<u64, (AvatarId, u32)>,
-    applied: BTreeMap<u64, Answer>,
-    /// Not acked: `(member, seq, refused after this zone time)`.
-    unconfirmed: BTreeMap<u64, (AvatarId, u32, f64)>,
-    /// Refused as unconfirmed: if one turns up after all, nobody is
-    /// answered again.
-    gave_up: std::collections::BTreeSet<u64>,
-}
-
-impl Ledger {
-    /// JetStream stored entry `n`, `member`'s intent `seq`.
-    pub fn stored(&mut self, n: u64, member: AvatarId, seq: u32) -> Option<Answer> {
-        match self.applied.remove(&n) {
-            Some(a) => Some(a),
-            None => {
-                self.acked.insert(n, (member, seq));
-                None
-            }
-        }
-    }
-
-    /// JetStream did not ack entry `n` at `now_s`: answered when it comes
-    /// round in the log (if it came already, now).
-    pub fn unconfirmed(
-        &mut self,
-        n: u64,
-        member: AvatarId,
-        seq: u32,
-        now_s: f64,
-    ) -> Option<Answer> {
-        match self.applied.remove(&n) {
-            Some(a) => Some(a),
-            None => {
-                self.unconfirmed
-                    .insert(n, (member, seq, now_s + UNCONFIRMED_WAIT_S));
-                None
-            }
-        }
-    }
-
-    /// This host's entry `n` came round in the log with this outcome.
-    pub fn applied(&mut self, n: u64, answer: Answer) -> Option<Answer> {
-        if self.acked.remove(&n).is_some() || self.unconfirmed.remove(&n).is_some() {
-            return Some(answer);
-        }
-        if self.gave_up.remove(&n) {
-            return None;
-        }
-        self.applied.insert(n, answer);
-        None
-    }
-
-    /// Unconfirmed entries not seen in the log by `now_s`: refused, as not
-    /// stored. (If one turns up later all the same, it applies on every
-    /// host, and its member sees it as a `changed`.)
-    pub fn expire(&mut self, now_s: f64) -> Vec<Answer> {
-        let late: Vec<u64> = self
-            .unconfirmed
-            .iter()
-            .filter(|(_, (_, _, until))| *until <= now_s)
-            .map(|(n, _)| *n)
-            .collect();
-        self.gave_up.extend(late.iter().copied());
-        late.into_iter()
-            .filter_map(|n| self.unconfirmed.remove(&n))
-            .map(|(member, seq, _)| Answer {
-                member,
-                seq,
-                result: Err(Refusal::HostFailure(format!(
-                    "the zone's log did not confirm it within {UNCONFIRMED_WAIT_S} s; try again"
-                ))),
-            })
-            .collect()
-    }
-
-    /// Entries waiting for their ack or their turn.
-    #[must_use]
-    pub fn waiting(&self) -> usize {
-        self.acked.len() + self.applied.len() + self.unconfirmed.len()
-    }
 }
 
 /// What the log tells the Zone.
@@ -907,132 +719,6 @@ mod tests {
         assert_eq!(trim_point(200, 200), 1, "the first snapshot trims nothing");
         assert_eq!(trim_point(5, 10), 1);
     }
-    use glam::{Vec2, Vec3};
-
-    fn entry(id: AvatarId, seq: u32, intent: Intent) -> LogEntry {
-        LogEntry {
-            host: "h1".into(),
-            run: 3,
-            seq,
-            actor: RoomActor::average(id, Vec3::new(0.0, 0.0, 1.0), 0.0),
-            intent,
-        }
-    }
-
-    fn stroke(y: f32) -> Intent {
-        Intent::Stroke {
-            board: "board".into(),
-            points: vec![Vec2::new(0.1, y), Vec2::new(0.9, y)],
-            colour: [0, 0, 255],
-            width: 0.01,
-        }
-    }
-
-    #[test]
-    fn entries_and_snapshots_round_trip_and_bad_ones_are_named() {
-        let e = entry(5, 9, stroke(0.5));
-        assert_eq!(decode_entry(&encode_entry(&e)).unwrap(), e);
-        let s = Snapshot {
-            seq: 40,
-            room: world::scene::conference_room(),
-        };
-        assert_eq!(decode_snapshot(&encode_snapshot(&s)).unwrap(), s);
-        let mut bad = e.clone();
-        bad.actor.pos_world.x = f32::NAN;
-        assert!(matches!(
-            decode_entry(&encode_entry(&bad)),
-            Err(ClusterError::BadValue { .. })
-        ));
-        let other = postcard::to_allocvec(&(LOG_FORMAT + 1, &e)).unwrap();
-        let err = decode_entry(&other).unwrap_err();
-        assert!(
-            matches!(err, ClusterError::LogFormat { theirs } if theirs == LOG_FORMAT + 1),
-            "{err}"
-        );
-        assert!(
-            err.to_string().contains("matching livingspace builds"),
-            "{err}"
-        );
-        assert!(matches!(
-            decode_entry(&[1]),
-            Err(ClusterError::Malformed(_))
-        ));
-        assert!(matches!(
-            decode_entry(&vec![0; MAX_BUS_BYTES + 1]),
-            Err(ClusterError::TooLarge(_))
-        ));
-    }
-
-    #[test]
-    fn one_log_applied_on_two_rooms_leaves_them_alike_and_seats_one_sitter() {
-        let base = world::scene::conference_room();
-        let chair = base.chairs["chair2"].position;
-        let near = |id| {
-            let mut e = entry(
-                id,
-                1,
-                Intent::Sit {
-                    chair: Some("chair2".into()),
-                },
-            );
-            e.actor.pos_world = chair + Vec3::Z * 0.6;
-            e
-        };
-        let log = [
-            entry(1, 1, stroke(0.2)),
-            near(1),
-            near(2),
-            entry(2, 2, stroke(0.4)),
-            entry(1, 3, Intent::Stand),
-            entry(2, 3, stroke(0.6)),
-        ];
-        let (mut a, mut b) = (base.clone(), base);
-        let ra: Vec<bool> = log.iter().map(|e| apply_entry(&mut a, e).is_ok()).collect();
-        let rb: Vec<bool> = log.iter().map(|e| apply_entry(&mut b, e).is_ok()).collect();
-        assert_eq!(a, b);
-        assert_eq!(ra, rb);
-        // The first sitter in the log's order has the chair; the second is
-        // refused on both.
-        assert_eq!(ra, [true, true, false, true, true, true]);
-        assert_eq!(a.seat_of(1), None);
-        assert_eq!(a.boards["board"].strokes[0].len(), 3);
-        // A gesture found in the log changes nothing anywhere.
-        let wave = entry(
-            1,
-            4,
-            Intent::Express {
-                gesture: world::objects::Expression::Wave,
-            },
-        );
-        assert!(apply_entry(&mut a, &wave).is_err());
-        assert_eq!(a, b);
-    }
-
-    fn answer(member: AvatarId, seq: u32) -> Answer {
-        Answer {
-            member,
-            seq,
-            result: Err(Refusal::HostFailure("x".into())),
-        }
-    }
-
-    #[test]
-    fn the_ledger_answers_once_both_the_ack_and_the_turn_have_come() {
-        let mut l = Ledger::default();
-        // Ack first, then the turn.
-        assert_eq!(l.stored(4, 7, 1), None);
-        assert_eq!(l.applied(4, answer(7, 1)), Some(answer(7, 1)));
-        // The turn first, then the ack.
-        assert_eq!(l.applied(6, answer(7, 2)), None);
-        assert_eq!(l.stored(6, 7, 2), Some(answer(7, 2)));
-        assert_eq!(l.waiting(), 0);
-        // Acks in another order than the turns: each is paired by number.
-        assert_eq!(l.stored(9, 7, 4), None);
-        assert_eq!(l.applied(8, answer(7, 3)), None);
-        assert_eq!(l.applied(9, answer(7, 4)), Some(answer(7, 4)));
-        assert_eq!(l.stored(8, 7, 3), Some(answer(7, 3)));
-        assert_eq!(l.waiting(), 0);
-    }
 
     #[test]
     fn a_world_is_known_by_its_room_not_its_files_name() {
@@ -1061,30 +747,5 @@ mod tests {
             "{e}"
         );
         assert!(e.contains("main.resume_window_ms"), "{e}");
-    }
-
-    #[test]
-    fn an_unacked_entry_is_answered_by_the_log_or_refused_in_time() {
-        let mut l = Ledger::default();
-        // No ack, but the entry was stored: its turn answers it, with the
-        // room's outcome, whichever comes first.
-        assert_eq!(l.unconfirmed(1, 7, 1, 0.0), None);
-        assert_eq!(l.applied(1, answer(7, 1)), Some(answer(7, 1)));
-        assert_eq!(l.applied(2, answer(7, 2)), None);
-        assert_eq!(l.unconfirmed(2, 7, 2, 0.5), Some(answer(7, 2)));
-        assert_eq!(l.waiting(), 0);
-        // Not stored: refused once the wait is over, not before.
-        assert_eq!(l.unconfirmed(3, 7, 3, 1.0), None);
-        assert!(l.expire(1.0 + UNCONFIRMED_WAIT_S - 0.1).is_empty());
-        let refused = l.expire(1.0 + UNCONFIRMED_WAIT_S);
-        assert_eq!(refused.len(), 1);
-        assert_eq!((refused[0].member, refused[0].seq), (7, 3));
-        assert!(
-            matches!(&refused[0].result, Err(Refusal::HostFailure(m)) if m.contains("did not confirm")),
-            "{refused:?}"
-        );
-        // Turning up later all the same, it is answered to nobody again.
-        assert_eq!(l.applied(3, answer(7, 3)), None);
-        assert_eq!(l.waiting(), 0);
     }
 }
