@@ -1571,7 +1571,7 @@ impl Handler<FromLog> for Zone {
     /// The zone's log, in its order: each entry applied to the room with
     /// the actor it names, as every host of the zone does, and told to
     /// this host's members; this host's own entries answered to their
-    /// members once stored and applied ([`crate::cluster::log::Ledger`]).
+    /// members once stored and applied ([`crate::cluster::log::ledger::Ledger`]).
     fn handle(&mut self, msg: FromLog, _ctx: &mut Self::Context) {
         let now = self.now_s();
         let Some(link) = &mut self.cluster else {
