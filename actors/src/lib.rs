@@ -11,8 +11,9 @@
 //! - `avatars` — checking and hashing avatar files. Imports nothing else of
 //!   this crate.
 //! - `host` — `livingspace host`: the HTTP/WebSocket front door, a Session
-//!   per connection, the Zone, the mixer, animation, roster and store. Uses
-//!   `conn`, `avatars` and `cluster`.
+//!   per connection, the Zone, an Avatar per member (its drone and
+//!   animation) publishing in the host's one pose source, the mixer,
+//!   roster and store. Uses `conn`, `avatars` and `cluster`.
 //! - `cluster` — hosts of one zone over NATS/JetStream: the bus, the
 //!   membership records, the zone's log, shared avatar files. Uses `conn`
 //!   and `avatars`; never `host` (it reaches the host's actors through the

@@ -2,9 +2,10 @@
 //! the WebSocket endpoint (axum), with a Session actor per connection and
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
-pub mod animation;
+pub mod avatar;
 pub mod mixer;
 pub mod page;
+pub mod poses;
 pub mod roster;
 pub mod session;
 pub mod store;
@@ -329,6 +330,7 @@ impl Host {
         let voice = cfg.voice;
         let levels = zone_addr.clone().recipient();
         let clock = MixerClock::start();
+        let poses = Arc::new(crate::host::poses::Poses::new(clock.frame_zero()));
         let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
             let audio = Audio::new(voice, clock).with_levels(levels);
             match bus {
@@ -336,7 +338,19 @@ impl Host {
                 None => audio,
             }
         });
-        let zone = zone.with_audio(audio.clone());
+        let writers = Arc::new(());
+        let session_threads: Vec<Arbiter> = if cfg.session_threads > 1 {
+            (0..cfg.session_threads).map(|_| Arbiter::new()).collect()
+        } else {
+            Vec::new()
+        };
+        let own: Arc<[ArbiterHandle]> = session_threads.iter().map(Arbiter::handle).collect();
+        // The members' avatars run on the sessions' threads (their
+        // animation off the zone's), all on one clock: the mixer's.
+        let zone = zone
+            .with_audio(audio.clone())
+            .with_poses(poses.clone())
+            .with_avatar_threads(own.clone());
         let shared_avatars = link.as_ref().map(|(_, z)| z.avatars.clone());
         let (zone, link) = match link {
             Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
@@ -352,13 +366,6 @@ impl Host {
                 zone.clone().recipient(),
             );
         }
-        let writers = Arc::new(());
-        let session_threads: Vec<Arbiter> = if cfg.session_threads > 1 {
-            (0..cfg.session_threads).map(|_| Arbiter::new()).collect()
-        } else {
-            Vec::new()
-        };
-        let own: Arc<[ArbiterHandle]> = session_threads.iter().map(Arbiter::handle).collect();
         let arbiters: Arc<[ArbiterHandle]> = if own.is_empty() {
             Arc::new([Arbiter::current()])
         } else {

@@ -126,12 +126,13 @@ impl Zone {
     /// avatar fetched if it must be, the others told, its state taken.
     /// Answers with the member as the roster holds it.
     pub(super) fn enter(&mut self, e: Entrant) -> Member {
-        self.animator.add(e.id, &e.body);
+        self.start_avatar(e.id, &e.body);
         self.relay.join(e.id);
+        let member = self.roster.insert(e.id, e.name, e.avatar, e.body, e.link);
         if e.watch {
             self.watchers.insert(e.id);
+            self.refresh_wanted();
         }
-        let member = self.roster.insert(e.id, e.name, e.avatar, e.body, e.link);
         if e.fetch
             && let Some(hash) = &member.avatar
         {
@@ -213,6 +214,7 @@ impl Zone {
         }
         if msg.hello.watch {
             self.watchers.insert(id);
+            self.refresh_wanted();
         }
         let member = self.roster.member(id).ok_or_else(vanished)?;
         tracing::info!(id, name = %member.name, "member resumed from another host");
@@ -424,6 +426,7 @@ impl Zone {
         }
         if msg.hello.watch {
             self.watchers.insert(id);
+            self.refresh_wanted();
         }
         let name = self
             .roster

@@ -1,6 +1,7 @@
 //! What the zone is told and asked, by the sessions, the host and the
 //! mixer: the actix messages, the zone's settings and its figures. Plain
-//! types; uses `conn` (a member's handle) only.
+//! types; uses `conn` (a member's handle) and `host::avatar` (what an
+//! animation is) only.
 
 use std::time::Duration;
 
@@ -128,18 +129,9 @@ pub struct Close;
 /// A member's animated body as the host shows it: the pose, its joints in
 /// the world, and the beam or the reached palm of a gesture.
 #[derive(Message, Debug)]
-#[rtype(result = "Option<Animation>")]
+#[rtype(result = "Option<crate::host::avatar::Animation>")]
 pub struct GetAnimation {
     pub id: AvatarId,
-}
-
-#[derive(Debug, Clone)]
-pub struct Animation {
-    pub pose: world::anim::Pose,
-    pub world: world::anim::World,
-    pub beam: Option<(glam::Vec3, glam::Vec3)>,
-    pub palm: Option<(glam::Vec3, bool)>,
-    pub sitting: bool,
 }
 
 /// A round trip to a member measured (by the session's pings).
@@ -160,6 +152,10 @@ pub struct ZoneStats {
     pub members: Vec<Member>,
     pub joins: u64,
     pub states_relayed: u64,
+    /// Avatar actors running, and members in the pose source: one each
+    /// per member of the roster.
+    pub avatars: usize,
+    pub poses: usize,
 }
 
 /// Timing and limits the zone announces in every welcome.

@@ -2,9 +2,14 @@
 //!
 //! One per host for now. It owns the [`Roster`] and the [`Store`], admits
 //! or rejects hellos, tells everyone of joins and departures, and relays
-//! each member's state to the others. It also runs a drone of every member
-//! (dead reckoning, `world::reckon`), the host's view of where each avatar
-//! is between updates, and once a second tells each member where its own
+//! each member's state to the others. Each member has an Avatar actor
+//! ([`crate::host::avatar`]) the zone starts and stops with its membership:
+//! it owns the member's drone (dead reckoning, the host's view of where
+//! the avatar is between updates), which the zone feeds its states, and its
+//! animated character, which the zone tells of what happened to it (sat,
+//! pressed, pointed). Where everyone stands and the frames viewers are sent
+//! come from the host's pose source ([`crate::host::poses`]) the avatars
+//! publish in. Once a second the zone tells each member where its own
 //! drone stands, so a pilot can measure what the others see. States are
 //! relayed by interest ([`world::interest`]): everything of near avatars,
 //! less of far ones, nothing beyond the zone's radius. A local member's
@@ -28,9 +33,10 @@ mod orphans;
 mod relay;
 mod remote;
 
+pub use crate::host::avatar::Animation;
 pub use messages::{
-    Admissible, Animation, ApplyIntent, Close, GetAnimation, GetAvatar, GetBody, GetStats, Join,
-    Leave, Look, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
+    Admissible, ApplyIntent, Close, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave, Look,
+    RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
 
 use std::collections::HashMap;
@@ -42,13 +48,14 @@ use net::{Closing, LeaveReason, MemberLeft, PeerState, Reject, RejectReason, Ser
 use world::AvatarId;
 use world::interest::Relay;
 use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
-use world::reckon::Drone;
 
 use crate::cluster::ZoneLink;
 use crate::cluster::bus::BusEvent;
 use crate::cluster::log::Answer;
 use crate::conn::nearby::Nearby;
 use crate::conn::outgoing::{Conn, Outgoing};
+use crate::host::avatar::{AvatarHandle, Did, LookAt};
+use crate::host::poses::Poses;
 use crate::host::roster::Roster;
 use crate::host::store::Store;
 use crate::host::zone::admit::unsure_for;
@@ -80,10 +87,6 @@ pub fn restore(mut room: Room, store: &Store) -> Result<Room, crate::host::store
     tracing::info!(changes = changes.len(), "room restored");
     Ok(room)
 }
-
-/// How often the host animates every member (30 frames a second: what
-/// viewers are streamed).
-const ANIMATE_EVERY: Duration = Duration::from_millis(33);
 
 /// How often watchers get everyone's pose.
 const POSES_EVERY: Duration = Duration::from_millis(50);
@@ -134,12 +137,16 @@ pub struct Zone {
     /// (`Conn::send_deferred`): [`Zone::far_pass`] has them written once
     /// they have waited [`DEFER_FOR`].
     deferred: std::collections::HashSet<AvatarId>,
-    drones: HashMap<AvatarId, Drone>,
+    /// Every member's avatar actor, and its entry of [`Zone::poses`].
+    avatars: HashMap<AvatarId, AvatarHandle>,
+    /// The host's pose source, the avatars publish in.
+    poses: Arc<Poses>,
+    /// Where the avatars run (the zone's own thread when `None`).
+    avatar_threads: Option<Arc<[ArbiterHandle]>>,
     t0: Instant,
     /// Worn by members who bring no avatar.
     default_body: Arc<world::body::Body>,
     room: Room,
-    animator: crate::host::animation::Animator,
     /// Members who asked for pose frames (the viewer page).
     watchers: std::collections::BTreeSet<AvatarId>,
     relay: Relay,
@@ -174,7 +181,6 @@ impl Zone {
             relay: Relay::new(cfg.interest),
             speaking: (Vec::new(), 0.0),
             room,
-            animator: crate::host::animation::Animator::default(),
             watchers: std::collections::BTreeSet::new(),
             cfg,
             store: Some(store),
@@ -183,7 +189,9 @@ impl Zone {
             joins: 0,
             states_relayed: 0,
             deferred: std::collections::HashSet::new(),
-            drones: HashMap::new(),
+            avatars: HashMap::new(),
+            poses: Arc::new(Poses::new(Instant::now())),
+            avatar_threads: None,
             t0: Instant::now(),
             default_body: Arc::new(world::hanim::default_avatar().body),
             cluster: None,
@@ -199,6 +207,67 @@ impl Zone {
     pub fn with_audio(mut self, audio: Addr<crate::host::mixer::Audio>) -> Self {
         self.audio = Some(audio);
         self
+    }
+
+    /// Has the avatars publish in `poses` (the one the mixer reads too).
+    #[must_use]
+    pub fn with_poses(mut self, poses: Arc<Poses>) -> Self {
+        self.poses = poses;
+        self
+    }
+
+    /// Runs the avatars on `threads`, each member's on one of them.
+    #[must_use]
+    pub fn with_avatar_threads(mut self, threads: Arc<[ArbiterHandle]>) -> Self {
+        if !threads.is_empty() {
+            self.avatar_threads = Some(threads);
+        }
+        self
+    }
+
+    /// Starts member `id`'s avatar wearing `body` (or has the one it has
+    /// wear it).
+    fn start_avatar(&mut self, id: AvatarId, body: &world::body::Body) {
+        if let Some(a) = self.avatars.get(&id) {
+            a.tell(crate::host::avatar::Wear(Arc::new(body.clone())));
+            return;
+        }
+        let arbiter = match &self.avatar_threads {
+            Some(t) => t[usize::try_from(id).unwrap_or(0) % t.len()].clone(),
+            None => Arbiter::current(),
+        };
+        let handle = AvatarHandle::start(id, body, &self.poses, &arbiter);
+        self.avatars.insert(id, handle);
+    }
+
+    /// Tells a member's avatar what the zone made it do.
+    fn avatar_did(&self, id: AvatarId, gesture: &world::objects::Gesture) {
+        let Some(a) = self.avatars.get(&id) else {
+            return;
+        };
+        let chair = match gesture {
+            world::objects::Gesture::Sit { chair } => self.room.chairs.get(chair).copied(),
+            _ => None,
+        };
+        a.tell(Did {
+            gesture: gesture.clone(),
+            chair,
+        });
+    }
+
+    /// Tells each avatar whether some watcher hears of it (and so whether
+    /// to animate it).
+    fn refresh_wanted(&mut self) {
+        let (watchers, relay) = (&self.watchers, &self.relay);
+        for (id, a) in &mut self.avatars {
+            a.set_wanted(watchers.iter().any(|w| relay.hears(*w, *id)));
+        }
+    }
+
+    /// The pose source the avatars publish in.
+    #[must_use]
+    pub fn poses(&self) -> Arc<Poses> {
+        self.poses.clone()
     }
 
     /// Who is connected here and where they stand, as the zone publishes
@@ -296,8 +365,9 @@ impl Zone {
             // A remote talker has no connection here: any number does.
             audio.do_send(crate::host::mixer::Forget { id, conn: 0 });
         }
-        self.drones.remove(&id);
-        self.animator.remove(id);
+        if let Some(a) = self.avatars.remove(&id) {
+            a.stop(id);
+        }
         self.watchers.remove(&id);
         self.relay.leave(id);
         if let Some(entry) = self.roster.remove(id) {
@@ -326,7 +396,7 @@ impl Zone {
         }
         self.watchers.remove(&id);
         let now = self.now_s();
-        let Some(rest) = self.drones.get_mut(&id).and_then(|d| d.halt(now)) else {
+        let Some(rest) = self.avatars.get(&id).and_then(AvatarHandle::halt) else {
             return;
         };
         self.roster.update(id, rest);
@@ -341,11 +411,10 @@ impl Zone {
     /// A member as the rules see it: where its drone stands now, and the
     /// reach of its own arms.
     fn actor(&self, id: AvatarId) -> RoomActor {
-        let now = self.now_s();
         let (pos, heading) = self
-            .drones
+            .avatars
             .get(&id)
-            .and_then(|d| d.pose(now))
+            .and_then(AvatarHandle::place)
             .unwrap_or((glam::Vec3::ZERO, 0.0));
         let mut actor = RoomActor::average(id, pos, heading);
         if let Some(body) = self.roster.body(id) {
@@ -385,9 +454,7 @@ impl Zone {
             }
         }
         if let Some(g) = &applied.gesture {
-            let now = self.now_s();
-            self.animator
-                .gesture(actor.id, g, &self.room, &self.drones, now);
+            self.avatar_did(actor.id, g);
         }
         if matches!(intent, Intent::Express { .. }) {
             self.say(BusEvent::Gesture(applied.clone()));
@@ -406,15 +473,6 @@ impl Actor for Zone {
     fn started(&mut self, ctx: &mut Self::Context) {
         self.me = Some(ctx.address());
         ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
-        ctx.run_interval(ANIMATE_EVERY, |act, _| {
-            let now = act.now_s();
-            // Only avatars some watcher hears of are shown (and busy ones
-            // must go on): nobody watching, nothing to draw.
-            let (watchers, relay) = (&act.watchers, &act.relay);
-            act.animator.tick(&act.drones, now, |id| {
-                watchers.iter().any(|w| relay.hears(*w, id))
-            });
-        });
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
         ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
         ctx.run_interval(FAR_EVERY, |act, _| act.far_pass());
@@ -583,26 +641,25 @@ impl Handler<Look> for Zone {
     /// Turns the member's head in the host's animation (the viewers see
     /// it); not a shared change, so nobody is told.
     fn handle(&mut self, msg: Look, _ctx: &mut Self::Context) {
-        self.animator.look(msg.id, msg.yaw_deg, msg.pitch_deg);
+        if let Some(a) = self.avatars.get(&msg.id) {
+            a.tell(LookAt {
+                yaw_deg: msg.yaw_deg,
+                pitch_deg: msg.pitch_deg,
+            });
+        }
     }
 }
 
 impl Handler<GetAnimation> for Zone {
-    type Result = Option<Animation>;
+    type Result = ResponseFuture<Option<Animation>>;
 
-    /// The member's animation now (brought up to date if nobody watches
-    /// it, and so the ticks leave it alone).
+    /// The member's animation now, as its avatar has it (brought up to
+    /// date if nobody watches it, and so its frames leave it alone).
     fn handle(&mut self, msg: GetAnimation, _ctx: &mut Self::Context) -> Self::Result {
-        let now = self.now_s();
-        self.animator.refresh(msg.id, &self.drones, now);
-        let c = self.animator.character(msg.id)?;
-        Some(Animation {
-            pose: *self.animator.pose(msg.id)?,
-            world: c.world(),
-            beam: c.beam(),
-            palm: c.palm_reached(),
-            sitting: c.sitting().is_some(),
-        })
+        match self.avatars.get(&msg.id) {
+            Some(a) => Box::pin(a.animation()),
+            None => Box::pin(async { None }),
+        }
     }
 }
 
@@ -610,9 +667,8 @@ impl Handler<Rtt> for Zone {
     type Result = ();
 
     fn handle(&mut self, msg: Rtt, _ctx: &mut Self::Context) {
-        let now = self.now_s();
-        if let Some(d) = self.drones.get_mut(&msg.id) {
-            d.observe_rtt(msg.rtt_s, now);
+        if let Some(a) = self.avatars.get(&msg.id) {
+            a.observe_rtt(msg.rtt_s);
         }
     }
 }
@@ -649,6 +705,8 @@ impl Handler<GetStats> for Zone {
             members: self.roster.snapshot_except(0),
             joins: self.joins,
             states_relayed: self.states_relayed,
+            avatars: self.poses.avatars(),
+            poses: self.poses.len(),
         })
     }
 }

@@ -1,13 +1,13 @@
-//! The relay of avatar state: a member's states taken into its drone and
-//! sent by interest (near band at once, far band deferred, nothing beyond
+//! The relay of avatar state: a member's states fed to its avatar's drone
+//! and sent by interest (near band at once, far band deferred, nothing beyond
 //! the zone's radius), pose frames for the viewers, the interest passes,
-//! and each member's own drone echoed back to it. Uses `conn` and the
+//! and each member's own drone echoed back to it. Uses `conn`, the
+//! avatars' handles and pose source (`host::avatar`, `host::poses`) and the
 //! zone's own state.
 
 use std::collections::HashMap;
 
 use net::{DroneEcho, PeerState, ServerMsg};
-use world::reckon::{Drone, Model};
 use world::{AvatarId, AvatarState};
 
 use crate::conn::outgoing::Outgoing;
@@ -27,10 +27,9 @@ impl Zone {
             return false;
         }
         let now = self.now_s();
-        self.drones
-            .entry(id)
-            .or_insert_with(|| Drone::new(Model::Ours))
-            .receive(state, now);
+        if let Some(a) = self.avatars.get(&id) {
+            a.feed(state);
+        }
         // A local member's session tells the mixer itself.
         if let Some(audio) = &self.audio
             && self.remote(id)
@@ -75,7 +74,7 @@ impl Zone {
             return;
         }
         let time_ms = u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX);
-        let avatars = self.animator.frame();
+        let avatars = self.poses.frames();
         // Levels the mixer has not refreshed lately are stale (the mixer
         // stopped, or lags): nobody is shown talking from them.
         let speaking: &[net::Speaking] = if self.now_s() - self.speaking.1 < SPEAKING_STALE_S {
@@ -108,14 +107,16 @@ impl Zone {
     /// The relay's periodic pass: the latest state of every avatar that
     /// came into someone's range.
     pub(super) fn interest_tick(&mut self) {
-        let now = self.now_s();
         let positions: Vec<(AvatarId, glam::Vec3)> = self
-            .drones
+            .avatars
             .iter()
-            .filter_map(|(id, d)| Some((*id, d.pose(now)?.0)))
+            .filter_map(|(id, a)| Some((*id, a.place()?.0)))
             .collect();
         let came = self.relay.tick(positions);
         self.send_latest(came, false);
+        // Only avatars some watcher hears of are drawn (and busy ones go
+        // on): nobody watching, nothing to draw.
+        self.refresh_wanted();
     }
 
     /// Held-back states whose interval is up, deferred; and the deferred
@@ -165,13 +166,15 @@ impl Zone {
 
     /// Tells each member where the host's drone of it stands.
     pub(super) fn echo(&mut self) {
-        let now = self.now_s();
-        for (id, drone) in &self.drones {
-            let (Some((pos_world, heading)), Some(out)) = (drone.pose(now), self.local(*id)) else {
+        for (id, avatar) in &self.avatars {
+            let Some(out) = self.local(*id) else {
+                continue;
+            };
+            let Some((time_us, pos_world, heading)) = avatar.echo() else {
                 continue;
             };
             out.send(&Outgoing::new(ServerMsg::DroneEcho(DroneEcho {
-                time_us: drone.sender_time_us(now),
+                time_us,
                 pos_world,
                 heading,
             })));

@@ -380,9 +380,7 @@ impl Handler<FromLog> for Zone {
                 match result {
                     Ok(applied) => {
                         if let Some(g) = &applied.gesture {
-                            let now = self.now_s();
-                            self.animator
-                                .gesture(applied.actor, g, &self.room, &self.drones, now);
+                            self.avatar_did(applied.actor, g);
                         }
                         let out = Outgoing::new(ServerMsg::Changed(applied));
                         for h in self.locals() {
@@ -426,7 +424,7 @@ impl Handler<RemoteAvatar> for Zone {
         if !wears {
             return;
         }
-        self.animator.add(id, &accepted.body);
+        self.start_avatar(id, &accepted.body);
         self.roster.set_body(id, accepted.body);
         tracing::debug!(id, hash = %accepted.hash, "a remote member wears its avatar here");
     }
@@ -463,8 +461,7 @@ impl Handler<FromBus> for Zone {
         let changes = link.peers.heard(env, now);
         if let Some(applied) = gesture {
             if let Some(g) = &applied.gesture {
-                self.animator
-                    .gesture(applied.actor, g, &self.room, &self.drones, now);
+                self.avatar_did(applied.actor, g);
             }
             let out = Outgoing::new(ServerMsg::Changed(applied));
             for h in self.locals() {
