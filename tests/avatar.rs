@@ -67,3 +67,54 @@ async fn one_avatar_actor_per_member_as_members_join_resume_and_leave() {
     avatars_match(&host, 0, "all left").await;
     host.shutdown("done").await;
 }
+
+/// The options of a member standing at `x` on the X axis.
+fn standing(host: &Host, name: &str, x: f32) -> actors::JoinOptions {
+    let mut o = opts(host, name);
+    o.start = world::Viewpoint::new(glam::Vec3::new(x, 0.0, 0.0), 0.0);
+    o
+}
+
+#[actix_rt::test]
+async fn the_pose_frames_and_the_mixer_place_a_member_by_its_one_drone() {
+    let host = host().await;
+    let (lo, _tap) = common::spectral::listening(standing(&host, "listener", 0.0));
+    let listener = actors::join(lo).await.unwrap();
+    let talker = actors::join(common::spectral::talking(
+        standing(&host, "talker", 6.0),
+        440.0,
+    ))
+    .await
+    .unwrap();
+    let tid = talker.id();
+    let mut raw = Raw::connect(&host, net::Encoding::Json).await;
+    let mut h = hello("viewer", net::Encoding::Json);
+    h.watch = true;
+    raw.send(&net::ClientMsg::Hello(h)).await;
+    // The viewer is shown the talker where its drone stands...
+    let deadline = tokio::time::Instant::now() + SOON;
+    let root = loop {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no pose frame of the talker"
+        );
+        if let Recv::Msg(net::ServerMsg::Poses(f)) = raw.recv().await
+            && let Some(p) = f.avatars.iter().find(|p| p.id == tid)
+        {
+            break p.root;
+        }
+    };
+    assert!((root.x - 6.0).abs() < 0.3 && root.z.abs() < 0.3, "{root}");
+    // ...and the mixer, reading the same entry, places its voice in the
+    // listener's earshot.
+    until(&listener, "the talker's voice", |r| {
+        r.voice.stats.frames_played > 10
+    })
+    .await;
+    let s = host.stats().await.unwrap();
+    assert_eq!(s.members.len(), 3);
+    assert_eq!((s.avatars, s.poses), (3, 3), "one avatar and entry each");
+    let a = host.audio_stats().await.unwrap();
+    assert!(a.bytes_to.get(&listener.id()).copied().unwrap_or(0) > 0);
+    host.shutdown("done").await;
+}

@@ -26,7 +26,7 @@
 //! frames out).
 
 mod common;
-use common::state_of;
+use common::{Placed, state_of};
 
 use std::sync::mpsc;
 use std::thread;
@@ -75,7 +75,7 @@ type Arrival = (u64, u16, Vec<u8>, Instant);
 
 fn run(n: u64, aligned: bool) {
     let threads = thread::available_parallelism().map_or(1, usize::from);
-    let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+    let mut hub = Placed::new(Hub::new(MixConfig::default(), JitterConfig::default()));
     hub.set_threads(threads);
     for id in 1..=n {
         hub.join(id);
@@ -110,7 +110,7 @@ fn run(n: u64, aligned: bool) {
         |i: Instant| u64::try_from(i.saturating_duration_since(t0).as_micros()).unwrap_or(0);
     let (mut total, mut wait, mut lag, mut work) = (vec![], vec![], vec![], vec![]);
     let (mut decode, mut place, mut mix, mut rest) = (vec![], vec![], vec![], vec![]);
-    let push = |hub: &mut Hub, (id, seq, pkt, at): Arrival| {
+    let push = |hub: &mut Placed, (id, seq, pkt, at): Arrival| {
         let media = u64::from(seq) * FRAME_US;
         hub.push(id, seq, media, micros(at), pkt).unwrap();
     };

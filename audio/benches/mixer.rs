@@ -21,7 +21,7 @@
 //! that; `LIVINGSPACE_BENCH_ROUNDS` sets its rounds (few, under callgrind).
 
 mod common;
-use common::state_of;
+use common::{Placed, state_of};
 
 use std::hint::black_box;
 
@@ -66,8 +66,8 @@ fn talker_packets() -> Vec<Vec<Vec<u8>>> {
 
 /// N members on a 10 m disc (all within earshot), the first eight talking,
 /// with their jitter buffers primed.
-fn hub(n: u64, threads: usize, packets: &[Vec<Vec<u8>>]) -> (Hub, u64) {
-    let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+fn hub(n: u64, threads: usize, packets: &[Vec<Vec<u8>>]) -> (Placed, u64) {
+    let mut hub = Placed::new(Hub::new(MixConfig::default(), JitterConfig::default()));
     hub.set_threads(threads);
     for id in 1..=n {
         hub.join(id);
@@ -147,7 +147,7 @@ fn real_mixes(n: u64, packets: &[Vec<Vec<u8>>]) -> (Mixes, Packets) {
 
 /// One tick of frame `t` (then the next), checking it decoded every
 /// talker and encoded for every listener.
-fn tick_once(hub: &mut Hub, packets: &[Vec<Vec<u8>>], t: &mut u64, n: u64) {
+fn tick_once(hub: &mut Placed, packets: &[Vec<Vec<u8>>], t: &mut u64, n: u64) {
     push_all(hub, packets, *t);
     let s = hub.tick(*t * 20_000, |_, f| {
         black_box(f);
@@ -157,7 +157,7 @@ fn tick_once(hub: &mut Hub, packets: &[Vec<Vec<u8>>], t: &mut u64, n: u64) {
     assert_eq!(s.encodes as u64, n);
 }
 
-fn push_all(hub: &mut Hub, packets: &[Vec<Vec<u8>>], t: u64) {
+fn push_all(hub: &mut Placed, packets: &[Vec<Vec<u8>>], t: u64) {
     for (i, p) in packets.iter().enumerate() {
         let pkt = p[t as usize % FRAMES].clone();
         hub.push(i as u64 + 1, t as u16, t * 20_000, t * 20_000, pkt)
@@ -386,8 +386,8 @@ fn walking_hub(
     complexity: u8,
     threads: usize,
     packets: &[Vec<Vec<u8>>],
-) -> (Hub, u64) {
-    let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+) -> (Placed, u64) {
+    let mut hub = Placed::new(Hub::new(MixConfig::default(), JitterConfig::default()));
     hub.set_threads(threads);
     hub.set_complexity(complexity);
     for id in 1..=n {
@@ -406,7 +406,7 @@ fn walking_hub(
     (hub, t)
 }
 
-fn walking_tick(hub: &mut Hub, packets: &[Vec<Vec<u8>>], ids: &[u64], t: &mut u64) -> TickStats {
+fn walking_tick(hub: &mut Placed, packets: &[Vec<Vec<u8>>], ids: &[u64], t: &mut u64) -> TickStats {
     for (id, p) in ids.iter().zip(packets) {
         let pkt = p[*t as usize % FRAMES].clone();
         hub.push(*id, *t as u16, *t * 20_000, *t * 20_000, pkt)

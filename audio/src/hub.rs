@@ -10,9 +10,11 @@
 //! ([`Hub::join_talker`]): placed and heard like anyone, never mixed for
 //! (its own host mixes for it).
 //!
-//! Poses: each member has a drone (`world::reckon::Drone`, the same
-//! predictor and glide the zone's drones use), evaluated at the tick's
-//! time; the head sits at eye height above the drone's root, the mouth a
+//! Poses: the hub keeps none of its own. Each tick asks where every member
+//! stands at the tick's time (root and heading), of the pose source it is
+//! given: on a host, the drones its avatars publish (one per member, the
+//! same the pose frames are drawn from); outside one (benches, tests),
+//! [`Drones`]. The head sits at eye height above the root, the mouth a
 //! little below and ahead of it.
 
 use std::collections::BTreeMap;
@@ -54,6 +56,29 @@ pub fn head_and_mouth(root: Vec3, heading: f32) -> (HeadPose, Vec3) {
         },
         mouth,
     )
+}
+
+/// Members' drones of one's own (the same predictor and glide as a host's
+/// drones), for a hub outside a host: fed states, placing members at a
+/// tick's time ([`Hub::tick`]).
+#[derive(Debug, Default)]
+pub struct Drones(BTreeMap<Id, Drone>);
+
+impl Drones {
+    /// A member's latest avatar state, received at `now_us`.
+    pub fn pose(&mut self, id: Id, state: AvatarState, now_us: u64) {
+        self.0
+            .entry(id)
+            .or_insert_with(|| Drone::new(Model::Ours))
+            .receive(state, now_us as f64 * 1e-6);
+    }
+
+    /// Where member `id` stands at `now_us` (root and heading), for
+    /// [`Hub::tick`].
+    #[must_use]
+    pub fn place(&self, id: Id, now_us: u64) -> Option<(Vec3, f32)> {
+        self.0.get(&id)?.pose(now_us as f64 * 1e-6)
+    }
 }
 
 /// One encoded mix for one listener.
@@ -100,7 +125,6 @@ pub struct StreamInfo {
 
 #[derive(Debug)]
 struct Member {
-    drone: Drone,
     talk: Option<(JitterBuffer, Decoder)>,
     pcm: Vec<f32>,
     talking: bool,
@@ -207,7 +231,6 @@ impl Hub {
         let frame = self.mixer.config().frame;
         let mix = ListenerMix::new(self.mixer.config());
         self.members.entry(id).or_insert(Member {
-            drone: Drone::new(Model::Ours),
             talk: None,
             pcm: vec![0.0; frame],
             talking: false,
@@ -223,13 +246,6 @@ impl Hub {
     pub fn leave(&mut self, id: Id) {
         self.members.remove(&id);
         self.mixer.remove(id);
-    }
-
-    /// A member's latest avatar state, received at `now_us` (host clock).
-    pub fn pose(&mut self, id: Id, state: AvatarState, now_us: u64) {
-        if let Some(m) = self.members.get_mut(&id) {
-            m.drone.receive(state, now_us as f64 * 1e-6);
-        }
     }
 
     /// A voice packet from member `id`. False when dropped (not a member,
@@ -281,9 +297,17 @@ impl Hub {
         any
     }
 
-    /// One 20 ms tick at host time `now_us`: decode, mix, encode; `send`
-    /// gets every listener's frame (listeners who hear nobody get none).
-    pub fn tick(&mut self, now_us: u64, mut send: impl FnMut(Id, MixedFrame)) -> TickStats {
+    /// One 20 ms tick at host time `now_us`: decode, mix, encode, each
+    /// member placed where `place(id, now_us)` says it stands then (root
+    /// and heading; one it does not place is neither heard nor mixed for);
+    /// `send` gets every listener's frame (listeners who hear nobody get
+    /// none).
+    pub fn tick(
+        &mut self,
+        now_us: u64,
+        place: impl Fn(Id, u64) -> Option<(Vec3, f32)>,
+        mut send: impl FnMut(Id, MixedFrame),
+    ) -> TickStats {
         let mut stats = TickStats::default();
         let began = Instant::now();
         for (id, m) in &mut self.members {
@@ -313,9 +337,9 @@ impl Hub {
         let decoded = Instant::now();
         let poses: BTreeMap<Id, (HeadPose, Vec3)> = self
             .members
-            .iter()
-            .filter_map(|(id, m)| {
-                let (root, heading) = m.drone.pose(now_us as f64 * 1e-6)?;
+            .keys()
+            .filter_map(|id| {
+                let (root, heading) = place(*id, now_us)?;
                 Some((*id, head_and_mouth(root, heading)))
             })
             .collect();
@@ -521,12 +545,13 @@ mod tests {
     #[test]
     fn a_talker_only_member_is_heard_and_never_mixed_for() {
         let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        let mut drones = Drones::default();
         hub.join(1);
         hub.join_talker(2);
         hub.join_talker(3);
-        hub.pose(1, at(0.0), 0);
-        hub.pose(2, at(2.0), 0);
-        hub.pose(3, at(-2.0), 0);
+        drones.pose(1, at(0.0), 0);
+        drones.pose(2, at(2.0), 0);
+        drones.pose(3, at(-2.0), 0);
         let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
         let mut src = crate::Source::open(&crate::SourceSpec::Sine(440.0)).unwrap();
         let mut pcm = vec![0.0; 960];
@@ -541,7 +566,13 @@ mod tests {
             );
             assert!(hub.push(3, t as u16, t * 20_000, t * 20_000, p).unwrap());
             encodes += hub
-                .tick(t * 20_000, |id, _| *got.entry(id).or_default() += 1)
+                .tick(
+                    t * 20_000,
+                    |id, t| drones.place(id, t),
+                    |id, _| {
+                        *got.entry(id).or_default() += 1;
+                    },
+                )
                 .encodes;
         }
         // Only the listener of this hub gets mixes (the two talkers hear
@@ -554,12 +585,13 @@ mod tests {
     #[test]
     fn listeners_hear_others_never_themselves_and_silence_costs_nothing() {
         let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        let mut drones = Drones::default();
         for id in 1..=3 {
             hub.join(id);
         }
-        hub.pose(1, at(0.0), 0);
-        hub.pose(2, at(2.0), 0);
-        hub.pose(3, at(50.0), 0);
+        drones.pose(1, at(0.0), 0);
+        drones.pose(2, at(2.0), 0);
+        drones.pose(3, at(50.0), 0);
         let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
         let mut src = crate::Source::open(&crate::SourceSpec::Sine(440.0)).unwrap();
         let mut pcm = vec![0.0; 960];
@@ -568,18 +600,24 @@ mod tests {
             src.fill(&mut pcm);
             let p = enc.encode(&pcm).unwrap();
             assert!(hub.push(2, t as u16, t * 20_000, t * 20_000, p).unwrap());
-            hub.tick(t * 20_000, |id, f| {
-                assert!(
-                    f.mix
-                        .as_ref()
-                        .is_none_or(|m| m.iter().all(|(s, _)| *s == 2))
-                );
-                *got.entry(id).or_default() += 1;
-            });
+            hub.tick(
+                t * 20_000,
+                |id, t| drones.place(id, t),
+                |id, f| {
+                    assert!(
+                        f.mix
+                            .as_ref()
+                            .is_none_or(|m| m.iter().all(|(s, _)| *s == 2))
+                    );
+                    *got.entry(id).or_default() += 1;
+                },
+            );
         }
         // Speaker 2's level is a sine's (RMS 0.5 of its peak); nobody else
         // talks.
-        let levels = hub.tick(20 * 20_000, |_, _| {}).levels;
+        let levels = hub
+            .tick(20 * 20_000, |id, t| drones.place(id, t), |_, _| {})
+            .levels;
         assert_eq!(levels.len(), 1, "{levels:?}");
         let (who, rms) = levels[0];
         assert_eq!(who, 2);
@@ -593,9 +631,10 @@ mod tests {
     #[test]
     fn a_tick_is_ready_once_every_playing_talker_has_its_next_frame() {
         let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        let mut drones = Drones::default();
         for id in 1..=3 {
             hub.join(id);
-            hub.pose(id, at(id as f32), 0);
+            drones.pose(id, at(id as f32), 0);
         }
         let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
         let p = enc.encode(&[0.1; 960]).unwrap();
@@ -608,7 +647,7 @@ mod tests {
                 hub.push(id, t as u16, t * 20_000, t * 20_000, p.clone())
                     .unwrap();
             }
-            hub.tick(t * 20_000, |_, _| {});
+            hub.tick(t * 20_000, |id, t| drones.place(id, t), |_, _| {});
             assert!(!hub.ready(), "tick {t}");
         }
         // Both played their newest frame; the next ones are missing.
@@ -616,7 +655,7 @@ mod tests {
         assert!(!hub.ready(), "talker 2's frame is still to come");
         hub.push(2, 18, 360_000, 361_000, p.clone()).unwrap();
         assert!(hub.ready());
-        hub.tick(360_000, |_, _| {});
+        hub.tick(360_000, |id, t| drones.place(id, t), |_, _| {});
         assert!(!hub.ready());
         // A jittery talker's ticks stay on the clock, its frames in or not.
         for t in 19..40u64 {
@@ -664,11 +703,12 @@ mod tests {
     fn many_listening(threads: usize, fail: bool) -> (Vec<(Id, MixedFrame)>, Failures) {
         let run = |threads| {
             let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+            let mut drones = Drones::default();
             hub.fail_workers = fail;
             hub.set_threads(threads);
             for id in 1..=20 {
                 hub.join(id);
-                hub.pose(id, at(id as f32 * 0.5), 0);
+                drones.pose(id, at(id as f32 * 0.5), 0);
             }
             let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
             let mut frames = Vec::new();
@@ -677,7 +717,11 @@ mod tests {
                     .encode(&crate::codec::tests::sine(300.0, 960, t as usize * 960))
                     .unwrap();
                 hub.push(1, t as u16, t * 20_000, t * 20_000, p).unwrap();
-                hub.tick(t * 20_000, |id, f| frames.push((id, f)));
+                hub.tick(
+                    t * 20_000,
+                    |id, t| drones.place(id, t),
+                    |id, f| frames.push((id, f)),
+                );
             }
             let (n, cause) = hub.worker_failures();
             (frames, (n, cause.map(str::to_string)))
@@ -699,17 +743,15 @@ mod tests {
 
     #[test]
     fn a_walker_is_placed_where_the_drone_predicts() {
-        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
-        hub.join(1);
+        let mut drones = Drones::default();
         let s = AvatarState {
             time_us: 0,
             velocity_world: Vec3::new(1.0, 0.0, 0.0),
             motion: world::MotionState::Walking,
             ..AvatarState::default()
         };
-        hub.pose(1, s, 0);
-        let m = &hub.members[&1];
-        let (root, _) = m.drone.pose(0.5).unwrap();
+        drones.pose(1, s, 0);
+        let (root, _) = drones.place(1, 500_000).unwrap();
         assert!((root.x - 0.5).abs() < 0.05, "{root}");
     }
 }

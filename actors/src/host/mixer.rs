@@ -1,7 +1,10 @@
 //! The Audio actor: the host's mixer on a 20 ms clock (../shared/DESIGN.md,
-//! "Processes"). Sessions hand it their members' voice frames and avatar
-//! states; every tick it runs [`audio::hub::Hub`] (jitter buffers, decodes,
-//! one spatial mix and encode per listener who hears anyone) and puts each
+//! "Processes"). Sessions hand it their members' voice frames; every tick
+//! it runs [`audio::hub::Hub`] (jitter buffers, decodes, one spatial mix and
+//! encode per listener who hears anyone), each member placed where its
+//! avatar's drone stands at the tick's time, read from the host's pose
+//! source ([`crate::host::poses`], the one the pose frames are drawn from;
+//! the mixer keeps no drone of its own), and puts each
 //! mix, as a voice frame, straight into its listener's connection queue
 //! (`outgoing::Conn`, which the socket's writer drains). Once a minute it logs
 //! the tick time (median, p99), the server-added latency and how many it
@@ -23,11 +26,12 @@
 //!
 //! In a cluster (docs/cluster.md, "Voice"), each frame a member of this
 //! host sends is also put on the bus, once; the other hosts' frames come
-//! off it as [`RemoteVoice`], for talkers the Zone names ([`RemoteTalker`])
-//! and places (their states, as [`Pose`]): they are heard like this
-//! host's own, and never mixed for.
+//! off it as [`RemoteVoice`], for talkers the Zone names ([`RemoteTalker`]),
+//! placed by their avatars here like this host's own members: they are
+//! heard like them, and never mixed for.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
@@ -38,10 +42,11 @@ use audio::mixer::MixConfig;
 use audio::spatial::DistanceModel;
 use net::VoiceFrame;
 use tokio::sync::mpsc;
-use world::{AvatarId, AvatarState};
+use world::AvatarId;
 
 use crate::cluster::bus::{BusEvent, RemoteVoice};
 use crate::conn::outgoing::Conn;
+use crate::host::poses::Poses;
 
 /// The zone's voice settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,15 +90,6 @@ pub struct Listen {
 pub struct Forget {
     pub id: AvatarId,
     pub conn: u64,
-}
-
-/// A member's latest avatar state (for where its voice comes from and
-/// where it listens).
-#[derive(Message, Debug)]
-#[rtype(result = "()")]
-pub struct Pose {
-    pub id: AvatarId,
-    pub state: AvatarState,
 }
 
 /// A voice frame a member sent, and when its session read it.
@@ -282,6 +278,8 @@ pub struct Audio {
     /// Each talker's latest packets' leads before the tick (a ring), its
     /// latest arrival and its longest gap between arrivals.
     leads: BTreeMap<AvatarId, Arrivals>,
+    /// Where everyone stands: the host's pose source.
+    poses: Option<Arc<Poses>>,
 }
 
 impl Audio {
@@ -309,7 +307,16 @@ impl Audio {
             bus: None,
             remote: BTreeMap::new(),
             leads: BTreeMap::new(),
+            poses: None,
         }
+    }
+
+    /// Places everyone where their avatars publish they stand in `poses`
+    /// (on the mixer's clock: the source's starts at its frame zero).
+    #[must_use]
+    pub fn with_poses(mut self, poses: Arc<Poses>) -> Self {
+        self.poses = Some(poses);
+        self
     }
 
     /// Puts every frame of this host's talkers on a cluster's bus.
@@ -410,7 +417,9 @@ impl Audio {
         let now = (self.stats.ticks + 1) * FRAME_US;
         let outs = &self.outs;
         let stats = &mut self.stats;
-        let t = self.hub.tick(now, |id, mixed| {
+        let poses = self.poses.as_deref();
+        let place = |id, t_us: u64| poses?.get(id)?.place(t_us as f64 * 1e-6);
+        let t = self.hub.tick(now, place, |id, mixed| {
             let Some((_, out)) = outs.get(&id) else {
                 return;
             };
@@ -592,15 +601,6 @@ impl Handler<RemoteVoice> for Audio {
         self.stats.bus_frames_in += 1;
         self.take(msg.id, msg.seq, msg.timestamp, msg.packet, msg.arrived);
         self.tick_if_ready();
-    }
-}
-
-impl Handler<Pose> for Audio {
-    type Result = ();
-
-    fn handle(&mut self, msg: Pose, _ctx: &mut Self::Context) {
-        let now = self.now_us();
-        self.hub.pose(msg.id, msg.state, now);
     }
 }
 

@@ -331,8 +331,11 @@ impl Host {
         let levels = zone_addr.clone().recipient();
         let clock = MixerClock::start();
         let poses = Arc::new(crate::host::poses::Poses::new(clock.frame_zero()));
+        let mixer_poses = poses.clone();
         let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
-            let audio = Audio::new(voice, clock).with_levels(levels);
+            let audio = Audio::new(voice, clock)
+                .with_levels(levels)
+                .with_poses(mixer_poses);
             match bus {
                 Some(bus) => audio.with_bus(bus),
                 None => audio,

@@ -35,7 +35,7 @@ use crate::conn::nearby::Nearby;
 use crate::conn::outbox::{Behind, Kind, OutboxLimits, Outlet};
 use crate::conn::outgoing::{Conn, Outbound, to_message};
 use crate::conn::rate::{Limited, Limiter, RateLimits};
-use crate::host::mixer::{Audio, Forget, Listen, Pose, VoiceIn};
+use crate::host::mixer::{Audio, Forget, Listen, VoiceIn};
 use crate::host::zone::{Admissible, ApplyIntent, Join, Leave, Look, Rtt, UpdateState, Zone};
 use audio::clock::MixerClock;
 
@@ -184,12 +184,9 @@ impl Session {
         self
     }
 
-    /// A pilot update, native or the host's own: to the mixer (where the
-    /// voice comes from) and the zone (everyone's drones).
+    /// A pilot update, native or the host's own: to the zone (which feeds
+    /// the member's avatar, whose drone the mixer places its voice by).
     fn publish(&self, id: AvatarId, state: world::AvatarState) {
-        if let Some(audio) = &self.audio {
-            audio.do_send(Pose { id, state });
-        }
         // The near band from here, at once; the zone sends the rest.
         let sent = self
             .nearby

@@ -13,3 +13,45 @@ pub fn state_of(id: u64, n: u64) -> AvatarState {
         ..AvatarState::default()
     }
 }
+
+/// A hub with drones of its own to place its members (on a host, the
+/// avatars' pose source does): fed with `pose`, read at each `tick`'s time.
+pub struct Placed {
+    pub hub: audio::hub::Hub,
+    pub drones: audio::hub::Drones,
+}
+
+impl Placed {
+    pub fn new(hub: audio::hub::Hub) -> Self {
+        Self {
+            hub,
+            drones: audio::hub::Drones::default(),
+        }
+    }
+
+    pub fn pose(&mut self, id: u64, state: AvatarState, now_us: u64) {
+        self.drones.pose(id, state, now_us);
+    }
+
+    pub fn tick(
+        &mut self,
+        now_us: u64,
+        send: impl FnMut(u64, audio::hub::MixedFrame),
+    ) -> audio::hub::TickStats {
+        let drones = &self.drones;
+        self.hub.tick(now_us, |id, t| drones.place(id, t), send)
+    }
+}
+
+impl std::ops::Deref for Placed {
+    type Target = audio::hub::Hub;
+    fn deref(&self) -> &Self::Target {
+        &self.hub
+    }
+}
+
+impl std::ops::DerefMut for Placed {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.hub
+    }
+}

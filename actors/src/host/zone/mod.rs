@@ -154,8 +154,9 @@ pub struct Zone {
     speaking: (Vec<net::Speaking>, f64),
     /// The other hosts serving this zone, when it is served by a cluster.
     cluster: Option<ZoneLink>,
-    /// The mixer, told of the other hosts' members (where they stand, when
-    /// they go) so that this host's listeners hear them placed.
+    /// The mixer, told of the other hosts' members (who they are, when
+    /// they go; where they stand it reads from [`Zone::poses`]) so that
+    /// this host's listeners hear them placed.
     audio: Option<Addr<crate::host::mixer::Audio>>,
     /// Members of hosts that died, held for the resume window: they may
     /// come back to any host with their resume token, on their seat.

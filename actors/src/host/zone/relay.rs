@@ -30,12 +30,6 @@ impl Zone {
         if let Some(a) = self.avatars.get(&id) {
             a.feed(state);
         }
-        // A local member's session tells the mixer itself.
-        if let Some(audio) = &self.audio
-            && self.remote(id)
-        {
-            audio.do_send(crate::host::mixer::Pose { id, state });
-        }
         self.relay_state(id, state, now, sent);
         true
     }
