@@ -71,7 +71,7 @@ pub enum BusEvent {
     },
     /// A member came back here with its resume token (from another host,
     /// alive or dead, or from this one): it is this host's now. The
-    /// membership's record says so first ([`crate::cluster::members`]), so of two
+    /// membership's record says so first (the membership records), so of two
     /// hosts only one ever says this of a member at a time.
     Took(Member),
 }

@@ -2,7 +2,7 @@
 //! log's encodings, the largest bus message, how avatar ids are blocked
 //! out and where the blocks are counted. Imports nothing.
 
-/// The version of [`Envelope`](super::bus::Envelope)'s shape; hosts of
+/// The version of the bus envelope's shape; hosts of
 /// another version are ignored (with a warning), not misread.
 pub const CLUSTER_FORMAT: u16 = 3;
 
