@@ -9,7 +9,7 @@
 //!
 //! Here: [`IdBlock`] (avatar ids from a block reserved in a JetStream KV
 //! bucket, so no two hosts hand out the same id), [`ZoneLink`] (what the
-//! Zone holds of the cluster) and [`Link`], the thin async part: the NATS
+//! Zone holds of the cluster) and [`ClusterLink`], the thin async part: the NATS
 //! connection, the reservation, and the tasks that carry messages between
 //! the bus and the host's actors. Beneath it: `error`, `nats` (bucket
 //! helpers), `bus` (subjects, events, envelope, codec), `peers`,
@@ -132,7 +132,7 @@ pub struct ClusterConfig {
 
 /// A host's connection to the cluster: made before the Zone starts (the
 /// Zone needs its id block and publisher), started once the Zone runs.
-pub struct Link {
+pub struct ClusterLink {
     client: async_nats::Client,
     subjects: Subjects,
     cfg: ClusterConfig,
@@ -142,7 +142,7 @@ pub struct Link {
     records: crate::cluster::members::Watching,
 }
 
-impl Link {
+impl ClusterLink {
     /// Connects, reserves an id block, subscribes to the zone's hosts and
     /// catches up with the zone's log from `base` (the world file's room);
     /// returns the link, the Zone's side of it, and the room as of the
@@ -153,7 +153,7 @@ impl Link {
         cfg: ClusterConfig,
         base: world::objects::Room,
         resume_window: Duration,
-    ) -> Result<(Link, ZoneLink, world::objects::Room), ClusterError> {
+    ) -> Result<(ClusterLink, ZoneLink, world::objects::Room), ClusterError> {
         check_name("host id", &cfg.host_id)?;
         let subjects = Subjects::new(&cfg.zone)?;
         let client = async_nats::ConnectOptions::new()
@@ -204,7 +204,7 @@ impl Link {
             records,
         };
         Ok((
-            Link {
+            ClusterLink {
                 client,
                 subjects,
                 cfg,
@@ -232,7 +232,7 @@ impl Link {
         voice: Recipient<crate::cluster::bus::RemoteVoice>,
         records: Recipient<crate::cluster::members::RecordSeen>,
     ) {
-        let Link {
+        let ClusterLink {
             client,
             subjects,
             cfg,

@@ -297,7 +297,8 @@ impl Host {
         let (link, room) = match cfg.cluster.clone() {
             Some(c) => {
                 let (link, zone_side, room) =
-                    crate::cluster::Link::connect(c, cfg.room.clone(), cfg.resume_window).await?;
+                    crate::cluster::ClusterLink::connect(c, cfg.room.clone(), cfg.resume_window)
+                        .await?;
                 (Some((link, zone_side)), room)
             }
             None => (None, crate::host::zone::restore(cfg.room.clone(), &store)?),

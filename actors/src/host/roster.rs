@@ -1,8 +1,8 @@
 //! Zone membership as plain code: who is in, under which name, with which
 //! latest state, and the rules for letting someone in — or back in.
 //!
-//! A member is either *here* (connected to this host, [`Link::Here`]) or
-//! *elsewhere* (on another host of the cluster, [`Link::Elsewhere`]: known
+//! A member is either *here* (connected to this host, [`Presence::Here`]) or
+//! *elsewhere* (on another host of the cluster, [`Presence::Elsewhere`]: known
 //! by its name and state, never reached from here). A member here holds a
 //! resume token (given in its welcome); when its connection drops it stays
 //! *away* for the zone's resume window, its avatar id, seat and place kept,
@@ -29,12 +29,12 @@ pub struct Entry<H> {
     pub avatar: Option<String>,
     /// The member's body at rest, for the host's drone of it.
     pub body: Arc<Body>,
-    pub link: Link<H>,
+    pub presence: Presence<H>,
 }
 
 /// How a member is connected, as this host sees it.
 #[derive(Debug)]
-pub enum Link<H> {
+pub enum Presence<H> {
     /// Connected to this host.
     Here {
         /// What reaches its session.
@@ -52,12 +52,12 @@ pub enum Link<H> {
     Elsewhere,
 }
 
-impl<H> Link<H> {
+impl<H> Presence<H> {
     /// A member just admitted here on connection `conn`, resumable with
     /// `resume`.
     #[must_use]
     pub fn here(handle: H, conn: u64, resume: String) -> Self {
-        Link::Here {
+        Presence::Here {
             handle,
             conn,
             resume,
@@ -68,7 +68,7 @@ impl<H> Link<H> {
     /// What reaches the member now: `None` elsewhere and while away.
     fn reach(&self) -> Option<&H> {
         match self {
-            Link::Here {
+            Presence::Here {
                 handle,
                 away: false,
                 ..
@@ -150,7 +150,7 @@ impl<H> Roster<H> {
         let token = hello.resume.as_deref()?;
         let mut found = None;
         for (id, m) in &self.members {
-            if let Link::Here { resume, .. } = &m.link
+            if let Presence::Here { resume, .. } = &m.presence
                 && same_secret(token, resume)
             {
                 found = Some(*id);
@@ -177,13 +177,13 @@ impl<H> Roster<H> {
     ) -> Option<(H, bool)> {
         self.generation += 1;
         let m = self.members.get_mut(&id)?;
-        let Link::Here { away, .. } = m.link else {
+        let Presence::Here { away, .. } = m.presence else {
             return None;
         };
-        let old = std::mem::replace(&mut m.link, Link::here(handle, conn, token));
+        let old = std::mem::replace(&mut m.presence, Presence::here(handle, conn, token));
         match old {
-            Link::Here { handle, .. } => Some((handle, away)),
-            Link::Elsewhere => None,
+            Presence::Here { handle, .. } => Some((handle, away)),
+            Presence::Elsewhere => None,
         }
     }
 
@@ -193,8 +193,8 @@ impl<H> Roster<H> {
     pub fn take_here(&mut self, id: AvatarId, handle: H, conn: u64, token: String) -> bool {
         self.generation += 1;
         match self.members.get_mut(&id) {
-            Some(m) if matches!(m.link, Link::Elsewhere) => {
-                m.link = Link::here(handle, conn, token);
+            Some(m) if matches!(m.presence, Presence::Elsewhere) => {
+                m.presence = Presence::here(handle, conn, token);
                 true
             }
             _ => false,
@@ -208,12 +208,12 @@ impl<H> Roster<H> {
     pub fn send_elsewhere(&mut self, id: AvatarId) -> Option<(H, bool)> {
         self.generation += 1;
         let m = self.members.get_mut(&id)?;
-        if !matches!(m.link, Link::Here { .. }) {
+        if !matches!(m.presence, Presence::Here { .. }) {
             return None;
         }
-        match std::mem::replace(&mut m.link, Link::Elsewhere) {
-            Link::Here { handle, away, .. } => Some((handle, away)),
-            Link::Elsewhere => None,
+        match std::mem::replace(&mut m.presence, Presence::Elsewhere) {
+            Presence::Here { handle, away, .. } => Some((handle, away)),
+            Presence::Elsewhere => None,
         }
     }
 
@@ -231,8 +231,8 @@ impl<H> Roster<H> {
     /// The connection a member here is on (away or not).
     #[must_use]
     pub fn current_conn(&self, id: AvatarId) -> Option<u64> {
-        match self.members.get(&id).map(|m| &m.link) {
-            Some(Link::Here { conn, .. }) => Some(*conn),
+        match self.members.get(&id).map(|m| &m.presence) {
+            Some(Presence::Here { conn, .. }) => Some(*conn),
             _ => None,
         }
     }
@@ -242,15 +242,15 @@ impl<H> Roster<H> {
     pub fn is_current(&self, id: AvatarId, conn: u64) -> bool {
         self.members
             .get(&id)
-            .is_some_and(|m| matches!(m.link, Link::Here { conn: c, .. } if c == conn))
+            .is_some_and(|m| matches!(m.presence, Presence::Here { conn: c, .. } if c == conn))
     }
 
     /// Marks a member here away (its connection `conn` dropped); false if
     /// that is not its current connection (or it is elsewhere).
     pub fn set_away(&mut self, id: AvatarId, conn: u64) -> bool {
         self.generation += 1;
-        match self.members.get_mut(&id).map(|m| &mut m.link) {
-            Some(Link::Here { conn: c, away, .. }) if *c == conn => {
+        match self.members.get_mut(&id).map(|m| &mut m.presence) {
+            Some(Presence::Here { conn: c, away, .. }) if *c == conn => {
                 *away = true;
                 true
             }
@@ -261,9 +261,9 @@ impl<H> Roster<H> {
     /// True when the member is still away since connection `conn` dropped.
     #[must_use]
     pub fn away_since(&self, id: AvatarId, conn: u64) -> bool {
-        self.members
-            .get(&id)
-            .is_some_and(|m| matches!(m.link, Link::Here { conn: c, away: true, .. } if c == conn))
+        self.members.get(&id).is_some_and(
+            |m| matches!(m.presence, Presence::Here { conn: c, away: true, .. } if c == conn),
+        )
     }
 
     /// True when the member is connected to this host (or away from it,
@@ -272,7 +272,7 @@ impl<H> Roster<H> {
     pub fn is_here(&self, id: AvatarId) -> bool {
         self.members
             .get(&id)
-            .is_some_and(|m| matches!(m.link, Link::Here { .. }))
+            .is_some_and(|m| matches!(m.presence, Presence::Here { .. }))
     }
 
     /// True when `id` is a member, wherever it is connected.
@@ -310,7 +310,7 @@ impl<H> Roster<H> {
         name: String,
         avatar: Option<String>,
         body: Arc<Body>,
-        link: Link<H>,
+        presence: Presence<H>,
     ) -> Member {
         self.generation += 1;
         let member = Member {
@@ -326,7 +326,7 @@ impl<H> Roster<H> {
                 state: None,
                 avatar,
                 body,
-                link,
+                presence,
             },
         );
         member
@@ -394,14 +394,14 @@ impl<H> Roster<H> {
         self.members
             .iter()
             .filter(move |(other, _)| **other != id)
-            .filter_map(|(_, m)| m.link.reach())
+            .filter_map(|(_, m)| m.presence.reach())
     }
 
     /// The handle of one member; `None` while it is away or when it is
     /// elsewhere.
     #[must_use]
     pub fn handle(&self, id: AvatarId) -> Option<&H> {
-        self.members.get(&id).and_then(|m| m.link.reach())
+        self.members.get(&id).and_then(|m| m.presence.reach())
     }
 
     /// Changes with every change of who is a member or where one is
@@ -415,12 +415,12 @@ impl<H> Roster<H> {
     pub fn reachable(&self) -> impl Iterator<Item = (AvatarId, &H)> {
         self.members
             .iter()
-            .filter_map(|(id, m)| Some((*id, m.link.reach()?)))
+            .filter_map(|(id, m)| Some((*id, m.presence.reach()?)))
     }
 
     /// Handles of everyone connected here.
     pub fn handles(&self) -> impl Iterator<Item = &H> {
-        self.members.values().filter_map(|m| m.link.reach())
+        self.members.values().filter_map(|m| m.presence.reach())
     }
 
     #[must_use]
@@ -473,7 +473,7 @@ mod tests {
             "ada".into(),
             None,
             body(),
-            Link::here((), 1, "t1".into()),
+            Presence::here((), 1, "t1".into()),
         );
         assert_eq!(
             r.admit(&hello("ADA", Some("s3cret"))),
@@ -488,7 +488,7 @@ mod tests {
             "bob".into(),
             None,
             body(),
-            Link::here((), 2, "t2".into()),
+            Presence::here((), 2, "t2".into()),
         );
         assert_eq!(
             r.admit(&hello("cy", Some("s3cret"))),
@@ -505,9 +505,27 @@ mod tests {
     #[test]
     fn snapshot_holds_everyone_else_with_states() {
         let mut r: Roster<u8> = Roster::new(8, None);
-        r.insert(1, "a".into(), None, body(), Link::here(10, 1, "t1".into()));
-        r.insert(2, "b".into(), None, body(), Link::here(20, 2, "t2".into()));
-        r.insert(3, "c".into(), None, body(), Link::here(30, 3, "t3".into()));
+        r.insert(
+            1,
+            "a".into(),
+            None,
+            body(),
+            Presence::here(10, 1, "t1".into()),
+        );
+        r.insert(
+            2,
+            "b".into(),
+            None,
+            body(),
+            Presence::here(20, 2, "t2".into()),
+        );
+        r.insert(
+            3,
+            "c".into(),
+            None,
+            body(),
+            Presence::here(30, 3, "t3".into()),
+        );
         let s = AvatarState {
             time_us: 5,
             ..AvatarState::default()
@@ -535,14 +553,14 @@ mod tests {
             "ada".into(),
             None,
             body(),
-            Link::here("first", 1, "secret-7".into()),
+            Presence::here("first", 1, "secret-7".into()),
         );
         r.insert(
             8,
             "bob".into(),
             None,
             body(),
-            Link::here("bob", 2, "secret-8".into()),
+            Presence::here("bob", 2, "secret-8".into()),
         );
 
         // Away: its connection dropped. The others no longer reach it, its
@@ -584,9 +602,9 @@ mod tests {
             "ada".into(),
             None,
             body(),
-            Link::here("ada", 1, "secret-7".into()),
+            Presence::here("ada", 1, "secret-7".into()),
         );
-        r.insert(9, "cy".into(), None, body(), Link::Elsewhere);
+        r.insert(9, "cy".into(), None, body(), Presence::Elsewhere);
         assert!(r.contains(9) && !r.is_here(9) && r.is_here(7));
         assert_eq!(r.handle(9), None);
         assert_eq!(r.handles().collect::<Vec<_>>(), vec![&"ada"]);
@@ -605,8 +623,14 @@ mod tests {
     #[test]
     fn a_member_moves_between_here_and_elsewhere_with_its_resume() {
         let mut r: Roster<u8> = Roster::new(10, None);
-        r.insert(1, "a".into(), None, body(), Link::here(7, 100, "t".into()));
-        r.insert(2, "b".into(), None, body(), Link::Elsewhere);
+        r.insert(
+            1,
+            "a".into(),
+            None,
+            body(),
+            Presence::here(7, 100, "t".into()),
+        );
+        r.insert(2, "b".into(), None, body(), Presence::Elsewhere);
         assert_eq!(r.current_conn(1), Some(100));
         assert_eq!(r.current_conn(2), None);
         // A member here that resumed on another host: elsewhere, its open

@@ -15,7 +15,7 @@ use crate::avatars;
 use crate::cluster::bus::BusEvent;
 use crate::cluster::members::{Claim, Record, token, unix_ms};
 use crate::conn::outgoing::{Conn, Outgoing};
-use crate::host::roster::Link;
+use crate::host::roster::Presence;
 use crate::host::zone::orphans::{Orphans, name_kept};
 use crate::host::zone::{Join, Zone, resume_token};
 
@@ -111,7 +111,7 @@ pub(crate) struct Entrant {
     pub(crate) name: String,
     pub(crate) avatar: Option<String>,
     pub(crate) body: std::sync::Arc<world::body::Body>,
-    pub(crate) link: Link<Conn>,
+    pub(crate) presence: Presence<Conn>,
     /// Wants pose frames (the viewer page).
     pub(crate) watch: bool,
     /// Its avatar file is to be had from the cluster (it was not handed
@@ -131,7 +131,7 @@ impl Zone {
         if e.watch {
             self.watchers.insert(e.id);
         }
-        let member = self.roster.insert(e.id, e.name, e.avatar, e.body, e.link);
+        let member = self.roster.insert(e.id, e.name, e.avatar, e.body, e.presence);
         if e.fetch
             && let Some(hash) = &member.avatar
         {
@@ -238,7 +238,7 @@ impl Zone {
             name: m.name,
             avatar: m.avatar,
             body: self.default_body.clone(),
-            link: Link::here(msg.out, msg.conn, token.clone()),
+            presence: Presence::here(msg.out, msg.conn, token.clone()),
             watch: msg.hello.watch,
             fetch: true,
             state: m.state,
@@ -362,7 +362,7 @@ impl Zone {
             name: name.clone(),
             avatar: hash.clone(),
             body,
-            link: Link::here(msg.out, msg.conn, token.clone()),
+            presence: Presence::here(msg.out, msg.conn, token.clone()),
             watch: msg.hello.watch,
             fetch: false,
             state: None,

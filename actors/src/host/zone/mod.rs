@@ -13,7 +13,7 @@
 //! every pass); the zone sends everyone else.
 //!
 //! A member is connected here or to another host of a cluster
-//! ([`crate::host::roster::Link`]); the zone reaches only those here, through
+//! ([`crate::host::roster::Presence`]); the zone reaches only those here, through
 //! their connections' queues ([`Conn`]). One here whose connection drops
 //! is held away for the resume window (its avatar brought to rest where it stood, on its
 //! seat if it sat) and comes back with its resume token. In a cluster the

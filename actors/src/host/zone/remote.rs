@@ -14,7 +14,7 @@ use crate::avatars;
 use crate::cluster::bus::{BusEvent, Change, FromBus};
 use crate::cluster::log::{Answer, FromLog};
 use crate::conn::outgoing::Outgoing;
-use crate::host::roster::Link;
+use crate::host::roster::Presence;
 use crate::host::zone::admit::Entrant;
 use crate::host::zone::orphans::{Orphan, tidy_due};
 use crate::host::zone::{RemoteAvatar, TIDY_MOST, Zone};
@@ -167,7 +167,7 @@ impl Zone {
                     name: m.name,
                     avatar: m.avatar,
                     body: self.default_body.clone(),
-                    link: Link::Elsewhere,
+                    presence: Presence::Elsewhere,
                     watch: false,
                     fetch: true,
                     state: m.state,
