@@ -3,7 +3,25 @@
 //! stream ([`jitter`]), the binaural panner ([`spatial`]), the per-listener
 //! mixer ([`mixer`]), simulated sources and sinks ([`source`]), WAV and
 //! Ogg Opus files ([`wav`], [`ogg`]). The actors crate runs this on a
-//! 20 ms clock in the host (the Audio actor) and in each client.
+//! 20 ms clock in the host (the mixer actor) and in each client.
+//!
+//! # Layout
+//!
+//! - `clock` — the mixer's clock and frame timing, the talker's send phase;
+//!   uses nothing.
+//! - `plc`, `link`, `governor` — concealment, a simulated network link, the
+//!   encoder-complexity governor; use nothing.
+//! - `codec` — Opus behind `VoiceCodec` (Rust or C libopus); uses `plc`.
+//! - `jitter` — a jitter buffer per incoming stream; uses `link`.
+//! - `spatial` — the binaural panner; uses `codec`.
+//! - `mixer` — one listener's mix; uses `spatial`.
+//! - `hub` — every listener's mix for a host; uses `codec`, `jitter`,
+//!   `mixer`, `spatial`.
+//! - `wav`, `ogg`, `device` — files and the sound card; use `codec`.
+//! - `source` — simulated and real sources and sinks; uses `codec`,
+//!   `device`, `ogg`, `wav`.
+//! - `phone` — a participant's voice end to end; uses `codec`, `jitter`,
+//!   `mixer`, `source`.
 
 pub mod clock;
 pub mod codec;

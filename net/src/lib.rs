@@ -11,6 +11,13 @@
 //! [`close`] holds the WebSocket close codes and which are worth a
 //! reconnect, for the host, `join` and the page alike.
 //! This crate knows no sockets and no actors (../shared/DESIGN.md, "Wire").
+//!
+//! # Layout
+//!
+//! - `proto` — the message types; uses nothing.
+//! - `close` — close codes; uses nothing.
+//! - `codec` — the two encodings and their bounds; uses `proto`.
+//! - `voice` — the binary voice frame; uses `codec`.
 
 pub mod close;
 pub mod codec;

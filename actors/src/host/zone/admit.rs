@@ -131,7 +131,9 @@ impl Zone {
         if e.watch {
             self.watchers.insert(e.id);
         }
-        let member = self.roster.insert(e.id, e.name, e.avatar, e.body, e.presence);
+        let member = self
+            .roster
+            .insert(e.id, e.name, e.avatar, e.body, e.presence);
         if e.fetch
             && let Some(hash) = &member.avatar
         {
