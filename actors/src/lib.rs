@@ -11,8 +11,9 @@
 //! - `avatars` — checking and hashing avatar files. Imports nothing else of
 //!   this crate.
 //! - `host` — `livingspace host`: the HTTP/WebSocket front door, a Session
-//!   per connection, the Zone, the mixer, animation, roster and store. Uses
-//!   `conn`, `avatars` and `cluster`.
+//!   per connection, the Zone, the mixer, animation, roster, store and the
+//!   process's figures for /stats (procstat). Uses `conn`, `avatars` and
+//!   `cluster`.
 //! - `cluster` — hosts of one zone over NATS/JetStream: the bus, the
 //!   membership records, the zone's log, shared avatar files. Uses `conn`
 //!   and `avatars`; never `host` (it reaches the host's actors through the
@@ -20,8 +21,6 @@
 //! - `client` — `livingspace join`: connecting, the Client actor, the
 //!   Pilot, acting on the room (`--script`), the report. Uses only the
 //!   `net`, `audio` and `world` crates.
-//! - `procstat` — a process's CPU time and memory, from /proc (the host's
-//!   /stats). Imports nothing.
 //!
 //! Modules are private; what other crates use is re-exported here.
 
@@ -30,7 +29,6 @@ mod client;
 mod cluster;
 mod conn;
 mod host;
-mod procstat;
 
 pub use avatars::content_hash;
 pub use client::acts::{Acts, ScriptAction, parse_script, run_script};
@@ -50,7 +48,7 @@ pub use host::session::{SessionConfig, close_code};
 pub use host::zone::{Animation, GetAnimation, GetBody};
 pub use host::{Host, HostConfig, HostError, HostStats, READ_BUFFER, VoiceCounters};
 
-pub use procstat::{Usage, usage};
+pub use host::procstat::{Usage, usage};
 
 /// The wire size of one avatar update as a native client sends it (binary
 /// encoding, with its frame header): what dead reckoning's byte figures

@@ -1,5 +1,5 @@
-//! The host's voice, as plain code: what the Audio actor (actors/src/
-//! audio.rs) runs every 20 ms. Each member may talk (a jitter buffer and a
+//! The host's voice, as plain code: what the Audio actor (actors/src/host/
+//! mixer.rs) runs every 20 ms. Each member may talk (a jitter buffer and a
 //! decoder for its stream) and listens (an encoder for its mix, created the
 //! first time it hears someone). A tick pops and decodes every talker's
 //! frame, places everyone by their latest avatar state extrapolated to the

@@ -5,6 +5,7 @@
 pub mod animation;
 pub mod mixer;
 pub mod page;
+pub mod procstat;
 pub mod roster;
 pub mod session;
 pub mod store;
@@ -325,7 +326,7 @@ impl Host {
         let zone_addr = zone_ctx.address();
         // In a cluster the mixer puts its talkers' frames on the bus.
         let bus = link.as_ref().map(|(_, zone_side)| zone_side.tx.clone());
-        // The mixer's own thread (actors/src/audio.rs says why).
+        // The mixer's own thread (actors/src/host/mixer.rs says why).
         let audio_arbiter = Arbiter::new();
         let voice = cfg.voice;
         let levels = zone_addr.clone().recipient();
@@ -601,7 +602,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
 pub struct HostStats {
     pub pid: u32,
     /// `None` where `/proc` cannot be read (not Linux).
-    pub usage: Option<crate::procstat::Usage>,
+    pub usage: Option<crate::host::procstat::Usage>,
     pub members: usize,
     pub joins: u64,
     /// Avatar states sent to members (after interest management).
@@ -649,7 +650,7 @@ impl HostStats {
         let pid = std::process::id();
         Ok(HostStats {
             pid,
-            usage: crate::procstat::usage(pid).ok(),
+            usage: crate::host::procstat::usage(pid).ok(),
             members: z.members.len(),
             joins: z.joins,
             states_relayed: z.states_relayed,
