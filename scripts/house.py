@@ -8,7 +8,8 @@
   fewer than 200.
 - The crates keep their layering: world uses no crate of ours; audio and net use world alone.
 - Inside actors: `conn` and `avatars` use nothing else of the crate; `cluster::{error, limits,
-  nats, bus}` use only each other; `cluster` never uses `host`; `client` uses nothing else of
+  nats, bus}` use only each other; `cluster` uses only itself and `avatars` (never
+  `host`); `client` uses nothing else of
   the crate (only the net, audio and world crates).
 
 Usage: scripts/house.py [ROOT]
@@ -32,7 +33,7 @@ ACTORS_RULES = [
     (("cluster", "error"), [("cluster", "limits")]),
     (("cluster", "nats"), [("cluster", "error"), ("cluster", "limits")]),
     (("cluster", "bus"), [("cluster", "error"), ("cluster", "limits")]),
-    (("cluster",), [("cluster",), ("conn",), ("avatars",)]),
+    (("cluster",), [("cluster",), ("avatars",)]),
     (("client",), [("client",)]),
 ]
 

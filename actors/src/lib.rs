@@ -15,8 +15,8 @@
 //!   process's figures for /stats (procstat). Uses `conn`, `avatars` and
 //!   `cluster`.
 //! - `cluster` — hosts of one zone over NATS/JetStream: the bus, the
-//!   membership records, the zone's log, shared avatar files. Uses `conn`
-//!   and `avatars`; never `host` (it reaches the host's actors through the
+//!   membership records, the zone's log, shared avatar files. Uses
+//!   `avatars` only; never `host` (it reaches the host's actors through the
 //!   `Recipient`s it defines).
 //! - `client` — `livingspace join`: connecting, the Client actor, the
 //!   Pilot, acting on the room (`--script`), the report. Uses only the
