@@ -108,17 +108,9 @@ pub(crate) fn tidy_due(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::cluster::bus::tests::member;
     use crate::cluster::members::{Record, token};
     use glam::Vec3;
-
-    pub(crate) fn member(id: AvatarId, name: &str) -> Member {
-        Member {
-            id,
-            name: name.into(),
-            state: None,
-            avatar: None,
-        }
-    }
 
     pub(crate) fn orphan(id: AvatarId, name: &str, host: &str, until_s: f64) -> Orphan {
         Orphan {
