@@ -166,10 +166,13 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 /// 3–3.8 m/s, 3 cm and 0.45° over); even a perfect choice among its forecasts would
 /// leave 131_01, 102_01 and Bandai at about 0.75–0.8, and an error budget
 /// (the goal being on a p95) saves nothing: its 5% is 3 frames a second
-/// (docs/reckoning.md, "What worked, what did not"). On average a heading
+/// (docs/reckoning.md, "The error budget"; the perfect choice:
+/// docs/runs/reckoning.md, "How far this family of forecasts can go").
+/// On average a heading
 /// line that holds 2.2–3.5 × as long as RPW's exists, but no causal
 /// forecast finds it: the best linear predictor from the last 0.5 s holds
-/// 0.89–1.52 × (docs/reckoning.md, "Bounds"). Run with `--ignored
+/// 0.89–1.52 × (docs/reckoning.md, "Bounds"; each way in full in
+/// docs/runs/reckoning.md, "Bounds: the four ways"). Run with `--ignored
 /// --nocapture` for the table.
 #[test]
 #[ignore = "issue 4's goal is not met yet; this prints the table and fails"]
