@@ -26,7 +26,7 @@ pub const TIMEOUT: u16 = 4000;
 /// come back with the same hello.
 pub const REJECTED: u16 = 4001;
 /// Private range: the connection fell behind what it had to be sent
-/// (docs/protocol.md, "Slow members"). Worth coming back.
+/// (docs/protocol.md, "Backpressure"). Worth coming back.
 pub const BEHIND: u16 = 4002;
 
 /// One close code, for tables (the page's `/protocol.js`, docs).
