@@ -246,9 +246,11 @@ impl Zone {
             state: m.state,
         });
         tracing::info!(id, name = %name, "member of a dead host resumed here");
-        self.say(BusEvent::Took(member.clone()));
+        // As the roster has it now, with the state it came back with.
+        let announced = self.roster.member(id).unwrap_or(member);
+        self.say(BusEvent::Took(announced.clone()));
         let members = self.roster.snapshot_except(id);
-        self.welcome(&out, id, member.name, members, token, true)
+        self.welcome(&out, id, announced.name, members, token, true)
     }
 
     /// Refuses a new member the name of a member of a dead host that may
