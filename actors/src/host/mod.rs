@@ -6,6 +6,7 @@ pub mod avatar;
 pub mod mixer;
 pub mod page;
 pub mod poses;
+pub mod procstat;
 pub mod roster;
 pub mod session;
 pub mod store;
@@ -298,7 +299,8 @@ impl Host {
         let (link, room) = match cfg.cluster.clone() {
             Some(c) => {
                 let (link, zone_side, room) =
-                    crate::cluster::Link::connect(c, cfg.room.clone(), cfg.resume_window).await?;
+                    crate::cluster::ClusterLink::connect(c, cfg.room.clone(), cfg.resume_window)
+                        .await?;
                 (Some((link, zone_side)), room)
             }
             None => (None, crate::host::zone::restore(cfg.room.clone(), &store)?),
@@ -325,7 +327,7 @@ impl Host {
         let zone_addr = zone_ctx.address();
         // In a cluster the mixer puts its talkers' frames on the bus.
         let bus = link.as_ref().map(|(_, zone_side)| zone_side.tx.clone());
-        // The mixer's own thread (actors/src/audio.rs says why).
+        // The mixer's own thread (actors/src/host/mixer.rs says why).
         let audio_arbiter = Arbiter::new();
         let voice = cfg.voice;
         let levels = zone_addr.clone().recipient();
@@ -610,7 +612,7 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
 pub struct HostStats {
     pub pid: u32,
     /// `None` where `/proc` cannot be read (not Linux).
-    pub usage: Option<crate::procstat::Usage>,
+    pub usage: Option<crate::host::procstat::Usage>,
     pub members: usize,
     pub joins: u64,
     /// Avatar states sent to members (after interest management).
@@ -658,7 +660,7 @@ impl HostStats {
         let pid = std::process::id();
         Ok(HostStats {
             pid,
-            usage: crate::procstat::usage(pid).ok(),
+            usage: crate::host::procstat::usage(pid).ok(),
             members: z.members.len(),
             joins: z.joins,
             states_relayed: z.states_relayed,

@@ -15,7 +15,7 @@ use crate::avatars;
 use crate::cluster::bus::BusEvent;
 use crate::cluster::members::{Claim, Record, token, unix_ms};
 use crate::conn::outgoing::{Conn, Outgoing};
-use crate::host::roster::Link;
+use crate::host::roster::Presence;
 use crate::host::zone::orphans::{Orphans, name_kept};
 use crate::host::zone::{Join, Zone, resume_token};
 
@@ -111,7 +111,7 @@ pub(crate) struct Entrant {
     pub(crate) name: String,
     pub(crate) avatar: Option<String>,
     pub(crate) body: std::sync::Arc<world::body::Body>,
-    pub(crate) link: Link<Conn>,
+    pub(crate) presence: Presence<Conn>,
     /// Wants pose frames (the viewer page).
     pub(crate) watch: bool,
     /// Its avatar file is to be had from the cluster (it was not handed
@@ -128,7 +128,9 @@ impl Zone {
     pub(super) fn enter(&mut self, e: Entrant) -> Member {
         self.start_avatar(e.id, &e.body);
         self.relay.join(e.id);
-        let member = self.roster.insert(e.id, e.name, e.avatar, e.body, e.link);
+        let member = self
+            .roster
+            .insert(e.id, e.name, e.avatar, e.body, e.presence);
         if e.watch {
             self.watchers.insert(e.id);
             self.refresh_wanted();
@@ -240,15 +242,17 @@ impl Zone {
             name: m.name,
             avatar: m.avatar,
             body: self.default_body.clone(),
-            link: Link::here(msg.out, msg.conn, token.clone()),
+            presence: Presence::here(msg.out, msg.conn, token.clone()),
             watch: msg.hello.watch,
             fetch: true,
             state: m.state,
         });
         tracing::info!(id, name = %name, "member of a dead host resumed here");
-        self.say(BusEvent::Took(member.clone()));
+        // As the roster has it now, with the state it came back with.
+        let announced = self.roster.member(id).unwrap_or(member);
+        self.say(BusEvent::Took(announced.clone()));
         let members = self.roster.snapshot_except(id);
-        self.welcome(&out, id, member.name, members, token, true)
+        self.welcome(&out, id, announced.name, members, token, true)
     }
 
     /// Refuses a new member the name of a member of a dead host that may
@@ -364,7 +368,7 @@ impl Zone {
             name: name.clone(),
             avatar: hash.clone(),
             body,
-            link: Link::here(msg.out, msg.conn, token.clone()),
+            presence: Presence::here(msg.out, msg.conn, token.clone()),
             watch: msg.hello.watch,
             fetch: false,
             state: None,
