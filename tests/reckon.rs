@@ -2,7 +2,7 @@
 //! counting the bytes: synthetic paths, a bad link, the motion-capture walks,
 //! and the running system's report.
 
-use world::reckon::sim::{Link, Metrics, Trajectory, simulate};
+use world::reckon::sim::{Metrics, Network as Link, Trajectory, simulate};
 use world::reckon::{Model, Policy};
 
 fn run(traj: &Trajectory, model: Model, link: Link) -> Metrics {

@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use world::reckon::Model;
-use world::reckon::sim::{Link, Metrics, Trajectory, simulate};
+use world::reckon::sim::{Metrics, Network, Trajectory, simulate};
 use world::{Driver, Viewpoint};
 
 use super::ReckoningArgs;
@@ -49,11 +49,11 @@ pub struct ReckonArgs {
 impl ReckonArgs {
     /// The simulated link, its loss a probability and its delays not
     /// negative.
-    pub fn link(&self) -> Result<Link> {
+    pub fn link(&self) -> Result<Network> {
         if !(0.0..=1.0).contains(&self.loss) || self.latency_ms < 0.0 || self.jitter_ms < 0.0 {
             bail!("--loss must lie in 0..1 and --latency-ms, --jitter-ms must not be negative");
         }
-        Ok(Link {
+        Ok(Network {
             latency_s: self.latency_ms / 1000.0,
             jitter_s: self.jitter_ms / 1000.0,
             loss: self.loss,

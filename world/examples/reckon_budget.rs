@@ -11,7 +11,7 @@
 
 use std::str::FromStr;
 
-use world::reckon::sim::{Link, Trajectory, simulate, simulate_with};
+use world::reckon::sim::{Network, Trajectory, simulate, simulate_with};
 use world::reckon::{Budget, Drone, Model, PilotReckoner, Policy};
 
 /// Argument `i` (or `default`) as a comma-separated list.
@@ -58,7 +58,7 @@ fn main() {
             let best = Model::DIS
                 .iter()
                 .map(|m| {
-                    simulate(&traj, *m, Policy::default(), Link::default(), &size).updates_per_s
+                    simulate(&traj, *m, Policy::default(), Network::default(), &size).updates_per_s
                 })
                 .fold(f64::MAX, f64::min);
             let name = f.file_name().unwrap().to_string_lossy();
@@ -92,7 +92,7 @@ fn main() {
                         drone.blend_s = pos_glide;
                         drone.heading_blend_s = heading_glide;
                         drone.velocity_blend_s = velocity_glide;
-                        let m = simulate_with(traj, pilot, drone, Link::default(), &size);
+                        let m = simulate_with(traj, pilot, drone, Network::default(), &size);
                         let r = m.updates_per_s / best;
                         sum += r;
                         let ok = m.pos_err_p95_m <= 0.05 && m.heading_err_p95_deg <= 3.0;

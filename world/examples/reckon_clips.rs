@@ -12,7 +12,7 @@
 //! the wire encoding; this counts updates only.
 
 use world::angle::wrap_angle;
-use world::reckon::sim::{Link, Trajectory, simulate};
+use world::reckon::sim::{Network, Trajectory, simulate};
 use world::reckon::{Model, PilotReckoner, Policy, Reason};
 
 fn policy() -> Policy {
@@ -102,7 +102,7 @@ fn main() {
         println!("{name} ({:.1} s)", traj.duration_s());
         let mut best = f64::MAX;
         for m in [Model::Fpw, Model::Rpw, Model::Rvw, Model::Ours] {
-            let r = simulate(&traj, m, policy(), Link::default(), &size);
+            let r = simulate(&traj, m, policy(), Network::default(), &size);
             println!(
                 "  {:6} {:6.2}/s pos95 {:.3} head95 {:.2} {:?}",
                 r.model,

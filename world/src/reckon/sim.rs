@@ -30,14 +30,14 @@ const CLOCK_OFFSET_S: f64 = 1000.0;
 
 /// The network between pilot and drone.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Link {
+pub struct Network {
     pub latency_s: f64,
     pub jitter_s: f64,
     pub loss: f64,
     pub seed: u64,
 }
 
-impl Default for Link {
+impl Default for Network {
     fn default() -> Self {
         Self {
             latency_s: 0.0,
@@ -93,7 +93,7 @@ pub fn simulate(
     traj: &Trajectory,
     model: Model,
     policy: Policy,
-    link: Link,
+    link: Network,
     encoded_len: &dyn Fn(&AvatarState) -> usize,
 ) -> Metrics {
     simulate_with(
@@ -111,7 +111,7 @@ pub fn simulate_with(
     traj: &Trajectory,
     mut pilot: PilotReckoner,
     mut drone: Drone,
-    link: Link,
+    link: Network,
     encoded_len: &dyn Fn(&AvatarState) -> usize,
 ) -> Metrics {
     let model = pilot.model();
@@ -224,7 +224,7 @@ mod tests {
         64
     }
 
-    fn run(spec: &str, model: Model, link: Link) -> Metrics {
+    fn run(spec: &str, model: Model, link: Network) -> Metrics {
         simulate(
             &Trajectory::synthetic(spec).unwrap(),
             model,
@@ -237,7 +237,7 @@ mod tests {
     #[test]
     fn a_circle_runs_ten_seconds_on_heartbeats_alone() {
         for model in [Model::Circle, Model::Ours] {
-            let m = run("circle:3:1.2", model, Link::default());
+            let m = run("circle:3:1.2", model, Network::default());
             let others: u64 = m
                 .updates_by_reason
                 .iter()
@@ -251,7 +251,7 @@ mod tests {
             );
             assert!(m.pos_err_p95_m < 0.05, "{m:#?}");
         }
-        let m = run("line:1.4", Model::Fpw, Link::default());
+        let m = run("line:1.4", Model::Fpw, Network::default());
         assert!(m.updates <= 6, "{m:#?}");
     }
 
@@ -264,8 +264,8 @@ mod tests {
 
     #[test]
     fn ours_forecasts_the_sway_of_a_synthetic_walk() {
-        let ours = run("walk:1.3", Model::Ours, Link::default());
-        let rpw = run("walk:1.3", Model::Rpw, Link::default());
+        let ours = run("walk:1.3", Model::Ours, Network::default());
+        let rpw = run("walk:1.3", Model::Rpw, Network::default());
         assert!(
             ours.updates_per_s <= 0.5 * rpw.updates_per_s,
             "ours {ours:#?}\nrpw {rpw:#?}"
@@ -278,7 +278,7 @@ mod tests {
 
     #[test]
     fn a_bad_link_still_glides() {
-        let link = Link {
+        let link = Network {
             latency_s: 0.1,
             jitter_s: 0.02,
             loss: 0.02,
@@ -294,7 +294,13 @@ mod tests {
         let traj = Trajectory::synthetic("walk:1.3").unwrap();
         let with = |budget| {
             let pilot = PilotReckoner::new(Model::Rpw, Policy::default()).with_budget(budget);
-            simulate_with(&traj, pilot, Drone::new(Model::Rpw), Link::default(), &size)
+            simulate_with(
+                &traj,
+                pilot,
+                Drone::new(Model::Rpw),
+                Network::default(),
+                &size,
+            )
         };
         let plain = with(None);
         // No share at all: from the first frame over a threshold on, the
