@@ -95,6 +95,20 @@ fn a_wrong_token_fails_the_join_with_the_reason() {
 }
 
 #[test]
+fn a_load_warm_up_that_is_no_number_of_seconds_is_refused_by_name() {
+    for bad in ["inf", "-1", "NaN"] {
+        let flag = format!("--warmup={bad}");
+        let p = Proc::spawn(&["load", "ws://127.0.0.1:1/ws", &flag]);
+        let (status, err) = p.wait(10);
+        assert!(!status.success(), "--warmup {bad} was taken");
+        assert!(
+            err.contains("--warmup must be zero or a positive number of seconds"),
+            "--warmup {bad}: {err}"
+        );
+    }
+}
+
+#[test]
 fn bad_arguments_say_what_to_fix() {
     let p = Proc::spawn(&[
         "join",

@@ -81,7 +81,14 @@ impl LoadArgs {
             talkers: self.talkers,
             actors: self.actors.min(self.clients.saturating_sub(self.talkers)),
             duration: seconds(self.duration, "--duration")?,
-            warmup: Duration::from_secs_f64(self.warmup.max(0.0)),
+            warmup: Duration::try_from_secs_f64(self.warmup)
+                .ok()
+                .with_context(|| {
+                    format!(
+                        "--warmup must be zero or a positive number of seconds, not {}",
+                        self.warmup
+                    )
+                })?,
             rate_hz: self.rate,
             spacing_m: self.spacing,
             token: self.token.clone(),
