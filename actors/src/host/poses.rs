@@ -87,12 +87,6 @@ impl Poses {
         self.t0.elapsed().as_secs_f64()
     }
 
-    /// The clock's start.
-    #[must_use]
-    pub fn t0(&self) -> Instant {
-        self.t0
-    }
-
     fn read(&self) -> std::sync::RwLockReadGuard<'_, HashMap<AvatarId, Arc<Slot>>> {
         self.slots.read().unwrap_or_else(PoisonError::into_inner)
     }
@@ -132,6 +126,7 @@ impl Poses {
     }
 
     /// Where every member's drone stands at `now_s`.
+    #[cfg(test)]
     #[must_use]
     pub fn places(&self, now_s: f64) -> Vec<(AvatarId, (Vec3, f32))> {
         self.read()

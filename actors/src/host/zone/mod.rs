@@ -137,13 +137,13 @@ pub struct Zone {
     /// (`Conn::send_deferred`): [`Zone::far_pass`] has them written once
     /// they have waited [`DEFER_FOR`].
     deferred: std::collections::HashSet<AvatarId>,
-    /// Every member's avatar actor, and its entry of [`Zone::poses`].
+    /// Every member's avatar actor, and its entry of the pose source.
     avatars: HashMap<AvatarId, AvatarHandle>,
-    /// The host's pose source, the avatars publish in.
+    /// The host's pose source, the avatars publish in; its clock is the
+    /// zone's.
     poses: Arc<Poses>,
     /// Where the avatars run (the zone's own thread when `None`).
     avatar_threads: Option<Arc<[ArbiterHandle]>>,
-    t0: Instant,
     /// Worn by members who bring no avatar.
     default_body: Arc<world::body::Body>,
     room: Room,
@@ -193,7 +193,6 @@ impl Zone {
             avatars: HashMap::new(),
             poses: Arc::new(Poses::new(Instant::now())),
             avatar_threads: None,
-            t0: Instant::now(),
             default_body: Arc::new(world::hanim::default_avatar().body),
             cluster: None,
             audio: None,
@@ -263,12 +262,6 @@ impl Zone {
         for (id, a) in &mut self.avatars {
             a.set_wanted(watchers.iter().any(|w| relay.hears(*w, *id)));
         }
-    }
-
-    /// The pose source the avatars publish in.
-    #[must_use]
-    pub fn poses(&self) -> Arc<Poses> {
-        self.poses.clone()
     }
 
     /// Who is connected here and where they stand, as the zone publishes
@@ -405,8 +398,9 @@ impl Zone {
         self.say(BusEvent::State(PeerState { id, state: rest }));
     }
 
+    /// The host's clock (the pose source's), seconds.
     fn now_s(&self) -> f64 {
-        self.t0.elapsed().as_secs_f64()
+        self.poses.now_s()
     }
 
     /// A member as the rules see it: where its drone stands now, and the

@@ -67,7 +67,7 @@ impl Zone {
         if self.watchers.is_empty() {
             return;
         }
-        let time_ms = u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX);
+        let time_ms = (self.now_s() * 1000.0) as u64;
         let avatars = self.poses.frames();
         // Levels the mixer has not refreshed lately are stale (the mixer
         // stopped, or lags): nobody is shown talking from them.
