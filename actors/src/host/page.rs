@@ -66,8 +66,8 @@ pub fn protocol_js() -> String {
          export const JOINTS = {};\n\
          export const PARENT = [{}];\n",
         net::PROTOCOL_VERSION,
-        ::audio::clock::MARGIN_US,
-        ::audio::clock::REALIGN_US,
+        audio::clock::MARGIN_US,
+        audio::clock::REALIGN_US,
         close.join(", "),
         reconnect.join(", "),
         joints,
@@ -118,13 +118,10 @@ mod tests {
             "export const PROTOCOL = {};\n",
             net::PROTOCOL_VERSION
         )));
-        assert!(js.contains(&format!(
-            "VOICE_MARGIN_US = {};\n",
-            ::audio::clock::MARGIN_US
-        )));
+        assert!(js.contains(&format!("VOICE_MARGIN_US = {};\n", audio::clock::MARGIN_US)));
         assert!(js.contains(&format!(
             "VOICE_REALIGN_US = {};\n",
-            ::audio::clock::REALIGN_US
+            audio::clock::REALIGN_US
         )));
         for c in net::close::ALL {
             assert!(js.contains(&format!("{}: {}", c.name, c.code)), "{c:?}");

@@ -161,12 +161,12 @@ impl Participant {
         }
         let mut phone = if self.role == Role::Talker {
             let source = if self.i.is_multiple_of(2) {
-                ::audio::SourceSpec::Chirp
+                audio::SourceSpec::Chirp
             } else {
-                ::audio::SourceSpec::Sine(180.0 + 20.0 * (self.i % 10) as f32)
+                audio::SourceSpec::Sine(180.0 + 20.0 * (self.i % 10) as f32)
             };
             Some(
-                ::audio::phone::Phone::open(Some(&source), None)
+                audio::phone::Phone::open(Some(&source), None)
                     .map_err(|e| format!("voice: {e}"))?,
             )
         } else {
