@@ -60,6 +60,19 @@ async fn a_watcher_gets_poses_of_everyone_standing_on_the_floor() {
         .unwrap();
     assert!(y(ankle) < 0.2, "ankle at {}", y(ankle));
     assert!(y(head) > 1.3, "head at {}", y(head));
+    // The rotations pose the wearer's skeleton (the default avatar's) onto
+    // the same joints: what the page's skinned body shows is what the host
+    // animates.
+    let rig = world::anim::Rig::new(world::hanim::default_avatar().body).unwrap();
+    let posed = rig.world(&world::anim::quant::from_wire(pose.root, &pose.rot));
+    for (i, part) in world::body::Part::ALL.iter().enumerate() {
+        let from_rot = (posed.pos(*part) - pose.root) * 1000.0;
+        let sent = glam::Vec3::from_array(pose.joints_mm[i].map(f32::from));
+        assert!(
+            (from_rot - sent).length() < 3.0,
+            "{part:?}: {from_rot} from the rotations, {sent} sent"
+        );
+    }
     // Frames keep coming, about 20 a second.
     let t0 = tokio::time::Instant::now();
     let mut n = 0;

@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 13;
+pub const PROTOCOL_VERSION: u16 = 14;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); textured or finely meshed
@@ -169,6 +169,13 @@ pub struct AvatarPose {
     pub root: glam::Vec3,
     pub heading: f32,
     pub joints_mm: Vec<[i16; 3]>,
+    /// Every part's rotation in the same order, as
+    /// `world::anim::quant::wire_rotations` packs them (smallest three:
+    /// `[largest, a, b, c]`): the pelvis's in the world, every other part's
+    /// local to its parent from rest, so the page skins the avatar's body
+    /// exactly as the host poses it.
+    #[serde(default)]
+    pub rot: Vec<[i16; 4]>,
     /// A pointing beam: origin and end, world, metres.
     pub beam: Option<[glam::Vec3; 2]>,
 }

@@ -191,8 +191,8 @@ impl Figure {
     }
 
     /// The character as drawn at the last frame, for watchers: pelvis,
-    /// heading, the joints relative to the pelvis in millimetres
-    /// (`Part::ALL` order), and a pointing beam (4 m long) if any; `None`
+    /// heading, the joints relative to the pelvis in millimetres and every
+    /// part's rotation (`Part::ALL` order), and a pointing beam (4 m long) if any; `None`
     /// when it was not animated then.
     #[must_use]
     pub fn frame(&self, id: AvatarId) -> Option<net::AvatarPose> {
@@ -212,6 +212,7 @@ impl Figure {
             root,
             heading,
             joints_mm: Part::ALL.iter().map(|p| mm(w.pos(*p))).collect(),
+            rot: world::anim::quant::wire_rotations(&self.pose),
             beam: self.character.beam().map(|(o, d)| [o, o + d * 4.0]),
         })
     }

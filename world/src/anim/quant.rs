@@ -45,6 +45,26 @@ impl QuantRot {
         }
     }
 
+    /// As four integers: the dropped component's index, then the rest.
+    #[must_use]
+    pub fn wire(&self) -> [i16; 4] {
+        [
+            i16::from(self.largest.min(3)),
+            self.rest[0],
+            self.rest[1],
+            self.rest[2],
+        ]
+    }
+
+    /// Back from [`QuantRot::wire`]; an index out of 0..=3 is taken as 3.
+    #[must_use]
+    pub fn from_wire(w: [i16; 4]) -> QuantRot {
+        QuantRot {
+            largest: w[0].clamp(0, 3) as u8,
+            rest: [w[1], w[2], w[3]],
+        }
+    }
+
     #[must_use]
     pub fn unpack(&self) -> Quat {
         let r = self.rest.map(|v| f32::from(v) / SCALE);
@@ -62,6 +82,38 @@ impl QuantRot {
         }
         Quat::from_array(a).normalize()
     }
+}
+
+/// A pose's rotations as pose frames carry them to the page: one
+/// `[largest, a, b, c]` per part in `Part::ALL` order ([`QuantRot::wire`]),
+/// the pelvis's entry its world rotation (`root_rot`), every other entry
+/// local to its parent from rest.
+#[must_use]
+pub fn wire_rotations(p: &Pose) -> Vec<[i16; 4]> {
+    p.local
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let q = if i == 0 { p.root_rot } else { *q };
+            QuantRot::pack(q).wire()
+        })
+        .collect()
+}
+
+/// The pose [`wire_rotations`] and a root position stand for (entries
+/// beyond [`PARTS`] are ignored, missing ones stay at rest).
+#[must_use]
+pub fn from_wire(root: Vec3, rot: &[[i16; 4]]) -> Pose {
+    let mut p = Pose::rest(root);
+    for (i, w) in rot.iter().take(PARTS).enumerate() {
+        let q = QuantRot::from_wire(*w).unpack();
+        if i == 0 {
+            p.root_rot = q;
+        } else {
+            p.local[i] = q;
+        }
+    }
+    p
 }
 
 /// A [`Pose`], packed.
@@ -123,6 +175,28 @@ mod tests {
             let back = QuantRot::pack(q).unpack();
             prop_assert!(angle_of(back, q) < 2e-4, "{q} → {back}: {}", angle_of(back, q));
         }
+    }
+
+    #[test]
+    fn wire_rotations_pose_the_body_as_the_pose_does() {
+        let body = crate::anim::reference_body(1.75);
+        let rig = crate::anim::pose::Rig::new(body.clone()).expect("rig");
+        let mut ch = crate::anim::Character::new(body).expect("body");
+        ch.walk(Vec3::new(0.6, 0.0, 1.2)).expect("walk");
+        for _ in 0..45 {
+            let p = ch.advance(1.0 / 30.0);
+            let wire = wire_rotations(&p);
+            assert_eq!(wire.len(), PARTS);
+            let back = from_wire(p.root_pos, &wire);
+            assert!(angle_of(back.root_rot, p.root_rot) < 2e-4);
+            let (a, b) = (rig.world(&p), rig.world(&back));
+            for part in crate::body::Part::ALL {
+                let d = (a.pos(part) - b.pos(part)).length();
+                assert!(d < 1e-3, "{part:?} {d} m off");
+            }
+        }
+        // An index out of range is read as the last, never a panic.
+        assert!(QuantRot::from_wire([99, 5, 5, 5]).unpack().is_finite());
     }
 
     #[test]
