@@ -103,6 +103,12 @@ pub enum Limited {
 }
 
 impl Limited {
+    /// The limit's short name (`messages`, `bytes`, `strokes`, `voice`).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        ["messages", "bytes", "strokes", "voice"][self.index()]
+    }
+
     fn index(self) -> usize {
         match self {
             Limited::Messages(_) => 0,

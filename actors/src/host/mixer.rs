@@ -255,6 +255,8 @@ struct Latency {
 
 pub struct Audio {
     hub: Hub,
+    /// Where server-added latency is counted for `/metrics`.
+    metrics: Option<crate::host::metrics::Metrics>,
     governor: audio::governor::Governor,
     t0: Instant,
     /// Each listener's connection (its id, and its queue).
@@ -300,6 +302,7 @@ impl Audio {
             stats: AudioStats::default(),
             tick_us: Vec::new(),
             latency_us: std::collections::VecDeque::new(),
+            metrics: None,
             served: (0, 0),
             levels_to: None,
             loudest: BTreeMap::new(),
@@ -309,6 +312,13 @@ impl Audio {
             leads: BTreeMap::new(),
             poses: None,
         }
+    }
+
+    /// Counts each packet's server-added latency into `metrics` too.
+    #[must_use]
+    pub fn with_metrics(mut self, metrics: crate::host::metrics::Metrics) -> Self {
+        self.metrics = Some(metrics);
+        self
     }
 
     /// Places everyone where their avatars publish they stand in `poses`
@@ -481,6 +491,10 @@ impl Audio {
             }
             // An early tick is due when it starts.
             let due = now.min(started_us).max(at);
+            if let Some(m) = &self.metrics {
+                m.voice_latency
+                    .observe(left.saturating_sub(at) as f64 / 1e6);
+            }
             self.latency_us.push_back(Latency {
                 total: left.saturating_sub(at),
                 wait: due - at,

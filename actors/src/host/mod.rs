@@ -3,12 +3,14 @@
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
 pub mod avatar;
+pub mod metrics;
 pub mod mixer;
 pub mod page;
 pub mod poses;
 pub mod procstat;
 pub mod roster;
 pub mod session;
+pub mod stats;
 pub mod store;
 pub mod zone;
 
@@ -33,6 +35,7 @@ use crate::conn::outbox::Outlet;
 use crate::conn::spread::{Spread, thread_of};
 use crate::host::mixer::{Audio, AudioStats, GetAudioStats, VoiceConfig};
 use crate::host::session::{Session, SessionConfig};
+pub use crate::host::stats::{HostStats, VoiceCounters};
 use crate::host::store::{Store, StoreError};
 use crate::host::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
 use audio::clock::MixerClock;
@@ -260,6 +263,8 @@ struct App {
     page: Option<Arc<str>>,
     conns: Arc<Connections>,
     origins: Arc<Vec<String>>,
+    /// What `/metrics` reports that is counted as it happens.
+    metrics: crate::host::metrics::Metrics,
     /// In a cluster, the zone's avatar files: one this host has not got
     /// yet is served from there (a remote member's, asked for before the
     /// zone has fetched it).
@@ -334,8 +339,11 @@ impl Host {
         let clock = MixerClock::start();
         let poses = Arc::new(crate::host::poses::Poses::new(clock.frame_zero()));
         let mixer_poses = poses.clone();
+        let metrics = crate::host::metrics::Metrics::default();
+        let mixer_metrics = metrics.clone();
         let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
             let audio = Audio::new(voice, clock)
+                .with_metrics(mixer_metrics)
                 .with_levels(levels)
                 .with_poses(mixer_poses);
             match bus {
@@ -353,6 +361,7 @@ impl Host {
         // The members' avatars run on the sessions' threads (their
         // animation off the zone's), all on one clock: the mixer's.
         let zone = zone
+            .with_metrics(metrics.clone())
             .with_audio(audio.clone())
             .with_poses(poses.clone())
             .with_avatar_threads(own.clone());
@@ -377,6 +386,7 @@ impl Host {
             own.clone()
         };
         let app = App {
+            metrics,
             nearby,
             avatars: shared_avatars,
             zone: zone.clone(),
@@ -403,6 +413,9 @@ impl Host {
             .route("/ws", get(ws_upgrade))
             .route("/avatars/{hash}", get(avatar_file))
             .route("/stats", get(stats_json))
+            .route("/metrics", get(metrics_text))
+            .route("/healthz", get(healthz))
+            .route("/readyz", get(readyz))
             .merge(crate::host::page::routes(cfg.viewer_page.is_some()))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
@@ -462,7 +475,7 @@ impl Host {
 
     /// What `GET /stats` answers.
     pub async fn host_stats(&self) -> Result<HostStats, HostError> {
-        HostStats::gather(&self.zone, &self.audio).await
+        Ok(HostStats::gather(&self.zone, &self.audio).await?)
     }
 
     pub async fn stats(&self) -> Result<ZoneStats, HostError> {
@@ -578,6 +591,16 @@ async fn ws_upgrade(
 
 async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Ticket) {
     let (sink, stream) = socket.split();
+    let (bytes_in, bytes_out) = (app.metrics.bytes_in.clone(), app.metrics.bytes_out.clone());
+    let sink = futures_util::SinkExt::with(sink, move |m: axum::extract::ws::Message| {
+        bytes_out.inc_by(payload_len(&m));
+        std::future::ready(Ok::<_, axum::Error>(m))
+    });
+    let stream = stream.inspect(move |m| {
+        if let Ok(m) = m {
+            bytes_in.inc_by(payload_len(m));
+        }
+    });
     let outlet = Arc::new(Outlet::new(app.session.outbox));
     let token = app.writers.clone();
     let tx = outlet.clone();
@@ -596,89 +619,68 @@ async fn serve_socket(app: App, peer: SocketAddr, socket: WebSocket, ticket: Tic
         audio,
         clock,
         session,
+        metrics,
         ..
     } = app;
     Session::start_in_arbiter(&arbiter, move |ctx| {
         ctx.add_stream(stream);
         Session::new(zone, session, tx, peer)
+            .with_metrics(metrics)
             .with_audio(audio, clock)
             .with_nearby(nearby)
     });
 }
 
-/// What `GET /stats` answers (JSON): counters and the host process's own
-/// CPU time and memory, for `livingspace load` and status checks.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct HostStats {
-    pub pid: u32,
-    /// `None` where `/proc` cannot be read (not Linux).
-    pub usage: Option<crate::host::procstat::Usage>,
-    pub members: usize,
-    pub joins: u64,
-    /// Avatar states sent to members (after interest management).
-    pub states_relayed: u64,
-    pub voice: VoiceCounters,
+/// A WebSocket message's payload bytes.
+fn payload_len(m: &axum::extract::ws::Message) -> u64 {
+    use axum::extract::ws::Message;
+    let n = match m {
+        Message::Text(t) => t.len(),
+        Message::Binary(b) | Message::Ping(b) | Message::Pong(b) => b.len(),
+        Message::Close(_) => 0,
+    };
+    n as u64
 }
 
-/// The mixer's counters, as `/stats` reports them.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct VoiceCounters {
-    pub ticks: u64,
-    pub overruns: u64,
-    /// The overruns by kind.
-    #[serde(flatten)]
-    pub overrun_kinds: crate::host::mixer::OverrunKinds,
-    pub frames_in: u64,
-    pub frames_out: u64,
-    /// In a cluster: this host's talkers' frames put on the bus (once each,
-    /// whatever the number of hosts and listeners), and other hosts'
-    /// frames taken off it.
-    #[serde(default)]
-    pub bus_frames_out: u64,
-    #[serde(default)]
-    pub bus_frames_in: u64,
-    /// Server-added latency over the latest 3000 packets, microseconds.
-    pub latency_p50_us: u64,
-    pub latency_p99_us: u64,
-    /// The mixes' encoder complexity now (`audio::governor`: 5, stepped
-    /// down to 1 and 0 while the ticks take most of a frame), and how many
-    /// times it has stepped.
-    #[serde(default)]
-    pub encoder_complexity: u8,
-    #[serde(default)]
-    pub complexity_steps: u64,
-    /// Each talker's stream as the mixer's jitter buffer saw it, by
-    /// avatar id: counters, and when its packets land before the tick.
-    #[serde(default)]
-    pub streams: std::collections::BTreeMap<world::AvatarId, crate::host::mixer::StreamStats>,
+/// `GET /metrics`: everything in the Prometheus text format.
+async fn metrics_text(State(app): State<App>) -> Response {
+    match HostStats::gather(&app.zone, &app.audio).await {
+        Ok(s) => {
+            let open = app.conns.open.lock().map_or(0, |g| g.0);
+            (
+                [(header::CONTENT_TYPE, crate::host::metrics::CONTENT_TYPE)],
+                s.exposition(&app.metrics, open),
+            )
+                .into_response()
+        }
+        Err(e) => (StatusCode::SERVICE_UNAVAILABLE, format!("{e}\n")).into_response(),
+    }
 }
 
-impl HostStats {
-    async fn gather(zone: &Addr<Zone>, audio: &Addr<Audio>) -> Result<Self, HostError> {
-        let z = zone.send(GetStats).await?;
-        let a = audio.send(GetAudioStats).await?;
-        let pid = std::process::id();
-        Ok(HostStats {
-            pid,
-            usage: crate::host::procstat::usage(pid).ok(),
-            members: z.members.len(),
-            joins: z.joins,
-            states_relayed: z.states_relayed,
-            voice: VoiceCounters {
-                ticks: a.ticks,
-                overruns: a.overruns,
-                overrun_kinds: a.overrun_kinds,
-                frames_in: a.frames_in,
-                frames_out: a.frames_out,
-                bus_frames_out: a.bus_frames_out,
-                bus_frames_in: a.bus_frames_in,
-                latency_p50_us: a.latency_p50_us,
-                latency_p99_us: a.latency_p99_us,
-                encoder_complexity: a.encoder_complexity,
-                complexity_steps: a.complexity_steps,
-                streams: a.streams,
-            },
-        })
+/// `GET /healthz`: the process serves HTTP.
+async fn healthz() -> &'static str {
+    "ok\n"
+}
+
+/// `GET /readyz`: ready for members: the zone and the mixer answer (the
+/// zone holds the store open, and in a cluster joined the zone's log
+/// before the host started serving).
+async fn readyz(State(app): State<App>) -> Response {
+    let asked = tokio::time::timeout(
+        Duration::from_secs(2),
+        HostStats::gather(&app.zone, &app.audio),
+    )
+    .await;
+    match asked {
+        Ok(Ok(_)) => "ready\n".into_response(),
+        Ok(Err(e)) => {
+            (StatusCode::SERVICE_UNAVAILABLE, format!("not ready: {e}\n")).into_response()
+        }
+        Err(_) => (
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not ready: the zone or the mixer did not answer within 2 s\n",
+        )
+            .into_response(),
     }
 }
 

@@ -101,6 +101,8 @@ enum Phase {
 }
 
 pub struct Session {
+    /// Where errors and rate-limit drops are counted, if anywhere.
+    metrics: Option<crate::host::metrics::Metrics>,
     zone: Addr<Zone>,
     cfg: Arc<SessionConfig>,
     out: Arc<Outlet<Message>>,
@@ -173,7 +175,15 @@ impl Session {
             look: (0.0, 0.0),
             clock: None,
             nearby: None,
+            metrics: None,
         }
+    }
+
+    /// Counts errors sent and rate-limit drops into `metrics`.
+    #[must_use]
+    pub fn with_metrics(mut self, metrics: crate::host::metrics::Metrics) -> Self {
+        self.metrics = Some(metrics);
+        self
     }
 
     /// Relays this member's states to its near band itself, from `nearby`
@@ -343,6 +353,9 @@ impl Session {
         ctx: &mut Context<Self>,
     ) {
         tracing::debug!(peer = %self.peer, ?code, %message, "bad input");
+        if let Some(m) = &self.metrics {
+            m.error(code);
+        }
         let last = message.clone();
         self.send(&ServerMsg::Error(ErrorMsg { code, message }), enc, ctx);
         let now = Instant::now();
@@ -606,6 +619,9 @@ impl Session {
     /// then, and each time it does counts as a strike, so a persistent
     /// flood is closed within a few seconds.
     fn limited(&mut self, what: Limited, now: Instant, enc: Encoding, ctx: &mut Context<Self>) {
+        if let Some(m) = &self.metrics {
+            m.limited(what.name());
+        }
         if self.limiter.should_report(what, now) {
             tracing::debug!(peer = %self.peer, limit = %what, "rate limited");
             self.reply_error(ErrorCode::RateLimited, what.to_string(), enc, ctx);

@@ -47,6 +47,8 @@ pub enum StoreError {
 pub struct Store {
     db: Database,
     path: Option<PathBuf>,
+    /// Where each write transaction's time is counted, if anywhere.
+    commits: Option<prometheus::Histogram>,
 }
 
 impl std::fmt::Debug for Store {
@@ -82,7 +84,11 @@ impl Store {
                 None,
             ),
         };
-        let store = Self { db, path };
+        let store = Self {
+            db,
+            path,
+            commits: None,
+        };
         store.check_format()?;
         Ok(store)
     }
@@ -118,18 +124,15 @@ impl Store {
     /// returns, the change survives a crash.
     pub fn append_change(&self, applied: &world::objects::Applied) -> Result<u64, StoreError> {
         let bytes = serde_json::to_vec(applied).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-        let tx = self.db.begin_write().map_err(db_err)?;
-        let seq = {
+        self.write(|tx| {
             let mut log = tx.open_table(ROOM_LOG).map_err(db_err)?;
             let seq = log
                 .last()
                 .map_err(db_err)?
                 .map_or(1, |(k, _)| k.value() + 1);
             log.insert(seq, bytes.as_slice()).map_err(db_err)?;
-            seq
-        };
-        tx.commit().map_err(db_err)?;
-        Ok(seq)
+            Ok(seq)
+        })
     }
 
     /// Every change in the room's log, in order.
@@ -151,6 +154,27 @@ impl Store {
         Ok(out)
     }
 
+    /// Counts each write transaction, begun to committed, in `commits`
+    /// (seconds).
+    pub fn time_commits(&mut self, commits: prometheus::Histogram) {
+        self.commits = Some(commits);
+    }
+
+    /// Runs `f` in one write transaction and commits it, timed.
+    fn write<R>(
+        &self,
+        f: impl FnOnce(&redb::WriteTransaction) -> Result<R, StoreError>,
+    ) -> Result<R, StoreError> {
+        let t0 = std::time::Instant::now();
+        let tx = self.db.begin_write().map_err(db_err)?;
+        let r = f(&tx)?;
+        tx.commit().map_err(db_err)?;
+        if let Some(h) = &self.commits {
+            h.observe(t0.elapsed().as_secs_f64());
+        }
+        Ok(r)
+    }
+
     /// Where the store lives on disk, if it does.
     #[must_use]
     pub fn path(&self) -> Option<&Path> {
@@ -159,32 +183,27 @@ impl Store {
 
     /// Allocates a fresh avatar id, durably (committed before it is used).
     pub fn next_avatar_id(&self) -> Result<AvatarId, StoreError> {
-        let tx = self.db.begin_write().map_err(db_err)?;
-        let id = {
+        self.write(|tx| {
             let mut meta = tx.open_table(META).map_err(db_err)?;
             let id = meta
                 .get(NEXT_AVATAR_ID)
                 .map_err(db_err)?
                 .map_or(1, |g| g.value());
             meta.insert(NEXT_AVATAR_ID, id + 1).map_err(db_err)?;
-            id
-        };
-        tx.commit().map_err(db_err)?;
-        Ok(id)
+            Ok(id)
+        })
     }
 
     /// Keeps an accepted avatar file under its content hash (once: the same
     /// hash is the same file).
     pub fn put_avatar(&self, hash: &str, bytes: &[u8]) -> Result<(), StoreError> {
-        let tx = self.db.begin_write().map_err(db_err)?;
-        {
+        self.write(|tx| {
             let mut t = tx.open_table(AVATARS).map_err(db_err)?;
             if t.get(hash).map_err(db_err)?.is_none() {
                 t.insert(hash, bytes).map_err(db_err)?;
             }
-        }
-        tx.commit().map_err(db_err)?;
-        Ok(())
+            Ok(())
+        })
     }
 
     /// An avatar file by content hash.

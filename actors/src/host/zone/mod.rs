@@ -127,6 +127,8 @@ const TIDY_MOST: usize = 64;
 
 pub struct Zone {
     cfg: ZoneConfig,
+    /// What `/metrics` counts of intents (the store counts its commits).
+    metrics: crate::host::metrics::Metrics,
     /// `None` once closed.
     store: Option<Store>,
     roster: Roster<Conn>,
@@ -198,7 +200,18 @@ impl Zone {
             audio: None,
             orphans: Orphans::default(),
             me: None,
+            metrics: crate::host::metrics::Metrics::default(),
         }
+    }
+
+    /// Counts intents and store commits into `metrics`.
+    #[must_use]
+    pub fn with_metrics(mut self, metrics: crate::host::metrics::Metrics) -> Self {
+        if let Some(store) = &mut self.store {
+            store.time_commits(metrics.store_commit.clone());
+        }
+        self.metrics = metrics;
+        self
     }
 
     /// Tells `audio` of remote members (a single host's sessions tell it

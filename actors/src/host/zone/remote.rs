@@ -308,6 +308,10 @@ impl Zone {
 
     /// Tells a member what became of its intent.
     pub(super) fn answer(&self, a: Answer) {
+        match &a.result {
+            Ok(_) => self.metrics.applied(),
+            Err(reason) => self.metrics.refused(reason),
+        }
         let outcome = match a.result {
             Ok(applied) => net::Outcome::Applied {
                 object: applied.object,
