@@ -8,7 +8,7 @@
 mod cmd;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use cmd::{animate, avatar, demo, host, join, load, reckon};
 
 #[derive(Parser)]
@@ -45,7 +45,12 @@ enum Cmd {
 }
 
 fn main() -> Result<()> {
-    let cli = Cli::parse();
+    // `host --config FILE` is the file's flags, then the command line's.
+    let cli = Cli::command();
+    let host = cli
+        .find_subcommand("host")
+        .expect("the host subcommand exists");
+    let cli = Cli::parse_from(cmd::config::expand(std::env::args_os().collect(), host)?);
     if let Cmd::Avatar(a) = &cli.cmd {
         return avatar::run(a);
     }

@@ -109,6 +109,30 @@ fn a_load_warm_up_that_is_no_number_of_seconds_is_refused_by_name() {
 }
 
 #[test]
+fn a_host_config_file_sets_flags_and_a_bad_one_is_refused_with_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("host.toml");
+    std::fs::write(
+        &good,
+        "bind = \"127.0.0.1:1\"\ndata = \"memory\"\ncapacity = 9\n",
+    )
+    .unwrap();
+    // The file's port is taken, the command line's --bind wins over it.
+    let (host, url) = start_host(&["--config", good.to_str().unwrap()]);
+    assert!(!url.contains(":1/"), "{url}");
+    drop(host);
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "capacity = 9\n# the room\ncolour = \"red\"\n").unwrap();
+    let p = Proc::spawn(&["host", "--config", bad.to_str().unwrap()]);
+    let (status, err) = p.wait(10);
+    assert!(!status.success());
+    assert!(
+        err.contains(&format!("{}:3: unknown key 'colour'", bad.display())),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_arguments_say_what_to_fix() {
     let p = Proc::spawn(&[
         "join",

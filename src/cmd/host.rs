@@ -18,6 +18,10 @@ use super::{ReckoningArgs, VIEWER_PAGE, announce, interrupted, seconds};
 
 #[derive(Args)]
 pub struct HostArgs {
+    /// A TOML file holding any of these flags (`bind = "0.0.0.0:7878"`,
+    /// `allow_origin = ["https://a"]`); flags given here override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Address to listen on (`127.0.0.1:0` picks a free port).
     #[arg(long, default_value = "127.0.0.1:7878")]
     bind: SocketAddr,

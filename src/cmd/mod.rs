@@ -14,6 +14,7 @@
 
 pub mod animate;
 pub mod avatar;
+pub mod config;
 pub mod demo;
 pub mod host;
 pub mod join;
