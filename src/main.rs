@@ -9,7 +9,7 @@ mod cmd;
 
 use anyhow::Result;
 use clap::{CommandFactory, Parser, Subcommand};
-use cmd::{animate, avatar, demo, host, join, load, reckon};
+use cmd::{animate, avatar, demo, host, join, load, reckon, store};
 
 #[derive(Parser)]
 #[command(
@@ -42,6 +42,9 @@ enum Cmd {
     /// latency, voice, bytes, errors, the host's CPU and memory
     /// (docs/load.md).
     Load(load::LoadArgs),
+    /// A stopped host's store: check it, or back it up.
+    #[command(subcommand)]
+    Store(store::StoreCmd),
 }
 
 fn main() -> Result<()> {
@@ -54,6 +57,9 @@ fn main() -> Result<()> {
     if let Cmd::Avatar(a) = &cli.cmd {
         return avatar::run(a);
     }
+    if let Cmd::Store(s) = &cli.cmd {
+        return store::run(s);
+    }
     cmd::init_logging();
     actix_rt::System::new().block_on(async move {
         match cli.cmd {
@@ -63,7 +69,7 @@ fn main() -> Result<()> {
             Cmd::Reckon(a) => reckon::run(&a),
             Cmd::Animate(a) => animate::run(a),
             Cmd::Load(a) => load::run(a).await,
-            Cmd::Avatar(_) => unreachable!("handled before the runtime starts"),
+            Cmd::Avatar(_) | Cmd::Store(_) => unreachable!("handled before the runtime starts"),
         }
     })
 }

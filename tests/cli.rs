@@ -133,6 +133,49 @@ fn a_host_config_file_sets_flags_and_a_bad_one_is_refused_with_its_line() {
 }
 
 #[test]
+fn a_store_is_checked_backed_up_and_refused_when_damaged() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let data_s = data.to_str().unwrap();
+    let (host, url) = start_host(&["--data", data_s]);
+    let join = Proc::spawn(&["join", &url, "--name", "ann", "--duration", "1"]);
+    assert!(join.wait(20).0.success());
+    // A running host holds its store: checking it is refused.
+    let (status, err) = Proc::spawn(&["store", "check", "--data", data_s]).wait(10);
+    assert!(!status.success() && err.contains("another host"), "{err}");
+    host.interrupt();
+    let _ = host.wait(10);
+    let check = Proc::spawn(&["store", "check", "--data", data_s]);
+    let said = check.line_with("intact", 10);
+    assert!(said.contains("avatar files"), "{said}");
+    assert!(check.wait(10).0.success());
+    let backup = dir.path().join("backup");
+    let copy = Proc::spawn(&[
+        "store",
+        "backup",
+        backup.to_str().unwrap(),
+        "--data",
+        data_s,
+    ]);
+    let said = copy.line_with("backed up to", 10);
+    assert!(said.contains("intact"), "{said}");
+    assert!(copy.wait(10).0.success());
+    // Cut short, the store is refused at start with the way out, and the
+    // backup starts a host.
+    let file = data.join("livingspace.redb");
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+    let (status, err) = Proc::spawn(&["host", "--bind", "127.0.0.1:0", "--data", data_s]).wait(10);
+    assert!(!status.success());
+    assert!(
+        err.contains("is damaged") && err.contains("store backup"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&file).unwrap().len(), bytes.len() / 2);
+    let (_host, _) = start_host(&["--data", backup.to_str().unwrap()]);
+}
+
+#[test]
 fn bad_arguments_say_what_to_fix() {
     let p = Proc::spawn(&[
         "join",

@@ -46,6 +46,7 @@ pub use conn::rate::RateLimits;
 pub use host::mixer::{AudioStats, OverrunKinds, StreamStats, VoiceConfig};
 pub use host::page::INDEX as VIEWER_PAGE;
 pub use host::session::{SessionConfig, close_code};
+pub use host::store::{Checked as StoreChecked, Store, StoreError};
 pub use host::zone::{Animation, GetAnimation, GetBody};
 pub use host::{Host, HostConfig, HostError, HostStats, READ_BUFFER, VoiceCounters};
 

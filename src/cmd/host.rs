@@ -273,7 +273,7 @@ fn default_host_id() -> String {
 }
 
 /// Where a host keeps its store when not told: the platform's data folder.
-fn platform_data_dir() -> Result<PathBuf> {
+pub fn platform_data_dir() -> Result<PathBuf> {
     if let Some(d) = std::env::var_os("XDG_DATA_HOME").filter(|d| !d.is_empty()) {
         return Ok(PathBuf::from(d).join("livingspace"));
     }

@@ -11,6 +11,8 @@
 //! - `animate`: `livingspace animate`, a motion rendered to BVH.
 //! - `avatar`: `livingspace avatar inspect`, what an H-Anim file holds.
 //! - `load`: `livingspace load`, a host loaded with simulated participants.
+//! - `store`: `livingspace store check` and `store backup`, a host's store.
+//! - `config`: `host --config FILE`, the host's flags from a TOML file.
 
 pub mod animate;
 pub mod avatar;
@@ -20,6 +22,7 @@ pub mod host;
 pub mod join;
 pub mod load;
 pub mod reckon;
+pub mod store;
 
 use std::time::Duration;
 

@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use redb::{Database, ReadableDatabase, ReadableTable, TableDefinition};
+use redb::{Database, ReadableDatabase, ReadableTable, ReadableTableMetadata, TableDefinition};
 use world::AvatarId;
 
 const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
@@ -42,6 +42,54 @@ pub enum StoreError {
     NewerFormat { path: String, found: u64, ours: u64 },
     #[error("the store holds a change it cannot read ({0}); it was written by another build")]
     Corrupt(String),
+    #[error(
+        "the store {path} is damaged ({reason}); it was left as it is. Start with --data naming another folder, or put back a copy made by `livingspace store backup` (`livingspace store check --data DIR` checks one)"
+    )]
+    Damaged { path: PathBuf, reason: String },
+    #[error("there is no store in {0} (no {DB_FILE}); give the --data folder a host used")]
+    Missing(PathBuf),
+    #[error("cannot copy the store to {path}: {source}")]
+    Copy {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{0} holds a store already; back up into an empty or new folder")]
+    BackupExists(PathBuf),
+}
+
+/// What `livingspace store check` and `store backup` found in a store.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Checked {
+    pub path: PathBuf,
+    /// redb's integrity check passed as the file was (it was not repaired).
+    pub intact: bool,
+    pub format: u64,
+    /// Entries of the room's log, and avatar files kept.
+    pub changes: u64,
+    pub avatars: u64,
+}
+
+/// An existing store file opened for writing, or why it cannot be: a file
+/// redb refuses is damaged, and left alone (an empty one too: a store is
+/// never silently replaced).
+fn open_existing(path: &Path) -> Result<Database, StoreError> {
+    let damaged = |reason: String| StoreError::Damaged {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let len = std::fs::metadata(path)
+        .map_err(|e| damaged(e.to_string()))?
+        .len();
+    if len == 0 {
+        return Err(damaged("the file is empty".into()));
+    }
+    Database::open(path).map_err(|e| match e {
+        redb::DatabaseError::DatabaseAlreadyOpen => StoreError::Open {
+            path: path.to_path_buf(),
+            source: e.into(),
+        },
+        other => damaged(other.to_string()),
+    })
 }
 
 pub struct Store {
@@ -71,10 +119,14 @@ impl Store {
                     source,
                 })?;
                 let path = dir.join(DB_FILE);
-                let db = Database::create(&path).map_err(|e| StoreError::Open {
-                    path: path.clone(),
-                    source: e.into(),
-                })?;
+                let db = if path.exists() {
+                    open_existing(&path)?
+                } else {
+                    Database::create(&path).map_err(|e| StoreError::Open {
+                        path: path.clone(),
+                        source: e.into(),
+                    })?
+                };
                 (db, Some(path))
             }
             None => (
@@ -152,6 +204,78 @@ impl Store {
             );
         }
         Ok(out)
+    }
+
+    /// Checks the store in `dir` with redb's own integrity check (a file
+    /// redb can repair is repaired, and said to be not intact) and counts
+    /// what it holds. Refuses a folder without a store, and one a running
+    /// host holds open.
+    pub fn check(dir: &Path) -> Result<Checked, StoreError> {
+        let path = dir.join(DB_FILE);
+        if !path.exists() {
+            return Err(StoreError::Missing(dir.to_path_buf()));
+        }
+        let mut db = open_existing(&path)?;
+        let intact = db.check_integrity().map_err(|e| StoreError::Damaged {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        let tx = db.begin_read().map_err(db_err)?;
+        let count = |n: Result<u64, redb::StorageError>| n.map_err(db_err);
+        let format = match tx.open_table(META) {
+            Ok(t) => t
+                .get(FORMAT_VERSION)
+                .map_err(db_err)?
+                .map_or(0, |g| g.value()),
+            Err(redb::TableError::TableDoesNotExist(_)) => 0,
+            Err(e) => return Err(db_err(e)),
+        };
+        let changes = match tx.open_table(ROOM_LOG) {
+            Ok(t) => count(t.len())?,
+            Err(redb::TableError::TableDoesNotExist(_)) => 0,
+            Err(e) => return Err(db_err(e)),
+        };
+        let avatars = match tx.open_table(AVATARS) {
+            Ok(t) => count(t.len())?,
+            Err(redb::TableError::TableDoesNotExist(_)) => 0,
+            Err(e) => return Err(db_err(e)),
+        };
+        Ok(Checked {
+            path,
+            intact,
+            format,
+            changes,
+            avatars,
+        })
+    }
+
+    /// Copies the store in `dir` into the folder `to` (made if needed;
+    /// refused if it holds a store), while holding the source open so
+    /// nothing writes it meanwhile, then checks the copy.
+    pub fn backup(dir: &Path, to: &Path) -> Result<Checked, StoreError> {
+        let from = dir.join(DB_FILE);
+        if !from.exists() {
+            return Err(StoreError::Missing(dir.to_path_buf()));
+        }
+        let dest = to.join(DB_FILE);
+        if dest.exists() {
+            return Err(StoreError::BackupExists(to.to_path_buf()));
+        }
+        std::fs::create_dir_all(to).map_err(|source| StoreError::Dir {
+            path: to.to_path_buf(),
+            source,
+        })?;
+        {
+            // Held open (redb locks the file) for the copy: no host can
+            // open it for writing meanwhile.
+            let held = open_existing(&from)?;
+            std::fs::copy(&from, &dest).map_err(|source| StoreError::Copy {
+                path: dest.clone(),
+                source,
+            })?;
+            drop(held);
+        }
+        Self::check(to)
     }
 
     /// Counts each write transaction, begun to committed, in `commits`
@@ -233,6 +357,87 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A store with a few changes and an avatar, closed.
+    fn filled(dir: &Path) {
+        use world::objects::{Applied, Change};
+        let s = Store::open(Some(dir)).unwrap();
+        for i in 1..=40u32 {
+            s.append_change(&Applied {
+                actor: 1,
+                object: "board".into(),
+                version: u64::from(i),
+                change: Change::Slide {
+                    board: "board".into(),
+                    index: i,
+                },
+                gesture: None,
+            })
+            .unwrap();
+        }
+        s.put_avatar("abc", &[7u8; 20_000]).unwrap();
+    }
+
+    #[test]
+    fn a_truncated_store_is_refused_at_every_length_and_left_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        filled(dir.path());
+        let file = dir.path().join(DB_FILE);
+        let whole = std::fs::read(&file).unwrap();
+        assert!(whole.len() > 4096, "{} bytes", whole.len());
+        // Every length from nothing to one byte short, in ~60 steps plus
+        // the edges of the first pages.
+        let step = (whole.len() / 60).max(1);
+        let mut lens: Vec<usize> = (0..whole.len()).step_by(step).collect();
+        lens.extend([1, 511, 512, 4095, 4096, 4097, whole.len() - 1]);
+        for len in lens {
+            std::fs::write(&file, &whole[..len]).unwrap();
+            match Store::open(Some(dir.path())) {
+                Err(StoreError::Damaged { reason, .. }) => {
+                    assert!(!reason.is_empty());
+                }
+                Err(e) => panic!("cut at {len}: {e}"),
+                Ok(_) => panic!("a store cut at {len} of {} bytes was opened", whole.len()),
+            }
+            assert_eq!(
+                std::fs::read(&file).unwrap().len(),
+                len,
+                "cut at {len}: rewritten"
+            );
+        }
+        let e = Store::open(Some(dir.path())).unwrap_err().to_string();
+        assert!(e.contains("--data") && e.contains("store backup"), "{e}");
+    }
+
+    #[test]
+    fn a_backup_is_a_checked_copy_and_check_counts_what_is_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        filled(dir.path());
+        let c = Store::check(dir.path()).unwrap();
+        assert!(c.intact);
+        assert_eq!((c.format, c.changes, c.avatars), (STORE_FORMAT, 40, 1));
+        let to = dir.path().join("backup");
+        let b = Store::backup(dir.path(), &to).unwrap();
+        assert_eq!((b.changes, b.avatars), (40, 1));
+        assert!(b.path.starts_with(&to));
+        let s = Store::open(Some(&to)).unwrap();
+        assert_eq!(s.changes().unwrap().len(), 40);
+        drop(s);
+        // Not over another store; not while a host holds the source.
+        assert!(matches!(
+            Store::backup(dir.path(), &to),
+            Err(StoreError::BackupExists(_))
+        ));
+        let held = Store::open(Some(dir.path())).unwrap();
+        let e = Store::backup(dir.path(), &dir.path().join("b2")).unwrap_err();
+        assert!(e.to_string().contains("another host"), "{e}");
+        drop(held);
+        let empty = tempfile::tempdir().unwrap();
+        assert!(matches!(
+            Store::check(empty.path()),
+            Err(StoreError::Missing(_))
+        ));
+    }
 
     #[test]
     fn ids_are_unique_and_survive_a_restart() {
