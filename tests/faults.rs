@@ -443,3 +443,130 @@ async fn a_walker_whose_connection_drops_stops_where_it_was_for_everyone() {
         .expect("still a member, with its place");
     assert_eq!(held, rest);
 }
+
+/// A tmpfs of `mib` MiB mounted on a fresh folder (root only); unmounted
+/// when dropped. `None`, said, where mounting is not allowed.
+struct SmallDisk {
+    dir: tempfile::TempDir,
+}
+
+impl SmallDisk {
+    fn mount(mib: u32) -> Option<SmallDisk> {
+        let dir = tempfile::tempdir().unwrap();
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={mib}m"), "tmpfs"])
+            .arg(dir.path())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            let required = std::env::var("LIVINGSPACE_REQUIRE_DATA").is_ok_and(|v| v == "1");
+            assert!(
+                !required,
+                "cannot mount a tmpfs (run as root); LIVINGSPACE_REQUIRE_DATA=1 needs it"
+            );
+            eprintln!("skipped: cannot mount a small tmpfs here (needs root)");
+            return None;
+        }
+        Some(SmallDisk { dir })
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg("-l")
+            .arg(self.dir.path())
+            .status();
+    }
+}
+
+#[actix_rt::test]
+async fn a_full_disk_refuses_changes_with_a_reason_and_they_resume_when_space_returns() {
+    use world::objects::{Intent, Refusal};
+    let Some(disk) = SmallDisk::mount(4) else {
+        return;
+    };
+    let data = disk.dir.path().join("data");
+    let start = |data: std::path::PathBuf| host_with(move |c| c.data = Some(data));
+    let host = start(data.clone()).await;
+    let ada = client(&host, "ada").await;
+    let bob = walker(&host, "bob", 1.0).await;
+    // The disk all but full: a filler file takes what the store left.
+    let filler = disk.dir.path().join("filler");
+    let free = || {
+        let out = std::process::Command::new("df")
+            .args(["--output=avail", "-B1"])
+            .arg(disk.dir.path())
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .nth(1)
+            .and_then(|l| l.trim().parse::<u64>().ok())
+            .unwrap()
+    };
+    let room = free().saturating_sub(64 * 1024);
+    std::fs::write(&filler, vec![0u8; usize::try_from(room).unwrap()]).unwrap();
+    let stroke = |i: usize| Intent::Stroke {
+        board: "board".into(),
+        // Long strokes (as many points as a stroke may have) fill it fast.
+        points: (0..200)
+            .map(|k| glam::Vec2::new(k as f32 / 200.0, (i % 50) as f32 / 50.0))
+            .collect(),
+        colour: [0, 0, 200],
+        width: 0.01,
+    };
+    let mut acked = 0;
+    let mut refused = 0;
+    let mut i = 0;
+    while refused < 3 {
+        assert!(i < 2000, "the disk never filled ({acked} strokes kept)");
+        match ada.acts().act(stroke(i)).await {
+            Some(net::Outcome::Applied { .. }) => acked += 1,
+            Some(net::Outcome::Refused { reason, message }) => {
+                assert!(
+                    matches!(reason, Refusal::StoreUnavailable(_)),
+                    "stroke {i}: {reason:?} {message}"
+                );
+                assert!(message.contains("try again later"), "{message}");
+                refused += 1;
+            }
+            // The board's slide is full: the next slide takes the rest.
+            None => panic!("stroke {i} had no outcome"),
+        }
+        i += 1;
+    }
+    assert!(acked > 0, "nothing was kept before the disk filled");
+    // Relaying went on: bob's walk still reaches ada.
+    still_flowing(&ada, bob.id()).await;
+    // Space back: strokes apply again.
+    std::fs::remove_file(&filler).unwrap();
+    let mut back = false;
+    for _ in 0..20 {
+        if matches!(
+            ada.acts().act(stroke(i)).await,
+            Some(net::Outcome::Applied { .. })
+        ) {
+            back = true;
+            acked += 1;
+            break;
+        }
+        i += 1;
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(back, "strokes were still refused after space returned");
+    drop((ada, bob));
+    host.shutdown("done").await;
+    // Every acknowledged stroke is there after a restart.
+    let host = start(data).await;
+    let late = client(&host, "late").await;
+    let kept: usize = late.welcome().room.boards["board"]
+        .strokes
+        .iter()
+        .map(Vec::len)
+        .sum();
+    assert_eq!(kept, acked, "{acked} acknowledged, {kept} kept");
+    println!(
+        "{acked} strokes kept, {refused} refused with store_unavailable while the disk was full"
+    );
+}

@@ -55,6 +55,10 @@ pub enum StoreError {
     },
     #[error("{0} holds a store already; back up into an empty or new folder")]
     BackupExists(PathBuf),
+    /// The disk failed a write (full, or failing): nothing was kept;
+    /// writes are tried again as they come.
+    #[error("the host's store cannot write now ({0})")]
+    Unavailable(String),
 }
 
 /// What `livingspace store check` and `store backup` found in a store.
@@ -93,7 +97,9 @@ fn open_existing(path: &Path) -> Result<Database, StoreError> {
 }
 
 pub struct Store {
-    db: Database,
+    /// `None` after an I/O error (redb refuses everything after one until
+    /// it is reopened): opened again at the next use.
+    db: std::sync::Mutex<Option<Database>>,
     path: Option<PathBuf>,
     /// Where each write transaction's time is counted, if anywhere.
     commits: Option<prometheus::Histogram>,
@@ -137,7 +143,7 @@ impl Store {
             ),
         };
         let store = Self {
-            db,
+            db: std::sync::Mutex::new(Some(db)),
             path,
             commits: None,
         };
@@ -145,9 +151,52 @@ impl Store {
         Ok(store)
     }
 
+    /// The database, opened again if an I/O error closed it; an error
+    /// that is the disk's (full, failing) closes it and is
+    /// [`StoreError::Unavailable`].
+    fn with_db<R>(
+        &self,
+        f: impl FnOnce(&Database) -> Result<R, StoreError>,
+    ) -> Result<R, StoreError> {
+        let mut held = self
+            .db
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if held.is_none() {
+            let path = self
+                .path
+                .as_ref()
+                .ok_or_else(|| StoreError::Unavailable("the in-memory store failed".into()))?;
+            let db = Database::open(path).map_err(|e| StoreError::Unavailable(e.to_string()))?;
+            tracing::info!(path = %path.display(), "the store is open again");
+            *held = Some(db);
+        }
+        let db = held
+            .as_ref()
+            .ok_or_else(|| StoreError::Unavailable("closed".into()))?;
+        match f(db) {
+            Err(StoreError::Db(e @ (redb::Error::Io(_) | redb::Error::PreviousIo))) => {
+                // Closed now; the next use opens it again (redb recovers
+                // to the last commit).
+                *held = None;
+                Err(StoreError::Unavailable(e.to_string()))
+            }
+            other => other,
+        }
+    }
+
+    /// A read transaction.
+    fn begin_read(&self) -> Result<redb::ReadTransaction, StoreError> {
+        self.with_db(|db| db.begin_read().map_err(db_err))
+    }
+
     /// Stamps a new store with [`STORE_FORMAT`]; refuses a newer one.
     fn check_format(&self) -> Result<(), StoreError> {
-        let tx = self.db.begin_write().map_err(db_err)?;
+        self.with_db(|db| self.check_format_in(db))
+    }
+
+    fn check_format_in(&self, db: &Database) -> Result<(), StoreError> {
+        let tx = db.begin_write().map_err(db_err)?;
         {
             let mut meta = tx.open_table(META).map_err(db_err)?;
             let found = meta.get(FORMAT_VERSION).map_err(db_err)?.map(|g| g.value());
@@ -189,7 +238,7 @@ impl Store {
 
     /// Every change in the room's log, in order.
     pub fn changes(&self) -> Result<Vec<world::objects::Applied>, StoreError> {
-        let tx = self.db.begin_read().map_err(db_err)?;
+        let tx = self.begin_read()?;
         let log = match tx.open_table(ROOM_LOG) {
             Ok(t) => t,
             Err(redb::TableError::TableDoesNotExist(_)) => return Ok(Vec::new()),
@@ -290,9 +339,12 @@ impl Store {
         f: impl FnOnce(&redb::WriteTransaction) -> Result<R, StoreError>,
     ) -> Result<R, StoreError> {
         let t0 = std::time::Instant::now();
-        let tx = self.db.begin_write().map_err(db_err)?;
-        let r = f(&tx)?;
-        tx.commit().map_err(db_err)?;
+        let r = self.with_db(|db| {
+            let tx = db.begin_write().map_err(db_err)?;
+            let r = f(&tx)?;
+            tx.commit().map_err(db_err)?;
+            Ok(r)
+        })?;
         if let Some(h) = &self.commits {
             h.observe(t0.elapsed().as_secs_f64());
         }
@@ -332,7 +384,7 @@ impl Store {
 
     /// An avatar file by content hash.
     pub fn avatar(&self, hash: &str) -> Result<Option<Vec<u8>>, StoreError> {
-        let tx = self.db.begin_read().map_err(db_err)?;
+        let tx = self.begin_read()?;
         match tx.open_table(AVATARS) {
             Ok(t) => Ok(t.get(hash).map_err(db_err)?.map(|g| g.value().to_vec())),
             Err(redb::TableError::TableDoesNotExist(_)) => Ok(None),
@@ -342,7 +394,7 @@ impl Store {
 
     /// The id the next join will get (for reports; allocates nothing).
     pub fn peek_next_avatar_id(&self) -> Result<AvatarId, StoreError> {
-        let tx = self.db.begin_read().map_err(db_err)?;
+        let tx = self.begin_read()?;
         match tx.open_table(META) {
             Ok(meta) => Ok(meta
                 .get(NEXT_AVATAR_ID)
@@ -471,12 +523,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         {
             let s = Store::open(Some(dir.path())).unwrap();
-            let tx = s.db.begin_write().unwrap();
-            tx.open_table(META)
-                .unwrap()
-                .insert(FORMAT_VERSION, STORE_FORMAT + 1)
-                .unwrap();
-            tx.commit().unwrap();
+            s.write(|tx| {
+                tx.open_table(META)
+                    .unwrap()
+                    .insert(FORMAT_VERSION, STORE_FORMAT + 1)
+                    .unwrap();
+                Ok(())
+            })
+            .unwrap();
         }
         let e = Store::open(Some(dir.path())).unwrap_err().to_string();
         assert!(e.contains("newer than this host's"), "{e}");

@@ -286,6 +286,11 @@ pub enum Refusal {
     NonFinite(String),
     #[error("the host could not keep the change ({0}); try again")]
     HostFailure(String),
+    /// The host's disk refused the write (full, or failing): nothing
+    /// changed, and the host keeps serving; the same intent may pass once
+    /// the disk takes writes again.
+    #[error("the host cannot keep changes now ({0}); nothing was changed: try again later")]
+    StoreUnavailable(String),
     #[error(
         "the strokes on '{board}' are others': in this zone a stroke is cleared only by whoever drew it (a world file with [strokes] clear = \"everyone\" lets anyone clear a slide)"
     )]

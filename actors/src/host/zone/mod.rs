@@ -452,13 +452,20 @@ impl Zone {
         let applied = self.room.apply(actor, intent)?;
         if let Some(before) = before {
             let stored = match &self.store {
-                Some(store) => store.append_change(&applied).map_err(|e| e.to_string()),
-                None => Err("the host is shutting down".to_string()),
+                Some(store) => store.append_change(&applied).map_err(|e| match e {
+                    crate::host::store::StoreError::Unavailable(why) => {
+                        Refusal::StoreUnavailable(why)
+                    }
+                    other => Refusal::HostFailure(other.to_string()),
+                }),
+                None => Err(Refusal::HostFailure(
+                    "the host is shutting down".to_string(),
+                )),
             };
             if let Err(why) = stored {
                 tracing::error!(error = %why, "cannot store a change");
                 self.room = before;
-                return Err(Refusal::HostFailure(why));
+                return Err(why);
             }
         }
         if let Some(g) = &applied.gesture {
