@@ -1347,3 +1347,125 @@ async fn a_room_over_a_mebibyte_is_snapshotted_and_the_log_trimmed_behind_it() {
         "{line}"
     );
 }
+
+#[actix_rt::test]
+async fn a_drained_hosts_members_move_to_the_others_at_once_and_nobody_sees_them_leave() {
+    let Some(nats) = nats_server() else { return };
+    let (h1, u1) = cluster_host(&nats.url, "h1");
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let (_h3, u3) = cluster_host(&nats.url, "h3");
+    // cy, on h3, listens where the four of h1 sit and draw; one of them
+    // talks (440 Hz).
+    let (lo, tap) = listening(placed(&u3, "cy", 0.0, 1.0, 0.0));
+    let mut cy = actors::join(lo).await.unwrap();
+    let mut four = Vec::new();
+    for (i, (name, chair, fallback)) in [
+        ("ada", "chair1", &u2),
+        ("bo", "chair2", &u3),
+        ("cat", "chair3", &u2),
+        ("dan", "chair4", &u3),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let c = if name == "ada" {
+            let room = world::scene::conference_room();
+            let mut o = talking(JoinOptions::new(u1.clone(), name), 440.0);
+            o.fallback = vec![fallback.clone()];
+            o.start = Viewpoint::new(room.chairs[chair].position + Vec3::Z * 0.6, 0.0);
+            let c = actors::join(o).await.unwrap();
+            let sat = c
+                .acts()
+                .act(Intent::Sit {
+                    chair: Some(chair.into()),
+                })
+                .await;
+            assert!(applied(&sat), "{sat:?}");
+            assert!(applied(&c.acts().act(stroke(0.1)).await));
+            c
+        } else {
+            sitter(&u1, fallback.clone(), name, chair, 0.2 + 0.15 * i as f32).await
+        };
+        four.push(c);
+    }
+    let ids: Vec<u64> = four.iter().map(ClientHandle::id).collect();
+    let c = cy.acts();
+    until("cy to see the four seated, each with a stroke", 10, || {
+        let room = c.room();
+        ids.iter()
+            .all(|id| strokes_by(&room, *id) == 1 && room.seat_of(*id).is_some())
+    })
+    .await;
+    until("cy to hear ada", 10, || {
+        cy.report().voice.speakers.iter().any(|s| s.id == ids[0])
+    })
+    .await;
+    while cy.next_event(Duration::from_millis(50)).await.is_some() {}
+
+    // SIGTERM to h1: it drains.
+    let drained = Instant::now();
+    assert!(
+        std::process::Command::new("kill")
+            .args(["-TERM", &h1.child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    for (c, (id, name)) in four
+        .iter_mut()
+        .zip(ids.iter().zip(["ada", "bo", "cat", "dan"]))
+    {
+        back_as(c, *id, Duration::from_secs(3), name).await;
+        let after = drained.elapsed().as_secs_f64();
+        println!(
+            "{name} back on {} {after:.2} s after SIGTERM",
+            c.report().host
+        );
+        assert!(after < 1.0, "{name} took {after:.2} s to move");
+        assert_ne!(c.report().host, u1, "{name} left the drained host");
+    }
+    // Ada's voice is heard again within a second of the drain.
+    let heard_again = loop {
+        let got = record(&tap, Duration::from_millis(100)).await;
+        let p = common::spectral::power(&got, 0, 440.0) + common::spectral::power(&got, 1, 440.0);
+        if p > 1e-4 {
+            break drained.elapsed().as_secs_f64();
+        }
+        assert!(
+            drained.elapsed() < Duration::from_secs(3),
+            "ada's voice never came back"
+        );
+    };
+    println!("ada heard again {heard_again:.2} s after SIGTERM");
+    assert!(
+        heard_again < 1.0,
+        "ada heard again only after {heard_again:.2} s"
+    );
+    let (status, _) = h1.wait(10);
+    assert!(status.success(), "the drained host exits cleanly");
+
+    // Nobody was seen to leave or come back; seats and strokes kept.
+    let mut seen = Vec::new();
+    while let Some(e) = cy.next_event(Duration::from_millis(300)).await {
+        seen.push(e);
+    }
+    assert!(
+        !seen.iter().any(|e| matches!(e,
+            actors::ClientEvent::MemberLeft { id, .. } | actors::ClientEvent::MemberJoined { id, .. }
+                if ids.contains(id))),
+        "cy saw someone of h1 go or come: {seen:?}"
+    );
+    let late = standing(&u2, "late", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    for (who, room) in [("cy", c.room()), ("late (h2)", late.welcome().room.clone())] {
+        for id in &ids {
+            assert!(room.seat_of(*id).is_some(), "{who}: {id} lost its seat");
+            assert_eq!(strokes_by(&room, *id), 1, "{who}: {id}'s stroke");
+        }
+    }
+    // And a newcomer at the drained host's address finds nobody there.
+    assert!(
+        actors::join(JoinOptions::new(u1.clone(), "newcomer"))
+            .await
+            .is_err()
+    );
+}

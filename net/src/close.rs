@@ -28,6 +28,11 @@ pub const REJECTED: u16 = 4001;
 /// Private range: the connection fell behind what it had to be sent
 /// (docs/protocol.md, "Backpressure"). Worth coming back.
 pub const BEHIND: u16 = 4002;
+/// Private range: the host is stopping for an upgrade (drained) and the
+/// zone goes on elsewhere: come back with the resume token, to another
+/// host of the zone (a cluster's; docs/cluster.md, "Draining"). Worth
+/// coming back.
+pub const MOVED: u16 = 4003;
 
 /// One close code, for tables (the page's `/protocol.js`, docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,7 +55,7 @@ impl Code {
 }
 
 /// Every code above, with whether to come back.
-pub const ALL: [Code; 7] = [
+pub const ALL: [Code; 8] = [
     Code::new("NORMAL", NORMAL, false),
     Code::new("GOING_AWAY", GOING_AWAY, false),
     Code::new("ABNORMAL", ABNORMAL, true),
@@ -58,11 +63,13 @@ pub const ALL: [Code; 7] = [
     Code::new("TIMEOUT", TIMEOUT, true),
     Code::new("REJECTED", REJECTED, false),
     Code::new("BEHIND", BEHIND, true),
+    Code::new("MOVED", MOVED, true),
 ];
 
 /// Whether a client whose connection closed with `code` should reconnect:
 /// the network's fault (no close at all, dropped for silence or for
-/// falling behind), not a refusal or a goodbye.
+/// falling behind) or a host drained for an upgrade, not a refusal or a
+/// goodbye.
 #[must_use]
 pub fn reconnect(code: u16) -> bool {
     ALL.iter().any(|c| c.code == code && c.reconnect)
@@ -74,10 +81,10 @@ mod tests {
 
     #[test]
     fn only_the_networks_faults_are_worth_coming_back_for() {
-        for code in [ABNORMAL, TIMEOUT, BEHIND] {
+        for code in [ABNORMAL, TIMEOUT, BEHIND, MOVED] {
             assert!(reconnect(code), "{code}");
         }
-        for code in [NORMAL, GOING_AWAY, POLICY, REJECTED, 1005, 4003] {
+        for code in [NORMAL, GOING_AWAY, POLICY, REJECTED, 1005, 4004] {
             assert!(!reconnect(code), "{code}");
         }
         let mut codes: Vec<u16> = ALL.iter().map(|c| c.code).collect();

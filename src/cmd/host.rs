@@ -246,11 +246,25 @@ impl HostArgs {
 }
 
 pub async fn run(a: HostArgs) -> Result<()> {
-    let host = Host::start(a.config()?).await?;
+    let cfg = a.config()?;
+    let cluster = cfg.cluster.is_some();
+    let host = Host::start(cfg).await?;
     announce(&host);
     interrupted().await;
-    println!("shutting down");
-    host.shutdown("the host was stopped").await;
+    if cluster {
+        // The zone goes on at its other hosts: members move there.
+        println!("draining: members move to the zone's other hosts");
+        let moved = host
+            .drain(
+                "this host is stopping; the zone goes on at its other hosts",
+                Duration::from_secs(3),
+            )
+            .await;
+        println!("drained ({moved} members moved); stopped");
+    } else {
+        println!("shutting down");
+        host.shutdown("the host was stopped").await;
+    }
     Ok(())
 }
 

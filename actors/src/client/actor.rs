@@ -562,6 +562,11 @@ impl StreamHandler<Tagged> for Client {
                 // Dropped for silence or for falling behind: the network's
                 // fault, so worth coming back.
                 let code = c.as_ref().map(|c| u16::from(c.code));
+                // A host drained for an upgrade: the zone goes on at the
+                // next of the hosts we know, tried first.
+                if code == Some(net::close::MOVED) && self.link.urls.len() > 1 {
+                    self.link.at = (self.link.at + 1) % self.link.urls.len();
+                }
                 if code.is_some_and(net::close::reconnect) {
                     return self.connection_lost(format!("host closed the connection: {why}"), ctx);
                 }

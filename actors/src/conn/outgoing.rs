@@ -32,6 +32,9 @@ pub enum Outbound {
     Close(Closing),
     /// The member's queue is past its bounds: disconnect it, saying why.
     Behind(Behind),
+    /// The host is drained for an upgrade: close with `net::close::MOVED`
+    /// and this reason, so the client resumes on another host of the zone.
+    Move(String),
 }
 
 #[derive(Debug)]
@@ -166,6 +169,12 @@ impl Conn {
     /// session sends the notice and closes.
     pub fn close(&self, closing: Closing) {
         self.session.do_send(Outbound::Close(closing));
+    }
+
+    /// Closes the connection so that its client resumes elsewhere
+    /// ([`Outbound::Move`]).
+    pub fn move_away(&self, reason: String) {
+        self.session.do_send(Outbound::Move(reason));
     }
 }
 

@@ -3,6 +3,7 @@
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
 pub mod avatar;
+mod gate;
 pub mod metrics;
 pub mod mixer;
 pub mod page;
@@ -33,11 +34,14 @@ use tokio::sync::oneshot;
 
 use crate::conn::outbox::Outlet;
 use crate::conn::spread::{Spread, thread_of};
+use crate::host::gate::{Connections, Ticket, Turned, origin_allowed};
 use crate::host::mixer::{Audio, AudioStats, GetAudioStats, VoiceConfig};
 use crate::host::session::{Session, SessionConfig};
 pub use crate::host::stats::{HostStats, VoiceCounters};
 use crate::host::store::{Store, StoreError};
-use crate::host::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
+use crate::host::zone::{
+    Close, Drain, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats,
+};
 use audio::clock::MixerClock;
 
 /// Everything `livingspace host` can be told.
@@ -123,108 +127,6 @@ impl Default for HostConfig {
             session_threads: std::thread::available_parallelism().map_or(1, usize::from),
         }
     }
-}
-
-/// Open connections, in total and by remote address, against their caps.
-#[derive(Debug)]
-struct Connections {
-    max_total: usize,
-    max_per_address: usize,
-    exempt: Vec<IpAddr>,
-    open: Mutex<(usize, HashMap<IpAddr, usize>)>,
-}
-
-/// Why a connection was turned away before the WebSocket upgrade.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-enum Turned {
-    #[error("this host has {0} connections open, its limit; try again later")]
-    Full(usize),
-    #[error(
-        "{0} connections from your address are open, this host's limit per address; close one first"
-    )]
-    PerAddress(usize),
-    #[error(
-        "a page from {origin} may not open this host's WebSocket: only pages the host serves itself{extra} may"
-    )]
-    Origin { origin: String, extra: String },
-}
-
-/// Counts one open connection until dropped.
-struct Ticket {
-    conns: Arc<Connections>,
-    ip: IpAddr,
-}
-
-impl Connections {
-    fn lock(&self) -> std::sync::MutexGuard<'_, (usize, HashMap<IpAddr, usize>)> {
-        // Counts only: always consistent, so a poisoned lock is still good.
-        self.open
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
-    }
-
-    fn admit(self: &Arc<Self>, ip: IpAddr) -> Result<Ticket, Turned> {
-        let mut open = self.lock();
-        if open.0 >= self.max_total {
-            return Err(Turned::Full(self.max_total));
-        }
-        let mine = open.1.entry(ip).or_insert(0);
-        if self.max_per_address > 0 && !self.exempt.contains(&ip) && *mine >= self.max_per_address {
-            return Err(Turned::PerAddress(self.max_per_address));
-        }
-        *mine += 1;
-        open.0 += 1;
-        Ok(Ticket {
-            conns: self.clone(),
-            ip,
-        })
-    }
-}
-
-impl Drop for Ticket {
-    fn drop(&mut self) {
-        let mut open = self.conns.lock();
-        open.0 -= 1;
-        if let Some(n) = open.1.get_mut(&self.ip) {
-            *n -= 1;
-            if *n == 0 {
-                open.1.remove(&self.ip);
-            }
-        }
-    }
-}
-
-/// May a page from `origin` open the WebSocket of the host reached as
-/// `host` (the request's Host header)? Pages the host serves itself may,
-/// and those of the `allowed` origins; a request without an Origin (not a
-/// browser) may.
-fn origin_allowed(
-    origin: Option<&str>,
-    host: Option<&str>,
-    allowed: &[String],
-) -> Result<(), Turned> {
-    let Some(origin) = origin else { return Ok(()) };
-    let trimmed = origin.trim_end_matches('/');
-    let authority = trimmed.split_once("://").map(|(_, a)| a);
-    if let (Some(a), Some(h)) = (authority, host)
-        && a.eq_ignore_ascii_case(h)
-    {
-        return Ok(());
-    }
-    if allowed
-        .iter()
-        .any(|o| o == "*" || o.trim_end_matches('/').eq_ignore_ascii_case(trimmed))
-    {
-        return Ok(());
-    }
-    Err(Turned::Origin {
-        origin: origin.to_string(),
-        extra: if allowed.is_empty() {
-            " (the host's operator can add others with --allow-origin)".to_string()
-        } else {
-            format!(" and those of {}", allowed.join(", "))
-        },
-    })
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -485,6 +387,27 @@ impl Host {
     /// Tells every member why the host is going, closes their connections
     /// (waiting up to two seconds for the goodbyes to be written) and stops
     /// serving.
+    /// Drains a cluster's host for an upgrade: takes no newcomers, moves
+    /// every member to another host of the zone (their clients resume
+    /// there with their tokens: same id, seat and avatar, and nobody is
+    /// told they left), waits up to `within` for their connections to
+    /// close, then shuts down. Answers with how many were moved.
+    pub async fn drain(self, reason: &str, within: Duration) -> usize {
+        let moved = self
+            .zone
+            .send(Drain {
+                reason: reason.to_string(),
+            })
+            .await
+            .unwrap_or(0);
+        let deadline = tokio::time::Instant::now() + within;
+        while Arc::strong_count(&self.writers) > 1 && tokio::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        self.shutdown(reason).await;
+        moved
+    }
+
     pub async fn shutdown(mut self, reason: &str) {
         let told = self
             .zone

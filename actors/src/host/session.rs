@@ -736,6 +736,10 @@ impl Handler<Outbound> for Session {
             // themselves (`send_raw`).
             Outbound::Behind(behind) if self.writing => self.fall_behind(behind, ctx),
             Outbound::Behind(_) => {}
+            Outbound::Move(reason) => {
+                tracing::debug!(peer = %self.peer, "moved: the host is drained");
+                self.close(close_code::MOVED, &reason, ctx);
+            }
         }
     }
 }

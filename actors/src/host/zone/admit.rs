@@ -156,7 +156,7 @@ impl Zone {
         got: Claim,
         token: String,
     ) -> Result<Welcome, Reject> {
-        if self.closing {
+        if self.closing || self.draining {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
         let Some(old) = claimed(id, got)? else {
@@ -292,7 +292,7 @@ impl Zone {
 
     /// Admits a hello now: a member here resuming, or a new member.
     pub(super) fn join_now(&mut self, msg: Join) -> Result<Welcome, Reject> {
-        if self.closing {
+        if self.closing || self.draining {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
         if let Some(id) = self.roster.resumable(&msg.hello) {

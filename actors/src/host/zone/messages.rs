@@ -119,6 +119,16 @@ pub struct Shutdown {
     pub reason: String,
 }
 
+/// Stop taking newcomers and move every member of this host to another
+/// host of the zone (a cluster's): each connection is closed with
+/// `net::close::MOVED` and the member held here as away, so that no host
+/// hears it left while it resumes elsewhere. Answers with the number moved.
+#[derive(Message, Debug)]
+#[rtype(result = "usize")]
+pub struct Drain {
+    pub reason: String,
+}
+
 /// Release the store and stop: the last step of a host's shutdown, so
 /// that the `--data` directory is free once [`crate::Host::shutdown`]
 /// returns.

@@ -35,8 +35,8 @@ mod remote;
 
 pub use crate::host::avatar::Animation;
 pub use messages::{
-    Admissible, ApplyIntent, Close, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave, Look,
-    RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
+    Admissible, ApplyIntent, Close, Drain, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave,
+    Look, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
 
 use std::collections::HashMap;
@@ -127,6 +127,8 @@ const TIDY_MOST: usize = 64;
 
 pub struct Zone {
     cfg: ZoneConfig,
+    /// Drained ([`Drain`]): newcomers are refused, members moved away.
+    draining: bool,
     /// What `/metrics` counts of intents (the store counts its commits).
     metrics: crate::host::metrics::Metrics,
     /// `None` once closed.
@@ -201,6 +203,7 @@ impl Zone {
             orphans: Orphans::default(),
             me: None,
             metrics: crate::host::metrics::Metrics::default(),
+            draining: false,
         }
     }
 
@@ -510,8 +513,8 @@ impl Handler<Join> for Zone {
     /// at once one wins.
     fn handle(&mut self, msg: Join, _ctx: &mut Self::Context) -> Self::Result {
         let claim = match (&self.cluster, msg.hello.resume.as_deref()) {
-            (Some(link), Some(token)) if !self.closing => crate::cluster::members::token_id(token)
-                .map(|id| {
+            (Some(link), Some(token)) if !self.closing && !self.draining => {
+                crate::cluster::members::token_id(token).map(|id| {
                     (
                         link.members.clone(),
                         link.host_id.clone(),
@@ -519,7 +522,8 @@ impl Handler<Join> for Zone {
                         token.to_string(),
                         link.settled_s(),
                     )
-                }),
+                })
+            }
             _ => None,
         };
         let Some((members, host, id, token, settled_s)) = claim else {
@@ -702,6 +706,21 @@ impl Handler<Shutdown> for Zone {
     }
 }
 
+impl Handler<Drain> for Zone {
+    type Result = usize;
+
+    fn handle(&mut self, msg: Drain, _ctx: &mut Self::Context) -> usize {
+        self.draining = true;
+        let mut moved = 0;
+        for out in self.locals() {
+            out.move_away(msg.reason.clone());
+            moved += 1;
+        }
+        tracing::info!(moved, "drained: members sent to the zone's other hosts");
+        moved
+    }
+}
+
 impl Handler<Close> for Zone {
     type Result = ();
 
@@ -730,7 +749,7 @@ impl Handler<Admissible> for Zone {
     type Result = Result<(), Reject>;
 
     fn handle(&mut self, msg: Admissible, _ctx: &mut Self::Context) -> Self::Result {
-        if self.closing {
+        if self.closing || self.draining {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
         if self.roster.resumable(&msg.hello).is_some() {
