@@ -1469,3 +1469,106 @@ async fn a_drained_hosts_members_move_to_the_others_at_once_and_nobody_sees_them
             .is_err()
     );
 }
+
+#[actix_rt::test]
+async fn a_nats_server_killed_and_started_again_loses_no_acknowledged_change() {
+    let Some(mut nats) = nats_server() else {
+        return;
+    };
+    let host = |id| {
+        cluster_host_with(
+            &nats.url,
+            id,
+            &["--cluster-timeout", "5", "--cluster-ack-timeout", "1"],
+        )
+    };
+    let (_h1, u1) = host("h1");
+    let (_h2, u2) = host("h2");
+    let mut ada = standing(&u1, "ada", Viewpoint::new(Vec3::new(0.0, 0.0, 1.0), 0.0)).await;
+    let mut bob = standing(&u2, "bob", Viewpoint::new(Vec3::new(1.0, 0.0, 1.0), 0.0)).await;
+    until("the hosts to see each other's members placed", 10, || {
+        seen(&ada, bob.id()).1.is_some() && seen(&bob, ada.id()).1.is_some()
+    })
+    .await;
+    let (a, b) = (ada.acts(), bob.acts());
+    let mut acked = 0;
+    let mut refused = Vec::new();
+    let mut i = 0;
+    let mut draw = async |who: &actors::Acts, acked: &mut usize, refused: &mut Vec<String>| {
+        i += 1;
+        let got = tokio::time::timeout(
+            Duration::from_secs(20),
+            who.act(stroke((i % 40) as f32 / 40.0)),
+        )
+        .await
+        .expect("every intent is answered");
+        match got {
+            Some(Outcome::Applied { .. }) => *acked += 1,
+            Some(Outcome::Refused { message, .. }) => refused.push(message),
+            None => panic!("no outcome"),
+        }
+    };
+    for _ in 0..3 {
+        draw(&a, &mut acked, &mut refused).await;
+        draw(&b, &mut acked, &mut refused).await;
+    }
+    assert_eq!((acked, refused.len()), (6, 0), "{refused:?}");
+    // The bus goes away for two seconds; members keep drawing meanwhile.
+    nats.kill();
+    let killed = Instant::now();
+    while killed.elapsed() < Duration::from_secs(2) {
+        draw(&a, &mut acked, &mut refused).await;
+        draw(&b, &mut acked, &mut refused).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let during = refused.len();
+    assert!(during > 0, "nothing was refused while the bus was down");
+    nats.restart();
+    // Once the hosts are back on the bus, strokes apply again.
+    let restarted = Instant::now();
+    let before = acked;
+    while acked < before + 6 {
+        assert!(
+            restarted.elapsed() < Duration::from_secs(20),
+            "strokes still refused 20 s after the restart: {:?}",
+            refused.last()
+        );
+        draw(&a, &mut acked, &mut refused).await;
+        draw(&b, &mut acked, &mut refused).await;
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    println!(
+        "strokes applied again {:.1} s after the restart",
+        restarted.elapsed().as_secs_f64()
+    );
+    println!(
+        "{acked} strokes acknowledged, {during} refused during the outage: {:?}",
+        refused.first()
+    );
+    // Everyone stayed connected, and every acknowledged stroke is on both
+    // hosts (and only those).
+    let total = |r: &world::objects::Room| {
+        r.boards["board"]
+            .strokes
+            .iter()
+            .map(Vec::len)
+            .sum::<usize>()
+    };
+    until("both hosts to hold every acknowledged stroke", 15, || {
+        total(&a.room()) == acked && total(&b.room()) == acked
+    })
+    .await;
+    let late1 = standing(&u1, "late1", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    let late2 = standing(&u2, "late2", Viewpoint::new(Vec3::new(0.0, 0.0, 2.0), 0.0)).await;
+    assert_eq!(total(&late1.welcome().room), acked);
+    assert_eq!(total(&late2.welcome().room), acked);
+    for c in [&mut ada, &mut bob] {
+        let lost = c
+            .wait_for(Duration::from_millis(200), |e| {
+                matches!(e, actors::ClientEvent::Reconnected { .. })
+            })
+            .await;
+        assert!(lost.is_none(), "a member's connection was lost: {lost:?}");
+        assert_eq!(c.report().reconnects, 0);
+    }
+}

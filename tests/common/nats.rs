@@ -10,6 +10,8 @@ use std::time::{Duration, Instant};
 pub struct Nats {
     child: Child,
     pub url: String,
+    bin: &'static str,
+    port: u16,
     _dir: tempfile::TempDir,
 }
 
@@ -33,9 +35,21 @@ pub fn nats_server() -> Option<Nats> {
         .unwrap()
         .port();
     let dir = tempfile::tempdir().unwrap();
+    let child = spawn(bin, port, dir.path());
+    Some(Nats {
+        child,
+        url: format!("nats://127.0.0.1:{port}"),
+        bin,
+        port,
+        _dir: dir,
+    })
+}
+
+/// `nats-server -js` on `port` with its store in `dir`, once it listens.
+fn spawn(bin: &str, port: u16, dir: &Path) -> Child {
     let child = Command::new(bin)
         .args(["-a", "127.0.0.1", "-p", &port.to_string(), "-js", "-sd"])
-        .arg(dir.path())
+        .arg(dir)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -48,11 +62,7 @@ pub fn nats_server() -> Option<Nats> {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    Some(Nats {
-        child,
-        url: format!("nats://127.0.0.1:{port}"),
-        _dir: dir,
-    })
+    child
 }
 
 impl Nats {
@@ -91,6 +101,18 @@ impl Nats {
                     .is_some_and(|state| state == "T" || state == "t")
             })
         })
+    }
+
+    /// Kills the server (SIGKILL), as a crash would; nothing listens on
+    /// its port until [`Nats::restart`].
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Starts the server again on the same port and JetStream store.
+    pub fn restart(&mut self) {
+        self.child = spawn(self.bin, self.port, self._dir.path());
     }
 
     /// Lets a stalled server go on (SIGCONT): it reads what waited.

@@ -109,6 +109,18 @@ impl Ledger {
             .collect()
     }
 
+    /// Entry `n` was never sent (the bus is down): refused, nothing
+    /// changed, `reason` said.
+    pub fn unreachable(&mut self, member: AvatarId, seq: u32, reason: &str) -> Answer {
+        Answer {
+            member,
+            seq,
+            result: Err(Refusal::StoreUnavailable(format!(
+                "the zone's log cannot be reached: {reason}"
+            ))),
+        }
+    }
+
     /// Entries waiting for their ack or their turn.
     #[must_use]
     pub fn waiting(&self) -> usize {

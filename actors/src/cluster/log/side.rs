@@ -35,6 +35,14 @@ pub enum FromLog {
         seq: u32,
         reason: String,
     },
+    /// Entry `n` was not sent: the NATS server cannot be reached now. The
+    /// intent is refused (nothing changed), to be tried again.
+    Unreachable {
+        n: u64,
+        member: AvatarId,
+        seq: u32,
+        reason: String,
+    },
 }
 
 /// A member's intent for the log, encoded, with this run's number for it.

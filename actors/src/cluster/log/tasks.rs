@@ -91,6 +91,8 @@ impl LogTasks {
             ..
         } = opened;
         let acks_to = zone.clone();
+        let reader_stream = stream.clone();
+        let nats = js.client();
         tokio::spawn(async move {
             // Published in order, acks awaited in that order while the next
             // ones go out.
@@ -99,6 +101,17 @@ impl LogTasks {
                 tokio::select! {
                     next = rx.recv() => {
                         let Some(ToLog { n, msg_id, member, seq, bytes }) = next else { break };
+                        // The server gone (restarting, unreachable): not
+                        // queued for whenever it is back, but refused now,
+                        // so the member knows nothing changed.
+                        let state = js.client().connection_state();
+                        if state != async_nats::connection::State::Connected {
+                            let reason = format!("the NATS server is {state}");
+                            if acks_to.send(FromLog::Unreachable { n, member, seq, reason }).await.is_err() {
+                                break;
+                            }
+                            continue;
+                        }
                         let first = publish(&js, &subject, &msg_id, bytes.clone()).await;
                         let (js, subject) = (js.clone(), subject.clone());
                         acks.push_back(async move {
@@ -142,11 +155,46 @@ impl LogTasks {
             // follow it means entries were trimmed (a snapshot interval
             // behind) before this host read them.
             let mut read_to = caught_up;
-            while let Some(msg) = messages.next().await {
+            // A NATS server restarted has forgotten this reader's consumer;
+            // it would notice only at its next missed heartbeat (15 s or
+            // more), so a reconnection starts a new one at once.
+            let mut was_connected = true;
+            let mut watch = tokio::time::interval(REOPEN_WAIT);
+            loop {
+                let next = tokio::select! {
+                    m = messages.next() => m,
+                    _ = watch.tick() => {
+                        let connected =
+                            nats.connection_state() == async_nats::connection::State::Connected;
+                        if connected && !was_connected {
+                            match reader(&reader_stream, read_to).await {
+                                Ok(m) => {
+                                    tracing::info!(from = read_to + 1, "back on the bus: reading the zone's log again");
+                                    messages = m;
+                                }
+                                // Not yet: the next tick tries again.
+                                Err(e) => {
+                                    tracing::debug!(error = %e, "cannot read the zone's log yet");
+                                    continue;
+                                }
+                            }
+                        }
+                        was_connected = connected;
+                        continue;
+                    }
+                };
+                let Some(msg) = next else { break };
                 let msg = match msg {
                     Ok(m) => m,
                     Err(e) => {
-                        tracing::warn!(error = %e, "reading the zone's log");
+                        // A NATS server restarted forgets its consumers:
+                        // read on from a new one, after the last entry read.
+                        tracing::warn!(error = %e, from = read_to + 1, "reading the zone's log; reading it again from a new consumer");
+                        tokio::time::sleep(REOPEN_WAIT).await;
+                        match reader(&reader_stream, read_to).await {
+                            Ok(m) => messages = m,
+                            Err(e) => tracing::warn!(error = %e, "cannot read the zone's log yet"),
+                        }
                         continue;
                     }
                 };
@@ -157,6 +205,11 @@ impl LogTasks {
                         continue;
                     }
                 };
+                if stream_seq <= read_to {
+                    // Read already (a new consumer starts at a sequence; an
+                    // old one may have delivered past it meanwhile).
+                    continue;
+                }
                 if stream_seq > read_to + 1 {
                     tracing::error!(
                         missing_from = read_to + 1,
@@ -217,6 +270,26 @@ impl LogTasks {
             }
         });
     }
+}
+
+/// How long the log's reader waits after an error before it reads again.
+const REOPEN_WAIT: Duration = Duration::from_millis(200);
+
+/// A consumer of the zone's log from the entry after `read_to` on.
+async fn reader(
+    stream: &jetstream::stream::Stream,
+    read_to: u64,
+) -> Result<jetstream::consumer::pull::Ordered, String> {
+    let consumer = stream
+        .create_consumer(jetstream::consumer::pull::OrderedConfig {
+            deliver_policy: jetstream::consumer::DeliverPolicy::ByStartSequence {
+                start_sequence: read_to + 1,
+            },
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| e.to_string())?;
+    consumer.messages().await.map_err(|e| e.to_string())
 }
 
 /// The first entry to keep once the room is snapshotted at `seq`: those of

@@ -354,6 +354,15 @@ impl Handler<FromLog> for Zone {
                 tracing::debug!(n, member, seq, %reason, "intent not acked; waiting for its entry");
                 link.log.ledger.unconfirmed(n, member, seq, now)
             }
+            FromLog::Unreachable {
+                n,
+                member,
+                seq,
+                reason,
+            } => {
+                tracing::warn!(n, member, seq, %reason, "intent refused: the zone's log is unreachable");
+                Some(link.log.ledger.unreachable(member, seq, &reason))
+            }
             FromLog::Entry {
                 stream_seq,
                 entry,
