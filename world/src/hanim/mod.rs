@@ -11,6 +11,8 @@
 //! cannot be read is a [`LoadError`] naming the problem, never a panic.
 
 mod error;
+pub mod geometry;
+pub mod glb;
 pub mod names;
 mod reduce;
 mod report;
@@ -28,6 +30,7 @@ use serde::Serialize;
 
 use crate::body::{Body, Measures, Part};
 pub use error::LoadError;
+pub use geometry::Geometry;
 pub use reduce::{MAX_HEIGHT_M, MIN_HEIGHT_M};
 pub use report::{PartLine, Report};
 pub use skeleton::MAX_JOINTS;
@@ -129,6 +132,9 @@ pub struct Avatar {
     pub loa_missing: Vec<String>,
     /// Parts the file lacks that were estimated, and how.
     pub estimated: BTreeMap<Part, String>,
+    /// The humanoid's own surfaces at rest (empty when the file has none).
+    #[serde(skip)]
+    pub geometry: Geometry,
 }
 
 impl Avatar {
@@ -239,7 +245,9 @@ pub fn parse(bytes: &[u8], name_hint: &str) -> Result<Avatar, LoadError> {
 ///
 /// # Errors
 ///
-/// As [`parse`], and [`LoadError::Io`] when the file cannot be read.
+/// As [`parse`], and [`LoadError::Io`] when the file cannot be read. The
+/// ImageTextures it names are read from beside it (a texture that is not
+/// there is a warning).
 pub fn load_file(path: &Path) -> Result<Avatar, LoadError> {
     let io = |e: std::io::Error| LoadError::Io {
         path: path.display().to_string(),
@@ -262,7 +270,12 @@ pub fn load_file(path: &Path) -> Result<Avatar, LoadError> {
         .file_stem()
         .and_then(|s| s.to_str())
         .unwrap_or("avatar");
-    parse(&bytes, hint)
+    let mut avatar = parse(&bytes, hint)?;
+    // Textures are files beside the avatar's.
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let notes = geometry::resolve_textures(&mut avatar.geometry, dir);
+    avatar.warnings.extend(notes);
+    Ok(avatar)
 }
 
 /// The project's own avatar.

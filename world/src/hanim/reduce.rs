@@ -5,8 +5,9 @@
 
 use std::collections::{BTreeMap, HashSet};
 
-use glam::{Mat3, Vec3};
+use glam::{Affine3A, Mat3, Vec3};
 
+use super::geometry;
 use super::names::{self, candidates, normalise, swap_side};
 use super::scene::Scene;
 use super::skeleton::{self, find_humanoid};
@@ -124,6 +125,10 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         warnings.push(format!("the Humanoid's scale {} is applied", fmt_v(scale)));
     }
     let xf = h.transform(p)?;
+    // The whole way from the file's frame to the avatar frame, for the
+    // geometry.
+    let mut to_avatar = xf;
+    let raw_geometry = geometry::Walk::read(p, &h, &w.joints)?;
     let mut jpos: Vec<Vec3> = w
         .joints
         .iter()
@@ -138,10 +143,12 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
 
     // Which joint (or site) serves each part.
     let mut served: BTreeMap<Part, (String, Vec3)> = BTreeMap::new();
+    let mut served_joint: BTreeMap<Part, usize> = BTreeMap::new();
     for part in Part::ALL {
         for c in candidates(part) {
             if let Some(&i) = by_role.get(&c) {
                 served.insert(part, (file_names[i].clone(), jpos[i]));
+                served_joint.insert(part, i);
                 break;
             }
             if let Some(i) = site_roles.iter().position(|r| *r == c) {
@@ -260,6 +267,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             &mut vpos,
             &mut served,
         );
+        to_avatar = Affine3A::from_mat3(turned) * to_avatar;
     }
     // Both feet pointing backwards after that: the file's left and right
     // are swapped (the figure faced the way its names said it did not).
@@ -290,7 +298,12 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             &mut vpos,
             &mut served,
         );
+        to_avatar = Affine3A::from_mat3(half) * to_avatar;
         served = served.into_iter().map(|(k, v)| (mirror(k), v)).collect();
+        served_joint = served_joint
+            .into_iter()
+            .map(|(k, v)| (mirror(k), v))
+            .collect();
         for r in roles.iter_mut().chain(site_roles.iter_mut()) {
             *r = swap_side(r);
         }
@@ -360,6 +373,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         &mut vpos,
         &mut served,
     );
+    to_avatar = Affine3A::from_translation(d) * to_avatar;
 
     // Eye height: info, eye viewpoints, eye sites or joints, estimate.
     let is_eye = |r: &str| (r.contains("eye") && !r.contains("brow")) || r.contains("pupil");
@@ -583,7 +597,23 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             ..v.clone()
         })
         .collect();
+    // The geometry rides on the part each joint serves, else on its
+    // nearest ancestor's (fingers, extra spine joints), else the root.
+    let root = body.rest.keys().next().copied().unwrap_or(Pelvis);
+    let mut part_of: Vec<Option<Part>> = vec![None; w.joints.len()];
+    for (i, j) in w.joints.iter().enumerate() {
+        let own = served_joint
+            .iter()
+            .filter(|(_, k)| **k == i)
+            .map(|(q, _)| *q)
+            .max();
+        part_of[i] = own.or(j.parent.and_then(|k| part_of[k]));
+    }
+    let part_of: Vec<Part> = part_of.into_iter().map(|q| q.unwrap_or(root)).collect();
+    warnings.extend(raw_geometry.notes.iter().cloned());
+    let geometry = geometry::finish(raw_geometry, to_avatar, &part_of, &body);
     Ok(Avatar {
+        geometry,
         humanoid: Humanoid {
             name: hname,
             version: hanim_version,

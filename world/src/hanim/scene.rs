@@ -160,7 +160,14 @@ impl Node {
             })
     }
 
-    fn numbers(&self, protos: &Protos, name: &str) -> Result<Option<Vec<f64>>, LoadError> {
+    /// A field of numbers (SFFloat, MFInt32, MFVec3f … flattened), or
+    /// `None` when absent.
+    ///
+    /// # Errors
+    ///
+    /// [`LoadError::BadValue`] when the field holds something else or a
+    /// number that is not finite.
+    pub fn numbers(&self, protos: &Protos, name: &str) -> Result<Option<Vec<f64>>, LoadError> {
         let bad = |message: String| LoadError::BadValue {
             field: format!("{}.{name}", self.kind),
             line: self.line,
@@ -220,6 +227,29 @@ impl Node {
                 Quat::from_axis_angle(axis.normalize(), v[3])
             }
         }))
+    }
+
+    /// An SFFloat (or SFInt32), or `None` when absent.
+    ///
+    /// # Errors
+    ///
+    /// [`LoadError::BadValue`] when the field is not one number.
+    pub fn number(&self, protos: &Protos, name: &str) -> Result<Option<f32>, LoadError> {
+        Ok(self.fixed(protos, name, 1)?.map(|v| v[0]))
+    }
+
+    /// An SFBool (`TRUE` / `FALSE` in VRML, `true` / `false` in X3D), or
+    /// `None` when absent or unreadable.
+    pub fn boolean(&self, protos: &Protos, name: &str) -> Option<bool> {
+        match self.get(protos, name)? {
+            Value::Bools(v) => v.first().copied(),
+            Value::Raw(r) => match r.trim() {
+                "true" | "TRUE" => Some(true),
+                "false" | "FALSE" => Some(false),
+                _ => None,
+            },
+            _ => None,
+        }
     }
 
     /// An SFString (the first string of an MFString).

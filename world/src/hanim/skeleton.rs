@@ -30,6 +30,11 @@ pub(super) struct RawJoint {
     pub(super) parent: Option<usize>,
     pub(super) pos: Vec3,
     pub(super) line: u32,
+    /// The node, to find the joint again from the scene graph.
+    pub(super) node: NodeRef,
+    /// Its frame at rest (the file's translations, no rotations): what
+    /// carries its geometry and moves the skin it weights.
+    pub(super) frame: Affine3A,
 }
 
 pub(super) struct RawSite {
@@ -91,6 +96,8 @@ impl Walk<'_> {
                     parent: joint,
                     pos: jframe.transform_point3(c),
                     line: n.line,
+                    node: n.clone(),
+                    frame: jframe,
                 });
                 self.count()?;
                 let me = Some(self.joints.len() - 1);
