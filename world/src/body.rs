@@ -150,6 +150,10 @@ pub struct Body {
     pub served_by: BTreeMap<Part, String>,
     pub eye_height: f32,
     pub eye_source: EyeSource,
+    /// The top of the head at rest, where the file's own geometry shows
+    /// it (above the eyes): the standing height.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crown: Option<f32>,
 }
 
 /// The lengths motion needs, metres.
@@ -249,8 +253,12 @@ impl Body {
             hip_width: self.dist(LHip, RHip).unwrap_or(0.0),
             shoulder_width: self.dist(LShoulder, RShoulder).unwrap_or(0.0),
             leg_length: hip_y,
-            // The crown sits about a tenth of a head above the eyes.
-            standing_height: top.max(self.eye_height * 1.07),
+            // The crown the geometry shows, else about a tenth of a head
+            // above the eyes.
+            standing_height: match self.crown {
+                Some(c) if c > self.eye_height => c.max(top),
+                _ => top.max(self.eye_height * 1.07),
+            },
             eye_height: self.eye_height,
         }
     }
@@ -271,6 +279,7 @@ mod tests {
             served_by: BTreeMap::new(),
             eye_height: 1.6,
             eye_source: EyeSource::Estimated,
+            crown: None,
         };
         assert_eq!(b.parent(Part::LShoulder), Some(Part::Pelvis));
         assert_eq!(b.parent(Part::LElbow), Some(Part::LShoulder));

@@ -53,6 +53,7 @@ pub fn reference_body(height: f32) -> Body {
         served_by: BTreeMap::new(),
         eye_height: 0.936 * h,
         eye_source: EyeSource::Estimated,
+        crown: None,
     }
 }
 

@@ -508,12 +508,46 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         rest.insert(tip, wr + dir * HAND_RATIO * height_est);
         estimated.insert(tip, "along the forearm, from the body's height".into());
     }
-    let body = Body {
+    let mut body = Body {
         rest,
         served_by: served.iter().map(|(k, v)| (*k, v.0.clone())).collect(),
         eye_height: eye.0,
         eye_source: eye.1,
+        crown: None,
     };
+    // The geometry rides on the part each joint serves, else on its
+    // nearest ancestor's (fingers, extra spine joints), else the root.
+    let root = body.rest.keys().next().copied().unwrap_or(Pelvis);
+    let mut part_of: Vec<Option<Part>> = vec![None; w.joints.len()];
+    for (i, j) in w.joints.iter().enumerate() {
+        let own = served_joint
+            .iter()
+            .filter(|(_, k)| **k == i)
+            .map(|(q, _)| *q)
+            .max();
+        part_of[i] = own.or(j.parent.and_then(|k| part_of[k]));
+    }
+    let part_of: Vec<Part> = part_of.into_iter().map(|q| q.unwrap_or(root)).collect();
+    warnings.extend(raw_geometry.notes.iter().cloned());
+    let geometry = geometry::finish(raw_geometry, to_avatar, &part_of, &body);
+    // Its top is the crown, when above the eyes and not far above what
+    // the joints suggest.
+    let estimate = body.measures().standing_height;
+    let top = geometry
+        .surfaces
+        .iter()
+        .flat_map(|s| s.positions.iter().map(|p| p.y))
+        .fold(f32::NAN, f32::max);
+    if top.is_finite() && top > body.eye_height {
+        if top <= estimate * 1.3 {
+            body.crown = Some(top);
+        } else {
+            warnings.push(format!(
+                "the geometry reaches y = {top:.3} m, far above the {estimate:.3} m the joints \
+                 suggest: the standing height is taken from the joints"
+            ));
+        }
+    }
     let m = body.measures();
     if !(MIN_HEIGHT_M..=MAX_HEIGHT_M).contains(&m.standing_height) || !m.standing_height.is_finite()
     {
@@ -597,21 +631,6 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             ..v.clone()
         })
         .collect();
-    // The geometry rides on the part each joint serves, else on its
-    // nearest ancestor's (fingers, extra spine joints), else the root.
-    let root = body.rest.keys().next().copied().unwrap_or(Pelvis);
-    let mut part_of: Vec<Option<Part>> = vec![None; w.joints.len()];
-    for (i, j) in w.joints.iter().enumerate() {
-        let own = served_joint
-            .iter()
-            .filter(|(_, k)| **k == i)
-            .map(|(q, _)| *q)
-            .max();
-        part_of[i] = own.or(j.parent.and_then(|k| part_of[k]));
-    }
-    let part_of: Vec<Part> = part_of.into_iter().map(|q| q.unwrap_or(root)).collect();
-    warnings.extend(raw_geometry.notes.iter().cloned());
-    let geometry = geometry::finish(raw_geometry, to_avatar, &part_of, &body);
     Ok(Avatar {
         geometry,
         humanoid: Humanoid {

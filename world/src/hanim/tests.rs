@@ -151,11 +151,12 @@ fn boxman_r_knee_named_l_knee_is_taken_by_the_tree() {
     assert_eq!(a.body.served_by[&Part::LToes], "l_midtarsal");
     assert_eq!(a.humanoid.version, "2.0");
     assert_eq!(a.humanoid.sites.len(), 5);
-    // Eyes estimated from its skull_tip site: the standing height comes out
-    // at that site's height (1.777 m) within a centimetre.
+    // Eyes estimated from its skull_tip site (1.777 m); the standing height
+    // is the top of its geometry: the 2 cm sphere marking that site.
     assert_eq!(a.body.eye_source, EyeSource::Estimated);
+    assert!((a.body.eye_height - 1.777 * 0.936).abs() < 0.01);
     assert!(
-        (a.measures().standing_height - 1.777).abs() < 0.01,
+        (a.measures().standing_height - (1.7771 + 0.02)).abs() < 1e-3,
         "{:?}",
         a.measures()
     );

@@ -173,7 +173,7 @@ fn a_body_without_a_pelvis_is_refused() {
 }
 
 #[test]
-fn vertex_colours_and_transparency_become_glTF_materials() {
+fn vertex_colours_and_transparency_become_gltf_materials() {
     let x3d = r#"<X3D><Scene><HAnimHumanoid name='t' info='"eyeHeight=1.6"'>
       <HAnimJoint name='humanoid_root' center='0 0.9 0' containerField='skeleton'>
        <HAnimJoint name='sacroiliac' center='0 0.95 0'>
