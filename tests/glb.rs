@@ -1,0 +1,191 @@
+//! `livingspace avatar convert` through the built binary: every avatar in
+//! ../shared/data and the default, converted, passes the Khronos glTF
+//! validator (npm package `gltf-validator`, run with node), with a skin of
+//! one joint per part the body has and a mesh as tall as `avatar inspect`
+//! says the avatar stands.
+//!
+//! The validator is looked for in `$LIVINGSPACE_GLTF_VALIDATOR` (its
+//! package directory), else target/gltf-validator/node_modules/gltf-validator
+//! (where .ci/run installs it: `npm install --prefix target/gltf-validator
+//! gltf-validator`). Without node or the validator the test says so and
+//! skips, unless LIVINGSPACE_REQUIRE_DATA=1.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_livingspace");
+
+fn required() -> bool {
+    std::env::var("LIVINGSPACE_REQUIRE_DATA").is_ok_and(|v| v == "1")
+}
+
+/// The validator's package directory and node, or `None` after saying why.
+fn validator() -> Option<PathBuf> {
+    let dir = std::env::var_os("LIVINGSPACE_GLTF_VALIDATOR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("target/gltf-validator/node_modules/gltf-validator")
+        });
+    let node = Command::new("node").arg("--version").output();
+    let problem = if !node.is_ok_and(|o| o.status.success()) {
+        Some("node is not installed".to_string())
+    } else if !dir.join("package.json").exists() {
+        Some(format!(
+            "the glTF validator is not at {} (npm install --prefix target/gltf-validator \
+             gltf-validator, or set LIVINGSPACE_GLTF_VALIDATOR)",
+            dir.display()
+        ))
+    } else {
+        None
+    };
+    match problem {
+        None => Some(dir),
+        Some(p) => {
+            assert!(!required(), "{p}; LIVINGSPACE_REQUIRE_DATA=1 makes this a failure");
+            eprintln!("skipping: {p}");
+            None
+        }
+    }
+}
+
+/// The validator's report for each file: (errors, warnings, first messages).
+fn validate(dir: &Path, files: &[PathBuf]) -> Vec<serde_json::Value> {
+    let script = r"
+        const v = require(process.argv[1]);
+        const fs = require('fs');
+        (async () => {
+          const out = [];
+          for (const f of process.argv.slice(2)) {
+            const r = await v.validateBytes(new Uint8Array(fs.readFileSync(f)));
+            out.push({ file: f, errors: r.issues.numErrors, warnings: r.issues.numWarnings,
+                       messages: r.issues.messages.slice(0, 10) });
+          }
+          console.log(JSON.stringify(out));
+        })().catch(e => { console.error(e); process.exit(1); });
+    ";
+    let out = Command::new("node")
+        .arg("-e")
+        .arg(script)
+        .arg(dir)
+        .args(files)
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "the validator failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice::<Vec<serde_json::Value>>(&out.stdout).expect("the reports as JSON")
+}
+
+fn avatars() -> Vec<String> {
+    let mut files = vec!["default".to_string()];
+    for (dir, exts) in [
+        ("hanim_vrml", &[".wrl", ".wrz", ".wrl.gz"][..]),
+        ("hanim_x3d", &[".x3d"][..]),
+    ] {
+        let found = world::testdata::files(dir, exts).unwrap_or_default();
+        assert!(
+            !found.is_empty() || !required(),
+            "no avatar files in ../shared/data/{dir}"
+        );
+        files.extend(found.iter().map(|f| f.display().to_string()));
+    }
+    files
+}
+
+#[test]
+fn every_avatar_converts_to_a_valid_skinned_glb_of_its_height() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut outs = Vec::new();
+    let mut expect = Vec::new();
+    for (i, f) in avatars().iter().enumerate() {
+        let out = dir.path().join(format!("{i}.glb"));
+        let run = Command::new(BIN)
+            .args(["avatar", "convert", f, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let said = String::from_utf8_lossy(&run.stdout).into_owned();
+        assert!(
+            run.status.success(),
+            "{f}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert!(said.contains("joints") && said.contains("vertices"), "{said}");
+        print!("{f}: {said}");
+        let inspect = Command::new(BIN)
+            .args(["avatar", "inspect", f, "--json"])
+            .output()
+            .unwrap();
+        assert!(inspect.status.success());
+        let report: serde_json::Value = serde_json::from_slice(&inspect.stdout).unwrap();
+        let parts = report["parts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| !p["rest"].is_null())
+            .count();
+        let height = report["measures"]["standing_height"].as_f64().unwrap();
+        outs.push(out);
+        expect.push((f.clone(), parts, height));
+    }
+    for (out, (f, parts, height)) in outs.iter().zip(&expect) {
+        let bytes = std::fs::read(out).unwrap();
+        let (doc, bin) = world::hanim::glb::unpack(&bytes).expect("a GLB");
+        let joints = doc["skins"][0]["joints"].as_array().unwrap().len();
+        assert_eq!(joints, *parts, "{f}: skin joints vs the body's parts");
+        let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+        for p in doc["meshes"][0]["primitives"].as_array().unwrap() {
+            let a = &doc["accessors"][p["attributes"]["POSITION"].as_u64().unwrap() as usize];
+            lo = lo.min(a["min"][1].as_f64().unwrap());
+            hi = hi.max(a["max"][1].as_f64().unwrap());
+        }
+        println!(
+            "{f}: {joints} joints, mesh {:.3} m tall, standing height {height:.3} m, {} bytes \
+             of geometry",
+            hi - lo,
+            bin.len()
+        );
+        assert!(
+            ((hi - lo) - height).abs() < 0.02,
+            "{f}: the mesh is {:.3} m tall, inspect says {height:.3} m",
+            hi - lo
+        );
+    }
+    let Some(validator) = validator() else {
+        return;
+    };
+    for (r, (f, ..)) in validate(&validator, &outs).iter().zip(&expect) {
+        println!(
+            "{f}: the validator finds {} errors, {} warnings",
+            r["errors"], r["warnings"]
+        );
+        assert_eq!(r["errors"], 0, "{f}: {:#}", r["messages"]);
+    }
+}
+
+#[test]
+fn convert_names_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.wrl");
+    std::fs::write(&bad, "#VRML V2.0 utf8\nGroup {").unwrap();
+    let out = Command::new(BIN)
+        .args(["avatar", "convert"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(dir.path().join("x.glb"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.wrl") && err.contains("truncated"), "{err}");
+    let out = Command::new(BIN)
+        .args(["avatar", "convert", "default", "--out"])
+        .arg(dir.path().join("no/such/dir/x.glb"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot write"));
+}
