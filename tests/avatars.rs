@@ -81,6 +81,28 @@ async fn a_chosen_avatar_is_checked_kept_served_and_announced() {
     assert!(status.contains("404"), "{status}");
     let (status, _, _) = get(&host, "/avatars/..%2Fetc%2Fpasswd").await;
     assert!(status.contains("400"), "{status}");
+    // Its body as glTF, and the default's, each the converter's output.
+    let (status, head, glb) = get(&host, &format!("/avatars/{hash}/body.glb")).await;
+    assert!(status.contains("200"), "{status}");
+    assert!(
+        head.to_ascii_lowercase()
+            .contains("content-type: model/gltf-binary"),
+        "{head}"
+    );
+    let want = world::hanim::glb::write(&world::hanim::parse(&file, "x").unwrap()).unwrap();
+    assert_eq!(glb, want.bytes);
+    let (_, _, again) = get(&host, &format!("/avatars/{hash}/body.glb")).await;
+    assert_eq!(again, glb, "the kept copy is the same");
+    let (status, _, default_glb) = get(&host, "/avatars/default/body.glb").await;
+    assert!(status.contains("200"), "{status}");
+    let (doc, _) = world::hanim::glb::unpack(&default_glb).expect("a GLB");
+    assert_eq!(doc["skins"][0]["joints"].as_array().unwrap().len(), 21);
+    let (status, _, body) = get(&host, &format!("/avatars/{}/body.glb", "0".repeat(64))).await;
+    assert!(status.contains("404"), "{status}");
+    assert!(String::from_utf8_lossy(&body).contains("no avatar"));
+    let (status, _, body) = get(&host, "/avatars/nancy/body.glb").await;
+    assert!(status.contains("400"), "{status}");
+    assert!(String::from_utf8_lossy(&body).contains("default"));
     // The host's page links each member's avatar.
     let (_, _, page) = get(&host, "/").await;
     let page = String::from_utf8_lossy(&page);

@@ -42,7 +42,10 @@ fn validator() -> Option<PathBuf> {
     match problem {
         None => Some(dir),
         Some(p) => {
-            assert!(!required(), "{p}; LIVINGSPACE_REQUIRE_DATA=1 makes this a failure");
+            assert!(
+                !required(),
+                "{p}; LIVINGSPACE_REQUIRE_DATA=1 makes this a failure"
+            );
             eprintln!("skipping: {p}");
             None
         }
@@ -113,7 +116,10 @@ fn every_avatar_converts_to_a_valid_skinned_glb_of_its_height() {
             "{f}: {}",
             String::from_utf8_lossy(&run.stderr)
         );
-        assert!(said.contains("joints") && said.contains("vertices"), "{said}");
+        assert!(
+            said.contains("joints") && said.contains("vertices"),
+            "{said}"
+        );
         print!("{f}: {said}");
         let inspect = Command::new(BIN)
             .args(["avatar", "inspect", f, "--json"])
@@ -180,7 +186,10 @@ fn convert_names_the_problem() {
         .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bad.wrl") && err.contains("truncated"), "{err}");
+    assert!(
+        err.contains("bad.wrl") && err.contains("truncated"),
+        "{err}"
+    );
     let out = Command::new(BIN)
         .args(["avatar", "convert", "default", "--out"])
         .arg(dir.path().join("no/such/dir/x.glb"))

@@ -3,6 +3,7 @@
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
 pub mod avatar;
+mod bodies;
 pub mod mixer;
 pub mod page;
 pub mod poses;
@@ -21,7 +22,7 @@ use std::time::Duration;
 use actix::prelude::*;
 use axum::Router;
 use axum::extract::ws::{WebSocket, WebSocketUpgrade};
-use axum::extract::{ConnectInfo, Path, State};
+use axum::extract::{ConnectInfo, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
@@ -34,7 +35,7 @@ use crate::conn::spread::{Spread, thread_of};
 use crate::host::mixer::{Audio, AudioStats, GetAudioStats, VoiceConfig};
 use crate::host::session::{Session, SessionConfig};
 use crate::host::store::{Store, StoreError};
-use crate::host::zone::{Close, GetAvatar, GetStats, Shutdown, Wears, Zone, ZoneConfig, ZoneStats};
+use crate::host::zone::{Close, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
 use audio::clock::MixerClock;
 
 /// Everything `livingspace host` can be told.
@@ -264,6 +265,8 @@ struct App {
     /// yet is served from there (a remote member's, asked for before the
     /// zone has fetched it).
     avatars: Option<crate::cluster::avatars::Avatars>,
+    /// Each avatar's body as glTF, made once.
+    bodies: Arc<bodies::Bodies>,
 }
 
 /// A running host. Dropping it without [`Host::shutdown`] leaves the server
@@ -379,6 +382,7 @@ impl Host {
         let app = App {
             nearby,
             avatars: shared_avatars,
+            bodies: Arc::default(),
             zone: zone.clone(),
             audio: audio.clone(),
             clock,
@@ -401,7 +405,8 @@ impl Host {
         let router = Router::new()
             .route("/", get(viewer_page))
             .route("/ws", get(ws_upgrade))
-            .route("/avatars/{hash}", get(avatar_file))
+            .route("/avatars/{hash}", get(bodies::avatar_file))
+            .route("/avatars/{hash}/body.glb", get(bodies::body_glb))
             .route("/stats", get(stats_json))
             .merge(crate::host::page::routes(cfg.viewer_page.is_some()))
             .with_state(app);
@@ -691,54 +696,6 @@ async fn stats_json(State(app): State<App>) -> Response {
         )
             .into_response(),
         Err(e) => (StatusCode::SERVICE_UNAVAILABLE, format!("{e}\n")).into_response(),
-    }
-}
-
-/// `GET /avatars/HASH`: an avatar file the zone accepted, by content hash.
-async fn avatar_file(State(app): State<App>, Path(hash): Path<String>) -> Response {
-    if !crate::avatars::is_hash(&hash) {
-        return (
-            StatusCode::BAD_REQUEST,
-            "an avatar is named by the 64 hex digits of its SHA-256\n",
-        )
-            .into_response();
-    }
-    let found = match app.zone.send(GetAvatar { hash: hash.clone() }).await {
-        Ok(None) => match &app.avatars {
-            // Waiting for a file still on its way only if a member wears
-            // it: a stranger's guess is answered at once.
-            Some(shared) => match shared
-                .get(
-                    &hash,
-                    app.zone.send(Wears { hash: hash.clone() }).await == Ok(true),
-                )
-                .await
-            {
-                Ok(bytes) => Ok(Some(bytes)),
-                Err(e) => {
-                    tracing::debug!(error = %e, "avatar not in the cluster's store");
-                    Ok(None)
-                }
-            },
-            None => Ok(None),
-        },
-        other => other,
-    };
-    match found {
-        Ok(Some(bytes)) => (
-            [
-                (header::CONTENT_TYPE, crate::avatars::media_type(&bytes)),
-                (header::CACHE_CONTROL, "public, max-age=31536000, immutable"),
-            ],
-            bytes,
-        )
-            .into_response(),
-        Ok(None) => (StatusCode::NOT_FOUND, "no avatar with that hash here\n").into_response(),
-        Err(e) => (
-            StatusCode::SERVICE_UNAVAILABLE,
-            format!("the zone is not answering: {e}\n"),
-        )
-            .into_response(),
     }
 }
 
