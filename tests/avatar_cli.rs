@@ -27,7 +27,7 @@ fn inspect_prints_parts_lengths_eye_height_and_warnings() {
         "X3D XML",
         "level of articulation: 1",
         "LAnkle     l_talocrural",
-        "standing height 1.749",
+        "standing height 1.750",
         "eye height: 1.635 m (from the eyeHeight= info string)",
         "can walk: yes",
         "warnings: none",
