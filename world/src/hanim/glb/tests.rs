@@ -269,3 +269,75 @@ fn nancy_carries_her_materials_colours() {
         a.measures().standing_height
     );
 }
+
+#[test]
+fn posing_the_joint_nodes_as_a_pose_moves_the_mesh_as_the_rig_does() {
+    use crate::anim::pose::{Pose, Rig};
+    use glam::{Mat4, Quat};
+    let a = default_avatar();
+    let rig = Rig::new(a.body.clone()).unwrap();
+    let g = write(&a).unwrap();
+    let (doc, bin) = unpack(&g.bytes).unwrap();
+    let nodes = doc["nodes"].as_array().unwrap();
+    let joints: Vec<usize> = doc["skins"][0]["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j.as_u64().unwrap() as usize)
+        .collect();
+    let part_of = |node: usize| {
+        let name = nodes[node]["name"].as_str().unwrap();
+        Part::ALL
+            .into_iter()
+            .find(|p| joint_name(*p) == name)
+            .unwrap()
+    };
+    let mut pose = Pose::rest(a.body.rest[&Part::Pelvis] + Vec3::new(0.5, 0.1, -2.0));
+    pose.root_rot = Quat::from_rotation_y(0.7) * Quat::from_rotation_x(0.1);
+    for (k, p) in Part::ALL.into_iter().enumerate() {
+        let axis = Vec3::new(1.0, (k as f32).sin(), (k as f32 * 0.7).cos()).normalize();
+        pose.set(p, Quat::from_axis_angle(axis, 0.3 + 0.05 * k as f32));
+    }
+    // The node tree, each node's rotation set from the pose.
+    let mut world = vec![Mat4::IDENTITY; nodes.len()];
+    let mut stack = vec![(joints[0], Mat4::IDENTITY)];
+    while let Some((n, parent)) = stack.pop() {
+        let p = part_of(n);
+        let t: Vec<f32> = serde_json::from_value(nodes[n]["translation"].clone()).unwrap();
+        let local = if p == Part::Pelvis {
+            Mat4::from_rotation_translation(pose.root_rot, pose.root_pos)
+        } else {
+            Mat4::from_rotation_translation(pose.get(p), Vec3::from_slice(&t))
+        };
+        world[n] = parent * local;
+        for c in nodes[n]["children"].as_array().into_iter().flatten() {
+            stack.push((c.as_u64().unwrap() as usize, world[n]));
+        }
+    }
+    let ibm = floats(
+        &doc,
+        bin,
+        doc["skins"][0]["inverseBindMatrices"].as_u64().unwrap() as usize,
+    );
+    let fk = rig.world(&pose);
+    let mut checked = 0;
+    for prim in primitives(&doc) {
+        let pos = floats(&doc, bin, attr(&prim, "POSITION").unwrap());
+        let js = floats(&doc, bin, attr(&prim, "JOINTS_0").unwrap());
+        for (v, j) in pos.chunks(3).zip(js.chunks(4)) {
+            let v = Vec3::from_slice(v);
+            let k = j[0] as usize;
+            let m = world[joints[k]]
+                * Mat4::from_cols_array(ibm[16 * k..16 * k + 16].try_into().unwrap());
+            let skinned = m.transform_point3(v);
+            let p = part_of(joints[k]);
+            let want = fk.pos(p) + fk.rot(p) * (v - a.body.rest[&p]);
+            assert!(
+                (skinned - want).length() < 1e-4,
+                "{p:?}: {skinned} vs {want}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 100);
+}
