@@ -9,6 +9,8 @@
 //! part, the eye height and where it came from. Whatever is odd about the
 //! file and was fixed or guessed is said in [`Avatar::warnings`]; whatever
 //! cannot be read is a [`LoadError`] naming the problem, never a panic.
+//! The humanoid's own shapes are kept too ([`geometry`]), in the same
+//! frame, and [`glb`] writes the avatar as a skinned glTF binary.
 
 mod error;
 pub mod geometry;
