@@ -112,7 +112,7 @@ mod tests {
         // In between: it stays.
         assert!(windows(&mut g, 10, 10_000).is_empty());
         // Calm (6 ms): up one level after five calm seconds, then another.
-        assert_eq!(windows(&mut g, 4, 6_000), []);
+        assert!(windows(&mut g, 4, 6_000).is_empty());
         assert_eq!(windows(&mut g, 1, 6_000), [1]);
         assert_eq!(windows(&mut g, 5, 6_000), [5]);
         assert_eq!(g.steps(), 4);

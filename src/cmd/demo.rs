@@ -1,8 +1,9 @@
 //! `livingspace demo`: a host and a few simulated participants in one
 //! process, so there is something to look at in the viewer: bots walk in
-//! circles humming their own notes, a presenter moves the slideboard on
-//! every 8 s, and the zone's figures are printed every 5 s until
-//! `--duration` is over or Ctrl-C. Everything it runs is in memory (the
+//! circles humming their own notes, each in a body of its own (the
+//! default avatar recoloured, taller or shorter, broader or slighter), a
+//! presenter moves the slideboard on every 8 s, and the zone's figures are
+//! printed every 5 s until `--duration` is over or Ctrl-C. Everything it runs is in memory (the
 //! host keeps no store); it touches the network only on `--bind`.
 
 use std::net::SocketAddr;
@@ -72,7 +73,18 @@ pub async fn run(a: DemoArgs) -> Result<()> {
         // Each bot hums its own note, so the mix shows who is where.
         let hz = 220.0 * 2f32.powf(f32::from(u8::try_from(i % 12).unwrap_or(0)) / 12.0);
         opts.mic = Some(audio::SourceSpec::Sine(hz.round()));
-        println!("{name} walks {} humming {} Hz", opts.driver, hz.round());
+        // Each wears a body of its own: the default avatar in other
+        // colours, heights and builds.
+        let avatar = world::hanim::default_variant(i);
+        let height = world::hanim::parse(avatar.as_bytes(), &name)
+            .map(|a| a.measures().standing_height)
+            .context("a variant of the default avatar loads")?;
+        opts.avatar = Some(avatar.into_bytes());
+        println!(
+            "{name} walks {} humming {} Hz, {height:.2} m tall",
+            opts.driver,
+            hz.round()
+        );
         bots.push(actors::join(opts).await?);
     }
     // A presenter stands by the board and moves it on every few seconds;

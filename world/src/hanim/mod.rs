@@ -20,6 +20,7 @@ mod reduce;
 mod report;
 pub mod scene;
 mod skeleton;
+mod variant;
 pub mod vrml;
 pub mod x3d;
 
@@ -36,6 +37,7 @@ pub use geometry::Geometry;
 pub use reduce::{MAX_HEIGHT_M, MIN_HEIGHT_M};
 pub use report::{PartLine, Report};
 pub use skeleton::MAX_JOINTS;
+pub use variant::default_variant;
 
 /// Largest avatar file accepted, before and after decompression.
 pub const MAX_FILE_BYTES: u64 = 16 * 1024 * 1024;
