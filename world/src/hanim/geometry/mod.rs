@@ -25,7 +25,7 @@ use super::skeleton::{RawJoint, kind_base};
 use crate::body::{Body, Part};
 
 /// Most vertices read from one file: a body needs far fewer.
-pub const MAX_VERTICES: usize = 1_000_000;
+pub const MAX_VERTICES: usize = 500_000;
 /// Most nodes the geometry walk visits (USE can repeat a subtree).
 const MAX_VISITS: usize = 200_000;
 
