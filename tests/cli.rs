@@ -146,6 +146,19 @@ fn the_demo_runs_bots_and_stops() {
         "2",
     ]);
     demo.line_with("listening on", 20);
+    // Each bot wears a body of its own: their heights differ.
+    let mut heights: Vec<f64> = (0..3)
+        .map(|_| {
+            let l = demo.line_with(" m tall", 10);
+            let h = l.rsplit(", ").next().unwrap().trim_end_matches(" m tall");
+            h.parse().unwrap_or_else(|_| panic!("no height in {l:?}"))
+        })
+        .collect();
+    heights.sort_by(f64::total_cmp);
+    assert!(
+        heights.windows(2).all(|w| w[1] - w[0] >= 0.01),
+        "{heights:?}"
+    );
     demo.line_with("open http://", 10);
     demo.line_with("demo over", 20);
     let (status, err) = demo.wait(10);

@@ -224,6 +224,7 @@ mod tests {
 
     #[test]
     fn the_generated_body_spans_the_standing_height_on_its_parts() {
+        use Part::*;
         let a = crate::hanim::default_avatar();
         let g = generate(&a.body);
         let ys = g
@@ -256,6 +257,5 @@ mod tests {
                 "nothing rides on {p:?}"
             );
         }
-        use Part::*;
     }
 }

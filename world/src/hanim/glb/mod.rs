@@ -159,7 +159,6 @@ struct Prim {
 }
 
 impl Prim {
-    #[allow(clippy::too_many_arguments)]
     fn vertex(
         &mut self,
         p: Vec3,
