@@ -98,12 +98,49 @@ fn avatars() -> Vec<String> {
     files
 }
 
+/// A 2 × 2 PNG (red and blue).
+const PNG: [u8; 73] = [
+    0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x48, 0x44, 0x52,
+    0x00, 0x00, 0x00, 0x02, 0x00, 0x00, 0x00, 0x02, 0x08, 0x02, 0x00, 0x00, 0x00, 0xfd, 0xd4, 0x9a,
+    0x73, 0x00, 0x00, 0x00, 0x10, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9c, 0x63, 0x38, 0x21, 0x07, 0x04,
+    0x27, 0x18, 0x20, 0x14, 0x00, 0x1c, 0x7e, 0x04, 0x11, 0xb3, 0x9e, 0x82, 0x94, 0x00, 0x00, 0x00,
+    0x00, 0x49, 0x45, 0x4e, 0x44, 0xae, 0x42, 0x60, 0x82,
+];
+
+/// Hand-made avatars in `dir`: the default with a textured head (the PNG
+/// beside it), and the default without any shape (a generated body).
+fn made(dir: &Path) -> (String, String) {
+    let text = String::from_utf8_lossy(world::hanim::DEFAULT_AVATAR_X3D).into_owned();
+    let head = "<Appearance USE=\"skin_look\"/><Sphere radius=\"1\"/>";
+    assert!(text.contains(head));
+    let textured = text.replacen(
+        head,
+        "<Appearance><Material diffuseColor=\"1 1 1\"/><ImageTexture url='\"face.png\"'/>\
+         </Appearance><Sphere radius=\"1\"/>",
+        1,
+    );
+    std::fs::write(dir.join("face.png"), PNG).unwrap();
+    let t = dir.join("textured.x3d");
+    std::fs::write(&t, textured).unwrap();
+    let mut bare = text;
+    while let Some(a) = bare.find("<Shape>") {
+        let b = a + bare[a..].find("</Shape>").unwrap() + "</Shape>".len();
+        bare.replace_range(a..b, "");
+    }
+    let b = dir.join("bare.x3d");
+    std::fs::write(&b, bare).unwrap();
+    (t.display().to_string(), b.display().to_string())
+}
+
 #[test]
 fn every_avatar_converts_to_a_valid_skinned_glb_of_its_height() {
     let dir = tempfile::tempdir().unwrap();
     let mut outs = Vec::new();
     let mut expect = Vec::new();
-    for (i, f) in avatars().iter().enumerate() {
+    let (textured, bare) = made(dir.path());
+    let mut all = avatars();
+    all.extend([textured.clone(), bare.clone()]);
+    for (i, f) in all.iter().enumerate() {
         let out = dir.path().join(format!("{i}.glb"));
         let run = Command::new(BIN)
             .args(["avatar", "convert", f, "--out"])
@@ -142,6 +179,16 @@ fn every_avatar_converts_to_a_valid_skinned_glb_of_its_height() {
         let (doc, bin) = world::hanim::glb::unpack(&bytes).expect("a GLB");
         let joints = doc["skins"][0]["joints"].as_array().unwrap().len();
         assert_eq!(joints, *parts, "{f}: skin joints vs the body's parts");
+        if *f == textured {
+            assert_eq!(doc["images"][0]["mimeType"], "image/png", "{f}");
+            let textured_prims = doc["meshes"][0]["primitives"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|p| !p["attributes"]["TEXCOORD_0"].is_null())
+                .count();
+            assert_eq!(textured_prims, 1, "{f}: the head, textured");
+        }
         let (mut lo, mut hi) = (f64::MAX, f64::MIN);
         for p in doc["meshes"][0]["primitives"].as_array().unwrap() {
             let a = &doc["accessors"][p["attributes"]["POSITION"].as_u64().unwrap() as usize];

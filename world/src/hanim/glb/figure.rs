@@ -5,7 +5,7 @@
 
 use glam::{Quat, Vec2, Vec3};
 
-use super::super::geometry::prims::{self, SLICES};
+use super::super::geometry::prims;
 use super::super::geometry::{Bind, Geometry, Look, Surface};
 use crate::body::{Body, Part};
 
@@ -24,10 +24,14 @@ fn looks() -> Vec<Look> {
     ]
 }
 
+/// Segments around a capsule, and bands from its pole to its equator.
+const SLICES: u32 = 12;
+const RINGS: u32 = 4;
+
 /// A capsule from `a` to `b` of radius `r`.
 fn capsule(a: Vec3, b: Vec3, r: f32, look: usize, part: Part) -> Surface {
     let half = (b - a).length() * 0.5;
-    let rings = prims::STACKS / 2;
+    let rings = RINGS;
     let mut positions = Vec::new();
     let mut normals = Vec::new();
     // Upper hemisphere lifted by half the length, lower lowered; the two
