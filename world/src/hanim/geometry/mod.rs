@@ -666,3 +666,6 @@ pub fn resolve_textures(g: &mut Geometry, dir: &Path) -> Vec<String> {
     }
     notes
 }
+
+#[cfg(test)]
+mod tests;
