@@ -256,9 +256,8 @@ pub(super) fn read(
             let pos = pts[*v as usize];
             let normal = if use_normals {
                 let i = lookup(&normal_index, normal_per_vertex, *k, f, *v) as usize;
-                let g = given_n[i];
-                let g = if ccw { g } else { -g };
-                g.try_normalize().unwrap_or(nf)
+                // Given normals point to the front whatever the winding.
+                given_n[i].try_normalize().unwrap_or(nf)
             } else if around.is_empty() {
                 nf
             } else {
@@ -377,5 +376,18 @@ mod tests {
         assert_eq!(m.normals[0], Vec3::NEG_Y);
         let [a, b, c] = m.triangles[0].map(|i| m.positions[i as usize]);
         assert!((b - a).cross(c - a).dot(Vec3::NEG_Y) > 0.0);
+        // Given normals, one per face, unnormalised: used as given.
+        let normal = Rc::new(node("Normal", vec![("vector", raw("0 2 0, 0 0 3"))]));
+        let given = node(
+            "IndexedFaceSet",
+            vec![
+                ("coordIndex", raw("0 1 2 3 -1 4 5 1 0")),
+                ("normal", Value::Nodes(vec![normal])),
+                ("normalPerVertex", raw("false")),
+                ("normalIndex", raw("1 0")),
+            ],
+        );
+        let m = read(&Protos::default(), &given, &pts, false, &mut notes).unwrap();
+        assert_eq!((m.normals[0], m.normals[4]), (Vec3::Z, Vec3::Y));
     }
 }
