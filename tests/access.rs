@@ -573,6 +573,10 @@ async fn avatars_are_served_only_under_their_content_hash() {
         &format!("/avatars/{}", hash.to_uppercase()),
         &format!("/avatars/{hash}/../../../etc/passwd"),
         "/../../etc/passwd",
+        "/avatars/..%2F..%2Fetc%2Fpasswd/body.glb",
+        "/avatars/%2e%2e/body.glb",
+        &format!("/avatars/{}/body.glb", hash.to_uppercase()),
+        &format!("/avatars/{hash}/body.glb/../../x"),
     ] {
         let (status, body) = get(&host, path).await;
         assert!(status == 400 || status == 404, "{path}: {status} {body}");
