@@ -23,7 +23,7 @@ export function connect(name, token, on, again) {
   const participant = !!name;
   on.connecting(participant);
   const back = again && resume ? resume.token : null;
-  ws = new WebSocket(`ws://${location.host}/ws`);
+  ws = new WebSocket(socketUrl(location.href));
   ws.binaryType = 'arraybuffer';
   ws.onopen = () => ws.send(JSON.stringify({ hello: {
     protocol: PROTOCOL, name: name || 'viewer-' + Math.floor(Math.random() * 1e6), token: token || null,
@@ -55,6 +55,17 @@ export function connect(name, token, on, again) {
     }
     on.message(msg, !!again);
   };
+}
+
+// The host's socket beside the page, whatever its address: `ws` resolved
+// against the page's own URL (a page at https://h/prefix/ connects to
+// wss://h/prefix/ws, one at http://h:8080/ to ws://h:8080/ws), secure when
+// the page is (a browser refuses ws:// from an https page).
+export function socketUrl(page) {
+  const u = new URL('ws', page);
+  u.protocol = u.protocol === 'https:' ? 'wss:' : 'ws:';
+  u.search = ''; u.hash = '';
+  return u.href;
 }
 
 // Whether the socket is open now.

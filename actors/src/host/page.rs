@@ -144,7 +144,15 @@ mod tests {
     #[test]
     fn every_module_the_page_loads_is_served_and_every_constant_it_imports_is_written() {
         let served: Vec<&str> = MODULES.iter().map(|(p, _)| *p).collect();
-        assert!(INDEX.contains(r#"<script type="module" src="/app.js"></script>"#));
+        // Named relative to the page, so that it works under a path prefix
+        // (a reverse proxy's `/prefix/`).
+        assert!(INDEX.contains(r#"<script type="module" src="app.js"></script>"#));
+        for (path, module) in MODULES {
+            assert!(
+                !module.contains("fetch('/") && !module.contains("from '/"),
+                "{path} names a path from the host's root"
+            );
+        }
         let js = protocol_js();
         for (path, module) in MODULES {
             assert!(!module.contains("{{"), "{path}: a placeholder left");
