@@ -236,7 +236,9 @@ impl Mixer {
 
     /// Mixes `listener`'s frame into `out` (interleaved stereo, one frame,
     /// overwritten). Returns `None`, leaving `out` untouched, when the
-    /// listener hears nobody.
+    /// listener hears nobody: no talker within earshot sent a frame. One
+    /// whose talkers within earshot are all silent this frame gets the
+    /// silence (and the ear filters' tails), naming no speaker.
     pub fn mix(&mut self, listener: &Listener, out: &mut [f32]) -> Option<MixInfo> {
         let mut state = self
             .listeners
@@ -257,16 +259,25 @@ impl Mixer {
     ) -> Option<MixInfo> {
         let cfg = self.cfg;
         state.ranked.clear();
+        // A talker within earshot whose frame is silent is not mixed, but
+        // the listener's stream goes on (a silent frame): a talker's pause
+        // is no gap in what the listener hears, which its jitter buffer
+        // would conceal and then start afresh from.
+        let mut pausing = false;
         for (&id, (_, mouth, rms)) in &self.signals {
-            if id == listener.id || *rms < SILENCE_RMS {
+            if id == listener.id {
                 continue;
             }
             let g = geometry(&listener.head, *mouth);
             if let Some(gain) = cfg.distance.gain(g.distance) {
-                state.ranked.push((rms * gain, id, gain, g));
+                if *rms < SILENCE_RMS {
+                    pausing = true;
+                } else {
+                    state.ranked.push((rms * gain, id, gain, g));
+                }
             }
         }
-        if state.ranked.is_empty() {
+        if state.ranked.is_empty() && !pausing {
             // Nothing is sent: the next mix starts afresh.
             state.voices.clear();
             state.ears = EarFilters::default();
@@ -355,6 +366,39 @@ mod tests {
         let db = 10.0 * (energy(&out, 0) / energy(&out, 1)).log10();
         eprintln!("440 Hz at 90° left: {db:.1} dB left over right");
         assert!(db > 6.0, "left over right {db} dB");
+    }
+
+    #[test]
+    fn a_talkers_pause_is_silence_in_the_mix_not_a_gap() {
+        let mut m = Mixer::new(MixConfig::default());
+        let quiet = vec![0.0; 960];
+        let mut tails = Vec::new();
+        for f in 0..12 {
+            let a = tone(440.0, f, 0.3);
+            let pcm = if (4..8).contains(&f) { &quiet } else { &a };
+            m.begin(&[Talker {
+                id: 1,
+                mouth_world: Vec3::new(2.0, 1.6, 0.0),
+                pcm,
+            }]);
+            let mut out = vec![7.0; 1920];
+            let info = m
+                .mix(&listener(9, 0.0), &mut out)
+                .unwrap_or_else(|| panic!("frame {f}: no frame while the talker sends"));
+            let peak = out.iter().fold(0.0f32, |a, x| a.max(x.abs()));
+            if (4..8).contains(&f) {
+                assert!(info.speakers.is_empty(), "frame {f}: {:?}", info.speakers);
+                tails.push(peak);
+            } else {
+                assert_eq!(info.speakers.len(), 1, "frame {f}");
+                assert!(peak > 0.01, "frame {f}: {peak}");
+            }
+        }
+        // The pause: the ears' tails die away to silence.
+        assert!(tails[1] < 1e-3 && tails[3] < 1e-4, "{tails:?}");
+        // A talker who sends nothing is no frame at all.
+        m.begin(&[]);
+        assert!(m.mix(&listener(9, 0.0), &mut vec![0.0; 1920]).is_none());
     }
 
     #[test]
