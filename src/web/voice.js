@@ -1,5 +1,7 @@
-// Voice: the microphone through WebCodecs' Opus encoder (48 kHz mono, 20 ms
-// frames) sent as the same 'V' voice frames native clients send; the
+// Voice: the microphone cut into 20 ms frames on the audio clock (an
+// AudioWorklet), each through WebCodecs' Opus encoder (48 kHz mono) the
+// moment it is cut and sent the moment it is encoded, as the same 'V'
+// voice frames native clients send, stamped with the audio clock; the
 // host's stereo mix for us decoded by WebCodecs and played through an
 // AudioWorklet with a small buffer, the frames timed to the host's mixer.
 // `voice` is the state (window.livingspace.voice); this module writes the
@@ -9,8 +11,27 @@ import { open, readVoice, send, sendBinary, voiceFrame } from './net.js';
 import { VOICE_MARGIN_US, VOICE_REALIGN_US } from './protocol.js';
 
 const WORKLET = `
+// The microphone's 20 ms frames, cut on the audio thread: each posted
+// whole with its first sample's place on the context's clock (currentFrame),
+// one message a frame; {skip: n} leaves n samples out once, to move where
+// frames are cut.
 class Capture extends AudioWorkletProcessor {
-  process(inputs) { const ch = inputs[0] && inputs[0][0]; if (ch) this.port.postMessage(ch.slice(0)); return true; }
+  constructor() { super(); this.buf = new Float32Array(960); this.fill = 0; this.skip = 0;
+    this.port.onmessage = (e) => { this.skip += e.data.skip; }; }
+  process(inputs) {
+    const ch = inputs[0] && inputs[0][0];
+    if (!ch) return true;
+    let i = 0;
+    if (this.skip > 0) { i = Math.min(this.skip, ch.length); this.skip -= i; }
+    while (i < ch.length) {
+      const n = Math.min(960 - this.fill, ch.length - i);
+      this.buf.set(ch.subarray(i, i + n), this.fill); this.fill += n; i += n;
+      if (this.fill < 960) break;
+      this.port.postMessage({ pcm: this.buf, at: currentFrame + i - 960, made: Date.now() }, [this.buf.buffer]);
+      this.buf = new Float32Array(960); this.fill = 0;
+    }
+    return true;
+  }
 }
 class Play extends AudioWorkletProcessor {
   constructor() { super(); this.q = []; this.off = 0; this.n = 0; this.started = false;
@@ -31,7 +52,19 @@ class Play extends AudioWorkletProcessor {
 }
 registerProcessor('ls-capture', Capture);
 registerProcessor('ls-play', Play);`;
-export const voice = { on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
+// How steady each stage of the capture path runs, for the tests and the
+// curious: per stage, frames seen, RFC 3550's interarrival jitter of its
+// 20 ms intervals (µs) and its longest interval (µs).
+function stage(name, at = performance.now() * 1000) {
+  const s = voice.timing[name] ??= { n: 0, last: null, jitter_us: 0, longest_us: 0 };
+  if (s.last !== null) {
+    const d = at - s.last;
+    s.jitter_us += (Math.abs(d - FRAME_US) - s.jitter_us) / 16;
+    s.longest_us = Math.max(s.longest_us, Math.round(d));
+  }
+  s.last = at; s.n += 1;
+}
+export const voice = { timing: {}, silent: 0, on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
 export function voiceStatus() {
   const el = document.getElementById('voice');
   if (voice.error) el.textContent = `voice: ${voice.error}`;
@@ -70,8 +103,8 @@ export async function startVoice(isJoined) {
     const stream = await navigator.mediaDevices.getUserMedia({ audio: { channelCount: 1, echoCancellation: true, noiseSuppression: true } });
     const enc = new AudioEncoder({ output: sendVoice, error: (e) => voiceError('encoding the microphone', e) });
     enc.configure({ codec: 'opus', sampleRate: 48000, numberOfChannels: 1, bitrate: 32000, opus: { frameDuration: 20000 } });
-    voice.enc = enc; voice.pcm = new Float32Array(FRAME);
-    const cap = new AudioWorkletNode(ctx, 'ls-capture', { numberOfOutputs: 1, outputChannelCount: [1] });
+    voice.enc = enc;
+    const cap = voice.cap = new AudioWorkletNode(ctx, 'ls-capture', { numberOfOutputs: 1, outputChannelCount: [1] });
     cap.port.onmessage = (e) => capture(e.data);
     // The capture node is pulled by the graph only when it leads somewhere:
     // into the meter's silent branch.
@@ -85,22 +118,16 @@ export async function startVoice(isJoined) {
 // after a tick waits a whole frame for the next one. The host's pongs say
 // how long until its mixer next ticks: from that and the ping's round trip
 // the page places a send point on its own clock (performance.now()) so that
-// a frame sent there lands MARGIN_US before a tick. Encoded frames go at
-// the send points, and the microphone's 20 ms frames are cut so that they
-// are ready a little before them: the wait for the tick moves neither to
-// the host nor into the page.
+// a frame sent there lands MARGIN_US before a tick. Frames go the moment
+// they are encoded; where the microphone's stream is cut into frames moves
+// (recut below) so that they are encoded at the send points. The wait for
+// the tick moves neither to the host nor into the page, and no timer of the
+// page's busy thread stands between a frame and the socket.
 const FRAME = 960, FRAME_US = 20000, MARGIN_US = VOICE_MARGIN_US, REALIGN_US = VOICE_REALIGN_US;
-// A frame ready this long after a send point still goes at once: it lands
-// before the tick is due.
-const LATE_US = MARGIN_US - 2000;
-// How long before its send point a frame should be ready (the median): the
-// encoder's output reaches the page's thread with a few milliseconds'
-// jitter, more beside a busy page.
-const READY_US = 4000;
 const mod = (a, n) => ((a % n) + n) % n;
 // How far phase `to` lies from phase `from` the short way round a frame.
 const phaseOffset = (from, to) => { const d = mod(to - from, FRAME_US); return d > FRAME_US / 2 ? d - FRAME_US : d; };
-Object.assign(voice, { out: [], slot: -Infinity, ping: null, nonce: 0, samples: 0, fill: 0, skip: 0, readies: [],
+Object.assign(voice, { ping: null, nonce: 0, stamps: [], readies: [],
   clock: { phase: null, rtt_us: null, realigned: 0, recut: 0, ready_us: null, estimates: [] } });
 export function voicePing() {
   if (!open()) return;
@@ -122,74 +149,51 @@ export function hostPong(p) {
   c.rtt_us = Math.round(best.rtt);
   if (c.phase === null || Math.abs(phaseOffset(c.phase, best.phase)) > REALIGN_US) {
     if (c.phase !== null) c.realigned += 1;
-    c.phase = best.phase; voice.slot = -Infinity; voice.readies = [];
+    c.phase = best.phase; voice.readies = [];
   }
 }
-// 128 samples from the microphone, cut into 20 ms frames: encoded unless
-// muted (T talks anyway).
-function capture(pcm) {
-  voice.samples += pcm.length;
-  let i = 0;
-  // Samples left out once, to move where frames are cut (recut below).
-  if (voice.skip > 0) { i = Math.min(voice.skip, pcm.length); voice.skip -= i; }
-  while (i < pcm.length) {
-    const n = Math.min(FRAME - voice.fill, pcm.length - i);
-    voice.pcm.set(pcm.subarray(i, i + n), voice.fill);
-    voice.fill += n; i += n;
-    if (voice.fill < FRAME) break;
-    voice.fill = 0;
-    // The frame's first sample on the microphone's clock.
-    const t = voice.samples - (pcm.length - i) - FRAME;
-    if (!voice.enc || voice.enc.state !== 'configured' || (voice.muted && !voice.ptt)) continue;
-    const d = new AudioData({ format: 'f32-planar', sampleRate: 48000, numberOfFrames: FRAME, numberOfChannels: 1, timestamp: Math.round(t * 1e6 / 48000), data: voice.pcm });
-    voice.enc.encode(d); d.close();
-  }
-  pace();
+// A 20 ms frame from the microphone (its first sample `at` on the audio
+// clock): encoded at once unless muted (T talks anyway).
+function capture({ pcm, at, made }) {
+  stage('made', made * 1000);
+  stage('cut');
+  if (!voice.enc || voice.enc.state !== 'configured' || (voice.muted && !voice.ptt)) return;
+  if (pcm.every(x => Math.abs(x) < 1e-4)) voice.silent += 1;
+  // The frame's time on the audio clock, 48 kHz ticks, for its packet:
+  // the encoder hands back one packet a frame, in order.
+  voice.stamps.push(at);
+  if (voice.stamps.length > 8) voice.stamps.shift();
+  const d = new AudioData({ format: 'f32-planar', sampleRate: 48000, numberOfFrames: FRAME, numberOfChannels: 1, timestamp: Math.round(at * 1e6 / 48000), data: pcm });
+  voice.enc.encode(d); d.close();
 }
+// An encoded frame: sent at once.
 function sendVoice(chunk) {
+  const at = voice.stamps.shift() ?? Math.round(chunk.timestamp * 48 / 1000);
   if (!open() || !joined()) return;
-  const { frame, packet } = voiceFrame(voice.seq, Math.round(chunk.timestamp * 48 / 1000), chunk.byteLength);
+  stage('encoded');
+  const { frame, packet } = voiceFrame(voice.seq, at, chunk.byteLength);
   chunk.copyTo(packet);
   voice.seq += 1;
-  voice.out.push(frame);
+  sendBinary(frame.buffer); voice.sent += 1; stage('sent');
   const c = voice.clock;
   if (c.phase !== null) voice.readies.push(phaseOffset(c.phase, performance.now() * 1000));
   if (voice.readies.length >= 100) recut();
-  pace();
 }
-// Sends what is due: at each send point, every frame waiting (one, unless
-// the last missed its point); a frame ready just after a point at which
-// none went, at once; everything at once while the phase is not known.
-// Runs on a timer, on every frame encoded and on every capture (timers are
-// throttled in a hidden tab; the microphone's messages are not).
-function pace() {
-  clearTimeout(voice.paceTimer);
-  const q = voice.out, c = voice.clock;
-  if (!q.length) return;
-  if (!open()) { q.length = 0; return; }
-  const now = performance.now() * 1000;
-  const k = c.phase === null ? Infinity : Math.floor((now - c.phase) / FRAME_US);
-  if (c.phase === null || (k > voice.slot && now - c.phase - k * FRAME_US <= LATE_US)) {
-    voice.slot = k;
-    for (const b of q) { sendBinary(b.buffer); voice.sent += 1; }
-    q.length = 0;
-    return;
-  }
-  voice.paceTimer = setTimeout(pace, (c.phase + (k + 1) * FRAME_US - now) / 1000);
-}
-// Every 100 frames: where the frames were ready against their send points
-// (the median). More than RECUT_US from READY_US before them, and the
-// frames are cut later in the microphone's stream by the difference
-// (modulo a frame; the samples between are left out, once), so that they
-// come ready just before their points. The microphone's samples reach the
-// page in bursts (every 10 ms in Chromium), so a frame's readiness moves
-// in steps: within RECUT_US of the aim is as near as it gets.
+// Every 100 frames: where the frames went against their send points (the
+// median). More than RECUT_US off, and the frames are cut later in the
+// microphone's stream by the difference (modulo a frame; the samples
+// between are left out, once), so that they go at their points. The
+// microphone's samples reach the audio thread in bursts (every 10 ms in
+// Chromium), so when a frame is ready moves in steps: within RECUT_US of
+// the aim is as near as it gets.
 const RECUT_US = 5000;
 function recut() {
   const r = voice.readies.sort((a, b) => a - b), median = r[r.length >> 1];
   voice.readies = []; voice.clock.ready_us = Math.round(median);
-  const off = -READY_US - median;
-  if (Math.abs(off) > RECUT_US) { voice.skip += mod(Math.round(off * 48 / 1000), FRAME); voice.clock.recut += 1; }
+  if (Math.abs(median) > RECUT_US) {
+    voice.cap.port.postMessage({ skip: mod(Math.round(-median * 48 / 1000), FRAME) });
+    voice.clock.recut += 1;
+  }
 }
 // A binary frame from the host: our mix (with who is in it, now and then).
 export function heard(buf) {

@@ -47,8 +47,15 @@ impl Chrome {
     /// Starts `chrome` headless with a fake microphone (that needs no
     /// permission prompt) and opens `url` in a 1280×800 page.
     pub async fn open(chrome: &str, url: &str) -> Chrome {
+        Self::open_with(chrome, url, &[]).await
+    }
+
+    /// As [`Chrome::open`], with more command-line switches (e.g.
+    /// `--ignore-certificate-errors` for a test's own CA).
+    pub async fn open_with(chrome: &str, url: &str, switches: &[&str]) -> Chrome {
         let profile = tempfile::tempdir().unwrap();
         let mut child = Command::new(chrome)
+            .args(switches)
             .args([
                 "--headless=new",
                 "--no-sandbox",
