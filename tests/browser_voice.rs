@@ -186,7 +186,7 @@ async fn page_talker_heard(
     let stats = page.eval("fetch('stats').then(r => r.json())").await;
     let stream = &stats["voice"]["streams"][me.to_string()];
     let own = page
-        .eval("(v => ({ sent: v.sent, silent: v.silent, clock: v.clock, timing: v.timing }))(window.livingspace.voice)")
+        .eval("(v => ({ sent: v.sent, silent: v.silent, unmatched: v.unmatched, clock: v.clock, timing: v.timing }))(window.livingspace.voice)")
         .await;
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "{label}: the console: {errors:#?}");

@@ -4,9 +4,41 @@
 // knows nothing of the page: what arrives goes to the handlers app.js
 // gives connect(). It uses protocol.js (written by the host) and nothing
 // else.
+//
+// The socket itself lives in a worker of its own (SOCKET): what the page's
+// thread sends and receives goes through it as messages, and voice frames
+// can reach it on a port of their own (voicePort) without waiting for the
+// page's thread, which a busy page (drawing, or starved of a core) holds
+// up for tens of milliseconds at a time.
 import { CLOSE, PROTOCOL, RECONNECT } from './protocol.js';
 
+// The worker: {open: url, id} opens a socket (closing the last without a
+// word), {send: text or ArrayBuffer} sends, {voice: port} takes frames
+// from that port as they come; it posts {id, opened}, {id, data} and {id,
+// closed: [code, reason]}, `id` naming the socket.
+const SOCKET = `
 let ws = null;
+const live = () => ws && ws.readyState === 1;
+onmessage = ({ data: m }) => {
+  if (m.open) {
+    if (ws) { ws.onclose = null; ws.close(${CLOSE.NORMAL}, 'rejoining'); }
+    const me = m.id, s = ws = new WebSocket(m.open);
+    s.binaryType = 'arraybuffer';
+    s.onopen = () => postMessage({ id: me, opened: true });
+    s.onclose = (e) => postMessage({ id: me, closed: [e.code, e.reason] });
+    s.onmessage = (e) => postMessage({ id: me, data: e.data }, typeof e.data === 'string' ? [] : [e.data]);
+  } else if (m.voice) m.voice.onmessage = (e) => { if (live()) ws.send(e.data); };
+  else if (live()) ws.send(m.send);
+};`;
+const worker = new Worker(URL.createObjectURL(new Blob([SOCKET], { type: 'text/javascript' })));
+// The socket now: its id, whether it is open, and its handlers.
+let ws = null, sockets = 0;
+worker.onmessage = ({ data: m }) => {
+  if (!ws || m.id !== ws.id) return;
+  if (m.opened) { ws.open = true; ws.onopen(); }
+  else if (m.closed) { ws.open = false; ws.onclose({ code: m.closed[0], reason: m.closed[1] }); }
+  else ws.onmessage({ data: m.data });
+};
 // A participant whose connection drops comes back as the same member: the
 // host holds it for its resume window, and a hello with the welcome's
 // resume token takes it back (seat, place and avatar id kept).
@@ -17,17 +49,16 @@ let resume = null, attempt = 0, retry = null;
 // (every control message but pings and rejects; `again` on a reconnect),
 // voice(ArrayBuffer) and status(text).
 export function connect(name, token, on, again) {
-  if (ws) { ws.onclose = null; ws.close(CLOSE.NORMAL, 'rejoining'); }
   clearTimeout(retry);
   if (!again) { attempt = 0; resume = null; }
   const participant = !!name;
   on.connecting(participant);
   const back = again && resume ? resume.token : null;
-  ws = new WebSocket(socketUrl(location.href));
-  ws.binaryType = 'arraybuffer';
-  ws.onopen = () => ws.send(JSON.stringify({ hello: {
+  ws = { id: ++sockets, open: false };
+  worker.postMessage({ open: socketUrl(location.href), id: ws.id });
+  ws.onopen = () => send({ hello: {
     protocol: PROTOCOL, name: name || 'viewer-' + Math.floor(Math.random() * 1e6), token: token || null,
-    encoding: 'json', watch: true, resume: back || null } }));
+    encoding: 'json', watch: true, resume: back || null } });
   // A refusal's reason stays up when the host then closes.
   let refused = null;
   ws.onclose = (e) => {
@@ -69,9 +100,16 @@ export function socketUrl(page) {
 }
 
 // Whether the socket is open now.
-export function open() { return !!ws && ws.readyState === 1; }
-export function send(msg) { if (open()) ws.send(JSON.stringify(msg)); }
-export function sendBinary(buffer) { ws.send(buffer); }
+export function open() { return !!ws && ws.open; }
+export function send(msg) { if (open()) worker.postMessage({ send: JSON.stringify(msg) }); }
+// A port whose messages (ArrayBuffers: binary frames) go to the socket as
+// they come, whichever socket is open then (none: dropped), never through
+// the page's thread.
+export function voicePort() {
+  const ch = new MessageChannel();
+  worker.postMessage({ voice: ch.port2 }, [ch.port2]);
+  return ch.port1;
+}
 
 // A voice frame (net::voice: kind 0x56, flags, stream, seq, 48 kHz
 // timestamp, then the packet) with room for a packet of `bytes`, which

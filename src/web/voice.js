@@ -1,23 +1,27 @@
 // Voice: the microphone cut into 20 ms frames on the audio clock (an
-// AudioWorklet), each through WebCodecs' Opus encoder (48 kHz mono) the
-// moment it is cut and sent the moment it is encoded, as the same 'V'
-// voice frames native clients send, stamped with the audio clock; the
+// AudioWorklet), each handed straight to WebCodecs' Opus encoder (48 kHz
+// mono) in a worker of its own the moment it is cut, and sent the moment
+// it is encoded (to net.js's socket worker, on a port of its own), as the
+// same 'V' voice frames native clients send, stamped with the audio clock:
+// the page's own thread is nowhere on the way, so a frame waits for
+// nothing the page does. The
 // host's stereo mix for us decoded by WebCodecs and played through an
 // AudioWorklet with a small buffer, the frames timed to the host's mixer.
 // `voice` is the state (window.livingspace.voice); this module writes the
 // #voice line and the mute button's label, and sends through net.js. Mute
 // stops sending; app.js sets voice.ptt while T is held, which talks anyway.
-import { open, readVoice, send, sendBinary, voiceFrame } from './net.js';
+import { open, readVoice, send, voiceFrame, voicePort } from './net.js';
 import { VOICE_MARGIN_US, VOICE_REALIGN_US } from './protocol.js';
 
 const WORKLET = `
 // The microphone's 20 ms frames, cut on the audio thread: each posted
-// whole with its first sample's place on the context's clock (currentFrame),
-// one message a frame; {skip: n} leaves n samples out once, to move where
-// frames are cut.
+// whole to the encoder's port ({port}) with its first sample's place on the
+// context's clock (currentFrame) and the wall clock's ms then, one message
+// a frame; {skip: n} leaves n samples out once, to move where frames are
+// cut.
 class Capture extends AudioWorkletProcessor {
-  constructor() { super(); this.buf = new Float32Array(960); this.fill = 0; this.skip = 0;
-    this.port.onmessage = (e) => { this.skip += e.data.skip; }; }
+  constructor() { super(); this.buf = new Float32Array(960); this.fill = 0; this.skip = 0; this.out = null;
+    this.port.onmessage = (e) => { if (e.data.port) this.out = e.data.port; else this.skip += e.data.skip; }; }
   process(inputs) {
     const ch = inputs[0] && inputs[0][0];
     if (!ch) return true;
@@ -27,7 +31,7 @@ class Capture extends AudioWorkletProcessor {
       const n = Math.min(960 - this.fill, ch.length - i);
       this.buf.set(ch.subarray(i, i + n), this.fill); this.fill += n; i += n;
       if (this.fill < 960) break;
-      this.port.postMessage({ pcm: this.buf, at: currentFrame + i - 960, made: Date.now() }, [this.buf.buffer]);
+      if (this.out) this.out.postMessage({ pcm: this.buf, at: currentFrame + i - 960, made: Date.now() }, [this.buf.buffer]);
       this.buf = new Float32Array(960); this.fill = 0;
     }
     return true;
@@ -52,10 +56,50 @@ class Play extends AudioWorkletProcessor {
 }
 registerProcessor('ls-capture', Capture);
 registerProcessor('ls-play', Play);`;
+// The encoder's worker. {port, socket} starts it: the worklet's frames
+// come on \`port\`, each is encoded at once, and while talking ({talk})
+// each packet goes to \`socket\` the moment it comes out, as a voice frame
+// (net::voice, laid out by \`frame\`, net.js's voiceFrame) stamped with its
+// frame's audio-clock time (found by the packet's timestamp, the frame's;
+// \`unmatched\` counts packets whose frame was not found).
+// For each it tells the page whether it went, whether it was silent
+// and when it was made, reached the encoder, came out and went (ms, wall
+// clock).
+const ENCODER = (frame) => `
+const voiceFrame = ${frame};
+const now = () => performance.timeOrigin + performance.now(), frames = new Map();
+const fail = (e) => postMessage({ error: String(e && e.message || e) });
+let talk = false, seq = 0;
+onmessage = (e) => {
+  if ('talk' in e.data) { talk = e.data.talk; return; }
+  const socket = e.data.socket;
+  const enc = new AudioEncoder({ error: fail, output: (chunk) => {
+    // (The packet's µs, rounded down on the way, name the frame's sample.)
+    const encoded = now(), at = Math.round(chunk.timestamp * 48 / 1000), f = frames.get(at) || { at, unmatched: true };
+    for (const t of frames.keys()) { if (t > at) break; frames.delete(t); }
+    if (talk) {
+      const { frame, packet } = voiceFrame(seq++, f.at, chunk.byteLength);
+      chunk.copyTo(packet);
+      socket.postMessage(frame.buffer, [frame.buffer]);
+    }
+    postMessage({ ...f, encoded, sent: talk ? now() : null });
+  } });
+  try { enc.configure({ codec: 'opus', sampleRate: 48000, numberOfChannels: 1, bitrate: 32000, opus: { frameDuration: 20000 } }); }
+  catch (err) { return fail(err); }
+  e.data.port.onmessage = ({ data: { pcm, at, made } }) => {
+    if (enc.state !== 'configured') return;
+    const timestamp = Math.round(at * 1e6 / 48000);
+    frames.set(at, { at, made, cut: now(), silent: pcm.every(x => Math.abs(x) < 1e-4) });
+    const d = new AudioData({ format: 'f32-planar', sampleRate: 48000, numberOfFrames: 960, numberOfChannels: 1, timestamp, data: pcm });
+    enc.encode(d); d.close();
+  };
+};`;
 // How steady each stage of the capture path runs, for the tests and the
-// curious: per stage, frames seen, RFC 3550's interarrival jitter of its
-// 20 ms intervals (µs) and its longest interval (µs).
-function stage(name, at = performance.now() * 1000) {
+// curious: per stage (made: cut by the worklet; cut: at the encoder;
+// encoded; sent), frames seen, RFC 3550's interarrival jitter of its 20 ms
+// intervals (µs) and its longest interval (µs).
+function stage(name, at) {
+  if (!Number.isFinite(at)) return;
   const s = voice.timing[name] ??= { n: 0, last: null, jitter_us: 0, longest_us: 0 };
   if (s.last !== null) {
     const d = at - s.last;
@@ -64,7 +108,7 @@ function stage(name, at = performance.now() * 1000) {
   }
   s.last = at; s.n += 1;
 }
-export const voice = { timing: {}, silent: 0, on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
+export const voice = { timing: {}, silent: 0, unmatched: 0, on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
 export function voiceStatus() {
   const el = document.getElementById('voice');
   if (voice.error) el.textContent = `voice: ${voice.error}`;
@@ -72,6 +116,7 @@ export function voiceStatus() {
   else if (!voice.enc) el.textContent = 'voice: listening (no microphone)';
   else el.textContent = voice.muted ? (voice.ptt ? 'voice: talking (T held)' : 'voice: muted; hold T to talk') : 'voice: live';
   document.getElementById('mute').textContent = voice.muted ? 'unmute' : 'mute';
+  talking();
 }
 function voiceError(what, e) {
   voice.error = `${what}: ${e && e.message || e}`;
@@ -101,11 +146,16 @@ export async function startVoice(isJoined) {
     // The mixer's phase: asked at once, and every second after.
     voicePing(); setInterval(voicePing, 1000);
     const stream = await navigator.mediaDevices.getUserMedia({ audio: { channelCount: 1, echoCancellation: true, noiseSuppression: true } });
-    const enc = new AudioEncoder({ output: sendVoice, error: (e) => voiceError('encoding the microphone', e) });
-    enc.configure({ codec: 'opus', sampleRate: 48000, numberOfChannels: 1, bitrate: 32000, opus: { frameDuration: 20000 } });
-    voice.enc = enc;
+    const enc = voice.enc = new Worker(URL.createObjectURL(new Blob([ENCODER(voiceFrame.toString())], { type: 'text/javascript' })));
+    enc.onmessage = (e) => (e.data.error ? voiceError('encoding the microphone', e.data.error) : went(e.data));
+    enc.onerror = (e) => voiceError('encoding the microphone', e.message);
     const cap = voice.cap = new AudioWorkletNode(ctx, 'ls-capture', { numberOfOutputs: 1, outputChannelCount: [1] });
-    cap.port.onmessage = (e) => capture(e.data);
+    // The worklet's frames go to the encoder's worker straight, and its
+    // packets to the socket's.
+    const wire = new MessageChannel(), socket = voicePort();
+    enc.postMessage({ port: wire.port2, socket }, [wire.port2, socket]);
+    cap.port.postMessage({ port: wire.port1 }, [wire.port1]);
+    talking();
     // The capture node is pulled by the graph only when it leads somewhere:
     // into the meter's silent branch.
     const mute = ctx.createGain(); mute.gain.value = 0;
@@ -127,9 +177,10 @@ const FRAME = 960, FRAME_US = 20000, MARGIN_US = VOICE_MARGIN_US, REALIGN_US = V
 const mod = (a, n) => ((a % n) + n) % n;
 // How far phase `to` lies from phase `from` the short way round a frame.
 const phaseOffset = (from, to) => { const d = mod(to - from, FRAME_US); return d > FRAME_US / 2 ? d - FRAME_US : d; };
-Object.assign(voice, { ping: null, nonce: 0, stamps: [], readies: [],
+Object.assign(voice, { ping: null, nonce: 0, readies: [],
   clock: { phase: null, rtt_us: null, realigned: 0, recut: 0, ready_us: null, estimates: [] } });
 export function voicePing() {
+  talking();
   if (!open()) return;
   voice.nonce += 1; voice.ping = { nonce: voice.nonce, at: performance.now() };
   send({ ping: { nonce: voice.nonce } });
@@ -152,31 +203,23 @@ export function hostPong(p) {
     c.phase = best.phase; voice.readies = [];
   }
 }
-// A 20 ms frame from the microphone (its first sample `at` on the audio
-// clock): encoded at once unless muted (T talks anyway).
-function capture({ pcm, at, made }) {
-  stage('made', made * 1000);
-  stage('cut');
-  if (!voice.enc || voice.enc.state !== 'configured' || (voice.muted && !voice.ptt)) return;
-  if (pcm.every(x => Math.abs(x) < 1e-4)) voice.silent += 1;
-  // The frame's time on the audio clock, 48 kHz ticks, for its packet:
-  // the encoder hands back one packet a frame, in order.
-  voice.stamps.push(at);
-  if (voice.stamps.length > 8) voice.stamps.shift();
-  const d = new AudioData({ format: 'f32-planar', sampleRate: 48000, numberOfFrames: FRAME, numberOfChannels: 1, timestamp: Math.round(at * 1e6 / 48000), data: pcm });
-  voice.enc.encode(d); d.close();
+// Whether the encoder's packets go out: while joined, unless muted (T
+// talks anyway). Told to the worker whenever it may change (the status
+// line is written then) and with every ping.
+function talking() {
+  if (voice.enc) voice.enc.postMessage({ talk: open() && !!joined() && (!voice.muted || voice.ptt) });
 }
-// An encoded frame: sent at once.
-function sendVoice(chunk) {
-  const at = voice.stamps.shift() ?? Math.round(chunk.timestamp * 48 / 1000);
-  if (!open() || !joined()) return;
-  stage('encoded');
-  const { frame, packet } = voiceFrame(voice.seq, at, chunk.byteLength);
-  chunk.copyTo(packet);
-  voice.seq += 1;
-  sendBinary(frame.buffer); voice.sent += 1; stage('sent');
+// What the encoder's worker did with a frame: its stages' times, and the
+// send point it went at.
+function went(f) {
+  stage('made', f.made * 1000); stage('cut', f.cut * 1000); stage('encoded', f.encoded * 1000);
+  if (f.unmatched) voice.unmatched += 1;
+  if (f.sent === null) return;
+  stage('sent', f.sent * 1000);
+  voice.sent += 1;
+  if (f.silent) voice.silent += 1;
   const c = voice.clock;
-  if (c.phase !== null) voice.readies.push(phaseOffset(c.phase, performance.now() * 1000));
+  if (c.phase !== null) voice.readies.push(phaseOffset(c.phase, (f.sent - performance.timeOrigin) * 1000));
   if (voice.readies.length >= 100) recut();
 }
 // Every 100 frames: where the frames went against their send points (the
