@@ -218,6 +218,63 @@ async fn page_talker_heard(
     }
 }
 
+/// For comparison, on the same machine at the same time: a native talker
+/// (`join --mic sine:330`) where the page stood, heard by the same
+/// listener. Prints the listener's and the host's figures.
+async fn native_talker_heard(ws_url: &str) {
+    let talker = Proc::spawn(&[
+        "join",
+        ws_url,
+        "--name",
+        "Native",
+        "--duration",
+        &(LISTEN_S + 15).to_string(),
+        "--mic",
+        "sine:330",
+    ]);
+    talker.line_with("joined", 20);
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("listener.json");
+    let listener = Proc::spawn(&[
+        "join",
+        ws_url,
+        "--name",
+        "Listener",
+        "--start=2,0",
+        "--duration",
+        &LISTEN_S.to_string(),
+        "--speaker",
+        "none",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    listener.line_with("joined", 20);
+    let (status, err) = listener.wait(LISTEN_S + 30);
+    assert!(status.success(), "the listener failed: {err}");
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let v = &r["voice"];
+    let native = r["peers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "Native")
+        .and_then(|p| p["id"].as_u64())
+        .expect("the listener saw the native talker");
+    let stats = load::host_stats(ws_url).await.expect("GET /stats").voice;
+    println!(
+        "native (for comparison): the listener 2 m away, {LISTEN_S} s: {} of {} frames concealed, late {}, jitter {:.2} ms, depth {}",
+        v["frames_concealed"],
+        v["frames_received"],
+        v["frames_late"],
+        v["jitter_ms"].as_f64().unwrap_or(0.0),
+        v["jitter_depth"],
+    );
+    println!(
+        "native (for comparison): the host's stream of the talker: {}",
+        serde_json::to_string(&stats.streams.get(&native)).unwrap()
+    );
+}
+
 /// At most 1% of the listener's frames concealed, over 20 s of frames at
 /// least.
 fn assert_whole(h: &Heard, label: &str) {
@@ -243,6 +300,8 @@ async fn a_page_talker_is_heard_whole_on_http() {
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let h = page_talker_heard(chrome, &ws_url, &http, &[], "http").await;
+    // (The page has gone: it talks no more.)
+    native_talker_heard(&ws_url).await;
     assert_whole(&h, "http");
 }
 
