@@ -327,3 +327,42 @@ async fn a_page_behind_a_tls_proxy_talks_over_wss_and_is_heard_whole() {
     .await;
     assert_whole(&h, "https through caddy");
 }
+
+/// A page on plain `http://` from a name other than localhost (as from
+/// another machine) is no secure page, where browsers give no voice: it
+/// still joins, and its voice line says that voice needs `https://`.
+#[actix_rt::test]
+async fn a_page_on_plain_http_from_afar_says_the_microphone_needs_https() {
+    let Some(chrome) = chromium() else { return };
+    let (_host, ws_url) = start_host(&[]);
+    let port = ws_url
+        .trim_start_matches("ws://127.0.0.1:")
+        .trim_end_matches("/ws")
+        .to_string();
+    // The name leads to this machine, but Chromium cannot know it is local.
+    let mut page = Chrome::open_with(
+        chrome,
+        &format!("http://meet.test:{port}/?name=Far"),
+        &["--host-resolver-rules=MAP meet.test 127.0.0.1"],
+    )
+    .await;
+    let line = page
+        .wait_for(
+            "(t => t.includes('secure') && t)(document.getElementById('voice').textContent)",
+            "the voice line to say why there is no voice",
+            30,
+        )
+        .await;
+    assert!(
+        line.as_str().unwrap().contains("only to a secure page: open this one at https://"),
+        "{line}"
+    );
+    assert_eq!(
+        page.eval("window.isSecureContext").await,
+        Value::Bool(false)
+    );
+    assert_eq!(
+        page.eval("window.livingspace.joined").await,
+        Value::Bool(true)
+    );
+}

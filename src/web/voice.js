@@ -133,6 +133,9 @@ export async function startVoice(isJoined) {
   voice.starting = true; voiceStatus();
   document.getElementById('mute').hidden = false;
   try {
+    // WebCodecs, AudioWorklet and the microphone are missing altogether
+    // on an insecure page.
+    if (!window.isSecureContext) throw new Error('the browser gives voice (WebCodecs, AudioWorklet, the microphone) only to a secure page: open this one at https:// (docs/deploy.md)');
     if (!('AudioDecoder' in window) || !('AudioEncoder' in window)) throw new Error('this browser lacks WebCodecs audio (AudioEncoder, AudioDecoder)');
     const ctx = voice.ctx = new AudioContext({ sampleRate: 48000 });
     await ctx.audioWorklet.addModule(URL.createObjectURL(new Blob([WORKLET], { type: 'text/javascript' })));
