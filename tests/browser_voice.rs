@@ -354,7 +354,9 @@ async fn a_page_on_plain_http_from_afar_says_the_microphone_needs_https() {
         )
         .await;
     assert!(
-        line.as_str().unwrap().contains("only to a secure page: open this one at https://"),
+        line.as_str()
+            .unwrap()
+            .contains("only to a secure page: open this one at https://"),
         "{line}"
     );
     assert_eq!(
