@@ -37,7 +37,8 @@ fn caddy() -> Option<&'static str> {
 }
 
 /// Caddy as a TLS reverse proxy on `https://localhost:PORT` in front of a
-/// host, with a certificate from its internal CA. This is what `caddy
+/// host, with a certificate from its internal CA; the same host under
+/// the path prefix `/meet/` too. This is what `caddy
 /// reverse-proxy --from https://localhost:PORT --to HOST --internal-certs`
 /// runs, written as a Caddyfile so as to leave the machine alone: that
 /// command installs its CA's root in the system's trust store (as root it
@@ -61,7 +62,9 @@ impl Caddy {
             &config,
             format!(
                 "{{\n\tadmin off\n\tskip_install_trust\n\tauto_https disable_redirects\n}}\n\
-                 https://localhost:{port} {{\n\tbind 127.0.0.1\n\ttls internal\n\treverse_proxy {to}\n}}\n"
+                 https://localhost:{port} {{\n\tbind 127.0.0.1\n\ttls internal\n\t\
+                 handle_path /meet/* {{\n\t\treverse_proxy {to}\n\t}}\n\t\
+                 handle {{\n\t\treverse_proxy {to}\n\t}}\n}}\n"
             ),
         )
         .unwrap();
@@ -326,6 +329,29 @@ async fn a_page_behind_a_tls_proxy_talks_over_wss_and_is_heard_whole() {
     )
     .await;
     assert_whole(&h, "https through caddy");
+
+    // Under a path prefix the page loads and connects beside itself.
+    let mut page = Chrome::open_with(
+        chrome,
+        &format!("https://localhost:{}/meet/?name=Prefixed", proxy.port),
+        &["--ignore-certificate-errors"],
+    )
+    .await;
+    page.wait_for(
+        "window.livingspace && window.livingspace.joined",
+        "the page under /meet/ to join",
+        30,
+    )
+    .await;
+    let socket = page
+        .eval("import('./net.js').then(m => m.socketUrl(location.href))")
+        .await;
+    assert_eq!(
+        socket,
+        Value::String(format!("wss://localhost:{}/meet/ws", proxy.port))
+    );
+    let errors = page.console_errors().to_vec();
+    assert!(errors.is_empty(), "under /meet/: the console: {errors:#?}");
 }
 
 /// A page on plain `http://` from a name other than localhost (as from
