@@ -19,6 +19,10 @@ use serde_json::Value;
 /// How long the listener listens, seconds.
 const LISTEN_S: u64 = 20;
 
+/// The measuring tests one at a time: two Chromiums with their hosts on
+/// the same cores would measure each other.
+static MEASURING: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 /// Debian's Caddy, if installed (`.ci/run` installs it); `None` (and why,
 /// on stderr) when it is not, unless `LIVINGSPACE_REQUIRE_DATA=1` says the
 /// test must run.
@@ -189,7 +193,7 @@ async fn page_talker_heard(
     let stats = page.eval("fetch('stats').then(r => r.json())").await;
     let stream = &stats["voice"]["streams"][me.to_string()];
     let own = page
-        .eval("(v => ({ sent: v.sent, silent: v.silent, unmatched: v.unmatched, clock: v.clock, timing: v.timing }))(window.livingspace.voice)")
+        .eval("(v => ({ sent: v.sent, silent: v.silent, unmatched: v.unmatched, restamped: v.restamped, clock: v.clock, timing: v.timing }))(window.livingspace.voice)")
         .await;
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "{label}: the console: {errors:#?}");
@@ -300,6 +304,7 @@ fn assert_whole(h: &Heard, label: &str) {
 #[actix_rt::test]
 async fn a_page_talker_is_heard_whole_on_http() {
     let Some(chrome) = chromium() else { return };
+    let _alone = MEASURING.lock().await;
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let h = page_talker_heard(chrome, &ws_url, &http, &[], "http").await;
@@ -312,6 +317,7 @@ async fn a_page_talker_is_heard_whole_on_http() {
 async fn a_page_behind_a_tls_proxy_talks_over_wss_and_is_heard_whole() {
     let Some(chrome) = chromium() else { return };
     let Some(caddy) = caddy() else { return };
+    let _alone = MEASURING.lock().await;
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let to = ws_url
         .trim_start_matches("ws://")

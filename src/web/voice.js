@@ -60,23 +60,26 @@ registerProcessor('ls-play', Play);`;
 // come on \`port\`, each is encoded at once, and while talking ({talk})
 // each packet goes to \`socket\` the moment it comes out, as a voice frame
 // (net::voice, laid out by \`frame\`, net.js's voiceFrame) stamped with its
-// frame's audio-clock time (found by the packet's timestamp, the frame's;
-// \`unmatched\` counts packets whose frame was not found).
-// For each it tells the page whether it went, whether it was silent
+// frame's audio-clock time: the encoder hands back one packet a frame, in
+// order. (Its own timestamps are not the frames': Chromium's come a µs
+// short by rounding, and in a run whose cut had moved most no longer
+// named their frame's sample. \`restamped\` counts packets whose own
+// timestamp strays by more than a sample; \`unmatched\`, packets without
+// a frame, which keep the encoder's.) For each it tells the page whether it went, whether it was silent
 // and when it was made, reached the encoder, came out and went (ms, wall
 // clock).
 const ENCODER = (frame) => `
 const voiceFrame = ${frame};
-const now = () => performance.timeOrigin + performance.now(), frames = new Map();
+const now = () => performance.timeOrigin + performance.now(), frames = [];
 const fail = (e) => postMessage({ error: String(e && e.message || e) });
 let talk = false, seq = 0;
 onmessage = (e) => {
   if ('talk' in e.data) { talk = e.data.talk; return; }
   const socket = e.data.socket;
   const enc = new AudioEncoder({ error: fail, output: (chunk) => {
-    // (The packet's µs, rounded down on the way, name the frame's sample.)
-    const encoded = now(), at = Math.round(chunk.timestamp * 48 / 1000), f = frames.get(at) || { at, unmatched: true };
-    for (const t of frames.keys()) { if (t > at) break; frames.delete(t); }
+    // (The packet's µs, rounded down on the way, name a sample.)
+    const encoded = now(), own = Math.round(chunk.timestamp * 48 / 1000), f = frames.shift() || { at: own, unmatched: true };
+    f.restamped = Math.abs(own - f.at) > 1;
     if (talk) {
       const { frame, packet } = voiceFrame(seq++, f.at, chunk.byteLength);
       chunk.copyTo(packet);
@@ -89,7 +92,9 @@ onmessage = (e) => {
   e.data.port.onmessage = ({ data: { pcm, at, made } }) => {
     if (enc.state !== 'configured') return;
     const timestamp = Math.round(at * 1e6 / 48000);
-    frames.set(at, { at, made, cut: now(), silent: pcm.every(x => Math.abs(x) < 1e-4) });
+    frames.push({ at, made, cut: now(), silent: pcm.every(x => Math.abs(x) < 1e-4) });
+    // (Never more than a few wait; a second's worth would be a lost count.)
+    if (frames.length > 50) frames.shift();
     const d = new AudioData({ format: 'f32-planar', sampleRate: 48000, numberOfFrames: 960, numberOfChannels: 1, timestamp, data: pcm });
     enc.encode(d); d.close();
   };
@@ -108,7 +113,7 @@ function stage(name, at) {
   }
   s.last = at; s.n += 1;
 }
-export const voice = { timing: {}, silent: 0, unmatched: 0, on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
+export const voice = { timing: {}, silent: 0, unmatched: 0, restamped: 0, on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
 export function voiceStatus() {
   const el = document.getElementById('voice');
   if (voice.error) el.textContent = `voice: ${voice.error}`;
@@ -217,6 +222,7 @@ function talking() {
 function went(f) {
   stage('made', f.made * 1000); stage('cut', f.cut * 1000); stage('encoded', f.encoded * 1000);
   if (f.unmatched) voice.unmatched += 1;
+  if (f.restamped) voice.restamped += 1;
   if (f.sent === null) return;
   stage('sent', f.sent * 1000);
   voice.sent += 1;
