@@ -138,7 +138,9 @@ impl Phone {
         mix: Option<&[(Id, u8)]>,
     ) {
         self.received += 1;
-        if let Some(mix) = mix {
+        // A frame of a pause (the host names no speaker in it) is no share
+        // of anyone's: the shares are over the frames someone was heard in.
+        if let Some(mix) = mix.filter(|m| !m.is_empty()) {
             self.metadata_frames += 1;
             for (id, share) in mix {
                 *self.share_sums.entry(*id).or_default() += f64::from(*share) / 255.0;
@@ -186,7 +188,8 @@ impl Phone {
         }
     }
 
-    /// Speaker → mean share of the mix it had, over the metadata received.
+    /// Speaker → mean share of the mix it had, over the metadata received
+    /// that names a speaker.
     #[must_use]
     pub fn speaker_shares(&self) -> BTreeMap<Id, f64> {
         let n = self.metadata_frames.max(1) as f64;
@@ -222,8 +225,10 @@ mod tests {
             dec.decode(&c.packet, &mut mono).unwrap();
             let stereo: Vec<f32> = mono.iter().flat_map(|&x| [x, x]).collect();
             let p = enc.encode(&stereo).unwrap();
+            // Every other tenth frame's metadata is of a pause: nobody.
             let meta = [(7u64, 255u8)];
-            b.receive(c.seq, c.timestamp, t * 20_000, p, Some(&meta));
+            let heard: &[(u64, u8)] = if t % 20 == 10 { &[] } else { &meta };
+            b.receive(c.seq, c.timestamp, t * 20_000, p, Some(heard));
             b.play().unwrap();
         }
         let s = b.stats();
