@@ -62,10 +62,10 @@ registerProcessor('ls-play', Play);`;
 // (net::voice, laid out by \`frame\`, net.js's voiceFrame) stamped with its
 // frame's audio-clock time: the encoder hands back one packet a frame, in
 // order. (Its own timestamps are not the frames': Chromium's come a µs
-// short by rounding, and in a run whose cut had moved most no longer
-// named their frame's sample. \`restamped\` counts packets whose own
-// timestamp strays by more than a sample; \`unmatched\`, packets without
-// a frame, which keep the encoder's.) For each it tells the page whether it went, whether it was silent
+// short by rounding, and once the cut has moved they no longer name the
+// frame's sample. \`restamped\` counts packets whose own timestamp strays
+// by more than a sample; \`unmatched\`, packets without a frame, which
+// keep the encoder's.) For each it tells the page whether it went, whether it was silent
 // and when it was made, reached the encoder, came out and went (ms, wall
 // clock).
 const ENCODER = (frame) => `
