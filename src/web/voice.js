@@ -4,9 +4,9 @@
 // it is encoded (to net.js's socket worker, on a port of its own), as the
 // same 'V' voice frames native clients send, stamped with the audio clock:
 // the page's own thread is nowhere on the way, so a frame waits for
-// nothing the page does. The
-// host's stereo mix for us decoded by WebCodecs and played through an
-// AudioWorklet with a small buffer, the frames timed to the host's mixer.
+// nothing the page does; the frames timed to the host's mixer. The host's
+// stereo mix for us decoded by WebCodecs and played through an
+// AudioWorklet with a small buffer.
 // `voice` is the state (window.livingspace.voice); this module writes the
 // #voice line and the mute button's label, and sends through net.js. Mute
 // stops sending; app.js sets voice.ptt while T is held, which talks anyway.
@@ -65,9 +65,9 @@ registerProcessor('ls-play', Play);`;
 // short by rounding, and once the cut has moved they no longer name the
 // frame's sample. \`restamped\` counts packets whose own timestamp strays
 // by more than a sample; \`unmatched\`, packets without a frame, which
-// keep the encoder's.) For each it tells the page whether it went, whether it was silent
-// and when it was made, reached the encoder, came out and went (ms, wall
-// clock).
+// keep the encoder's.) For each it tells the page whether it went,
+// whether it was silent and when it was made, reached the encoder, came
+// out and went (ms, wall clock).
 const ENCODER = (frame) => `
 const voiceFrame = ${frame};
 const now = () => performance.timeOrigin + performance.now(), frames = [];
@@ -113,7 +113,7 @@ function stage(name, at) {
   }
   s.last = at; s.n += 1;
 }
-export const voice = { timing: {}, silent: 0, unmatched: 0, restamped: 0, on: false, muted: false, ptt: false, seq: 0, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
+export const voice = { timing: {}, silent: 0, unmatched: 0, restamped: 0, on: false, muted: false, ptt: false, sent: 0, received: 0, decoded: 0, error: null, mix: [] };
 export function voiceStatus() {
   const el = document.getElementById('voice');
   if (voice.error) el.textContent = `voice: ${voice.error}`;
