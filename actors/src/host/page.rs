@@ -126,7 +126,7 @@ mod tests {
         for c in net::close::ALL {
             assert!(js.contains(&format!("{}: {}", c.name, c.code)), "{c:?}");
         }
-        assert!(js.contains("export const RECONNECT = [1006, 4000, 4002];\n"));
+        assert!(js.contains("export const RECONNECT = [1006, 4000, 4002, 4003];\n"));
         // The skeleton the page draws: each joint's parent from world.
         assert!(js.contains("export const PARENT = [-1, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 2, 13, 14, 15, 2, 17, 18, 19];\n"));
         assert!(js.contains(r#"export const JOINTS = ["pelvis","lower_back","#));
@@ -144,7 +144,15 @@ mod tests {
     #[test]
     fn every_module_the_page_loads_is_served_and_every_constant_it_imports_is_written() {
         let served: Vec<&str> = MODULES.iter().map(|(p, _)| *p).collect();
-        assert!(INDEX.contains(r#"<script type="module" src="/app.js"></script>"#));
+        // Named relative to the page, so that it works under a path prefix
+        // (a reverse proxy's `/prefix/`).
+        assert!(INDEX.contains(r#"<script type="module" src="app.js"></script>"#));
+        for (path, module) in MODULES {
+            assert!(
+                !module.contains("fetch('/") && !module.contains("from '/"),
+                "{path} names a path from the host's root"
+            );
+        }
         let js = protocol_js();
         for (path, module) in MODULES {
             assert!(!module.contains("{{"), "{path}: a placeholder left");
