@@ -1523,6 +1523,15 @@ async fn a_nats_server_killed_and_started_again_loses_no_acknowledged_change() {
     }
     let during = refused.len();
     assert!(during > 0, "nothing was refused while the bus was down");
+    // Not ready for load balancers meanwhile, saying why.
+    let ready = |u: &str| {
+        let url = u.replace("ws://", "http://").replace("/ws", "/readyz");
+        let (status, body) = fetch(&url);
+        (status, String::from_utf8_lossy(&body).into_owned())
+    };
+    let (status, body) = ready(&u1);
+    assert_eq!(status, 503, "{body}");
+    assert!(body.contains("NATS server is disconnected"), "{body}");
     nats.restart();
     // Once the hosts are back on the bus, strokes apply again.
     let restarted = Instant::now();
@@ -1537,6 +1546,8 @@ async fn a_nats_server_killed_and_started_again_loses_no_acknowledged_change() {
         draw(&b, &mut acked, &mut refused).await;
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
+    assert_eq!(ready(&u1).0, 200);
+    assert_eq!(ready(&u2).0, 200);
     println!(
         "strokes applied again {:.1} s after the restart",
         restarted.elapsed().as_secs_f64()

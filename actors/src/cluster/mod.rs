@@ -132,6 +132,20 @@ pub struct ClusterConfig {
 
 /// A host's connection to the cluster: made before the Zone starts (the
 /// Zone needs its id block and publisher), started once the Zone runs.
+/// Asks whether a host's NATS connection is up ([`ClusterLink::bus_probe`]).
+#[derive(Debug, Clone)]
+pub struct BusProbe(async_nats::Client);
+
+impl BusProbe {
+    /// The connection's state in words (`connected`, `disconnected`,
+    /// `pending`), and whether it is up.
+    #[must_use]
+    pub fn state(&self) -> (String, bool) {
+        let s = self.0.connection_state();
+        (s.to_string(), s == async_nats::connection::State::Connected)
+    }
+}
+
 pub struct ClusterLink {
     client: async_nats::Client,
     subjects: Subjects,
@@ -143,6 +157,13 @@ pub struct ClusterLink {
 }
 
 impl ClusterLink {
+    /// Whether this host is connected to the NATS server now, as a probe
+    /// to keep (for `/readyz`).
+    #[must_use]
+    pub fn bus_probe(&self) -> BusProbe {
+        BusProbe(self.client.clone())
+    }
+
     /// Connects, reserves an id block, subscribes to the zone's hosts and
     /// catches up with the zone's log from `base` (the world file's room);
     /// returns the link, the Zone's side of it, and the room as of the

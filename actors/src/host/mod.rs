@@ -166,6 +166,8 @@ struct App {
     origins: Arc<Vec<String>>,
     /// What `/metrics` reports that is counted as it happens.
     metrics: crate::host::metrics::Metrics,
+    /// In a cluster, whether the bus is up (for `/readyz`).
+    bus: Option<crate::cluster::BusProbe>,
     /// In a cluster, the zone's avatar files: one this host has not got
     /// yet is served from there (a remote member's, asked for before the
     /// zone has fetched it).
@@ -269,6 +271,7 @@ impl Host {
             .with_poses(poses.clone())
             .with_avatar_threads(own.clone());
         let shared_avatars = link.as_ref().map(|(_, z)| z.avatars.clone());
+        let bus = link.as_ref().map(|(l, _)| l.bus_probe());
         let (zone, link) = match link {
             Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
             None => (zone, None),
@@ -290,6 +293,7 @@ impl Host {
         };
         let app = App {
             metrics,
+            bus,
             nearby,
             avatars: shared_avatars,
             bodies: Arc::default(),
@@ -590,8 +594,15 @@ async fn healthz() -> &'static str {
 
 /// `GET /readyz`: ready for members: the zone and the mixer answer (the
 /// zone holds the store open, and in a cluster joined the zone's log
-/// before the host started serving).
+/// before the host started serving), and in a cluster the bus is up.
 async fn readyz(State(app): State<App>) -> Response {
+    if let Some((state, false)) = app.bus.as_ref().map(crate::cluster::BusProbe::state) {
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("not ready: the NATS server is {state}\n"),
+        )
+            .into_response();
+    }
     let asked = tokio::time::timeout(
         Duration::from_secs(2),
         HostStats::gather(&app.zone, &app.audio),
