@@ -169,25 +169,7 @@ async fn page_talker_heard(
         )
         .await;
     let (x, z) = (at[0].as_f64().unwrap() + 2.0, at[2].as_f64().unwrap());
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("listener.json");
-    let listener = Proc::spawn(&[
-        "join",
-        ws_url,
-        "--name",
-        "Listener",
-        &format!("--start={x:.2},{z:.2}"),
-        "--duration",
-        &LISTEN_S.to_string(),
-        "--speaker",
-        "none",
-        "--report",
-        report.to_str().unwrap(),
-    ]);
-    listener.line_with("joined", 20);
-    let (status, err) = listener.wait(LISTEN_S + 30);
-    assert!(status.success(), "{label}: the listener failed: {err}");
-    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let r = listen(ws_url, x, z, label);
     let v = &r["voice"];
     // The host's view of the page's stream, and the page's own counters.
     let stats = page.eval("fetch('stats').then(r => r.json())").await;
@@ -228,6 +210,29 @@ async fn page_talker_heard(
 /// For comparison, on the same machine at the same time: a native talker
 /// (`join --mic sine:330`) where the page stood, heard by the same
 /// listener. Prints the listener's and the host's figures.
+/// A native listener at (`x`, `z`) for [`LISTEN_S`] s: its report.
+fn listen(ws_url: &str, x: f64, z: f64, label: &str) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("listener.json");
+    let listener = Proc::spawn(&[
+        "join",
+        ws_url,
+        "--name",
+        "Listener",
+        &format!("--start={x:.2},{z:.2}"),
+        "--duration",
+        &LISTEN_S.to_string(),
+        "--speaker",
+        "none",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    listener.line_with("joined", 20);
+    let (status, err) = listener.wait(LISTEN_S + 30);
+    assert!(status.success(), "{label}: the listener failed: {err}");
+    serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap()
+}
+
 async fn native_talker_heard(ws_url: &str) {
     let talker = Proc::spawn(&[
         "join",
@@ -240,25 +245,7 @@ async fn native_talker_heard(ws_url: &str) {
         "sine:330",
     ]);
     talker.line_with("joined", 20);
-    let dir = tempfile::tempdir().unwrap();
-    let report = dir.path().join("listener.json");
-    let listener = Proc::spawn(&[
-        "join",
-        ws_url,
-        "--name",
-        "Listener",
-        "--start=2,0",
-        "--duration",
-        &LISTEN_S.to_string(),
-        "--speaker",
-        "none",
-        "--report",
-        report.to_str().unwrap(),
-    ]);
-    listener.line_with("joined", 20);
-    let (status, err) = listener.wait(LISTEN_S + 30);
-    assert!(status.success(), "the listener failed: {err}");
-    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let r = listen(ws_url, 2.0, 0.0, "native");
     let v = &r["voice"];
     let native = r["peers"]
         .as_array()

@@ -410,22 +410,25 @@ impl Store {
 mod tests {
     use super::*;
 
+    /// Member 1 turning the board to slide `i`, as version `i`.
+    fn slide_change(i: u32) -> world::objects::Applied {
+        world::objects::Applied {
+            actor: 1,
+            object: "board".into(),
+            version: u64::from(i),
+            change: world::objects::Change::Slide {
+                board: "board".into(),
+                index: i,
+            },
+            gesture: None,
+        }
+    }
+
     /// A store with a few changes and an avatar, closed.
     fn filled(dir: &Path) {
-        use world::objects::{Applied, Change};
         let s = Store::open(Some(dir)).unwrap();
         for i in 1..=40u32 {
-            s.append_change(&Applied {
-                actor: 1,
-                object: "board".into(),
-                version: u64::from(i),
-                change: Change::Slide {
-                    board: "board".into(),
-                    index: i,
-                },
-                gesture: None,
-            })
-            .unwrap();
+            s.append_change(&slide_change(i)).unwrap();
         }
         s.put_avatar("abc", &[7u8; 20_000]).unwrap();
     }
@@ -539,18 +542,8 @@ mod tests {
 
     #[test]
     fn the_room_log_keeps_changes_in_order_across_a_restart() {
-        use world::objects::{Applied, Change};
         let dir = tempfile::tempdir().unwrap();
-        let change = |i: u32| Applied {
-            actor: 1,
-            object: "board".into(),
-            version: u64::from(i),
-            change: Change::Slide {
-                board: "board".into(),
-                index: i,
-            },
-            gesture: None,
-        };
+        let change = slide_change;
         {
             let s = Store::open(Some(dir.path())).unwrap();
             for i in 1..=3 {
