@@ -1548,6 +1548,15 @@ async fn a_nats_server_killed_and_started_again_loses_no_acknowledged_change() {
     }
     assert_eq!(ready(&u1).0, 200);
     assert_eq!(ready(&u2).0, 200);
+    // Each host counted the log's entries it read, with their lag.
+    let (_, metrics) = fetch(&u2.replace("ws://", "http://").replace("/ws", "/metrics"));
+    let metrics = String::from_utf8_lossy(&metrics).into_owned();
+    let read: f64 = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("livingspace_cluster_log_lag_seconds_count "))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    assert!(read >= 6.0, "{read} log entries' lag counted:\n{metrics}");
     println!(
         "strokes applied again {:.1} s after the restart",
         restarted.elapsed().as_secs_f64()

@@ -157,6 +157,14 @@ pub struct ClusterLink {
 }
 
 impl ClusterLink {
+    /// Counts each entry of the zone's log into `lag`: its publication to
+    /// this host reading it, seconds.
+    #[must_use]
+    pub fn with_log_lag(mut self, lag: prometheus::Histogram) -> Self {
+        self.log.lag = Some(lag);
+        self
+    }
+
     /// Whether this host is connected to the NATS server now, as a probe
     /// to keep (for `/readyz`).
     #[must_use]

@@ -25,6 +25,9 @@ pub struct Metrics {
     pub rate_limited: IntCounterVec,
     /// Error messages sent to participants, by `code`.
     pub errors: IntCounterVec,
+    /// In a cluster: an entry of the zone's log, published to read here,
+    /// seconds.
+    pub log_lag: Histogram,
     /// WebSocket payload bytes read from and written to participants.
     pub bytes_in: IntCounter,
     pub bytes_out: IntCounter,
@@ -67,6 +70,11 @@ impl Default for Metrics {
                 "store_commit_seconds",
                 "One write transaction of the host's store, begun to committed",
                 &COMMIT_BUCKETS,
+            ),
+            log_lag: histogram(
+                "cluster_log_lag_seconds",
+                "In a cluster: an entry of the zone's log, published in JetStream to read by this host",
+                &LATENCY_BUCKETS,
             ),
             intents: counters(
                 "intents_total",
@@ -135,6 +143,7 @@ impl Metrics {
         vec![
             Box::new(self.voice_latency.clone()),
             Box::new(self.store_commit.clone()),
+            Box::new(self.log_lag.clone()),
             Box::new(self.intents.clone()),
             Box::new(self.rate_limited.clone()),
             Box::new(self.errors.clone()),

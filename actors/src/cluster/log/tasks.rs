@@ -48,6 +48,7 @@ pub fn split(
             snap_rx,
             ack_timeout,
             snapshot_every,
+            lag: None,
         },
     )
 }
@@ -60,6 +61,9 @@ pub struct LogTasks {
     /// How long a publish's ack is waited for.
     ack_timeout: Duration,
     snapshot_every: u64,
+    /// Where each entry's lag is counted: its publication in JetStream to
+    /// this host reading it, seconds.
+    pub lag: Option<prometheus::Histogram>,
 }
 
 impl LogTasks {
@@ -79,6 +83,7 @@ impl LogTasks {
             mut snap_rx,
             ack_timeout,
             snapshot_every,
+            lag,
         } = self;
         let Opened {
             js,
@@ -199,7 +204,17 @@ impl LogTasks {
                     }
                 };
                 let stream_seq = match msg.info() {
-                    Ok(i) => i.stream_sequence,
+                    Ok(i) => {
+                        if let Some(h) = &lag {
+                            let now = std::time::SystemTime::now()
+                                .duration_since(std::time::UNIX_EPOCH)
+                                .map_or(0, |d| d.as_nanos());
+                            let published =
+                                u128::try_from(i.published.unix_timestamp_nanos()).unwrap_or(0);
+                            h.observe(now.saturating_sub(published) as f64 / 1e9);
+                        }
+                        i.stream_sequence
+                    }
                     Err(e) => {
                         tracing::warn!(error = %e, "a log message without its sequence");
                         continue;
