@@ -8,23 +8,29 @@
 // and their outcomes, the room as the host's messages change it, and
 // window.livingspace (the page's state for tests and the curious,
 // read-only). net.js talks to the host, voice.js to the microphone and
-// speakers, view.js draws; protocol.js is written by the host from its
-// Rust constants (actors::page), so nothing here copies them by hand.
+// speakers, view.js draws in 3D (room.js the room, bodies.js the members);
+// protocol.js is written by the host from its Rust constants
+// (actors::page), so nothing here copies them by hand.
 import { connect, send } from './net.js';
-import { onBoard, seatOf, buttons, onBoardAt, makeView } from './view.js';
+import { makeView } from './view.js';
+import { onBoard, seatOf, buttons, onBoardAt } from './room.js';
 import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus } from './voice.js';
 
 const params = new URLSearchParams(location.search);
 // What the host has told us, and the camera: app.js writes it, view.js
 // draws it (and drops old gestures).
-const st = { room: null, me: null, participant: false, names: new Map(), frames: [], gestures: [], drag: null,
+const st = { room: null, me: null, participant: false, names: new Map(), avatarOf: new Map(), frames: [], gestures: [], drag: null,
   cam: { yaw: 0.6, pitch: 0.45, dist: 11, target: [0, 0.8, -1], follow: false }, look: { yaw: 0, pitch: 0 } };
 let keys = {}, seq = 0, pending = new Map();
 // For tests and the curious: the page's state, read-only.
 const ls = window.livingspace = { outcomes: [], hideAvatars: false, joined: false, talking: new Map(), me: () => st.me, room: () => st.room, names: () => st.names,
   frames: () => st.frames };
 const drawn = makeView(st, ls);
-Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam: st.cam, seatOf, onBoardAt });
+Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam: st.cam, seatOf, onBoardAt, pick: drawn.pick,
+  // The 3D view: a joint as drawn (its bone's world position), each
+  // member's body, what a board's texture shows, drawing a frame now (so
+  // the canvas can be read in the same task), and frame times.
+  joint: drawn.joint, bodies: drawn.bodies, board: drawn.board, render: drawn.render, frameTimes: () => drawn.times });
 
 document.getElementById('name').value = params.get('name') || '';
 document.getElementById('token').value = params.get('token') || '';
@@ -47,6 +53,8 @@ function control(msg, again) {
     if (again) ls.reconnects += 1;
     ls.resumed = !!m.resumed;
     st.me = m.you; st.room = m.room; st.names = new Map(m.members.map(x => [x.id, x.name])); st.names.set(st.me, m.name);
+    // The page wears the default avatar.
+    st.avatarOf = new Map(m.members.map(x => [x.id, x.avatar || null])); st.avatarOf.set(st.me, null);
     status(st.participant ? `${m.resumed ? 'back' : 'joined'} as ${m.name}` : `watching as ${m.name}`); people(); slide();
     document.getElementById('acts').hidden = !st.participant;
     document.getElementById('join').hidden = st.participant;
@@ -58,8 +66,8 @@ function control(msg, again) {
     if (st.participant) { st.cam.follow = true; camButton(); sendInput(); startVoice(() => st.me); }
     ls.joined = true;
   }
-  else if (kind === 'member_joined') { st.names.set(m.id, m.name); people(); }
-  else if (kind === 'member_left') { st.names.delete(m.id); people(); }
+  else if (kind === 'member_joined') { st.names.set(m.id, m.name); st.avatarOf.set(m.id, m.avatar || null); people(); }
+  else if (kind === 'member_left') { st.names.delete(m.id); st.avatarOf.delete(m.id); people(); }
   else if (kind === 'pong') hostPong(m);
   else if (kind === 'poses') { st.frames.push({ at: performance.now(), f: m }); if (st.frames.length > 3) st.frames.shift(); }
   else if (kind === 'changed') apply(m);
@@ -96,8 +104,10 @@ function slide() {
   if (!st.room) return;
   const b = Object.values(st.room.boards)[0];
   if (!b) { el.style.display = 'none'; return; }
+  // The slide itself is drawn on the board; here its title, and its
+  // bullets too when there is no 3D view to show them.
   const s = b.slides[b.current];
-  el.innerHTML = `<h2>${esc(s.title)}</h2><ul>${(s.bullets || []).map(x => `<li>${esc(x)}</li>`).join('')}</ul>` +
+  el.innerHTML = `<h2>${esc(s.title)}</h2>` + (ls.webgl ? '' : `<ul>${(s.bullets || []).map(x => `<li>${esc(x)}</li>`).join('')}</ul>`) +
     `<small>slide ${b.current + 1} of ${b.slides.length}, ${b.strokes[b.current].length} stroke(s)</small>`;
 }
 

@@ -1,5 +1,6 @@
 //! The viewer page's files, embedded: `index.html` and its ES modules
-//! (`src/web`), served as they are, and `/protocol.js`, written at start
+//! (`src/web`), the three.js release it draws with (`src/web/vendor/three`,
+//! served under `/vendor/three/`), served as they are, and `/protocol.js`, written at start
 //! from the Rust constants the page must agree with (the protocol version,
 //! the voice clock's, [`net::close`], the joint table of
 //! [`world::body::Part`]), so the page copies none of them by hand.
@@ -16,11 +17,40 @@ use world::body::Part;
 pub const INDEX: &str = include_str!("../../../src/web/index.html");
 
 /// The page's modules as they are stored, by the path each is served at.
-pub const MODULES: [(&str, &str); 4] = [
+pub const MODULES: [(&str, &str); 7] = [
     ("/app.js", include_str!("../../../src/web/app.js")),
+    ("/bodies.js", include_str!("../../../src/web/bodies.js")),
+    ("/labels.js", include_str!("../../../src/web/labels.js")),
     ("/net.js", include_str!("../../../src/web/net.js")),
+    ("/room.js", include_str!("../../../src/web/room.js")),
     ("/view.js", include_str!("../../../src/web/view.js")),
     ("/voice.js", include_str!("../../../src/web/voice.js")),
+];
+
+/// three.js (`src/web/vendor/three`: its README names the release), by the
+/// path each file is served at; the page's import map names `three` and
+/// `three/addons/` after them.
+pub const VENDOR: [(&str, &str); 5] = [
+    (
+        "/vendor/three/build/three.module.js",
+        include_str!("../../../src/web/vendor/three/build/three.module.js"),
+    ),
+    (
+        "/vendor/three/build/three.core.js",
+        include_str!("../../../src/web/vendor/three/build/three.core.js"),
+    ),
+    (
+        "/vendor/three/examples/jsm/loaders/GLTFLoader.js",
+        include_str!("../../../src/web/vendor/three/examples/jsm/loaders/GLTFLoader.js"),
+    ),
+    (
+        "/vendor/three/examples/jsm/utils/SkeletonUtils.js",
+        include_str!("../../../src/web/vendor/three/examples/jsm/utils/SkeletonUtils.js"),
+    ),
+    (
+        "/vendor/three/examples/jsm/utils/BufferGeometryUtils.js",
+        include_str!("../../../src/web/vendor/three/examples/jsm/utils/BufferGeometryUtils.js"),
+    ),
 ];
 
 /// Where [`protocol_js`] is served.
@@ -87,7 +117,7 @@ pub fn routes<S: Clone + Send + Sync + 'static>(page: bool) -> Router<S> {
         PROTOCOL_PATH,
         get(move || std::future::ready(script(protocol.clone()))),
     );
-    for (path, body) in MODULES {
+    for (path, body) in MODULES.into_iter().chain(VENDOR) {
         router = router.route(path, get(move || std::future::ready(script(body))));
     }
     router
@@ -109,6 +139,39 @@ mod tests {
             .flat_map(|l| l["import {".len()..l.find('}').unwrap()].split(','))
             .map(str::trim)
             .collect()
+    }
+
+    #[test]
+    fn three_js_is_served_whole_with_its_own_imports() {
+        for (path, body) in VENDOR {
+            assert!(body.len() > 1000, "{path} is {} bytes", body.len());
+            // Every relative import of a vendored file is served too.
+            for line in body.lines().filter(|l| l.starts_with("import ") || l.starts_with("} from ")) {
+                let Some(at) = line.find("from '") else { continue };
+                let from = &line[at + 6..line.rfind('\'').unwrap()];
+                if from == "three" {
+                    continue;
+                }
+                let dir = &path[..path.rfind('/').unwrap()];
+                let mut parts: Vec<&str> = dir.split('/').collect();
+                for seg in from.split('/') {
+                    match seg {
+                        "." => {}
+                        ".." => {
+                            parts.pop();
+                        }
+                        s => parts.push(s),
+                    }
+                }
+                let target = parts.join("/");
+                assert!(
+                    VENDOR.iter().any(|(p, _)| *p == target),
+                    "{path} imports {from} ({target}), which is not served"
+                );
+            }
+        }
+        assert!(VENDOR[0].1.contains("three.core.js"));
+        assert!(VENDOR[1].1.contains("const REVISION = '187';"));
     }
 
     #[test]
@@ -143,16 +206,28 @@ mod tests {
 
     #[test]
     fn every_module_the_page_loads_is_served_and_every_constant_it_imports_is_written() {
-        let served: Vec<&str> = MODULES.iter().map(|(p, _)| *p).collect();
+        let served: Vec<&str> = MODULES.iter().chain(&VENDOR).map(|(p, _)| *p).collect();
         assert!(INDEX.contains(r#"<script type="module" src="/app.js"></script>"#));
+        // The import map: three.js's bare specifiers, onto what is served.
+        let three = "/vendor/three/build/three.module.js";
+        let addons = "/vendor/three/examples/jsm/";
+        assert!(INDEX.contains(&format!(r#""three": "{three}""#)));
+        assert!(INDEX.contains(&format!(r#""three/addons/": "{addons}""#)));
         let js = protocol_js();
         for (path, module) in MODULES {
             assert!(!module.contains("{{"), "{path}: a placeholder left");
             for line in module.lines().filter(|l| l.starts_with("import ")) {
-                let from = &line[line.find("'./").unwrap() + 2..line.rfind('\'').unwrap()];
-                let from = from.trim_start_matches('.');
+                let end = line.rfind('\'').unwrap();
+                let from = &line[line[..end].rfind('\'').unwrap() + 1..end];
+                let from = if from == "three" {
+                    three.to_string()
+                } else if let Some(rest) = from.strip_prefix("three/addons/") {
+                    format!("{addons}{rest}")
+                } else {
+                    from.trim_start_matches('.').to_string()
+                };
                 assert!(
-                    served.contains(&from) || from == PROTOCOL_PATH,
+                    served.contains(&from.as_str()) || from == PROTOCOL_PATH,
                     "{path} imports {from}, which is not served"
                 );
             }

@@ -1,0 +1,192 @@
+// The members' bodies in the 3D view: each member's own skinned glTF body
+// (`/avatars/HASH/body.glb`, or `/avatars/default/body.glb` for the
+// default avatar; loaded once per hash with GLTFLoader, cloned per member
+// with SkeletonUtils.clone), posed every frame from the host's pose frames:
+// the pelvis bone at the frame's world root with its world rotation, every
+// other bone at its rotation local to its parent (the JOINTS of
+// protocol.js, world::body::Part's names). Until a body has loaded, or if
+// it cannot, the member is solid capsules between its joints (joints_mm)
+// so nobody is invisible. Over each head a name tag facing the camera, and
+// rings about the head of whoever talks; a pointing beam while one points.
+// It also unpacks the pose frames' "smallest three" rotations
+// (world::anim::quant). It touches only the objects it makes, in the group
+// it hands back, and the bodies it fetches.
+import * as THREE from 'three';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import * as SkeletonUtils from 'three/addons/utils/SkeletonUtils.js';
+import { JOINTS, PARENT } from './protocol.js';
+import { label } from './labels.js';
+
+const HEAD = JOINTS.indexOf('head'), NECK = JOINTS.indexOf('neck');
+const SCALE = 32767 * Math.SQRT2;
+
+// One packed rotation [largest, a, b, c] as a quaternion: a, b, c are the
+// other components in x, y, z, w order, times 32767·√2; the dropped one is
+// the positive rest of the unit length.
+export function unpack(r, out = new THREE.Quaternion()) {
+  const v = [r[1] / SCALE, r[2] / SCALE, r[3] / SCALE], q = [0, 0, 0, 0];
+  const big = Math.sqrt(Math.max(0, 1 - v[0] * v[0] - v[1] * v[1] - v[2] * v[2]));
+  for (let i = 0, k = 0; i < 4; i++) q[i] = i === r[0] ? big : v[k++];
+  return out.set(q[0], q[1], q[2], q[3]).normalize();
+}
+
+// The radius of the capsule from a part's parent to it, metres.
+function radius(name) {
+  if (name === 'lower_back' || name === 'upper_back') return 0.12;
+  if (name.endsWith('hip')) return 0.08;
+  if (name.endsWith('knee')) return 0.07;
+  if (name.endsWith('ankle') || name.endsWith('shoulder')) return 0.055;
+  if (name.endsWith('elbow') || name === 'neck' || name === 'head') return 0.05;
+  return 0.04;
+}
+
+// A member's colour from its id (the own avatar gold).
+function colourOf(id, mine) {
+  if (mine) return new THREE.Color(0xf0c040);
+  return new THREE.Color().setHSL(((id * 0.6180339887) % 1 + 1) % 1, 0.55, 0.55);
+}
+
+const UP = new THREE.Vector3(0, 1, 0);
+const v1 = new THREE.Vector3(), v2 = new THREE.Vector3(), v3 = new THREE.Vector3();
+
+// Capsules between the joints of a pose: one per part but the root, and a
+// head, in the member's colour.
+function capsules(colour) {
+  const group = new THREE.Group(), material = new THREE.MeshStandardMaterial({ color: colour, roughness: 0.6 });
+  const parts = JOINTS.map((name, k) => {
+    if (k === 0) return null;
+    const m = new THREE.Mesh(new THREE.CapsuleGeometry(radius(name), 0.01, 4, 10), material);
+    m.castShadow = true; m.userData.length = 0.01;
+    group.add(m);
+    return m;
+  });
+  const head = new THREE.Mesh(new THREE.SphereGeometry(0.11, 20, 14), material);
+  head.castShadow = true; group.add(head);
+  return { group, parts, head };
+}
+function poseCapsules(c, j) {
+  for (let k = 1; k < j.length; k++) {
+    const m = c.parts[k]; if (!m) continue;
+    v1.fromArray(j[PARENT[k]]); v2.fromArray(j[k]);
+    const len = v1.distanceTo(v2), r = m.geometry.parameters.radius;
+    if (Math.abs(len - m.userData.length) > 0.02) {
+      m.geometry.dispose(); m.geometry = new THREE.CapsuleGeometry(r, Math.max(0.01, len - r), 4, 10); m.userData.length = len;
+    }
+    m.position.copy(v1).add(v2).multiplyScalar(0.5);
+    v3.subVectors(v2, v1);
+    if (len > 1e-4) m.quaternion.setFromUnitVectors(UP, v3.divideScalar(len));
+  }
+  v1.fromArray(j[NECK]); v2.fromArray(j[HEAD]); v3.subVectors(v2, v1).normalize();
+  c.head.position.copy(v2).addScaledVector(v3, 0.1);
+}
+
+// Rings about a talker's head, more of them the louder (the mixer's level).
+function rings() {
+  const g = new THREE.Group(), material = new THREE.MeshBasicMaterial({ color: 0x66ff66 });
+  for (let k = 1; k <= 4; k++) {
+    const r = new THREE.Mesh(new THREE.TorusGeometry(0.12 + 0.04 * k, 0.007, 6, 40), material);
+    r.rotation.x = Math.PI / 2; g.add(r);
+  }
+  return g;
+}
+
+export function makeBodies() {
+  const group = new THREE.Group(), loader = new GLTFLoader();
+  // Bodies by hash ('default' for the default avatar): a promise of the
+  // loaded glTF, or of null when it could not be had.
+  const bodies = new Map(), members = new Map();
+  const beamMaterial = new THREE.MeshBasicMaterial({ color: 0xff4444 });
+  function body(hash) {
+    const key = hash || 'default';
+    if (!bodies.has(key)) {
+      bodies.set(key, loader.loadAsync(`/avatars/${encodeURIComponent(key)}/body.glb`).then(g => g, (e) => {
+        console.warn(`the body of avatar ${key} did not load (${e.message || e}); drawn as capsules`);
+        return null;
+      }));
+    }
+    return bodies.get(key);
+  }
+  // A member's drawing, made the first time it is seen.
+  function member(id, hash, mine) {
+    let m = members.get(id);
+    if (m && m.hash === hash) return m;
+    if (m) { group.remove(m.group); }
+    const g = new THREE.Group(), colour = colourOf(id, mine);
+    m = { id, hash, group: g, caps: capsules(colour), skinned: null, state: 'loading', tag: label('', { height: 0.2 }), rings: rings(), beam: null };
+    g.add(m.caps.group, m.tag, m.rings);
+    group.add(g); members.set(id, m);
+    const mm = m;
+    body(hash).then((gltf) => {
+      if (members.get(id) !== mm) return;
+      if (!gltf) { mm.state = 'capsules'; return; }
+      const scene = SkeletonUtils.clone(gltf.scene), bones = JOINTS.map(n => scene.getObjectByName(n));
+      const missing = JOINTS.filter((n, k) => !bones[k]);
+      if (missing.length) {
+        console.warn(`the body of avatar ${hash || 'default'} has no joint ${missing.join(', ')}; drawn as capsules`);
+        mm.state = 'capsules'; return;
+      }
+      scene.traverse(o => { if (o.isMesh) { o.castShadow = true; o.receiveShadow = true; o.frustumCulled = false; } });
+      mm.skinned = { scene, bones }; mm.state = 'glb';
+      scene.visible = false; g.add(scene);
+    });
+    return m;
+  }
+  // Draws `list` (interpolated poses: root, joints_mm, rotations `q` or
+  // null, beam), `talking` (id → level), names and gestures.
+  function update(list, { me, names, talking, gestures, hide, avatarOf }) {
+    const seen = new Set();
+    for (const a of hide ? [] : list) {
+      seen.add(a.id);
+      const m = member(a.id, avatarOf(a.id), a.id === me);
+      m.group.visible = true;
+      const j = a.joints_mm.map(v => [a.root[0] + v[0] / 1000, a.root[1] + v[1] / 1000, a.root[2] + v[2] / 1000]);
+      m.joints = j;
+      // The skinned body once it is here and the frames carry rotations.
+      const skinned = m.skinned && a.q;
+      if (skinned) {
+        const { scene, bones } = m.skinned;
+        bones[0].position.set(a.root[0], a.root[1], a.root[2]);
+        bones[0].quaternion.copy(a.q[0]);
+        for (let k = 1; k < bones.length; k++) bones[k].quaternion.copy(a.q[k]);
+        scene.updateMatrixWorld(true);
+      } else poseCapsules(m.caps, j);
+      if (m.skinned) m.skinned.scene.visible = !!skinned;
+      m.caps.group.visible = !skinned;
+      m.drawnAs = skinned ? 'glb' : 'capsules';
+      const head = skinned ? m.skinned.bones[HEAD].getWorldPosition(new THREE.Vector3()).toArray() : j[HEAD];
+      const level = talking.get(a.id), g = gestures.find(x => x.who === a.id);
+      m.tag.userData.set((names.get(a.id) || `#${a.id}`) + (g ? ` — ${g.g}` : ''), level !== undefined ? '#8f8' : '#fff');
+      m.tag.position.set(head[0], head[1] + 0.42, head[2]);
+      m.rings.visible = level !== undefined;
+      m.rings.position.set(head[0], head[1] + 0.1, head[2]);
+      m.rings.children.forEach((r, k) => { r.visible = k <= Math.round((level || 0) / 85); });
+      if (a.beam) {
+        if (!m.beam) { m.beam = new THREE.Mesh(new THREE.CylinderGeometry(0.008, 0.008, 1, 6), beamMaterial); m.group.add(m.beam); }
+        v1.fromArray(a.beam[0]); v2.fromArray(a.beam[1]); v3.subVectors(v2, v1);
+        const len = v3.length();
+        m.beam.visible = len > 1e-4;
+        if (len > 1e-4) {
+          m.beam.scale.set(1, len, 1); m.beam.position.copy(v1).add(v2).multiplyScalar(0.5);
+          m.beam.quaternion.setFromUnitVectors(UP, v3.divideScalar(len));
+        }
+      } else if (m.beam) m.beam.visible = false;
+    }
+    for (const [id, m] of members) {
+      if (seen.has(id)) continue;
+      m.group.visible = false;
+      if (!hide) { group.remove(m.group); members.delete(id); }
+    }
+  }
+  // The world position of member `id`'s joint `name` as drawn now (its
+  // bone, or the joint its capsules meet at), and which body drew it.
+  function joint(id, name) {
+    const m = members.get(id), k = JOINTS.indexOf(name);
+    if (!m || k < 0 || !m.joints) return null;
+    if (m.drawnAs === 'glb') return { at: m.skinned.bones[k].getWorldPosition(new THREE.Vector3()).toArray(), body: 'glb' };
+    return { at: m.joints[k], body: 'capsules' };
+  }
+  // Each member drawn: its avatar hash, and its body as drawn ('glb',
+  // 'capsules'; 'loading' while its glb is on its way).
+  const drawn = () => [...members.values()].map(m => ({ id: m.id, avatar: m.hash, body: m.drawnAs || m.state, loaded: m.state }));
+  return { group, update, joint, drawn };
+}

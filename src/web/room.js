@@ -1,0 +1,212 @@
+// The room as solids: the floor, tables, chairs, slideboards and free
+// buttons the host's welcome describes (the world file's sizes), built as
+// lit three.js meshes and kept as the room's state changes (who sits where,
+// the slide shown, its strokes). The current slide is drawn ON its board: a
+// canvas texture with the title, the bullets and the strokes (and the one
+// being drawn); the board's buttons are pads beside it. Also the room's
+// geometry the page shares (where a board's buttons are, where a ray meets
+// a board, a chair's seat), as world::objects places them. It touches only
+// the meshes, canvases and textures it makes, in the group it hands back.
+import * as THREE from 'three';
+import { label } from './labels.js';
+
+const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+const add = (a, b, s = 1) => [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s];
+export function rot(q, v) { // quaternion [x,y,z,w] applied to v
+  const [x, y, z, w] = q, tx = 2 * (y * v[2] - z * v[1]), ty = 2 * (z * v[0] - x * v[2]), tz = 2 * (x * v[1] - y * v[0]);
+  return [v[0] + w * tx + y * tz - z * ty, v[1] + w * ty + z * tx - x * tz, v[2] + w * tz + x * ty - y * tx];
+}
+const conj = (q) => [-q[0], -q[1], -q[2], q[3]];
+// A board's buttons, as world::objects::Slideboard::button_world places them.
+export function buttons(b) {
+  const x = b.size[0] / 2 + 0.15, y = Math.min(1.3, b.bottom + b.size[1] / 2);
+  const at = (l) => add(b.position, rot(b.orientation, l));
+  return { next: at([x, y, 0.02]), prev: at([-x, y, 0.02]), clear: at([x, y + 0.25, 0.02]) };
+}
+// Where a ray ({o, d}) meets a board's plane: the world point and board (u, v).
+export function onBoard(b, { o, d }) {
+  const n = rot(b.orientation, [0, 0, 1]), den = dot(d, n);
+  if (Math.abs(den) < 1e-6) return null;
+  const t = dot(sub(b.position, o), n) / den; if (t <= 0) return null;
+  const p = add(o, d, t), l = rot(conj(b.orientation), sub(p, b.position));
+  return { p, n, uv: [l[0] / b.size[0] + 0.5, (l[1] - b.bottom) / b.size[1]] };
+}
+// The middle of a chair's seat, in the world.
+export function seatOf(c) { return add(c.position, rot(c.orientation, c.seat.centre.map(v => v * c.scale))); }
+// The world point at a board's (u, v), on its face.
+export const onBoardAt = (b, uv) => add(b.position, rot(b.orientation, [(uv[0] - 0.5) * b.size[0], b.bottom + uv[1] * b.size[1], 0]));
+
+const FREE = 0x8fa8bb, TAKEN = 0xe0905a, PAD = 0xf2c94c;
+// The board's texture: pixels across, and the type in metres on the board
+// (a title 0.16 m tall is some 18 px at 6 m in the page's default view).
+const TEXTURE_W = 2048, TITLE_M = 0.16, BULLET_M = 0.085, MARGIN_M = 0.08;
+
+function solid(geometry, colour, { rough = 0.8, metal = 0 } = {}) {
+  const m = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: colour, roughness: rough, metalness: metal }));
+  m.castShadow = true; m.receiveShadow = true;
+  return m;
+}
+function boxAt(centre, half, colour, opts) {
+  const m = solid(new THREE.BoxGeometry(half[0] * 2, half[1] * 2, half[2] * 2), colour, opts);
+  m.position.set(...centre);
+  return m;
+}
+function place(obj, position, orientation) {
+  obj.position.set(...position);
+  obj.quaternion.set(...orientation);
+  return obj;
+}
+function tag(obj, data) { obj.traverse(o => { o.userData.pick = data; }); return obj; }
+
+// A table: a top and four legs inside its footprint.
+function table(t) {
+  const [w, h, d] = t.size, g = new THREE.Group(), top = 0.05, leg = 0.05;
+  g.add(boxAt([0, h - top / 2, 0], [w / 2, top / 2, d / 2], 0xa27a55, { rough: 0.6 }));
+  for (const sx of [-1, 1]) for (const sz of [-1, 1])
+    g.add(boxAt([sx * (w / 2 - 0.1), (h - top) / 2, sz * (d / 2 - 0.1)], [leg / 2, (h - top) / 2, leg / 2], 0x5b4636));
+  return place(g, t.position, t.orientation);
+}
+
+// A chair: its seat, back and arms (the world file's boxes, scaled) on four
+// legs; its colour says whether someone sits on it.
+function chair(id, c) {
+  const g = new THREE.Group(), parts = [], s = c.scale;
+  for (const b of [c.seat, c.back, ...c.arms].filter(Boolean))
+    parts.push(boxAt(b.centre.map(v => v * s), b.half_size.map(v => v * s), FREE));
+  const seat = c.seat, low = (seat.centre[1] - seat.half_size[1]) * s;
+  for (const sx of [-1, 1]) for (const sz of [-1, 1]) {
+    const x = (seat.centre[0] + sx * (seat.half_size[0] - 0.03)) * s, z = (seat.centre[2] + sz * (seat.half_size[2] - 0.03)) * s;
+    g.add(boxAt([x, low / 2, z], [0.02, low / 2, 0.02], 0x39434f, { metal: 0.4, rough: 0.5 }));
+  }
+  parts.forEach(p => g.add(p));
+  tag(g, { kind: 'chair', chair: id });
+  return { group: place(g, c.position, c.orientation), parts };
+}
+
+// Wraps `text` to lines no wider than `width` pixels in `g`'s font.
+function wrap(g, text, width) {
+  const lines = []; let line = '';
+  for (const word of String(text).split(/\s+/)) {
+    const next = line ? `${line} ${word}` : word;
+    if (g.measureText(next).width > width && line) { lines.push(line); line = word; } else line = next;
+  }
+  if (line) lines.push(line);
+  return lines;
+}
+
+// A slideboard: a framed face showing the current slide as a canvas
+// texture, on two posts, with its buttons as labelled pads.
+function board(id, b, anisotropy) {
+  const [w, h] = b.size, g = new THREE.Group();
+  const canvas = document.createElement('canvas');
+  canvas.width = TEXTURE_W; canvas.height = Math.round(TEXTURE_W * h / w);
+  const texture = new THREE.CanvasTexture(canvas);
+  texture.colorSpace = THREE.SRGBColorSpace; texture.anisotropy = anisotropy;
+  const face = new THREE.Mesh(new THREE.PlaneGeometry(w, h), new THREE.MeshStandardMaterial({
+    map: texture, emissive: 0xffffff, emissiveMap: texture, emissiveIntensity: 0.45, roughness: 0.9 }));
+  face.position.set(0, b.bottom + h / 2, 0.006); face.receiveShadow = true;
+  tag(face, { kind: 'board', board: id });
+  g.add(face);
+  g.add(boxAt([0, b.bottom + h / 2, -0.02], [w / 2 + 0.05, h / 2 + 0.05, 0.025], 0x3b4350, { metal: 0.3, rough: 0.5 }));
+  for (const sx of [-1, 1]) g.add(boxAt([sx * (w / 2 - 0.2), b.bottom / 2, -0.05], [0.03, b.bottom / 2, 0.03], 0x3b4350, { metal: 0.3 }));
+  place(g, b.position, b.orientation);
+  const pads = new THREE.Group();
+  for (const [name, p] of Object.entries(buttons(b))) {
+    const pad = place(new THREE.Group(), p, b.orientation);
+    const m = boxAt([0, 0, -0.005], [0.08, 0.08, 0.015], PAD, { rough: 0.4 });
+    m.material.emissive = new THREE.Color(PAD); m.material.emissiveIntensity = 0.25;
+    pad.add(m);
+    const l = label(name, { height: 0.09, colour: '#fd6' }); l.position.set(0, 0.14, 0.02); pad.add(l);
+    tag(pad, { kind: 'sensor', sensor: `${id}.${name}`, normal: rot(b.orientation, [0, 0, 1]) });
+    pads.add(pad);
+  }
+  return { group: g, pads, canvas, texture, key: null, drawn: null };
+}
+
+// Draws board `b`'s current slide (and `drawing`, the stroke being made,
+// in board (u, v)) onto its canvas; what it drew, for the tests.
+function drawSlide(view, b, drawing) {
+  const c = view.canvas, g = c.getContext('2d'), px = c.width / b.size[0];
+  const s = b.slides[b.current] || { title: '', bullets: [] };
+  g.fillStyle = '#f7f6f0'; g.fillRect(0, 0, c.width, c.height);
+  const margin = MARGIN_M * px, titlePx = TITLE_M * px, bulletPx = BULLET_M * px;
+  g.fillStyle = '#14202e'; g.textBaseline = 'top';
+  g.font = `700 ${titlePx}px system-ui, sans-serif`;
+  const title = wrap(g, s.title, c.width - 2 * margin);
+  let y = margin;
+  const titleTop = y;
+  for (const line of title) { g.fillText(line, margin, y); y += titlePx * 1.15; }
+  const titleBottom = y;
+  g.fillStyle = '#2e6da4'; g.fillRect(margin, y, c.width - 2 * margin, px * 0.012); y += bulletPx * 0.6;
+  g.fillStyle = '#1d2733'; g.font = `400 ${bulletPx}px system-ui, sans-serif`;
+  const bullets = [];
+  for (const text of s.bullets || []) {
+    const lines = wrap(g, text, c.width - 2 * margin - bulletPx * 1.2);
+    lines.forEach((line, i) => {
+      if (i === 0) { g.beginPath(); g.arc(margin + bulletPx * 0.35, y + bulletPx * 0.55, bulletPx * 0.16, 0, 7); g.fill(); }
+      g.fillText(line, margin + bulletPx * 1.2, y); y += bulletPx * 1.25;
+    });
+    bullets.push(text);
+    y += bulletPx * 0.3;
+  }
+  g.fillStyle = '#667'; g.font = `400 ${bulletPx * 0.6}px system-ui, sans-serif`; g.textAlign = 'right';
+  g.fillText(`${b.current + 1} / ${b.slides.length}`, c.width - margin, c.height - margin * 0.9);
+  g.textAlign = 'left';
+  const at = (p) => [p[0] * c.width, (1 - p[1]) * c.height];
+  const stroke = (points, colour, width) => {
+    if (points.length < 2) return;
+    g.strokeStyle = colour; g.lineWidth = Math.max(4, width * px); g.lineCap = 'round'; g.lineJoin = 'round';
+    g.beginPath(); g.moveTo(...at(points[0])); for (const p of points.slice(1)) g.lineTo(...at(p)); g.stroke();
+  };
+  for (const st of b.strokes[b.current] || []) stroke(st.points, `rgb(${st.colour.join(',')})`, st.width);
+  if (drawing) stroke(drawing, '#f77', 0.01);
+  view.texture.needsUpdate = true;
+  return { title: s.title, titleLines: title, bullets, slide: b.current, strokes: (b.strokes[b.current] || []).length,
+    titleBand: [titleTop, titleBottom], titlePx, pxPerMetre: px, canvas: c };
+}
+
+// The room's meshes in one group, rebuilt when a new room arrives and kept
+// up to date by sync(st) every frame.
+export function makeRoom(anisotropy) {
+  const group = new THREE.Group();
+  let built = null, chairs = {}, boards = {}, pickable = [];
+  function build(room) {
+    group.clear(); chairs = {}; boards = {}; pickable = [];
+    const { min, max, floor } = room.bounds, w = max[0] - min[0], d = max[1] - min[1];
+    const ground = new THREE.Mesh(new THREE.PlaneGeometry(w, d), new THREE.MeshStandardMaterial({ color: 0x5d6670, roughness: 0.95 }));
+    ground.rotation.x = -Math.PI / 2; ground.position.set((min[0] + max[0]) / 2, floor, (min[1] + max[1]) / 2);
+    ground.receiveShadow = true; tag(ground, { kind: 'floor' });
+    group.add(ground); pickable.push(ground);
+    const grid = new THREE.GridHelper(Math.max(w, d), Math.round(Math.max(w, d)), 0x77808a, 0x6a737d);
+    grid.position.set(ground.position.x, floor + 0.002, ground.position.z); grid.material.transparent = true; grid.material.opacity = 0.35;
+    group.add(grid);
+    for (const t of Object.values(room.tables)) group.add(table(t));
+    for (const [id, c] of Object.entries(room.chairs)) { chairs[id] = chair(id, c); group.add(chairs[id].group); pickable.push(chairs[id].group); }
+    for (const [id, b] of Object.entries(room.boards)) {
+      boards[id] = board(id, b, anisotropy); group.add(boards[id].group, boards[id].pads); pickable.push(boards[id].group, boards[id].pads);
+    }
+    for (const [id, s] of Object.entries(room.buttons || {})) {
+      const m = tag(boxAt(s.position, [0.06, 0.06, 0.06], PAD, { rough: 0.4 }), { kind: 'sensor', sensor: id, normal: s.normal });
+      const l = label(s.label || id, { height: 0.09, colour: '#fd6' }); l.position.set(s.position[0], s.position[1] + 0.14, s.position[2]);
+      group.add(m, l); pickable.push(m);
+    }
+    built = room;
+  }
+  function sync(st) {
+    if (!st.room) return;
+    if (st.room !== built) build(st.room);
+    for (const [id, c] of Object.entries(chairs)) {
+      const colour = st.room.seated[id] !== undefined ? TAKEN : FREE;
+      for (const p of c.parts) p.material.color.setHex(colour);
+    }
+    for (const [id, v] of Object.entries(boards)) {
+      const b = st.room.boards[id], drawing = st.drag && st.drag.stroke && st.drag.stroke.board === id ? st.drag.stroke.points : null;
+      const key = `${st.room.versions[id]}:${b.current}:${b.strokes[b.current].length}:${drawing ? drawing.length : -1}`;
+      if (key !== v.key) { v.key = key; v.drawn = drawSlide(v, b, drawing); }
+    }
+  }
+  // What board `id`'s texture shows now (the text drawn, where, and its canvas).
+  const drawn = (id) => (boards[id] ? boards[id].drawn : null);
+  return { group, sync, drawn, pickable: () => pickable };
+}
