@@ -14,21 +14,26 @@ use common::cdp::{Chrome, base64_decode, chromium, screenshot_dir};
 use common::process::{Proc, start_host};
 use serde_json::Value;
 
-/// For each avatar whose head is in view: its name and how many pixels
-/// differ between the room drawn with it and the room drawn without
-/// avatars.
-const AVATAR_PIXELS: &str = r#"(async () => {
-  const ls = window.livingspace, c = document.getElementById('view'), g = c.getContext('2d');
-  const frame = () => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)));
-  ls.hideAvatars = false; await frame();
-  const shown = g.getImageData(0, 0, c.width, c.height).data;
+/// For each avatar in view: its name and how many pixels differ between
+/// the room drawn with it and the room drawn without avatars (the WebGL
+/// canvas read back in the task that drew it).
+const AVATAR_PIXELS: &str = r#"(() => {
+  const ls = window.livingspace, c = document.getElementById('view');
+  const grab = () => {
+    ls.render();
+    const k = document.createElement('canvas'); k.width = c.width; k.height = c.height;
+    const g = k.getContext('2d'); g.drawImage(c, 0, 0);
+    return g.getImageData(0, 0, k.width, k.height).data;
+  };
+  ls.hideAvatars = false;
+  const shown = grab(), s = c.width / c.clientWidth;
   const boxes = ls.avatars().map(a => {
     const pts = a.joints_mm.map(j => ls.project([a.root[0] + j[0] / 1000, a.root[1] + j[1] / 1000, a.root[2] + j[2] / 1000])).filter(Boolean);
-    const xs = pts.map(p => p[0]), ys = pts.map(p => p[1]);
+    const xs = pts.map(p => p[0] * s), ys = pts.map(p => p[1] * s);
     return { id: a.id, name: ls.names().get(a.id), box: [Math.min(...xs) - 3, Math.min(...ys) - 3, Math.max(...xs) + 3, Math.max(...ys) + 3] };
   }).filter(a => a.box[0] >= 0 && a.box[1] >= 0 && a.box[2] < c.width && a.box[3] < c.height);
-  ls.hideAvatars = true; await frame();
-  const empty = g.getImageData(0, 0, c.width, c.height).data;
+  ls.hideAvatars = true;
+  const empty = grab();
   ls.hideAvatars = false;
   return boxes.map(a => {
     let n = 0;

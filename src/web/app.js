@@ -14,6 +14,7 @@
 import { connect, send } from './net.js';
 import { makeView } from './view.js';
 import { onBoard, seatOf, buttons, onBoardAt } from './room.js';
+import { JOINTS } from './protocol.js';
 import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus } from './voice.js';
 
 const params = new URLSearchParams(location.search);
@@ -30,7 +31,7 @@ Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam
   // The 3D view: a joint as drawn (its bone's world position), each
   // member's body, what a board's texture shows, drawing a frame now (so
   // the canvas can be read in the same task), and frame times.
-  joint: drawn.joint, bodies: drawn.bodies, board: drawn.board, render: drawn.render, frameTimes: () => drawn.times });
+  joints: JOINTS, joint: drawn.joint, bodies: drawn.bodies, board: drawn.board, render: drawn.render, frameTimes: () => drawn.times });
 
 document.getElementById('name').value = params.get('name') || '';
 document.getElementById('token').value = params.get('token') || '';

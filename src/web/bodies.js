@@ -26,7 +26,8 @@ const SCALE = 32767 * Math.SQRT2;
 export function unpack(r, out = new THREE.Quaternion()) {
   const v = [r[1] / SCALE, r[2] / SCALE, r[3] / SCALE], q = [0, 0, 0, 0];
   const big = Math.sqrt(Math.max(0, 1 - v[0] * v[0] - v[1] * v[1] - v[2] * v[2]));
-  for (let i = 0, k = 0; i < 4; i++) q[i] = i === r[0] ? big : v[k++];
+  const largest = Math.min(3, r[0]);
+  for (let i = 0, k = 0; i < 4; i++) q[i] = i === largest ? big : v[k++];
   return out.set(q[0], q[1], q[2], q[3]).normalize();
 }
 

@@ -47,8 +47,14 @@ impl Chrome {
     /// Starts `chrome` headless with a fake microphone (that needs no
     /// permission prompt) and opens `url` in a 1280×800 page.
     pub async fn open(chrome: &str, url: &str) -> Chrome {
+        Chrome::open_with(chrome, url, &[]).await
+    }
+
+    /// As [`Chrome::open`], with more command-line switches (`--disable-webgl`).
+    pub async fn open_with(chrome: &str, url: &str, extra: &[&str]) -> Chrome {
         let profile = tempfile::tempdir().unwrap();
         let mut child = Command::new(chrome)
+            .args(extra)
             .args([
                 "--headless=new",
                 "--no-sandbox",
