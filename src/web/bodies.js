@@ -48,6 +48,13 @@ function colourOf(id, mine) {
 }
 
 const UP = new THREE.Vector3(0, 1, 0);
+// Capsule shapes shared by every member: by radius and length (to 1 cm).
+const shapes = new Map();
+function capsule(r, len) {
+  const cm = Math.max(1, Math.round(len * 100)), key = `${r}:${cm}`;
+  if (!shapes.has(key)) shapes.set(key, new THREE.CapsuleGeometry(r, Math.max(0.01, cm / 100 - r), 4, 10));
+  return shapes.get(key);
+}
 const v1 = new THREE.Vector3(), v2 = new THREE.Vector3(), v3 = new THREE.Vector3();
 
 // Capsules between the joints of a pose: one per part but the root, and a
@@ -56,8 +63,8 @@ function capsules(colour) {
   const group = new THREE.Group(), material = new THREE.MeshStandardMaterial({ color: colour, roughness: 0.6 });
   const parts = JOINTS.map((name, k) => {
     if (k === 0) return null;
-    const m = new THREE.Mesh(new THREE.CapsuleGeometry(radius(name), 0.01, 4, 10), material);
-    m.castShadow = true; m.userData.length = 0.01;
+    const m = new THREE.Mesh(capsule(radius(name), 0.01), material);
+    m.castShadow = true; m.userData.length = 0.01; m.userData.radius = radius(name);
     group.add(m);
     return m;
   });
@@ -69,10 +76,8 @@ function poseCapsules(c, j) {
   for (let k = 1; k < j.length; k++) {
     const m = c.parts[k]; if (!m) continue;
     v1.fromArray(j[PARENT[k]]); v2.fromArray(j[k]);
-    const len = v1.distanceTo(v2), r = m.geometry.parameters.radius;
-    if (Math.abs(len - m.userData.length) > 0.02) {
-      m.geometry.dispose(); m.geometry = new THREE.CapsuleGeometry(r, Math.max(0.01, len - r), 4, 10); m.userData.length = len;
-    }
+    const len = v1.distanceTo(v2);
+    if (Math.abs(len - m.userData.length) > 0.01) { m.geometry = capsule(m.userData.radius, len); m.userData.length = len; }
     m.position.copy(v1).add(v2).multiplyScalar(0.5);
     v3.subVectors(v2, v1);
     if (len > 1e-4) m.quaternion.setFromUnitVectors(UP, v3.divideScalar(len));

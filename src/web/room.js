@@ -40,7 +40,7 @@ export const onBoardAt = (b, uv) => add(b.position, rot(b.orientation, [(uv[0] -
 const FREE = 0x8fa8bb, TAKEN = 0xe0905a, PAD = 0xf2c94c;
 // The board's texture: pixels across, and the type in metres on the board
 // (a title 0.16 m tall is some 18 px at 6 m in the page's default view).
-const TEXTURE_W = 2048, TITLE_M = 0.16, BULLET_M = 0.085, MARGIN_M = 0.08;
+const TEXTURE_W = 2048, TITLE_M = 0.16, BULLET_M = 0.1, MARGIN_M = 0.08;
 
 function solid(geometry, colour, { rough = 0.8, metal = 0 } = {}) {
   const m = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: colour, roughness: rough, metalness: metal }));
