@@ -14,6 +14,7 @@
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import * as SkeletonUtils from 'three/addons/utils/SkeletonUtils.js';
+import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 import { JOINTS, PARENT } from './protocol.js';
 import { label } from './labels.js';
 
@@ -48,59 +49,62 @@ function colourOf(id, mine) {
 }
 
 const UP = new THREE.Vector3(0, 1, 0);
-// Capsule shapes shared by every member: by radius and length (to 1 cm).
-const shapes = new Map();
-function capsule(r, len) {
-  const cm = Math.max(1, Math.round(len * 100)), key = `${r}:${cm}`;
-  if (!shapes.has(key)) shapes.set(key, new THREE.CapsuleGeometry(r, Math.max(0.01, cm / 100 - r), 4, 10));
-  return shapes.get(key);
-}
 const v1 = new THREE.Vector3(), v2 = new THREE.Vector3(), v3 = new THREE.Vector3();
+const m4 = new THREE.Matrix4(), q1 = new THREE.Quaternion(), s1 = new THREE.Vector3();
 
-// Capsules between the joints of a pose: one per part but the root, and a
-// head, in the member's colour.
-function capsules(colour) {
-  const group = new THREE.Group(), material = new THREE.MeshStandardMaterial({ color: colour, roughness: 0.6 });
-  const parts = JOINTS.map((name, k) => {
-    if (k === 0) return null;
-    const m = new THREE.Mesh(capsule(radius(name), 0.01), material);
-    m.castShadow = true; m.userData.length = 0.01; m.userData.radius = radius(name);
-    group.add(m);
-    return m;
-  });
-  const head = new THREE.Mesh(new THREE.SphereGeometry(0.11, 20, 14), material);
-  head.castShadow = true; group.add(head);
-  return { group, parts, head };
-}
-function poseCapsules(c, j) {
-  for (let k = 1; k < j.length; k++) {
-    const m = c.parts[k]; if (!m) continue;
-    v1.fromArray(j[PARENT[k]]); v2.fromArray(j[k]);
-    const len = v1.distanceTo(v2);
-    if (Math.abs(len - m.userData.length) > 0.01) { m.geometry = capsule(m.userData.radius, len); m.userData.length = len; }
-    m.position.copy(v1).add(v2).multiplyScalar(0.5);
-    v3.subVectors(v2, v1);
-    if (len > 1e-4) m.quaternion.setFromUnitVectors(UP, v3.divideScalar(len));
+// Every capsule-drawn member's limbs and head: one instanced shape (a
+// sphere stretched between two joints), JOINTS.length instances a member
+// (the root's slot is the head), so fifty of them cost one draw call.
+function capsules() {
+  const geometry = new THREE.SphereGeometry(1, 14, 10), material = new THREE.MeshLambertMaterial({ color: 0xffffff });
+  const group = new THREE.Group();
+  let mesh = null, used = 0;
+  function grow(n) {
+    if (mesh && mesh.instanceMatrix.count >= n) return;
+    if (mesh) { group.remove(mesh); mesh.dispose(); }
+    mesh = new THREE.InstancedMesh(geometry, material, Math.max(64, 2 ** Math.ceil(Math.log2(n))));
+    mesh.castShadow = true; mesh.frustumCulled = false;
+    mesh.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+    group.add(mesh);
   }
-  v1.fromArray(j[NECK]); v2.fromArray(j[HEAD]); v3.subVectors(v2, v1).normalize();
-  c.head.position.copy(v2).addScaledVector(v3, 0.1);
+  return {
+    group,
+    begin() { used = 0; },
+    // One member's capsules between its world joints `j`.
+    add(j, colour) {
+      grow(used + j.length);
+      for (let k = 1; k < j.length; k++) {
+        v1.fromArray(j[PARENT[k]]); v2.fromArray(j[k]); v3.subVectors(v2, v1);
+        const len = v3.length(), r = radius(JOINTS[k]);
+        if (len > 1e-4) q1.setFromUnitVectors(UP, v3.divideScalar(len)); else q1.identity();
+        m4.compose(v1.add(v2).multiplyScalar(0.5), q1, s1.set(r, len / 2 + r * 0.6, r));
+        mesh.setMatrixAt(used, m4); mesh.setColorAt(used, colour); used++;
+      }
+      v1.fromArray(j[NECK]); v2.fromArray(j[HEAD]); v3.subVectors(v2, v1).normalize();
+      m4.compose(v2.addScaledVector(v3, 0.1), q1.identity(), s1.set(0.1, 0.12, 0.1));
+      mesh.setMatrixAt(used, m4); mesh.setColorAt(used, colour); used++;
+    },
+    end() {
+      if (!mesh) return;
+      mesh.count = used;
+      mesh.instanceMatrix.needsUpdate = true;
+      if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
+    },
+  };
 }
 
-// Rings about a talker's head, more of them the louder (the mixer's level).
-function rings() {
-  const g = new THREE.Group(), material = new THREE.MeshBasicMaterial({ color: 0x66ff66 });
-  for (let k = 1; k <= 4; k++) {
-    const r = new THREE.Mesh(new THREE.TorusGeometry(0.12 + 0.04 * k, 0.007, 6, 40), material);
-    r.rotation.x = Math.PI / 2; g.add(r);
-  }
-  return g;
-}
+// Rings about a talker's head, 1 to 4 of them the louder (the mixer's
+// level), each count one shape.
+const RINGS = [1, 2, 3, 4].map(n => mergeGeometries([...Array(n)].map((_, k) =>
+  new THREE.TorusGeometry(0.16 + 0.04 * k, 0.007, 6, 40).rotateX(Math.PI / 2))));
+const ringMaterial = new THREE.MeshBasicMaterial({ color: 0x66ff66 });
 
 export function makeBodies() {
   const group = new THREE.Group(), loader = new GLTFLoader();
   // Bodies by hash ('default' for the default avatar): a promise of the
   // loaded glTF, or of null when it could not be had.
-  const bodies = new Map(), members = new Map();
+  const bodies = new Map(), members = new Map(), caps = capsules();
+  group.add(caps.group);
   const beamMaterial = new THREE.MeshBasicMaterial({ color: 0xff4444 });
   function body(hash) {
     const key = hash || 'default';
@@ -118,8 +122,8 @@ export function makeBodies() {
     if (m && m.hash === hash) return m;
     if (m) { group.remove(m.group); }
     const g = new THREE.Group(), colour = colourOf(id, mine);
-    m = { id, hash, group: g, caps: capsules(colour), skinned: null, state: 'loading', tag: label('', { height: 0.2 }), rings: rings(), beam: null };
-    g.add(m.caps.group, m.tag, m.rings);
+    m = { id, hash, group: g, colour, skinned: null, state: 'loading', tag: label('', { height: 0.2 }), rings: new THREE.Mesh(RINGS[0], ringMaterial), beam: null };
+    g.add(m.tag, m.rings);
     group.add(g); members.set(id, m);
     const mm = m;
     body(hash).then((gltf) => {
@@ -141,6 +145,7 @@ export function makeBodies() {
   // null, beam), `talking` (id → level), names and gestures.
   function update(list, { me, names, talking, gestures, hide, avatarOf }) {
     const seen = new Set();
+    caps.begin();
     for (const a of hide ? [] : list) {
       seen.add(a.id);
       const m = member(a.id, avatarOf(a.id), a.id === me);
@@ -155,9 +160,8 @@ export function makeBodies() {
         bones[0].quaternion.copy(a.q[0]);
         for (let k = 1; k < bones.length; k++) bones[k].quaternion.copy(a.q[k]);
         scene.updateMatrixWorld(true);
-      } else poseCapsules(m.caps, j);
+      } else caps.add(j, m.colour);
       if (m.skinned) m.skinned.scene.visible = !!skinned;
-      m.caps.group.visible = !skinned;
       m.drawnAs = skinned ? 'glb' : 'capsules';
       const head = skinned ? m.skinned.bones[HEAD].getWorldPosition(new THREE.Vector3()).toArray() : j[HEAD];
       const level = talking.get(a.id), g = gestures.find(x => x.who === a.id);
@@ -165,7 +169,7 @@ export function makeBodies() {
       m.tag.position.set(head[0], head[1] + 0.42, head[2]);
       m.rings.visible = level !== undefined;
       m.rings.position.set(head[0], head[1] + 0.1, head[2]);
-      m.rings.children.forEach((r, k) => { r.visible = k <= Math.round((level || 0) / 85); });
+      m.rings.geometry = RINGS[Math.min(3, Math.round((level || 0) / 85))];
       if (a.beam) {
         if (!m.beam) { m.beam = new THREE.Mesh(new THREE.CylinderGeometry(0.008, 0.008, 1, 6), beamMaterial); m.group.add(m.beam); }
         v1.fromArray(a.beam[0]); v2.fromArray(a.beam[1]); v3.subVectors(v2, v1);
@@ -177,6 +181,7 @@ export function makeBodies() {
         }
       } else if (m.beam) m.beam.visible = false;
     }
+    caps.end();
     for (const [id, m] of members) {
       if (seen.has(id)) continue;
       m.group.visible = false;

@@ -8,6 +8,7 @@
 // a board, a chair's seat), as world::objects places them. It touches only
 // the meshes, canvases and textures it makes, in the group it hands back.
 import * as THREE from 'three';
+import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
 import { label } from './labels.js';
 
 const dot = (a, b) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -42,46 +43,63 @@ const FREE = 0x8fa8bb, TAKEN = 0xe0905a, PAD = 0xf2c94c;
 // (a title 0.16 m tall is some 18 px at 6 m in the page's default view).
 const TEXTURE_W = 2048, TITLE_M = 0.16, BULLET_M = 0.1, MARGIN_M = 0.08;
 
-function solid(geometry, colour, { rough = 0.8, metal = 0 } = {}) {
-  const m = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: colour, roughness: rough, metalness: metal }));
-  m.castShadow = true; m.receiveShadow = true;
-  return m;
+// The room's fixed parts (tables, chair legs, board frames and posts) are
+// merged into one mesh coloured per vertex, and each chair's boxes into
+// one: a software renderer pays for every draw call.
+const lit = (opts) => new THREE.MeshLambertMaterial(opts);
+function shaded(mesh) { mesh.castShadow = true; mesh.receiveShadow = true; return mesh; }
+// Collects boxes (centre, half sizes, colour) under a placement, in the
+// world, to be merged.
+function pieces() {
+  const list = [];
+  const m4 = new THREE.Matrix4(), local = new THREE.Matrix4();
+  return {
+    box(centre, half, colour, position = [0, 0, 0], orientation = [0, 0, 0, 1]) {
+      const g = new THREE.BoxGeometry(half[0] * 2, half[1] * 2, half[2] * 2);
+      m4.compose(new THREE.Vector3(...position), new THREE.Quaternion(...orientation), new THREE.Vector3(1, 1, 1));
+      g.applyMatrix4(m4.multiply(local.makeTranslation(centre[0], centre[1], centre[2])));
+      const c = new THREE.Color(colour), n = g.attributes.position.count, rgb = new Float32Array(n * 3);
+      for (let i = 0; i < n; i++) rgb.set([c.r, c.g, c.b], i * 3);
+      g.setAttribute('color', new THREE.BufferAttribute(rgb, 3));
+      list.push(g);
+    },
+    mesh(material) {
+      if (!list.length) return null;
+      const mesh = shaded(new THREE.Mesh(mergeGeometries(list), material));
+      list.forEach(g => g.dispose());
+      return mesh;
+    },
+  };
 }
-function boxAt(centre, half, colour, opts) {
-  const m = solid(new THREE.BoxGeometry(half[0] * 2, half[1] * 2, half[2] * 2), colour, opts);
-  m.position.set(...centre);
-  return m;
+function tag(obj, data) { obj.traverse(o => { o.userData.pick = data; }); return obj; }
+
+// A table: a top and four legs inside its footprint.
+function table(t, out) {
+  const [w, h, d] = t.size, top = 0.05, leg = 0.05;
+  out.box([0, h - top / 2, 0], [w / 2, top / 2, d / 2], 0xa27a55, t.position, t.orientation);
+  for (const sx of [-1, 1]) for (const sz of [-1, 1])
+    out.box([sx * (w / 2 - 0.1), (h - top) / 2, sz * (d / 2 - 0.1)], [leg / 2, (h - top) / 2, leg / 2], 0x5b4636, t.position, t.orientation);
+}
+
+// A chair: its seat, back and arms (the world file's boxes, scaled) as one
+// mesh whose colour says whether someone sits on it, on four legs (with
+// the room's fixed parts).
+function chair(id, c, fixed) {
+  const own = pieces(), s = c.scale;
+  for (const b of [c.seat, c.back, ...c.arms].filter(Boolean))
+    own.box(b.centre.map(v => v * s), b.half_size.map(v => v * s), 0xffffff);
+  const seat = c.seat, low = (seat.centre[1] - seat.half_size[1]) * s;
+  for (const sx of [-1, 1]) for (const sz of [-1, 1]) {
+    const x = (seat.centre[0] + sx * (seat.half_size[0] - 0.03)) * s, z = (seat.centre[2] + sz * (seat.half_size[2] - 0.03)) * s;
+    fixed.box([x, low / 2, z], [0.02, low / 2, 0.02], 0x39434f, c.position, c.orientation);
+  }
+  const mesh = place(own.mesh(lit({ color: FREE, vertexColors: true })), c.position, c.orientation);
+  return tag(mesh, { kind: 'chair', chair: id });
 }
 function place(obj, position, orientation) {
   obj.position.set(...position);
   obj.quaternion.set(...orientation);
   return obj;
-}
-function tag(obj, data) { obj.traverse(o => { o.userData.pick = data; }); return obj; }
-
-// A table: a top and four legs inside its footprint.
-function table(t) {
-  const [w, h, d] = t.size, g = new THREE.Group(), top = 0.05, leg = 0.05;
-  g.add(boxAt([0, h - top / 2, 0], [w / 2, top / 2, d / 2], 0xa27a55, { rough: 0.6 }));
-  for (const sx of [-1, 1]) for (const sz of [-1, 1])
-    g.add(boxAt([sx * (w / 2 - 0.1), (h - top) / 2, sz * (d / 2 - 0.1)], [leg / 2, (h - top) / 2, leg / 2], 0x5b4636));
-  return place(g, t.position, t.orientation);
-}
-
-// A chair: its seat, back and arms (the world file's boxes, scaled) on four
-// legs; its colour says whether someone sits on it.
-function chair(id, c) {
-  const g = new THREE.Group(), parts = [], s = c.scale;
-  for (const b of [c.seat, c.back, ...c.arms].filter(Boolean))
-    parts.push(boxAt(b.centre.map(v => v * s), b.half_size.map(v => v * s), FREE));
-  const seat = c.seat, low = (seat.centre[1] - seat.half_size[1]) * s;
-  for (const sx of [-1, 1]) for (const sz of [-1, 1]) {
-    const x = (seat.centre[0] + sx * (seat.half_size[0] - 0.03)) * s, z = (seat.centre[2] + sz * (seat.half_size[2] - 0.03)) * s;
-    g.add(boxAt([x, low / 2, z], [0.02, low / 2, 0.02], 0x39434f, { metal: 0.4, rough: 0.5 }));
-  }
-  parts.forEach(p => g.add(p));
-  tag(g, { kind: 'chair', chair: id });
-  return { group: place(g, c.position, c.orientation), parts };
 }
 
 // Wraps `text` to lines no wider than `width` pixels in `g`'s font.
@@ -96,32 +114,28 @@ function wrap(g, text, width) {
 }
 
 // A slideboard: a framed face showing the current slide as a canvas
-// texture, on two posts, with its buttons as labelled pads.
-function board(id, b, anisotropy) {
-  const [w, h] = b.size, g = new THREE.Group();
+// texture, on two posts (with the room's fixed parts), and its buttons as
+// pads (one mesh; a hit is the pad nearest) with their names over them.
+function board(id, b, anisotropy, fixed) {
+  const [w, h] = b.size;
   const canvas = document.createElement('canvas');
   canvas.width = TEXTURE_W; canvas.height = Math.round(TEXTURE_W * h / w);
   const texture = new THREE.CanvasTexture(canvas);
   texture.colorSpace = THREE.SRGBColorSpace; texture.anisotropy = anisotropy;
-  const face = new THREE.Mesh(new THREE.PlaneGeometry(w, h), new THREE.MeshStandardMaterial({
-    map: texture, emissive: 0xffffff, emissiveMap: texture, emissiveIntensity: 0.45, roughness: 0.9 }));
-  face.position.set(0, b.bottom + h / 2, 0.006); face.receiveShadow = true;
+  const face = new THREE.Mesh(new THREE.PlaneGeometry(w, h), lit({ map: texture, emissive: 0xffffff, emissiveMap: texture, emissiveIntensity: 0.45 }));
+  face.receiveShadow = true;
+  place(face, rot(b.orientation, [0, b.bottom + h / 2, 0.006]).map((v, i) => v + b.position[i]), b.orientation);
   tag(face, { kind: 'board', board: id });
-  g.add(face);
-  g.add(boxAt([0, b.bottom + h / 2, -0.02], [w / 2 + 0.05, h / 2 + 0.05, 0.025], 0x3b4350, { metal: 0.3, rough: 0.5 }));
-  for (const sx of [-1, 1]) g.add(boxAt([sx * (w / 2 - 0.2), b.bottom / 2, -0.05], [0.03, b.bottom / 2, 0.03], 0x3b4350, { metal: 0.3 }));
-  place(g, b.position, b.orientation);
-  const pads = new THREE.Group();
-  for (const [name, p] of Object.entries(buttons(b))) {
-    const pad = place(new THREE.Group(), p, b.orientation);
-    const m = boxAt([0, 0, -0.005], [0.08, 0.08, 0.015], PAD, { rough: 0.4 });
-    m.material.emissive = new THREE.Color(PAD); m.material.emissiveIntensity = 0.25;
-    pad.add(m);
-    const l = label(name, { height: 0.09, colour: '#fd6' }); l.position.set(0, 0.14, 0.02); pad.add(l);
-    tag(pad, { kind: 'sensor', sensor: `${id}.${name}`, normal: rot(b.orientation, [0, 0, 1]) });
-    pads.add(pad);
+  fixed.box([0, b.bottom + h / 2, -0.02], [w / 2 + 0.05, h / 2 + 0.05, 0.025], 0x3b4350, b.position, b.orientation);
+  for (const sx of [-1, 1]) fixed.box([sx * (w / 2 - 0.2), b.bottom / 2, -0.05], [0.03, b.bottom / 2, 0.03], 0x3b4350, b.position, b.orientation);
+  const at = buttons(b), pad = pieces(), labels = new THREE.Group();
+  for (const [name, p] of Object.entries(at)) {
+    pad.box([0, 0, -0.005], [0.08, 0.08, 0.015], PAD, p, b.orientation);
+    const l = label(name, { height: 0.09, colour: '#fd6' }); l.position.set(p[0], p[1] + 0.14, p[2]); labels.add(l);
   }
-  return { group: g, pads, canvas, texture, key: null, drawn: null };
+  const pads = pad.mesh(lit({ vertexColors: true, emissive: PAD, emissiveIntensity: 0.25 }));
+  pads.userData.pick = { kind: 'pad', board: id, normal: rot(b.orientation, [0, 0, 1]), at };
+  return { face, pads, labels, canvas, texture, key: null, drawn: null };
 }
 
 // Draws board `b`'s current slide (and `drawing`, the stroke being made,
@@ -172,34 +186,39 @@ export function makeRoom(anisotropy) {
   const group = new THREE.Group();
   let built = null, chairs = {}, boards = {}, pickable = [];
   function build(room) {
+    group.traverse(o => { if (o.geometry) o.geometry.dispose(); if (o.material) o.material.dispose(); });
     group.clear(); chairs = {}; boards = {}; pickable = [];
     const { min, max, floor } = room.bounds, w = max[0] - min[0], d = max[1] - min[1];
-    const ground = new THREE.Mesh(new THREE.PlaneGeometry(w, d), new THREE.MeshStandardMaterial({ color: 0x5d6670, roughness: 0.95 }));
+    const ground = new THREE.Mesh(new THREE.PlaneGeometry(w, d), lit({ color: 0x5d6670 }));
     ground.rotation.x = -Math.PI / 2; ground.position.set((min[0] + max[0]) / 2, floor, (min[1] + max[1]) / 2);
     ground.receiveShadow = true; tag(ground, { kind: 'floor' });
     group.add(ground); pickable.push(ground);
     const grid = new THREE.GridHelper(Math.max(w, d), Math.round(Math.max(w, d)), 0x77808a, 0x6a737d);
     grid.position.set(ground.position.x, floor + 0.002, ground.position.z); grid.material.transparent = true; grid.material.opacity = 0.35;
     group.add(grid);
-    for (const t of Object.values(room.tables)) group.add(table(t));
-    for (const [id, c] of Object.entries(room.chairs)) { chairs[id] = chair(id, c); group.add(chairs[id].group); pickable.push(chairs[id].group); }
+    const fixed = pieces();
+    for (const t of Object.values(room.tables)) table(t, fixed);
+    for (const [id, c] of Object.entries(room.chairs)) { chairs[id] = chair(id, c, fixed); group.add(chairs[id]); pickable.push(chairs[id]); }
     for (const [id, b] of Object.entries(room.boards)) {
-      boards[id] = board(id, b, anisotropy); group.add(boards[id].group, boards[id].pads); pickable.push(boards[id].group, boards[id].pads);
+      boards[id] = board(id, b, anisotropy, fixed);
+      group.add(boards[id].face, boards[id].pads, boards[id].labels); pickable.push(boards[id].face, boards[id].pads);
     }
+    const free = pieces();
     for (const [id, s] of Object.entries(room.buttons || {})) {
-      const m = tag(boxAt(s.position, [0.06, 0.06, 0.06], PAD, { rough: 0.4 }), { kind: 'sensor', sensor: id, normal: s.normal });
+      free.box([0, 0, 0], [0.06, 0.06, 0.06], PAD, s.position);
       const l = label(s.label || id, { height: 0.09, colour: '#fd6' }); l.position.set(s.position[0], s.position[1] + 0.14, s.position[2]);
-      group.add(m, l); pickable.push(m);
+      group.add(l);
     }
+    const buttonsMesh = free.mesh(lit({ vertexColors: true, emissive: PAD, emissiveIntensity: 0.25 }));
+    if (buttonsMesh) { buttonsMesh.userData.pick = { kind: 'button', room }; group.add(buttonsMesh); pickable.push(buttonsMesh); }
+    const rest = fixed.mesh(lit({ vertexColors: true }));
+    if (rest) group.add(rest);
     built = room;
   }
   function sync(st) {
     if (!st.room) return;
     if (st.room !== built) build(st.room);
-    for (const [id, c] of Object.entries(chairs)) {
-      const colour = st.room.seated[id] !== undefined ? TAKEN : FREE;
-      for (const p of c.parts) p.material.color.setHex(colour);
-    }
+    for (const [id, c] of Object.entries(chairs)) c.material.color.setHex(st.room.seated[id] !== undefined ? TAKEN : FREE);
     for (const [id, v] of Object.entries(boards)) {
       const b = st.room.boards[id], drawing = st.drag && st.drag.stroke && st.drag.stroke.board === id ? st.drag.stroke.points : null;
       const key = `${st.room.versions[id]}:${b.current}:${b.strokes[b.current].length}:${drawing ? drawing.length : -1}`;
@@ -208,5 +227,20 @@ export function makeRoom(anisotropy) {
   }
   // What board `id`'s texture shows now (the text drawn, where, and its canvas).
   const drawn = (id) => (boards[id] ? boards[id].drawn : null);
-  return { group, sync, drawn, pickable: () => pickable };
+  // What a hit on one of pickable's meshes means: the pad or free button
+  // nearest the point hit, a board, a chair, the floor.
+  function meaning(p, point) {
+    const nearest = (at) => Object.entries(at).reduce((best, [k, q]) => {
+      const d = Math.hypot(...sub(point, q)); return !best || d < best[1] ? [k, d] : best;
+    }, null)[0];
+    if (p.kind === 'pad') return { kind: 'sensor', sensor: `${p.board}.${nearest(p.at)}`, point, normal: p.normal };
+    if (p.kind === 'button') {
+      const id = nearest(Object.fromEntries(Object.entries(p.room.buttons).map(([k, s]) => [k, s.position])));
+      return { kind: 'sensor', sensor: id, point, normal: p.room.buttons[id].normal };
+    }
+    if (p.kind === 'board') return { kind: 'board', board: p.board };
+    if (p.kind === 'chair') return { kind: 'chair', chair: p.chair };
+    return { kind: 'floor', point };
+  }
+  return { group, sync, drawn, meaning, pickable: () => pickable };
 }

@@ -30,9 +30,16 @@ export function makeView(st, ls) {
   const canvas = document.getElementById('view');
   const map = document.getElementById('map'), mctx = map.getContext('2d');
   let renderer = null, why = null;
-  if (!document.createElement('canvas').getContext('webgl2')) why = 'this browser offers no WebGL2';
+  const probe = document.createElement('canvas').getContext('webgl2');
+  if (!probe) why = 'this browser offers no WebGL2';
   else {
-    try { renderer = new THREE.WebGLRenderer({ canvas, antialias: true, powerPreference: 'high-performance' }); }
+    // Multisampling costs a software renderer (SwiftShader, llvmpipe) four
+    // times the frame: there the edges stay hard.
+    const info = probe.getExtension('WEBGL_debug_renderer_info');
+    const gpu = info ? String(probe.getParameter(info.UNMASKED_RENDERER_WEBGL)) : '';
+    ls.gpu = gpu; ls.antialias = !/swiftshader|llvmpipe|software/i.test(gpu);
+    probe.getExtension('WEBGL_lose_context')?.loseContext();
+    try { renderer = new THREE.WebGLRenderer({ canvas, antialias: ls.antialias, powerPreference: 'high-performance' }); }
     catch (e) { why = `WebGL2 would not start (${e.message || e})`; }
   }
   ls.webgl = !!renderer;
@@ -49,10 +56,10 @@ export function makeView(st, ls) {
   const sun = new THREE.DirectionalLight(0xfff2e0, 2.2);
   sun.position.set(4, 9, 5);
   sun.castShadow = true;
-  sun.shadow.mapSize.set(2048, 2048);
+  sun.shadow.mapSize.set(1024, 1024);
   // Soft shadows: this three.js release's PCF filter, widened (it replaced
   // PCFSoftShadowMap with PCFShadowMap and a radius).
-  sun.shadow.radius = 3; sun.shadow.bias = -0.0005; sun.shadow.normalBias = 0.02;
+  sun.shadow.radius = 2; sun.shadow.bias = -0.0005; sun.shadow.normalBias = 0.02;
   const sc = sun.shadow.camera; sc.left = -8; sc.right = 8; sc.top = 8; sc.bottom = -8; sc.near = 1; sc.far = 30;
   scene.add(sun, sun.target);
   if (renderer) {
@@ -105,16 +112,11 @@ export function makeView(st, ls) {
   function pick(x, y) {
     if (!st.room) return null;
     cast(x, y);
-    for (const hit of raycaster.intersectObjects(room.pickable(), true)) {
+    for (const hit of raycaster.intersectObjects(room.pickable(), false)) {
       const p = hit.object.userData.pick; if (!p) continue;
-      const point = hit.point.toArray();
-      if (p.kind === 'sensor') return { kind: 'sensor', sensor: p.sensor, point, normal: p.normal };
-      if (p.kind === 'chair') return { kind: 'chair', chair: p.chair };
-      if (p.kind === 'floor') return { kind: 'floor', point };
-      if (p.kind === 'board') {
-        const b = st.room.boards[p.board], uv = onBoardUv(b, point);
-        return { kind: 'board', board: p.board, uv };
-      }
+      const m = room.meaning(p, hit.point.toArray());
+      if (m.kind === 'board') m.uv = onBoardUv(st.room.boards[m.board], hit.point.toArray());
+      return m;
     }
     return null;
   }
