@@ -89,8 +89,12 @@ export function makeView(st, ls) {
     camera.updateProjectionMatrix(); camera.updateMatrixWorld();
   }
   const size = () => [canvas.clientWidth || innerWidth, canvas.clientHeight || innerHeight];
-  // A world point on the page, CSS pixels; null behind the camera.
+  // A world point on the page, CSS pixels; null behind the camera. Like
+  // ray and pick, it aims the camera as the page's state has it now, so a
+  // click lands where the next frame draws things (a slow renderer may not
+  // have drawn the last change of camera yet).
   function project(p) {
+    aim(cameraNow());
     const v = new THREE.Vector3(p[0], p[1], p[2]);
     if (v.clone().applyMatrix4(camera.matrixWorldInverse).z > -0.1) return null;
     v.project(camera);
@@ -99,6 +103,7 @@ export function makeView(st, ls) {
   }
   const raycaster = new THREE.Raycaster();
   function cast(x, y) {
+    aim(cameraNow());
     const [w, h] = size();
     raycaster.setFromCamera(new THREE.Vector2(x / w * 2 - 1, 1 - y / h * 2), camera);
   }
