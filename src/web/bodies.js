@@ -67,6 +67,7 @@ function capsules() {
     mesh.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
     group.add(mesh);
   }
+  grow(64);
   return {
     group,
     begin() { used = 0; },
@@ -99,7 +100,9 @@ const RINGS = [1, 2, 3, 4].map(n => mergeGeometries([...Array(n)].map((_, k) =>
   new THREE.TorusGeometry(0.16 + 0.04 * k, 0.007, 6, 40).rotateX(Math.PI / 2))));
 const ringMaterial = new THREE.MeshBasicMaterial({ color: 0x66ff66 });
 
-export function makeBodies() {
+// `prepare(object)` compiles an object's shaders off the page's thread
+// before it is first shown (a promise); view.js gives it.
+export function makeBodies(prepare) {
   const group = new THREE.Group(), loader = new GLTFLoader();
   // Bodies by hash ('default' for the default avatar): a promise of the
   // loaded glTF, or of null when it could not be had.
@@ -136,8 +139,12 @@ export function makeBodies() {
         mm.state = 'capsules'; return;
       }
       scene.traverse(o => { if (o.isMesh) { o.castShadow = true; o.receiveShadow = true; o.frustumCulled = false; } });
-      mm.skinned = { scene, bones }; mm.state = 'glb';
-      scene.visible = false; g.add(scene);
+      mm.state = 'compiling';
+      return prepare(scene).then(() => {
+        if (members.get(id) !== mm) return;
+        mm.skinned = { scene, bones }; mm.state = 'glb';
+        scene.visible = false; g.add(scene);
+      });
     });
     return m;
   }
@@ -199,5 +206,12 @@ export function makeBodies() {
   // Each member drawn: its avatar hash, and its body as drawn ('glb',
   // 'capsules'; 'loading' while its glb is on its way).
   const drawn = () => [...members.values()].map(m => ({ id: m.id, avatar: m.hash, body: m.drawnAs || m.state, loaded: m.state }));
-  return { group, update, joint, drawn };
+  // One of every kind of thing drawn for a member (for compiling their
+  // shaders before any is needed).
+  function samples() {
+    const g = new THREE.Group();
+    g.add(new THREE.Mesh(RINGS[3], ringMaterial), new THREE.Mesh(new THREE.CylinderGeometry(0.01, 0.01, 1, 6), beamMaterial), label('sample'));
+    return g;
+  }
+  return { group, update, joint, drawn, samples };
 }

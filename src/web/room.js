@@ -217,13 +217,15 @@ export function makeRoom(anisotropy) {
   }
   function sync(st) {
     if (!st.room) return;
-    if (st.room !== built) build(st.room);
+    const rebuilt = st.room !== built;
+    if (rebuilt) build(st.room);
     for (const [id, c] of Object.entries(chairs)) c.material.color.setHex(st.room.seated[id] !== undefined ? TAKEN : FREE);
     for (const [id, v] of Object.entries(boards)) {
       const b = st.room.boards[id], drawing = st.drag && st.drag.stroke && st.drag.stroke.board === id ? st.drag.stroke.points : null;
       const key = `${st.room.versions[id]}:${b.current}:${b.strokes[b.current].length}:${drawing ? drawing.length : -1}`;
       if (key !== v.key) { v.key = key; v.drawn = drawSlide(v, b, drawing); }
     }
+    return rebuilt;
   }
   // What board `id`'s texture shows now (the text drawn, where, and its canvas).
   const drawn = (id) => (boards[id] ? boards[id].drawn : null);

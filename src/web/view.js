@@ -68,7 +68,11 @@ export function makeView(st, ls) {
     renderer.setPixelRatio(window.devicePixelRatio || 1);
   }
   const room = makeRoom(renderer ? renderer.capabilities.getMaxAnisotropy() : 1);
-  const bodies = makeBodies();
+  // Shaders are compiled off the page's thread (KHR_parallel_shader_compile)
+  // before what needs them is shown: a software renderer takes seconds to
+  // link a program, and a page that blocks that long misses its pings.
+  const prepare = (object) => (renderer ? renderer.compileAsync(object, camera, scene) : Promise.resolve());
+  const bodies = makeBodies(prepare);
   scene.add(room.group, bodies.group);
 
   // Camera: orbit about a target, or follow behind the own avatar (looking
@@ -153,7 +157,7 @@ export function makeView(st, ls) {
   // How long each frame took: from one animation frame to the next, and
   // the drawing's own time in it (milliseconds, the latest FRAMES_KEPT).
   const times = { interval: [], work: [] };
-  let lastFrame = null;
+  let lastFrame = null, compiling = null;
   function render() {
     const [w, h] = size();
     if (renderer) {
@@ -161,7 +165,11 @@ export function makeView(st, ls) {
       if (canvas.width !== Math.round(w * pr) || canvas.height !== Math.round(h * pr)) renderer.setSize(w, h, false);
     }
     aim(cameraNow());
-    room.sync(st);
+    if (room.sync(st) && renderer) {
+      const warm = bodies.samples();
+      scene.add(warm);
+      compiling = renderer.compileAsync(scene, camera).finally(() => { scene.remove(warm); compiling = null; });
+    }
     const now = performance.now();
     st.gestures = st.gestures.filter(g => now - g.at < 2500);
     const talking = new Map(st.frames.length ? (st.frames[st.frames.length - 1].f.speaking || []).map(s => [s.id, s.level]) : []);
@@ -169,7 +177,7 @@ export function makeView(st, ls) {
     const list = avatars();
     bodies.update(list, { me: st.me, names: st.names, talking, gestures: st.gestures, hide: ls.hideAvatars,
       avatarOf: (id) => st.avatarOf.get(id) || null });
-    if (renderer) renderer.render(scene, camera);
+    if (renderer && !compiling) renderer.render(scene, camera);
     drawMap(list);
   }
   function frame(now) {
