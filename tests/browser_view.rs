@@ -79,6 +79,7 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let walker = |name: &str, start: &str, avatar: Option<&str>| {
+        let start = format!("--start={start}");
         let mut args = vec![
             "join",
             ws_url.as_str(),
@@ -86,8 +87,7 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
             name,
             "--drive",
             "circle:1.2:1.0",
-            "--start",
-            start,
+            start.as_str(),
             "--duration",
             "120",
         ];
@@ -137,23 +137,25 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
         "the default avatar's hues ({p}) are Nancy's ({n}): L1 {l1:.2}"
     );
 
-    // The skinned skeleton stands where the host's joints are, and a
-    // walker's knees bend: projected, thigh and shin are not in line
-    // mid-stride.
+    // The skinned skeleton stands where the host's joints are (to 3 cm: a
+    // part Nancy lacks, upper_back, has its rotation folded into its
+    // children's), and a walker's knees bend: seen from her side, the
+    // projected thigh and shin are not in line mid-stride.
     let sample = format!(
         "(() => {{ const ls = window.livingspace, id = {nancy_id}; ls.render();
-          const a = ls.avatars().find(a => a.id === id), names = {joints};
-          let off = 0;
-          names.forEach((n, k) => {{
-            const j = ls.joint(id, n), h = [a.root[0] + a.joints_mm[k][0] / 1000, a.root[1] + a.joints_mm[k][1] / 1000, a.root[2] + a.joints_mm[k][2] / 1000];
-            off = Math.max(off, Math.hypot(j.at[0] - h[0], j.at[1] - h[1], j.at[2] - h[2]));
+          const names = {joints};
+          let off = 0, worst = null;
+          names.forEach((n) => {{
+            const j = ls.joint(id, n), h = j.host; if (!j.at) return;
+            const d = Math.hypot(j.at[0] - h[0], j.at[1] - h[1], j.at[2] - h[2]);
+            if (d > off) {{ off = d; worst = n; }}
           }});
           const bend = (s) => {{
             const [h, k, f] = ['hip', 'knee', 'ankle'].map(p => ls.project(ls.joint(id, s + p).at));
             const t = [k[0] - h[0], k[1] - h[1]], u = [f[0] - k[0], f[1] - k[1]];
             return Math.acos(Math.min(1, (t[0] * u[0] + t[1] * u[1]) / Math.hypot(...t) / Math.hypot(...u))) * 180 / Math.PI;
           }};
-          return {{ off, left: bend('l_'), right: bend('r_'), body: ls.joint(id, 'l_knee').body }}; }})()",
+          return {{ off, worst, left: bend('l_'), right: bend('r_'), body: ls.joint(id, 'l_knee').body }}; }})()",
         joints = page.eval("JSON.stringify(window.livingspace.joints)").await.as_str().unwrap(),
     );
     let mut most = 0f64;
@@ -161,18 +163,21 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
     for _ in 0..30 {
         page.eval(&format!(
             "(() => {{ const ls = window.livingspace, a = ls.avatars().find(a => a.id === {nancy_id}); \
-             Object.assign(ls.cam, {{ target: [a.root[0], 0.9, a.root[2]], dist: 4, pitch: 0.1 }}); }})()"
+             Object.assign(ls.cam, {{ target: [a.root[0], 0.9, a.root[2]], dist: 4, pitch: 0.1, yaw: a.heading + Math.PI / 2 }}); }})()"
         ))
         .await;
         let s = page.eval(&sample).await;
         assert_eq!(s["body"], "glb", "{s}");
         most = most.max(s["left"].as_f64().unwrap().max(s["right"].as_f64().unwrap()));
-        off = off.max(s["off"].as_f64().unwrap());
+        if s["off"].as_f64().unwrap() > off {
+            off = s["off"].as_f64().unwrap();
+            println!("{s}");
+        }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     println!("Nancy's knees bend up to {most:.0}° projected; her bones are within {off:.3} m of the host's joints");
     assert!(most > 15.0, "the knees stay straight: at most {most:.1}°");
-    assert!(off < 0.05, "the skinned skeleton is {off:.3} m off the host's joints");
+    assert!(off < 0.03, "the skinned skeleton is {off:.3} m off the host's joints");
     page.screenshot(&screenshot_dir().join("walking.png")).await;
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");

@@ -132,10 +132,11 @@ export function makeBodies(prepare) {
     body(hash).then((gltf) => {
       if (members.get(id) !== mm) return;
       if (!gltf) { mm.state = 'capsules'; return; }
-      const scene = SkeletonUtils.clone(gltf.scene), bones = JOINTS.map(n => scene.getObjectByName(n));
-      const missing = JOINTS.filter((n, k) => !bones[k]);
-      if (missing.length) {
-        console.warn(`the body of avatar ${hash || 'default'} has no joint ${missing.join(', ')}; drawn as capsules`);
+      // A body may lack parts (its file had no such joint): their
+      // children hang on the nearest present ancestor.
+      const scene = SkeletonUtils.clone(gltf.scene), bones = JOINTS.map(n => scene.getObjectByName(n) || null);
+      if (!bones[0]) {
+        console.warn(`the body of avatar ${hash || 'default'} has no pelvis joint; drawn as capsules`);
         mm.state = 'capsules'; return;
       }
       scene.traverse(o => { if (o.isMesh) { o.castShadow = true; o.receiveShadow = true; o.frustumCulled = false; } });
@@ -165,12 +166,17 @@ export function makeBodies(prepare) {
         const { scene, bones } = m.skinned;
         bones[0].position.set(a.root[0], a.root[1], a.root[2]);
         bones[0].quaternion.copy(a.q[0]);
-        for (let k = 1; k < bones.length; k++) bones[k].quaternion.copy(a.q[k]);
+        for (let k = 1; k < bones.length; k++) {
+          if (!bones[k]) continue;
+          // A missing parent's rotation is folded into its children's.
+          const q = bones[k].quaternion.copy(a.q[k]);
+          for (let p = PARENT[k]; p > 0 && !bones[p]; p = PARENT[p]) q.premultiply(a.q[p]);
+        }
         scene.updateMatrixWorld(true);
       } else caps.add(j, m.colour);
       if (m.skinned) m.skinned.scene.visible = !!skinned;
       m.drawnAs = skinned ? 'glb' : 'capsules';
-      const head = skinned ? m.skinned.bones[HEAD].getWorldPosition(new THREE.Vector3()).toArray() : j[HEAD];
+      const head = skinned && m.skinned.bones[HEAD] ? m.skinned.bones[HEAD].getWorldPosition(new THREE.Vector3()).toArray() : j[HEAD];
       const level = talking.get(a.id), g = gestures.find(x => x.who === a.id);
       m.tag.userData.set((names.get(a.id) || `#${a.id}`) + (g ? ` — ${g.g}` : ''), level !== undefined ? '#8f8' : '#fff');
       m.tag.position.set(head[0], head[1] + 0.42, head[2]);
@@ -196,12 +202,17 @@ export function makeBodies(prepare) {
     }
   }
   // The world position of member `id`'s joint `name` as drawn now (its
-  // bone, or the joint its capsules meet at), and which body drew it.
+  // bone, or the joint its capsules meet at; null `at` for a part its
+  // body lacks), which body drew it, and where the host's joint positions
+  // put it at the same instant (`host`).
   function joint(id, name) {
     const m = members.get(id), k = JOINTS.indexOf(name);
     if (!m || k < 0 || !m.joints) return null;
-    if (m.drawnAs === 'glb') return { at: m.skinned.bones[k].getWorldPosition(new THREE.Vector3()).toArray(), body: 'glb' };
-    return { at: m.joints[k], body: 'capsules' };
+    if (m.drawnAs === 'glb') {
+      const bone = m.skinned.bones[k];
+      return { at: bone ? bone.getWorldPosition(new THREE.Vector3()).toArray() : null, body: 'glb', host: m.joints[k] };
+    }
+    return { at: m.joints[k], body: 'capsules', host: m.joints[k] };
   }
   // Each member drawn: its avatar hash, and its body as drawn ('glb',
   // 'capsules'; 'loading' while its glb is on its way).
