@@ -290,12 +290,21 @@ async fn the_slide_is_drawn_on_the_board_legible_at_six_metres() {
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
 }
 
-/// The median of the page's latest frame intervals and drawing times
-/// (milliseconds), after `secs` of frames.
+/// The median of the page's next 60 frame intervals and drawing times
+/// (milliseconds), or of as many as `secs` bring.
 async fn median_frame(page: &mut Chrome, secs: u64) -> (f64, f64) {
     page.eval("(t => { t.interval.length = 0; t.work.length = 0; })(window.livingspace.frameTimes())")
         .await;
-    tokio::time::sleep(Duration::from_secs(secs)).await;
+    let deadline = std::time::Instant::now() + Duration::from_secs(secs);
+    while std::time::Instant::now() < deadline
+        && page
+            .eval("window.livingspace.frameTimes().interval.length")
+            .await
+            .as_u64()
+            < Some(60)
+    {
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
     let t = page
         .eval("(t => { const m = xs => { const s = [...xs].sort((a, b) => a - b); return s[s.length >> 1]; }; return [m(t.interval), m(t.work), t.interval.length]; })(window.livingspace.frameTimes())")
         .await;
@@ -319,23 +328,35 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
     let mut page = Chrome::open(chrome, &empty).await;
     page.wait_for("window.livingspace.room()", "the empty room", 20)
         .await;
-    tokio::time::sleep(Duration::from_secs(2)).await;
-    let (none, none_work) = median_frame(&mut page, 6).await;
+    // Past the first frames (the shaders compiling).
+    let _ = median_frame(&mut page, 10).await;
+    let (none, none_work) = median_frame(&mut page, 30).await;
     page.navigate(&busy).await;
-    page.wait_for(
-        "window.livingspace.avatars().length >= 50 && window.livingspace.bodies().filter(b => b.loaded !== 'loading').length >= 50",
-        "fifty members drawn",
-        60,
-    )
-    .await;
-    tokio::time::sleep(Duration::from_secs(3)).await;
-    let (fifty, fifty_work) = median_frame(&mut page, 6).await;
+    // The members in the pose frames (a loaded machine's host may not have
+    // posed every bot yet: at least 40 of the 51), and every one of their
+    // bodies loaded (a debug host converts each bot's avatar on its first
+    // request).
+    let deadline = std::time::Instant::now() + Duration::from_secs(180);
+    let drawn = loop {
+        let n = page
+            .eval("(ls => [ls.avatars().length, ls.bodies().filter(b => b.loaded === 'glb').length, ls.bodies().filter(b => b.loaded === 'capsules').length])(window.livingspace)")
+            .await;
+        println!("members in the frames, bodies loaded, failed: {n}");
+        let members = n[0].as_u64().unwrap();
+        if members >= 40 && n[1].as_u64().unwrap() + n[2].as_u64().unwrap() >= members {
+            break members;
+        }
+        assert!(std::time::Instant::now() < deadline, "the members not drawn in 180 s: {n}");
+        tokio::time::sleep(Duration::from_secs(5)).await;
+    };
+    let _ = median_frame(&mut page, 10).await;
+    let (fifty, fifty_work) = median_frame(&mut page, 30).await;
     page.screenshot(&screenshot_dir().join("fifty.png")).await;
     let bodies = page
         .eval("window.livingspace.bodies().reduce((o, b) => (o[b.body] = (o[b.body] || 0) + 1, o), {})")
         .await;
     println!(
-        "the page's median frame: {none:.1} ms with no members, {fifty:.1} ms with 51 walking ({bodies}): {:.2}× \
+        "the page's median frame: {none:.1} ms with no members, {fifty:.1} ms with {drawn} walking ({bodies}): {:.2}× \
          (drawing alone {none_work:.1} → {fifty_work:.1} ms), headless Chromium on SwiftShader",
         fifty / none
     );
