@@ -109,7 +109,8 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
     let n = page.eval(&colours(&nancy_id)).await;
     page.screenshot(&screenshot_dir().join("nancy.png")).await;
     let p = page.eval(&colours(&plain_id)).await;
-    page.screenshot(&screenshot_dir().join("default_avatar.png")).await;
+    page.screenshot(&screenshot_dir().join("default_avatar.png"))
+        .await;
     println!("Nancy's pixels {n}\nthe default avatar's {p}");
     let count = |v: &Value, k: &str| v[k].as_f64().unwrap();
     assert!(count(&n, "n") > 1500.0, "Nancy covers few pixels: {n}");
@@ -168,16 +169,26 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
         .await;
         let s = page.eval(&sample).await;
         assert_eq!(s["body"], "glb", "{s}");
-        most = most.max(s["left"].as_f64().unwrap().max(s["right"].as_f64().unwrap()));
+        most = most.max(
+            s["left"]
+                .as_f64()
+                .unwrap()
+                .max(s["right"].as_f64().unwrap()),
+        );
         if s["off"].as_f64().unwrap() > off {
             off = s["off"].as_f64().unwrap();
             println!("{s}");
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    println!("Nancy's knees bend up to {most:.0}° projected; her bones are within {off:.3} m of the host's joints");
+    println!(
+        "Nancy's knees bend up to {most:.0}° projected; her bones are within {off:.3} m of the host's joints"
+    );
     assert!(most > 15.0, "the knees stay straight: at most {most:.1}°");
-    assert!(off < 0.03, "the skinned skeleton is {off:.3} m off the host's joints");
+    assert!(
+        off < 0.03,
+        "the skinned skeleton is {off:.3} m off the host's joints"
+    );
     page.screenshot(&screenshot_dir().join("walking.png")).await;
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
@@ -293,8 +304,10 @@ async fn the_slide_is_drawn_on_the_board_legible_at_six_metres() {
 /// The median of the page's next 60 frame intervals and drawing times
 /// (milliseconds), or of as many as `secs` bring.
 async fn median_frame(page: &mut Chrome, secs: u64) -> (f64, f64) {
-    page.eval("(t => { t.interval.length = 0; t.work.length = 0; })(window.livingspace.frameTimes())")
-        .await;
+    page.eval(
+        "(t => { t.interval.length = 0; t.work.length = 0; })(window.livingspace.frameTimes())",
+    )
+    .await;
     let deadline = std::time::Instant::now() + Duration::from_secs(secs);
     while std::time::Instant::now() < deadline
         && page
@@ -317,7 +330,15 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
     let Some(chrome) = chromium() else { return };
     let (_empty, ws_url) = start_host(&[]);
     let empty = ws_url.replace("ws://", "http://").replace("/ws", "/");
-    let demo = Proc::spawn(&["demo", "--bots", "50", "--bind", "127.0.0.1:0", "--duration", "300"]);
+    let demo = Proc::spawn(&[
+        "demo",
+        "--bots",
+        "50",
+        "--bind",
+        "127.0.0.1:0",
+        "--duration",
+        "300",
+    ]);
     let line = demo.line_with("listening on", 30);
     let busy = line
         .split_whitespace()
@@ -346,7 +367,10 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
         if members >= 40 && n[1].as_u64().unwrap() + n[2].as_u64().unwrap() >= members {
             break members;
         }
-        assert!(std::time::Instant::now() < deadline, "the members not drawn in 180 s: {n}");
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the members not drawn in 180 s: {n}"
+        );
         tokio::time::sleep(Duration::from_secs(5)).await;
     };
     let _ = median_frame(&mut page, 10).await;
@@ -388,5 +412,8 @@ async fn without_webgl2_the_page_says_so_and_lists_who_is_there() {
     let slide = page
         .eval("document.getElementById('slide').textContent")
         .await;
-    assert!(slide.as_str().unwrap().contains("Walk with W A S D"), "the bullets beside the view: {slide}");
+    assert!(
+        slide.as_str().unwrap().contains("Walk with W A S D"),
+        "the bullets beside the view: {slide}"
+    );
 }

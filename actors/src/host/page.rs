@@ -146,8 +146,13 @@ mod tests {
         for (path, body) in VENDOR {
             assert!(body.len() > 1000, "{path} is {} bytes", body.len());
             // Every relative import of a vendored file is served too.
-            for line in body.lines().filter(|l| l.starts_with("import ") || l.starts_with("} from ")) {
-                let Some(at) = line.find("from '") else { continue };
+            for line in body
+                .lines()
+                .filter(|l| l.starts_with("import ") || l.starts_with("} from "))
+            {
+                let Some(at) = line.find("from '") else {
+                    continue;
+                };
                 let from = &line[at + 6..line.rfind('\'').unwrap()];
                 if from == "three" {
                     continue;
