@@ -12,6 +12,10 @@ use common::cdp::{Chrome, chromium, screenshot_dir};
 use common::process::{Proc, start_host};
 use serde_json::Value;
 
+/// One of these tests at a time: each drives a software-rendering
+/// Chromium, and the frame time is measured with no other beside it.
+static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 /// Reads the WebGL canvas back in the task that drew it (`ls.render()`),
 /// with and without the avatars, and aims the orbit camera at member `id`
 /// first. For the pixels that member changes: how many, a 12-bin hue
@@ -73,6 +77,7 @@ async fn wearing_glb(page: &mut Chrome, name: &str) -> Value {
 #[actix_rt::test]
 async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
     let Some(chrome) = chromium() else { return };
+    let _alone = ONE_AT_A_TIME.lock().await;
     let Some(nancy) = world::testdata::require("hanim_vrml/NancyPrototypes.wrl") else {
         return;
     };
@@ -211,6 +216,7 @@ const TITLE_INK: &str = r#"(() => {
 #[actix_rt::test]
 async fn the_slide_is_drawn_on_the_board_legible_at_six_metres() {
     let Some(chrome) = chromium() else { return };
+    let _alone = ONE_AT_A_TIME.lock().await;
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let mut page = Chrome::open(chrome, &format!("{http}?name=Reader")).await;
@@ -302,32 +308,45 @@ async fn the_slide_is_drawn_on_the_board_legible_at_six_metres() {
 }
 
 /// The median of the page's next 60 frame intervals and drawing times
-/// (milliseconds), or of as many as `secs` bring.
-async fn median_frame(page: &mut Chrome, secs: u64) -> (f64, f64) {
+/// (milliseconds), or of as many as `secs` bring (at least 5), and the
+/// last frame's draw calls.
+async fn median_frame(page: &mut Chrome, secs: u64) -> (f64, f64, u64) {
     page.eval(
         "(t => { t.interval.length = 0; t.work.length = 0; })(window.livingspace.frameTimes())",
     )
     .await;
     let deadline = std::time::Instant::now() + Duration::from_secs(secs);
-    while std::time::Instant::now() < deadline
-        && page
+    loop {
+        let n = page
             .eval("window.livingspace.frameTimes().interval.length")
             .await
             .as_u64()
-            < Some(60)
-    {
+            .unwrap();
+        if n >= 60 || (n >= 5 && std::time::Instant::now() > deadline) {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline + Duration::from_secs(60),
+            "the page drew {n} frames in {} s",
+            secs + 60
+        );
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
     let t = page
-        .eval("(t => { const m = xs => { const s = [...xs].sort((a, b) => a - b); return s[s.length >> 1]; }; return [m(t.interval), m(t.work), t.interval.length]; })(window.livingspace.frameTimes())")
+        .eval("(t => { const m = xs => { const s = [...xs].sort((a, b) => a - b); return s[s.length >> 1]; }; return [m(t.interval), m(t.work), t.interval.length, t.calls]; })(window.livingspace.frameTimes())")
         .await;
     println!("{} frames", t[2]);
-    (t[0].as_f64().unwrap(), t[1].as_f64().unwrap())
+    (
+        t[0].as_f64().unwrap(),
+        t[1].as_f64().unwrap(),
+        t[3].as_u64().unwrap(),
+    )
 }
 
 #[actix_rt::test]
 async fn the_frame_time_with_fifty_walking_members_against_none() {
     let Some(chrome) = chromium() else { return };
+    let _alone = ONE_AT_A_TIME.lock().await;
     let (_empty, ws_url) = start_host(&[]);
     let empty = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let demo = Proc::spawn(&[
@@ -351,7 +370,7 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
         .await;
     // Past the first frames (the shaders compiling).
     let _ = median_frame(&mut page, 10).await;
-    let (none, none_work) = median_frame(&mut page, 30).await;
+    let (none, none_work, none_calls) = median_frame(&mut page, 30).await;
     page.navigate(&busy).await;
     // The members in the pose frames (a loaded machine's host may not have
     // posed every bot yet: at least 40 of the 51), and every one of their
@@ -374,14 +393,14 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
         tokio::time::sleep(Duration::from_secs(5)).await;
     };
     let _ = median_frame(&mut page, 10).await;
-    let (fifty, fifty_work) = median_frame(&mut page, 30).await;
+    let (fifty, fifty_work, fifty_calls) = median_frame(&mut page, 30).await;
     page.screenshot(&screenshot_dir().join("fifty.png")).await;
     let bodies = page
         .eval("window.livingspace.bodies().reduce((o, b) => (o[b.body] = (o[b.body] || 0) + 1, o), {})")
         .await;
     println!(
         "the page's median frame: {none:.1} ms with no members, {fifty:.1} ms with {drawn} walking ({bodies}): {:.2}× \
-         (drawing alone {none_work:.1} → {fifty_work:.1} ms), headless Chromium on SwiftShader",
+         (drawing alone {none_work:.1} → {fifty_work:.1} ms; {none_calls} → {fifty_calls} draw calls), headless Chromium on SwiftShader",
         fifty / none
     );
     let errors = page.console_errors().to_vec();
@@ -391,6 +410,7 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
 #[actix_rt::test]
 async fn without_webgl2_the_page_says_so_and_lists_who_is_there() {
     let Some(chrome) = chromium() else { return };
+    let _alone = ONE_AT_A_TIME.lock().await;
     let (_host, ws_url) = start_host(&[]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let _bot = Proc::spawn(&["join", &ws_url, "--name", "Ada", "--duration", "60"]);

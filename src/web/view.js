@@ -155,8 +155,9 @@ export function makeView(st, ls) {
   }
 
   // How long each frame took: from one animation frame to the next, and
-  // the drawing's own time in it (milliseconds, the latest FRAMES_KEPT).
-  const times = { interval: [], work: [] };
+  // the drawing's own time in it (milliseconds, the latest FRAMES_KEPT),
+  // and the last frame's draw calls.
+  const times = { interval: [], work: [], calls: 0 };
   let lastFrame = null, compiling = null;
   function render() {
     const [w, h] = size();
@@ -177,7 +178,7 @@ export function makeView(st, ls) {
     const list = avatars();
     bodies.update(list, { me: st.me, names: st.names, talking, gestures: st.gestures, hide: ls.hideAvatars,
       avatarOf: (id) => st.avatarOf.get(id) || null });
-    if (renderer && !compiling) renderer.render(scene, camera);
+    if (renderer && !compiling) { renderer.render(scene, camera); times.calls = renderer.info.render.calls; }
     drawMap(list);
   }
   function frame(now) {
