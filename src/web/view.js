@@ -8,7 +8,7 @@
 // (the rest of the page still lists who is there). It reads the page's
 // state (app.js's `st`) and window.livingspace's hideAvatars, and writes
 // only its canvases, the #noview notice, st.gestures (expired ones
-// dropped) and window.livingspace.talking.
+// dropped) and window.livingspace's talking, webgl, gpu and antialias.
 import * as THREE from 'three';
 import { makeRoom } from './room.js';
 import { makeBodies, unpack } from './bodies.js';
@@ -167,6 +167,12 @@ export function makeView(st, ls) {
     }
     aim(cameraNow());
     if (room.sync(st) && renderer) {
+      // The sun's shadows cover the room, whatever its size.
+      const { min, max } = st.room.bounds, half = Math.max(max[0] - min[0], max[1] - min[1]) / 2 + 1;
+      const mid = [(min[0] + max[0]) / 2, 0, (min[1] + max[1]) / 2];
+      sun.target.position.set(...mid); sun.position.set(mid[0] + 4, 9, mid[2] + 5);
+      Object.assign(sc, { left: -half, right: half, top: half, bottom: -half, far: 30 + half });
+      sc.updateProjectionMatrix();
       const warm = bodies.samples();
       scene.add(warm);
       compiling = renderer.compileAsync(scene, camera).finally(() => { scene.remove(warm); compiling = null; });
