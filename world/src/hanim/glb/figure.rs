@@ -5,7 +5,7 @@
 
 use glam::{Quat, Vec2, Vec3};
 
-use super::super::geometry::prims::{self, SLICES};
+use super::super::geometry::prims;
 use super::super::geometry::{Bind, Geometry, Look, Surface};
 use crate::body::{Body, Part};
 
@@ -24,10 +24,14 @@ fn looks() -> Vec<Look> {
     ]
 }
 
+/// Segments around a capsule, and bands from its pole to its equator.
+const SLICES: u32 = 12;
+const RINGS: u32 = 4;
+
 /// A capsule from `a` to `b` of radius `r`.
 fn capsule(a: Vec3, b: Vec3, r: f32, look: usize, part: Part) -> Surface {
     let half = (b - a).length() * 0.5;
-    let rings = prims::STACKS / 2;
+    let rings = RINGS;
     let mut positions = Vec::new();
     let mut normals = Vec::new();
     // Upper hemisphere lifted by half the length, lower lowered; the two
@@ -224,6 +228,7 @@ mod tests {
 
     #[test]
     fn the_generated_body_spans_the_standing_height_on_its_parts() {
+        use Part::*;
         let a = crate::hanim::default_avatar();
         let g = generate(&a.body);
         let ys = g
@@ -256,6 +261,5 @@ mod tests {
                 "nothing rides on {p:?}"
             );
         }
-        use Part::*;
     }
 }
