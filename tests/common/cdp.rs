@@ -50,8 +50,8 @@ impl Chrome {
         Self::open_with(chrome, url, &[]).await
     }
 
-    /// As [`Chrome::open`], with more command-line switches (e.g.
-    /// `--ignore-certificate-errors` for a test's own CA).
+    /// As [`Chrome::open`], with more command-line switches
+    /// (`--ignore-certificate-errors` for a test's own CA, `--disable-webgl`).
     pub async fn open_with(chrome: &str, url: &str, switches: &[&str]) -> Chrome {
         let profile = tempfile::tempdir().unwrap();
         let mut child = Command::new(chrome)
