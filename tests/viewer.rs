@@ -60,6 +60,20 @@ async fn a_watcher_gets_poses_of_everyone_standing_on_the_floor() {
         .unwrap();
     assert!(y(ankle) < 0.2, "ankle at {}", y(ankle));
     assert!(y(head) > 1.3, "head at {}", y(head));
+    // What one avatar costs a frame, as the page gets it (JSON): the
+    // joints' positions alone, and with the rotations the body is skinned
+    // by.
+    let json = |p: &net::AvatarPose| serde_json::to_string(p).unwrap().len();
+    let mut positions_only = pose.clone();
+    positions_only.rot.clear();
+    let mut rotations_only = pose.clone();
+    rotations_only.joints_mm.clear();
+    println!(
+        "one avatar in a pose frame (JSON): {} bytes with positions and rotations; {} with positions alone; {} with rotations alone",
+        json(&pose),
+        json(&positions_only),
+        json(&rotations_only)
+    );
     // The rotations pose the wearer's skeleton (the default avatar's) onto
     // the same joints: what the page's skinned body shows is what the host
     // animates.
