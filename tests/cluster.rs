@@ -923,6 +923,7 @@ async fn resume_at(url: &str, resume: &str) -> Result<bool, String> {
         watch: false,
         resume: Some(resume.to_string()),
         password: None,
+        moderator_token: None,
     };
     let frame = net::encode(&net::ClientMsg::Hello(hello), net::Encoding::Binary).unwrap();
     let net::OwnedFrame::Binary(bytes) = frame else {
@@ -1007,6 +1008,7 @@ async fn joints_seen(
         watch: true,
         resume: None,
         password: None,
+        moderator_token: None,
     };
     let net::OwnedFrame::Binary(bytes) =
         net::encode(&net::ClientMsg::Hello(hello), net::Encoding::Binary).unwrap()

@@ -35,14 +35,16 @@ pub use avatars::content_hash;
 pub use client::acts::{Acts, ScriptAction, parse_script, run_script};
 pub use client::connect::mend_url;
 pub use client::{
-    ActionReport, BoardReport, ChangeSeen, ClientEvent, ClientHandle, GestureSeen, JoinError,
-    JoinOptions, PeerReport, Report, SpeakerShare, VoiceReport, join,
+    ActionReport, BoardReport, ChangeSeen, ChatSeen, ChatSent, ClientEvent, ClientHandle,
+    GestureSeen, JoinError, JoinOptions, MeetingActReport, PeerReport, Report, SpeakerShare,
+    VoiceReport, join,
 };
 pub use cluster::ClusterConfig;
 pub use cluster::error::{ClusterError, check_name};
 pub use cluster::log::SNAPSHOT_EVERY;
 pub use conn::outbox::OutboxLimits;
 pub use conn::rate::RateLimits;
+pub use host::meeting::{ChatLimits, ModerationAct};
 pub use host::mixer::{AudioStats, OverrunKinds, StreamStats, VoiceConfig};
 pub use host::page::INDEX as VIEWER_PAGE;
 pub use host::session::{SessionConfig, close_code};

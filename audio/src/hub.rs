@@ -130,6 +130,8 @@ struct Member {
     talking: bool,
     /// Mixed for (a member of this host), or only heard (of another).
     listens: bool,
+    /// Heard by nobody (a moderator muted it): decoded, never mixed.
+    muted: bool,
     mix: ListenerMix,
     encoder: Option<Encoder>,
     seq: Seq,
@@ -235,12 +237,29 @@ impl Hub {
             pcm: vec![0.0; frame],
             talking: false,
             listens,
+            muted: false,
             mix,
             encoder: None,
             seq: 0,
             frames_out: 0,
             out: vec![0.0; 2 * frame],
         });
+    }
+
+    /// Member `id` is heard by nobody (`muted`), or by everyone again,
+    /// from the next tick on.
+    pub fn set_muted(&mut self, id: Id, muted: bool) {
+        if let Some(m) = self.members.get_mut(&id) {
+            m.muted = muted;
+        }
+    }
+
+    /// Listener `id`'s own gains for some speakers (see
+    /// [`ListenerMix::set_gains`]), from the next tick on.
+    pub fn set_gains(&mut self, id: Id, gains: &[(Id, f32)]) {
+        if let Some(m) = self.members.get_mut(&id) {
+            m.mix.set_gains(gains);
+        }
     }
 
     pub fn leave(&mut self, id: Id) {
@@ -327,6 +346,11 @@ impl Hub {
             // is concealed; the stream goes on.
             if r.is_err() {
                 let _ = dec.conceal(&mut m.pcm);
+            }
+            if m.muted {
+                // Its stream goes on (the jitter buffer stays in step), but
+                // nobody hears it or sees it talk.
+                continue;
             }
             m.talking = true;
             let energy: f32 = m.pcm.iter().map(|x| x * x).sum();

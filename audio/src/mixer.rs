@@ -168,6 +168,9 @@ pub struct ListenerMix {
     limiter: Limiter,
     /// (loudness, speaker, gain, where it is), reused from tick to tick.
     ranked: Vec<(f32, Id, f32, Geometry)>,
+    /// The listener's own gain for some speakers (1 for the others; 0
+    /// hears nothing of them).
+    gains: HashMap<Id, f32>,
 }
 
 impl ListenerMix {
@@ -179,7 +182,18 @@ impl ListenerMix {
             sums: EarSums::default(),
             limiter: Limiter::new(cfg.ceiling),
             ranked: Vec::new(),
+            gains: HashMap::new(),
         }
+    }
+
+    /// The listener's own gains for these speakers (linear, 0–2; the
+    /// others at 1), replacing any before.
+    pub fn set_gains(&mut self, gains: &[(Id, f32)]) {
+        self.gains = gains
+            .iter()
+            .filter(|(_, g)| g.is_finite())
+            .map(|&(id, g)| (id, g.clamp(0.0, 2.0)))
+            .collect();
     }
 }
 
@@ -261,8 +275,13 @@ impl Mixer {
             if id == listener.id || *rms < SILENCE_RMS {
                 continue;
             }
+            let own = state.gains.get(&id).copied().unwrap_or(1.0);
+            if own <= 0.0 {
+                continue;
+            }
             let g = geometry(&listener.head, *mouth);
             if let Some(gain) = cfg.distance.gain(g.distance) {
+                let gain = gain * own;
                 state.ranked.push((rms * gain, id, gain, g));
             }
         }
@@ -355,6 +374,37 @@ mod tests {
         let db = 10.0 * (energy(&out, 0) / energy(&out, 1)).log10();
         eprintln!("440 Hz at 90° left: {db:.1} dB left over right");
         assert!(db > 6.0, "left over right {db} dB");
+    }
+
+    #[test]
+    fn a_listeners_own_gain_scales_one_speaker_in_its_mix_alone() {
+        let run = |gains: &[(Id, f32)]| {
+            let mut m = Mixer::new(MixConfig::default());
+            let mut state = ListenerMix::new(m.config());
+            state.set_gains(gains);
+            let mut out = vec![0.0; 1920];
+            let mut info = None;
+            for f in 0..5 {
+                let a = tone(440.0, f, 0.1);
+                m.begin(&[Talker {
+                    id: 1,
+                    mouth_world: Vec3::new(0.0, 1.6, 2.0),
+                    pcm: &a,
+                }]);
+                info = m.mix_with(&mut state, &listener(9, 0.0), &mut out);
+            }
+            (energy(&out, 0) + energy(&out, 1), info)
+        };
+        let (full, _) = run(&[]);
+        let (half, _) = run(&[(1, 0.5)]);
+        let db = 10.0 * (half / full).log10();
+        assert!((db + 6.02).abs() < 0.1, "50% is {db:.2} dB");
+        // Ignored (0): not mixed at all, so no frame.
+        let (_, info) = run(&[(1, 0.0)]);
+        assert!(info.is_none());
+        // Another speaker's gain changes nothing of this one.
+        let (other, _) = run(&[(2, 0.0)]);
+        assert!((other / full - 1.0).abs() < 1e-4);
     }
 
     #[test]

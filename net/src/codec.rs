@@ -362,14 +362,51 @@ fn check_input(input: &crate::proto::InputMsg) -> Result<(), DecodeError> {
     Ok(())
 }
 
+/// A listener's volume for a speaker: a finite percent within 0–200.
+fn check_volume(percent: f32) -> Result<(), DecodeError> {
+    if !percent.is_finite() {
+        return Err(DecodeError::NonFinite { field: "percent" });
+    }
+    let max = crate::meeting::MAX_VOLUME_PERCENT;
+    if !(0.0..=max).contains(&percent) {
+        return Err(DecodeError::BadValue {
+            field: "percent",
+            why: format!("{percent} %; a volume is 0 to {max} % (100 as the room has it)"),
+        });
+    }
+    Ok(())
+}
+
+/// The values of a meeting act serde cannot check: volumes, and the sizes
+/// of a removal's reason (a chat text's size is the zone's to refuse, with
+/// an outcome).
+fn check_meeting(act: &crate::meeting::MeetingAct) -> Result<(), DecodeError> {
+    use crate::meeting::{MAX_REASON_BYTES, MeetingAct};
+    match act {
+        MeetingAct::Volume { percent, .. } => check_volume(*percent),
+        MeetingAct::Remove { reason, .. } if reason.len() > MAX_REASON_BYTES => {
+            Err(DecodeError::BadValue {
+                field: "reason",
+                why: format!(
+                    "{} bytes; a removal's reason is at most {MAX_REASON_BYTES}",
+                    reason.len()
+                ),
+            })
+        }
+        _ => Ok(()),
+    }
+}
+
 impl WireMessage for ClientMsg {
-    const KINDS: &'static [&'static str] =
-        &["hello", "state", "ping", "pong", "leave", "intent", "input"];
+    const KINDS: &'static [&'static str] = &[
+        "hello", "state", "ping", "pong", "leave", "intent", "input", "meeting",
+    ];
 
     fn validate(&self) -> Result<(), DecodeError> {
         match self {
             ClientMsg::State(state) => check_state(state),
             ClientMsg::Input(i) => check_input(i),
+            ClientMsg::Meeting(m) => check_meeting(&m.act),
             ClientMsg::Hello(_)
             | ClientMsg::Ping(_)
             | ClientMsg::Pong(_)
@@ -394,6 +431,10 @@ impl WireMessage for ServerMsg {
         "outcome",
         "changed",
         "poses",
+        "chat",
+        "meeting_outcome",
+        "meeting",
+        "mix",
     ];
 
     fn validate(&self) -> Result<(), DecodeError> {
@@ -413,6 +454,8 @@ impl WireMessage for ServerMsg {
             | ServerMsg::Closing(_) => Ok(()),
             // The zone applies every rule before it sends these.
             ServerMsg::Outcome(_) | ServerMsg::Changed(_) | ServerMsg::Poses(_) => Ok(()),
+            ServerMsg::Chat(_) | ServerMsg::MeetingOutcome(_) | ServerMsg::Meeting(_) => Ok(()),
+            ServerMsg::Mix(m) => m.volumes.iter().try_for_each(|(_, p)| check_volume(*p)),
             ServerMsg::DroneEcho(e) => {
                 let p = e.pos_world;
                 if [p.x, p.y, p.z, e.heading].iter().all(|x| x.is_finite()) {

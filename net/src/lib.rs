@@ -14,16 +14,22 @@
 //!
 //! # Layout
 //!
-//! - `proto` — the message types; uses nothing.
+//! - `proto` — the message types; uses `meeting`.
+//! - `meeting` — chat, hands, moderation, one's own mix; uses nothing.
 //! - `close` — close codes; uses nothing.
 //! - `codec` — the two encodings and their bounds; uses `proto`.
 //! - `voice` — the binary voice frame; uses `codec`.
 
 pub mod close;
 pub mod codec;
+pub mod meeting;
 pub mod proto;
 pub mod voice;
 
 pub use codec::{DecodeError, EncodeError, Frame, Limits, OwnedFrame, WireMessage, decode, encode};
+pub use meeting::{
+    ChatMessage, MeetingAct, MeetingMsg, MeetingOutcome, MeetingRefusal, MeetingResult,
+    MeetingState, MixSettings,
+};
 pub use proto::*;
 pub use voice::{FRAME_VOICE, VoiceFrame, is_voice};

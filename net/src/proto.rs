@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 13;
+pub const PROTOCOL_VERSION: u16 = 14;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); textured or finely meshed
@@ -63,6 +63,8 @@ pub enum ClientMsg {
     /// The first one places the avatar; a session that steers this way
     /// sends no [`ClientMsg::State`].
     Input(InputMsg),
+    /// Chat, hands, moderation, one's own mix ([`crate::meeting`]).
+    Meeting(crate::meeting::MeetingMsg),
 }
 
 /// A participant's input, as it stands now (not a change).
@@ -130,6 +132,17 @@ pub enum ServerMsg {
     Changed(Applied),
     /// Everyone's pose as the host animates it (to watchers only).
     Poses(PoseFrame),
+    /// A chat message for the room or for this member (after a welcome,
+    /// the room's latest first of all, in order).
+    Chat(crate::meeting::ChatMessage),
+    /// What became of your meeting act.
+    MeetingOutcome(crate::meeting::MeetingOutcome),
+    /// The meeting's state: hands, floor, moderators, who is muted, the
+    /// lock (after a welcome, and whenever it changes).
+    Meeting(crate::meeting::MeetingState),
+    /// Your own mix settings, as the host keeps them (after a welcome, and
+    /// whenever you change them).
+    Mix(crate::meeting::MixSettings),
 }
 
 /// One frame of the host's animation of every member.
@@ -211,6 +224,10 @@ pub struct Hello {
     /// `password` in the world file).
     #[serde(default)]
     pub password: Option<String>,
+    /// The session's moderator token (`host --moderator-token`): a hello
+    /// presenting it makes the member a moderator; a wrong one is refused.
+    #[serde(default)]
+    pub moderator_token: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -276,6 +293,8 @@ pub enum LeaveReason {
     /// Disconnected by the host: its connection could not keep up with
     /// what it had to be sent (`session::outbox`).
     Behind,
+    /// Removed by a moderator.
+    Removed,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -358,6 +377,16 @@ pub enum RejectReason {
         "this membership was taken back on another connection with the same resume token (at the same moment, or just before): that connection has it; close it first, or join afresh under another name"
     )]
     TakenBack,
+    #[error("the meeting is locked to newcomers: {0}")]
+    Locked(String),
+    #[error("you were removed from this meeting: {0}")]
+    Removed(String),
+    #[error(
+        "wrong moderator token: ask the host for it and pass it with --moderator-token, or join without one"
+    )]
+    BadModeratorToken,
+    #[error("the meeting has ended")]
+    Ended,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, thiserror::Error)]

@@ -171,6 +171,26 @@ fn intent() -> impl Strategy<Value = Intent> {
     ]
 }
 
+fn meeting_act() -> impl Strategy<Value = net::MeetingAct> {
+    use net::MeetingAct as A;
+    prop_oneof![
+        text().prop_map(|text| A::Say { text }),
+        (any::<u64>(), text()).prop_map(|(to, text)| A::Tell { to, text }),
+        any::<bool>().prop_map(|up| A::Hand { up }),
+        Just(A::Next),
+        any::<u64>().prop_map(|who| A::Mute { who }),
+        any::<u64>().prop_map(|who| A::Unmute { who }),
+        (any::<u64>(), "[a-z ]{0,40}").prop_map(|(who, reason)| A::Remove { who, reason }),
+        Just(A::Lock),
+        Just(A::Unlock),
+        Just(A::End),
+        (any::<u64>(), 0.0f32..=200.0).prop_map(|(who, percent)| A::Volume { who, percent }),
+        any::<u64>().prop_map(|who| A::Ignore { who }),
+        any::<u64>().prop_map(|who| A::Unignore { who }),
+        any::<bool>().prop_map(|muted| A::SelfMute { muted }),
+    ]
+}
+
 fn client_msg() -> impl Strategy<Value = ClientMsg> {
     prop_oneof![
         (
@@ -193,6 +213,7 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                         watch: false,
                         resume,
                         password,
+                        moderator_token: None,
                     })
                 }
             ),
@@ -217,6 +238,8 @@ fn client_msg() -> impl Strategy<Value = ClientMsg> {
                 look_pitch_deg: pitch,
             })
         }),
+        (any::<u32>(), meeting_act())
+            .prop_map(|(seq, act)| ClientMsg::Meeting(net::MeetingMsg { seq, act })),
     ]
 }
 
@@ -301,6 +324,46 @@ fn server_msg() -> impl Strategy<Value = ServerMsg> {
                 heading,
             })
         }),
+        (
+            any::<u64>(),
+            any::<u64>(),
+            proptest::option::of(any::<u64>()),
+            text()
+        )
+            .prop_map(|(seq, from, to, text)| ServerMsg::Chat(net::ChatMessage {
+                seq,
+                time_ms: seq / 2,
+                from,
+                name: "ada".into(),
+                to,
+                text,
+            })),
+        (
+            proptest::collection::vec(any::<u64>(), 0..5),
+            any::<bool>(),
+            proptest::option::of(text())
+        )
+            .prop_map(
+                |(hands, locked, notice)| ServerMsg::Meeting(net::MeetingState {
+                    floor: hands.first().copied(),
+                    moderators: hands.clone(),
+                    muted: hands.clone(),
+                    self_muted: Vec::new(),
+                    hands,
+                    locked,
+                    notice,
+                })
+            ),
+        (any::<u32>(), text()).prop_map(|(seq, why)| ServerMsg::MeetingOutcome(
+            net::MeetingOutcome {
+                seq,
+                result: net::MeetingResult::refused(net::MeetingRefusal::BadValue(why)),
+            }
+        )),
+        (any::<u64>(), 0.0f32..=200.0).prop_map(|(id, p)| ServerMsg::Mix(net::MixSettings {
+            volumes: vec![(id, p)],
+            ignored: vec![id],
+        })),
     ]
 }
 
@@ -351,6 +414,7 @@ fn kinds_match_variant_order_in_both_encodings() {
             watch: false,
             resume: None,
             password: None,
+            moderator_token: None,
         }),
         ClientMsg::State(AvatarState::default()),
         ClientMsg::Ping(Ping { nonce: 1 }),
@@ -364,6 +428,10 @@ fn kinds_match_variant_order_in_both_encodings() {
             keys: world::steer::Keys::default(),
             look_yaw_deg: 0.0,
             look_pitch_deg: 0.0,
+        }),
+        ClientMsg::Meeting(net::MeetingMsg {
+            seq: 1,
+            act: net::MeetingAct::Next,
         }),
     ];
     assert_eq!(samples.len(), ClientMsg::KINDS.len());
@@ -402,6 +470,49 @@ fn over_size_frames_are_refused_before_decoding() {
         decode::<ClientMsg>(ping.as_frame(), None, &limits),
         Err(DecodeError::TooLarge { limit: 10, .. })
     ));
+}
+
+#[test]
+fn meeting_values_out_of_range_are_refused_naming_the_field() {
+    for (json, code, says) in [
+        (
+            r#"{"meeting":{"seq":1,"act":{"volume":{"who":2,"percent":1e9}}}}"#,
+            ErrorCode::BadValue,
+            "0 to 200",
+        ),
+        (
+            r#"{"meeting":{"seq":1,"act":{"volume":{"who":2,"percent":-5}}}}"#,
+            ErrorCode::BadValue,
+            "'percent'",
+        ),
+        (
+            r#"{"meeting":{"seq":1,"act":{"volume":{"who":2,"percent":NaN}}}}"#,
+            ErrorCode::Malformed,
+            "not JSON",
+        ),
+        (
+            r#"{"meeting":{"seq":1,"act":{"dance":{}}}}"#,
+            ErrorCode::Malformed,
+            "dance",
+        ),
+    ] {
+        let e = client_err(Frame::Text(json), None);
+        assert_eq!(e.code(), code, "{json}: {e}");
+        assert!(e.to_string().contains(says), "{json}: {e}");
+    }
+    // NaN in binary, where it can be written.
+    let nan = ClientMsg::Meeting(net::MeetingMsg {
+        seq: 1,
+        act: net::MeetingAct::Volume {
+            who: 2,
+            percent: f32::NAN,
+        },
+    });
+    let frame = encode(&nan, Encoding::Binary).unwrap();
+    let e = decode::<ClientMsg>(frame.as_frame(), None, &Limits::default()).unwrap_err();
+    assert_eq!(e.code(), ErrorCode::NonFinite, "{e}");
+    let ok = r#"{"meeting":{"seq":1,"act":{"volume":{"who":2,"percent":50}}}}"#;
+    assert!(decode::<ClientMsg>(Frame::Text(ok), None, &Limits::default()).is_ok());
 }
 
 #[test]
@@ -536,6 +647,7 @@ fn hello_version_is_read_from_any_hello() {
         watch: false,
         resume: None,
         password: None,
+        moderator_token: None,
     });
     for enc in [Encoding::Binary, Encoding::Json] {
         let f = encode(&hello, enc).unwrap();

@@ -24,6 +24,10 @@ pub struct HostArgs {
     /// Shared secret participants must give with --token.
     #[arg(long)]
     token: Option<String>,
+    /// A participant joining with `--moderator-token` SECRET is a
+    /// moderator (mute, remove, lock, end, give the floor).
+    #[arg(long, value_name = "SECRET")]
+    moderator_token: Option<String>,
     /// Directory for the host's store: avatar ids, avatar files and the
     /// room's shared objects. Default: the platform's data folder
     /// (`$XDG_DATA_HOME/livingspace`, else `~/.local/share/livingspace`);
@@ -165,6 +169,11 @@ impl HostArgs {
                 password: None,
             },
         };
+        if self.moderator_token.as_deref() == Some("") {
+            bail!(
+                "--moderator-token is empty: give a secret, or leave it out for a meeting without moderators"
+            );
+        }
         if x.password.as_deref() == Some("") {
             bail!("--password is empty: give one, or leave it out for a zone without");
         }
@@ -214,6 +223,7 @@ impl HostArgs {
             },
             password,
             resume_window,
+            moderator_token: self.moderator_token.clone(),
             ..HostConfig::default()
         })
     }
@@ -244,9 +254,12 @@ impl HostArgs {
 pub async fn run(a: HostArgs) -> Result<()> {
     let host = Host::start(a.config()?).await?;
     announce(&host);
-    interrupted().await;
-    println!("shutting down");
-    host.shutdown("the host was stopped").await;
+    let reason = tokio::select! {
+        () = interrupted() => "the host was stopped",
+        () = host.ended() => "a moderator ended the meeting",
+    };
+    println!("shutting down: {reason}");
+    host.shutdown(reason).await;
     Ok(())
 }
 

@@ -34,6 +34,10 @@ pub struct JoinArgs {
     /// The zone's password, if it has one.
     #[arg(long)]
     password: Option<String>,
+    /// The session's moderator token (`host --moderator-token`): join as a
+    /// moderator.
+    #[arg(long, value_name = "SECRET")]
+    moderator_token: Option<String>,
     /// How to move: still, line:SPEED, circle:RADIUS:SPEED (metres, m/s; a
     /// negative radius circles to the right) or bvh:FILE (the root of a
     /// motion capture clip, looped).
@@ -91,6 +95,7 @@ impl JoinArgs {
         let mut opts = JoinOptions::new(self.url, self.name);
         opts.fallback = self.fallback;
         opts.token = self.token;
+        opts.moderator_token = self.moderator_token;
         opts.password = self.password;
         opts.driver = self.drive;
         opts.start = self.start;
@@ -203,6 +208,24 @@ async fn watch(handle: &mut ClientHandle) -> String {
             }
             Some(ClientEvent::Reconnected { id, resumed: false }) => {
                 println!("reconnected; the host took us in afresh as avatar {id}");
+            }
+            Some(ClientEvent::Chat(m)) => {
+                let me = handle.id();
+                let to = match m.to {
+                    None => String::new(),
+                    Some(to) if to == me => " (to you)".to_string(),
+                    Some(to) => format!(" (to avatar {to})"),
+                };
+                // One line a message: a newline in it is shown, not obeyed.
+                println!("chat {}{to}: {}", m.name, m.text.escape_debug());
+            }
+            Some(ClientEvent::Meeting(s)) => {
+                if let Some(notice) = &s.notice {
+                    println!("meeting: {notice}");
+                }
+                if !s.hands.is_empty() {
+                    println!("meeting: hands up {:?}", s.hands);
+                }
             }
             None => {}
         }

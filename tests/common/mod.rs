@@ -189,7 +189,10 @@ impl Raw {
                     ServerMsg::Ping(_)
                     | ServerMsg::State(_)
                     | ServerMsg::MemberJoined(_)
-                    | ServerMsg::MemberLeft(_),
+                    | ServerMsg::MemberLeft(_)
+                    | ServerMsg::Chat(_)
+                    | ServerMsg::Meeting(_)
+                    | ServerMsg::Mix(_),
                 ) => {}
                 other => return other,
             }
@@ -225,6 +228,7 @@ pub fn hello(name: &str, encoding: Encoding) -> Hello {
         watch: false,
         resume: None,
         password: None,
+        moderator_token: None,
     }
 }
 

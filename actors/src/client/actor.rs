@@ -22,6 +22,7 @@ use crate::client::acts::Act;
 use crate::client::connect::{
     Tagged, Writer, WriterCmd, Ws, backoff, handshake, tagged, to_message, write_loop,
 };
+use crate::client::meet::Meet;
 use crate::client::pilot::{DroneError, Echo, PilotState, Resend};
 use crate::client::report::{PeerReport, Shared, SpeakerShare, tally};
 use crate::client::{ClientEvent, JoinError};
@@ -48,6 +49,7 @@ pub(crate) struct Client {
     /// Asks the pilot for a state at once, on a new connection.
     pub(crate) resend: Recipient<Resend>,
     pub(crate) acts: crate::client::acts::Pending,
+    pub(crate) meets: crate::client::meet::Meets,
     /// `None` once the connection is over (the sink is closed).
     pub(crate) phone: Option<Phone>,
     pub(crate) uplink: Option<audio::link::Conditioner>,
@@ -99,6 +101,7 @@ impl Client {
         self.out = None;
         // Outcomes that were due on the old connection will not come.
         self.acts.forget();
+        self.meets.forget();
         self.link.reconnecting.get_or_insert_with(Instant::now);
         self.link.attempt = 0;
         self.reconnect(ctx);
@@ -444,6 +447,17 @@ impl Client {
             // Only watchers (the viewer page) ask for poses.
             ServerMsg::Poses(_) => {}
             ServerMsg::Changed(a) => crate::client::acts::changed(&self.shared, a),
+            ServerMsg::Chat(m) => {
+                if crate::client::meet::chat_seen(&self.shared, &m) {
+                    let _ = self.events.send(ClientEvent::Chat(m));
+                }
+            }
+            ServerMsg::MeetingOutcome(o) => self.meets.resolve(&self.shared, o),
+            ServerMsg::Meeting(s) => {
+                crate::client::meet::meeting_seen(&self.shared, &s);
+                let _ = self.events.send(ClientEvent::Meeting(s));
+            }
+            ServerMsg::Mix(m) => crate::client::meet::mix_seen(&self.shared, m),
             ServerMsg::DroneEcho(e) => {
                 let _ = self.pilot.try_send(Echo(e));
             }
@@ -468,6 +482,7 @@ impl Actor for Client {
         self.ping();
         ctx.run_interval(self.heartbeat, |act, ctx| {
             act.acts.expire(&act.shared, Instant::now());
+            act.meets.expire(Instant::now());
             if act.link.reconnecting.is_some() {
                 return;
             }
@@ -599,6 +614,17 @@ impl Handler<Act> for Client {
             intent: msg.intent,
         })) {
             self.acts.sent(seq, row, msg.reply);
+        }
+    }
+}
+
+impl Handler<Meet> for Client {
+    type Result = ();
+
+    fn handle(&mut self, msg: Meet, _ctx: &mut Self::Context) {
+        let (seq, row) = self.meets.number(&self.shared, &msg.act);
+        if self.send(&ClientMsg::Meeting(net::MeetingMsg { seq, act: msg.act })) {
+            self.meets.sent(seq, row, msg.reply);
         }
     }
 }

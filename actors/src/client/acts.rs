@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use actix::prelude::*;
 use glam::Vec2;
-use net::{IntentOutcome, Outcome};
+use net::{IntentOutcome, MeetingAct, MeetingResult, Outcome};
 use tokio::sync::oneshot;
 use world::objects::{Applied, Expression, Gesture, Intent, Room, SlideTo};
 
@@ -159,16 +159,47 @@ pub(crate) struct Act {
     pub(crate) reply: oneshot::Sender<Outcome>,
 }
 
-/// Acting on the room, from any task.
+/// Acting on the room and the meeting, from any task.
 #[derive(Clone)]
 pub struct Acts {
     addr: Recipient<Act>,
+    meet: Recipient<crate::client::meet::Meet>,
     shared: Shared,
 }
 
 impl Acts {
-    pub(crate) fn new(addr: Recipient<Act>, shared: Shared) -> Self {
-        Self { addr, shared }
+    pub(crate) fn new(
+        addr: Recipient<Act>,
+        meet: Recipient<crate::client::meet::Meet>,
+        shared: Shared,
+    ) -> Self {
+        Self { addr, meet, shared }
+    }
+
+    /// Sends a meeting act (chat, hand, moderation, one's own mix) and
+    /// waits for its result (`None` if the connection ended first).
+    pub async fn meet(&self, act: MeetingAct) -> Option<MeetingResult> {
+        let (reply, rx) = oneshot::channel();
+        self.meet
+            .send(crate::client::meet::Meet { act, reply })
+            .await
+            .ok()?;
+        rx.await.ok()
+    }
+
+    /// The avatar id of the member called `name`, as this member knows
+    /// the others (ourselves included).
+    #[must_use]
+    pub fn member(&self, name: &str) -> Option<world::AvatarId> {
+        let t = tally(&self.shared);
+        if t.report.name == name {
+            return Some(t.report.id);
+        }
+        t.peers
+            .values()
+            .filter(|p| p.present && p.name == name)
+            .map(|p| p.id)
+            .next()
     }
 
     /// Sends an intent and waits for its outcome (`None` if the connection
@@ -195,6 +226,83 @@ pub enum ScriptAction {
     /// Touch a sensor: its point and normal are looked up in the room when
     /// the time comes.
     Touch(String),
+    /// A meeting act; the member named (if any) is looked up when the time
+    /// comes, and becomes the act's target.
+    Meet {
+        act: MeetingAct,
+        name: Option<String>,
+    },
+}
+
+/// `act` about member `id` instead.
+fn aimed(act: MeetingAct, id: world::AvatarId) -> MeetingAct {
+    match act {
+        MeetingAct::Tell { text, .. } => MeetingAct::Tell { to: id, text },
+        MeetingAct::Mute { .. } => MeetingAct::Mute { who: id },
+        MeetingAct::Unmute { .. } => MeetingAct::Unmute { who: id },
+        MeetingAct::Remove { reason, .. } => MeetingAct::Remove { who: id, reason },
+        MeetingAct::Volume { percent, .. } => MeetingAct::Volume { who: id, percent },
+        MeetingAct::Ignore { .. } => MeetingAct::Ignore { who: id },
+        MeetingAct::Unignore { .. } => MeetingAct::Unignore { who: id },
+        other => other,
+    }
+}
+
+/// The meeting acts of a script line: `verb` with its words `args`, and
+/// `rest`, the line after the verb as written (a chat text keeps its
+/// spacing). `None` when `verb` is no meeting act.
+fn meeting_action(verb: &str, args: &[&str], rest: &str) -> Option<Result<ScriptAction, String>> {
+    let named = |act: MeetingAct, name: &str| ScriptAction::Meet {
+        act,
+        name: Some(name.to_string()),
+    };
+    let plain = |act: MeetingAct| ScriptAction::Meet { act, name: None };
+    let after_name = |name: &str| rest[rest.find(name).unwrap_or(0) + name.len()..].trim();
+    Some(Ok(match (verb, args) {
+        ("say", [_, ..]) => plain(MeetingAct::Say {
+            text: rest.to_string(),
+        }),
+        ("tell", [name, _, ..]) => named(
+            MeetingAct::Tell {
+                to: 0,
+                text: after_name(name).to_string(),
+            },
+            name,
+        ),
+        ("hand", ["up"]) => plain(MeetingAct::Hand { up: true }),
+        ("hand", ["down"]) => plain(MeetingAct::Hand { up: false }),
+        ("next", []) => plain(MeetingAct::Next),
+        ("mute", []) => plain(MeetingAct::SelfMute { muted: true }),
+        ("unmute", []) => plain(MeetingAct::SelfMute { muted: false }),
+        ("mute", [name]) => named(MeetingAct::Mute { who: 0 }, name),
+        ("unmute", [name]) => named(MeetingAct::Unmute { who: 0 }, name),
+        ("remove", [name, ..]) => named(
+            MeetingAct::Remove {
+                who: 0,
+                reason: after_name(name).to_string(),
+            },
+            name,
+        ),
+        ("lock", []) => plain(MeetingAct::Lock),
+        ("unlock", []) => plain(MeetingAct::Unlock),
+        ("end", []) => plain(MeetingAct::End),
+        ("volume", [name, percent]) => {
+            let Some(p) = percent
+                .trim_end_matches('%')
+                .parse::<f32>()
+                .ok()
+                .filter(|p| p.is_finite() && (0.0..=net::meeting::MAX_VOLUME_PERCENT).contains(p))
+            else {
+                return Some(Err(format!(
+                    "volume takes a percent from 0 to 200, not '{percent}'"
+                )));
+            };
+            named(MeetingAct::Volume { who: 0, percent: p }, name)
+        }
+        ("ignore", [name]) => named(MeetingAct::Ignore { who: 0 }, name),
+        ("unignore", [name]) => named(MeetingAct::Unignore { who: 0 }, name),
+        _ => return None,
+    }))
 }
 
 impl ScriptAction {
@@ -202,6 +310,7 @@ impl ScriptAction {
     pub fn resolve(&self, room: &Room) -> Result<Intent, String> {
         match self {
             ScriptAction::Intent(i) => Ok(i.clone()),
+            ScriptAction::Meet { .. } => Err("a meeting act is no intent on the room".to_string()),
             ScriptAction::Touch(sensor) => {
                 let s = room
                     .sensor(sensor)
@@ -237,6 +346,12 @@ pub fn parse_script(text: &str, board: &str) -> Result<Vec<(f64, ScriptAction)>,
             .next()
             .ok_or_else(|| at("no action after the time".into()))?;
         let args: Vec<&str> = words.collect();
+        // The line after the verb, as written.
+        let rest = line[line.find(verb).unwrap_or(0) + verb.len()..].trim();
+        if let Some(action) = meeting_action(verb, &args, rest) {
+            out.push((t, action.map_err(at)?));
+            continue;
+        }
         let num = |s: &str| -> Result<f32, String> {
             s.parse::<f32>()
                 .ok()
@@ -309,7 +424,7 @@ pub fn parse_script(text: &str, board: &str) -> Result<Vec<(f64, ScriptAction)>,
             }
             _ => {
                 return Err(at(format!(
-                    "unknown action '{verb}' (or wrong arguments); use sit [CHAIR], stand, wave, nod, look PITCH YAW, touch OBJECT.SENSOR, stroke x,y x,y ..., slide next|prev|N"
+                    "unknown action '{verb}' (or wrong arguments); use sit [CHAIR], stand, wave, nod, look PITCH YAW, touch OBJECT.SENSOR, stroke x,y x,y ..., slide next|prev|N, say TEXT, tell NAME TEXT, hand up|down, next, mute [NAME], unmute [NAME], remove NAME REASON, lock, unlock, end, volume NAME PERCENT, ignore NAME, unignore NAME"
                 )));
             }
         };
@@ -329,6 +444,23 @@ impl From<Intent> for ScriptAction {
 pub async fn run_script(acts: Acts, script: Vec<(f64, ScriptAction)>, start: Instant) {
     for (t, action) in script {
         tokio::time::sleep_until((start + std::time::Duration::from_secs_f64(t)).into()).await;
+        if let ScriptAction::Meet { act, name } = action {
+            let act = match name {
+                None => act,
+                Some(name) => match acts.member(&name) {
+                    Some(id) => aimed(act, id),
+                    None => {
+                        tally(&acts.shared)
+                            .report
+                            .errors
+                            .push(format!("script: nobody called '{name}' is here"));
+                        continue;
+                    }
+                },
+            };
+            acts.meet(act).await;
+            continue;
+        }
         match action.resolve(&acts.room()) {
             Ok(intent) => {
                 acts.act(intent).await;
@@ -379,6 +511,65 @@ mod tests {
             ("1 stroke 0.1 0.2", "x,y pairs"),
             ("1 look up 3", "'up' is not a number"),
             ("1 slide sideways", "next, prev or a number"),
+        ] {
+            let e = parse_script(bad, "board").unwrap_err();
+            assert!(e.contains("line 1") && e.contains(says), "{e}");
+        }
+    }
+
+    #[test]
+    fn scripts_parse_the_meeting_acts() {
+        let s = parse_script(
+            "1 say hello   there, all\n2 tell bob  psst: a secret\n3 hand up\n4 hand down\n5 next\n6 mute\n6.5 mute bob\n7 unmute bob\n8 remove bob spamming the room\n9 lock\n10 unlock\n11 volume bob 50%\n12 ignore bob\n13 unignore bob\n14 end\n",
+            "board",
+        )
+        .unwrap();
+        assert_eq!(s.len(), 15);
+        let meet = |i: usize| match &s[i].1 {
+            ScriptAction::Meet { act, name } => (act.clone(), name.clone()),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            meet(0),
+            (
+                MeetingAct::Say {
+                    text: "hello   there, all".into()
+                },
+                None
+            )
+        );
+        assert_eq!(
+            meet(1),
+            (
+                MeetingAct::Tell {
+                    to: 0,
+                    text: "psst: a secret".into()
+                },
+                Some("bob".into())
+            )
+        );
+        assert_eq!(meet(5).0, MeetingAct::SelfMute { muted: true });
+        assert_eq!(meet(6), (MeetingAct::Mute { who: 0 }, Some("bob".into())));
+        assert_eq!(
+            aimed(meet(8).0, 7),
+            MeetingAct::Remove {
+                who: 7,
+                reason: "spamming the room".into()
+            }
+        );
+        assert_eq!(
+            aimed(meet(11).0, 7),
+            MeetingAct::Volume {
+                who: 7,
+                percent: 50.0
+            }
+        );
+        assert_eq!(meet(14).0, MeetingAct::End);
+        for (bad, says) in [
+            ("1 volume bob loud", "0 to 200"),
+            ("1 volume bob 1e9", "0 to 200"),
+            ("1 hand sideways", "unknown action 'hand'"),
+            ("1 say", "unknown action 'say'"),
         ] {
             let e = parse_script(bad, "board").unwrap_err();
             assert!(e.contains("line 1") && e.contains(says), "{e}");

@@ -21,6 +21,7 @@
 mod actor;
 pub mod acts;
 pub(crate) mod connect;
+pub(crate) mod meet;
 pub mod pilot;
 pub mod report;
 
@@ -42,8 +43,8 @@ use crate::client::actor::{Client, LeaveNow, Reconnection, Vanish};
 use crate::client::connect::{Writer, handshake, mend_url, tagged, write_loop};
 use crate::client::pilot::Pilot;
 pub use crate::client::report::{
-    ActionReport, BoardReport, ChangeSeen, GestureSeen, PeerReport, Report, SpeakerShare,
-    VoiceReport,
+    ActionReport, BoardReport, ChangeSeen, ChatSeen, ChatSent, GestureSeen, MeetingActReport,
+    PeerReport, Report, SpeakerShare, VoiceReport,
 };
 use crate::client::report::{Shared, Tally, snapshot};
 
@@ -87,6 +88,9 @@ pub struct JoinOptions {
     /// `None` (the host answers every intent it reads; one it drops unread
     /// over a rate limit gets no answer).
     pub act_timeout: Duration,
+    /// The session's moderator token (`host --moderator-token`): joins as
+    /// a moderator.
+    pub moderator_token: Option<String>,
 }
 
 impl JoinOptions {
@@ -109,6 +113,7 @@ impl JoinOptions {
             reconnect: true,
             fallback: Vec::new(),
             act_timeout: Duration::from_secs(30),
+            moderator_token: None,
         }
     }
 }
@@ -157,6 +162,10 @@ pub enum ClientEvent {
         id: AvatarId,
         resumed: bool,
     },
+    /// A chat message for the room or for us.
+    Chat(net::ChatMessage),
+    /// The meeting's state, as the host told it.
+    Meeting(net::MeetingState),
 }
 
 /// Joins a host and starts piloting. Must run inside an actix system.
@@ -178,6 +187,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
         watch: false,
         resume: None,
         password: opts.password.clone(),
+        moderator_token: opts.moderator_token.clone(),
     };
     let (ws, welcome, bytes_sent, bytes_received) =
         handshake(&url, &hello, opts.connect_timeout).await?;
@@ -213,6 +223,11 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
                 ..VoiceReport::default()
             },
             reconnects: 0,
+            chat_sent: Vec::new(),
+            chat_received: Vec::new(),
+            meeting_acts: Vec::new(),
+            meeting: net::MeetingState::default(),
+            mix: net::MixSettings::default(),
         },
         room: welcome.room.clone(),
         peers,
@@ -256,6 +271,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             pilot: pilot.clone().recipient(),
             resend: pilot.recipient(),
             acts: crate::client::acts::Pending::new(act_timeout),
+            meets: crate::client::meet::Meets::default(),
             phone: Some(phone),
             uplink,
             t0: Instant::now(),
@@ -364,7 +380,11 @@ impl ClientHandle {
     /// another task.
     #[must_use]
     pub fn acts(&self) -> crate::client::acts::Acts {
-        crate::client::acts::Acts::new(self.addr.clone().recipient(), self.shared.clone())
+        crate::client::acts::Acts::new(
+            self.addr.clone().recipient(),
+            self.addr.clone().recipient(),
+            self.shared.clone(),
+        )
     }
 
     /// Simulates a killed process or a cut cable: the client stops at once,

@@ -78,6 +78,56 @@ pub struct Report {
     pub voice: VoiceReport,
     /// Times the connection dropped and came back.
     pub reconnects: u64,
+    /// Every chat message sent, with what became of it.
+    pub chat_sent: Vec<ChatSent>,
+    /// Every chat message received (the room's kept ones after a welcome
+    /// first), in the order they came.
+    pub chat_received: Vec<ChatSeen>,
+    /// Every other meeting act sent (hands, moderation, one's own mix),
+    /// with what became of it.
+    pub meeting_acts: Vec<MeetingActReport>,
+    /// The meeting as last told (hands, floor, moderators, mutes, lock).
+    pub meeting: net::MeetingState,
+    /// This member's own mix as the host keeps it.
+    pub mix: net::MixSettings,
+}
+
+/// A chat message sent.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ChatSent {
+    pub t_s: f64,
+    /// The member it was for; `null` for the room.
+    pub to: Option<AvatarId>,
+    pub text: String,
+    /// `done`, `refused` or `unanswered`.
+    pub result: String,
+    /// The host's number for it, once stored.
+    pub seq: Option<u64>,
+    pub reason: Option<String>,
+}
+
+/// A chat message received.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ChatSeen {
+    pub t_s: f64,
+    pub seq: u64,
+    pub from: AvatarId,
+    pub name: String,
+    /// `null` for the room; this member's id for a private message to it
+    /// (or the other's, for one it sent).
+    pub to: Option<AvatarId>,
+    pub text: String,
+}
+
+/// A meeting act other than chat, sent.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct MeetingActReport {
+    pub t_s: f64,
+    /// The act, as JSON.
+    pub act: serde_json::Value,
+    /// `done`, `refused` or `unanswered`.
+    pub result: String,
+    pub reason: Option<String>,
 }
 
 /// The host's drone of this avatar against where the pilot really was.

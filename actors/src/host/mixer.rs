@@ -92,6 +92,22 @@ pub struct Forget {
     pub conn: u64,
 }
 
+/// Who a moderator muted, all of them: heard by nobody from the next tick
+/// on (the zone's meeting says so, `host::meeting`).
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Muted(pub Vec<AvatarId>);
+
+/// A listener's own gains for some speakers (0 ignores one), replacing
+/// those before; kept across the listener's reconnects until the zone
+/// sends it an empty list.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Gains {
+    pub listener: AvatarId,
+    pub gains: Vec<(AvatarId, f32)>,
+}
+
 /// A voice frame a member sent, and when its session read it.
 #[derive(Message, Debug)]
 #[rtype(result = "()")]
@@ -280,6 +296,10 @@ pub struct Audio {
     leads: BTreeMap<AvatarId, Arrivals>,
     /// Where everyone stands: the host's pose source.
     poses: Option<Arc<Poses>>,
+    /// Muted by a moderator, and each listener's own gains (the meeting's,
+    /// applied to whoever joins the hub).
+    muted: std::collections::BTreeSet<AvatarId>,
+    gains: BTreeMap<AvatarId, Vec<(AvatarId, f32)>>,
 }
 
 impl Audio {
@@ -308,6 +328,16 @@ impl Audio {
             remote: BTreeMap::new(),
             leads: BTreeMap::new(),
             poses: None,
+            muted: std::collections::BTreeSet::new(),
+            gains: BTreeMap::new(),
+        }
+    }
+
+    /// Gives a member the hub has just taken in its mute and gains.
+    fn apply_meeting(&mut self, id: AvatarId) {
+        self.hub.set_muted(id, self.muted.contains(&id));
+        if let Some(g) = self.gains.get(&id) {
+            self.hub.set_gains(id, g);
         }
     }
 
@@ -552,7 +582,33 @@ impl Handler<Listen> for Audio {
 
     fn handle(&mut self, msg: Listen, _ctx: &mut Self::Context) {
         self.hub.join(msg.id);
+        self.apply_meeting(msg.id);
         self.outs.insert(msg.id, (msg.conn, msg.out));
+    }
+}
+
+impl Handler<Muted> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, msg: Muted, _ctx: &mut Self::Context) {
+        let now: std::collections::BTreeSet<AvatarId> = msg.0.into_iter().collect();
+        for id in self.muted.symmetric_difference(&now) {
+            self.hub.set_muted(*id, now.contains(id));
+        }
+        self.muted = now;
+    }
+}
+
+impl Handler<Gains> for Audio {
+    type Result = ();
+
+    fn handle(&mut self, msg: Gains, _ctx: &mut Self::Context) {
+        self.hub.set_gains(msg.listener, &msg.gains);
+        if msg.gains.is_empty() {
+            self.gains.remove(&msg.listener);
+        } else {
+            self.gains.insert(msg.listener, msg.gains);
+        }
     }
 }
 
@@ -584,6 +640,7 @@ impl Handler<RemoteTalker> for Audio {
 
     fn handle(&mut self, msg: RemoteTalker, _ctx: &mut Self::Context) {
         self.hub.join_talker(msg.id);
+        self.apply_meeting(msg.id);
         self.remote.insert(msg.id, msg.host);
     }
 }

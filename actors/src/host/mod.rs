@@ -3,6 +3,7 @@
 //! the Zone behind them (../shared/DESIGN.md, "Processes").
 
 pub mod avatar;
+pub mod meeting;
 pub mod mixer;
 pub mod page;
 pub mod poses;
@@ -91,6 +92,11 @@ pub struct HostConfig {
     /// reads, decoding and socket writes leave the zone's thread. 1 keeps
     /// everything on the zone's thread.
     pub session_threads: usize,
+    /// A hello presenting this makes its member a moderator
+    /// (`--moderator-token`); `None`: nobody moderates.
+    pub moderator_token: Option<String>,
+    /// How many chat messages each member may send.
+    pub chat_limits: crate::host::meeting::ChatLimits,
 }
 
 impl Default for HostConfig {
@@ -118,6 +124,8 @@ impl Default for HostConfig {
             ],
             allowed_origins: Vec::new(),
             session_threads: std::thread::available_parallelism().map_or(1, usize::from),
+            moderator_token: None,
+            chat_limits: crate::host::meeting::ChatLimits::default(),
         }
     }
 }
@@ -278,6 +286,7 @@ pub struct Host {
     session_threads: Vec<Arbiter>,
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     writers: Arc<()>,
+    ended: Arc<tokio::sync::Notify>,
 }
 
 impl Host {
@@ -318,6 +327,8 @@ impl Host {
                 interest: cfg.interest,
                 password: cfg.password.clone(),
                 resume_window: cfg.resume_window,
+                moderator_token: cfg.moderator_token.clone(),
+                chat_limits: cfg.chat_limits,
             },
             store,
         );
@@ -362,6 +373,7 @@ impl Host {
             None => (zone, None),
         };
         let nearby = zone.nearby();
+        let ended = zone.ended();
         let zone = zone_ctx.run(zone);
         if let Some(link) = link {
             link.start(
@@ -430,7 +442,14 @@ impl Host {
             session_threads,
             server,
             writers,
+            ended,
         })
+    }
+
+    /// Resolves once a moderator has ended the meeting (everyone told);
+    /// the host is then to be shut down.
+    pub async fn ended(&self) {
+        self.ended.notified().await;
     }
 
     #[must_use]
@@ -618,6 +637,9 @@ pub struct HostStats {
     /// Avatar states sent to members (after interest management).
     pub states_relayed: u64,
     pub voice: VoiceCounters,
+    /// The meeting's latest moderation acts: who did what to whom, when.
+    #[serde(default)]
+    pub moderation: Vec<crate::host::meeting::ModerationAct>,
 }
 
 /// The mixer's counters, as `/stats` reports them.
@@ -664,6 +686,7 @@ impl HostStats {
             members: z.members.len(),
             joins: z.joins,
             states_relayed: z.states_relayed,
+            moderation: z.moderation,
             voice: VoiceCounters {
                 ticks: a.ticks,
                 overruns: a.overruns,

@@ -352,6 +352,15 @@ impl<H> Roster<H> {
         self.members.get(&id).map(|m| m.body.clone())
     }
 
+    /// The secret that resumes member `id` here, if it is connected here.
+    #[must_use]
+    pub fn resume_token(&self, id: AvatarId) -> Option<String> {
+        match &self.members.get(&id)?.presence {
+            Presence::Here { resume, .. } => Some(resume.clone()),
+            Presence::Elsewhere => None,
+        }
+    }
+
     pub fn remove(&mut self, id: AvatarId) -> Option<Entry<H>> {
         self.generation += 1;
         self.members.remove(&id)
@@ -452,6 +461,7 @@ mod tests {
             watch: false,
             resume: None,
             password: None,
+            moderator_token: None,
         }
     }
 

@@ -36,7 +36,7 @@ use crate::conn::outbox::{Behind, Kind, OutboxLimits, Outlet};
 use crate::conn::outgoing::{Conn, Outbound, to_message};
 use crate::conn::rate::{Limited, Limiter, RateLimits};
 use crate::host::mixer::{Audio, Forget, Listen, VoiceIn};
-use crate::host::zone::{Admissible, ApplyIntent, Join, Leave, Look, Rtt, UpdateState, Zone};
+use crate::host::zone::{Admissible, ApplyIntent, Join, Leave, Look, Meet, Rtt, UpdateState, Zone};
 use audio::clock::MixerClock;
 
 /// WebSocket close codes we use: [`net::close`], shared with the clients.
@@ -547,6 +547,7 @@ impl Session {
             ),
             Ok(ClientMsg::State(state)) => self.publish(id, state),
             Ok(ClientMsg::Input(input)) => self.on_input(id, input, ctx),
+            Ok(ClientMsg::Meeting(msg)) => self.zone.do_send(Meet { id, msg }),
             Ok(ClientMsg::Intent(msg)) => {
                 if matches!(msg.intent, Intent::Stroke { .. })
                     && let Err(limited) = self.limiter.stroke(now)
@@ -634,6 +635,7 @@ fn kind_of(msg: &ClientMsg) -> &'static str {
         ClientMsg::Leave(_) => 4,
         ClientMsg::Intent(_) => 5,
         ClientMsg::Input(_) => 6,
+        ClientMsg::Meeting(_) => 7,
     };
     ClientMsg::KINDS[i]
 }

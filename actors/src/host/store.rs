@@ -1,12 +1,13 @@
 //! The host's embedded store (redb): what must outlive the process.
 //!
-//! For now that is the avatar id counter, so that an id never names two
-//! people even across restarts; shared objects and resume tokens join it
-//! as their issues land. Without `--data` the store lives in memory.
+//! The avatar id counter (an id never names two people, even across
+//! restarts), the room's changes, the avatar files, and the chat: the
+//! room's latest messages and the private ones among them, each durable
+//! once stored. Without `--data` the store lives in memory.
 
 use std::path::{Path, PathBuf};
 
-use redb::{Database, ReadableDatabase, ReadableTable, TableDefinition};
+use redb::{Database, ReadableDatabase, ReadableTable, ReadableTableMetadata, TableDefinition};
 use world::AvatarId;
 
 const META: TableDefinition<&str, u64> = TableDefinition::new("meta");
@@ -20,6 +21,17 @@ pub const STORE_FORMAT: u64 = 1;
 const ROOM_LOG: TableDefinition<u64, &[u8]> = TableDefinition::new("room_log");
 /// Accepted avatar files by content hash (hex SHA-256).
 const AVATARS: TableDefinition<&str, &[u8]> = TableDefinition::new("avatars");
+
+/// The room's chat, by the host's number: JSON of `net::ChatMessage`, the
+/// latest [`net::meeting::CHAT_HISTORY`] kept.
+const CHAT_ROOM: TableDefinition<u64, &[u8]> = TableDefinition::new("chat_room");
+/// Private messages, by the same numbering: those older than the oldest
+/// room message kept are forgotten, and never more than
+/// [`PRIVATE_KEPT`].
+const CHAT_PRIVATE: TableDefinition<u64, &[u8]> = TableDefinition::new("chat_private");
+const NEXT_CHAT: &str = "next_chat";
+/// Most private messages kept.
+pub const PRIVATE_KEPT: u64 = 1000;
 
 /// File name of the database inside the `--data` directory.
 pub const DB_FILE: &str = "livingspace.redb";
@@ -148,6 +160,71 @@ impl Store {
                     .map_err(|e| StoreError::Corrupt(e.to_string()))?,
             );
         }
+        Ok(out)
+    }
+
+    /// Numbers and stores a chat message, durably (committed before it is
+    /// sent to anyone or acknowledged), forgetting what falls out of the
+    /// kept history. Answers with the message as stored.
+    pub fn append_chat(&self, mut msg: net::ChatMessage) -> Result<net::ChatMessage, StoreError> {
+        let tx = self.db.begin_write().map_err(db_err)?;
+        {
+            let mut meta = tx.open_table(META).map_err(db_err)?;
+            let seq = meta
+                .get(NEXT_CHAT)
+                .map_err(db_err)?
+                .map_or(1, |g| g.value());
+            meta.insert(NEXT_CHAT, seq + 1).map_err(db_err)?;
+            msg.seq = seq;
+            let bytes = serde_json::to_vec(&msg).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+            let mut room = tx.open_table(CHAT_ROOM).map_err(db_err)?;
+            let mut private = tx.open_table(CHAT_PRIVATE).map_err(db_err)?;
+            if msg.to.is_some() {
+                private.insert(seq, bytes.as_slice()).map_err(db_err)?;
+            } else {
+                room.insert(seq, bytes.as_slice()).map_err(db_err)?;
+            }
+            while room.len().map_err(db_err)? > net::meeting::CHAT_HISTORY as u64 {
+                room.pop_first().map_err(db_err)?;
+            }
+            let oldest = room
+                .first()
+                .map_err(db_err)?
+                .map_or(seq, |(k, _)| k.value());
+            loop {
+                let Some(k) = private.first().map_err(db_err)?.map(|(k, _)| k.value()) else {
+                    break;
+                };
+                if k >= oldest && private.len().map_err(db_err)? <= PRIVATE_KEPT {
+                    break;
+                }
+                private.remove(k).map_err(db_err)?;
+            }
+        }
+        tx.commit().map_err(db_err)?;
+        Ok(msg)
+    }
+
+    /// The chat kept: the room's latest messages and the private ones
+    /// among them, in order.
+    pub fn chat(&self) -> Result<Vec<net::ChatMessage>, StoreError> {
+        let tx = self.db.begin_read().map_err(db_err)?;
+        let mut out = Vec::new();
+        for table in [CHAT_ROOM, CHAT_PRIVATE] {
+            let t = match tx.open_table(table) {
+                Ok(t) => t,
+                Err(redb::TableError::TableDoesNotExist(_)) => continue,
+                Err(e) => return Err(db_err(e)),
+            };
+            for row in t.iter().map_err(db_err)? {
+                let (_, v) = row.map_err(db_err)?;
+                out.push(
+                    serde_json::from_slice::<net::ChatMessage>(v.value())
+                        .map_err(|e| StoreError::Corrupt(e.to_string()))?,
+                );
+            }
+        }
+        out.sort_by_key(|m| m.seq);
         Ok(out)
     }
 
@@ -282,6 +359,50 @@ mod tests {
         let s = Store::open(Some(dir.path())).unwrap();
         let got = s.changes().unwrap();
         assert_eq!(got, vec![change(1), change(2), change(3)]);
+    }
+
+    #[test]
+    fn the_chat_keeps_the_latest_room_messages_and_their_private_ones_across_a_restart() {
+        let dir = tempfile::tempdir().unwrap();
+        let msg = |i: u64, to: Option<u64>| net::ChatMessage {
+            seq: 0,
+            time_ms: i,
+            from: 1,
+            name: "ada".into(),
+            to,
+            text: format!("m{i}"),
+        };
+        {
+            let s = Store::open(Some(dir.path())).unwrap();
+            assert!(s.chat().unwrap().is_empty());
+            // A private message early on, then 250 room messages and one
+            // more private one.
+            assert_eq!(s.append_chat(msg(0, Some(2))).unwrap().seq, 1);
+            for i in 1..=250 {
+                assert_eq!(s.append_chat(msg(i, None)).unwrap().seq, i + 1);
+            }
+            s.append_chat(msg(251, Some(2))).unwrap();
+        }
+        let s = Store::open(Some(dir.path())).unwrap();
+        let got = s.chat().unwrap();
+        let room: Vec<u64> = got
+            .iter()
+            .filter(|m| m.to.is_none())
+            .map(|m| m.time_ms)
+            .collect();
+        assert_eq!(room, (51..=250).collect::<Vec<_>>());
+        let private: Vec<u64> = got
+            .iter()
+            .filter(|m| m.to.is_some())
+            .map(|m| m.time_ms)
+            .collect();
+        assert_eq!(
+            private,
+            [251],
+            "the early one fell out with its room messages"
+        );
+        assert!(got.windows(2).all(|w| w[0].seq < w[1].seq));
+        assert_eq!(s.append_chat(msg(9, None)).unwrap().seq, 253);
     }
 
     #[test]

@@ -102,6 +102,7 @@ impl Participant {
             watch: false,
             resume: None,
             password: None,
+            moderator_token: None,
         });
         ws.send(Message::Binary(binary(&hello)?.into()))
             .await

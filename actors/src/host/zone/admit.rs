@@ -162,6 +162,7 @@ impl Zone {
         let Some(old) = claimed(id, got)? else {
             return self.join_now(msg);
         };
+        self.meeting_admits(&msg.hello, true)?;
         self.roster.admit_resume(&msg.hello).map_err(Reject::new)?;
         let (here, in_roster) = (self.roster.is_here(id), self.roster.contains(id));
         let window = self.cfg.resume_window;
@@ -295,14 +296,18 @@ impl Zone {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
-        if let Some(id) = self.roster.resumable(&msg.hello) {
+        let resumable = self.roster.resumable(&msg.hello);
+        let moderator = self.meeting_admits(&msg.hello, resumable.is_some())?;
+        if let Some(id) = resumable {
             let (name, avatar) = self
                 .roster
                 .member(id)
                 .map(|m| (m.name, m.avatar))
                 .unwrap_or_default();
             let token = self.fresh_token(id, &name, avatar.as_deref());
-            return self.resume(id, msg, token);
+            let welcome = self.resume(id, msg, token)?;
+            self.meeting_enter(id, moderator, true);
+            return Ok(welcome);
         }
         // The token, capacity and name first: nobody gets a file parsed
         // before they may join.
@@ -374,6 +379,7 @@ impl Zone {
             state: None,
         });
         self.joins += 1;
+        self.meeting_enter(id, moderator, false);
         tracing::info!(id, name = %name, avatar = hash.as_deref().unwrap_or("default"), members = self.roster.len(), "member joined");
         self.say(BusEvent::Joined(member));
         Ok(self.welcome(&out, id, name, members, token, false))
@@ -405,6 +411,7 @@ impl Zone {
             resume_window_ms: u32::try_from(self.cfg.resume_window.as_millis()).unwrap_or(u32::MAX),
         };
         out.send(&Outgoing::new(ServerMsg::Welcome(welcome.clone())));
+        self.greet(out, id);
         welcome
     }
 

@@ -1,7 +1,7 @@
 //! What the zone is told and asked, by the sessions, the host and the
 //! mixer: the actix messages, the zone's settings and its figures. Plain
-//! types; uses `conn` (a member's handle) and `host::avatar` (what an
-//! animation is) only.
+//! types; uses `conn` (a member's handle), `host::avatar` (what an
+//! animation is) and `host::meeting` (a moderation act) only.
 
 use std::time::Duration;
 
@@ -77,6 +77,15 @@ pub struct RemoteAvatar {
 pub struct ApplyIntent {
     pub id: AvatarId,
     pub msg: net::IntentMsg,
+}
+
+/// A member's meeting act (chat, hands, moderation, its own mix), for the
+/// zone to decide and answer.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Meet {
+    pub id: AvatarId,
+    pub msg: net::MeetingMsg,
 }
 
 /// Where a member steered by the host looks (its input's head angles,
@@ -156,6 +165,8 @@ pub struct ZoneStats {
     /// per member of the roster.
     pub avatars: usize,
     pub poses: usize,
+    /// The meeting's latest moderation acts (who, what, to whom, when).
+    pub moderation: Vec<crate::host::meeting::ModerationAct>,
 }
 
 /// Timing and limits the zone announces in every welcome.
@@ -177,4 +188,8 @@ pub struct ZoneConfig {
     /// How long a member whose connection dropped is held for a resume
     /// (zero: it leaves at once).
     pub resume_window: Duration,
+    /// A hello presenting this is a moderator's (`--moderator-token`).
+    pub moderator_token: Option<String>,
+    /// How many chat messages each member may send.
+    pub chat_limits: crate::host::meeting::ChatLimits,
 }

@@ -28,6 +28,7 @@
 //! host that died are held here for the resume window, seat kept.
 
 mod admit;
+mod meeting;
 mod messages;
 mod orphans;
 mod relay;
@@ -36,7 +37,7 @@ mod remote;
 pub use crate::host::avatar::Animation;
 pub use messages::{
     Admissible, ApplyIntent, Close, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave, Look,
-    RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
+    Meet, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
 
 use std::collections::HashMap;
@@ -168,6 +169,10 @@ pub struct Zone {
     nearby: Arc<Nearby>,
     /// The roster's generation [`Zone::nearby`] was last told of.
     nearby_generation: Option<u64>,
+    /// Chat, hands, moderators, mutes, each listener's mix.
+    meeting: crate::host::meeting::Meeting,
+    /// Told once a moderator ends the meeting (the host then exits).
+    ended: Arc<tokio::sync::Notify>,
 }
 
 impl Zone {
@@ -177,6 +182,11 @@ impl Zone {
             Roster::new(cfg.capacity, cfg.token.clone()).with_password(cfg.password.clone());
         let room = cfg.room.clone();
         Self {
+            meeting: crate::host::meeting::Meeting::new(
+                cfg.moderator_token.clone(),
+                cfg.chat_limits,
+            ),
+            ended: Arc::new(tokio::sync::Notify::new()),
             nearby: Arc::new(Nearby::new(cfg.interest.near_m)),
             nearby_generation: None,
             relay: Relay::new(cfg.interest),
@@ -292,6 +302,12 @@ impl Zone {
         );
     }
 
+    /// Notified once a moderator ends the meeting.
+    #[must_use]
+    pub fn ended(&self) -> Arc<tokio::sync::Notify> {
+        self.ended.clone()
+    }
+
     fn remote(&self, id: AvatarId) -> bool {
         self.roster.contains(id) && !self.roster.is_here(id)
     }
@@ -364,6 +380,7 @@ impl Zone {
         }
         self.watchers.remove(&id);
         self.relay.leave(id);
+        self.meeting_gone(id);
         if let Some(entry) = self.roster.remove(id) {
             tracing::info!(id, name = %entry.name, reason = ?reason, "member left");
             self.broadcast_except(id, ServerMsg::MemberLeft(MemberLeft { id, reason }));
@@ -702,6 +719,7 @@ impl Handler<GetStats> for Zone {
             states_relayed: self.states_relayed,
             avatars: self.poses.avatars(),
             poses: self.poses.len(),
+            moderation: self.meeting.acts(),
         })
     }
 }
@@ -713,7 +731,9 @@ impl Handler<Admissible> for Zone {
         if self.closing {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
-        if self.roster.resumable(&msg.hello).is_some() {
+        let resuming = self.roster.resumable(&msg.hello).is_some();
+        self.meeting_admits(&msg.hello, resuming)?;
+        if resuming {
             return self.roster.admit_resume(&msg.hello).map_err(Reject::new);
         }
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;

@@ -1,0 +1,268 @@
+//! The zone's side of the meeting: a member's act decided by the plain
+//! rules ([`crate::host::meeting`]) and carried out — chat stored (before
+//! anyone hears of it or its sender's outcome) and sent to the room or to
+//! its two members, the meeting's state told to everyone, who is muted
+//! and each listener's own gains told to the mixer, a removed member's
+//! connection closed, the meeting ended. A hello is checked against the
+//! meeting (removed, locked, ended, moderator token), and a member
+//! welcomed is given what it may read of the chat, the meeting's state and
+//! its own mix. Uses the zone, `host::meeting`, `host::mixer`, `conn` and
+//! `cluster::members` (the wall clock).
+
+use actix::prelude::*;
+use net::{
+    ChatMessage, Closing, LeaveReason, MeetingOutcome, MeetingRefusal, MeetingResult, Reject,
+    RejectReason, ServerMsg,
+};
+use world::AvatarId;
+
+use crate::cluster::members::unix_ms;
+use crate::conn::outgoing::{Conn, Outgoing};
+use crate::host::meeting::Effect;
+use crate::host::mixer::{Gains, Muted};
+use crate::host::zone::{Meet, Zone};
+
+impl Zone {
+    /// The meeting's say on a hello: refused (its member removed, a
+    /// newcomer to a locked room, the meeting over, a wrong moderator
+    /// token), or whether it makes a moderator.
+    pub(super) fn meeting_admits(
+        &self,
+        hello: &net::Hello,
+        resuming: bool,
+    ) -> Result<bool, Reject> {
+        if let Some(r) = self
+            .meeting
+            .refuses(hello.name.trim(), hello.resume.as_deref(), resuming)
+        {
+            return Err(Reject::new(r.into()));
+        }
+        self.meeting
+            .moderator_hello(hello.moderator_token.as_deref())
+            .map_err(|()| Reject::new(RejectReason::BadModeratorToken))
+    }
+
+    /// A member came into the meeting: a moderator is shown to everyone
+    /// (but the member itself when `welcomed` is false: its welcome comes
+    /// first, and the state after it).
+    pub(super) fn meeting_enter(&mut self, id: AvatarId, moderator: bool, welcomed: bool) {
+        if moderator && !self.meeting.is_moderator(id) {
+            self.meeting.enter(id, true);
+            tracing::info!(id, "a moderator joined");
+            if welcomed {
+                self.tell_meeting();
+            } else {
+                self.broadcast_except(id, ServerMsg::Meeting(self.meeting.state()));
+            }
+        }
+    }
+
+    /// What a member gets right after its welcome: the room's kept chat
+    /// and its own private messages among it, in order, the meeting's
+    /// state and its own mix.
+    pub(super) fn greet(&self, out: &Conn, id: AvatarId) {
+        let chat = match self.store.as_ref().map(crate::host::store::Store::chat) {
+            Some(Ok(chat)) => chat,
+            Some(Err(e)) => {
+                tracing::error!(error = %e, "cannot read the chat");
+                Vec::new()
+            }
+            None => Vec::new(),
+        };
+        let mut outs: Vec<Outgoing> = chat
+            .into_iter()
+            .filter(|m| m.to.is_none() || m.to == Some(id) || m.from == id)
+            .map(|m| Outgoing::new(ServerMsg::Chat(m)))
+            .collect();
+        outs.push(Outgoing::new(ServerMsg::Meeting(self.meeting.state())));
+        outs.push(Outgoing::new(ServerMsg::Mix(self.meeting.mix(id))));
+        out.send_all(outs.iter());
+    }
+
+    /// Tells everyone connected here the meeting's state.
+    pub(super) fn tell_meeting(&self) {
+        let msg = Outgoing::new(ServerMsg::Meeting(self.meeting.state()));
+        for out in self.locals() {
+            out.send(&msg);
+        }
+    }
+
+    /// Tells the mixer who is muted.
+    fn tell_voice(&self) {
+        if let Some(audio) = &self.audio {
+            audio.do_send(Muted(self.meeting.muted()));
+        }
+    }
+
+    /// Tells a listener its own mix, and the mixer its gains.
+    fn tell_mix(&self, id: AvatarId) {
+        if let Some(audio) = &self.audio {
+            audio.do_send(Gains {
+                listener: id,
+                gains: self.meeting.gains(id),
+            });
+        }
+        if let Some(out) = self.local(id) {
+            out.send(&Outgoing::new(ServerMsg::Mix(self.meeting.mix(id))));
+        }
+    }
+
+    /// A member left for good: out of the meeting's lists and every mix.
+    pub(super) fn meeting_gone(&mut self, id: AvatarId) {
+        if self.meeting.leave(id) {
+            self.tell_meeting();
+            self.tell_voice();
+        }
+        if let Some(audio) = &self.audio {
+            audio.do_send(Gains {
+                listener: id,
+                gains: Vec::new(),
+            });
+        }
+    }
+
+    /// Stores a chat message of `from`, then sends it to the room (or to
+    /// its two members): its number, or why it could not be stored.
+    fn chat(&self, from: AvatarId, to: Option<AvatarId>, text: String) -> Result<u64, String> {
+        let store = self
+            .store
+            .as_ref()
+            .ok_or_else(|| "the host is shutting down".to_string())?;
+        let name = self
+            .roster
+            .names()
+            .find(|(m, _)| *m == from)
+            .map(|(_, n)| n.to_string())
+            .unwrap_or_default();
+        let msg = store
+            .append_chat(ChatMessage {
+                seq: 0,
+                time_ms: unix_ms(),
+                from,
+                name,
+                to,
+                text,
+            })
+            .map_err(|e| e.to_string())?;
+        let seq = msg.seq;
+        let out = Outgoing::new(ServerMsg::Chat(msg));
+        match to {
+            None => self.locals().for_each(|c| c.send(&out)),
+            Some(to) => {
+                for id in [from, to] {
+                    if let Some(c) = self.local(id) {
+                        c.send(&out);
+                    }
+                    if from == to {
+                        break;
+                    }
+                }
+            }
+        }
+        Ok(seq)
+    }
+
+    /// A moderator removed `who`: its connection closed with the reason,
+    /// its resume token refused from now on, everyone told.
+    fn remove_by_moderator(&mut self, who: AvatarId, reason: &str) {
+        if let Some(token) = self.roster.resume_token(who) {
+            self.meeting.refuse_token(token);
+        }
+        if let Some(out) = self.local(who) {
+            out.close(Closing {
+                reason: format!("you were {reason}"),
+            });
+        }
+        self.depart(who, LeaveReason::Removed);
+        self.tell_meeting();
+        self.tell_voice();
+    }
+
+    /// A moderator ended the meeting: everyone told and closed, nobody
+    /// admitted, and the host told to exit.
+    fn end_meeting(&mut self) {
+        self.closing = true;
+        let why = self
+            .meeting
+            .state()
+            .notice
+            .unwrap_or_else(|| "the meeting has ended".into());
+        let notice = Closing {
+            reason: format!("the meeting has ended: {why}"),
+        };
+        for out in self.locals() {
+            out.close(notice.clone());
+        }
+        self.ended.notify_one();
+    }
+
+    fn answer_meeting(&self, id: AvatarId, seq: u32, result: MeetingResult) {
+        if let Some(out) = self.local(id) {
+            out.send(&Outgoing::new(ServerMsg::MeetingOutcome(MeetingOutcome {
+                seq,
+                result,
+            })));
+        }
+    }
+}
+
+impl Handler<Meet> for Zone {
+    type Result = ();
+
+    /// Decides a member's act by the meeting's rules and carries it out;
+    /// the sender hears its outcome after the change has gone out (a chat
+    /// message's outcome once it is stored).
+    fn handle(&mut self, msg: Meet, _ctx: &mut Self::Context) {
+        if self.local(msg.id).is_none() || self.closing {
+            return;
+        }
+        let (id, net::MeetingMsg { seq, act }) = (msg.id, msg.msg);
+        let names: std::collections::HashMap<AvatarId, String> = self
+            .roster
+            .names()
+            .map(|(m, n)| (m, n.to_string()))
+            .collect();
+        let decided = self.meeting.decide(
+            id,
+            &act,
+            &|m| names.get(&m).cloned(),
+            self.now_s(),
+            unix_ms(),
+        );
+        if act.moderators_only() {
+            tracing::info!(by = id, act = act.name(), who = ?act.target(), done = decided.is_ok(), "moderation");
+        }
+        let done = MeetingResult::Done { chat: None };
+        let result = match decided {
+            Err(why) => MeetingResult::refused(why),
+            Ok(Effect::Chat { to, text }) => match self.chat(id, to, text) {
+                Ok(n) => MeetingResult::Done { chat: Some(n) },
+                Err(why) => {
+                    tracing::error!(error = %why, "cannot store a chat message");
+                    MeetingResult::refused(MeetingRefusal::HostFailure(why))
+                }
+            },
+            Ok(Effect::State { voice }) => {
+                if voice {
+                    self.tell_voice();
+                }
+                self.tell_meeting();
+                done
+            }
+            Ok(Effect::Mix) => {
+                self.tell_mix(id);
+                done
+            }
+            Ok(Effect::Remove { who, reason }) => {
+                self.remove_by_moderator(who, &reason);
+                done
+            }
+            Ok(Effect::End) => {
+                self.answer_meeting(id, seq, done);
+                self.end_meeting();
+                return;
+            }
+        };
+        self.answer_meeting(id, seq, result);
+    }
+}
