@@ -2,7 +2,7 @@
 //! zone (here or on another host of a cluster), owning the member's drone
 //! (dead reckoning, fed its states), its animated `world::anim::Character`
 //! built from the member's own skeleton, and the gestures the zone tells
-//! it of (press, point, sit, stand, wave, nod, look). It publishes both in
+//! it of (press, point, sit, stand, wave, nod, look, a raised hand). It publishes both in
 //! its entry of the host's pose source ([`crate::host::poses`]), where the
 //! zone and the mixer read them. Animation runs here, from high-level
 //! state, never from joint angles over the wire.
@@ -270,6 +270,11 @@ pub struct LookAt {
     pub pitch_deg: f32,
 }
 
+/// Raise the member's hand and keep it up (`true`), or lower it.
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct RaiseHand(pub bool);
+
 /// The character now (brought up to date if nobody watches it).
 #[derive(Message, Debug)]
 #[rtype(result = "Option<Animation>")]
@@ -359,6 +364,22 @@ impl Handler<Did> for Avatar {
         let place = self.place(now);
         if let Some(f) = self.figure.as_mut() {
             f.gesture(self.id, &msg.gesture, msg.chair.as_ref(), place, now);
+        }
+        self.wake(ctx);
+    }
+}
+
+impl Handler<RaiseHand> for Avatar {
+    type Result = ();
+
+    fn handle(&mut self, msg: RaiseHand, ctx: &mut Self::Context) {
+        let now = self.now_s();
+        let place = self.place(now);
+        if let Some(f) = self.figure.as_mut() {
+            f.refresh(place, now);
+            if let Err(e) = f.character.raise_hand(msg.0) {
+                tracing::info!(id = self.id, error = %e, "raised hand not shown");
+            }
         }
         self.wake(ctx);
     }

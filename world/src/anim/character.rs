@@ -87,6 +87,28 @@ pub struct Character {
     pub(super) tracking: Option<(Vec3, f32, Vec3, f32)>,
     pub(super) beam: Option<(Vec3, Vec3)>,
     pub(super) palm_reached: Option<(Vec3, bool)>,
+    /// A hand held up (asking for the floor), until lowered: layered over
+    /// the base, under a gesture.
+    pub(super) raised: Option<Raised>,
+}
+
+/// A raised hand: its side, how long it has been up, and when it began
+/// coming down (relative to `t`), if it has.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Raised {
+    pub(super) side: Side,
+    pub(super) t: f32,
+    pub(super) lowering: Option<f32>,
+}
+
+impl Raised {
+    fn weight(&self) -> f32 {
+        let up = smooth(self.t / FADE);
+        let down = self
+            .lowering
+            .map_or(1.0, |e| 1.0 - smooth((self.t - e) / FADE));
+        up.min(down)
+    }
 }
 
 impl Character {
@@ -113,6 +135,7 @@ impl Character {
             tracking: None,
             beam: None,
             palm_reached: None,
+            raised: None,
         })
     }
 
@@ -324,6 +347,7 @@ impl Character {
         let turning = (self.look.0 - self.look_now.0).abs() > LOOK_SETTLED
             || (self.look.1 - self.look_now.1).abs() > LOOK_SETTLED;
         self.gesture.is_some()
+            || self.raised.is_some()
             || self.nod_t.is_some()
             || self.approach.is_some()
             || self.sitting.is_some()
@@ -376,6 +400,16 @@ impl Character {
                 }
                 _ => self.loco.advance(rig, dt, &mut pose),
             },
+        }
+        // A raised hand, over the base.
+        if let Some(r) = &mut self.raised {
+            r.t += dt;
+            let r = *r;
+            let target = gesture::raise(rig, &pose, r.side);
+            pose.overlay(&target, &gesture::arm_parts(r.side), r.weight());
+            if r.lowering.is_some_and(|e| r.t - e >= FADE) {
+                self.raised = None;
+            }
         }
         // Upper body.
         if let Some(g) = &mut self.gesture {

@@ -1,10 +1,10 @@
 //! What a [`Character`] can be asked to do with its arms and head — wave,
-//! point, press, release, nod, look — and the refusals when the body lacks
+//! point, press, release, raise a hand, nod, look — and the refusals when the body lacks
 //! the parts (the base layer's commands are in `character`).
 
 use glam::Vec3;
 
-use super::character::{Character, Gesture, GestureKind};
+use super::character::{Character, Gesture, GestureKind, Raised};
 use super::pose::AnimError;
 use crate::body::{Part, Side};
 
@@ -38,6 +38,47 @@ impl Character {
         });
         self.beam = None;
         self.palm_reached = None;
+    }
+
+    /// Raises a hand (the right one unless it lacks one) and keeps it up,
+    /// over standing, sitting and walking, until `up` is false; a gesture
+    /// of that arm plays over it meanwhile.
+    ///
+    /// # Errors
+    ///
+    /// When the body has no whole arm.
+    pub fn raise_hand(&mut self, up: bool) -> Result<(), AnimError> {
+        match (up, &mut self.raised) {
+            (true, Some(r)) if r.lowering.is_some() => {
+                // Coming down: back up from where it is.
+                let w = 1.0 - (r.t - r.lowering.unwrap_or(r.t)) / super::character::FADE;
+                r.t = w.clamp(0.0, 1.0) * super::character::FADE;
+                r.lowering = None;
+            }
+            (true, Some(_)) => {}
+            (true, None) => {
+                let side = self.arm("raise a hand", Side::Right)?;
+                self.raised = Some(Raised {
+                    side,
+                    t: 0.0,
+                    lowering: None,
+                });
+            }
+            (false, Some(r)) => {
+                if r.lowering.is_none() {
+                    r.lowering = Some(r.t.max(super::character::FADE));
+                    r.t = r.t.max(super::character::FADE);
+                }
+            }
+            (false, None) => {}
+        }
+        Ok(())
+    }
+
+    /// Whether a hand is up (or still on its way down).
+    #[must_use]
+    pub fn hand_raised(&self) -> bool {
+        self.raised.is_some_and(|r| r.lowering.is_none())
     }
 
     /// Wave (the right hand unless it lacks one); it ends by itself.

@@ -1,5 +1,6 @@
-//! Upper-body gestures (wave, point, press) and head motions (nod, look),
-//! each computed on top of the base pose it is layered over.
+//! Upper-body gestures (wave, point, press, a raised hand) and head
+//! motions (nod, look), each computed on top of the base pose it is
+//! layered over.
 //!
 //! Frames: the avatar faces +Z with +X to its left. A hanging arm's palm
 //! faces the thigh (−X on the left, +X on the right), its forward swing is a
@@ -75,6 +76,23 @@ pub fn wave(rig: &Rig, base: &Pose, side: Side, t: f32) -> Pose {
     let (rest_dir, rest_n) = hand_rest(rig, side);
     let hand = limb::aim(rest_dir, rest_n, up + out * (swing / fa.max(0.1)), fwd);
     limb::arm_to(rig, &mut pose, side, wrist, pole, Some(hand));
+    pose
+}
+
+/// Pose with the hand on `side` raised above the head (asking for the
+/// floor), over `base`: the arm up and a little out and forward, the
+/// elbow slightly bent outward, the palm facing forward.
+pub fn raise(rig: &Rig, base: &Pose, side: Side) -> Pose {
+    let mut pose = *base;
+    let w = rig.world(&pose);
+    let [sh, ..] = Part::arm(side);
+    let (fwd, up, out) = body_axes(&w, side);
+    let (ua, fa) = arm_lengths(rig, side);
+    let reach = ua + fa;
+    let wrist = w.pos(sh) + up * (0.9 * reach) + out * (0.2 * ua) + fwd * (0.15 * ua);
+    let (rest_dir, rest_n) = hand_rest(rig, side);
+    let hand = limb::aim(rest_dir, rest_n, up, fwd);
+    limb::arm_to(rig, &mut pose, side, wrist, out - up * 0.2, Some(hand));
     pose
 }
 

@@ -525,3 +525,58 @@ fn a_body_is_busy_while_time_moves_a_gesture_and_idle_after() {
     c.release();
     assert!(idle(&mut c), "until released");
 }
+
+#[test]
+fn a_raised_hand_stays_above_the_head_walking_and_seated_until_lowered() {
+    for (name, body) in bodies() {
+        let mut ch = super::Character::new(body).expect("character");
+        let above = |ch: &super::Character, what: &str| {
+            let w = ch.world();
+            let (wrist, head) = (w.pos(Part::RWrist), w.pos(Part::Head));
+            assert!(
+                wrist.y > head.y + 0.1,
+                "{name}, {what}: wrist at {:.2} m, head at {:.2} m",
+                wrist.y,
+                head.y
+            );
+        };
+        ch.raise_hand(true).expect("raise");
+        assert!(ch.hand_raised());
+        ch.walk(Vec3::Z * 1.2).expect("walk");
+        // Up through a whole walk of two seconds, sampled every frame once
+        // it is up.
+        for i in 0..120 {
+            ch.advance(1.0 / 60.0);
+            if i >= 20 {
+                above(&ch, "walking");
+            }
+        }
+        ch.walk(Vec3::ZERO).expect("stop");
+        for _ in 0..120 {
+            ch.advance(1.0 / 60.0);
+        }
+        ch.go_sit(&crate::objects::Chair::office(0.45, false))
+            .expect("sit");
+        for _ in 0..900 {
+            ch.advance(1.0 / 60.0);
+            if ch.sitting().is_some_and(|s| s.seated()) {
+                break;
+            }
+        }
+        for _ in 0..60 {
+            ch.advance(1.0 / 60.0);
+        }
+        assert!(ch.sitting().is_some(), "{name}: seated");
+        above(&ch, "seated");
+        ch.raise_hand(false).expect("lower");
+        assert!(!ch.hand_raised());
+        for _ in 0..60 {
+            ch.advance(1.0 / 60.0);
+        }
+        let w = ch.world();
+        assert!(
+            w.pos(Part::RWrist).y < w.pos(Part::RShoulder).y,
+            "{name}: the hand came down"
+        );
+    }
+}

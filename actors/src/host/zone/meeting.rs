@@ -6,7 +6,8 @@
 //! connection closed, the meeting ended. A hello is checked against the
 //! meeting (removed, locked, ended, moderator token), and a member
 //! welcomed is given what it may read of the chat, the meeting's state and
-//! its own mix. Uses the zone, `host::meeting`, `host::mixer`, `conn` and
+//! its own mix; a hand raised or lowered is shown by the member's avatar.
+//! Uses the zone, `host::meeting`, `host::mixer`, `host::avatar`, `conn` and
 //! `cluster::members` (the wall clock).
 
 use actix::prelude::*;
@@ -18,6 +19,7 @@ use world::AvatarId;
 
 use crate::cluster::members::unix_ms;
 use crate::conn::outgoing::{Conn, Outgoing};
+use crate::host::avatar::RaiseHand;
 use crate::host::meeting::Effect;
 use crate::host::mixer::{Gains, Muted};
 use crate::host::zone::{Meet, Zone};
@@ -84,6 +86,26 @@ impl Zone {
         let msg = Outgoing::new(ServerMsg::Meeting(self.meeting.state()));
         for out in self.locals() {
             out.send(&msg);
+        }
+    }
+
+    /// Raises or lowers the hands of the avatars whose member's hand went
+    /// up or down since `before`.
+    fn show_hands(&self, before: &[AvatarId]) {
+        let now = self.meeting.state().hands;
+        for (id, up) in before
+            .iter()
+            .filter(|h| !now.contains(h))
+            .map(|h| (*h, false))
+            .chain(
+                now.iter()
+                    .filter(|h| !before.contains(h))
+                    .map(|h| (*h, true)),
+            )
+        {
+            if let Some(a) = self.avatars.get(&id) {
+                a.tell(RaiseHand(up));
+            }
         }
     }
 
@@ -222,6 +244,7 @@ impl Handler<Meet> for Zone {
             .names()
             .map(|(m, n)| (m, n.to_string()))
             .collect();
+        let hands = self.meeting.state().hands;
         let decided = self.meeting.decide(
             id,
             &act,
@@ -246,6 +269,7 @@ impl Handler<Meet> for Zone {
                 if voice {
                     self.tell_voice();
                 }
+                self.show_hands(&hands);
                 self.tell_meeting();
                 done
             }
