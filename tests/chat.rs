@@ -134,7 +134,7 @@ async fn room_and_private_messages_reach_the_right_members_in_one_order() {
 #[actix_rt::test]
 async fn a_late_joiner_gets_the_latest_200_room_messages_in_order() {
     let host = host_with(|c| {
-        c.chat_limits = ChatLimits {
+        c.meeting.chat_limits = ChatLimits {
             burst: 1000.0,
             per_s: 1000.0,
         }

@@ -18,7 +18,7 @@ use world::{Driver, Viewpoint};
 const MODERATOR: &str = "sesame";
 
 async fn meeting_host() -> Host {
-    host_with(|c| c.moderator_token = Some(MODERATOR.into())).await
+    host_with(|c| c.meeting.moderator_token = Some(MODERATOR.into())).await
 }
 
 async fn moderator(host: &Host, name: &str) -> ClientHandle {

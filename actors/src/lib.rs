@@ -44,7 +44,7 @@ pub use cluster::error::{ClusterError, check_name};
 pub use cluster::log::SNAPSHOT_EVERY;
 pub use conn::outbox::OutboxLimits;
 pub use conn::rate::RateLimits;
-pub use host::meeting::{ChatLimits, ModerationAct};
+pub use host::meeting::{ChatLimits, MeetingConfig, ModerationAct};
 pub use host::mixer::{AudioStats, OverrunKinds, StreamStats, VoiceConfig};
 pub use host::page::INDEX as VIEWER_PAGE;
 pub use host::session::{SessionConfig, close_code};

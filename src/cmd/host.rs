@@ -223,7 +223,10 @@ impl HostArgs {
             },
             password,
             resume_window,
-            moderator_token: self.moderator_token.clone(),
+            meeting: actors::MeetingConfig {
+                moderator_token: self.moderator_token.clone(),
+                ..actors::MeetingConfig::default()
+            },
             ..HostConfig::default()
         })
     }

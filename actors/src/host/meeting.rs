@@ -50,6 +50,14 @@ pub enum Effect {
     End,
 }
 
+/// A meeting's settings: the moderator token (`--moderator-token`;
+/// `None`: nobody moderates) and the chat's limits.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MeetingConfig {
+    pub moderator_token: Option<String>,
+    pub chat_limits: ChatLimits,
+}
+
 /// One moderation act, for `GET /stats` and the log.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ModerationAct {
@@ -92,10 +100,10 @@ pub struct Meeting {
 
 impl Meeting {
     #[must_use]
-    pub fn new(moderator_token: Option<String>, chat_limits: ChatLimits) -> Self {
+    pub fn new(cfg: MeetingConfig) -> Self {
         Self {
-            moderator_token: moderator_token.filter(|t| !t.is_empty()),
-            chat_limits,
+            moderator_token: cfg.moderator_token.filter(|t| !t.is_empty()),
+            chat_limits: cfg.chat_limits,
             ..Self::default()
         }
     }
@@ -446,7 +454,10 @@ mod tests {
     }
 
     fn meeting() -> Meeting {
-        let mut m = Meeting::new(Some("sesame".into()), ChatLimits::default());
+        let mut m = Meeting::new(MeetingConfig {
+            moderator_token: Some("sesame".into()),
+            chat_limits: ChatLimits::default(),
+        });
         m.enter(1, true);
         m.enter(2, false);
         m.enter(3, false);
@@ -459,12 +470,15 @@ mod tests {
 
     #[test]
     fn the_moderator_token_makes_a_moderator_and_a_wrong_one_is_refused() {
-        let m = Meeting::new(Some("sesame".into()), ChatLimits::default());
+        let m = Meeting::new(MeetingConfig {
+            moderator_token: Some("sesame".into()),
+            chat_limits: ChatLimits::default(),
+        });
         assert_eq!(m.moderator_hello(Some("sesame")), Ok(true));
         assert_eq!(m.moderator_hello(None), Ok(false));
         assert_eq!(m.moderator_hello(Some("guess")), Err(()));
         assert_eq!(
-            Meeting::new(None, ChatLimits::default()).moderator_hello(Some("x")),
+            Meeting::new(MeetingConfig::default()).moderator_hello(Some("x")),
             Err(())
         );
     }

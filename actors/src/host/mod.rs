@@ -92,11 +92,8 @@ pub struct HostConfig {
     /// reads, decoding and socket writes leave the zone's thread. 1 keeps
     /// everything on the zone's thread.
     pub session_threads: usize,
-    /// A hello presenting this makes its member a moderator
-    /// (`--moderator-token`); `None`: nobody moderates.
-    pub moderator_token: Option<String>,
-    /// How many chat messages each member may send.
-    pub chat_limits: crate::host::meeting::ChatLimits,
+    /// The meeting's moderator token and chat limits.
+    pub meeting: crate::host::meeting::MeetingConfig,
 }
 
 impl Default for HostConfig {
@@ -124,8 +121,7 @@ impl Default for HostConfig {
             ],
             allowed_origins: Vec::new(),
             session_threads: std::thread::available_parallelism().map_or(1, usize::from),
-            moderator_token: None,
-            chat_limits: crate::host::meeting::ChatLimits::default(),
+            meeting: crate::host::meeting::MeetingConfig::default(),
         }
     }
 }
@@ -327,8 +323,7 @@ impl Host {
                 interest: cfg.interest,
                 password: cfg.password.clone(),
                 resume_window: cfg.resume_window,
-                moderator_token: cfg.moderator_token.clone(),
-                chat_limits: cfg.chat_limits,
+                meeting: cfg.meeting.clone(),
             },
             store,
         );
@@ -446,8 +441,7 @@ impl Host {
         })
     }
 
-    /// Resolves once a moderator has ended the meeting (everyone told);
-    /// the host is then to be shut down.
+    /// Resolves once a moderator has ended the meeting (everyone told).
     pub async fn ended(&self) {
         self.ended.notified().await;
     }

@@ -188,8 +188,6 @@ pub struct ZoneConfig {
     /// How long a member whose connection dropped is held for a resume
     /// (zero: it leaves at once).
     pub resume_window: Duration,
-    /// A hello presenting this is a moderator's (`--moderator-token`).
-    pub moderator_token: Option<String>,
-    /// How many chat messages each member may send.
-    pub chat_limits: crate::host::meeting::ChatLimits,
+    /// The moderator token and the chat's limits.
+    pub meeting: crate::host::meeting::MeetingConfig,
 }

@@ -182,10 +182,7 @@ impl Zone {
             Roster::new(cfg.capacity, cfg.token.clone()).with_password(cfg.password.clone());
         let room = cfg.room.clone();
         Self {
-            meeting: crate::host::meeting::Meeting::new(
-                cfg.moderator_token.clone(),
-                cfg.chat_limits,
-            ),
+            meeting: crate::host::meeting::Meeting::new(cfg.meeting.clone()),
             ended: Arc::new(tokio::sync::Notify::new()),
             nearby: Arc::new(Nearby::new(cfg.interest.near_m)),
             nearby_generation: None,
