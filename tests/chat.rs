@@ -328,3 +328,42 @@ fn acknowledged_messages_survive_sigkill_of_the_host() {
         .collect();
     assert_eq!(got, ["before the crash", "and  again"], "{second}");
 }
+
+#[test]
+fn a_moderator_ends_the_meeting_for_everyone_and_the_host_exits_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("end.txt");
+    std::fs::write(&script, "0.3 say closing now\n0.8 end\n").unwrap();
+    let (host, url) = start_host(&["--moderator-token", "sesame"]);
+    let bob = Proc::spawn(&["join", &url, "--name", "bob", "--duration", "20"]);
+    bob.line_with("other(s) here", 20);
+    let report = dir.path().join("mod.json");
+    let m = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "mod",
+        "--moderator-token",
+        "sesame",
+        "--script",
+        script.to_str().unwrap(),
+        "--duration",
+        "20",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let line = bob.line_with("connection ended", 20);
+    assert!(
+        line.contains("the meeting has ended") && line.contains("mod ended"),
+        "{line}"
+    );
+    let (status, err) = host.wait(20);
+    assert!(status.success(), "{err}");
+    let (status, err) = m.wait(20);
+    assert!(status.success(), "{err}");
+    let r = read_json(&report);
+    assert_eq!(r["meeting_acts"][0]["result"], "done", "{r}");
+    assert_eq!(r["meeting"]["moderators"][0], r["id"], "{r}");
+    let (status, err) = bob.wait(20);
+    assert!(status.success(), "{err}");
+}
