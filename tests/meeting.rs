@@ -666,3 +666,63 @@ async fn a_locked_room_refuses_newcomers_with_the_reason_and_takes_back_a_member
     })
     .await;
 }
+
+#[actix_rt::test]
+async fn ones_own_mute_is_shown_and_ones_mix_is_kept_across_a_resume() {
+    let host = meeting_host().await;
+    let proxy = Cutter::start(host.addr()).await;
+    let mut eo = talking(actors::JoinOptions::new(proxy.url(), "eve"), A_HZ as f32);
+    eo.start = Viewpoint::new(Vec3::new(1.0, 0.0, 0.0), 0.0);
+    let mut eve = actors::join(eo).await.unwrap();
+    let bob = client(&host, "bob").await;
+    until(&eve, "bob", |r| r.peers.len() == 1).await;
+    assert!(done(
+        &meet(
+            &eve,
+            MeetingAct::Volume {
+                who: bob.id(),
+                percent: 150.0
+            }
+        )
+        .await
+    ));
+    assert!(done(
+        &meet(&eve, MeetingAct::SelfMute { muted: true }).await
+    ));
+    until(&bob, "eve shown muted", |r| {
+        r.meeting.self_muted == [eve.id()]
+    })
+    .await;
+    // Muted, eve sends no voice: the host's mixer gets none of hers.
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let heard = |s: &actors::AudioStats| s.streams.get(&eve.id()).map_or(0, |s| s.received);
+    let before = heard(&host.audio_stats().await.unwrap());
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let after = heard(&host.audio_stats().await.unwrap());
+    assert!(before > 0, "eve talked before");
+    assert_eq!(after, before, "a muted mic sends");
+    proxy.cut();
+    let back = eve
+        .wait_for(SOON, |e| {
+            matches!(e, actors::ClientEvent::Reconnected { .. })
+        })
+        .await;
+    assert!(
+        matches!(
+            back,
+            Some(actors::ClientEvent::Reconnected { resumed: true, .. })
+        ),
+        "{back:?}"
+    );
+    until(&eve, "the mix given back", |r| {
+        r.mix.volumes == [(bob.id(), 150.0)]
+    })
+    .await;
+    assert!(done(
+        &meet(&eve, MeetingAct::SelfMute { muted: false }).await
+    ));
+    until(&bob, "eve shown unmuted", |r| {
+        r.meeting.self_muted.is_empty()
+    })
+    .await;
+}

@@ -61,6 +61,8 @@ pub(crate) struct Client {
     /// The last ping's nonce and when it left, for its round trip.
     pub(crate) ping_sent: Option<(u64, Instant)>,
     pub(crate) link: Reconnection,
+    /// Our own microphone is off (`mute`): frames are captured, not sent.
+    pub(crate) mic_muted: bool,
 }
 
 /// What it takes to connect again, and where reconnecting stands.
@@ -242,6 +244,7 @@ impl Client {
         let played = phone.play();
         let mut problems = Vec::new();
         match captured {
+            Ok(Some(_)) if self.mic_muted => {}
             Ok(Some(c)) => {
                 let bytes = net::VoiceFrame::uplink(c.seq, c.timestamp, c.packet).encode();
                 let n = bytes.len() as u64;
@@ -622,6 +625,9 @@ impl Handler<Meet> for Client {
     type Result = ();
 
     fn handle(&mut self, msg: Meet, _ctx: &mut Self::Context) {
+        if let net::MeetingAct::SelfMute { muted } = msg.act {
+            self.mic_muted = muted;
+        }
         let (seq, row) = self.meets.number(&self.shared, &msg.act);
         if self.send(&ClientMsg::Meeting(net::MeetingMsg { seq, act: msg.act })) {
             self.meets.sent(seq, row, msg.reply);

@@ -272,6 +272,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             resend: pilot.recipient(),
             acts: crate::client::acts::Pending::new(act_timeout),
             meets: crate::client::meet::Meets::default(),
+            mic_muted: false,
             phone: Some(phone),
             uplink,
             t0: Instant::now(),
