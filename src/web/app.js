@@ -8,9 +8,11 @@
 // and their outcomes, the room as the host's messages change it, and
 // window.livingspace (the page's state for tests and the curious,
 // read-only). net.js talks to the host, voice.js to the microphone and
-// speakers, view.js draws; protocol.js is written by the host from its
+// speakers, view.js draws, meeting.js runs the chat, hands, people and
+// moderation; protocol.js is written by the host from its
 // Rust constants (actors::page), so nothing here copies them by hand.
-import { connect, send } from './net.js';
+import { connect, send, setModerator } from './net.js';
+import { onMeeting, people as meetingPeople, selfMuted, startMeeting, welcomed } from './meeting.js';
 import { onBoard, seatOf, buttons, onBoardAt, makeView } from './view.js';
 import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus } from './voice.js';
 
@@ -28,11 +30,15 @@ Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam
 
 document.getElementById('name').value = params.get('name') || '';
 document.getElementById('token').value = params.get('token') || '';
+document.getElementById('moderator').value = params.get('moderator') || '';
+setModerator(params.get('moderator'));
 document.getElementById('join').onsubmit = (e) => {
   e.preventDefault();
   const name = document.getElementById('name').value.trim();
+  setModerator(document.getElementById('moderator').value || null);
   if (name) connect(name, document.getElementById('token').value || null, on);
 };
+ls.meeting = startMeeting(send, notice);
 ls.reconnects = 0; ls.resumed = false;
 ls.voice = voice; ls.heardLevel = heardLevel;
 // What net.js hands on: a new connection forgets the last one's state.
@@ -47,6 +53,8 @@ function control(msg, again) {
     if (again) ls.reconnects += 1;
     ls.resumed = !!m.resumed;
     st.me = m.you; st.room = m.room; st.names = new Map(m.members.map(x => [x.id, x.name])); st.names.set(st.me, m.name);
+    welcomed(st.me, st.names);
+    document.getElementById('meeting').hidden = !st.participant;
     status(st.participant ? `${m.resumed ? 'back' : 'joined'} as ${m.name}` : `watching as ${m.name}`); people(); slide();
     document.getElementById('acts').hidden = !st.participant;
     document.getElementById('join').hidden = st.participant;
@@ -65,13 +73,11 @@ function control(msg, again) {
   else if (kind === 'changed') apply(m);
   else if (kind === 'outcome') outcome(m);
   else if (kind === 'error') notice(`the host says: ${m.message}`);
+  else if (['chat', 'meeting', 'mix', 'meeting_outcome'].includes(kind)) onMeeting(kind, m);
 }
 function status(t) { document.getElementById('status').textContent = t; }
 function esc(t) { return String(t).replace(/[<&>]/g, c => ({ '<': '&lt;', '&': '&amp;', '>': '&gt;' }[c])); }
-function people() {
-  document.getElementById('people').innerHTML = [...st.names].filter(([id]) => id !== st.me)
-    .map(([, n]) => `<li>${esc(n)}</li>`).join('');
-}
+function people() { meetingPeople(); }
 let noticeTimer = null;
 function notice(t) {
   const el = document.getElementById('notice');
@@ -131,18 +137,20 @@ function sendInput() {
   for (const [code, down] of Object.entries(keys)) if (down && KEYMAP[code]) k[KEYMAP[code]] = true;
   send({ input: { keys: k, look_yaw_deg: st.look.yaw, look_pitch_deg: st.look.pitch } });
 }
-document.getElementById('mute').onclick = (e) => { voice.muted = !voice.muted; voiceStatus(); e.target.blur(); };
+// Muted (and not holding T) is shown to the others.
+function micShown() { selfMuted(voice.muted && !voice.ptt); }
+document.getElementById('mute').onclick = (e) => { voice.muted = !voice.muted; voiceStatus(); micShown(); e.target.blur(); };
 // Holding T talks while muted.
 const PTT_KEY = 'KeyT';
 function typing(e) { return e.target instanceof HTMLInputElement; }
 window.addEventListener('keydown', (e) => {
-  if (!typing(e) && e.code === PTT_KEY && !e.repeat) { voice.ptt = true; voiceStatus(); }
+  if (!typing(e) && e.code === PTT_KEY && !e.repeat) { voice.ptt = true; voiceStatus(); micShown(); }
   if (typing(e) || !KEYMAP[e.code]) return;
   e.preventDefault();
   if (!keys[e.code]) { keys[e.code] = true; sendInput(); }
 });
 window.addEventListener('keyup', (e) => {
-  if (e.code === PTT_KEY) { voice.ptt = false; voiceStatus(); }
+  if (e.code === PTT_KEY && voice.ptt) { voice.ptt = false; voiceStatus(); micShown(); }
   if (!KEYMAP[e.code]) return;
   if (keys[e.code]) { keys[e.code] = false; sendInput(); }
 });

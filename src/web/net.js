@@ -11,6 +11,9 @@ let ws = null;
 // host holds it for its resume window, and a hello with the welcome's
 // resume token takes it back (seat, place and avatar id kept).
 let resume = null, attempt = 0, retry = null;
+// The session's moderator token, if this page moderates (`?moderator=`).
+let moderator = null;
+export function setModerator(token) { moderator = token || null; }
 
 // Without a name the page watches (as viewer-N); with one it takes part.
 // `on` has connecting(participant) (state to forget), message(msg, again)
@@ -27,7 +30,7 @@ export function connect(name, token, on, again) {
   ws.binaryType = 'arraybuffer';
   ws.onopen = () => ws.send(JSON.stringify({ hello: {
     protocol: PROTOCOL, name: name || 'viewer-' + Math.floor(Math.random() * 1e6), token: token || null,
-    encoding: 'json', watch: true, resume: back || null } }));
+    encoding: 'json', watch: true, resume: back || null, moderator_token: participant ? moderator : null } }));
   // A refusal's reason stays up when the host then closes.
   let refused = null;
   ws.onclose = (e) => {

@@ -16,8 +16,9 @@ use world::body::Part;
 pub const INDEX: &str = include_str!("../../../src/web/index.html");
 
 /// The page's modules as they are stored, by the path each is served at.
-pub const MODULES: [(&str, &str); 4] = [
+pub const MODULES: [(&str, &str); 5] = [
     ("/app.js", include_str!("../../../src/web/app.js")),
+    ("/meeting.js", include_str!("../../../src/web/meeting.js")),
     ("/net.js", include_str!("../../../src/web/net.js")),
     ("/view.js", include_str!("../../../src/web/view.js")),
     ("/voice.js", include_str!("../../../src/web/voice.js")),
