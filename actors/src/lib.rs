@@ -13,15 +13,16 @@
 //! - `host` — `livingspace host`: the HTTP/WebSocket front door, a Session
 //!   per connection, the Zone, an Avatar per member (its drone and
 //!   animation) publishing in the host's one pose source, the mixer,
-//!   roster, store and the process's figures for /stats (procstat). Uses
+//!   roster, store, the meeting's rules (chat, hands, moderation, each
+//!   listener's mix) and the process's figures for /stats (procstat). Uses
 //!   `conn`, `avatars` and `cluster`.
 //! - `cluster` — hosts of one zone over NATS/JetStream: the bus, the
 //!   membership records, the zone's log, shared avatar files. Uses
 //!   `avatars` only; never `host` (it reaches the host's actors through the
 //!   `Recipient`s it defines).
 //! - `client` — `livingspace join`: connecting, the Client actor, the
-//!   Pilot, acting on the room (`--script`), the report. Uses only the
-//!   `net`, `audio` and `world` crates.
+//!   Pilot, acting on the room and the meeting (`--script`), the report.
+//!   Uses only the `net`, `audio` and `world` crates.
 //!
 //! Modules are private; what other crates use is re-exported here.
 

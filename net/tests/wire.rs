@@ -705,3 +705,33 @@ fn input_reads_from_the_pages_json_and_refuses_wild_angles() {
     let err = decode::<ClientMsg>(frame.as_frame(), None, &lim).unwrap_err();
     assert_eq!(err.code(), ErrorCode::NonFinite);
 }
+
+/// The meeting's seeds of the decoders' fuzz targets are messages the
+/// decoders take (the others are edge cases on purpose).
+#[test]
+fn the_fuzzers_meeting_seeds_decode() {
+    let seeds = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds");
+    let mut n = 0;
+    for (dir, client) in [("decode_client", true), ("decode_server", false)] {
+        for entry in std::fs::read_dir(seeds.join(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if !["meeting", "chat", "mix"]
+                .iter()
+                .any(|p| name.starts_with(p))
+            {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            let limits = Limits::default();
+            let ok = if client {
+                decode::<ClientMsg>(Frame::Text(&text), None, &limits).map(|_| ())
+            } else {
+                decode::<ServerMsg>(Frame::Text(&text), None, &limits).map(|_| ())
+            };
+            assert!(ok.is_ok(), "{}: {ok:?}", path.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 7, "{n} seeds");
+}
