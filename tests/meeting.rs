@@ -161,6 +161,11 @@ async fn three_hands_queue_in_order_for_everyone_and_next_gives_the_first_the_fl
     hand_above_head(&host, b.id(), "bob still seated", true).await;
 }
 
+/// Mixes as they arrived, decoded (48 kHz stereo, one frame each).
+type Frames = Arc<Mutex<Vec<(Instant, Vec<f32>)>>>;
+/// Meeting outcomes as they arrived.
+type Outcomes = Arc<Mutex<Vec<(Instant, net::MeetingOutcome)>>>;
+
 /// A listener on a raw connection: it stands where it is told, decodes
 /// every mix the host sends it as it arrives (stamped with the arrival
 /// time), and sends meeting acts, keeping their outcomes with when they
@@ -168,8 +173,8 @@ async fn three_hands_queue_in_order_for_everyone_and_next_gives_the_first_the_fl
 /// client's in between.
 struct Ear {
     id: u64,
-    frames: Arc<Mutex<Vec<(Instant, Vec<f32>)>>>,
-    outcomes: Arc<Mutex<Vec<(Instant, net::MeetingOutcome)>>>,
+    frames: Frames,
+    outcomes: Outcomes,
     closed: Arc<Mutex<Option<String>>>,
     out: tokio::sync::mpsc::UnboundedSender<ClientMsg>,
     seq: std::sync::atomic::AtomicU32,
@@ -187,8 +192,8 @@ impl Ear {
             Recv::Msg(ServerMsg::Welcome(w)) => w.you,
             _ => panic!("no welcome for {name}"),
         };
-        let frames: Arc<Mutex<Vec<(Instant, Vec<f32>)>>> = Arc::default();
-        let outcomes: Arc<Mutex<Vec<(Instant, net::MeetingOutcome)>>> = Arc::default();
+        let frames: Frames = Arc::default();
+        let outcomes: Outcomes = Arc::default();
         let closed: Arc<Mutex<Option<String>>> = Arc::default();
         let (out, mut rx) = tokio::sync::mpsc::unbounded_channel::<ClientMsg>();
         let (f, o, c) = (frames.clone(), outcomes.clone(), closed.clone());

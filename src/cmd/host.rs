@@ -167,6 +167,7 @@ impl HostArgs {
                 room: world::scene::conference_room(),
                 interest: world::interest::Interest::default(),
                 password: None,
+                moderators: None,
             },
         };
         if self.moderator_token.as_deref() == Some("") {
@@ -224,7 +225,8 @@ impl HostArgs {
             password,
             resume_window,
             meeting: actors::MeetingConfig {
-                moderator_token: self.moderator_token.clone(),
+                // The command line's token wins over the world file's.
+                moderator_token: self.moderator_token.clone().or(zone.moderators),
                 ..actors::MeetingConfig::default()
             },
             ..HostConfig::default()

@@ -8,6 +8,8 @@
 //! name = "Room"
 //! password = "..."    # every hello must carry it (a top-level key: before
 //!                     # the first table, or TOML puts it inside that table)
+//! moderators = "..."  # the moderator token: a hello with it moderates
+//!                     # (top-level too; `host --moderator-token` wins)
 //! [bounds]            # min = [x, z], max = [x, z], floor = y
 //! [[chair]]           # id, position, heading_deg, scale, seat_height, arms,
 //!                     # or the paper's boxes: seat / back / left_arm / right_arm
@@ -66,6 +68,8 @@ struct FileRoom {
     #[serde(default)]
     password: Option<Spanned<String>>,
     #[serde(default)]
+    moderators: Option<Spanned<String>>,
+    #[serde(default)]
     strokes: Option<FileStrokes>,
 }
 
@@ -92,6 +96,9 @@ pub struct World {
     /// The zone's password: kept apart from the room, which every member
     /// is sent.
     pub password: Option<String>,
+    /// The meeting's moderator token (`moderators = "..."`), kept apart
+    /// from the room likewise.
+    pub moderators: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -425,20 +432,19 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
             },
         );
     }
-    let password = match raw.password {
-        Some(p) if p.get_ref().is_empty() => {
-            return Err(err(
-                Some(p.span()),
-                "password is empty: give one, or leave it out for a zone without".into(),
-            ));
-        }
-        Some(p) => Some(p.into_inner()),
-        None => None,
+    let secret = |s: Option<Spanned<String>>, what: &str| match s {
+        Some(p) if p.get_ref().is_empty() => Err(err(
+            Some(p.span()),
+            format!("{what} is empty: give one, or leave it out for a zone without"),
+        )),
+        Some(p) => Ok(Some(p.into_inner())),
+        None => Ok(None),
     };
     Ok(World {
         room,
         interest,
-        password,
+        password: secret(raw.password, "password")?,
+        moderators: secret(raw.moderators, "moderators (the moderator token)")?,
     })
 }
 

@@ -443,6 +443,16 @@ fn world_files_set_the_zones_interest() {
 }
 
 #[test]
+fn a_world_file_may_give_the_meeting_a_moderator_token() {
+    use crate::scene::parse_world;
+    let w = parse_world("moderators = \"sesame\"\nname = \"x\"\n", "x.toml").unwrap();
+    assert_eq!(w.moderators.as_deref(), Some("sesame"));
+    assert!(!format!("{:?}", w.room).contains("sesame"));
+    let e = parse_world("name = \"x\"\nmoderators = \"\"\n", "x.toml").unwrap_err();
+    assert!(e.to_string().contains("x.toml:2: moderators"), "{e}");
+}
+
+#[test]
 fn a_world_file_may_give_the_zone_a_password_kept_out_of_the_room() {
     use crate::scene::parse_world;
     assert_eq!(
