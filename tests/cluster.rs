@@ -1349,3 +1349,68 @@ async fn a_room_over_a_mebibyte_is_snapshotted_and_the_log_trimmed_behind_it() {
         "{line}"
     );
 }
+
+/// The meeting across a cluster: a chat message of one host's member
+/// reaches another host's, and a member removed by a moderator of another
+/// host is closed with the reason, its token and its name refused on every
+/// host.
+#[actix_rt::test]
+async fn a_member_removed_by_another_hosts_moderator_is_closed_and_refused_on_every_host() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = timed_host(&nats.url, "h1", &["--moderator-token", "sesame"]);
+    let (_h2, u2) = timed_host(&nats.url, "h2", &["--moderator-token", "sesame"]);
+    let mut mo = JoinOptions::new(u1.clone(), "mod");
+    mo.moderator_token = Some("sesame".into());
+    let m = actors::join(mo).await.unwrap();
+    let mut bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
+        .await
+        .unwrap();
+    let bob_id = bob.id();
+    let token = bob.welcome().resume_token.clone();
+    until("mod to know bob", 10, || m.acts().member("bob").is_some()).await;
+
+    let said = m
+        .acts()
+        .meet(net::MeetingAct::Say {
+            text: "hello, other host".into(),
+        })
+        .await;
+    assert!(
+        matches!(said, Some(net::MeetingResult::Done { .. })),
+        "{said:?}"
+    );
+    until("bob to get mod's message", 10, || {
+        bob.report()
+            .chat_received
+            .iter()
+            .any(|c| c.text == "hello, other host" && c.name == "mod")
+    })
+    .await;
+
+    let r = m
+        .acts()
+        .meet(net::MeetingAct::Remove {
+            who: bob_id,
+            reason: "off topic".into(),
+        })
+        .await;
+    assert!(matches!(r, Some(net::MeetingResult::Done { .. })), "{r:?}");
+    let ev = bob
+        .wait_for(Duration::from_secs(10), |e| {
+            matches!(e, actors::ClientEvent::Closed { .. })
+        })
+        .await;
+    let Some(actors::ClientEvent::Closed { reason }) = ev else {
+        panic!("bob not closed: {ev:?}")
+    };
+    assert!(reason.contains("removed by mod: off topic"), "{reason}");
+    for url in [&u1, &u2] {
+        let e = resume_at(url, &token).await.expect_err("the token refused");
+        assert!(e.contains("removed"), "{url}: {e}");
+        let e = actors::join(JoinOptions::new(url.clone(), "bob"))
+            .await
+            .err()
+            .expect("the name refused");
+        assert!(e.to_string().contains("removed"), "{url}: {e}");
+    }
+}

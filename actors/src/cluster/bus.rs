@@ -74,6 +74,18 @@ pub enum BusEvent {
     /// membership's record says so first (the membership records), so of two
     /// hosts only one ever says this of a member at a time.
     Took(Member),
+    /// A chat message one of my members sent, stored here: every host
+    /// stores it too and gives it to its own members (the room's, or the
+    /// one it is for).
+    Chat(net::ChatMessage),
+    /// A moderator of mine removed a member: every host keeps its name and
+    /// its resume token out from now on, and the member's own host closes
+    /// its connection with the reason.
+    Removed {
+        id: AvatarId,
+        name: String,
+        reason: String,
+    },
 }
 
 /// One bus message: who says it, in which format.
@@ -149,7 +161,16 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
             }
             Vec::new()
         }
-        BusEvent::Left(_) | BusEvent::Gesture(_) | BusEvent::Bye => Vec::new(),
+        BusEvent::Chat(m) => {
+            net::meeting::check_chat(&m.text).map_err(|e| ClusterError::BadValue {
+                host: env.host.clone(),
+                reason: format!("a chat message: {e}"),
+            })?;
+            Vec::new()
+        }
+        BusEvent::Left(_) | BusEvent::Gesture(_) | BusEvent::Bye | BusEvent::Removed { .. } => {
+            Vec::new()
+        }
     };
     for s in states {
         ServerMsg::State(s)

@@ -87,7 +87,10 @@ impl Peers {
                     out.push(Change::State(s));
                 }
             }
-            BusEvent::Gesture(_) | BusEvent::Voice { .. } => {}
+            BusEvent::Gesture(_)
+            | BusEvent::Voice { .. }
+            | BusEvent::Chat(_)
+            | BusEvent::Removed { .. } => {}
             BusEvent::Bye => {
                 out.extend(self.drop_host(&host, net::LeaveReason::Disconnected));
             }

@@ -90,6 +90,8 @@ pub struct Meeting {
     /// the session.
     removed_names: HashMap<String, String>,
     removed_tokens: HashSet<String>,
+    /// Removed members by id (a cluster's resume tokens name theirs).
+    removed_ids: HashSet<AvatarId>,
     /// Each listener's volumes (fractions, not 1.0) and ignored speakers.
     volumes: BTreeMap<AvatarId, BTreeMap<AvatarId, f32>>,
     ignored: BTreeMap<AvatarId, BTreeSet<AvatarId>>,
@@ -232,6 +234,20 @@ impl Meeting {
         self.acts.iter().cloned().collect()
     }
 
+    /// A member another host's moderator removed: kept out here too.
+    pub fn removed_elsewhere(&mut self, id: AvatarId, name: &str, reason: &str) {
+        self.removed_names
+            .insert(name.to_string(), reason.to_string());
+        self.removed_ids.insert(id);
+        self.leave(id);
+    }
+
+    /// Was member `id` removed?
+    #[must_use]
+    pub fn is_removed(&self, id: AvatarId) -> bool {
+        self.removed_ids.contains(&id)
+    }
+
     /// Keeps a removed member's resume token refused.
     pub fn refuse_token(&mut self, token: String) {
         self.removed_tokens.insert(token);
@@ -317,6 +333,7 @@ impl Meeting {
                     format!("removed by {me}: {}", reason.trim())
                 };
                 self.removed_names.insert(their.clone(), reason.clone());
+                self.removed_ids.insert(*who);
                 self.leave(*who);
                 self.notice = Some(format!("{me} removed {their}"));
                 Effect::Remove { who: *who, reason }

@@ -7,8 +7,10 @@
 //! meeting (removed, locked, ended, moderator token), and a member
 //! welcomed is given what it may read of the chat, the meeting's state and
 //! its own mix; a hand raised or lowered is shown by the member's avatar.
+//! In a cluster, chat messages and removals go to the other hosts on the
+//! bus (each host stores the chat it hears, numbered in its own order).
 //! Uses the zone, `host::meeting`, `host::mixer`, `host::avatar`, `conn` and
-//! `cluster::members` (the wall clock).
+//! `cluster::{bus, members}` (the bus's events, the wall clock, tokens).
 
 use actix::prelude::*;
 use net::{
@@ -17,6 +19,7 @@ use net::{
 };
 use world::AvatarId;
 
+use crate::cluster::bus::BusEvent;
 use crate::cluster::members::unix_ms;
 use crate::conn::outgoing::{Conn, Outgoing};
 use crate::host::avatar::RaiseHand;
@@ -38,6 +41,18 @@ impl Zone {
             .refuses(hello.name.trim(), hello.resume.as_deref(), resuming)
         {
             return Err(Reject::new(r.into()));
+        }
+        // In a cluster a resume token names its member: one removed on any
+        // host stays out.
+        if let Some(id) = hello
+            .resume
+            .as_deref()
+            .and_then(crate::cluster::members::token_id)
+            && self.meeting.is_removed(id)
+        {
+            return Err(Reject::new(RejectReason::Removed(
+                "a moderator removed this membership".into(),
+            )));
         }
         self.meeting
             .moderator_hello(hello.moderator_token.as_deref())
@@ -167,6 +182,14 @@ impl Zone {
             })
             .map_err(|e| e.to_string())?;
         let seq = msg.seq;
+        self.say(BusEvent::Chat(msg.clone()));
+        self.deliver_chat(msg);
+        Ok(seq)
+    }
+
+    /// Sends a stored chat message to this host's members it is for.
+    fn deliver_chat(&self, msg: ChatMessage) {
+        let (from, to) = (msg.from, msg.to);
         let out = Outgoing::new(ServerMsg::Chat(msg));
         match to {
             None => self.locals().for_each(|c| c.send(&out)),
@@ -181,7 +204,36 @@ impl Zone {
                 }
             }
         }
-        Ok(seq)
+    }
+
+    /// What another host of a cluster said of the meeting: a chat message
+    /// of one of its members (stored here too, and given to this host's
+    /// members), or a member its moderator removed (kept out here too;
+    /// closed here if it is connected here).
+    pub(super) fn meeting_from_bus(&mut self, event: BusEvent) {
+        match event {
+            BusEvent::Chat(m) => {
+                let Some(store) = &self.store else { return };
+                match store.append_chat(m) {
+                    Ok(stored) => self.deliver_chat(stored),
+                    Err(e) => {
+                        tracing::error!(error = %e, "cannot store another host's chat message")
+                    }
+                }
+            }
+            BusEvent::Removed { id, name, reason } => {
+                self.meeting.removed_elsewhere(id, &name, &reason);
+                if let Some(out) = self.local(id) {
+                    out.close(Closing {
+                        reason: format!("you were {reason}"),
+                    });
+                    self.depart(id, LeaveReason::Removed);
+                }
+                self.tell_meeting();
+                self.tell_voice();
+            }
+            _ => {}
+        }
     }
 
     /// A moderator removed `who`: its connection closed with the reason,
@@ -189,6 +241,17 @@ impl Zone {
     fn remove_by_moderator(&mut self, who: AvatarId, reason: &str) {
         if let Some(token) = self.roster.resume_token(who) {
             self.meeting.refuse_token(token);
+        }
+        let name = self.roster.member(who).map(|m| m.name).unwrap_or_default();
+        self.say(BusEvent::Removed {
+            id: who,
+            name,
+            reason: reason.to_string(),
+        });
+        // A member of another host: its own host closes it, hearing this.
+        if self.remote(who) {
+            self.tell_meeting();
+            return;
         }
         if let Some(out) = self.local(who) {
             out.close(Closing {

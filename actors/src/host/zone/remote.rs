@@ -458,7 +458,12 @@ impl Handler<FromBus> for Zone {
             _ => None,
         };
         let host = env.host.clone();
+        let meeting = matches!(env.event, BusEvent::Chat(_) | BusEvent::Removed { .. })
+            .then(|| env.event.clone());
         let changes = link.peers.heard(env, now);
+        if let Some(event) = meeting {
+            self.meeting_from_bus(event);
+        }
         if let Some(applied) = gesture {
             if let Some(g) = &applied.gesture {
                 self.avatar_did(applied.actor, g);
