@@ -16,7 +16,7 @@ use actors::{ClientHandle, JoinOptions};
 use common::is_left;
 use common::nats::nats_server;
 use common::process::{Proc, start_host};
-use common::spectral::{balance_db, listening, record, talking};
+use common::spectral::{balance_db, listening, power, record, talking};
 use glam::{Vec2, Vec3};
 use net::Outcome;
 use world::objects::{Intent, SlideTo};
@@ -1351,23 +1351,48 @@ async fn a_room_over_a_mebibyte_is_snapshotted_and_the_log_trimmed_behind_it() {
 }
 
 /// The meeting across a cluster: a chat message of one host's member
-/// reaches another host's, and a member removed by a moderator of another
-/// host is closed with the reason, its token and its name refused on every
-/// host.
+/// reaches another host's; a member muted by a moderator of another host
+/// is dropped from its own host's mixes too; removed, it is closed with the
+/// reason, its token and its name refused on every host.
 #[actix_rt::test]
-async fn a_member_removed_by_another_hosts_moderator_is_closed_and_refused_on_every_host() {
+async fn another_hosts_moderator_mutes_and_removes_a_member_on_every_host() {
     let Some(nats) = nats_server() else { return };
     let (_h1, u1) = timed_host(&nats.url, "h1", &["--moderator-token", "sesame"]);
     let (_h2, u2) = timed_host(&nats.url, "h2", &["--moderator-token", "sesame"]);
     let mut mo = JoinOptions::new(u1.clone(), "mod");
     mo.moderator_token = Some("sesame".into());
     let m = actors::join(mo).await.unwrap();
-    let mut bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
+    // Bob talks on h2, Cy listens beside him there.
+    let mut bob = actors::join(talking(placed(&u2, "bob", 1.0, 0.0, 0.0), 440.0))
         .await
         .unwrap();
+    let (co, tap) = listening(placed(&u2, "cy", -1.0, 0.0, 0.0));
+    let _cy = actors::join(co).await.unwrap();
     let bob_id = bob.id();
     let token = bob.welcome().resume_token.clone();
     until("mod to know bob", 10, || m.acts().member("bob").is_some()).await;
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let tone = |heard: &[f32]| {
+        let p = power(heard, 0, 440.0).max(power(heard, 1, 440.0));
+        10.0 * (4.0 * p).max(1e-20).log10()
+    };
+    let before = tone(&record(&tap, Duration::from_millis(300)).await);
+    // Muted by h1's moderator: h2's mixer drops him too.
+    let r = m.acts().meet(net::MeetingAct::Mute { who: bob_id }).await;
+    assert!(matches!(r, Some(net::MeetingResult::Done { .. })), "{r:?}");
+    until("bob told he is muted", 10, || {
+        bob.report().meeting.muted == [bob_id]
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let after = tone(&record(&tap, Duration::from_millis(300)).await);
+    println!(
+        "bob's tone for cy on his own host: {before:.1} dBFS, muted by h1's moderator {after:.1} dBFS"
+    );
+    assert!(
+        before > -40.0 && after < -60.0,
+        "{before:.1} → {after:.1} dBFS"
+    );
 
     let said = m
         .acts()

@@ -86,6 +86,12 @@ pub enum BusEvent {
         name: String,
         reason: String,
     },
+    /// A moderator of mine muted a member (or lifted it): every host drops
+    /// (or mixes again) its voice in its own mixes.
+    Muted {
+        id: AvatarId,
+        muted: bool,
+    },
 }
 
 /// One bus message: who says it, in which format.
@@ -168,9 +174,11 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
             })?;
             Vec::new()
         }
-        BusEvent::Left(_) | BusEvent::Gesture(_) | BusEvent::Bye | BusEvent::Removed { .. } => {
-            Vec::new()
-        }
+        BusEvent::Left(_)
+        | BusEvent::Gesture(_)
+        | BusEvent::Bye
+        | BusEvent::Removed { .. }
+        | BusEvent::Muted { .. } => Vec::new(),
     };
     for s in states {
         ServerMsg::State(s)

@@ -90,7 +90,8 @@ impl Peers {
             BusEvent::Gesture(_)
             | BusEvent::Voice { .. }
             | BusEvent::Chat(_)
-            | BusEvent::Removed { .. } => {}
+            | BusEvent::Removed { .. }
+            | BusEvent::Muted { .. } => {}
             BusEvent::Bye => {
                 out.extend(self.drop_host(&host, net::LeaveReason::Disconnected));
             }

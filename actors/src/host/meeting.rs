@@ -242,6 +242,15 @@ impl Meeting {
         self.leave(id);
     }
 
+    /// Member `id` muted (or not) by another host's moderator.
+    pub fn muted_elsewhere(&mut self, id: AvatarId, muted: bool) {
+        if muted {
+            self.muted.insert(id);
+        } else {
+            self.muted.remove(&id);
+        }
+    }
+
     /// Was member `id` removed?
     #[must_use]
     pub fn is_removed(&self, id: AvatarId) -> bool {

@@ -7,8 +7,8 @@
 //! meeting (removed, locked, ended, moderator token), and a member
 //! welcomed is given what it may read of the chat, the meeting's state and
 //! its own mix; a hand raised or lowered is shown by the member's avatar.
-//! In a cluster, chat messages and removals go to the other hosts on the
-//! bus (each host stores the chat it hears, numbered in its own order).
+//! In a cluster, chat messages, mutes and removals go to the other hosts on
+//! the bus (each host stores the chat it hears, numbered in its own order).
 //! Uses the zone, `host::meeting`, `host::mixer`, `host::avatar`, `conn` and
 //! `cluster::{bus, members}` (the bus's events, the wall clock, tokens).
 
@@ -221,6 +221,11 @@ impl Zone {
                     }
                 }
             }
+            BusEvent::Muted { id, muted } => {
+                self.meeting.muted_elsewhere(id, muted);
+                self.tell_voice();
+                self.tell_meeting();
+            }
             BusEvent::Removed { id, name, reason } => {
                 self.meeting.removed_elsewhere(id, &name, &reason);
                 if let Some(out) = self.local(id) {
@@ -331,6 +336,12 @@ impl Handler<Meet> for Zone {
             Ok(Effect::State { voice }) => {
                 if voice {
                     self.tell_voice();
+                    if let net::MeetingAct::Mute { who } | net::MeetingAct::Unmute { who } = act {
+                        self.say(BusEvent::Muted {
+                            id: who,
+                            muted: matches!(act, net::MeetingAct::Mute { .. }),
+                        });
+                    }
                 }
                 self.show_hands(&hands);
                 self.tell_meeting();

@@ -458,8 +458,11 @@ impl Handler<FromBus> for Zone {
             _ => None,
         };
         let host = env.host.clone();
-        let meeting = matches!(env.event, BusEvent::Chat(_) | BusEvent::Removed { .. })
-            .then(|| env.event.clone());
+        let meeting = matches!(
+            env.event,
+            BusEvent::Chat(_) | BusEvent::Removed { .. } | BusEvent::Muted { .. }
+        )
+        .then(|| env.event.clone());
         let changes = link.peers.heard(env, now);
         if let Some(event) = meeting {
             self.meeting_from_bus(event);
