@@ -607,6 +607,49 @@ mod tests {
     }
 
     #[test]
+    fn a_muted_talker_is_heard_by_nobody_from_the_next_tick_and_again_once_lifted() {
+        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        let mut drones = Drones::default();
+        for id in 1..=2 {
+            hub.join(id);
+        }
+        drones.pose(1, at(0.0), 0);
+        drones.pose(2, at(2.0), 0);
+        let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+        let mut src = crate::Source::open(&crate::SourceSpec::Sine(440.0)).unwrap();
+        let mut pcm = vec![0.0; 960];
+        let mut heard = Vec::new();
+        for t in 0..30u64 {
+            if t == 10 {
+                hub.set_muted(2, true);
+            }
+            if t == 20 {
+                hub.set_muted(2, false);
+            }
+            src.fill(&mut pcm);
+            let p = enc.encode(&pcm).unwrap();
+            assert!(hub.push(2, t as u16, t * 20_000, t * 20_000, p).unwrap());
+            let mut got = false;
+            let stats = hub.tick(
+                t * 20_000,
+                |id, t| drones.place(id, t),
+                |id, _| {
+                    got |= id == 1;
+                },
+            );
+            heard.push((got, stats.levels.iter().any(|(id, _)| *id == 2)));
+        }
+        // Heard (and shown talking) before, from the first tick muted on
+        // nothing, and back once lifted.
+        assert!(heard[5..10].iter().all(|h| *h == (true, true)), "{heard:?}");
+        assert!(
+            heard[10..20].iter().all(|h| *h == (false, false)),
+            "{heard:?}"
+        );
+        assert!(heard[22..].iter().all(|h| *h == (true, true)), "{heard:?}");
+    }
+
+    #[test]
     fn listeners_hear_others_never_themselves_and_silence_costs_nothing() {
         let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
         let mut drones = Drones::default();
