@@ -187,8 +187,6 @@ pub enum MeetingRefusal {
     UnknownMember { id: AvatarId },
     #[error("{0}")]
     BadValue(String),
-    #[error("a moderator muted you; raise your hand to ask to speak")]
-    MutedByModerator,
     #[error("nobody has a hand up")]
     NoHands,
     #[error("the host could not do it: {0}")]

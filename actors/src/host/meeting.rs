@@ -134,7 +134,7 @@ impl Meeting {
                 "a moderator removed this membership".into(),
             ));
         }
-        if let Some(why) = self.removed_names.get(name) {
+        if let Some(why) = self.removed_names.get(&name.to_lowercase()) {
             return Some(Refused::Removed(why.clone()));
         }
         if self.locked && !resuming {
@@ -341,7 +341,8 @@ impl Meeting {
                 } else {
                     format!("removed by {me}: {}", reason.trim())
                 };
-                self.removed_names.insert(their.clone(), reason.clone());
+                self.removed_names
+                    .insert(their.to_lowercase(), reason.clone());
                 self.removed_ids.insert(*who);
                 self.leave(*who);
                 self.notice = Some(format!("{me} removed {their}"));
@@ -587,6 +588,11 @@ mod tests {
         assert!(matches!(
             m.refuses("bob", None, false),
             Some(Refused::Removed(r)) if r.contains("spam")
+        ));
+        // Names are told apart as the roster does: whatever the case.
+        assert!(matches!(
+            m.refuses("BOB", None, false),
+            Some(Refused::Removed(_))
         ));
         assert!(matches!(
             m.refuses("bobby", Some("tok"), true),
