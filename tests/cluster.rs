@@ -1351,7 +1351,8 @@ async fn a_room_over_a_mebibyte_is_snapshotted_and_the_log_trimmed_behind_it() {
 }
 
 /// The meeting across a cluster: a chat message of one host's member
-/// reaches another host's; a member muted by a moderator of another host
+/// reaches another host's; hands, the floor, the lock and who moderates
+/// are seen on every host; a member muted by a moderator of another host
 /// is dropped from its own host's mixes too; removed, it is closed with the
 /// reason, its token and its name refused on every host.
 #[actix_rt::test]
@@ -1371,6 +1372,41 @@ async fn another_hosts_moderator_mutes_and_removes_a_member_on_every_host() {
     let bob_id = bob.id();
     let token = bob.welcome().resume_token.clone();
     until("mod to know bob", 10, || m.acts().member("bob").is_some()).await;
+    // Hands, the floor, the lock and who moderates, across the hosts.
+    until("bob to see the moderator", 10, || {
+        bob.report().meeting.moderators == [m.id()]
+    })
+    .await;
+    let up = bob.acts().meet(net::MeetingAct::Hand { up: true }).await;
+    assert!(
+        matches!(up, Some(net::MeetingResult::Done { .. })),
+        "{up:?}"
+    );
+    until("mod to see bob's hand", 10, || {
+        m.report().meeting.hands == [bob_id]
+    })
+    .await;
+    let next = m.acts().meet(net::MeetingAct::Next).await;
+    assert!(
+        matches!(next, Some(net::MeetingResult::Done { .. })),
+        "{next:?}"
+    );
+    until("bob to have the floor", 10, || {
+        let s = bob.report().meeting;
+        s.floor == Some(bob_id) && s.hands.is_empty()
+    })
+    .await;
+    let lock = m.acts().meet(net::MeetingAct::Lock).await;
+    assert!(
+        matches!(lock, Some(net::MeetingResult::Done { .. })),
+        "{lock:?}"
+    );
+    until("bob to see the lock", 10, || bob.report().meeting.locked).await;
+    let e = actors::join(JoinOptions::new(u2.clone(), "dan"))
+        .await
+        .err()
+        .expect("h2 locked too");
+    assert!(e.to_string().contains("locked"), "{e}");
     tokio::time::sleep(Duration::from_millis(800)).await;
     let tone = |heard: &[f32]| {
         let p = power(heard, 0, 440.0).max(power(heard, 1, 440.0));

@@ -92,6 +92,16 @@ pub enum BusEvent {
         id: AvatarId,
         muted: bool,
     },
+    /// The meeting as my members changed it: a member of mine raised or
+    /// lowered a hand (`hand`), my moderator gave someone the floor
+    /// (`floor`, its hand lowered), locked or unlocked the room
+    /// (`locked`), or a moderator of mine joined (`moderator`).
+    Meeting {
+        hand: Option<(AvatarId, bool)>,
+        floor: Option<AvatarId>,
+        locked: Option<bool>,
+        moderator: Option<AvatarId>,
+    },
 }
 
 /// One bus message: who says it, in which format.
@@ -178,7 +188,8 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
         | BusEvent::Gesture(_)
         | BusEvent::Bye
         | BusEvent::Removed { .. }
-        | BusEvent::Muted { .. } => Vec::new(),
+        | BusEvent::Muted { .. }
+        | BusEvent::Meeting { .. } => Vec::new(),
     };
     for s in states {
         ServerMsg::State(s)

@@ -91,7 +91,8 @@ impl Peers {
             | BusEvent::Voice { .. }
             | BusEvent::Chat(_)
             | BusEvent::Removed { .. }
-            | BusEvent::Muted { .. } => {}
+            | BusEvent::Muted { .. }
+            | BusEvent::Meeting { .. } => {}
             BusEvent::Bye => {
                 out.extend(self.drop_host(&host, net::LeaveReason::Disconnected));
             }

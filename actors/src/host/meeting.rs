@@ -251,6 +251,34 @@ impl Meeting {
         }
     }
 
+    /// What another host's members did to the meeting: a hand raised or
+    /// lowered, the floor given (that hand lowered), the room locked or
+    /// unlocked, a moderator come in.
+    pub fn changed_elsewhere(
+        &mut self,
+        hand: Option<(AvatarId, bool)>,
+        floor: Option<AvatarId>,
+        locked: Option<bool>,
+        moderator: Option<AvatarId>,
+    ) {
+        match hand {
+            Some((id, true)) if !self.hands.contains(&id) => self.hands.push(id),
+            Some((id, false)) => self.hands.retain(|h| *h != id),
+            _ => {}
+        }
+        if let Some(id) = floor {
+            self.hands.retain(|h| *h != id);
+            self.floor = Some(id);
+        }
+        if let Some(l) = locked {
+            self.locked = l;
+        }
+        if let Some(id) = moderator {
+            self.moderators.insert(id);
+        }
+        self.notice = None;
+    }
+
     /// Was member `id` removed?
     #[must_use]
     pub fn is_removed(&self, id: AvatarId) -> bool {

@@ -7,8 +7,9 @@
 //! meeting (removed, locked, ended, moderator token), and a member
 //! welcomed is given what it may read of the chat, the meeting's state and
 //! its own mix; a hand raised or lowered is shown by the member's avatar.
-//! In a cluster, chat messages, mutes and removals go to the other hosts on
-//! the bus (each host stores the chat it hears, numbered in its own order).
+//! In a cluster, chat messages, mutes, removals, hands, the floor, the lock
+//! and moderators go to the other hosts on the bus (each host stores the
+//! chat it hears, numbered in its own order).
 //! Uses the zone, `host::meeting`, `host::mixer`, `host::avatar`, `conn` and
 //! `cluster::{bus, members}` (the bus's events, the wall clock, tokens).
 
@@ -36,12 +37,6 @@ impl Zone {
         hello: &net::Hello,
         resuming: bool,
     ) -> Result<bool, Reject> {
-        if let Some(r) = self
-            .meeting
-            .refuses(hello.name.trim(), hello.resume.as_deref(), resuming)
-        {
-            return Err(Reject::new(r.into()));
-        }
         // In a cluster a resume token names its member: one removed on any
         // host stays out.
         if let Some(id) = hello
@@ -53,6 +48,12 @@ impl Zone {
             return Err(Reject::new(RejectReason::Removed(
                 "a moderator removed this membership".into(),
             )));
+        }
+        if let Some(r) = self
+            .meeting
+            .refuses(hello.name.trim(), hello.resume.as_deref(), resuming)
+        {
+            return Err(Reject::new(r.into()));
         }
         self.meeting
             .moderator_hello(hello.moderator_token.as_deref())
@@ -71,6 +72,12 @@ impl Zone {
             } else {
                 self.broadcast_except(id, ServerMsg::Meeting(self.meeting.state()));
             }
+            self.say(BusEvent::Meeting {
+                hand: None,
+                floor: None,
+                locked: None,
+                moderator: Some(id),
+            });
         }
     }
 
@@ -122,6 +129,24 @@ impl Zone {
                 a.tell(RaiseHand(up));
             }
         }
+    }
+
+    /// Tells the other hosts of a cluster what `by`'s act changed of the
+    /// meeting's hands, floor and lock.
+    fn say_meeting(&self, by: AvatarId, act: &net::MeetingAct) {
+        let (hand, floor, locked) = match act {
+            net::MeetingAct::Hand { up } => (Some((by, *up)), None, None),
+            net::MeetingAct::Next => (None, self.meeting.state().floor, None),
+            net::MeetingAct::Lock => (None, None, Some(true)),
+            net::MeetingAct::Unlock => (None, None, Some(false)),
+            _ => return,
+        };
+        self.say(BusEvent::Meeting {
+            hand,
+            floor,
+            locked,
+            moderator: None,
+        });
     }
 
     /// Tells the mixer who is muted.
@@ -220,6 +245,18 @@ impl Zone {
                         tracing::error!(error = %e, "cannot store another host's chat message")
                     }
                 }
+            }
+            BusEvent::Meeting {
+                hand,
+                floor,
+                locked,
+                moderator,
+            } => {
+                let before = self.meeting.state().hands;
+                self.meeting
+                    .changed_elsewhere(hand, floor, locked, moderator);
+                self.show_hands(&before);
+                self.tell_meeting();
             }
             BusEvent::Muted { id, muted } => {
                 self.meeting.muted_elsewhere(id, muted);
@@ -344,6 +381,7 @@ impl Handler<Meet> for Zone {
                     }
                 }
                 self.show_hands(&hands);
+                self.say_meeting(id, &act);
                 self.tell_meeting();
                 done
             }

@@ -460,7 +460,10 @@ impl Handler<FromBus> for Zone {
         let host = env.host.clone();
         let meeting = matches!(
             env.event,
-            BusEvent::Chat(_) | BusEvent::Removed { .. } | BusEvent::Muted { .. }
+            BusEvent::Chat(_)
+                | BusEvent::Removed { .. }
+                | BusEvent::Muted { .. }
+                | BusEvent::Meeting { .. }
         )
         .then(|| env.event.clone());
         let changes = link.peers.heard(env, now);
