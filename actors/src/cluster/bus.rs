@@ -256,6 +256,17 @@ pub(crate) mod tests {
         }
     }
 
+    fn chat(text: &str) -> net::ChatMessage {
+        net::ChatMessage {
+            seq: 1,
+            time_ms: 2,
+            from: 5,
+            name: "ada".into(),
+            to: None,
+            text: text.into(),
+        }
+    }
+
     pub(crate) fn env(host: &str, event: BusEvent) -> Envelope {
         Envelope {
             format: CLUSTER_FORMAT,
@@ -303,6 +314,19 @@ pub(crate) mod tests {
                 timestamp: 960,
                 packet: vec![1, 2, 3],
             },
+            BusEvent::Chat(chat("hello")),
+            BusEvent::Muted { id: 5, muted: true },
+            BusEvent::Removed {
+                id: 5,
+                name: "ada".into(),
+                reason: "removed by bob".into(),
+            },
+            BusEvent::Meeting {
+                hand: Some((5, true)),
+                floor: None,
+                locked: Some(true),
+                moderator: None,
+            },
         ] {
             let bytes = encode("h1", &event);
             assert_eq!(decode(&bytes).unwrap(), env("h1", event));
@@ -320,6 +344,9 @@ pub(crate) mod tests {
             decode(&vec![0; MAX_BUS_BYTES + 1]),
             Err(ClusterError::TooLarge(_))
         ));
+        // A chat message as the wire's rules have it.
+        let long = encode("h1", &BusEvent::Chat(chat(&"x".repeat(2001))));
+        assert!(matches!(decode(&long), Err(ClusterError::BadValue { .. })));
         // Values are checked as the wire checks them.
         let mut nan = m.state.unwrap();
         nan.pos_world.x = f32::NAN;

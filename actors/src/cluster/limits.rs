@@ -4,7 +4,7 @@
 
 /// The version of the bus envelope's shape; hosts of
 /// another version are ignored (with a warning), not misread.
-pub const CLUSTER_FORMAT: u16 = 3;
+pub const CLUSTER_FORMAT: u16 = 4;
 
 /// The version of the zone log's entries' and snapshots' shape. A log
 /// entry of another format is skipped by every host alike (so rooms stay
