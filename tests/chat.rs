@@ -244,11 +244,21 @@ async fn too_long_and_too_fast_are_refused_with_outcomes_and_hostile_values_with
         let (got, message) = raw.error().await;
         assert_eq!(got, code, "{json}: {message}");
     }
-    // A non-moderator's mute and an unknown member: refused.
+    // A non-moderator's mute of itself, of another, and an unknown
+    // member: refused.
+    let me = host
+        .stats()
+        .await
+        .unwrap()
+        .members
+        .iter()
+        .find(|m| m.name == "raw")
+        .unwrap()
+        .id;
     for act in [
-        MeetingAct::Mute { who: 4242 },
+        MeetingAct::Mute { who: me },
+        MeetingAct::Mute { who: a.id() },
         MeetingAct::Ignore { who: 4242 },
-        MeetingAct::Mute { who: 0 },
     ] {
         raw.send(&ClientMsg::Meeting(net::MeetingMsg { seq: 9, act }))
             .await;
