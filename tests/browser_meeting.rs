@@ -100,6 +100,13 @@ async fn a_moderators_page_chats_raises_a_hand_sets_a_volume_and_mutes_a_native_
     )
     .await;
     bob.line_with("raised a hand", 10);
+    // Shown over the page's own avatar too (the follow camera has it in view).
+    page.wait_for(
+        "document.getElementById('marks').textContent.includes('✋')",
+        "the raised hand's mark",
+        10,
+    )
+    .await;
 
     // Ada at 50 % in the page's own mix: kept by the host for it.
     let ada_id = page.eval(ADA).await;

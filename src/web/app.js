@@ -12,7 +12,7 @@
 // moderation; protocol.js is written by the host from its
 // Rust constants (actors::page), so nothing here copies them by hand.
 import { connect, send, setModerator } from './net.js';
-import { onMeeting, people as meetingPeople, selfMuted, startMeeting, welcomed } from './meeting.js';
+import { onMeeting, people as meetingPeople, selfMuted, showMarks, startMeeting, welcomed } from './meeting.js';
 import { onBoard, seatOf, buttons, onBoardAt, makeView } from './view.js';
 import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus } from './voice.js';
 
@@ -39,6 +39,7 @@ document.getElementById('join').onsubmit = (e) => {
   if (name) connect(name, document.getElementById('token').value || null, on);
 };
 ls.meeting = startMeeting(send, notice);
+showMarks(ls);
 ls.reconnects = 0; ls.resumed = false;
 ls.voice = voice; ls.heardLevel = heardLevel;
 // What net.js hands on: a new connection forgets the last one's state.

@@ -1,9 +1,11 @@
 // The meeting on the page: the chat panel (every message shown as text,
 // never as markup), the raised-hand button, the people list with each
 // person's volume and ignore (kept by the host for this listener) and, for
-// a moderator, their controls (mute, remove, next, lock, end). Acts go out
-// as meeting messages; what the host says of the meeting comes in through
-// onMeeting(). It uses the `send` app.js hands it and the page's elements.
+// a moderator, their controls (mute, remove, next, lock, end), and marks
+// over the avatars (a raised hand, muted, microphone off, ignored). Acts go
+// out as meeting messages; what the host says of the meeting comes in
+// through onMeeting(). It uses the `send` app.js hands it, the page's
+// elements and, for the marks, the page's avatars and projection.
 
 const el = (id) => document.getElementById(id);
 let send = () => {}, notice = () => {}, seq = 0;
@@ -120,4 +122,32 @@ function button(text, onclick) {
   const b = document.createElement('button');
   b.textContent = text; b.onclick = onclick;
   return b;
+}
+
+// Marks over each avatar's head, in HTML over the view (the view draws the
+// bodies; this draws only what the meeting says of them): a raised hand,
+// muted by a moderator, microphone off, ignored by us (its mark greyed).
+// `ls` is the page's state (its avatars and its projection to the screen).
+export function showMarks(ls) {
+  const layer = el('marks'), shown = new Map();
+  function frame() {
+    const s = mt.state, seen = new Set();
+    for (const a of (ls.avatars && !ls.hideAvatars ? ls.avatars() : [])) {
+      const marks = [s.hands.includes(a.id) ? '✋' : '', s.floor === a.id ? 'has the floor' : '',
+        s.muted.includes(a.id) ? 'muted' : '', s.self_muted.includes(a.id) ? 'mic off' : '',
+        mt.mix.ignored.includes(a.id) ? 'ignored' : ''].filter(Boolean).join(' · ');
+      const top = a.joints_mm.reduce((m, j) => Math.max(m, j[1]), 0) / 1000;
+      const p = marks && ls.project ? ls.project([a.root[0], a.root[1] + top + 0.45, a.root[2]]) : null;
+      if (!p) continue;
+      let d = shown.get(a.id);
+      if (!d) { d = document.createElement('div'); d.className = 'mark'; layer.append(d); shown.set(a.id, d); }
+      d.textContent = marks;
+      d.classList.toggle('ignored', mt.mix.ignored.includes(a.id));
+      d.style.left = `${p[0]}px`; d.style.top = `${p[1]}px`;
+      seen.add(a.id);
+    }
+    for (const [id, d] of shown) if (!seen.has(id)) { d.remove(); shown.delete(id); }
+    requestAnimationFrame(frame);
+  }
+  requestAnimationFrame(frame);
 }
