@@ -16,7 +16,7 @@ use actors::{ClientHandle, JoinOptions};
 use common::is_left;
 use common::nats::nats_server;
 use common::process::{Proc, start_host};
-use common::spectral::{balance_db, listening, record, talking};
+use common::spectral::{balance_db, listening, power, record, talking};
 use glam::{Vec2, Vec3};
 use net::Outcome;
 use world::objects::{Intent, SlideTo};
@@ -923,6 +923,7 @@ async fn resume_at(url: &str, resume: &str) -> Result<bool, String> {
         watch: false,
         resume: Some(resume.to_string()),
         password: None,
+        moderator_token: None,
     };
     let frame = net::encode(&net::ClientMsg::Hello(hello), net::Encoding::Binary).unwrap();
     let net::OwnedFrame::Binary(bytes) = frame else {
@@ -1007,6 +1008,7 @@ async fn joints_seen(
         watch: true,
         resume: None,
         password: None,
+        moderator_token: None,
     };
     let net::OwnedFrame::Binary(bytes) =
         net::encode(&net::ClientMsg::Hello(hello), net::Encoding::Binary).unwrap()
@@ -1590,5 +1592,131 @@ async fn a_nats_server_killed_and_started_again_loses_no_acknowledged_change() {
             .await;
         assert!(lost.is_none(), "a member's connection was lost: {lost:?}");
         assert_eq!(c.report().reconnects, 0);
+    }
+}
+
+/// The meeting across a cluster: a chat message of one host's member
+/// reaches another host's; hands, the floor, the lock and who moderates
+/// are seen on every host; a member muted by a moderator of another host
+/// is dropped from its own host's mixes too; removed, it is closed with the
+/// reason, its token and its name refused on every host.
+#[actix_rt::test]
+async fn another_hosts_moderator_mutes_and_removes_a_member_on_every_host() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = timed_host(&nats.url, "h1", &["--moderator-token", "sesame"]);
+    let (_h2, u2) = timed_host(&nats.url, "h2", &["--moderator-token", "sesame"]);
+    let mut mo = JoinOptions::new(u1.clone(), "mod");
+    mo.moderator_token = Some("sesame".into());
+    let m = actors::join(mo).await.unwrap();
+    // Bob talks on h2, Cy listens beside him there.
+    let mut bob = actors::join(talking(placed(&u2, "bob", 1.0, 0.0, 0.0), 440.0))
+        .await
+        .unwrap();
+    let (co, tap) = listening(placed(&u2, "cy", -1.0, 0.0, 0.0));
+    let _cy = actors::join(co).await.unwrap();
+    let bob_id = bob.id();
+    let token = bob.welcome().resume_token.clone();
+    until("mod to know bob", 10, || m.acts().member("bob").is_some()).await;
+    // Hands, the floor, the lock and who moderates, across the hosts.
+    until("bob to see the moderator", 10, || {
+        bob.report().meeting.moderators == [m.id()]
+    })
+    .await;
+    let up = bob.acts().meet(net::MeetingAct::Hand { up: true }).await;
+    assert!(
+        matches!(up, Some(net::MeetingResult::Done { .. })),
+        "{up:?}"
+    );
+    until("mod to see bob's hand", 10, || {
+        m.report().meeting.hands == [bob_id]
+    })
+    .await;
+    let next = m.acts().meet(net::MeetingAct::Next).await;
+    assert!(
+        matches!(next, Some(net::MeetingResult::Done { .. })),
+        "{next:?}"
+    );
+    until("bob to have the floor", 10, || {
+        let s = bob.report().meeting;
+        s.floor == Some(bob_id) && s.hands.is_empty()
+    })
+    .await;
+    let lock = m.acts().meet(net::MeetingAct::Lock).await;
+    assert!(
+        matches!(lock, Some(net::MeetingResult::Done { .. })),
+        "{lock:?}"
+    );
+    until("bob to see the lock", 10, || bob.report().meeting.locked).await;
+    let e = actors::join(JoinOptions::new(u2.clone(), "dan"))
+        .await
+        .err()
+        .expect("h2 locked too");
+    assert!(e.to_string().contains("locked"), "{e}");
+    tokio::time::sleep(Duration::from_millis(800)).await;
+    let tone = |heard: &[f32]| {
+        let p = power(heard, 0, 440.0).max(power(heard, 1, 440.0));
+        10.0 * (4.0 * p).max(1e-20).log10()
+    };
+    let before = tone(&record(&tap, Duration::from_millis(300)).await);
+    // Muted by h1's moderator: h2's mixer drops him too.
+    let r = m.acts().meet(net::MeetingAct::Mute { who: bob_id }).await;
+    assert!(matches!(r, Some(net::MeetingResult::Done { .. })), "{r:?}");
+    until("bob told he is muted", 10, || {
+        bob.report().meeting.muted == [bob_id]
+    })
+    .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let after = tone(&record(&tap, Duration::from_millis(300)).await);
+    println!(
+        "bob's tone for cy on his own host: {before:.1} dBFS, muted by h1's moderator {after:.1} dBFS"
+    );
+    assert!(
+        before > -40.0 && after < -60.0,
+        "{before:.1} → {after:.1} dBFS"
+    );
+
+    let said = m
+        .acts()
+        .meet(net::MeetingAct::Say {
+            text: "hello, other host".into(),
+        })
+        .await;
+    assert!(
+        matches!(said, Some(net::MeetingResult::Done { .. })),
+        "{said:?}"
+    );
+    until("bob to get mod's message", 10, || {
+        bob.report()
+            .chat_received
+            .iter()
+            .any(|c| c.text == "hello, other host" && c.name == "mod")
+    })
+    .await;
+
+    let r = m
+        .acts()
+        .meet(net::MeetingAct::Remove {
+            who: bob_id,
+            reason: "off topic".into(),
+        })
+        .await;
+    assert!(matches!(r, Some(net::MeetingResult::Done { .. })), "{r:?}");
+    let ev = bob
+        .wait_for(Duration::from_secs(10), |e| {
+            matches!(e, actors::ClientEvent::Closed { .. })
+        })
+        .await;
+    let Some(actors::ClientEvent::Closed { reason }) = ev else {
+        panic!("bob not closed: {ev:?}")
+    };
+    assert!(reason.contains("removed by mod: off topic"), "{reason}");
+    for url in [&u1, &u2] {
+        let e = resume_at(url, &token).await.expect_err("the token refused");
+        assert!(e.contains("removed"), "{url}: {e}");
+        let e = actors::join(JoinOptions::new(url.clone(), "bob"))
+            .await
+            .err()
+            .expect("the name refused");
+        assert!(e.to_string().contains("removed"), "{url}: {e}");
     }
 }

@@ -130,6 +130,8 @@ struct Member {
     talking: bool,
     /// Mixed for (a member of this host), or only heard (of another).
     listens: bool,
+    /// Heard by nobody (a moderator muted it): decoded, never mixed.
+    muted: bool,
     mix: ListenerMix,
     encoder: Option<Encoder>,
     seq: Seq,
@@ -235,12 +237,29 @@ impl Hub {
             pcm: vec![0.0; frame],
             talking: false,
             listens,
+            muted: false,
             mix,
             encoder: None,
             seq: 0,
             frames_out: 0,
             out: vec![0.0; 2 * frame],
         });
+    }
+
+    /// Member `id` is heard by nobody (`muted`), or by everyone again,
+    /// from the next tick on.
+    pub fn set_muted(&mut self, id: Id, muted: bool) {
+        if let Some(m) = self.members.get_mut(&id) {
+            m.muted = muted;
+        }
+    }
+
+    /// Listener `id`'s own gains for some speakers (see
+    /// [`ListenerMix::set_gains`]), from the next tick on.
+    pub fn set_gains(&mut self, id: Id, gains: &[(Id, f32)]) {
+        if let Some(m) = self.members.get_mut(&id) {
+            m.mix.set_gains(gains);
+        }
     }
 
     pub fn leave(&mut self, id: Id) {
@@ -327,6 +346,11 @@ impl Hub {
             // is concealed; the stream goes on.
             if r.is_err() {
                 let _ = dec.conceal(&mut m.pcm);
+            }
+            if m.muted {
+                // Its stream goes on (the jitter buffer stays in step), but
+                // nobody hears it or sees it talk.
+                continue;
             }
             m.talking = true;
             let energy: f32 = m.pcm.iter().map(|x| x * x).sum();
@@ -580,6 +604,49 @@ mod tests {
         assert_eq!(got.keys().copied().collect::<Vec<_>>(), [1]);
         assert!(got[&1] >= 15, "{got:?}");
         assert_eq!(encodes, got[&1]);
+    }
+
+    #[test]
+    fn a_muted_talker_is_heard_by_nobody_from_the_next_tick_and_again_once_lifted() {
+        let mut hub = Hub::new(MixConfig::default(), JitterConfig::default());
+        let mut drones = Drones::default();
+        for id in 1..=2 {
+            hub.join(id);
+        }
+        drones.pose(1, at(0.0), 0);
+        drones.pose(2, at(2.0), 0);
+        let mut enc = Encoder::new(EncoderConfig::voice_up()).unwrap();
+        let mut src = crate::Source::open(&crate::SourceSpec::Sine(440.0)).unwrap();
+        let mut pcm = vec![0.0; 960];
+        let mut heard = Vec::new();
+        for t in 0..30u64 {
+            if t == 10 {
+                hub.set_muted(2, true);
+            }
+            if t == 20 {
+                hub.set_muted(2, false);
+            }
+            src.fill(&mut pcm);
+            let p = enc.encode(&pcm).unwrap();
+            assert!(hub.push(2, t as u16, t * 20_000, t * 20_000, p).unwrap());
+            let mut got = false;
+            let stats = hub.tick(
+                t * 20_000,
+                |id, t| drones.place(id, t),
+                |id, _| {
+                    got |= id == 1;
+                },
+            );
+            heard.push((got, stats.levels.iter().any(|(id, _)| *id == 2)));
+        }
+        // Heard (and shown talking) before, from the first tick muted on
+        // nothing, and back once lifted.
+        assert!(heard[5..10].iter().all(|h| *h == (true, true)), "{heard:?}");
+        assert!(
+            heard[10..20].iter().all(|h| *h == (false, false)),
+            "{heard:?}"
+        );
+        assert!(heard[22..].iter().all(|h| *h == (true, true)), "{heard:?}");
     }
 
     #[test]

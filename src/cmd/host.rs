@@ -28,6 +28,10 @@ pub struct HostArgs {
     /// Shared secret participants must give with --token.
     #[arg(long)]
     token: Option<String>,
+    /// A participant joining with `--moderator-token` SECRET is a
+    /// moderator (mute, remove, lock, end, give the floor).
+    #[arg(long, value_name = "SECRET")]
+    moderator_token: Option<String>,
     /// Directory for the host's store: avatar ids, avatar files and the
     /// room's shared objects. Default: the platform's data folder
     /// (`$XDG_DATA_HOME/livingspace`, else `~/.local/share/livingspace`);
@@ -167,8 +171,14 @@ impl HostArgs {
                 room: world::scene::conference_room(),
                 interest: world::interest::Interest::default(),
                 password: None,
+                moderators: None,
             },
         };
+        if self.moderator_token.as_deref() == Some("") {
+            bail!(
+                "--moderator-token is empty: give a secret, or leave it out for a meeting without moderators"
+            );
+        }
         if x.password.as_deref() == Some("") {
             bail!("--password is empty: give one, or leave it out for a zone without");
         }
@@ -218,6 +228,11 @@ impl HostArgs {
             },
             password,
             resume_window,
+            meeting: actors::MeetingConfig {
+                // The command line's token wins over the world file's.
+                moderator_token: self.moderator_token.clone().or(zone.moderators),
+                ..actors::MeetingConfig::default()
+            },
             ..HostConfig::default()
         })
     }
@@ -250,8 +265,11 @@ pub async fn run(a: HostArgs) -> Result<()> {
     let cluster = cfg.cluster.is_some();
     let host = Host::start(cfg).await?;
     announce(&host);
-    interrupted().await;
-    if cluster {
+    let reason = tokio::select! {
+        () = interrupted() => "the host was stopped",
+        () = host.ended() => "a moderator ended the meeting",
+    };
+    if cluster && reason == "the host was stopped" {
         // The zone goes on at its other hosts: members move there.
         println!("draining: members move to the zone's other hosts");
         let moved = host
@@ -262,8 +280,8 @@ pub async fn run(a: HostArgs) -> Result<()> {
             .await;
         println!("drained ({moved} members moved); stopped");
     } else {
-        println!("shutting down");
-        host.shutdown("the host was stopped").await;
+        println!("shutting down: {reason}");
+        host.shutdown(reason).await;
     }
     Ok(())
 }

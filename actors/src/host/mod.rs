@@ -5,6 +5,7 @@
 pub mod avatar;
 mod bodies;
 mod gate;
+pub mod meeting;
 pub mod metrics;
 pub mod mixer;
 pub mod page;
@@ -97,6 +98,8 @@ pub struct HostConfig {
     /// reads, decoding and socket writes leave the zone's thread. 1 keeps
     /// everything on the zone's thread.
     pub session_threads: usize,
+    /// The meeting's moderator token and chat limits.
+    pub meeting: crate::host::meeting::MeetingConfig,
 }
 
 impl Default for HostConfig {
@@ -124,6 +127,7 @@ impl Default for HostConfig {
             ],
             allowed_origins: Vec::new(),
             session_threads: std::thread::available_parallelism().map_or(1, usize::from),
+            meeting: crate::host::meeting::MeetingConfig::default(),
         }
     }
 }
@@ -188,6 +192,7 @@ pub struct Host {
     session_threads: Vec<Arbiter>,
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     writers: Arc<()>,
+    ended: Arc<tokio::sync::Notify>,
 }
 
 impl Host {
@@ -228,6 +233,7 @@ impl Host {
                 interest: cfg.interest,
                 password: cfg.password.clone(),
                 resume_window: cfg.resume_window,
+                meeting: cfg.meeting.clone(),
             },
             store,
         );
@@ -278,6 +284,7 @@ impl Host {
             None => (zone, None),
         };
         let nearby = zone.nearby();
+        let ended = zone.ended();
         let zone = zone_ctx.run(zone);
         if let Some(link) = link {
             let link = link.with_log_lag(app_metrics_lag.clone());
@@ -354,7 +361,13 @@ impl Host {
             session_threads,
             server,
             writers,
+            ended,
         })
+    }
+
+    /// Resolves once a moderator has ended the meeting (everyone told).
+    pub async fn ended(&self) {
+        self.ended.notified().await;
     }
 
     #[must_use]

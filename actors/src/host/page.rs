@@ -17,10 +17,11 @@ use world::body::Part;
 pub const INDEX: &str = include_str!("../../../src/web/index.html");
 
 /// The page's modules as they are stored, by the path each is served at.
-pub const MODULES: [(&str, &str); 7] = [
+pub const MODULES: [(&str, &str); 8] = [
     ("/app.js", include_str!("../../../src/web/app.js")),
     ("/bodies.js", include_str!("../../../src/web/bodies.js")),
     ("/labels.js", include_str!("../../../src/web/labels.js")),
+    ("/meeting.js", include_str!("../../../src/web/meeting.js")),
     ("/net.js", include_str!("../../../src/web/net.js")),
     ("/room.js", include_str!("../../../src/web/room.js")),
     ("/view.js", include_str!("../../../src/web/view.js")),

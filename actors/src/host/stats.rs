@@ -23,6 +23,9 @@ pub struct HostStats {
     /// Avatar states sent to members (after interest management).
     pub states_relayed: u64,
     pub voice: VoiceCounters,
+    /// The meeting's latest moderation acts: who did what to whom, when.
+    #[serde(default)]
+    pub moderation: Vec<crate::host::meeting::ModerationAct>,
 }
 
 /// The mixer's counters, as `/stats` reports them.
@@ -167,6 +170,7 @@ impl HostStats {
             members: z.members.len(),
             joins: z.joins,
             states_relayed: z.states_relayed,
+            moderation: z.moderation,
             voice: VoiceCounters {
                 ticks: a.ticks,
                 overruns: a.overruns,

@@ -28,15 +28,17 @@
 //! host that died are held here for the resume window, seat kept.
 
 mod admit;
+mod meeting;
 mod messages;
 mod orphans;
 mod relay;
 mod remote;
+mod stop;
 
 pub use crate::host::avatar::Animation;
 pub use messages::{
     Admissible, ApplyIntent, Close, Drain, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave,
-    Look, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
+    Look, Meet, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
 
 use std::collections::HashMap;
@@ -44,7 +46,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use actix::prelude::*;
-use net::{Closing, LeaveReason, MemberLeft, PeerState, Reject, RejectReason, ServerMsg, Welcome};
+use net::{LeaveReason, MemberLeft, PeerState, Reject, RejectReason, ServerMsg, Welcome};
 use world::AvatarId;
 use world::interest::Relay;
 use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
@@ -172,6 +174,10 @@ pub struct Zone {
     nearby: Arc<Nearby>,
     /// The roster's generation [`Zone::nearby`] was last told of.
     nearby_generation: Option<u64>,
+    /// Chat, hands, moderators, mutes, each listener's mix.
+    meeting: crate::host::meeting::Meeting,
+    /// Told once a moderator ends the meeting (the host then exits).
+    ended: Arc<tokio::sync::Notify>,
 }
 
 impl Zone {
@@ -181,6 +187,8 @@ impl Zone {
             Roster::new(cfg.capacity, cfg.token.clone()).with_password(cfg.password.clone());
         let room = cfg.room.clone();
         Self {
+            meeting: crate::host::meeting::Meeting::new(cfg.meeting.clone()),
+            ended: Arc::new(tokio::sync::Notify::new()),
             nearby: Arc::new(Nearby::new(cfg.interest.near_m)),
             nearby_generation: None,
             relay: Relay::new(cfg.interest),
@@ -308,6 +316,12 @@ impl Zone {
         );
     }
 
+    /// Notified once a moderator ends the meeting.
+    #[must_use]
+    pub fn ended(&self) -> Arc<tokio::sync::Notify> {
+        self.ended.clone()
+    }
+
     fn remote(&self, id: AvatarId) -> bool {
         self.roster.contains(id) && !self.roster.is_here(id)
     }
@@ -380,6 +394,7 @@ impl Zone {
         }
         self.watchers.remove(&id);
         self.relay.leave(id);
+        self.meeting_gone(id);
         if let Some(entry) = self.roster.remove(id) {
             tracing::info!(id, name = %entry.name, reason = ?reason, "member left");
             self.broadcast_except(id, ServerMsg::MemberLeft(MemberLeft { id, reason }));
@@ -692,45 +707,6 @@ impl Handler<Rtt> for Zone {
     }
 }
 
-impl Handler<Shutdown> for Zone {
-    type Result = usize;
-
-    fn handle(&mut self, msg: Shutdown, _ctx: &mut Self::Context) -> usize {
-        self.closing = true;
-        let notice = Closing { reason: msg.reason };
-        for out in self.locals() {
-            out.close(notice.clone());
-        }
-        self.say(BusEvent::Bye);
-        self.locals().count()
-    }
-}
-
-impl Handler<Drain> for Zone {
-    type Result = usize;
-
-    fn handle(&mut self, msg: Drain, _ctx: &mut Self::Context) -> usize {
-        self.draining = true;
-        let mut moved = 0;
-        for out in self.locals() {
-            out.move_away(msg.reason.clone());
-            moved += 1;
-        }
-        tracing::info!(moved, "drained: members sent to the zone's other hosts");
-        moved
-    }
-}
-
-impl Handler<Close> for Zone {
-    type Result = ();
-
-    fn handle(&mut self, _msg: Close, ctx: &mut Self::Context) {
-        self.closing = true;
-        self.store = None;
-        ctx.stop();
-    }
-}
-
 impl Handler<GetStats> for Zone {
     type Result = MessageResult<GetStats>;
 
@@ -741,6 +717,7 @@ impl Handler<GetStats> for Zone {
             states_relayed: self.states_relayed,
             avatars: self.poses.avatars(),
             poses: self.poses.len(),
+            moderation: self.meeting.acts(),
         })
     }
 }
@@ -752,7 +729,9 @@ impl Handler<Admissible> for Zone {
         if self.closing || self.draining {
             return Err(Reject::new(RejectReason::ShuttingDown));
         }
-        if self.roster.resumable(&msg.hello).is_some() {
+        let resuming = self.roster.resumable(&msg.hello).is_some();
+        self.meeting_admits(&msg.hello, resuming)?;
+        if resuming {
             return self.roster.admit_resume(&msg.hello).map_err(Reject::new);
         }
         let name = self.roster.admit(&msg.hello).map_err(Reject::new)?;
