@@ -315,6 +315,7 @@ mod tests {
         ("max_voice_per_s", "60", &["60"]),
         ("session_threads", "2", &["2"]),
         ("mixer_threads", "1", &["1"]),
+        ("moderator_token", "\"m0d\"", &["m0d"]),
     ];
 
     #[test]
