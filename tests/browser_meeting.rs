@@ -138,6 +138,24 @@ async fn a_moderators_page_chats_raises_a_hand_sets_a_volume_and_mutes_a_native_
     .await;
     let told = ada.line_with("muted Ada", 10);
     assert!(told.contains("Mod muted Ada"), "{told}");
+    // Ignored: Ada's avatar greyed in the page's view, and back once heard.
+    let ignore = |what: &str| {
+        format!("document.querySelector('#people li[data-id=\"{ada_id}\"] button').parentElement.querySelectorAll('button').forEach(b => {{ if (b.textContent === '{what}') b.click(); }})")
+    };
+    page.eval(&ignore("ignore")).await;
+    page.wait_for(
+        &format!("window.livingspace.bodies().some(b => b.id === {ada_id} && b.greyed)"),
+        "Ada's avatar greyed while ignored",
+        10,
+    )
+    .await;
+    page.eval(&ignore("hear")).await;
+    page.wait_for(
+        &format!("window.livingspace.bodies().some(b => b.id === {ada_id} && !b.greyed)"),
+        "Ada's avatar in her colours again",
+        10,
+    )
+    .await;
     let refused = page
         .eval("window.livingspace.meeting.outcomes.filter(o => o.kind === 'refused').length")
         .await;

@@ -13,7 +13,7 @@
 // written by the host from its Rust constants (actors::page), so nothing
 // here copies them by hand.
 import { connect, send, setModerator } from './net.js';
-import { onMeeting, people as meetingPeople, selfMuted, showMarks, startMeeting, welcomed } from './meeting.js';
+import { isIgnored, onMeeting, people as meetingPeople, selfMuted, showMarks, startMeeting, welcomed } from './meeting.js';
 import { makeView } from './view.js';
 import { onBoard, seatOf, buttons, onBoardAt } from './room.js';
 import { JOINTS } from './protocol.js';
@@ -22,7 +22,7 @@ import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus 
 const params = new URLSearchParams(location.search);
 // What the host has told us, and the camera: app.js writes it, view.js
 // draws it (and drops old gestures).
-const st = { room: null, me: null, participant: false, names: new Map(), avatarOf: new Map(), frames: [], gestures: [], drag: null,
+const st = { ignored: isIgnored, room: null, me: null, participant: false, names: new Map(), avatarOf: new Map(), frames: [], gestures: [], drag: null,
   cam: { yaw: 0.6, pitch: 0.45, dist: 11, target: [0, 0.8, -1], follow: false }, look: { yaw: 0, pitch: 0 } };
 let keys = {}, seq = 0, pending = new Map();
 // For tests and the curious: the page's state, read-only.

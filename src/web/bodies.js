@@ -99,6 +99,7 @@ function capsules() {
 const RINGS = [1, 2, 3, 4].map(n => mergeGeometries([...Array(n)].map((_, k) =>
   new THREE.TorusGeometry(0.16 + 0.04 * k, 0.007, 6, 40).rotateX(Math.PI / 2))));
 const ringMaterial = new THREE.MeshBasicMaterial({ color: 0x66ff66 });
+const GREY = new THREE.Color(0x8a8a8a);
 
 // `prepare(object)` compiles an object's shaders off the page's thread
 // before it is first shown (a promise); view.js gives it.
@@ -149,9 +150,26 @@ export function makeBodies(prepare) {
     });
     return m;
   }
+  // A member we ignore is drawn greyed, half see-through: its body's
+  // materials swapped for grey copies (the originals kept to go back to).
+  function grey(m, on) {
+    m.greyed = on;
+    if (!m.skinned || m.skinned.greyed === on) return;
+    m.skinned.greyed = on;
+    m.skinned.scene.traverse((o) => {
+      if (!o.isMesh) return;
+      if (on) {
+        o.userData.own = o.material;
+        o.material = o.material.clone();
+        if (o.material.color) o.material.color.lerp(GREY, 0.8);
+        o.material.transparent = true; o.material.opacity = 0.4;
+      } else if (o.userData.own) { o.material = o.userData.own; delete o.userData.own; }
+    });
+  }
   // Draws `list` (interpolated poses: root, joints_mm, rotations `q` or
-  // null, beam), `talking` (id → level), names and gestures.
-  function update(list, { me, names, talking, gestures, hide, avatarOf }) {
+  // null, beam), `talking` (id → level), names and gestures; `greyed(id)`
+  // says whom we ignore.
+  function update(list, { me, names, talking, gestures, hide, avatarOf, greyed = () => false }) {
     const seen = new Set();
     caps.begin();
     for (const a of hide ? [] : list) {
@@ -173,7 +191,8 @@ export function makeBodies(prepare) {
           for (let p = PARENT[k]; p > 0 && !bones[p]; p = PARENT[p]) q.premultiply(a.q[p]);
         }
         scene.updateMatrixWorld(true);
-      } else caps.add(j, m.colour);
+      } else caps.add(j, greyed(a.id) ? GREY : m.colour);
+      grey(m, greyed(a.id));
       if (m.skinned) m.skinned.scene.visible = !!skinned;
       m.drawnAs = skinned ? 'glb' : 'capsules';
       const head = skinned && m.skinned.bones[HEAD] ? m.skinned.bones[HEAD].getWorldPosition(new THREE.Vector3()).toArray() : j[HEAD];
@@ -216,7 +235,7 @@ export function makeBodies(prepare) {
   }
   // Each member drawn: its avatar hash, and its body as drawn ('glb',
   // 'capsules'; 'loading' while its glb is on its way).
-  const drawn = () => [...members.values()].map(m => ({ id: m.id, avatar: m.hash, body: m.drawnAs || m.state, loaded: m.state }));
+  const drawn = () => [...members.values()].map(m => ({ id: m.id, avatar: m.hash, body: m.drawnAs || m.state, loaded: m.state, greyed: !!m.greyed }));
   // One of every kind of thing drawn for a member (for compiling their
   // shaders before any is needed).
   function samples() {

@@ -38,6 +38,8 @@ export function act(a, what) {
 }
 
 // Our own microphone, as the others are shown it.
+// Whether we ignore member `id` (the view greys its avatar).
+export const isIgnored = (id) => mt.mix.ignored.includes(id);
 export function selfMuted(muted) {
   if (mt.me !== null && mt.state.self_muted.includes(mt.me) !== muted) act({ self_mute: { muted } }, 'mute');
 }

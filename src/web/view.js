@@ -183,7 +183,7 @@ export function makeView(st, ls) {
     ls.talking = talking;
     const list = avatars();
     bodies.update(list, { me: st.me, names: st.names, talking, gestures: st.gestures, hide: ls.hideAvatars,
-      avatarOf: (id) => st.avatarOf.get(id) || null });
+      avatarOf: (id) => st.avatarOf.get(id) || null, greyed: (id) => st.ignored(id) });
     if (renderer && !compiling) { renderer.render(scene, camera); times.calls = renderer.info.render.calls; }
     drawMap(list);
   }
