@@ -18,6 +18,7 @@ pub mod glb;
 pub mod names;
 mod reduce;
 mod report;
+mod rest;
 pub mod scene;
 mod skeleton;
 mod variant;

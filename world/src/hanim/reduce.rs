@@ -9,6 +9,7 @@ use glam::{Affine3A, Mat3, Vec3};
 
 use super::geometry;
 use super::names::{self, candidates, normalise, swap_side};
+use super::rest;
 use super::scene::Scene;
 use super::skeleton::{self, find_humanoid};
 use super::{Avatar, Format, Humanoid, Joint, LoadError, Site, View};
@@ -65,7 +66,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     let p = &scene.protos;
     let mut warnings = Vec::new();
 
-    let w = skeleton::read(p, &h)?;
+    let (w, rotated) = rest::read(p, &h)?;
     let hname = h
         .string(p, "name")
         .filter(|s| !s.is_empty())
@@ -88,20 +89,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
             "{placeholders_in_file} empty placeholder Joint nodes (no name, no centre) are ignored"
         ));
     }
-    if !w.posed.is_empty() {
-        warnings.push(format!(
-            "{} joints are rotated (the file is posed: {}); the rest pose is taken from the joint \
-             centres, without those rotations",
-            w.posed.len(),
-            w.posed
-                .iter()
-                .take(6)
-                .cloned()
-                .collect::<Vec<_>>()
-                .join(", ")
-                + if w.posed.len() > 6 { ", …" } else { "" }
-        ));
-    }
+    warnings.extend(rotated);
 
     let skeleton::Roles {
         mut roles,

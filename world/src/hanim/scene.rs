@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 use std::rc::Rc;
 
-use glam::{Affine3A, Quat, Vec3};
+use glam::{Affine3A, DAffine3, DQuat, DVec3, Quat, Vec3};
 
 use super::LoadError;
 
@@ -290,20 +290,63 @@ impl Node {
     }
 
     /// The VRML Transform of this node's translation, rotation, scale,
-    /// scaleOrientation and center fields: T·C·R·SR·S·SR⁻¹·C⁻¹.
+    /// scaleOrientation and center fields: T·C·R·SR·S·SR⁻¹·C⁻¹ (VRML97
+    /// §6.52; X3D's Transform and HAnim nodes are the same).
     pub fn transform(&self, protos: &Protos) -> Result<Affine3A, LoadError> {
-        let t = self.vec3(protos, "translation")?.unwrap_or(Vec3::ZERO);
-        let c = self.vec3(protos, "center")?.unwrap_or(Vec3::ZERO);
-        let r = self.rotation(protos, "rotation")?.unwrap_or(Quat::IDENTITY);
-        let s = self.vec3(protos, "scale")?.unwrap_or(Vec3::ONE);
-        let so = self
-            .rotation(protos, "scaleOrientation")?
-            .unwrap_or(Quat::IDENTITY);
-        Ok(Affine3A::from_translation(t + c)
-            * Affine3A::from_quat(r * so)
-            * Affine3A::from_scale(s)
-            * Affine3A::from_quat(so.inverse())
-            * Affine3A::from_translation(-c))
+        Ok(self.transform64(protos, true)?.as_affine3a())
+    }
+
+    /// As [`Node::transform`], in double precision (a deep chain of
+    /// joints composes without losing the millimetres), and without
+    /// `rotation` when `rotate` is false (T·C·SR·S·SR⁻¹·C⁻¹: a joint's rest
+    /// frame when its rotation is a pose).
+    pub fn transform64(&self, protos: &Protos, rotate: bool) -> Result<DAffine3, LoadError> {
+        let v = |name: &str| -> Result<Option<DVec3>, LoadError> {
+            Ok(self
+                .fixed64(protos, name, 3)?
+                .map(|v| DVec3::new(v[0], v[1], v[2])))
+        };
+        let q = |name: &str| -> Result<DQuat, LoadError> {
+            Ok(match self.fixed64(protos, name, 4)? {
+                Some(v) => {
+                    let axis = DVec3::new(v[0], v[1], v[2]);
+                    if axis.length_squared() < 1e-12 {
+                        DQuat::IDENTITY
+                    } else {
+                        DQuat::from_axis_angle(axis.normalize(), v[3])
+                    }
+                }
+                None => DQuat::IDENTITY,
+            })
+        };
+        let t = v("translation")?.unwrap_or(DVec3::ZERO);
+        let c = v("center")?.unwrap_or(DVec3::ZERO);
+        let r = if rotate {
+            q("rotation")?
+        } else {
+            DQuat::IDENTITY
+        };
+        let s = v("scale")?.unwrap_or(DVec3::ONE);
+        let so = q("scaleOrientation")?;
+        Ok(DAffine3::from_translation(t + c)
+            * DAffine3::from_quat(r * so)
+            * DAffine3::from_scale(s)
+            * DAffine3::from_quat(so.inverse())
+            * DAffine3::from_translation(-c))
+    }
+
+    /// A field of `n` numbers in double precision, checked as
+    /// [`Node::vec3`] checks it (each must fit single precision too).
+    fn fixed64(
+        &self,
+        protos: &Protos,
+        name: &str,
+        n: usize,
+    ) -> Result<Option<Vec<f64>>, LoadError> {
+        if self.fixed(protos, name, n)?.is_none() {
+            return Ok(None);
+        }
+        self.numbers(protos, name)
     }
 
     /// True when the node has no fields at all (`Joint {}`).

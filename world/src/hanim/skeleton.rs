@@ -2,15 +2,16 @@
 //! its joints, sites and viewpoints at rest (in the humanoid's own frame),
 //! and the standard name each joint is taken as.
 //!
-//! Rest positions come from each Joint's `center`, offset by its own and
-//! its ancestors' `translation` (files place joints either way); a Joint's
-//! `rotation` is a pose, not the rest shape (JoeHAnimKick's joints are
-//! rotated into a kick), so it is left out, with a warning. Plain
-//! Transforms between joints are structure and apply in full.
+//! Every Joint, Site, Segment and Transform between the Humanoid and a
+//! joint places it by the full VRML97 / X3D composition (T·C·R·SR·S·SR⁻¹·C⁻¹
+//! down the tree), so a file may place its joints by `center`, by
+//! `translation`, or both. A Joint's `rotation` is composed too, unless the
+//! walk is told to read the rest pose without joint rotations (a posed
+//! file; the caller decides which).
 
 use std::collections::{HashMap, HashSet};
 
-use glam::{Affine3A, Vec3};
+use glam::{DAffine3, Vec3};
 
 use super::LoadError;
 use super::View;
@@ -32,9 +33,10 @@ pub(super) struct RawJoint {
     pub(super) line: u32,
     /// The node, to find the joint again from the scene graph.
     pub(super) node: NodeRef,
-    /// Its frame at rest (the file's translations, no rotations): what
-    /// carries its geometry and moves the skin it weights.
-    pub(super) frame: Affine3A,
+    /// Its frame at rest (the composed transforms, with or without the
+    /// joints' rotations as the walk was told): what carries its geometry
+    /// and moves the skin it weights.
+    pub(super) frame: DAffine3,
 }
 
 pub(super) struct RawSite {
@@ -50,8 +52,16 @@ pub(super) struct Walk<'a> {
     pub(super) sites: Vec<RawSite>,
     pub(super) views: Vec<View>,
     pub(super) visited: HashSet<*const Node>,
+    /// The rotated joints, by name.
     pub(super) posed: Vec<String>,
     pub(super) placeholders: usize,
+    /// Whether a Joint's `rotation` is composed into its children's frame.
+    rotations: bool,
+}
+
+/// Kinds other than Joint whose transform fields place their children.
+pub(super) fn places_children(kind: &str) -> bool {
+    matches!(kind, "Transform" | "Site" | "Segment")
 }
 
 impl Walk<'_> {
@@ -65,7 +75,7 @@ impl Walk<'_> {
     fn walk(
         &mut self,
         n: &NodeRef,
-        frame: Affine3A,
+        frame: DAffine3,
         joint: Option<usize>,
     ) -> Result<(), LoadError> {
         // A node reached twice through USE is read once: that keeps the walk
@@ -82,7 +92,22 @@ impl Walk<'_> {
                 }
                 let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
                 let c = n.vec3(p, "center")?.unwrap_or(Vec3::ZERO);
-                let jframe = frame * Affine3A::from_translation(t);
+                if let Some(s) = n.vec3(p, "scale")?
+                    && s.abs().min_element() < 1e-6
+                {
+                    return Err(LoadError::BadValue {
+                        field: format!("{}.scale", n.kind),
+                        line: n.line,
+                        message: format!(
+                            "({} {} {}) has a zero component, which collapses the joints below                              it to a plane; give every axis a non-zero scale (1 1 1 for none)",
+                            s.x, s.y, s.z
+                        ),
+                    });
+                }
+                // The joint itself is at its parent's frame's T + C; its
+                // children are placed by its whole transform.
+                let pos = frame.transform_point3((t + c).as_dvec3()).as_vec3();
+                let jframe = frame * n.transform64(p, self.rotations)?;
                 let name = n.string(p, "name").filter(|s| !s.trim().is_empty());
                 if let Some(r) = n.rotation(p, "rotation")?
                     && 2.0 * r.w.abs().min(1.0).acos() > 1e-3
@@ -94,7 +119,7 @@ impl Walk<'_> {
                     name,
                     def: n.def.clone(),
                     parent: joint,
-                    pos: jframe.transform_point3(c),
+                    pos,
                     line: n.line,
                     node: n.clone(),
                     frame: jframe,
@@ -106,7 +131,8 @@ impl Walk<'_> {
                 }
             }
             "Site" => {
-                let t = n.vec3(p, "translation")?.unwrap_or(Vec3::ZERO);
+                // A site is the origin of its own frame.
+                let sframe = frame * n.transform64(p, true)?;
                 let name = n
                     .string(p, "name")
                     .filter(|s| !s.trim().is_empty())
@@ -116,10 +142,9 @@ impl Walk<'_> {
                     name,
                     def: n.def.clone(),
                     joint,
-                    pos: frame.transform_point3(t),
+                    pos: sframe.translation.as_vec3(),
                 });
                 self.count()?;
-                let sframe = frame * n.transform(p)?;
                 for (_, c) in n.all_children() {
                     self.walk(c, sframe, joint)?;
                 }
@@ -129,14 +154,14 @@ impl Walk<'_> {
                 self.views.push(View {
                     def: n.def.clone(),
                     description: n.string(p, "description").unwrap_or_default(),
-                    rest: frame.transform_point3(pos),
+                    rest: frame.transform_point3(pos.as_dvec3()).as_vec3(),
                 });
             }
             // Another humanoid inside this one, or morph targets: not ours.
             "Humanoid" | "Displacer" => {}
             kind => {
-                let f = if kind == "Transform" {
-                    frame * n.transform(p)?
+                let f = if places_children(kind) {
+                    frame * n.transform64(p, true)?
                 } else {
                     frame
                 };
@@ -189,8 +214,13 @@ pub(super) fn find_humanoid(scene: &Scene) -> Found {
     }
 }
 
-/// Walks the humanoid `h` into joints, sites and viewpoints.
-pub(super) fn read<'a>(protos: &'a Protos, h: &NodeRef) -> Result<Walk<'a>, LoadError> {
+/// Walks the humanoid `h` into joints, sites and viewpoints, composing the
+/// joints' rotations when `rotations` is true.
+pub(super) fn read<'a>(
+    protos: &'a Protos,
+    h: &NodeRef,
+    rotations: bool,
+) -> Result<Walk<'a>, LoadError> {
     let p = protos;
     let mut w = Walk {
         protos: p,
@@ -200,6 +230,7 @@ pub(super) fn read<'a>(protos: &'a Protos, h: &NodeRef) -> Result<Walk<'a>, Load
         visited: HashSet::new(),
         posed: Vec::new(),
         placeholders: 0,
+        rotations,
     };
     w.visited.insert(std::rc::Rc::as_ptr(h));
     // The skeleton first (H-Anim 1 `humanoidBody`, H-Anim 2 `skeleton`, X3D
@@ -215,7 +246,7 @@ pub(super) fn read<'a>(protos: &'a Protos, h: &NodeRef) -> Result<Walk<'a>, Load
         "segments",
     ] {
         for c in h.nodes(p, field) {
-            w.walk(c, Affine3A::IDENTITY, None)?;
+            w.walk(c, DAffine3::IDENTITY, None)?;
         }
     }
     Ok(w)

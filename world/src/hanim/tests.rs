@@ -5,6 +5,8 @@ use super::*;
 use crate::body::EyeSource;
 use crate::testdata;
 
+mod chain;
+
 fn load(dir: &str, name: &str) -> Option<Avatar> {
     let path = testdata::require(&format!("{dir}/{name}"))?;
     Some(load_file(&path).unwrap_or_else(|e| panic!("{name}: {e}")))

@@ -4,8 +4,9 @@
 //! the avatar frame bound to the body's [`Part`]s.
 //!
 //! [`Walk`] reads them from the scene graph in the humanoid's frame, each
-//! shape under the joint whose segment holds it (the joints' rest frames,
-//! translations without rotations, as the skeleton reader places them);
+//! shape under the joint whose segment holds it (the joints' rest frames
+//! as the skeleton reader composed them, so shapes sit where the joints
+//! go);
 //! [`finish`] moves them into the avatar frame with the transform the
 //! skeleton took and binds each to the animated part its joint serves (or
 //! the nearest animated ancestor's). Image files are read only by
@@ -17,7 +18,7 @@ pub mod prims;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
 
-use glam::{Affine3A, Vec2, Vec3, Vec4};
+use glam::{Affine3A, DAffine3, Vec2, Vec3, Vec4};
 
 use super::LoadError;
 use super::scene::{Node, NodeRef, Protos};
@@ -226,7 +227,10 @@ impl<'a> Walk<'a> {
                         *pt
                     } else {
                         ws.iter()
-                            .map(|(j, x)| joints[*j].frame.transform_point3(*pt) * (x / total))
+                            .map(|(j, x)| {
+                                joints[*j].frame.transform_point3(pt.as_dvec3()).as_vec3()
+                                    * (x / total)
+                            })
                             .sum()
                     }
                 })
@@ -242,11 +246,11 @@ impl<'a> Walk<'a> {
             "segments",
         ] {
             for c in h.nodes(p, field) {
-                w.walk(c, Affine3A::IDENTITY, None, false)?;
+                w.walk(c, DAffine3::IDENTITY, None, false)?;
             }
         }
         for c in h.nodes(p, "skin") {
-            w.walk(c, Affine3A::IDENTITY, None, true)?;
+            w.walk(c, DAffine3::IDENTITY, None, true)?;
         }
         let notes = w
             .notes
@@ -275,7 +279,7 @@ impl<'a> Walk<'a> {
     fn walk(
         &mut self,
         n: &NodeRef,
-        frame: Affine3A,
+        frame: DAffine3,
         joint: Option<usize>,
         skin: bool,
     ) -> Result<(), LoadError> {
@@ -308,11 +312,8 @@ impl<'a> Walk<'a> {
                 if !self.done.insert(node_ptr(n)) {
                     return Ok(());
                 }
-                let f = if kind == "Site" {
-                    frame * n.transform(p)?
-                } else {
-                    frame
-                };
+                // Placed as the skeleton reader places them.
+                let f = frame * n.transform64(p, true)?;
                 for c in n.nodes(p, "children") {
                     self.walk(c, f, joint, skin)?;
                 }
@@ -320,7 +321,7 @@ impl<'a> Walk<'a> {
             "Humanoid" | "Displacer" | "Script" | "Viewpoint" => {}
             "Inline" => self.note("an Inline (another file) is not drawn".into()),
             "Transform" => {
-                let f = frame * n.transform(p)?;
+                let f = frame * n.transform64(p, true)?;
                 for c in n.nodes(p, "children") {
                     self.walk(c, f, joint, skin)?;
                 }
@@ -440,7 +441,7 @@ impl<'a> Walk<'a> {
     fn shape(
         &mut self,
         n: &Node,
-        frame: Affine3A,
+        frame: DAffine3,
         joint: Option<usize>,
         skin: bool,
     ) -> Result<(), LoadError> {
@@ -523,7 +524,7 @@ impl<'a> Walk<'a> {
         if self.looks[look].texture.is_none() {
             mesh.uvs = None;
         }
-        place(&mut mesh, frame);
+        place(&mut mesh, frame.as_affine3a());
         self.surfaces.push(RawSurface {
             mesh,
             look,
