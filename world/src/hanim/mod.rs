@@ -13,6 +13,7 @@
 //! frame, and [`glb`] writes the avatar as a skinned glTF binary.
 
 mod error;
+mod extremities;
 pub mod geometry;
 pub mod glb;
 pub mod names;

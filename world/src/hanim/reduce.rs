@@ -7,6 +7,7 @@ use std::collections::{BTreeMap, HashSet};
 
 use glam::{Affine3A, Mat3, Vec3};
 
+use super::extremities;
 use super::geometry;
 use super::names::{self, candidates, normalise, swap_side};
 use super::rest;
@@ -22,16 +23,12 @@ pub const MAX_HEIGHT_M: f32 = 4.0;
 
 // Anthropometric ratios to standing height H (Winter, "Biomechanics and
 // Motor Control of Human Movement", segment-length figure after Drillis and
-// Contini): eyes 0.936 H, hip joint about 0.53 H, ankle 0.039 H, hand
-// (wrist to fingertip) 0.108 H. The eyes sit about 2% above the skullbase
-// joint (Joe's eyeball joints: 1.8%).
+// Contini): eyes 0.936 H, hip joint about 0.53 H, ankle 0.039 H. The eyes
+// sit about 2% above the skullbase joint (Joe's eyeball joints: 1.8%).
 const EYE_OVER_SKULLBASE: f32 = 1.02;
 const EYE_RATIO: f32 = 0.936;
 const HIP_RATIO: f32 = 0.53;
 const ANKLE_RATIO: f32 = 0.039;
-const HAND_RATIO: f32 = 0.108;
-/// Ankle to the ball of the foot, horizontally.
-const BALL_RATIO: f32 = 0.065;
 
 fn fmt_v(v: Vec3) -> String {
     format!("({:.3}, {:.3}, {:.3})", v.x, v.y, v.z)
@@ -95,6 +92,7 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
         mut roles,
         file_names,
         by_role,
+        nonstandard,
     } = skeleton::roles(&w.joints, &mut warnings);
     let mut site_roles: Vec<String> = w.sites.iter().map(|s| normalise(&s.name)).collect();
 
@@ -450,52 +448,36 @@ pub(super) fn reduce(scene: &Scene, format: Format, name_hint: &str) -> Result<A
     let height_est = avg(&served, &[LHip, RHip])
         .map(|v| v.y / HIP_RATIO)
         .unwrap_or(eye.0 / EYE_RATIO);
-    let mut rest: BTreeMap<Part, Vec3> = served.iter().map(|(k, v)| (*k, v.1)).collect();
-    let mut estimated: BTreeMap<Part, String> = BTreeMap::new();
-    for (ankle, toes, tip_names) in [
-        (LAnkle, LToes, ["l_forefoot_tip", "l_middistal_tip"]),
-        (RAnkle, RToes, ["r_forefoot_tip", "r_middistal_tip"]),
-    ] {
-        if rest.contains_key(&toes) {
-            continue;
-        }
-        let Some(a) = rest.get(&ankle).copied() else {
-            continue;
-        };
-        let tip = site_roles
-            .iter()
-            .position(|r| tip_names.contains(&r.as_str()))
-            .map(|i| spos[i]);
-        let ball = match tip {
-            Some(t) => {
-                estimated.insert(
-                    toes,
-                    format!(
-                        "three quarters of the way from the ankle to site {}",
-                        tip_names[0]
-                    ),
-                );
-                let h = a.lerp(t, 0.75);
-                Vec3::new(h.x, a.y * 0.3, h.z)
-            }
-            None => {
-                estimated.insert(toes, "from the ankle and the body's height".into());
-                Vec3::new(a.x, a.y * 0.3, a.z + BALL_RATIO * height_est)
-            }
-        };
-        rest.insert(toes, ball);
+    let sk = extremities::Skeleton {
+        joints: &w.joints,
+        jpos: &jpos,
+        names: &file_names,
+        sites: &w.sites,
+        spos: &spos,
+        site_roles: &site_roles,
+    };
+    let served_parts = extremities::Served {
+        served: &mut served,
+        joint: &mut served_joint,
+    };
+    let extremities::Settled {
+        rest,
+        estimated,
+        warnings: found,
+    } = extremities::settle(&sk, served_parts, height_est);
+    let idle: Vec<&str> = nonstandard
+        .iter()
+        .filter(|i| !served_joint.values().any(|j| j == *i))
+        .map(|i| file_names[*i].as_str())
+        .collect();
+    if !idle.is_empty() {
+        warnings.push(format!(
+            "{} joints have no standard H-Anim name and serve no part: {}",
+            idle.len(),
+            idle.join(", ")
+        ));
     }
-    for (elbow, wrist, tip) in [(LElbow, LWrist, LHandTip), (RElbow, RWrist, RHandTip)] {
-        if rest.contains_key(&tip) {
-            continue;
-        }
-        let (Some(e), Some(wr)) = (rest.get(&elbow).copied(), rest.get(&wrist).copied()) else {
-            continue;
-        };
-        let dir = (wr - e).normalize_or(Vec3::NEG_Y);
-        rest.insert(tip, wr + dir * HAND_RATIO * height_est);
-        estimated.insert(tip, "along the forearm, from the body's height".into());
-    }
+    warnings.extend(found);
     let mut body = Body {
         rest,
         served_by: served.iter().map(|(k, v)| (*k, v.0.clone())).collect(),

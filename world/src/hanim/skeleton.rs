@@ -260,6 +260,9 @@ pub(super) struct Roles {
     pub file_names: Vec<String>,
     /// The first joint of each role.
     pub by_role: HashMap<String, usize>,
+    /// The joints whose names are not H-Anim's (they serve a part only
+    /// when found by their place, as a hand tip may be).
+    pub nonstandard: Vec<usize>,
 }
 
 /// Names each joint, trusting the tree where a name contradicts it.
@@ -336,19 +339,13 @@ pub(super) fn roles(joints: &[RawJoint], warnings: &mut Vec<String>) -> Roles {
             by_role.insert(r.clone(), i);
         }
         if !names::is_standard(r) {
-            nonstandard.push(file_names[i].clone());
+            nonstandard.push(i);
         }
-    }
-    if !nonstandard.is_empty() {
-        warnings.push(format!(
-            "{} joints have no standard H-Anim name and serve no part: {}",
-            nonstandard.len(),
-            nonstandard.join(", ")
-        ));
     }
     Roles {
         roles,
         file_names,
         by_role,
+        nonstandard,
     }
 }

@@ -6,6 +6,7 @@ use crate::body::EyeSource;
 use crate::testdata;
 
 mod chain;
+mod extremities;
 
 fn load(dir: &str, name: &str) -> Option<Avatar> {
     let path = testdata::require(&format!("{dir}/{name}"))?;

@@ -383,7 +383,7 @@ fn vrml_elem(e: &Elem, out: &mut String) {
         for c in k {
             vrml_elem(c, out);
         }
-        out.push_str("]");
+        out.push(']');
     };
     match e {
         Elem::Joint(name, xf, k) => {
