@@ -60,6 +60,16 @@ fn inspect_json_for_every_data_file() {
         assert_eq!(v["can_walk"], true);
         assert_eq!(v["parts"].as_array().unwrap().len(), 21);
         assert!(v["eye_source"].is_string() && v["warnings"].is_array());
+        // Every part placed is served by a joint or listed as estimated.
+        for part in v["parts"].as_array().unwrap() {
+            if part["rest"].is_array() {
+                assert!(
+                    part["joint"].is_string() != part["estimated"].is_string(),
+                    "{}: {part}",
+                    f.display()
+                );
+            }
+        }
     }
 }
 
