@@ -98,6 +98,18 @@ pub(super) fn read<'a>(
             ""
         };
     let n = composed.posed.len();
+    let moved = composed
+        .joints
+        .iter()
+        .zip(&unrotated.joints)
+        .any(|(a, b)| (a.pos - b.pos).length() > 1e-5);
+    if !moved {
+        let note = format!(
+            "{n} joints are rotated ({names}); the rotations move no joint and are kept (they turn \
+             only the shapes below them)"
+        );
+        return Ok((composed, Some(note)));
+    }
     Ok(if without + STRAIGHTER_BY < with {
         let note = format!(
             "{n} joints are rotated (the file is posed: {names}); the rest pose is taken without \

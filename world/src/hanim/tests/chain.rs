@@ -563,6 +563,46 @@ fn translation_placed_joints_under_rotated_parents_are_where_their_frames_put_th
 }
 
 #[test]
+fn a_rotated_end_joint_moves_no_joint_and_keeps_its_rotation() {
+    // The wrist's rotation turns only its segment's box.
+    let text = "<?xml version='1.0'?><X3D><Scene><HAnimHumanoid name='t'>\
+        <HAnimJoint name='humanoid_root' center='0 0.95 0' containerField='skeleton'>\
+        <HAnimJoint name='l_hip' center='0.09 0.92 0'><HAnimJoint name='l_knee' center='0.09 0.5 0'>\
+        <HAnimJoint name='l_ankle' center='0.09 0.08 0'/></HAnimJoint></HAnimJoint>\
+        <HAnimJoint name='r_hip' center='-0.09 0.92 0'><HAnimJoint name='r_knee' center='-0.09 0.5 0'>\
+        <HAnimJoint name='r_ankle' center='-0.09 0.08 0'/></HAnimJoint></HAnimJoint>\
+        <HAnimJoint name='l_shoulder' center='0.19 1.44 0'><HAnimJoint name='l_elbow' center='0.19 1.14 0'>\
+        <HAnimJoint name='l_wrist' center='0.19 0.88 0' rotation='0 0 1 1.5707963'>\
+        <HAnimSegment name='l_hand'><Transform translation='0.19 0.78 0'><Shape>\
+        <Box size='0.02 0.2 0.02'/></Shape></Transform></HAnimSegment>\
+        </HAnimJoint></HAnimJoint></HAnimJoint>\
+        <HAnimJoint name='skullbase' center='0 1.6 0'/>\
+        </HAnimJoint></HAnimHumanoid></Scene></X3D>";
+    let a = parse(text.as_bytes(), "t").unwrap();
+    assert!(
+        a.warnings.iter().any(|w| w.contains("move no joint")),
+        "{:?}",
+        a.warnings
+    );
+    // Turned a quarter about the wrist: the hand's box lies along X.
+    let pts: Vec<Vec3> = a
+        .geometry
+        .surfaces
+        .iter()
+        .flat_map(|s| s.positions.iter().copied())
+        .collect();
+    let span = |f: fn(&Vec3) -> f32| {
+        pts.iter().map(f).fold(f32::MIN, f32::max) - pts.iter().map(f).fold(f32::MAX, f32::min)
+    };
+    assert!(
+        (span(|p| p.x) - 0.2).abs() < 1e-4 && (span(|p| p.y) - 0.02).abs() < 1e-4,
+        "{} {}",
+        span(|p| p.x),
+        span(|p| p.y)
+    );
+}
+
+#[test]
 fn a_zero_joint_scale_is_refused_naming_the_field() {
     let text = "<?xml version='1.0'?><X3D><Scene><HAnimHumanoid name='t'>\
         <HAnimJoint name='humanoid_root' center='0 1 0' scale='1 0 1' containerField='skeleton'/>\
