@@ -4,7 +4,10 @@
 //!
 //! [`parse`] detects the format from the content, reads the file into a
 //! scene graph ([`vrml`] or [`x3d`]), takes the first humanoid and reduces
-//! it ([`reduce`]): rest positions in the avatar frame (metres, Y up, facing
+//! it ([`reduce`]): joints placed by the whole VRML97 / X3D transform chain
+//! ([`skeleton`]; [`rest`] decides whether rotated joints are a pose), hand
+//! tips and feet checked by the skeleton's shape ([`extremities`]), rest
+//! positions in the avatar frame (metres, Y up, facing
 //! +Z, +X to the avatar's left, soles on y = 0), the joint that serves each
 //! part, the eye height and where it came from. Whatever is odd about the
 //! file and was fixed or guessed is said in [`Avatar::warnings`]; whatever
