@@ -140,7 +140,9 @@ async fn a_moderators_page_chats_raises_a_hand_sets_a_volume_and_mutes_a_native_
     assert!(told.contains("Mod muted Ada"), "{told}");
     // Ignored: Ada's avatar greyed in the page's view, and back once heard.
     let ignore = |what: &str| {
-        format!("document.querySelector('#people li[data-id=\"{ada_id}\"] button').parentElement.querySelectorAll('button').forEach(b => {{ if (b.textContent === '{what}') b.click(); }})")
+        format!(
+            "document.querySelector('#people li[data-id=\"{ada_id}\"] button').parentElement.querySelectorAll('button').forEach(b => {{ if (b.textContent === '{what}') b.click(); }})"
+        )
     };
     page.eval(&ignore("ignore")).await;
     page.wait_for(
