@@ -12,6 +12,8 @@ use net::meeting::{MAX_VOLUME_PERCENT, check_chat};
 use net::{MeetingAct, MeetingRefusal, MeetingState, MixSettings};
 use world::AvatarId;
 
+use crate::host::roster::same_secret;
+
 /// How many chat messages a member may send: a burst, and how many a
 /// second it earns back afterwards.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -466,17 +468,6 @@ impl Meeting {
         b.tokens -= 1.0;
         Ok(())
     }
-}
-
-/// Compares without an early exit (the time taken tells nothing of how
-/// much of a guess was right).
-fn same_secret(a: &str, b: &str) -> bool {
-    let (a, b) = (a.as_bytes(), b.as_bytes());
-    let mut diff = a.len() ^ b.len();
-    for i in 0..a.len().max(b.len()) {
-        diff |= usize::from(a.get(i).copied().unwrap_or(0) ^ b.get(i).copied().unwrap_or(0xff));
-    }
-    diff == 0
 }
 
 /// Why a hello is refused by the meeting.

@@ -91,7 +91,7 @@ pub struct Roster<H> {
 
 /// Compares without an early exit, so the time taken does not tell an
 /// attacker how much of a guessed token was right.
-fn same_secret(a: &str, b: &str) -> bool {
+pub(crate) fn same_secret(a: &str, b: &str) -> bool {
     let (a, b) = (a.as_bytes(), b.as_bytes());
     let mut diff = a.len() ^ b.len();
     for i in 0..a.len().max(b.len()) {
