@@ -90,6 +90,7 @@ fn flat_distance(a: &Value, b: &Value) -> f64 {
 
 #[actix_rt::test]
 async fn the_page_takes_part_and_native_members_see_it() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
@@ -417,6 +418,7 @@ async fn the_page_takes_part_and_native_members_see_it() {
 
 #[actix_rt::test]
 async fn the_page_joins_with_the_hosts_token_and_says_why_when_it_is_wrong() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let (_host, ws_url) = start_host(&["--token", "letmein"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
@@ -440,6 +442,7 @@ async fn the_page_joins_with_the_hosts_token_and_says_why_when_it_is_wrong() {
 /// same member.
 #[actix_rt::test]
 async fn a_page_whose_connection_drops_comes_back_as_the_same_member() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let (_host, ws_url) = start_host(&["--heartbeat", "1", "--resume-window", "30"]);
     let to = ws_url

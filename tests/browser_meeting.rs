@@ -14,6 +14,7 @@ const ADA: &str = "([...window.livingspace.names()].find(([, n]) => n === 'Ada')
 
 #[actix_rt::test]
 async fn a_moderators_page_chats_raises_a_hand_sets_a_volume_and_mutes_a_native_talker() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let (_host, ws_url) = start_host(&["--heartbeat", "1", "--moderator-token", "sesame"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");

@@ -12,10 +12,6 @@ use common::cdp::{Chrome, chromium, screenshot_dir};
 use common::process::{Proc, start_host};
 use serde_json::Value;
 
-/// One of these tests at a time: each drives a software-rendering
-/// Chromium, and the frame time is measured with no other beside it.
-static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
-
 /// Reads the WebGL canvas back in the task that drew it (`ls.render()`),
 /// with and without the avatars, and aims the orbit camera at member `id`
 /// first. For the pixels that member changes: how many, a 12-bin hue
@@ -77,7 +73,7 @@ async fn wearing_glb(page: &mut Chrome, name: &str) -> Value {
 #[actix_rt::test]
 async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
     let Some(chrome) = chromium() else { return };
-    let _alone = ONE_AT_A_TIME.lock().await;
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(nancy) = world::testdata::require("hanim_vrml/NancyPrototypes.wrl") else {
         return;
     };
@@ -216,7 +212,7 @@ const TITLE_INK: &str = r#"(() => {
 #[actix_rt::test]
 async fn the_slide_is_drawn_on_the_board_legible_at_six_metres() {
     let Some(chrome) = chromium() else { return };
-    let _alone = ONE_AT_A_TIME.lock().await;
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let mut page = Chrome::open(chrome, &format!("{http}?name=Reader")).await;
@@ -346,7 +342,7 @@ async fn median_frame(page: &mut Chrome, secs: u64) -> (f64, f64, u64) {
 #[actix_rt::test]
 async fn the_frame_time_with_fifty_walking_members_against_none() {
     let Some(chrome) = chromium() else { return };
-    let _alone = ONE_AT_A_TIME.lock().await;
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let (_empty, ws_url) = start_host(&[]);
     let empty = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let demo = Proc::spawn(&[
@@ -410,7 +406,7 @@ async fn the_frame_time_with_fifty_walking_members_against_none() {
 #[actix_rt::test]
 async fn without_webgl2_the_page_says_so_and_lists_who_is_there() {
     let Some(chrome) = chromium() else { return };
-    let _alone = ONE_AT_A_TIME.lock().await;
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let (_host, ws_url) = start_host(&[]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
     let _bot = Proc::spawn(&["join", &ws_url, "--name", "Ada", "--duration", "60"]);

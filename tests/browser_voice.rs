@@ -290,6 +290,7 @@ fn assert_whole(h: &Heard, label: &str) {
 
 #[actix_rt::test]
 async fn a_page_talker_is_heard_whole_on_http() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let _alone = MEASURING.lock().await;
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
@@ -302,6 +303,7 @@ async fn a_page_talker_is_heard_whole_on_http() {
 
 #[actix_rt::test]
 async fn a_page_behind_a_tls_proxy_talks_over_wss_and_is_heard_whole() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let Some(caddy) = caddy() else { return };
     let _alone = MEASURING.lock().await;
@@ -352,6 +354,7 @@ async fn a_page_behind_a_tls_proxy_talks_over_wss_and_is_heard_whole() {
 /// still joins, and its voice line says that voice needs `https://`.
 #[actix_rt::test]
 async fn a_page_on_plain_http_from_afar_says_the_microphone_needs_https() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
     let Some(chrome) = chromium() else { return };
     let (_host, ws_url) = start_host(&[]);
     let port = ws_url

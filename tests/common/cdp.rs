@@ -16,6 +16,11 @@ use tokio_tungstenite::tungstenite::Message;
 type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
+/// One browser at a time, within a test binary: each drives a Chromium
+/// rendering in software and timing its audio, and two side by side on
+/// this 2-core machine measure each other's load rather than the page.
+pub static ONE_BROWSER: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
 /// Debian's Chromium, if installed (`.ci/run` installs it); `None` (and
 /// why, on stderr) when it is not, unless `LIVINGSPACE_REQUIRE_BROWSER=1`
 /// says the test must run.
