@@ -1720,3 +1720,53 @@ async fn another_hosts_moderator_mutes_and_removes_a_member_on_every_host() {
         assert!(e.to_string().contains("removed"), "{url}: {e}");
     }
 }
+
+/// A raw HTTP `POST path` to a host, with the bearer `token` if any: the
+/// status and the body.
+fn post(ws_url: &str, path: &str, token: Option<&str>) -> (u16, String) {
+    use std::io::{Read, Write};
+    let addr = ws_url.trim_start_matches("ws://").trim_end_matches("/ws");
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    let auth = token.map_or_else(String::new, |t| format!("Authorization: Bearer {t}\r\n"));
+    write!(
+        s,
+        "POST {path} HTTP/1.1\r\nHost: x\r\n{auth}Content-Length: 0\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut all = String::new();
+    s.read_to_string(&mut all).unwrap();
+    let status = all.split_whitespace().nth(1).unwrap().parse().unwrap();
+    let body = all
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_string();
+    (status, body)
+}
+
+#[actix_rt::test]
+async fn post_drain_with_the_admin_token_drains_a_clusters_host() {
+    // Off without a token, and refused on a single host.
+    let (_single, single) = start_host(&["--admin-token", "adm1n"]);
+    let (status, body) = post(&single, "/drain", Some("adm1n"));
+    assert_eq!(status, 409, "{body}");
+    assert!(body.contains("SIGTERM"), "{body}");
+    let (_plain, plain) = start_host(&[]);
+    let (status, body) = post(&plain, "/drain", Some("adm1n"));
+    assert_eq!(status, 404, "{body}");
+    assert!(body.contains("--admin-token"), "{body}");
+    let Some(nats) = nats_server() else { return };
+    let (h1, u1) = cluster_host_with(&nats.url, "h1", &["--admin-token", "adm1n"]);
+    let (_h2, u2) = cluster_host(&nats.url, "h2");
+    let mut ada = sitter(&u1, u2.clone(), "ada", "chair1", 0.3).await;
+    let id = ada.id();
+    // Without the token, or with another, nothing happens.
+    assert_eq!(post(&u1, "/drain", None).0, 401);
+    assert_eq!(post(&u1, "/drain", Some("guess")).0, 401);
+    let (status, body) = post(&u1, "/drain", Some("adm1n"));
+    assert_eq!(status, 202, "{body}");
+    back_as(&mut ada, id, Duration::from_secs(5), "ada on h2").await;
+    assert_eq!(ada.report().host, u2);
+    assert_eq!(ada.acts().room().seat_of(id), Some("chair1"));
+    let (status, _) = h1.wait(10);
+    assert!(status.success(), "the drained host exits cleanly");
+}

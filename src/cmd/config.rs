@@ -316,6 +316,7 @@ mod tests {
         ("session_threads", "2", &["2"]),
         ("mixer_threads", "1", &["1"]),
         ("moderator_token", "\"m0d\"", &["m0d"]),
+        ("admin_token", "\"adm1n\"", &["adm1n"]),
     ];
 
     #[test]

@@ -32,6 +32,10 @@ pub struct HostArgs {
     /// moderator (mute, remove, lock, end, give the floor).
     #[arg(long, value_name = "SECRET")]
     moderator_token: Option<String>,
+    /// The operator's secret for `POST /drain` (Authorization: Bearer
+    /// SECRET), which drains a cluster's host as SIGTERM does.
+    #[arg(long, value_name = "SECRET")]
+    admin_token: Option<String>,
     /// Directory for the host's store: avatar ids, avatar files and the
     /// room's shared objects. Default: the platform's data folder
     /// (`$XDG_DATA_HOME/livingspace`, else `~/.local/share/livingspace`);
@@ -174,6 +178,11 @@ impl HostArgs {
                 moderators: None,
             },
         };
+        if self.admin_token.as_deref() == Some("") {
+            bail!(
+                "--admin-token is empty: give a secret, or leave it out (POST /drain is then off)"
+            );
+        }
         if self.moderator_token.as_deref() == Some("") {
             bail!(
                 "--moderator-token is empty: give a secret, or leave it out for a meeting without moderators"
@@ -233,6 +242,7 @@ impl HostArgs {
                 moderator_token: self.moderator_token.clone().or(zone.moderators),
                 ..actors::MeetingConfig::default()
             },
+            admin_token: self.admin_token.clone(),
             ..HostConfig::default()
         })
     }
@@ -267,9 +277,10 @@ pub async fn run(a: HostArgs) -> Result<()> {
     announce(&host);
     let reason = tokio::select! {
         () = interrupted() => "the host was stopped",
+        () = host.drain_asked() => "the host was drained",
         () = host.ended() => "a moderator ended the meeting",
     };
-    if cluster && reason == "the host was stopped" {
+    if cluster && reason != "a moderator ended the meeting" {
         // The zone goes on at its other hosts: members move there.
         println!("draining: members move to the zone's other hosts");
         let moved = host

@@ -100,6 +100,9 @@ pub struct HostConfig {
     pub session_threads: usize,
     /// The meeting's moderator token and chat limits.
     pub meeting: crate::host::meeting::MeetingConfig,
+    /// The operator's secret for `POST /drain` (`--admin-token`); without
+    /// one the route answers that it is off.
+    pub admin_token: Option<String>,
 }
 
 impl Default for HostConfig {
@@ -128,6 +131,7 @@ impl Default for HostConfig {
             allowed_origins: Vec::new(),
             session_threads: std::thread::available_parallelism().map_or(1, usize::from),
             meeting: crate::host::meeting::MeetingConfig::default(),
+            admin_token: None,
         }
     }
 }
@@ -172,6 +176,9 @@ struct App {
     metrics: crate::host::metrics::Metrics,
     /// In a cluster, whether the bus is up (for `/readyz`).
     bus: Option<crate::cluster::BusProbe>,
+    /// `POST /drain`'s secret, and whom it tells.
+    admin: Option<Arc<str>>,
+    drain_asked: Arc<tokio::sync::Notify>,
     /// In a cluster, the zone's avatar files: one this host has not got
     /// yet is served from there (a remote member's, asked for before the
     /// zone has fetched it).
@@ -193,6 +200,8 @@ pub struct Host {
     server: tokio::task::JoinHandle<std::io::Result<()>>,
     writers: Arc<()>,
     ended: Arc<tokio::sync::Notify>,
+    /// Told by `POST /drain`.
+    drain_asked: Arc<tokio::sync::Notify>,
 }
 
 impl Host {
@@ -300,9 +309,12 @@ impl Host {
         } else {
             own.clone()
         };
+        let drain_asked = Arc::new(tokio::sync::Notify::new());
         let app = App {
             metrics,
             bus,
+            admin: cfg.admin_token.as_deref().map(Arc::from),
+            drain_asked: drain_asked.clone(),
             nearby,
             avatars: shared_avatars,
             bodies: Arc::default(),
@@ -334,6 +346,7 @@ impl Host {
             .route("/metrics", get(metrics_text))
             .route("/healthz", get(healthz))
             .route("/readyz", get(readyz))
+            .route("/drain", axum::routing::post(drain))
             .merge(crate::host::page::routes(cfg.viewer_page.is_some()))
             .with_state(app);
         let (stop, stopped) = oneshot::channel::<()>();
@@ -362,7 +375,14 @@ impl Host {
             server,
             writers,
             ended,
+            drain_asked,
         })
+    }
+
+    /// Resolves once the operator has asked for a drain (`POST /drain`
+    /// with the admin token; a cluster's host only).
+    pub async fn drain_asked(&self) {
+        self.drain_asked.notified().await;
     }
 
     /// Resolves once a moderator has ended the meeting (everyone told).
@@ -600,6 +620,44 @@ async fn metrics_text(State(app): State<App>) -> Response {
         }
         Err(e) => (StatusCode::SERVICE_UNAVAILABLE, format!("{e}\n")).into_response(),
     }
+}
+
+/// `POST /drain` with `Authorization: Bearer ADMIN_TOKEN`: a cluster's
+/// host is drained as on SIGTERM (its members move to the zone's other
+/// hosts) and stops. Off without `--admin-token`; a single host has
+/// nowhere to move its members.
+async fn drain(State(app): State<App>, headers: HeaderMap) -> Response {
+    let Some(want) = &app.admin else {
+        return (
+            StatusCode::NOT_FOUND,
+            "draining over HTTP is off: start the host with --admin-token SECRET\n",
+        )
+            .into_response();
+    };
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    if !given.is_some_and(|g| crate::host::roster::same_secret(g, want)) {
+        return (
+            StatusCode::UNAUTHORIZED,
+            "give the host's admin token: Authorization: Bearer SECRET\n",
+        )
+            .into_response();
+    }
+    if app.bus.is_none() {
+        return (
+            StatusCode::CONFLICT,
+            "a single host has no other host to move its members to: stop it with SIGTERM\n",
+        )
+            .into_response();
+    }
+    app.drain_asked.notify_one();
+    (
+        StatusCode::ACCEPTED,
+        "draining: members move to the zone's other hosts\n",
+    )
+        .into_response()
 }
 
 /// `GET /healthz`: the process serves HTTP.
