@@ -19,12 +19,7 @@ use serde_json::Value;
 /// canvas read back in the task that drew it).
 const AVATAR_PIXELS: &str = r#"(() => {
   const ls = window.livingspace, c = document.getElementById('view');
-  const grab = () => {
-    ls.render();
-    const k = document.createElement('canvas'); k.width = c.width; k.height = c.height;
-    const g = k.getContext('2d'); g.drawImage(c, 0, 0);
-    return g.getImageData(0, 0, k.width, k.height).data;
-  };
+  const grab = () => ls.pixels();
   ls.hideAvatars = false;
   const shown = grab(), s = c.width / c.clientWidth;
   const boxes = ls.avatars().map(a => {

@@ -23,12 +23,7 @@ const BODY_COLOURS: &str = r#"((id) => {
   const ls = window.livingspace, c = document.getElementById('view');
   const a = ls.avatars().find(a => a.id === id);
   Object.assign(ls.cam, { target: [a.root[0], a.root[1] - 0.1, a.root[2]], dist: 3.2, pitch: 0.15 });
-  const grab = () => {
-    ls.render();
-    const k = document.createElement('canvas'); k.width = c.width; k.height = c.height;
-    const g = k.getContext('2d'); g.drawImage(c, 0, 0);
-    return g.getImageData(0, 0, k.width, k.height).data;
-  };
+  const grab = () => ls.pixels();
   ls.hideAvatars = false;
   const shown = grab();
   const pts = ls.avatars().find(a => a.id === id).joints_mm.map(j => ls.project([a.root[0] + j[0] / 1000, a.root[1] + j[1] / 1000, a.root[2] + j[2] / 1000])).filter(Boolean);

@@ -15,7 +15,7 @@ use actors::ChangeSeen;
 use actors::{ClientHandle, JoinOptions};
 use common::is_left;
 use common::nats::nats_server;
-use common::process::{Proc, start_host};
+use common::process::{Proc, http, start_host};
 use common::spectral::{balance_db, listening, power, record, talking};
 use glam::{Vec2, Vec3};
 use net::Outcome;
@@ -1117,21 +1117,9 @@ async fn a_member_wears_its_own_avatar_on_every_host() {
 
 /// A plain HTTP GET: status and body.
 fn fetch(url: &str) -> (u16, Vec<u8>) {
-    use std::io::{Read, Write};
-    let rest = url.trim_start_matches("http://");
-    let (addr, path) = rest.split_at(rest.find('/').unwrap());
-    let mut s = std::net::TcpStream::connect(addr).unwrap();
-    write!(
-        s,
-        "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut all = Vec::new();
-    s.read_to_end(&mut all).unwrap();
-    let split = all.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
-    let head = String::from_utf8_lossy(&all[..split]).into_owned();
-    let status = head.split_whitespace().nth(1).unwrap().parse().unwrap();
-    (status, all[split + 4..].to_vec())
+    let path = url.trim_start_matches("http://");
+    let path = &path[path.find('/').unwrap_or(path.len())..];
+    http("GET", url, path, None)
 }
 
 #[actix_rt::test]
@@ -1721,26 +1709,11 @@ async fn another_hosts_moderator_mutes_and_removes_a_member_on_every_host() {
     }
 }
 
-/// A raw HTTP `POST path` to a host, with the bearer `token` if any: the
-/// status and the body.
+/// `POST path` to a host, with the bearer `token` if any: the status and
+/// the body.
 fn post(ws_url: &str, path: &str, token: Option<&str>) -> (u16, String) {
-    use std::io::{Read, Write};
-    let addr = ws_url.trim_start_matches("ws://").trim_end_matches("/ws");
-    let mut s = std::net::TcpStream::connect(addr).unwrap();
-    let auth = token.map_or_else(String::new, |t| format!("Authorization: Bearer {t}\r\n"));
-    write!(
-        s,
-        "POST {path} HTTP/1.1\r\nHost: x\r\n{auth}Content-Length: 0\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut all = String::new();
-    s.read_to_string(&mut all).unwrap();
-    let status = all.split_whitespace().nth(1).unwrap().parse().unwrap();
-    let body = all
-        .split_once("\r\n\r\n")
-        .map_or("", |(_, b)| b)
-        .to_string();
-    (status, body)
+    let (status, body) = http("POST", ws_url, path, token);
+    (status, String::from_utf8_lossy(&body).into_owned())
 }
 
 #[actix_rt::test]

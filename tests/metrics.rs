@@ -7,36 +7,17 @@
 
 mod common;
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
+use std::io::Write;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::process::{Proc, start_host};
+use common::process::{Proc, http, start_host};
 use serde_json::Value;
 
-/// A raw HTTP GET to `addr` (host:port): the status and the body; status
-/// 0 if nothing listens there (yet).
+/// `GET path` from the host at `addr`: the status and the body as text.
 fn get(addr: &str, path: &str) -> (u16, String) {
-    let Ok(mut tcp) = TcpStream::connect(addr) else {
-        return (0, String::new());
-    };
-    tcp.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    write!(
-        tcp,
-        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut got = String::new();
-    tcp.read_to_string(&mut got).unwrap();
-    let status = got
-        .split_whitespace()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    let body = got.split_once("\r\n\r\n").map_or("", |(_, b)| b);
-    // Chunked bodies (axum streams none here, but be safe): keep the text.
-    (status, body.to_string())
+    let (status, body) = http("GET", addr, path, None);
+    (status, String::from_utf8_lossy(&body).into_owned())
 }
 
 fn addr_of(ws_url: &str) -> String {

@@ -275,12 +275,13 @@ pub async fn run(a: HostArgs) -> Result<()> {
     let cluster = cfg.cluster.is_some();
     let host = Host::start(cfg).await?;
     announce(&host);
-    let reason = tokio::select! {
-        () = interrupted() => "the host was stopped",
-        () = host.drain_asked() => "the host was drained",
-        () = host.ended() => "a moderator ended the meeting",
+    // Stopped (SIGTERM, Ctrl-C, POST /drain) or ended by a moderator.
+    let ended = tokio::select! {
+        () = interrupted() => false,
+        () = host.drain_asked() => false,
+        () = host.ended() => true,
     };
-    if cluster && reason != "a moderator ended the meeting" {
+    if cluster && !ended {
         // The zone goes on at its other hosts: members move there.
         println!("draining: members move to the zone's other hosts");
         let moved = host
@@ -291,6 +292,11 @@ pub async fn run(a: HostArgs) -> Result<()> {
             .await;
         println!("drained ({moved} members moved); stopped");
     } else {
+        let reason = if ended {
+            "a moderator ended the meeting"
+        } else {
+            "the host was stopped"
+        };
         println!("shutting down: {reason}");
         host.shutdown(reason).await;
     }

@@ -32,8 +32,10 @@ const drawn = makeView(st, ls);
 Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam: st.cam, seatOf, onBoardAt, pick: drawn.pick,
   // The 3D view: a joint as drawn (its bone's world position), each
   // member's body, what a board's texture shows, drawing a frame now (so
-  // the canvas can be read in the same task), and frame times.
-  joints: JOINTS, joint: drawn.joint, bodies: drawn.bodies, board: drawn.board, render: drawn.render, frameTimes: () => drawn.times });
+  // the canvas can be read in the same task), that frame's pixels, and
+  // frame times.
+  joints: JOINTS, joint: drawn.joint, bodies: drawn.bodies, board: drawn.board, render: drawn.render,
+  pixels: drawn.pixels, frameTimes: () => drawn.times });
 
 document.getElementById('name').value = params.get('name') || '';
 document.getElementById('token').value = params.get('token') || '';

@@ -205,5 +205,13 @@ export function makeView(st, ls) {
     for (const a of list) { const [x, y] = m(a.root); mctx.fillStyle = a.id === st.me ? '#fd6' : '#7cf'; mctx.beginPath(); mctx.arc(x, y, 4, 0, 7); mctx.fill(); }
   }
   requestAnimationFrame(frame);
-  return { avatars, project, ray, pick, render, times, joint: bodies.joint, bodies: bodies.drawn, board: room.drawn };
+  // A frame drawn now, read back: its RGBA bytes (for tests of what the
+  // view shows), at the canvas's size.
+  function pixels() {
+    render();
+    const k = document.createElement('canvas'); k.width = canvas.width; k.height = canvas.height;
+    const g = k.getContext('2d'); g.drawImage(canvas, 0, 0);
+    return g.getImageData(0, 0, k.width, k.height).data;
+  }
+  return { avatars, project, ray, pick, render, pixels, times, joint: bodies.joint, bodies: bodies.drawn, board: room.drawn };
 }

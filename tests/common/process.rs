@@ -133,3 +133,37 @@ pub fn start_host(extra: &[&str]) -> (Proc, String) {
     assert!(line.contains("http://"), "the viewer is printed: {line}");
     (host, url)
 }
+
+/// A raw HTTP request to a host (`ws://` or `http://` URL; only its
+/// address is used) for `path`, with the bearer `token` if any: the status
+/// and the body. Status 0 if nothing listens there (yet).
+pub fn http(method: &str, url: &str, path: &str, token: Option<&str>) -> (u16, Vec<u8>) {
+    use std::io::{Read, Write};
+    let addr = url
+        .trim_start_matches("ws://")
+        .trim_start_matches("http://");
+    let addr = addr.split('/').next().unwrap_or(addr);
+    let Ok(mut s) = std::net::TcpStream::connect(addr) else {
+        return (0, Vec::new());
+    };
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let auth = token.map_or_else(String::new, |t| format!("Authorization: Bearer {t}\r\n"));
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\n{auth}Content-Length: 0\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut all = Vec::new();
+    s.read_to_end(&mut all).unwrap();
+    let split = all
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .unwrap_or(all.len());
+    let head = String::from_utf8_lossy(&all[..split]).into_owned();
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    (status, all.get(split + 4..).unwrap_or_default().to_vec())
+}

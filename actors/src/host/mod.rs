@@ -260,7 +260,6 @@ impl Host {
         let poses = Arc::new(crate::host::poses::Poses::new(clock.frame_zero()));
         let mixer_poses = poses.clone();
         let metrics = crate::host::metrics::Metrics::default();
-        let app_metrics_lag = metrics.log_lag.clone();
         let mixer_metrics = metrics.clone();
         let audio = Audio::start_in_arbiter(&audio_arbiter.handle(), move |_| {
             let audio = Audio::new(voice, clock)
@@ -296,7 +295,7 @@ impl Host {
         let ended = zone.ended();
         let zone = zone_ctx.run(zone);
         if let Some(link) = link {
-            let link = link.with_log_lag(app_metrics_lag.clone());
+            let link = link.with_log_lag(metrics.log_lag.clone());
             link.start(
                 zone.clone().recipient(),
                 zone.clone().recipient(),
