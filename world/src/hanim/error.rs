@@ -26,6 +26,18 @@ pub enum LoadError {
     UnknownFormat { start: String },
     #[error("{what} is not supported: {fix}")]
     Unsupported { what: String, fix: String },
+    #[error("the glTF file cannot be read: {message}")]
+    Gltf { message: String },
+    #[error(
+        "the glTF file's buffer {uri:?} is outside the file: an avatar must carry its data inside \
+         (a .glb or .vrm, or data: URIs); pack it as one .glb"
+    )]
+    GltfExternal { uri: String },
+    #[error(
+        "not a humanoid: {lacking}; a VRM avatar or a skinned glTF whose skeleton has hips, two \
+         legs, a spine, two arms and a head is needed"
+    )]
+    NotHumanoid { lacking: String },
     #[error("the gzip data is corrupt or truncated: {message}")]
     Gzip { message: String },
     #[error("the file is truncated: it ends at line {line} inside {open}")]

@@ -19,6 +19,7 @@ mod error;
 mod extremities;
 pub mod geometry;
 pub mod glb;
+pub mod gltf;
 pub mod names;
 mod reduce;
 mod report;
@@ -62,6 +63,14 @@ pub enum Format {
     /// X3D in the classic VRML encoding (`.x3dv`).
     X3dClassic,
     X3dXml,
+    /// VRM 1.0 (`VRMC_vrm`), a GLB.
+    Vrm1,
+    /// VRM 0.x (`VRM`), a GLB.
+    Vrm0,
+    /// A skinned glTF 2.0 binary (`.glb`).
+    GltfBinary,
+    /// A skinned glTF 2.0 JSON file (`.gltf`, buffers as data URIs).
+    GltfJson,
 }
 
 impl std::fmt::Display for Format {
@@ -71,6 +80,10 @@ impl std::fmt::Display for Format {
             Format::Vrml97Gzip => "gzip-compressed VRML97",
             Format::X3dClassic => "X3D classic (VRML) encoding",
             Format::X3dXml => "X3D XML",
+            Format::Vrm1 => "VRM 1.0",
+            Format::Vrm0 => "VRM 0.x",
+            Format::GltfBinary => "glTF binary",
+            Format::GltfJson => "glTF JSON",
         })
     }
 }
@@ -214,6 +227,9 @@ pub fn parse(bytes: &[u8], name_hint: &str) -> Result<Avatar, LoadError> {
     }
     if bytes.is_empty() {
         return Err(LoadError::Empty);
+    }
+    if gltf::looks_like_gltf(bytes) {
+        return gltf::parse(bytes, name_hint);
     }
     let (gz, raw) = if bytes.starts_with(&[0x1f, 0x8b]) {
         (true, std::borrow::Cow::Owned(gunzip(bytes)?))
