@@ -13,7 +13,7 @@ use crate::body::{Body, Part};
 /// Bodies to test on: a short, a middling and a tall adult, one with only
 /// the 17 joints of a VRML-era LOA 1 humanoid like Nancy (no upper back,
 /// toes or finger tips: the parts motion must do without), the default
-/// avatar and every avatar in ../shared/data/hanim_vrml and hanim_x3d.
+/// avatar and every avatar in ../shared/data/hanim_vrml, hanim_x3d and vrm.
 pub(super) fn bodies() -> Vec<(String, Body)> {
     let mut out: Vec<(String, Body)> = [1.55f32, 1.75, 1.95]
         .into_iter()
@@ -33,9 +33,9 @@ pub(super) fn bodies() -> Vec<(String, Body)> {
     // The project's default avatar and every avatar file in the shared
     // data: each must load and be able to do all of this.
     out.push(("default avatar".into(), crate::hanim::default_avatar().body));
-    for dir in ["hanim_vrml", "hanim_x3d"] {
-        for path in
-            crate::testdata::files(dir, &[".wrl", ".wrz", ".gz", ".x3d"]).unwrap_or_default()
+    for dir in ["hanim_vrml", "hanim_x3d", "vrm"] {
+        for path in crate::testdata::files(dir, &[".wrl", ".wrz", ".gz", ".x3d", ".vrm", ".glb"])
+            .unwrap_or_default()
         {
             let a = crate::hanim::load_file(&path)
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
