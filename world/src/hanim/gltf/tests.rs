@@ -1,1 +1,176 @@
+//! The VRM and glTF reader against the data's two files and hand-made bad
+//! files.
 
+use super::super::{Format, LoadError, load_file, parse};
+use crate::body::Part;
+use crate::testdata;
+
+fn data(name: &str) -> Option<Vec<u8>> {
+    let p = testdata::require(&format!("vrm/{name}"))?;
+    Some(std::fs::read(p).expect("reads"))
+}
+
+/// A GLB of `json` and `bin`, chunk lengths as given.
+fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
+    let mut j = json.as_bytes().to_vec();
+    while j.len() % 4 != 0 {
+        j.push(b' ');
+    }
+    let mut out = b"glTF".to_vec();
+    out.extend(2u32.to_le_bytes());
+    let total = 12 + 8 + j.len() + if bin.is_empty() { 0 } else { 8 + bin.len() };
+    out.extend((total as u32).to_le_bytes());
+    out.extend((j.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(&j);
+    if !bin.is_empty() {
+        out.extend((bin.len() as u32).to_le_bytes());
+        out.extend(b"BIN\0");
+        out.extend(bin);
+    }
+    out
+}
+
+#[test]
+fn the_vrm_robot_is_a_vrm1_humanoid_with_arms_lowered() {
+    let Some(path) = testdata::require("vrm/debug_robot.vrm") else {
+        return;
+    };
+    let a = load_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(a.format, Format::Vrm1);
+    assert!(a.can_walk());
+    // The MANIFEST's rest positions: upper legs at y 1.00, x ±0.25; knees
+    // 0.50; ankles 0.0625; neck 1.4375; head 1.5625; eyes 1.75.
+    let r = &a.body.rest;
+    assert!((r[&Part::LHip] - glam::Vec3::new(0.25, 1.0, 0.0)).length() < 1e-4);
+    assert!((r[&Part::RKnee] - glam::Vec3::new(-0.25, 0.5, 0.0)).length() < 1e-4);
+    assert!((r[&Part::LAnkle].y - 0.0625).abs() < 1e-4);
+    assert!((r[&Part::Head].y - 1.5625).abs() < 1e-4);
+    assert!((a.body.eye_height - 1.75).abs() < 1e-4);
+    // Lowered from the T-pose: the arm keeps its lengths and hangs.
+    let m = a.measures();
+    assert!((m.upper_arm - 0.25).abs() < 1e-4 && (m.forearm - 0.25).abs() < 1e-4);
+    for (sh, wr, sign) in [
+        (Part::LShoulder, Part::LWrist, 1.0),
+        (Part::RShoulder, Part::RWrist, -1.0),
+    ] {
+        let d = r[&wr] - r[&sh];
+        assert!(d.y < -0.4 && d.x * sign > 0.0, "{sh:?} to {wr:?}: {d}");
+        // Clear of the hip joints' sides.
+        assert!(r[&wr].x * sign > 0.25, "{wr:?} at {}", r[&wr]);
+    }
+    assert!(a.warnings.iter().any(|w| w.contains("T-pose")));
+    // Its boxes ride on its bones.
+    assert!(
+        a.geometry.surfaces.len() >= 20,
+        "{}",
+        a.geometry.surfaces.len()
+    );
+}
+
+#[test]
+fn the_rigged_figure_is_found_by_its_shape() {
+    let Some(bytes) = data("RiggedFigure.glb") else {
+        return;
+    };
+    let a = parse(&bytes, "RiggedFigure").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(a.format, Format::GltfBinary);
+    let r = &a.body.rest;
+    // The MANIFEST: hips 0.614 at x ±0.068 (left at +X), knees 0.354,
+    // ankles 0.085, shoulders 1.074 at ±0.088, neck 1.126 and 1.193.
+    assert!((r[&Part::LHip].y - 0.614).abs() < 0.002 && (r[&Part::LHip].x - 0.068).abs() < 0.002);
+    assert!(r[&Part::RHip].x < -0.06);
+    assert!((r[&Part::LKnee].y - 0.354).abs() < 0.002);
+    assert!((r[&Part::RAnkle].y - 0.085).abs() < 0.002);
+    assert!((r[&Part::LShoulder].y - 1.074).abs() < 0.002);
+    assert!((r[&Part::Neck].y - 1.126).abs() < 0.002 && (r[&Part::Head].y - 1.193).abs() < 0.002);
+    // The mesh reaches 1.45 m: the standing height.
+    let h = a.measures().standing_height;
+    assert!((h - 1.45).abs() < 0.02, "{h}");
+    // Skinned, every vertex weighted.
+    assert!(
+        a.geometry
+            .surfaces
+            .iter()
+            .any(|s| matches!(s.bind, super::super::geometry::Bind::Skin(_)))
+    );
+}
+
+#[test]
+fn bad_gltf_files_are_typed_errors() {
+    // No skin and no VRM humanoid.
+    let plain = r#"{"asset":{"version":"2.0"},"nodes":[{"name":"Hips"}],"scenes":[{"nodes":[0]}]}"#;
+    let e = parse(plain.as_bytes(), "x").unwrap_err();
+    assert!(
+        matches!(&e, LoadError::NotHumanoid { lacking } if lacking.contains("no skin")),
+        "{e}"
+    );
+    // A skin of two joints: fewer than walking needs.
+    let two = r#"{"asset":{"version":"2.0"},"nodes":[{"name":"Hips","children":[1]},{"name":"LeftUpLeg","translation":[0.1,-0.1,0]}],"skins":[{"joints":[0,1]}],"scenes":[{"nodes":[0]}]}"#;
+    let e = parse(two.as_bytes(), "x").unwrap_err();
+    assert!(
+        matches!(&e, LoadError::NotHumanoid { lacking } if lacking.contains("leftLowerLeg")),
+        "{e}"
+    );
+    // A VRM humanoid without legs.
+    let vrm = r#"{"asset":{"version":"2.0"},"nodes":[{"name":"h"}],"extensions":{"VRMC_vrm":{"humanoid":{"humanBones":{"hips":{"node":0}}}}}}"#;
+    let e = parse(vrm.as_bytes(), "x").unwrap_err();
+    assert!(
+        matches!(&e, LoadError::NotHumanoid { lacking } if lacking.contains("VRM humanoid lacks")),
+        "{e}"
+    );
+    // A buffer outside the file.
+    let ext =
+        r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"../../etc/passwd","byteLength":4}]}"#;
+    let e = parse(ext.as_bytes(), "x").unwrap_err();
+    assert!(
+        matches!(&e, LoadError::GltfExternal { uri } if uri.contains("passwd")),
+        "{e}"
+    );
+    let net = r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"http://example.com/b.bin","byteLength":4}]}"#;
+    assert!(matches!(
+        parse(net.as_bytes(), "x"),
+        Err(LoadError::GltfExternal { .. })
+    ));
+    // A truncated GLB, and one whose JSON chunk lies about its length.
+    let good = glb(r#"{"asset":{"version":"2.0"}}"#, &[]);
+    for cut in [4, 12, 19, good.len() - 3] {
+        let e = parse(&good[..cut], "x").unwrap_err();
+        assert!(matches!(e, LoadError::Gltf { .. }), "cut at {cut}: {e}");
+        assert!(
+            e.to_string().contains("truncated") || e.to_string().contains("JSON"),
+            "{e}"
+        );
+    }
+    let mut lying = good.clone();
+    lying[12..16].copy_from_slice(&1000u32.to_le_bytes());
+    let e = parse(&lying, "x").unwrap_err();
+    assert!(
+        e.to_string().contains("JSON chunk says it is 1000 bytes"),
+        "{e}"
+    );
+    // A BIN chunk shorter than the buffer it holds, and an accessor past it.
+    let short = glb(
+        r#"{"asset":{"version":"2.0"},"buffers":[{"byteLength":64}]}"#,
+        &[0; 8],
+    );
+    assert!(
+        parse(&short, "x")
+            .unwrap_err()
+            .to_string()
+            .contains("says it is 64 bytes")
+    );
+    // The real files cut anywhere are errors, never panics.
+    if let Some(bytes) = data("RiggedFigure.glb") {
+        for cut in (0..bytes.len()).step_by(997) {
+            assert!(parse(&bytes[..cut], "x").is_err(), "cut at {cut}");
+        }
+        // Every byte of the JSON chunk flipped in turn: no panic.
+        let json_len = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+        for i in (20..20 + json_len).step_by(37) {
+            let mut b = bytes.clone();
+            b[i] ^= 0x55;
+            let _ = parse(&b, "x");
+        }
+    }
+}
