@@ -12,7 +12,7 @@ cd "$root/fuzz"
 secs="${1:-600}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(decode_client decode_server voice_frame avatar_vrml avatar_x3d bvh world_file)
+[ ${#targets[@]} -eq 0 ] && targets=(decode_client decode_server voice_frame avatar_vrml avatar_x3d avatar_gltf bvh world_file)
 ok=()
 failed=()
 for t in "${targets[@]}"; do
@@ -20,6 +20,7 @@ for t in "${targets[@]}"; do
     case "$t" in
         avatar_vrml) [ -d "$data/hanim_vrml" ] && extra+=("$data/hanim_vrml") ;;
         avatar_x3d) extra+=(../world/assets); [ -d "$data/hanim_x3d" ] && extra+=("$data/hanim_x3d") ;;
+        avatar_gltf) [ -d "$data/vrm" ] && extra+=("$data/vrm") ;;
         bvh) [ -d "$data/bvh" ] && extra+=("$data/bvh") ;;
         world_file) extra+=(../world/assets) ;;
     esac

@@ -174,3 +174,44 @@ fn bad_gltf_files_are_typed_errors() {
         }
     }
 }
+
+const MIXAMO_GLTF: &[u8] = include_bytes!("../../../../fuzz/seeds/avatar_gltf/mixamo.gltf");
+const MIXAMO_GLB: &[u8] = include_bytes!("../../../../fuzz/seeds/avatar_gltf/mixamo.glb");
+
+#[test]
+fn a_mixamo_rig_is_found_by_its_names_in_json_and_binary_alike() {
+    let a = parse(MIXAMO_GLTF, "mixamo").unwrap_or_else(|e| panic!("{e}"));
+    let b = parse(MIXAMO_GLB, "mixamo").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(a.format, Format::GltfJson);
+    assert_eq!(b.format, Format::GltfBinary);
+    assert_eq!(a.body, b.body);
+    assert!(a.warnings.iter().any(|w| w.contains("by their names")));
+    let r = &a.body.rest;
+    assert!((r[&Part::LKnee] - glam::Vec3::new(0.09, 0.52, 0.01)).length() < 1e-5);
+    assert!((r[&Part::Head].y - 1.6).abs() < 1e-5);
+    // The quad over the head is the crown: 1.75 m.
+    assert!((a.measures().standing_height - 1.75).abs() < 1e-4);
+    // The T-pose arm hangs, its length kept.
+    assert!((a.measures().upper_arm - 0.27).abs() < 1e-4);
+    assert!(r[&Part::LWrist].y < r[&Part::LElbow].y && r[&Part::LElbow].y < r[&Part::LShoulder].y);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
+    /// Random edits of a good GLB (bytes changed, cut short) are read or
+    /// refused, never a panic.
+    #[test]
+    fn edited_glbs_never_panic(
+        edits in proptest::collection::vec((0usize..MIXAMO_GLB.len(), proptest::prelude::any::<u8>()), 1..8),
+        cut in MIXAMO_GLB.len() / 2..=MIXAMO_GLB.len(),
+    ) {
+        let mut b = MIXAMO_GLB.to_vec();
+        for (i, x) in edits {
+            b[i] = x;
+        }
+        b.truncate(cut);
+        if let Ok(a) = parse(&b, "x") {
+            let _ = super::super::glb::write(&a);
+        }
+    }
+}
