@@ -51,6 +51,7 @@ fn inspect_prints_parts_lengths_eye_height_and_warnings() {
 fn inspect_json_for_every_data_file() {
     let mut files = world::testdata::files("hanim_vrml", &[".wrl"]).unwrap_or_default();
     files.extend(world::testdata::files("hanim_x3d", &[".x3d"]).unwrap_or_default());
+    files.extend(world::testdata::files("vrm", &[".vrm", ".glb"]).unwrap_or_default());
     for f in files {
         let (ok, out, err) = inspect(&[f.to_str().unwrap(), "--json"]);
         assert!(ok, "{}: {err}", f.display());

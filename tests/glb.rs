@@ -87,6 +87,7 @@ fn avatars() -> Vec<String> {
     for (dir, exts) in [
         ("hanim_vrml", &[".wrl", ".wrz", ".wrl.gz"][..]),
         ("hanim_x3d", &[".x3d"][..]),
+        ("vrm", &[".vrm", ".glb"][..]),
     ] {
         let found = world::testdata::files(dir, exts).unwrap_or_default();
         assert!(

@@ -1,5 +1,5 @@
 //! Checking the avatar a participant brings (the paper's §3: choosing
-//! one's avatar), as plain code the Zone calls: size, the H-Anim loader's
+//! one's avatar), as plain code the Zone calls: size, the avatar loader's
 //! verdict, and the content hash the file is kept and served under.
 
 use std::sync::Arc;
@@ -57,6 +57,10 @@ pub fn check(bytes: &[u8]) -> Result<Accepted, String> {
 pub fn media_type(bytes: &[u8]) -> &'static str {
     if bytes.starts_with(&[0x1f, 0x8b]) {
         "application/gzip"
+    } else if bytes.starts_with(b"glTF") {
+        "model/gltf-binary"
+    } else if world::hanim::gltf::looks_like_gltf(bytes) {
+        "model/gltf+json"
     } else if bytes.trim_ascii_start().starts_with(b"<") {
         "model/x3d+xml"
     } else {

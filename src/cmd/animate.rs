@@ -13,7 +13,7 @@ use world::anim::render::{self, Motion, Spec};
 
 #[derive(Args)]
 pub struct AnimateArgs {
-    /// The avatar (H-Anim VRML or X3D); without it, the default avatar.
+    /// The avatar (H-Anim VRML or X3D, VRM, glTF); without it, the default avatar.
     #[arg(long)]
     avatar: Option<PathBuf>,
     /// walk, turn, sit, stand, wave, nod, look, point or press.

@@ -1,4 +1,4 @@
-//! `livingspace avatar inspect`: says what an H-Anim file holds (format,
+//! `livingspace avatar inspect`: says what an avatar file (H-Anim, VRM, glTF) holds (format,
 //! joints, the joint serving each body part, lengths, eye height, warnings),
 //! as text or JSON; `livingspace avatar convert`: writes it as a skinned
 //! glTF binary (.glb), the file the host serves the page. They read the one
@@ -12,20 +12,22 @@ use clap::Subcommand;
 
 #[derive(Subcommand)]
 pub enum AvatarCmd {
-    /// What an H-Anim file holds: format, joints, the joint serving each body
+    /// What an avatar file (H-Anim, VRM or glTF) holds: format, joints, the joint serving each body
     /// part, lengths, eye height, warnings.
     Inspect {
-        /// A VRML97 (.wrl, .wrz, .wrl.gz) or X3D (.x3d) file, or `default`
+        /// A VRML97 (.wrl, .wrz, .wrl.gz), X3D (.x3d), VRM (.vrm) or glTF
+        /// (.glb, .gltf) file, or `default`
         /// for the built-in avatar.
         file: PathBuf,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
     },
-    /// Writes an H-Anim file as a skinned glTF 2.0 binary (.glb): its
+    /// Writes an avatar file as a skinned glTF 2.0 binary (.glb): its
     /// geometry (or a generated body), one joint per body part.
     Convert {
-        /// A VRML97 (.wrl, .wrz, .wrl.gz) or X3D (.x3d) file, or `default`
+        /// A VRML97 (.wrl, .wrz, .wrl.gz), X3D (.x3d), VRM (.vrm) or glTF
+        /// (.glb, .gltf) file, or `default`
         /// for the built-in avatar.
         file: PathBuf,
         /// Where to write the .glb.

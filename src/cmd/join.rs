@@ -52,8 +52,9 @@ pub struct JoinArgs {
     /// Write a JSON report here on exit (see docs/report.md).
     #[arg(long)]
     report: Option<PathBuf>,
-    /// The H-Anim avatar to wear (VRML97 .wrl/.wrz or X3D .x3d, at most
-    /// 4 MiB); without it you wear the host's default avatar.
+    /// The avatar to wear (H-Anim VRML97 .wrl/.wrz or X3D .x3d, VRM .vrm,
+    /// or a skinned glTF .glb/.gltf, at most 4 MiB); without it you wear
+    /// the host's default avatar.
     #[arg(long)]
     avatar: Option<PathBuf>,
     /// A timeline of actions, one a line: SECONDS ACTION, e.g. `1.5 slide

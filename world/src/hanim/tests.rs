@@ -52,6 +52,10 @@ fn every_data_avatar_loads_at_adult_height() {
     let mut files = Vec::new();
     files.extend(testdata::files("hanim_vrml", &[".wrl", ".wrz", ".wrl.gz"]).unwrap_or_default());
     files.extend(testdata::files("hanim_x3d", &[".x3d"]).unwrap_or_default());
+    // The VRM robot is an adult's size; RiggedFigure is not (1.45 m with
+    // 0.61 m legs and shoulders 0.176 m apart, as its MANIFEST entry
+    // says): its own figures are checked in `gltf::tests`.
+    files.extend(testdata::files("vrm", &[".vrm"]).unwrap_or_default());
     for f in &files {
         let a = load_file(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         let m = a.measures();

@@ -4,8 +4,8 @@
 
 use super::*;
 
-/// Every H-Anim avatar there is: the data files, the default and its
-/// variants.
+/// Every avatar there is: the data files (H-Anim, VRM and glTF), the
+/// default and its variants.
 fn every_avatar() -> Vec<(String, Avatar)> {
     let mut out = vec![("default".to_string(), default_avatar())];
     for k in 0..4 {
@@ -16,6 +16,7 @@ fn every_avatar() -> Vec<(String, Avatar)> {
     for (dir, ext) in [
         ("hanim_vrml", &[".wrl", ".wrz", ".wrl.gz"][..]),
         ("hanim_x3d", &[".x3d"][..]),
+        ("vrm", &[".vrm", ".glb"][..]),
     ] {
         let found = testdata::files(dir, ext).unwrap_or_default();
         if found.is_empty() {
