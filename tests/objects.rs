@@ -440,3 +440,62 @@ async fn each_member_is_animated_with_its_own_skeleton() {
     )
     .await;
 }
+
+/// A member wearing a VRM file: the others see its hash, the host serves
+/// the file and its body, and animates the member with the VRM's own
+/// skeleton (the robot's 0.50 m thigh, its T-pose arms lowered to hang).
+#[actix_rt::test]
+async fn a_vrm_member_is_animated_with_its_own_skeleton() {
+    let Some(robot) = world::testdata::require("vrm/debug_robot.vrm") else {
+        return;
+    };
+    let file = std::fs::read(&robot).unwrap();
+    let hash = actors::content_hash(&file);
+    let host = host().await;
+    let plain = client(&host, "plain").await;
+    let mut o = opts(&host, "robot");
+    o.avatar = Some(file.clone());
+    let worn = actors::join(o).await.unwrap();
+    placed(&plain, &[&worn]).await;
+    placed(&worn, &[&plain]).await;
+    let seen = plain
+        .report()
+        .peers
+        .into_iter()
+        .find(|p| p.name == "robot")
+        .expect("plain sees the robot");
+    assert_eq!(seen.avatar.as_deref(), Some(hash.as_str()));
+    use world::body::Part;
+    let body = world::hanim::load_file(&robot).unwrap().body;
+    let want = (body.rest[&Part::LHip] - body.rest[&Part::LKnee]).length();
+    let default = world::hanim::default_avatar().body;
+    let other = (default.rest[&Part::LHip] - default.rest[&Part::LKnee]).length();
+    assert!((want - other).abs() > 0.02, "{want} m and {other} m");
+    until_animated(
+        &host,
+        worn.id(),
+        &format!("the robot's thigh {want}"),
+        |an| {
+            let w = &an.world;
+            (w.pos(Part::LHip) - w.pos(Part::LKnee)).length() - want < 1e-3
+            && (w.pos(Part::LHip) - w.pos(Part::LKnee)).length() - want > -1e-3
+            // Standing, its arms hang: each wrist below its elbow.
+            && w.pos(Part::LWrist).y < w.pos(Part::LElbow).y
+            && w.pos(Part::RWrist).y < w.pos(Part::RElbow).y
+        },
+    )
+    .await;
+    // The host serves on this thread: ask from another.
+    let url = format!("http://{}", host.addr());
+    let get = |path: String| {
+        let url = url.clone();
+        tokio::task::spawn_blocking(move || common::process::http("GET", &url, &path, None))
+    };
+    let (status, served) = get(format!("/avatars/{hash}")).await.unwrap();
+    assert_eq!(status, 200);
+    assert_eq!(served, file);
+    let (status, glb) = get(format!("/avatars/{hash}/body.glb")).await.unwrap();
+    assert_eq!(status, 200);
+    let want_glb = world::hanim::glb::write(&world::hanim::parse(&file, "x").unwrap()).unwrap();
+    assert_eq!(glb, want_glb.bytes);
+}
