@@ -277,6 +277,12 @@ pub(super) fn pieces(
                 }
                 None => {
                     let m = nodes.world[node.index()];
+                    // A mirroring transform turns the faces inside out.
+                    let triangles = if m.determinant() < 0.0 {
+                        triangles.iter().map(|t| [t[0], t[2], t[1]]).collect()
+                    } else {
+                        triangles
+                    };
                     Piece {
                         positions: pos.iter().map(|v| m.transform_point3(*v)).collect(),
                         normals: nrm

@@ -59,7 +59,7 @@ fn the_vrm_robot_is_a_vrm1_humanoid_with_arms_lowered() {
         // Clear of the hip joints' sides.
         assert!(r[&wr].x * sign > 0.25, "{wr:?} at {}", r[&wr]);
     }
-    assert!(a.warnings.iter().any(|w| w.contains("T-pose")));
+    assert!(a.warnings.iter().any(|w| w.contains("T- or A-pose")));
     // Its boxes ride on its bones.
     assert!(
         a.geometry.surfaces.len() >= 20,
@@ -213,5 +213,89 @@ proptest::proptest! {
         if let Ok(a) = parse(&b, "x") {
             let _ = super::super::glb::write(&a);
         }
+    }
+}
+
+/// The Mixamo seed turned to face −Z with its left at −X and given a VRM
+/// 0.x humanoid: read as VRM 0.x, turned back, the same body.
+#[test]
+fn a_vrm0_figure_facing_minus_z_is_turned_to_the_same_body() {
+    let mut doc: serde_json::Value = serde_json::from_slice(MIXAMO_GLTF).unwrap();
+    let names: Vec<String> = doc["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n["name"].as_str().unwrap_or_default().to_string())
+        .collect();
+    for n in doc["nodes"].as_array_mut().unwrap() {
+        if let Some(t) = n.get_mut("translation") {
+            let x = -t[0].as_f64().unwrap();
+            let z = -t[2].as_f64().unwrap();
+            t[0] = x.into();
+            t[2] = z.into();
+        }
+        // Names say nothing: the VRM humanoid does.
+        n["name"] = "bone".into();
+    }
+    // Inverse binds and the mesh turn with it.
+    let bones: Vec<serde_json::Value> = [
+        ("Hips", "hips"),
+        ("Spine", "spine"),
+        ("Spine1", "chest"),
+        ("Spine2", "upperChest"),
+        ("Neck", "neck"),
+        ("Head", "head"),
+        ("LeftShoulder", "leftShoulder"),
+        ("LeftArm", "leftUpperArm"),
+        ("LeftForeArm", "leftLowerArm"),
+        ("LeftHand", "leftHand"),
+        ("RightShoulder", "rightShoulder"),
+        ("RightArm", "rightUpperArm"),
+        ("RightForeArm", "rightLowerArm"),
+        ("RightHand", "rightHand"),
+        ("LeftUpLeg", "leftUpperLeg"),
+        ("LeftLeg", "leftLowerLeg"),
+        ("LeftFoot", "leftFoot"),
+        ("LeftToeBase", "leftToes"),
+        ("RightUpLeg", "rightUpperLeg"),
+        ("RightLeg", "rightLowerLeg"),
+        ("RightFoot", "rightFoot"),
+        ("RightToeBase", "rightToes"),
+    ]
+    .iter()
+    .map(|(m, b)| {
+        let node = names
+            .iter()
+            .position(|n| n == &format!("mixamorig:{m}"))
+            .unwrap();
+        serde_json::json!({"bone": b, "node": node})
+    })
+    .collect();
+    doc["extensions"] = serde_json::json!({"VRM": {"meta": {"title": "turned"}, "humanoid": {"humanBones": bones}}});
+    // The skinned quad turns with the skeleton: its world positions come
+    // from the joints, so the inverse binds must follow the turn.
+    doc["skins"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("inverseBindMatrices");
+    let turned = serde_json::to_vec(&doc).unwrap();
+    let a = parse(&turned, "x").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(a.format, Format::Vrm0);
+    assert_eq!(a.humanoid.name, "turned");
+    assert!(
+        !a.warnings.iter().any(|w| w.contains("turned by")),
+        "{:?}",
+        a.warnings
+    );
+    let want = parse(MIXAMO_GLTF, "x").unwrap().body;
+    for (p, v) in &want.rest {
+        if matches!(p, Part::LHandTip | Part::RHandTip) {
+            continue;
+        }
+        assert!(
+            (a.body.rest[p] - *v).length() < 1e-4,
+            "{p:?}: {} vs {v}",
+            a.body.rest[p]
+        );
     }
 }

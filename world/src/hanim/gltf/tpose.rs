@@ -131,8 +131,8 @@ pub(super) fn lower_arms(
         }
     }
     notes.push(format!(
-        "the arms rest held out (a T-pose: {}); they are lowered to hang, as H-Anim's rest pose \
-         has them, and the meshes with them",
+        "the arms rest held out from the sides (a T- or A-pose: {}); they are lowered to hang, as \
+         H-Anim's rest pose has them, and the meshes with them",
         said.join(", ")
     ));
 }
