@@ -13,7 +13,7 @@ fn data(name: &str) -> Option<Vec<u8>> {
 /// A GLB of `json` and `bin`, chunk lengths as given.
 fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
     let mut j = json.as_bytes().to_vec();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let mut out = b"glTF".to_vec();
