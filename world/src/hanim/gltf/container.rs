@@ -111,6 +111,12 @@ fn base64(text: &str) -> Option<Vec<u8>> {
     Some(out)
 }
 
+/// The bytes of a base64 `data:` URI; `None` for any other URI.
+pub(super) fn data_uri(uri: &str) -> Option<Vec<u8>> {
+    let (_, payload) = uri.strip_prefix("data:")?.split_once(";base64,")?;
+    base64(payload)
+}
+
 /// Reads a glTF file (GLB or JSON) and its buffers.
 pub(super) fn read(bytes: &[u8]) -> Result<Container, LoadError> {
     let binary = bytes.starts_with(b"glTF");

@@ -129,6 +129,7 @@ pub fn parse(bytes: &[u8], name_hint: &str) -> Result<Avatar, LoadError> {
         pieces: &pieces,
     })?;
     let mut avatar = super::reduce::reduce(&graph, format, name_hint)?;
+    images(&c, &mut avatar.geometry, &mut notes);
     // A note of ours goes first; the reducer's follow.
     notes.dedup();
     notes.extend(avatar.warnings);
@@ -207,6 +208,38 @@ fn rides(nodes: &pieces::Nodes, bones: &Bones) -> Vec<usize> {
             hips
         })
         .collect()
+}
+
+/// The glTF's images behind the textures the geometry kept (PNG and JPEG,
+/// as glTF allows), from its buffers or data URIs.
+fn images(c: &container::Container, g: &mut super::Geometry, notes: &mut Vec<String>) {
+    let images: Vec<gltf::Image<'_>> = c.doc.images().collect();
+    for t in &mut g.textures {
+        let Some(i) = (0..images.len()).find(|i| t.urls.contains(&scene::image_url(*i))) else {
+            continue;
+        };
+        let bytes = match images[i].source() {
+            gltf::image::Source::View { view, .. } => c.buffers[view.buffer().index()]
+                .get(view.offset()..view.offset().saturating_add(view.length()))
+                .map(<[u8]>::to_vec),
+            gltf::image::Source::Uri { uri, .. } => container::data_uri(uri),
+        };
+        let mime = match &bytes {
+            Some(b) if b.starts_with(&[0x89, b'P', b'N', b'G']) => "image/png",
+            Some(b) if b.starts_with(&[0xff, 0xd8, 0xff]) => "image/jpeg",
+            _ => {
+                notes.push(format!(
+                    "image {i} is not a PNG or JPEG inside the file: drawn in its base colour"
+                ));
+                continue;
+            }
+        };
+        t.image = bytes.map(|bytes| super::geometry::Image {
+            mime,
+            bytes,
+            path: format!("image {i} of the glTF"),
+        });
+    }
 }
 
 /// The avatar's name in its VRM meta.

@@ -3,7 +3,7 @@
 //! transforms and inverse bind matrices, rigid meshes by their node's
 //! transform, each bound to the humanoid bone that carries it.
 
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec2, Vec3};
 
 use super::super::LoadError;
 use super::container::Container;
@@ -81,8 +81,8 @@ pub(super) struct Paint {
     pub emissive: Vec3,
     pub transparency: f32,
     pub double_sided: bool,
-    /// A texture the body is drawn without.
-    pub textured: bool,
+    /// The glTF image of its base colour texture.
+    pub image: Option<usize>,
 }
 
 /// What carries a piece's vertices: one node, or per vertex nodes and
@@ -98,6 +98,9 @@ pub(super) struct Piece {
     /// Empty when the file gives none.
     pub normals: Vec<Vec3>,
     pub triangles: Vec<[u32; 3]>,
+    /// Texture coordinates, VRML's way up (origin at the image's bottom
+    /// left); empty without a texture.
+    pub uvs: Vec<Vec2>,
     pub paint: Paint,
     pub carry: Carry,
 }
@@ -111,7 +114,9 @@ fn paint(m: &gltf::Material<'_>) -> Paint {
         emissive: Vec3::from(m.emissive_factor()),
         transparency: if blend { 1.0 - b[3] } else { 0.0 },
         double_sided: m.double_sided(),
-        textured: pbr.base_color_texture().is_some(),
+        image: pbr
+            .base_color_texture()
+            .map(|t| t.texture().source().index()),
     }
 }
 
@@ -211,11 +216,22 @@ pub(super) fn pieces(
             }
             let triangles: Vec<[u32; 3]> =
                 idx.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
-            let p = paint(&prim.material());
-            if p.textured {
-                notes.push(
-                    "the materials' textures are not drawn (their base colours are)".to_string(),
-                );
+            let mut p = paint(&prim.material());
+            let set = prim
+                .material()
+                .pbr_metallic_roughness()
+                .base_color_texture()
+                .map_or(0, |t| t.tex_coord());
+            let uvs: Vec<Vec2> = match (p.image, prim.get(&gltf::Semantic::TexCoords(set))) {
+                (Some(_), Some(a)) => c
+                    .floats(&a, Dimensions::Vec2, "texture coordinates")?
+                    .into_iter()
+                    .map(|v| Vec2::new(v[0], 1.0 - v[1]))
+                    .collect(),
+                _ => Vec::new(),
+            };
+            if uvs.len() != pos.len() {
+                p.image = None;
             }
             let skinned = match (
                 joint_mats.is_empty(),
@@ -271,6 +287,7 @@ pub(super) fn pieces(
                         positions,
                         normals,
                         triangles,
+                        uvs,
                         paint: p,
                         carry: Carry::Skin(carry),
                     }
@@ -290,6 +307,7 @@ pub(super) fn pieces(
                             .map(|n| m.transform_vector3(*n).normalize_or(Vec3::Y))
                             .collect(),
                         triangles,
+                        uvs,
                         paint: p,
                         carry: Carry::Rigid(node.index()),
                     }

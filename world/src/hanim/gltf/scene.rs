@@ -61,14 +61,34 @@ fn faces(tris: &[[u32; 3]], base: u32) -> Value {
     )
 }
 
-/// One Appearance per distinct paint.
-struct Paints(Vec<(Paint, NodeRef)>);
+/// The URL an ImageTexture names glTF image `i` by; [`super::parse`]
+/// fills in its bytes.
+pub(super) fn image_url(i: usize) -> String {
+    format!("gltf-image:{i}")
+}
+
+/// One Appearance per distinct paint, one ImageTexture per image.
+struct Paints(Vec<(Paint, NodeRef)>, BTreeMap<usize, NodeRef>);
 
 impl Paints {
     fn get(&mut self, p: Paint) -> Result<NodeRef, LoadError> {
         if let Some((_, n)) = self.0.iter().find(|(q, _)| *q == p) {
             return Ok(n.clone());
         }
+        let texture = match p.image {
+            Some(i) => {
+                if !self.1.contains_key(&i) {
+                    let t = node(
+                        "ImageTexture",
+                        0,
+                        vec![("url", Value::Strs(vec![image_url(i)]))],
+                    )?;
+                    self.1.insert(i, t);
+                }
+                vec![("texture", Value::Nodes(vec![self.1[&i].clone()]))]
+            }
+            None => Vec::new(),
+        };
         let mat = node(
             "Material",
             0,
@@ -78,7 +98,9 @@ impl Paints {
                 ("transparency", nums([p.transparency])),
             ],
         )?;
-        let app = node("Appearance", 0, vec![("material", Value::Nodes(vec![mat]))])?;
+        let mut fields = vec![("material", Value::Nodes(vec![mat]))];
+        fields.extend(texture);
+        let app = node("Appearance", 0, fields)?;
         self.0.push((p, app.clone()));
         Ok(app)
     }
@@ -89,6 +111,7 @@ fn shape(
     p: &Piece,
     coord: NodeRef,
     normal: Option<NodeRef>,
+    uv: Option<NodeRef>,
     base: u32,
 ) -> Result<NodeRef, LoadError> {
     let mut ifs = vec![
@@ -99,6 +122,9 @@ fn shape(
     match normal {
         Some(n) => ifs.push(("normal", Value::Nodes(vec![n]))),
         None => ifs.push(("creaseAngle", nums([1.0]))),
+    }
+    if let Some(t) = uv {
+        ifs.push(("texCoord", Value::Nodes(vec![t])));
     }
     let geometry = node("IndexedFaceSet", 0, ifs)?;
     node(
@@ -113,7 +139,7 @@ fn shape(
 
 /// The scene graph of the humanoid.
 pub(super) fn build(i: &Input<'_>) -> Result<Scene, LoadError> {
-    let mut paints = Paints(Vec::new());
+    let mut paints = Paints(Vec::new(), BTreeMap::new());
     let name_of: BTreeMap<usize, String> = i
         .bones
         .iter()
@@ -135,6 +161,7 @@ pub(super) fn build(i: &Input<'_>) -> Result<Scene, LoadError> {
     let mut rigid: BTreeMap<usize, Vec<NodeRef>> = BTreeMap::new();
     let mut skin_pts: Vec<Vec3> = Vec::new();
     let mut skin_nrm: Vec<Vec3> = Vec::new();
+    let mut skin_uv: Vec<f32> = Vec::new();
     let mut weights: BTreeMap<usize, Vec<(u32, f32)>> = BTreeMap::new();
     for p in i.pieces {
         if let Carry::Skin(ws) = &p.carry {
@@ -144,6 +171,11 @@ pub(super) fn build(i: &Input<'_>) -> Result<Scene, LoadError> {
                 skin_nrm.extend(&p.normals);
             } else {
                 skin_nrm.extend(std::iter::repeat_n(Vec3::Y, p.positions.len()));
+            }
+            if p.uvs.len() == p.positions.len() {
+                skin_uv.extend(p.uvs.iter().flat_map(|v| v.to_array()));
+            } else {
+                skin_uv.extend(std::iter::repeat_n(0.0, 2 * p.positions.len()));
             }
             for (k, w) in ws.iter().enumerate() {
                 for (n, x) in w {
@@ -157,13 +189,15 @@ pub(super) fn build(i: &Input<'_>) -> Result<Scene, LoadError> {
     }
     let skin_coord = node("Coordinate", 0, vec![("point", points(&skin_pts))])?;
     let skin_normal = node("Normal", 0, vec![("vector", points(&skin_nrm))])?;
+    let skin_texcoord = node("TextureCoordinate", 0, vec![("point", nums(skin_uv))])?;
     let mut skin = Vec::new();
     let mut base = 0u32;
     for p in i.pieces {
         match &p.carry {
             Carry::Skin(_) => {
                 let normal = (p.normals.len() == p.positions.len()).then(|| skin_normal.clone());
-                skin.push(shape(&mut paints, p, skin_coord.clone(), normal, base)?);
+                let uv = p.paint.image.map(|_| skin_texcoord.clone());
+                skin.push(shape(&mut paints, p, skin_coord.clone(), normal, uv, base)?);
                 base += p.positions.len() as u32;
             }
             Carry::Rigid(n) => {
@@ -173,11 +207,20 @@ pub(super) fn build(i: &Input<'_>) -> Result<Scene, LoadError> {
                 } else {
                     None
                 };
+                let uv = match p.paint.image {
+                    Some(_) => Some(node(
+                        "TextureCoordinate",
+                        0,
+                        vec![("point", nums(p.uvs.iter().flat_map(|v| v.to_array())))],
+                    )?),
+                    None => None,
+                };
                 rigid.entry(i.rides[*n]).or_default().push(shape(
                     &mut paints,
                     p,
                     coord,
                     normal,
+                    uv,
                     0,
                 )?);
             }

@@ -60,11 +60,22 @@ fn the_vrm_robot_is_a_vrm1_humanoid_with_arms_lowered() {
         assert!(r[&wr].x * sign > 0.25, "{wr:?} at {}", r[&wr]);
     }
     assert!(a.warnings.iter().any(|w| w.contains("T- or A-pose")));
-    // Its boxes ride on its bones.
+    // Its boxes ride on its bones, textured with its own three PNGs.
     assert!(
         a.geometry.surfaces.len() >= 20,
         "{}",
         a.geometry.surfaces.len()
+    );
+    assert_eq!(a.geometry.textures.len(), 3);
+    for t in &a.geometry.textures {
+        let img = t.image.as_ref().expect("the glTF's image");
+        assert_eq!(img.mime, "image/png");
+    }
+    assert!(
+        a.geometry
+            .surfaces
+            .iter()
+            .all(|s| s.uvs.as_ref().is_some_and(|u| u.len() == s.positions.len()))
     );
 }
 
