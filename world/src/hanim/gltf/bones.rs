@@ -177,16 +177,15 @@ pub(super) struct Tree<'a> {
 }
 
 impl Tree<'_> {
-    fn subtree(&self, n: usize, out: &mut Vec<usize>) {
-        out.push(n);
-        for &c in &self.kids[n] {
-            self.subtree(c, out);
-        }
-    }
-
+    /// `n` and every joint below it (without recursion: a file may hang
+    /// thousands of joints in one chain).
     fn all_below(&self, n: usize) -> Vec<usize> {
-        let mut v = Vec::new();
-        self.subtree(n, &mut v);
+        let mut v = vec![n];
+        let mut k = 0;
+        while k < v.len() {
+            v.extend(self.kids[v[k]].iter().copied());
+            k += 1;
+        }
         v
     }
 

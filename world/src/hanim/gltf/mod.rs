@@ -58,6 +58,11 @@ pub fn parse(bytes: &[u8], name_hint: &str) -> Result<Avatar, LoadError> {
     let (found, bones) = match bones::vrm(&c.json, count, &mut notes) {
         Some(v) => v,
         None => {
+            if skinned.len() > super::MAX_JOINTS {
+                return Err(LoadError::TooManyJoints {
+                    limit: super::MAX_JOINTS,
+                });
+            }
             if skinned.is_empty() {
                 return Err(LoadError::NotHumanoid {
                     lacking: "it has no skin and no VRM humanoid (neither a VRMC_vrm nor a VRM \

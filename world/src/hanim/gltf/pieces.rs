@@ -9,6 +9,9 @@ use super::super::LoadError;
 use super::container::Container;
 use gltf::accessor::Dimensions;
 
+/// Most nodes read from one file (a VRoid avatar has a few hundred).
+pub(super) const MAX_NODES: usize = 4 * super::super::MAX_JOINTS;
+
 /// The node tree at rest.
 pub(super) struct Nodes {
     pub parent: Vec<Option<usize>>,
@@ -26,6 +29,11 @@ fn bad(message: impl Into<String>) -> LoadError {
 /// with two parents or a cycle.
 pub(super) fn nodes(c: &Container) -> Result<Nodes, LoadError> {
     let n = c.doc.nodes().count();
+    if n > MAX_NODES {
+        return Err(bad(format!(
+            "it has {n} nodes, more than the {MAX_NODES} an avatar is read with"
+        )));
+    }
     let mut parent = vec![None; n];
     for node in c.doc.nodes() {
         for k in node.children() {

@@ -310,3 +310,32 @@ fn a_vrm0_figure_facing_minus_z_is_turned_to_the_same_body() {
         );
     }
 }
+
+/// A skin of 4000 joints in one chain is refused by its shape, quickly and
+/// without deep recursion; more nodes than the limit are refused at once.
+#[test]
+fn a_long_chain_is_refused_not_overflowed() {
+    let chain = |n: usize| {
+        let nodes: Vec<serde_json::Value> = (0..n)
+            .map(|i| {
+                if i + 1 < n {
+                    serde_json::json!({"children": [i + 1], "translation": [0.0, 0.001, 0.0]})
+                } else {
+                    serde_json::json!({})
+                }
+            })
+            .collect();
+        serde_json::to_vec(&serde_json::json!({
+            "asset": {"version": "2.0"},
+            "nodes": nodes,
+            "skins": [{"joints": (0..n).collect::<Vec<_>>()}],
+        }))
+        .unwrap()
+    };
+    let t = std::time::Instant::now();
+    let e = parse(&chain(4000), "x").unwrap_err();
+    assert!(matches!(e, LoadError::NotHumanoid { .. }), "{e}");
+    assert!(t.elapsed().as_secs_f32() < 20.0, "{:?}", t.elapsed());
+    let e = parse(&chain(20_000), "x").unwrap_err();
+    assert!(e.to_string().contains("20000 nodes"), "{e}");
+}
