@@ -16,8 +16,9 @@
 //! - `body` — a humanoid at rest reduced to the parts motion needs; uses nothing.
 //! - `ik` — closed-form two-bone IK for legs and arms; uses nothing.
 //! - `bvh` — BVH motion capture read and written, root trajectories; uses angle.
-//! - `hanim` — H-Anim files (VRML97, X3D) reduced to a body, their geometry
-//!   kept, and the skinned glTF body (`hanim::glb`); uses body.
+//! - `hanim` — H-Anim files (VRML97, X3D) and VRM / glTF humanoids
+//!   (`hanim::gltf`) reduced to a body, their geometry kept, and the skinned
+//!   glTF body (`hanim::glb`); uses body.
 //! - `interest` — who hears of whom, and how often; uses state.
 //! - `objects` — shared objects (chairs, slideboards, sensors, the room); uses state.
 //! - `scene` — the TOML world file and the built-in room; uses interest, objects.

@@ -16,12 +16,14 @@ pub enum LoadError {
     Empty,
     #[error(
         "the file is binary, not text (byte {offset} is 0x{byte:02x}): expected VRML97 (.wrl), \
-         gzip-compressed VRML (.wrz, .wrl.gz) or X3D XML (.x3d)"
+         gzip-compressed VRML (.wrz, .wrl.gz), X3D XML (.x3d), or a VRM / glTF binary (.vrm, .glb, \
+         starting \"glTF\")"
     )]
     NotText { offset: usize, byte: u8 },
     #[error(
         "not an avatar file: it starts with {start:?}; expected a VRML97 file (first line \
-         \"#VRML V2.0 utf8\"), gzip-compressed VRML, or X3D XML (\"<?xml\" or \"<X3D\")"
+         \"#VRML V2.0 utf8\"), gzip-compressed VRML, X3D XML (\"<?xml\" or \"<X3D\"), or VRM / \
+         glTF (a GLB, or glTF JSON with an \"asset\")"
     )]
     UnknownFormat { start: String },
     #[error("{what} is not supported: {fix}")]

@@ -13,7 +13,9 @@
 //! file and was fixed or guessed is said in [`Avatar::warnings`]; whatever
 //! cannot be read is a [`LoadError`] naming the problem, never a panic.
 //! The humanoid's own shapes are kept too ([`geometry`]), in the same
-//! frame, and [`glb`] writes the avatar as a skinned glTF binary.
+//! frame, and [`glb`] writes the avatar as a skinned glTF binary. VRM and
+//! skinned glTF files ([`gltf`]) are read into the same scene graph and
+//! reduced the same way.
 
 mod error;
 mod extremities;
@@ -215,9 +217,10 @@ fn as_text(bytes: &[u8]) -> Result<String, LoadError> {
 ///
 /// # Errors
 ///
-/// A [`LoadError`] naming what is wrong: too large, binary, not VRML97 or
-/// X3D, truncated, a syntax error (with its line), a USE cycle, no
-/// humanoid, no joints, or a body of implausible size.
+/// A [`LoadError`] naming what is wrong: too large, binary, not VRML97,
+/// X3D, VRM or glTF (and [`gltf::parse`]'s refusals), truncated, a syntax
+/// error (with its line), a USE cycle, no humanoid, no joints, or a body
+/// of implausible size.
 pub fn parse(bytes: &[u8], name_hint: &str) -> Result<Avatar, LoadError> {
     if bytes.len() as u64 > MAX_FILE_BYTES {
         return Err(LoadError::TooLarge {
