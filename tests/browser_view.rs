@@ -1,7 +1,7 @@
 //! The page's 3D view in real Chromium (headless, WebGL2 through
 //! SwiftShader): each member drawn in its own avatar's body, in that
 //! file's colours, its skinned knees bending as it walks; the slide legible
-//! on the board itself; the frame time with fifty walking members; and,
+//! on the board itself; a VRM member in its own textured body; the frame time with fifty walking members; and,
 //! without WebGL2, the page saying so and still listing who is there.
 
 mod common;
@@ -186,6 +186,61 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
         "the skinned skeleton is {off:.3} m off the host's joints"
     );
     page.screenshot(&screenshot_dir().join("walking.png")).await;
+    let errors = page.console_errors().to_vec();
+    assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
+}
+
+/// A member wearing debug_robot.vrm is drawn in the body made of its own
+/// meshes and textures (its bars are textured red, green and blue over a
+/// white base colour: red pixels show the texture is drawn), its skinned
+/// skeleton on the host's joints.
+#[actix_rt::test]
+async fn a_vrm_member_is_drawn_in_its_own_textured_body_on_its_joints() {
+    let Some(chrome) = chromium() else { return };
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
+    let Some(robot) = world::testdata::require("vrm/debug_robot.vrm") else {
+        return;
+    };
+    let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
+    let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
+    let p = Proc::spawn(&[
+        "join",
+        ws_url.as_str(),
+        "--name",
+        "Robot",
+        "--drive",
+        "circle:1.2:1.0",
+        "--start=3.5,3",
+        "--duration",
+        "120",
+        "--avatar",
+        robot.to_str().unwrap(),
+    ]);
+    p.line_with("joined", 20);
+    let mut page = Chrome::open(chrome, &http).await;
+    let id = wearing_glb(&mut page, "Robot").await;
+    let c = page.eval(&format!("{BODY_COLOURS}({id})")).await;
+    page.screenshot(&screenshot_dir().join("vrm_robot.png"))
+        .await;
+    let count = |k: &str| c[k].as_f64().unwrap();
+    println!("the robot's pixels {c}");
+    assert!(count("n") > 300.0, "the robot covers few pixels: {c}");
+    assert!(
+        count("red") > 0.05 * count("n"),
+        "no red: its textures are not drawn: {c}"
+    );
+    let joints = page.eval("JSON.stringify(window.livingspace.joints)").await;
+    let off = page
+        .eval(&format!(
+            "(() => {{ const ls = window.livingspace; ls.render(); let off = 0;
+              {names}.forEach((n) => {{ const j = ls.joint({id}, n), h = j.host; if (!j.at) return;
+                off = Math.max(off, Math.hypot(j.at[0] - h[0], j.at[1] - h[1], j.at[2] - h[2])); }});
+              return off; }})()",
+            names = joints.as_str().unwrap()
+        ))
+        .await;
+    println!("the robot's bones are within {off} m of the host's joints");
+    assert!(off.as_f64().unwrap() < 0.03, "{off}");
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
 }
