@@ -114,20 +114,48 @@ fn split(name: &str) -> (Option<bool>, String) {
     (None, n)
 }
 
-/// The sided bone a base name is (without side), if any.
-fn sided(base: &str) -> Option<&'static str> {
-    let b = base.replace(['_', '.', ' '], "");
-    Some(match b.as_str() {
-        "upleg" | "thigh" | "upperleg" | "hip" => "UpperLeg",
-        "leg" | "shin" | "calf" | "lowerleg" | "knee" => "LowerLeg",
-        "foot" | "ankle" => "Foot",
-        "toebase" | "toe" | "toes" | "ball" => "Toes",
-        "shoulder" | "clavicle" => "Shoulder",
-        "arm" | "upperarm" => "UpperArm",
-        "forearm" | "lowerarm" | "elbow" => "LowerArm",
-        "hand" | "wrist" => "Hand",
+/// A Mixamo finger (`handindex1`…`handpinky3`, `handthumb1`…) as a VRM
+/// finger bone (without side).
+fn finger(b: &str) -> Option<String> {
+    let rest = b.strip_prefix("hand")?;
+    let (name, k) = rest.split_at(rest.len().checked_sub(1)?);
+    let k: usize = k.parse().ok()?;
+    let name = match name {
+        "thumb" => {
+            return ["ThumbMetacarpal", "ThumbProximal", "ThumbDistal"]
+                .get(k.checked_sub(1)?)
+                .map(|s| (*s).to_string());
+        }
+        "index" => "Index",
+        "middle" => "Middle",
+        "ring" => "Ring",
+        "pinky" => "Little",
         _ => return None,
-    })
+    };
+    let joint = ["Proximal", "Intermediate", "Distal"].get(k.checked_sub(1)?)?;
+    Some(format!("{name}{joint}"))
+}
+
+/// The sided bone a base name is (without side), if any.
+fn sided(base: &str) -> Option<String> {
+    let b = base.replace(['_', '.', ' '], "");
+    if let Some(f) = finger(&b) {
+        return Some(f);
+    }
+    Some(
+        match b.as_str() {
+            "upleg" | "thigh" | "upperleg" | "hip" => "UpperLeg",
+            "leg" | "shin" | "calf" | "lowerleg" | "knee" => "LowerLeg",
+            "foot" | "ankle" => "Foot",
+            "toebase" | "toe" | "toes" | "ball" => "Toes",
+            "shoulder" | "clavicle" => "Shoulder",
+            "arm" | "upperarm" => "UpperArm",
+            "forearm" | "lowerarm" | "elbow" => "LowerArm",
+            "hand" | "wrist" => "Hand",
+            _ => return None,
+        }
+        .to_string(),
+    )
 }
 
 /// Bones by the nodes' names; `None` when the names give too few.
@@ -450,6 +478,8 @@ mod tests {
             "mixamorig:LeftFoot",
             "mixamorig:RightArm",
             "mixamorig:Spine1",
+            "mixamorig:LeftHandMiddle3",
+            "mixamorig:RightHandThumb1",
         ];
         let b = by_names(&names.map(Some));
         assert_eq!(b["hips"], 0);
@@ -458,6 +488,8 @@ mod tests {
         assert_eq!(b["leftFoot"], 3);
         assert_eq!(b["rightUpperArm"], 4);
         assert_eq!(b["chest"], 5);
+        assert_eq!(b["leftMiddleDistal"], 6);
+        assert_eq!(b["rightThumbMetacarpal"], 7);
         let rigify = [
             "DEF-spine",
             "DEF-spine.001",
