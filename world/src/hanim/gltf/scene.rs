@@ -77,15 +77,17 @@ impl Paints {
         }
         let texture = match p.image {
             Some(i) => {
-                if !self.1.contains_key(&i) {
-                    let t = node(
-                        "ImageTexture",
-                        0,
-                        vec![("url", Value::Strs(vec![image_url(i)]))],
-                    )?;
-                    self.1.insert(i, t);
-                }
-                vec![("texture", Value::Nodes(vec![self.1[&i].clone()]))]
+                let t = match self.1.entry(i) {
+                    std::collections::btree_map::Entry::Occupied(e) => e.get().clone(),
+                    std::collections::btree_map::Entry::Vacant(e) => e
+                        .insert(node(
+                            "ImageTexture",
+                            0,
+                            vec![("url", Value::Strs(vec![image_url(i)]))],
+                        )?)
+                        .clone(),
+                };
+                vec![("texture", Value::Nodes(vec![t]))]
             }
             None => Vec::new(),
         };
