@@ -35,7 +35,7 @@ enum Cmd {
     Reckon(reckon::ReckonArgs),
     /// Render a motion of an avatar to BVH and measure it.
     Animate(animate::AnimateArgs),
-    /// Tools for H-Anim avatar files.
+    /// Tools for avatar files (H-Anim, VRM, glTF).
     #[command(subcommand)]
     Avatar(avatar::AvatarCmd),
     /// Load a host with simulated participants and measure it: relay

@@ -9,7 +9,7 @@
 //! - `demo`: `livingspace demo`, a host and simulated participants.
 //! - `reckon`: `livingspace reckon`, dead reckoning measured on a trajectory.
 //! - `animate`: `livingspace animate`, a motion rendered to BVH.
-//! - `avatar`: `livingspace avatar inspect`, what an H-Anim file holds;
+//! - `avatar`: `livingspace avatar inspect`, what an avatar file holds;
 //!   `avatar convert`, the file as a skinned glTF binary.
 //! - `load`: `livingspace load`, a host loaded with simulated participants.
 //! - `store`: `livingspace store check` and `store backup`, a host's store.
