@@ -1,6 +1,6 @@
-//! `livingspace avatar inspect`: says what an avatar file (H-Anim, VRM, glTF) holds (format,
-//! joints, the joint serving each body part, lengths, eye height, warnings),
-//! as text or JSON; `livingspace avatar convert`: writes it as a skinned
+//! `livingspace avatar inspect`: says what an avatar file (H-Anim, VRM,
+//! glTF) holds (format, joints, the joint serving each body part, lengths,
+//! eye height, warnings), as text or JSON; `livingspace avatar convert`: writes it as a skinned
 //! glTF binary (.glb), the file the host serves the page. They read the one
 //! file (and its textures) and print or write one file; no runtime, no
 //! logging, no network.
@@ -12,12 +12,11 @@ use clap::Subcommand;
 
 #[derive(Subcommand)]
 pub enum AvatarCmd {
-    /// What an avatar file (H-Anim, VRM or glTF) holds: format, joints, the joint serving each body
-    /// part, lengths, eye height, warnings.
+    /// What an avatar file (H-Anim, VRM or glTF) holds: format, joints, the
+    /// joint serving each body part, lengths, eye height, warnings.
     Inspect {
         /// A VRML97 (.wrl, .wrz, .wrl.gz), X3D (.x3d), VRM (.vrm) or glTF
-        /// (.glb, .gltf) file, or `default`
-        /// for the built-in avatar.
+        /// (.glb, .gltf) file, or `default` for the built-in avatar.
         file: PathBuf,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -27,8 +26,7 @@ pub enum AvatarCmd {
     /// geometry (or a generated body), one joint per body part.
     Convert {
         /// A VRML97 (.wrl, .wrz, .wrl.gz), X3D (.x3d), VRM (.vrm) or glTF
-        /// (.glb, .gltf) file, or `default`
-        /// for the built-in avatar.
+        /// (.glb, .gltf) file, or `default` for the built-in avatar.
         file: PathBuf,
         /// Where to write the .glb.
         #[arg(long)]
