@@ -190,57 +190,71 @@ async fn each_member_wears_its_own_body_in_its_colours_and_its_knees_bend() {
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
 }
 
-/// A member wearing debug_robot.vrm is drawn in the body made of its own
-/// meshes and textures (its bars are textured red, green and blue over a
-/// white base colour: red pixels show the texture is drawn), its skinned
-/// skeleton on the host's joints.
+/// Members wearing debug_robot.vrm and RiggedFigure.glb are drawn in the
+/// bodies made of their own meshes and textures (the robot's bars are
+/// textured red, green and blue over a white base colour: red pixels show
+/// the texture is drawn), their skinned skeletons on the host's joints.
 #[actix_rt::test]
 async fn a_vrm_member_is_drawn_in_its_own_textured_body_on_its_joints() {
     let Some(chrome) = chromium() else { return };
     let _alone = common::cdp::ONE_BROWSER.lock().await;
-    let Some(robot) = world::testdata::require("vrm/debug_robot.vrm") else {
+    let (Some(robot), Some(figure)) = (
+        world::testdata::require("vrm/debug_robot.vrm"),
+        world::testdata::require("vrm/RiggedFigure.glb"),
+    ) else {
         return;
     };
     let (_host, ws_url) = start_host(&["--heartbeat", "1"]);
     let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
-    let p = Proc::spawn(&[
-        "join",
-        ws_url.as_str(),
-        "--name",
-        "Robot",
-        "--drive",
-        "circle:1.2:1.0",
-        "--start=3.5,3",
-        "--duration",
-        "120",
-        "--avatar",
-        robot.to_str().unwrap(),
-    ]);
-    p.line_with("joined", 20);
+    let walker = |name: &str, start: &str, avatar: &std::path::Path| {
+        let start = format!("--start={start}");
+        let p = Proc::spawn(&[
+            "join",
+            ws_url.as_str(),
+            "--name",
+            name,
+            "--drive",
+            "circle:1.2:1.0",
+            start.as_str(),
+            "--duration",
+            "120",
+            "--avatar",
+            avatar.to_str().unwrap(),
+        ]);
+        p.line_with("joined", 20);
+        p
+    };
+    let _robot = walker("Robot", "3.5,3", &robot);
+    let _figure = walker("Figure", "-3.5,3", &figure);
     let mut page = Chrome::open(chrome, &http).await;
-    let id = wearing_glb(&mut page, "Robot").await;
-    let c = page.eval(&format!("{BODY_COLOURS}({id})")).await;
-    page.screenshot(&screenshot_dir().join("vrm_robot.png"))
-        .await;
-    let count = |k: &str| c[k].as_f64().unwrap();
-    println!("the robot's pixels {c}");
-    assert!(count("n") > 300.0, "the robot covers few pixels: {c}");
-    assert!(
-        count("red") > 0.05 * count("n"),
-        "no red: its textures are not drawn: {c}"
-    );
     let joints = page.eval("JSON.stringify(window.livingspace.joints)").await;
-    let off = page
-        .eval(&format!(
+    // How far the page's bones are from the host's joints.
+    let off = |id: &Value| {
+        format!(
             "(() => {{ const ls = window.livingspace; ls.render(); let off = 0;
               {names}.forEach((n) => {{ const j = ls.joint({id}, n), h = j.host; if (!j.at) return;
                 off = Math.max(off, Math.hypot(j.at[0] - h[0], j.at[1] - h[1], j.at[2] - h[2])); }});
               return off; }})()",
             names = joints.as_str().unwrap()
-        ))
-        .await;
-    println!("the robot's bones are within {off} m of the host's joints");
-    assert!(off.as_f64().unwrap() < 0.03, "{off}");
+        )
+    };
+    for (name, shot) in [("Robot", "vrm_robot.png"), ("Figure", "gltf_figure.png")] {
+        let id = wearing_glb(&mut page, name).await;
+        let c = page.eval(&format!("{BODY_COLOURS}({id})")).await;
+        page.screenshot(&screenshot_dir().join(shot)).await;
+        let count = |k: &str| c[k].as_f64().unwrap();
+        println!("{name}'s pixels {c}");
+        assert!(count("n") > 300.0, "{name} covers few pixels: {c}");
+        if name == "Robot" {
+            assert!(
+                count("red") > 0.05 * count("n"),
+                "no red: the robot's textures are not drawn: {c}"
+            );
+        }
+        let o = page.eval(&off(&id)).await;
+        println!("{name}'s bones are within {o} m of the host's joints");
+        assert!(o.as_f64().unwrap() < 0.03, "{name}: {o}");
+    }
     let errors = page.console_errors().to_vec();
     assert!(errors.is_empty(), "the console showed errors: {errors:#?}");
 }
