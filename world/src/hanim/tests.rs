@@ -565,7 +565,12 @@ mod props {
 
     fn real_files() -> Vec<Vec<u8>> {
         let mut v = vec![DEFAULT_AVATAR_X3D.to_vec()];
-        for (dir, ext) in [("hanim_vrml", ".wrl"), ("hanim_x3d", ".x3d")] {
+        for (dir, ext) in [
+            ("hanim_vrml", ".wrl"),
+            ("hanim_x3d", ".x3d"),
+            ("vrm", ".vrm"),
+            ("vrm", ".glb"),
+        ] {
             for f in testdata::files(dir, &[ext]).unwrap_or_default() {
                 v.push(std::fs::read(f).unwrap());
             }
@@ -585,6 +590,10 @@ mod props {
             let mut v = b"#VRML V2.0 utf8\n".to_vec();
             v.extend(&bytes);
             let _ = parse(&v, "fuzz");
+            let mut g = b"glTF\x02\0\0\0".to_vec();
+            g.extend((bytes.len() as u32 + 12).to_le_bytes());
+            g.extend(&bytes);
+            let _ = parse(&g, "fuzz");
         }
 
         #[test]
