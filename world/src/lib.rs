@@ -19,8 +19,9 @@
 //! - `hanim` — H-Anim files (VRML97, X3D) reduced to a body, their geometry
 //!   kept, and the skinned glTF body (`hanim::glb`); uses body.
 //! - `interest` — who hears of whom, and how often; uses state.
-//! - `objects` — shared objects (chairs, slideboards, sensors, the room); uses state.
-//! - `scene` — the TOML world file and the built-in room; uses interest, objects.
+//! - `places` — acoustic places (booth, table, stage, quiet) on the floor; uses nothing.
+//! - `objects` — shared objects (chairs, slideboards, sensors, the room); uses places, state.
+//! - `scene` — the TOML world file and the built-in room; uses interest, objects, places.
 //! - `anim` — motion computed for a body, layered; uses angle, body, bvh, ik, objects, state.
 //! - `reckon` — dead reckoning: estimator, predictors, pilot, drone; uses angle, anim, bvh, state.
 //! - `drive` — scripted drivers (still, line, circle, a BVH clip); uses angle, bvh, reckon, state.
@@ -37,6 +38,7 @@ pub mod hanim;
 pub mod ik;
 pub mod interest;
 pub mod objects;
+pub mod places;
 pub mod reckon;
 pub mod scene;
 pub mod state;

@@ -23,6 +23,10 @@
 //!                     # and how often (crate::interest)
 //! [strokes]           # clear = "author" (default: each clears its own)
 //!                     # or "everyone" (anyone clears a slide)
+//! [[place]]           # id, kind = booth | table | stage | quiet, a box
+//!                     # min = [x, z], max = [x, z] or a circle center = [x, z],
+//!                     # radius; leak_db (booth), level_db (table, stage),
+//!                     # reach_m (stage): crate::places
 //! ```
 
 use std::collections::BTreeMap;
@@ -71,6 +75,8 @@ struct FileRoom {
     moderators: Option<Spanned<String>>,
     #[serde(default)]
     strokes: Option<FileStrokes>,
+    #[serde(default)]
+    place: Vec<crate::places::FilePlace>,
 }
 
 #[derive(Deserialize)]
@@ -312,6 +318,7 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
         seated: BTreeMap::new(),
         versions: BTreeMap::new(),
         clear: raw.strokes.map(|s| s.clear).unwrap_or_default(),
+        places: places(raw.place, &bounds, &err)?,
     };
     for c in raw.chair {
         let position = inside("chair", &c.id, c.position)?;
@@ -446,6 +453,16 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
         password: secret(raw.password, "password")?,
         moderators: secret(raw.moderators, "moderators (the moderator token)")?,
     })
+}
+
+/// The file's `[[place]]` tables, checked (`crate::places`).
+fn places(
+    raw: Vec<crate::places::FilePlace>,
+    bounds: &Bounds,
+    err: &impl Fn(Option<Range<usize>>, String) -> SceneError,
+) -> Result<Vec<crate::places::Place>, SceneError> {
+    crate::places::check(raw, |x, z| bounds.contains(Vec3::new(x, bounds.floor, z)))
+        .map_err(|(span, why)| err(Some(span), why))
 }
 
 /// Reads a world file.

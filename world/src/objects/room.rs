@@ -346,6 +346,9 @@ pub struct Room {
     /// Who may clear strokes.
     #[serde(default)]
     pub clear: ClearRule,
+    /// The acoustic places, in the file's order (`crate::places`).
+    #[serde(default)]
+    pub places: Vec<crate::places::Place>,
 }
 
 /// A sensor, resolved.
