@@ -246,6 +246,12 @@ impl Hub {
         });
     }
 
+    /// The zone's acoustic places (`world::places`, applied by
+    /// `crate::places`), from the next tick on.
+    pub fn set_places(&mut self, places: &[world::places::Place]) {
+        self.mixer.set_places(crate::places::Places::new(places));
+    }
+
     /// Member `id` is heard by nobody (`muted`), or by everyone again,
     /// from the next tick on.
     pub fn set_muted(&mut self, id: Id, muted: bool) {

@@ -14,7 +14,9 @@
 //! - `codec` — Opus behind `VoiceCodec` (Rust or C libopus); uses `plc`.
 //! - `jitter` — a jitter buffer per incoming stream; uses `link`.
 //! - `spatial` — the binaural panner; uses `codec`.
-//! - `mixer` — one listener's mix; uses `spatial`.
+//! - `places` — acoustic places (booth, table, stage, quiet) in the mix;
+//!   uses `spatial`.
+//! - `mixer` — one listener's mix; uses `places`, `spatial`.
 //! - `hub` — every listener's mix for a host; uses `codec`, `jitter`,
 //!   `mixer`, `spatial`.
 //! - `wav`, `ogg`, `device` — files and the sound card; use `codec`.
@@ -34,6 +36,7 @@ pub mod link;
 pub mod mixer;
 pub mod ogg;
 pub mod phone;
+pub mod places;
 pub mod plc;
 pub mod source;
 pub mod spatial;

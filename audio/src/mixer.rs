@@ -8,11 +8,17 @@
 //! hands back, per listener that hears anyone, one stereo frame and what
 //! went into it. A listener who hears nobody costs a distance check per
 //! talker and gets no frame (the host then encodes and sends nothing).
+//!
+//! A zone with acoustic places ([`Mixer::set_places`]) hears by their rules
+//! instead of the distance model alone (`crate::places`): a talker's place
+//! is where its mouth stands, a listener's where its head does, and a
+//! pair whose places change glides to its new gain over 200 ms.
 
 use std::collections::HashMap;
 
 use glam::Vec3;
 
+use crate::places::{Glide, PlaceIx, Places};
 use crate::spatial::{
     DistanceModel, EarFilters, EarSums, Geometry, HeadModel, HeadPose, SpeakerSignal, Voice,
     geometry,
@@ -171,6 +177,8 @@ pub struct ListenerMix {
     /// The listener's own gain for some speakers (1 for the others; 0
     /// hears nothing of them).
     gains: HashMap<Id, f32>,
+    /// Each talker's glide between places (a zone with places only).
+    glides: HashMap<Id, Glide>,
 }
 
 impl ListenerMix {
@@ -183,6 +191,7 @@ impl ListenerMix {
             limiter: Limiter::new(cfg.ceiling),
             ranked: Vec::new(),
             gains: HashMap::new(),
+            glides: HashMap::new(),
         }
     }
 
@@ -201,7 +210,9 @@ impl ListenerMix {
 #[derive(Debug)]
 pub struct Mixer {
     cfg: MixConfig,
-    signals: HashMap<Id, (SpeakerSignal, Vec3, f32)>,
+    /// Each talker's signal, mouth, loudness and place.
+    signals: HashMap<Id, (SpeakerSignal, Vec3, f32, Option<PlaceIx>)>,
+    places: Places,
     /// Listener states for the simple one-thread [`Mixer::mix`].
     listeners: HashMap<Id, ListenerMix>,
 }
@@ -212,8 +223,20 @@ impl Mixer {
         Self {
             cfg,
             signals: HashMap::new(),
+            places: Places::default(),
             listeners: HashMap::new(),
         }
+    }
+
+    /// The zone's acoustic places, from the next tick on.
+    pub fn set_places(&mut self, places: Places) {
+        self.places = places;
+    }
+
+    /// The zone's acoustic places.
+    #[must_use]
+    pub fn places(&self) -> &Places {
+        &self.places
     }
 
     #[must_use]
@@ -227,6 +250,7 @@ impl Mixer {
         self.listeners.remove(&id);
         for l in self.listeners.values_mut() {
             l.voices.remove(&id);
+            l.glides.remove(&id);
         }
     }
 
@@ -240,9 +264,10 @@ impl Mixer {
             let e = self
                 .signals
                 .entry(t.id)
-                .or_insert_with(|| (SpeakerSignal::new(frame), t.mouth_world, 0.0));
+                .or_insert_with(|| (SpeakerSignal::new(frame), t.mouth_world, 0.0, None));
             e.0.push(t.pcm);
             e.1 = t.mouth_world;
+            e.3 = self.places.at(t.mouth_world.x, t.mouth_world.z);
             let n = e.0.current().len().max(1) as f32;
             e.2 = (e.0.current().iter().map(|x| x * x).sum::<f32>() / n).sqrt();
         }
@@ -278,7 +303,15 @@ impl Mixer {
         // is no gap in what the listener hears, which its jitter buffer
         // would conceal and then start afresh from.
         let mut pausing = false;
-        for (&id, (_, mouth, rms)) in &self.signals {
+        let placed = !self.places.is_empty();
+        let here = if placed {
+            let at = listener.head.pos_world;
+            state.glides.retain(|id, _| self.signals.contains_key(id));
+            self.places.at(at.x, at.z)
+        } else {
+            None
+        };
+        for (&id, (_, mouth, rms, there)) in &self.signals {
             if id == listener.id {
                 continue;
             }
@@ -287,7 +320,19 @@ impl Mixer {
                 continue;
             }
             let g = geometry(&listener.head, *mouth);
-            if let Some(gain) = cfg.distance.gain(g.distance) {
+            let heard = if placed {
+                let target = self
+                    .places
+                    .gain(&cfg.distance, *there, here, g.distance)
+                    .unwrap_or(0.0);
+                let pair = (*there, here);
+                let glide = state.glides.entry(id).or_insert_with(|| Glide::new(pair));
+                let gain = glide.step(pair, target);
+                (gain > 0.0).then_some(gain)
+            } else {
+                cfg.distance.gain(g.distance)
+            };
+            if let Some(gain) = heard {
                 let gain = gain * own;
                 if *rms < SILENCE_RMS {
                     pausing = true;
@@ -315,14 +360,17 @@ impl Mixer {
         let mut speakers = Vec::with_capacity(ranked.len());
         let mut total = 0.0;
         for &(_, id, gain, g) in ranked {
-            let (signal, _, _) = &self.signals[&id];
-            let e = state.voices.entry(id).or_default().accumulate_at(
-                &cfg.head,
-                signal,
-                &g,
-                gain,
-                &mut state.sums,
-            );
+            let (signal, _, _, _) = &self.signals[&id];
+            let voice = state.voices.entry(id).or_insert_with(|| {
+                let mut v = Voice::default();
+                if state.glides.get(&id).is_some_and(Glide::gliding) {
+                    // Fading in from silence: from nothing, not a step
+                    // to the glide's first gain.
+                    v.start_silent(&cfg.head, &g);
+                }
+                v
+            });
+            let e = voice.accumulate_at(&cfg.head, signal, &g, gain, &mut state.sums);
             total += e;
             speakers.push((id, e));
         }
@@ -524,5 +572,93 @@ mod tests {
         assert!(agree as f32 > 0.95 * loud as f32, "{agree}/{loud}");
         // And not squashed to nothing.
         assert!(peak > 0.5);
+    }
+
+    fn booth_zone() -> Places {
+        Places::new(&[world::places::Place {
+            id: "booth".into(),
+            shape: world::places::Shape::Box {
+                min: [1.0, -1.0],
+                max: [4.0, 1.0],
+            },
+            kind: world::places::Kind::Booth { leak_db: None },
+        }])
+    }
+
+    #[test]
+    fn a_sealed_booths_voice_never_reaches_an_outside_mix() {
+        let mut m = Mixer::new(MixConfig::default());
+        m.set_places(booth_zone());
+        for f in 0..20 {
+            let a = tone(440.0, f, 0.3);
+            m.begin(&[Talker {
+                id: 1,
+                mouth_world: Vec3::new(2.0, 1.6, 0.0),
+                pcm: &a,
+            }]);
+            // Outside, 2 m off: nothing at all, not even a silent frame.
+            let mut out = vec![7.0; 1920];
+            assert!(m.mix(&listener(9, 0.0), &mut out).is_none(), "frame {f}");
+            assert!(out.iter().all(|&x| x == 7.0));
+            // Inside with it: heard.
+            let inside = m.mix(&listener(8, 3.5), &mut vec![0.0; 1920]).unwrap();
+            assert_eq!(inside.speakers.len(), 1, "frame {f}");
+        }
+    }
+
+    #[test]
+    fn walking_into_a_booth_fades_an_outside_voice_over_the_glide_without_a_step() {
+        let mut m = Mixer::new(MixConfig::default());
+        m.set_places(booth_zone());
+        let mut heard = Vec::new();
+        for f in 0..30 {
+            let a = tone(440.0, f, 0.3);
+            m.begin(&[Talker {
+                id: 1,
+                mouth_world: Vec3::new(-1.0, 1.6, 0.0),
+                pcm: &a,
+            }]);
+            // The listener steps from 0.5 m (outside) to 1.5 m (inside) at frame 10.
+            let x = if f < 10 { 0.5 } else { 1.5 };
+            let mut out = vec![0.0; 1920];
+            if m.mix(&listener(9, x), &mut out).is_some() {
+                heard.extend_from_slice(&out);
+            }
+        }
+        let frames = heard.len() / 1920;
+        // Heard until the glide's end: ten frames in, then nothing at all.
+        assert_eq!(
+            frames,
+            10 + crate::places::GLIDE_FRAMES as usize - 1,
+            "{frames}"
+        );
+        let left: Vec<f32> = heard.iter().step_by(2).copied().collect();
+        // The peak of a frame's last 2.5 ms (a period of the tone), where
+        // the frame's glide has reached its gain.
+        let peak = |f: usize| {
+            left[(f + 1) * 960 - 120..(f + 1) * 960]
+                .iter()
+                .fold(0.0f32, |p, x| p.max(x.abs()))
+        };
+        let full = peak(8);
+        // The fade: each frame ends a tenth of the full level lower.
+        for f in 10..frames {
+            let p = peak(f);
+            let want = full * (1.0 - (f - 9) as f32 / 10.0);
+            assert!(
+                (p - want).abs() < 0.06 * full,
+                "frame {f}: {p} of {full}, want {want}"
+            );
+        }
+        // No sample step beyond the tone's own slope at full level.
+        let slope = full * std::f32::consts::TAU * 440.0 / 48_000.0;
+        let step = left
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            step <= 1.1 * slope,
+            "a step of {step}, the tone's slope {slope}"
+        );
     }
 }

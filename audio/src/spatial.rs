@@ -586,6 +586,13 @@ impl Voice {
         }
     }
 
+    /// Makes a new voice's first frame glide in from silence at `g`
+    /// (instead of starting at its gain).
+    pub fn start_silent(&mut self, head: &HeadModel, g: &Geometry) {
+        self.prev = Some(head.cues(g, 0.0));
+        self.placed = None;
+    }
+
     /// As [`Voice::accumulate`], placed by geometry: the cues come from
     /// [`Voice::cues`] and are remembered with the geometry.
     pub fn accumulate_at(

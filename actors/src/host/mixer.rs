@@ -359,6 +359,13 @@ impl Audio {
         self
     }
 
+    /// Mixes by the zone's acoustic places (`audio::places`).
+    #[must_use]
+    pub fn with_places(mut self, places: &[world::places::Place]) -> Self {
+        self.hub.set_places(places);
+        self
+    }
+
     /// Puts every frame of this host's talkers on a cluster's bus.
     #[must_use]
     pub fn with_bus(mut self, bus: mpsc::UnboundedSender<BusEvent>) -> Self {

@@ -255,6 +255,7 @@ impl Host {
         // The mixer's own thread (actors/src/host/mixer.rs says why).
         let audio_arbiter = Arbiter::new();
         let voice = cfg.voice;
+        let places = cfg.room.places.clone();
         let levels = zone_addr.clone().recipient();
         let clock = MixerClock::start();
         let poses = Arc::new(crate::host::poses::Poses::new(clock.frame_zero()));
@@ -265,6 +266,7 @@ impl Host {
             let audio = Audio::new(voice, clock)
                 .with_metrics(mixer_metrics)
                 .with_levels(levels)
+                .with_places(&places)
                 .with_poses(mixer_poses);
             match bus {
                 Some(bus) => audio.with_bus(bus),
