@@ -18,7 +18,7 @@ use std::collections::HashMap;
 
 use glam::Vec3;
 
-use crate::places::{Glide, PlaceIx, Places};
+use crate::places::{Glide, Pitch, PlaceIx, Places};
 use crate::spatial::{
     DistanceModel, EarFilters, EarSums, Geometry, HeadModel, HeadPose, SpeakerSignal, Voice,
     geometry,
@@ -210,8 +210,9 @@ impl ListenerMix {
 #[derive(Debug)]
 pub struct Mixer {
     cfg: MixConfig,
-    /// Each talker's signal, mouth, loudness and place.
-    signals: HashMap<Id, (SpeakerSignal, Vec3, f32, Option<PlaceIx>)>,
+    /// Each talker's signal, mouth, loudness, place and pitch (a zone
+    /// with places only: `places::Pitch`).
+    signals: HashMap<Id, (SpeakerSignal, Vec3, f32, Option<PlaceIx>, Pitch)>,
     places: Places,
     /// Listener states for the simple one-thread [`Mixer::mix`].
     listeners: HashMap<Id, ListenerMix>,
@@ -261,13 +262,21 @@ impl Mixer {
         self.signals
             .retain(|id, _| talkers.iter().any(|t| t.id == *id));
         for t in talkers {
-            let e = self
-                .signals
-                .entry(t.id)
-                .or_insert_with(|| (SpeakerSignal::new(frame), t.mouth_world, 0.0, None));
+            let e = self.signals.entry(t.id).or_insert_with(|| {
+                (
+                    SpeakerSignal::new(frame),
+                    t.mouth_world,
+                    0.0,
+                    None,
+                    Pitch::default(),
+                )
+            });
             e.0.push(t.pcm);
             e.1 = t.mouth_world;
-            e.3 = self.places.at(t.mouth_world.x, t.mouth_world.z);
+            if !self.places.is_empty() {
+                e.3 = self.places.at(t.mouth_world.x, t.mouth_world.z);
+                e.4.hear(t.pcm);
+            }
             let n = e.0.current().len().max(1) as f32;
             e.2 = (e.0.current().iter().map(|x| x * x).sum::<f32>() / n).sqrt();
         }
@@ -311,7 +320,7 @@ impl Mixer {
         } else {
             None
         };
-        for (&id, (_, mouth, rms, there)) in &self.signals {
+        for (&id, (_, mouth, rms, there, pitch)) in &self.signals {
             if id == listener.id {
                 continue;
             }
@@ -321,10 +330,13 @@ impl Mixer {
             }
             let g = geometry(&listener.head, *mouth);
             let heard = if placed {
-                let target = self
+                let mut target = self
                     .places
                     .gain(&cfg.distance, *there, here, g.distance)
                     .unwrap_or(0.0);
+                if target > 0.0 && self.places.evens(*there, here) {
+                    target *= cfg.head.evening(&g, pitch.hz());
+                }
                 let pair = (*there, here);
                 let glide = state.glides.entry(id).or_insert_with(|| Glide::new(pair));
                 let gain = glide.step(pair, target);
@@ -360,7 +372,7 @@ impl Mixer {
         let mut speakers = Vec::with_capacity(ranked.len());
         let mut total = 0.0;
         for &(_, id, gain, g) in ranked {
-            let (signal, _, _, _) = &self.signals[&id];
+            let (signal, ..) = &self.signals[&id];
             let voice = state.voices.entry(id).or_insert_with(|| {
                 let mut v = Voice::default();
                 if state.glides.get(&id).is_some_and(Glide::gliding) {

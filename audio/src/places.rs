@@ -82,6 +82,19 @@ impl Places {
         place_at(&self.places, x, z).and_then(|i| PlaceIx::try_from(i).ok())
     }
 
+    /// Whether a talker in `talker` reaches a listener in `listener` at
+    /// one level whatever its direction (both at the same table): the
+    /// head's shadow evened out (`HeadModel::evening`).
+    #[must_use]
+    pub fn evens(&self, talker: Option<PlaceIx>, listener: Option<PlaceIx>) -> bool {
+        talker.is_some()
+            && talker == listener
+            && matches!(
+                talker.and_then(|i| self.rules.get(usize::from(i))),
+                Some(Rule::Table(_))
+            )
+    }
+
     /// The gain a listener in `listener` hears a talker in `talker` with,
     /// `distance_m` apart; `None` when it hears nothing of it.
     #[must_use]
@@ -117,6 +130,38 @@ impl Places {
             _ => distance.gain(distance_m),
         }?;
         Some(gain * keep)
+    }
+}
+
+/// A talker's pitch, roughly: its zero crossings per second, smoothed
+/// over frames. A table evens out the head's shadow at it
+/// (`HeadModel::evening`), which depends on frequency.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pitch(f32);
+
+impl Default for Pitch {
+    fn default() -> Self {
+        Self(500.0)
+    }
+}
+
+impl Pitch {
+    /// Takes one mono frame (48 kHz).
+    pub fn hear(&mut self, pcm: &[f32]) {
+        let crossings = pcm
+            .windows(2)
+            .filter(|w| (w[0] >= 0.0) != (w[1] >= 0.0))
+            .count();
+        if crossings == 0 {
+            return;
+        }
+        let hz = (crossings as f32 / 2.0 * 48_000.0 / pcm.len().max(1) as f32).clamp(80.0, 4_000.0);
+        self.0 += (hz - self.0) * 0.3;
+    }
+
+    #[must_use]
+    pub fn hz(self) -> f32 {
+        self.0
     }
 }
 

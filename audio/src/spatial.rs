@@ -200,6 +200,50 @@ impl HeadModel {
         }
     }
 
+    /// The power each ear gets of a tone at `hz` from a source placed by
+    /// `cues` at unit gain (left, right): the head's shadow and the low
+    /// shelf, as `Voice::accumulate` and `EarFilters::finish` apply them.
+    #[must_use]
+    pub fn ear_power(&self, cues: &Cues, hz: f32) -> (f32, f32) {
+        let w = std::f32::consts::TAU * hz / SAMPLE_RATE as f32;
+        let (cos, sin) = (w.cos(), -w.sin());
+        let k = self.k();
+        let c = self.lp_coef();
+        // |a + b·e^{-jω}|² with a, b real.
+        let mag2 = |a: f32, b: f32| (a + b * cos).powi(2) + (b * sin).powi(2);
+        let den = mag2(1.0 + k, 1.0 - k);
+        // The low-pass c / (1 − (1 − c)e^{-jω}), as a complex number.
+        let (lr, li) = {
+            let (dr, di) = (1.0 - (1.0 - c) * cos, -(1.0 - c) * sin);
+            let d2 = dr * dr + di * di;
+            (c * dr / d2, -c * di / d2)
+        };
+        let ear = |alpha: f32, lf: f32| {
+            let shadow = mag2(1.0 + alpha * k, 1.0 - alpha * k) / den;
+            let shelf = (1.0 + lf * lr).powi(2) + (lf * li).powi(2);
+            shadow * shelf
+        };
+        (
+            ear(cues.alpha_left, cues.lf_left),
+            ear(cues.alpha_right, cues.lf_right),
+        )
+    }
+
+    /// The gain that brings a source at `g` to the same power at the ears,
+    /// at `hz`, as it has before the head's shadow (both ears' mean): a
+    /// voice evened this way is as loud from any direction, still placed
+    /// by its balance between the ears and their delays.
+    #[must_use]
+    pub fn evening(&self, g: &Geometry, hz: f32) -> f32 {
+        let (l, r) = self.ear_power(&self.cues(g, 1.0), hz);
+        let mean = (l + r) / 2.0;
+        if mean > 1e-6 {
+            mean.sqrt().recip()
+        } else {
+            1.0
+        }
+    }
+
     /// `K = fs/ω₀`, the bilinear transform's constant for this head.
     fn k(&self) -> f32 {
         SAMPLE_RATE as f32 * self.radius_m / self.speed_of_sound
@@ -824,6 +868,53 @@ mod tests {
             }
         }
         (l, r)
+    }
+
+    #[test]
+    fn ear_power_matches_the_rendered_voice_and_evening_makes_every_direction_as_loud() {
+        let head = HeadModel::default();
+        let mut evened = Vec::new();
+        for hz in [300.0, 750.0, 1500.0] {
+            for deg in [0.0f32, 45.0, 90.0, 150.0, -120.0] {
+                let g = Geometry {
+                    azimuth: deg.to_radians(),
+                    elevation: 0.0,
+                    distance: 2.0,
+                };
+                let cues = head.cues(&g, 1.0);
+                let (pl, pr) = head.ear_power(&cues, hz);
+                let (l, r) = render_tone(hz, cues);
+                let (l0, r0) = render_tone(
+                    hz,
+                    Cues {
+                        alpha_left: 1.0,
+                        alpha_right: 1.0,
+                        lf_left: 0.0,
+                        lf_right: 0.0,
+                        ..cues
+                    },
+                );
+                let db = |x: f32| 10.0 * x.log10();
+                assert!(
+                    (db(l / l0) - db(pl)).abs() < 0.2,
+                    "{hz} Hz at {deg}°: left {} vs {}",
+                    db(l / l0),
+                    db(pl)
+                );
+                assert!(
+                    (db(r / r0) - db(pr)).abs() < 0.2,
+                    "{hz} Hz at {deg}°: right {} vs {}",
+                    db(r / r0),
+                    db(pr)
+                );
+                let e = head.evening(&g, hz);
+                let (el, er) = render_tone(hz, Cues { gain: e, ..cues });
+                evened.push((hz, deg, db((el + er) / (l0 + r0))));
+            }
+        }
+        for (hz, deg, db) in &evened {
+            assert!(db.abs() < 0.2, "{hz} Hz at {deg}° evened to {db:.2} dB");
+        }
     }
 
     #[test]
