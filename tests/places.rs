@@ -317,3 +317,57 @@ async fn walking_into_a_booth_fades_over_the_glide_without_a_click() {
         h.leave("done").await;
     }
 }
+
+/// The head's turn from the upper back in the host's animation of `id`.
+async fn head_angle(host: &Host, id: u64) -> f32 {
+    use world::body::Part;
+    let a = host
+        .zone()
+        .send(actors::GetAnimation { id })
+        .await
+        .unwrap()
+        .expect("animated");
+    a.world
+        .rot(Part::Head)
+        .angle_between(a.world.rot(Part::UpperBack))
+}
+
+#[actix_rt::test]
+async fn a_talkers_head_moves_in_the_hosts_animation_and_a_silent_ones_rests() {
+    let host = host().await;
+    let (t, _) = member(&host, "talker", 0.0, 0.0, 0.0, 220.0).await;
+    let (so, _) = listening(at(&host, "silent", 2.0, 0.0, 0.0));
+    let s = actors::join(so).await.unwrap();
+    until(&s, "the talker's voice", |r| {
+        r.voice.stats.frames_played > 20
+    })
+    .await;
+    let (mut talker, mut silent) = (Vec::new(), Vec::new());
+    for _ in 0..20 {
+        talker.push(head_angle(&host, t.id()).await);
+        silent.push(head_angle(&host, s.id()).await);
+        tokio::time::sleep(Duration::from_millis(40)).await;
+    }
+    let range = |v: &[f32]| {
+        let (lo, hi) = v
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        hi - lo
+    };
+    println!(
+        "the head in the host's animation over 0.8 s: the talker's moved over {:.1}°, the silent member's over {:.2}°",
+        range(&talker).to_degrees(),
+        range(&silent).to_degrees()
+    );
+    assert!(
+        range(&talker).to_degrees() > 2.0,
+        "the talker's head hardly moves: {talker:?}"
+    );
+    assert!(
+        range(&silent).to_degrees() < 0.1,
+        "the silent member's head moves: {silent:?}"
+    );
+    for h in [t, s] {
+        h.leave("done").await;
+    }
+}

@@ -180,6 +180,11 @@ impl Figure {
         }
     }
 
+    /// The member's loudness as a talker, 0 to 1 (its head moves with it).
+    pub fn talk(&mut self, level: f32) {
+        self.character.talk(level);
+    }
+
     /// Turns the head: yaw left and pitch up, degrees (within ±80°).
     pub fn look(&mut self, id: AvatarId, yaw_deg: f32, pitch_deg: f32) {
         if let Err(e) = self
@@ -270,6 +275,12 @@ pub struct LookAt {
     pub yaw_deg: f32,
     pub pitch_deg: f32,
 }
+
+/// How loud the member talks now, 0 (silent) to 1: its head moves with
+/// it (`world::anim::talk`).
+#[derive(Message, Debug)]
+#[rtype(result = "()")]
+pub struct Talking(pub f32);
 
 /// Raise the member's hand and keep it up (`true`), or lower it.
 #[derive(Message, Debug)]
@@ -392,6 +403,17 @@ impl Handler<LookAt> for Avatar {
     fn handle(&mut self, msg: LookAt, ctx: &mut Self::Context) {
         if let Some(f) = self.figure.as_mut() {
             f.look(self.id, msg.yaw_deg, msg.pitch_deg);
+        }
+        self.wake(ctx);
+    }
+}
+
+impl Handler<Talking> for Avatar {
+    type Result = ();
+
+    fn handle(&mut self, msg: Talking, ctx: &mut Self::Context) {
+        if let Some(f) = self.figure.as_mut() {
+            f.talk(msg.0);
         }
         self.wake(ctx);
     }

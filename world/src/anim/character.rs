@@ -90,6 +90,8 @@ pub struct Character {
     /// A hand held up (asking for the floor), until lowered: layered over
     /// the base, under a gesture.
     pub(super) raised: Option<Raised>,
+    /// Talking: the head bobs with the level (`super::talk`).
+    pub(super) talk: super::talk::Talk,
 }
 
 /// A raised hand: its side, how long it has been up, and when it began
@@ -136,6 +138,7 @@ impl Character {
             beam: None,
             palm_reached: None,
             raised: None,
+            talk: super::talk::Talk::default(),
         })
     }
 
@@ -330,6 +333,12 @@ impl Character {
         self.sitting.as_ref()
     }
 
+    /// The body's loudness now as a talker, 0 (silent) to 1: its head bobs
+    /// with it from the next frame on, and comes to rest once it is 0.
+    pub fn talk(&mut self, level: f32) {
+        self.talk.hear(level);
+    }
+
     /// Whether a gesture is still under way.
     #[must_use]
     pub fn gesturing(&self) -> bool {
@@ -351,6 +360,7 @@ impl Character {
             || self.nod_t.is_some()
             || self.approach.is_some()
             || self.sitting.is_some()
+            || self.talk.moving()
             || turning
     }
 
@@ -478,6 +488,7 @@ impl Character {
             }
             None => 0.0,
         };
+        let nod = nod + self.talk.advance(dt);
         for (part, q) in gesture::head_rotations(rig, self.look_now.0, self.look_now.1, nod) {
             if rig.has(part) {
                 pose.set(part, pose.get(part) * q);

@@ -34,6 +34,7 @@ mod orphans;
 mod relay;
 mod remote;
 mod stop;
+mod talking;
 
 pub use crate::host::avatar::Animation;
 pub use messages::{
@@ -657,15 +658,6 @@ impl Handler<ApplyIntent> for Zone {
             seq,
             result,
         });
-    }
-}
-
-impl Handler<crate::host::mixer::SpeakerLevels> for Zone {
-    type Result = ();
-
-    /// Keeps who is talking, for the next pose frames.
-    fn handle(&mut self, msg: crate::host::mixer::SpeakerLevels, _ctx: &mut Self::Context) {
-        self.speaking = (msg.0, self.now_s());
     }
 }
 
