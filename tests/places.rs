@@ -109,6 +109,18 @@ async fn a_booth_is_sealed_both_ways_and_its_members_hear_each_other() {
     let r = l.report();
     let ids: Vec<u64> = r.voice.speakers.iter().map(|s| s.id).collect();
     assert_eq!(ids, [c.id()], "{:?}", r.voice);
+    // Each report says where the speakers it heard stood, and where it is.
+    assert_eq!(r.voice.speakers[0].place, None);
+    let ra = a.report();
+    let heard_b = ra
+        .voice
+        .speakers
+        .iter()
+        .find(|s| s.id == b.id())
+        .expect("A heard B");
+    assert_eq!(heard_b.place.as_deref(), Some("booth"), "{:?}", ra.voice);
+    assert_eq!(ra.place.as_deref(), Some("booth"));
+    assert_eq!(r.place, None);
     for h in [a, b, c, l] {
         h.leave("done").await;
     }
@@ -294,6 +306,15 @@ async fn walking_into_a_booth_fades_over_the_glide_without_a_click() {
         20.0 * (2.0 * power(&after, 0, 600.0).sqrt()).log10()
     );
     assert!((100..=260).contains(&fade_ms), "faded over {fade_ms} ms");
+    // The walker was told it came into the booth, once.
+    let r = l.report();
+    let entered: Vec<Option<&str>> = r
+        .places_entered
+        .iter()
+        .map(|p| p.place.as_deref())
+        .collect();
+    assert_eq!(entered, [Some("booth")], "{:?}", r.places_entered);
+    assert_eq!(r.place.as_deref(), Some("booth"));
     assert!(
         20.0 * gone.max(1e-10).log10() < -60.0,
         "the outside voice is still heard in the booth"

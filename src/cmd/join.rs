@@ -227,6 +227,8 @@ async fn watch(handle: &mut ClientHandle) -> String {
                     println!("meeting: hands up {:?}", s.hands);
                 }
             }
+            Some(ClientEvent::Place(Some(place))) => println!("now in place {place}"),
+            Some(ClientEvent::Place(None)) => println!("now in no place"),
             None => {}
         }
     }

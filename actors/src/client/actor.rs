@@ -315,6 +315,15 @@ impl Client {
             .iter()
             .map(|(id, p)| (*id, p.name.clone()))
             .collect();
+        let places: BTreeMap<AvatarId, String> = t
+            .peers
+            .iter()
+            .filter_map(|(id, p)| {
+                let [x, _, z] = p.last_position?;
+                let i = world::places::place_at(&t.room.places, x, z)?;
+                Some((*id, t.room.places[i].id.clone()))
+            })
+            .collect();
         let v = &mut t.report.voice;
         v.stats = stats;
         let mut speakers: Vec<SpeakerShare> = shares
@@ -323,6 +332,7 @@ impl Client {
                 id: *id,
                 name: names.get(id).cloned(),
                 share: *share,
+                place: places.get(id).cloned(),
             })
             .collect();
         speakers.sort_by(|a, b| b.share.total_cmp(&a.share));
@@ -515,6 +525,25 @@ impl Handler<PilotState> for Client {
         if self.send(&ClientMsg::State(msg.0)) {
             tally(&self.shared).report.updates_sent += 1;
         }
+    }
+}
+
+impl Handler<crate::client::pilot::InPlace> for Client {
+    type Result = ();
+
+    /// Keeps the place in the report and tells the events.
+    fn handle(&mut self, msg: crate::client::pilot::InPlace, _ctx: &mut Self::Context) {
+        let mut t = tally(&self.shared);
+        let at_s = t.started.elapsed().as_secs_f64();
+        t.report.place = msg.0.clone();
+        t.report
+            .places_entered
+            .push(crate::client::report::PlaceEntered {
+                at_s,
+                place: msg.0.clone(),
+            });
+        drop(t);
+        let _ = self.events.send(ClientEvent::Place(msg.0));
     }
 }
 

@@ -166,6 +166,8 @@ pub enum ClientEvent {
     Chat(net::ChatMessage),
     /// The meeting's state, as the host told it.
     Meeting(net::MeetingState),
+    /// We came into this acoustic place (its id), or out of every place.
+    Place(Option<String>),
 }
 
 /// Joins a host and starts piloting. Must run inside an actix system.
@@ -228,6 +230,8 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             meeting_acts: Vec::new(),
             meeting: net::MeetingState::default(),
             mix: net::MixSettings::default(),
+            place: None,
+            places_entered: Vec::new(),
         },
         room: welcome.room.clone(),
         peers,
@@ -245,6 +249,7 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
     let heartbeat = Duration::from_millis(u64::from(welcome.heartbeat_ms.max(100)));
     let host_timeout = Duration::from_millis(u64::from(welcome.timeout_ms.max(500)));
     let policy = welcome.reckoning;
+    let places = welcome.room.places.clone();
     let (driver, start, sample_hz) = (opts.driver.clone(), opts.start, opts.sample_hz);
     let tally = shared.clone();
     let uplink = opts.uplink.map(audio::link::Conditioner::new);
@@ -257,8 +262,9 @@ pub async fn join(opts: JoinOptions) -> Result<ClientHandle, JoinError> {
             sample_hz,
             policy,
             me.clone().recipient(),
-            me.recipient(),
+            me.clone().recipient(),
         )
+        .with_places(places, me.recipient())
         .start();
         Client {
             out: Some(out_tx),

@@ -8,6 +8,9 @@
 //! and the drones are exact between. Recorded motion (BVH) is sampled and
 //! estimated, with the stride forecast (`ours`).
 //!
+//! It also says which acoustic place (`world::places`) the viewpoint has
+//! come into as it crosses a boundary ([`InPlace`]).
+//!
 //! The pilot also checks the host's echo of its drone against the truth at
 //! the same instant of the pilot's clock (that is what the others see, and
 //! goes into the report), and against what the drones should be showing
@@ -25,6 +28,12 @@ use world::{AvatarState, Driver, Viewpoint};
 #[derive(Message, Debug, Clone, Copy)]
 #[rtype(result = "()")]
 pub struct PilotState(pub AvatarState);
+
+/// The viewpoint came into this acoustic place (its id), or out of
+/// every place (`None`).
+#[derive(Message, Debug, Clone)]
+#[rtype(result = "()")]
+pub struct InPlace(pub Option<String>);
 
 /// The host's drone of this avatar, to be compared with the truth.
 #[derive(Message, Debug, Clone, Copy)]
@@ -53,6 +62,11 @@ pub struct Pilot {
     sample_every: Duration,
     client: Recipient<PilotState>,
     errors: Recipient<DroneError>,
+    /// The zone's places, the one the viewpoint is in, and who to tell
+    /// when that changes.
+    places: Vec<world::places::Place>,
+    place: Option<usize>,
+    placed: Option<Recipient<InPlace>>,
 }
 
 impl Pilot {
@@ -79,7 +93,23 @@ impl Pilot {
             sample_every: Duration::from_secs_f32(1.0 / sample_hz.max(1.0)),
             client,
             errors,
+            places: Vec::new(),
+            place: None,
+            placed: None,
         }
+    }
+
+    /// Tells `to` which of `places` the viewpoint is in whenever that
+    /// changes (it starts in none).
+    #[must_use]
+    pub fn with_places(
+        mut self,
+        places: Vec<world::places::Place>,
+        to: Recipient<InPlace>,
+    ) -> Self {
+        self.places = places;
+        self.placed = Some(to);
+        self
     }
 
     fn tick(&mut self, ctx: &mut Context<Self>) {
@@ -87,6 +117,13 @@ impl Pilot {
         let time_us = u64::try_from(t.as_micros()).unwrap_or(u64::MAX);
         let t_s = t.as_secs_f32();
         let vp = self.driver.viewpoint_at(self.start, t_s);
+        if let Some(to) = &self.placed {
+            let now = world::places::place_at(&self.places, vp.pos_world.x, vp.pos_world.z);
+            if now != self.place {
+                self.place = now;
+                let _ = to.try_send(InPlace(now.map(|i| self.places[i].id.clone())));
+            }
+        }
         let update = match self.driver.rates_at(self.start, t_s) {
             Some((v, w)) => self
                 .reckoner

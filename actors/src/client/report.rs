@@ -90,6 +90,18 @@ pub struct Report {
     pub meeting: net::MeetingState,
     /// This member's own mix as the host keeps it.
     pub mix: net::MixSettings,
+    /// The acoustic place this member stands in (its id), `null` in none.
+    pub place: Option<String>,
+    /// Each place it came into, in order (`null`: out of every place),
+    /// with the seconds since it joined.
+    pub places_entered: Vec<PlaceEntered>,
+}
+
+/// A move into an acoustic place (or out of all of them).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PlaceEntered {
+    pub at_s: f64,
+    pub place: Option<String>,
 }
 
 /// A chat message sent.
@@ -170,6 +182,8 @@ pub struct SpeakerShare {
     pub name: Option<String>,
     /// Mean share of the mix's energy, 0–1.
     pub share: f64,
+    /// The acoustic place it stood in by its latest state, `null` in none.
+    pub place: Option<String>,
 }
 
 #[derive(Debug)]
