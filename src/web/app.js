@@ -15,7 +15,7 @@
 import { connect, send, setModerator } from './net.js';
 import { isIgnored, onMeeting, people as meetingPeople, selfMuted, showMarks, startMeeting, welcomed } from './meeting.js';
 import { makeView } from './view.js';
-import { onBoard, seatOf, buttons, onBoardAt } from './room.js';
+import { onBoard, seatOf, buttons, onBoardAt, placeKind } from './room.js';
 import { JOINTS } from './protocol.js';
 import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus } from './voice.js';
 
@@ -26,8 +26,14 @@ const st = { ignored: isIgnored, room: null, me: null, participant: false, names
   cam: { yaw: 0.6, pitch: 0.45, dist: 11, target: [0, 0.8, -1], follow: false }, look: { yaw: 0, pitch: 0 } };
 let keys = {}, seq = 0, pending = new Map();
 // For tests and the curious: the page's state, read-only.
-const ls = window.livingspace = { outcomes: [], hideAvatars: false, joined: false, talking: new Map(), me: () => st.me, room: () => st.room, names: () => st.names,
+const ls = window.livingspace = { outcomes: [], hideAvatars: false, joined: false, place: null, talking: new Map(), me: () => st.me, room: () => st.room, names: () => st.names,
   frames: () => st.frames };
+// The acoustic place one stands in, as the view finds it (the host mixes
+// by the same rule).
+st.placed = (p) => {
+  ls.place = p ? p.id : null;
+  document.getElementById('place').textContent = p ? `you are in ${p.id} (${placeKind(p)})` : 'you are in no place';
+};
 const drawn = makeView(st, ls);
 Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam: st.cam, seatOf, onBoardAt, pick: drawn.pick,
   // The 3D view: a joint as drawn (its bone's world position), each

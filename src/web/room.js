@@ -5,7 +5,9 @@
 // canvas texture with the title, the bullets and the strokes (and the one
 // being drawn); the board's buttons are pads beside it. Also the room's
 // geometry the page shares (where a board's buttons are, where a ray meets
-// a board, a chair's seat), as world::objects places them. It touches only
+// a board, a chair's seat), as world::objects places them; and the acoustic
+// places (world::places) drawn on the floor, with which one holds a point
+// (placeAt, the host's rule: the first whose shape holds it). It touches only
 // the meshes, canvases and textures it makes, in the group it hands back.
 import * as THREE from 'three';
 import { mergeGeometries } from 'three/addons/utils/BufferGeometryUtils.js';
@@ -180,6 +182,49 @@ function drawSlide(view, b, drawing) {
     titleBand: [titleTop, titleBottom], titlePx, pxPerMetre: px, canvas: c };
 }
 
+// The acoustic place holding the floor point (x, z): the first of the
+// room's places whose shape holds it, or null.
+export function placeAt(room, x, z) {
+  for (const p of (room && room.places) || []) {
+    const b = p.shape.box, c = p.shape.circle;
+    if (b && x >= b.min[0] && x <= b.max[0] && z >= b.min[1] && z <= b.max[1]) return p;
+    if (c && Math.hypot(x - c.center[0], z - c.center[1]) <= c.radius) return p;
+  }
+  return null;
+}
+
+// A place's kind in words: its name, and what it does.
+export function placeKind(p) {
+  const kind = typeof p.kind === 'string' ? p.kind : Object.keys(p.kind)[0];
+  const o = typeof p.kind === 'string' ? {} : p.kind[kind];
+  if (kind === 'booth') return o.leak_db === null || o.leak_db === undefined ? 'booth, sealed' : `booth, ${o.leak_db} dB outside`;
+  if (kind === 'table') return `table, everyone at ${o.level_db} dB`;
+  if (kind === 'stage') return o.reach_m ? `stage, heard ${o.reach_m} m off` : 'stage, heard by all';
+  return kind === 'quiet' ? 'quiet, no voices' : kind;
+}
+
+const PLACE_COLOURS = { booth: 0xb57cff, table: 0xffd166, stage: 0xff6b8b, quiet: 0x4fd6a8 };
+
+// A place as a tinted patch on the floor with its edge and its name.
+function placePatch(p, floor, group) {
+  const kind = typeof p.kind === 'string' ? p.kind : Object.keys(p.kind)[0];
+  const colour = PLACE_COLOURS[kind] || 0xffffff, b = p.shape.box, c = p.shape.circle;
+  const geometry = b ? new THREE.PlaneGeometry(b.max[0] - b.min[0], b.max[1] - b.min[1]) : new THREE.CircleGeometry(c.radius, 48);
+  const patch = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({ color: colour, transparent: true, opacity: 0.22, depthWrite: false }));
+  patch.rotation.x = -Math.PI / 2;
+  const [cx, cz] = b ? [(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2] : c.center;
+  patch.position.set(cx, floor + 0.004, cz);
+  const edge = b
+    ? [[b.min[0], b.min[1]], [b.max[0], b.min[1]], [b.max[0], b.max[1]], [b.min[0], b.max[1]]]
+    : Array.from({ length: 48 }, (_, i) => [c.center[0] + c.radius * Math.cos(i / 48 * Math.PI * 2), c.center[1] + c.radius * Math.sin(i / 48 * Math.PI * 2)]);
+  const line = new THREE.LineLoop(new THREE.BufferGeometry().setFromPoints(edge.map(([x, z]) => new THREE.Vector3(x, floor + 0.006, z))),
+    new THREE.LineBasicMaterial({ color: colour }));
+  const l = label(`${p.id}: ${placeKind(p)}`, { height: 0.12, colour: `#${colour.toString(16).padStart(6, '0')}` });
+  l.position.set(cx, floor + 0.25, cz);
+  patch.userData.place = p.id; line.userData.place = p.id;
+  group.add(patch, line, l);
+}
+
 // The room's meshes in one group, rebuilt when a new room arrives and kept
 // up to date by sync(st) every frame.
 export function makeRoom(anisotropy) {
@@ -196,6 +241,7 @@ export function makeRoom(anisotropy) {
     const grid = new THREE.GridHelper(Math.max(w, d), Math.round(Math.max(w, d)), 0x77808a, 0x6a737d);
     grid.position.set(ground.position.x, floor + 0.002, ground.position.z); grid.material.transparent = true; grid.material.opacity = 0.35;
     group.add(grid);
+    for (const p of room.places || []) placePatch(p, floor, group);
     const fixed = pieces();
     for (const t of Object.values(room.tables)) table(t, fixed);
     for (const [id, c] of Object.entries(room.chairs)) { chairs[id] = chair(id, c, fixed); group.add(chairs[id]); pickable.push(chairs[id]); }

@@ -10,7 +10,7 @@
 // only its canvases, the #noview notice, st.gestures (expired ones
 // dropped) and window.livingspace's talking, webgl, gpu and antialias.
 import * as THREE from 'three';
-import { makeRoom } from './room.js';
+import { makeRoom, placeAt } from './room.js';
 import { makeBodies, unpack } from './bodies.js';
 
 // The vertical field of view: the focal length is the view's height / 1.2,
@@ -182,6 +182,9 @@ export function makeView(st, ls) {
     const talking = new Map(st.frames.length ? (st.frames[st.frames.length - 1].f.speaking || []).map(s => [s.id, s.level]) : []);
     ls.talking = talking;
     const list = avatars();
+    // The acoustic place one stands in, told as it changes.
+    const mine = list.find(a => a.id === st.me), here = mine ? placeAt(st.room, mine.root[0], mine.root[2]) : null;
+    if (mine && (here && here.id) !== (st.place && st.place.id) && st.placed) { st.place = here; st.placed(here); }
     bodies.update(list, { me: st.me, names: st.names, talking, gestures: st.gestures, hide: ls.hideAvatars,
       avatarOf: (id) => st.avatarOf.get(id) || null, greyed: (id) => st.ignored(id) });
     if (renderer && !compiling) { renderer.render(scene, camera); times.calls = renderer.info.render.calls; }
@@ -201,6 +204,12 @@ export function makeView(st, ls) {
     if (!st.room) return;
     const { min, max } = st.room.bounds, sx = 170 / (max[0] - min[0]), sz = 170 / (max[1] - min[1]);
     const m = (p) => [5 + (p[0] - min[0]) * sx, 5 + (p[2] - min[1]) * sz];
+    mctx.strokeStyle = '#fd6';
+    for (const p of st.room.places || []) {
+      const b = p.shape.box, c = p.shape.circle;
+      if (b) { const [x0, y0] = m([b.min[0], 0, b.min[1]]), [x1, y1] = m([b.max[0], 0, b.max[1]]); mctx.strokeRect(x0, y0, x1 - x0, y1 - y0); }
+      if (c) { const [x, y] = m([c.center[0], 0, c.center[1]]); mctx.beginPath(); mctx.ellipse(x, y, c.radius * sx, c.radius * sz, 0, 0, 7); mctx.stroke(); }
+    }
     mctx.fillStyle = '#8ab'; for (const c of Object.values(st.room.chairs)) { const [x, y] = m(c.position); mctx.fillRect(x - 2, y - 2, 4, 4); }
     for (const a of list) { const [x, y] = m(a.root); mctx.fillStyle = a.id === st.me ? '#fd6' : '#7cf'; mctx.beginPath(); mctx.arc(x, y, 4, 0, 7); mctx.fill(); }
   }
