@@ -19,6 +19,12 @@
 //! all eight) and at the load's density (a listener hears a few, some
 //! none). `cargo bench -p audio --bench mixer -- walking` prints only
 //! that; `LIVINGSPACE_BENCH_ROUNDS` sets its rounds (few, under callgrind).
+//!
+//! Then acoustic places: the same tick (100 members on the disc, 8
+//! talking, one thread) with a booth, a leaking booth, a table, a stage and
+//! a quiet corner over the disc, against the tick without them, in turn in
+//! one run, and the mixes alone likewise. `cargo bench -p audio --bench
+//! mixer -- places` prints only that.
 
 mod common;
 use common::{Placed, state_of};
@@ -473,6 +479,149 @@ fn walking() {
     }
 }
 
+/// Places over the 10 m disc, each holding some members and talkers.
+fn disc_places() -> Vec<world::places::Place> {
+    use world::places::{Kind, Place, Shape};
+    let boxed = |id: &str, min: [f32; 2], max: [f32; 2], kind: Kind| Place {
+        id: id.into(),
+        shape: Shape::Box { min, max },
+        kind,
+    };
+    vec![
+        boxed(
+            "booth",
+            [0.0, 0.0],
+            [4.0, 4.0],
+            Kind::Booth { leak_db: None },
+        ),
+        boxed(
+            "damped",
+            [-4.0, 0.0],
+            [0.0, 4.0],
+            Kind::Booth {
+                leak_db: Some(-20.0),
+            },
+        ),
+        boxed(
+            "table",
+            [-4.0, -4.0],
+            [0.0, 0.0],
+            Kind::Table { level_db: -3.0 },
+        ),
+        Place {
+            id: "stage".into(),
+            shape: Shape::Circle {
+                center: [2.0, -2.0],
+                radius: 1.5,
+            },
+            kind: Kind::Stage {
+                level_db: -6.0,
+                reach_m: None,
+            },
+        },
+        boxed("quiet", [5.0, -9.0], [9.0, -5.0], Kind::Quiet),
+    ]
+}
+
+/// Both layouts: the five places, and those that silence nobody (the
+/// damped booth, the table and the stage: every listener still hears all
+/// eight, so the tick does the same mixing and encoding, and what it adds
+/// is the places' own work).
+fn places() {
+    let all = disc_places();
+    let loud: Vec<_> = all
+        .iter()
+        .filter(|p| ["damped", "table", "stage"].contains(&p.id.as_str()))
+        .cloned()
+        .collect();
+    places_case("five places", &all);
+    places_case("none silencing", &loud);
+}
+
+/// The tick and the mixes alone, with `layout` and without, interleaved.
+fn places_case(what: &str, layout: &[world::places::Place]) {
+    const ROUNDS: usize = 200;
+    let n = 100;
+    let packets = talker_packets();
+    let (mut plain, mut tp) = hub(n, 1, &packets);
+    let (mut placed, mut tq) = hub(n, 1, &packets);
+    placed.set_places(layout);
+    let (talk, listeners) = mixer_setup(n, &packets);
+    let mut mixers = [
+        Mixer::new(MixConfig::default()),
+        Mixer::new(MixConfig::default()),
+    ];
+    mixers[1].set_places(audio::places::Places::new(layout));
+    let mut states: [Vec<ListenerMix>; 2] = std::array::from_fn(|_| {
+        listeners
+            .iter()
+            .map(|_| ListenerMix::new(&MixConfig::default()))
+            .collect()
+    });
+    let mut buf = vec![0.0f32; 1920];
+    let mut mixes = |k: usize| {
+        let talkers: Vec<Talker<'_>> = talk
+            .iter()
+            .map(|(id, mouth, pcm)| Talker {
+                id: *id,
+                mouth_world: *mouth,
+                pcm,
+            })
+            .collect();
+        mixers[k].begin(&talkers);
+        let mut heard = 0;
+        for (l, st) in listeners.iter().zip(&mut states[k]) {
+            heard += usize::from(black_box(mixers[k].mix_with(st, l, &mut buf)).is_some());
+        }
+        heard
+    };
+    let (mut a, mut b, mut c, mut d) = (vec![], vec![], vec![], vec![]);
+    let mut heard = (0, 0);
+    let mut encodes = 0;
+    let time = |f: &mut dyn FnMut()| {
+        let t = std::time::Instant::now();
+        f();
+        t.elapsed().as_secs_f64()
+    };
+    for _ in 0..ROUNDS {
+        a.push(time(&mut || tick_once(&mut plain, &packets, &mut tp, n)));
+        b.push(time(&mut || {
+            push_all(&mut placed, &packets, tq);
+            encodes = placed
+                .tick(tq * 20_000, |_, f| {
+                    black_box(f);
+                })
+                .encodes;
+            tq += 1;
+        }));
+        c.push(time(&mut || heard.0 = mixes(0)));
+        d.push(time(&mut || heard.1 = mixes(1)));
+    }
+    let (a, b, c, d) = (
+        median_us(&mut a),
+        median_us(&mut b),
+        median_us(&mut c),
+        median_us(&mut d),
+    );
+    println!(
+        "\nmixer, places ({what}): 100 members on the 10 m disc, 8 talking, one thread, medians of {ROUNDS} interleaved rounds"
+    );
+    println!(
+        "  tick:   {:>8.3} ms without places, {:>8.3} ms with them ({:.3} ×); {encodes} of {n} listeners encoded for",
+        a / 1e3,
+        b / 1e3,
+        b / a
+    );
+    println!(
+        "  mixes:  {:>8.3} ms without places, {:>8.3} ms with them ({:.3} ×); listeners hearing anyone {} and {}",
+        c / 1e3,
+        d / 1e3,
+        d / c,
+        heard.0,
+        heard.1
+    );
+}
+
 criterion_group!(benches, bench);
 
 fn main() {
@@ -481,8 +630,13 @@ fn main() {
         walking();
         return;
     }
+    if std::env::args().any(|a| a == "places") {
+        places();
+        return;
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     summary();
     walking();
+    places();
 }
