@@ -11,7 +11,7 @@
 //!   its reach) at its level at least, beyond the zone's maximum distance;
 //! - quiet: no voice from inside is mixed for anyone.
 //!
-//! Elsewhere the distance model rules as before. The mixer (`crate::mixer`)
+//! Elsewhere the distance model rules as before. The per-listener mixer
 //! asks [`Places::gain`] per listener and talker, and [`Glide::step`] per
 //! pair. Uses `world::places` and the distance model (`crate::spatial`).
 
