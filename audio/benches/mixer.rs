@@ -583,19 +583,26 @@ fn places_case(what: &str, layout: &[world::places::Place]) {
         f();
         t.elapsed().as_secs_f64()
     };
-    for _ in 0..ROUNDS {
-        a.push(time(&mut || tick_once(&mut plain, &packets, &mut tp, n)));
-        b.push(time(&mut || {
-            push_all(&mut placed, &packets, tq);
-            encodes = placed
-                .tick(tq * 20_000, |_, f| {
-                    black_box(f);
-                })
-                .encodes;
-            tq += 1;
-        }));
-        c.push(time(&mut || heard.0 = mixes(0)));
-        d.push(time(&mut || heard.1 = mixes(1)));
+    // Each round in turn, the one with places first every other round, so
+    // that neither gains from going second (caches, the clock).
+    for round in 0..ROUNDS {
+        for first in [round % 2 == 0, round % 2 == 1] {
+            if first {
+                a.push(time(&mut || tick_once(&mut plain, &packets, &mut tp, n)));
+                c.push(time(&mut || heard.0 = mixes(0)));
+            } else {
+                b.push(time(&mut || {
+                    push_all(&mut placed, &packets, tq);
+                    encodes = placed
+                        .tick(tq * 20_000, |_, f| {
+                            black_box(f);
+                        })
+                        .encodes;
+                    tq += 1;
+                }));
+                d.push(time(&mut || heard.1 = mixes(1)));
+            }
+        }
     }
     let (a, b, c, d) = (
         median_us(&mut a),

@@ -334,11 +334,11 @@ impl Mixer {
                     .places
                     .gain(&cfg.distance, *there, here, g.distance)
                     .unwrap_or(0.0);
-                if target > 0.0 && self.places.evens(*there, here) {
-                    target *= cfg.head.evening(&g, pitch.hz());
-                }
                 let pair = (*there, here);
                 let glide = state.glides.entry(id).or_insert_with(|| Glide::new(pair));
+                if target > 0.0 && self.places.evens(*there, here) {
+                    target *= glide.evening(&cfg.head, &g, pitch.hz());
+                }
                 let gain = glide.step(pair, target);
                 (gain > 0.0).then_some(gain)
             } else {

@@ -17,7 +17,7 @@
 
 use world::places::{Kind, Place, place_at};
 
-use crate::spatial::DistanceModel;
+use crate::spatial::{DistanceModel, Geometry, HeadModel};
 
 /// Frames (of 20 ms) a pair's gain takes to move to a new place's rule:
 /// 200 ms.
@@ -159,9 +159,12 @@ impl Pitch {
         self.0 += (hz - self.0) * 0.3;
     }
 
+    /// The pitch to the nearest semitone: steady for a steady voice, so
+    /// that what depends on it (a table's evening) stays put and the
+    /// panner keeps its cheap path for a voice that does not move.
     #[must_use]
     pub fn hz(self) -> f32 {
-        self.0
+        440.0 * 2f32.powf((12.0 * (self.0 / 440.0).log2()).round() / 12.0)
     }
 }
 
@@ -175,6 +178,8 @@ pub struct Glide {
     frames: u32,
     /// The gain this gave last frame.
     last: f32,
+    /// The table's evening last computed: for where, at which pitch.
+    evened: Option<(Geometry, f32, f32)>,
 }
 
 impl Glide {
@@ -186,6 +191,20 @@ impl Glide {
             from: 0.0,
             frames: GLIDE_FRAMES,
             last: 0.0,
+            evened: None,
+        }
+    }
+
+    /// `HeadModel::evening` for this pair at `g` and `hz`, computed again
+    /// only when either has changed.
+    pub fn evening(&mut self, head: &HeadModel, g: &Geometry, hz: f32) -> f32 {
+        match self.evened {
+            Some((pg, phz, e)) if pg == *g && phz == hz => e,
+            _ => {
+                let e = head.evening(g, hz);
+                self.evened = Some((*g, hz, e));
+                e
+            }
         }
     }
 
