@@ -21,7 +21,8 @@
 //!   `avatars` only; never `host` (it reaches the host's actors through the
 //!   `Recipient`s it defines).
 //! - `client` — `livingspace join`: connecting, the Client actor, the
-//!   Pilot, acting on the room and the meeting (`--script`), the report.
+//!   Pilot, acting on the room and the meeting (`--script`), bringing
+//!   slides (`--slides`), the report.
 //!   Uses only the `net`, `audio` and `world` crates.
 //!
 //! Modules are private; what other crates use is re-exported here.
@@ -35,6 +36,7 @@ mod host;
 pub use avatars::content_hash;
 pub use client::acts::{Acts, ScriptAction, parse_script, run_script};
 pub use client::connect::mend_url;
+pub use client::slides::{SlideFile, bring_slides, upload_slide};
 pub use client::{
     ActionReport, BoardReport, ChangeSeen, ChatSeen, ChatSent, ClientEvent, ClientHandle,
     GestureSeen, JoinError, JoinOptions, MeetingActReport, PeerReport, Report, SpeakerShare,

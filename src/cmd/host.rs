@@ -176,6 +176,7 @@ impl HostArgs {
                 interest: world::interest::Interest::default(),
                 password: None,
                 moderators: None,
+                images: Vec::new(),
             },
         };
         if self.admin_token.as_deref() == Some("") {
@@ -217,6 +218,7 @@ impl HostArgs {
             capacity: self.capacity,
             reckoning,
             room: zone.room,
+            slide_images: zone.images,
             interest: zone.interest,
             viewer_page: Some(VIEWER_PAGE),
             session,

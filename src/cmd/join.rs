@@ -61,6 +61,12 @@ pub struct JoinArgs {
     /// `5 wave`; `#` starts a comment (docs/report.md lists them all).
     #[arg(long)]
     script: Option<PathBuf>,
+    /// Slide images (PNG or JPEG, at most 8 MiB and 4096 × 4096 each) to
+    /// bring: uploaded after joining and made the first board's deck, in
+    /// the order given. Needs a moderator, or the floor, where the meeting
+    /// has moderators.
+    #[arg(long, num_args = 1.., value_name = "FILE")]
+    slides: Vec<PathBuf>,
     /// What you say: sine:HZ, chirp, noise, wav:FILE (16-bit 48 kHz) or
     /// silence, or `default`, the microphone, which needs a build with the
     /// `device` feature and is then the default.
@@ -81,6 +87,8 @@ pub struct Plan {
     /// The script as named on the command line, and its text.
     script: Option<(String, String)>,
     report: Option<PathBuf>,
+    /// The slide images to bring, read and checked.
+    slides: Vec<actors::SlideFile>,
 }
 
 impl JoinArgs {
@@ -111,6 +119,11 @@ impl JoinArgs {
                     .map(|text| (p.display().to_string(), text))
             })
             .transpose()?;
+        let slides = self
+            .slides
+            .iter()
+            .map(|p| slide_file(p))
+            .collect::<Result<Vec<_>>>()?;
         opts.mic = parse_mic(self.mic.as_deref())?;
         opts.speaker = parse_speaker(self.speaker.as_deref())?;
         #[cfg(not(feature = "device"))]
@@ -122,6 +135,7 @@ impl JoinArgs {
             duration,
             script,
             report: self.report,
+            slides,
         })
     }
 }
@@ -144,6 +158,26 @@ pub async fn run(a: JoinArgs) -> Result<()> {
         }
         None => Vec::new(),
     };
+    if !plan.slides.is_empty() {
+        let w = handle.welcome();
+        let board =
+            w.room.boards.keys().next().cloned().ok_or_else(|| {
+                anyhow::anyhow!("--slides: this room has no board to show them on")
+            })?;
+        let version = actors::bring_slides(
+            &handle.acts(),
+            &handle.report().host,
+            &w.resume_token,
+            &board,
+            &plan.slides,
+        )
+        .await
+        .map_err(|e| anyhow::anyhow!("--slides: {e}"))?;
+        println!(
+            "slides: {} image(s) on board '{board}' (version {version})",
+            plan.slides.len()
+        );
+    }
     let acting = actors::run_script(handle.acts(), script, started);
     let w = handle.welcome();
     println!(
@@ -237,6 +271,19 @@ fn write_report(report: &Report, path: Option<&Path>) -> Result<()> {
     let json = serde_json::to_string_pretty(report)?;
     std::fs::write(path, json + "\n")
         .with_context(|| format!("cannot write the report to {}", path.display()))
+}
+
+/// Reads and checks a slide image before it is uploaded, so a bad one is
+/// named here with its reason (the host checks it again).
+fn slide_file(path: &Path) -> Result<actors::SlideFile> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    world::objects::picture::check(&bytes)
+        .map_err(|e| anyhow::anyhow!("--slides {}: {e}", path.display()))?;
+    let name = path.file_stem().map_or_else(
+        || path.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    Ok(actors::SlideFile { name, bytes })
 }
 
 /// Reads and checks an avatar file before it is sent, so a bad one is

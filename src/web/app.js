@@ -62,7 +62,7 @@ function control(msg, again) {
   if (kind === 'welcome') {
     if (again) ls.reconnects += 1;
     ls.resumed = !!m.resumed;
-    st.me = m.you; st.room = m.room; st.names = new Map(m.members.map(x => [x.id, x.name])); st.names.set(st.me, m.name);
+    st.me = m.you; st.room = m.room; st.resumeToken = m.resume_token; st.names = new Map(m.members.map(x => [x.id, x.name])); st.names.set(st.me, m.name);
     // The page wears the default avatar.
     st.avatarOf = new Map(m.members.map(x => [x.id, x.avatar || null])); st.avatarOf.set(st.me, null);
     welcomed(st.me, st.names);
@@ -102,6 +102,7 @@ function apply(a) {
   if (kind === 'slide' && b) b.current = v.index;
   if (kind === 'stroke' && b) b.strokes[v.slide].push(v.stroke);
   if (kind === 'cleared' && b) b.strokes[v.slide] = [];
+  if (kind === 'deck' && b) { b.slides = v.slides; b.current = 0; b.strokes = v.slides.map(() => []); }
   if (kind === 'cleared_own' && b) b.strokes[v.slide] = b.strokes[v.slide].filter(s => s.author !== v.author);
   if (kind === 'sat') st.room.seated[v.chair] = v.who;
   if (kind === 'stood') delete st.room.seated[v.chair];
@@ -224,3 +225,51 @@ window.addEventListener('mousemove', (e) => {
   st.drag.x = e.clientX; st.drag.y = e.clientY;
 });
 view.addEventListener('wheel', (e) => { st.cam.dist = Math.min(40, Math.max(2, st.cam.dist * Math.exp(e.deltaY * 0.001))); e.preventDefault(); }, { passive: false });
+
+// Slides from files: images (or a folder of them) dropped on the board are
+// uploaded one by one (POST slides, the welcome's resume token showing
+// whose they are; the host checks each and answers with its hash), in the
+// order of their names, then become the board's deck (one intent, applied
+// in the board's order). A refusal names the file and the host's reason.
+const IMAGE = /\.(png|jpe?g)$/i;
+async function dropped(items) {
+  const files = [];
+  const walk = async (entry) => {
+    if (entry.isFile) files.push(await new Promise((ok, no) => entry.file(ok, no)));
+    else if (entry.isDirectory) {
+      const reader = entry.createReader();
+      for (;;) {
+        const batch = await new Promise((ok, no) => reader.readEntries(ok, no));
+        if (!batch.length) break;
+        for (const e of batch) await walk(e);
+      }
+    }
+  };
+  for (const e of items.map(i => i.webkitGetAsEntry && i.webkitGetAsEntry()).filter(Boolean)) await walk(e);
+  return files.filter(f => IMAGE.test(f.name)).sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
+}
+export async function uploadDeck(board, files) {
+  if (!st.participant || !st.resumeToken) { notice('join first to bring slides'); return null; }
+  if (!files.length) { notice('no PNG or JPEG files among those dropped'); return null; }
+  const slides = [];
+  for (const f of files) {
+    notice(`uploading ${f.name} (${slides.length + 1} of ${files.length})`);
+    const r = await fetch('slides', { method: 'POST', headers: { authorization: `Bearer ${st.resumeToken}` }, body: f });
+    const text = await r.text();
+    if (!r.ok) { notice(`${f.name}: ${text.trim()}`); ls.uploads.push({ file: f.name, status: r.status, text }); return null; }
+    const a = JSON.parse(text);
+    ls.uploads.push({ file: f.name, status: r.status, hash: a.hash });
+    slides.push({ title: f.name.replace(/\.[^.]*$/, ''), bullets: [], image: a.hash });
+  }
+  intent({ deck: { board, slides } }, `the deck of ${slides.length} slide(s)`);
+  return slides;
+}
+ls.uploads = []; ls.uploadDeck = uploadDeck;
+view.addEventListener('dragover', (e) => { e.preventDefault(); e.dataTransfer.dropEffect = 'copy'; });
+view.addEventListener('drop', async (e) => {
+  e.preventDefault();
+  const hit = drawn.pick(e.clientX, e.clientY), boards = st.room ? Object.keys(st.room.boards) : [];
+  const board = hit && hit.kind === 'board' ? hit.board : boards[0];
+  if (!board) return notice('this room has no board to show slides on');
+  uploadDeck(board, await dropped([...e.dataTransfer.items]));
+});

@@ -3,7 +3,8 @@
 // lit three.js meshes and kept as the room's state changes (who sits where,
 // the slide shown, its strokes). The current slide is drawn ON its board: a
 // canvas texture with the title, the bullets and the strokes (and the one
-// being drawn); the board's buttons are pads beside it. Also the room's
+// being drawn), or the slide's image (fetched from slides/HASH) under the
+// strokes; the board's buttons are pads beside it. Also the room's
 // geometry the page shares (where a board's buttons are, where a ray meets
 // a board, a chair's seat), as world::objects places them. It touches only
 // the meshes, canvases and textures it makes, in the group it hands back.
@@ -138,6 +139,33 @@ function board(id, b, anisotropy, fixed) {
   return { face, pads, labels, canvas, texture, key: null, drawn: null };
 }
 
+// Slide images by hash, fetched from the host (slides/HASH, relative like
+// every fetch of the page) once each; `loads` counts those that arrived
+// (or failed), so the boards showing them are drawn again.
+const images = new Map();
+let loads = 0;
+function slideImage(hash) {
+  let e = images.get(hash);
+  if (!e) {
+    e = { img: new Image(), state: 'loading' };
+    e.img.onload = () => { e.state = 'ok'; loads += 1; };
+    e.img.onerror = () => { e.state = 'failed'; loads += 1; };
+    e.img.src = `slides/${hash}`;
+    images.set(hash, e);
+  }
+  return e;
+}
+
+// Draws image `e` as large as it fits in the canvas, centred; false until
+// it has loaded.
+function drawImage(g, c, e) {
+  if (e.state !== 'ok') return false;
+  const k = Math.min(c.width / e.img.naturalWidth, c.height / e.img.naturalHeight);
+  const w = e.img.naturalWidth * k, h = e.img.naturalHeight * k;
+  g.drawImage(e.img, (c.width - w) / 2, (c.height - h) / 2, w, h);
+  return true;
+}
+
 // Draws board `b`'s current slide (and `drawing`, the stroke being made,
 // in board (u, v)) onto its canvas; what it drew, for the tests.
 function drawSlide(view, b, drawing) {
@@ -145,17 +173,22 @@ function drawSlide(view, b, drawing) {
   const s = b.slides[b.current] || { title: '', bullets: [] };
   g.fillStyle = '#f7f6f0'; g.fillRect(0, 0, c.width, c.height);
   const margin = MARGIN_M * px, titlePx = TITLE_M * px, bulletPx = BULLET_M * px;
+  const pic = s.image ? slideImage(s.image) : null;
+  const shown = !!pic && drawImage(g, c, pic);
   g.fillStyle = '#14202e'; g.textBaseline = 'top';
   g.font = `700 ${titlePx}px system-ui, sans-serif`;
-  const title = wrap(g, s.title, c.width - 2 * margin);
+  // An image slide shows its image alone; its title while it loads (or
+  // if it cannot be had).
+  const title = shown ? [] : wrap(g, pic ? `${s.title} (${pic.state === 'failed' ? 'image not found' : 'loading…'})` : s.title, c.width - 2 * margin);
   let y = margin;
   const titleTop = y;
   for (const line of title) { g.fillText(line, margin, y); y += titlePx * 1.15; }
   const titleBottom = y;
-  g.fillStyle = '#2e6da4'; g.fillRect(margin, y, c.width - 2 * margin, px * 0.012); y += bulletPx * 0.6;
+  if (!shown) { g.fillStyle = '#2e6da4'; g.fillRect(margin, y, c.width - 2 * margin, px * 0.012); }
+  y += bulletPx * 0.6;
   g.fillStyle = '#1d2733'; g.font = `400 ${bulletPx}px system-ui, sans-serif`;
   const bullets = [];
-  for (const text of s.bullets || []) {
+  for (const text of shown ? [] : s.bullets || []) {
     const lines = wrap(g, text, c.width - 2 * margin - bulletPx * 1.2);
     lines.forEach((line, i) => {
       if (i === 0) { g.beginPath(); g.arc(margin + bulletPx * 0.35, y + bulletPx * 0.55, bulletPx * 0.16, 0, 7); g.fill(); }
@@ -177,6 +210,7 @@ function drawSlide(view, b, drawing) {
   if (drawing) stroke(drawing, '#f77', 0.01);
   view.texture.needsUpdate = true;
   return { title: s.title, titleLines: title, bullets, slide: b.current, strokes: (b.strokes[b.current] || []).length,
+    image: s.image || null, imageShown: !!shown,
     titleBand: [titleTop, titleBottom], titlePx, pxPerMetre: px, canvas: c };
 }
 
@@ -222,7 +256,7 @@ export function makeRoom(anisotropy) {
     for (const [id, c] of Object.entries(chairs)) c.material.color.setHex(st.room.seated[id] !== undefined ? TAKEN : FREE);
     for (const [id, v] of Object.entries(boards)) {
       const b = st.room.boards[id], drawing = st.drag && st.drag.stroke && st.drag.stroke.board === id ? st.drag.stroke.points : null;
-      const key = `${st.room.versions[id]}:${b.current}:${b.strokes[b.current].length}:${drawing ? drawing.length : -1}`;
+      const key = `${st.room.versions[id]}:${b.current}:${b.strokes[b.current].length}:${drawing ? drawing.length : -1}:${loads}`;
       if (key !== v.key) { v.key = key; v.drawn = drawSlide(v, b, drawing); }
     }
     return rebuilt;

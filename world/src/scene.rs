@@ -17,7 +17,10 @@
 //! [[table]]           # id, position, heading_deg, size = [w, h, d]
 //! [[slideboard]]      # id, position, heading_deg, size = [w, h], bottom, button_range,
 //!                     # ranges = { next = 6.0, prev = 6.0, clear = 2.0 } (per button)
-//! [[slideboard.slide]]# title, bullets = [...], image
+//! [[slideboard.slide]]# title, bullets = [...], image = "file.png"
+//!                     # (on the board: slides = ["deck/01.png", …], image
+//!                     # slides after the text ones; paths relative to
+//!                     # this file; PNG or JPEG, checked at load: slides)
 //! [[button]]          # id, position, normal, range, label
 //! [interest]          # near_m, radius_m, far_interval_s: who hears of whom
 //!                     # and how often (crate::interest)
@@ -36,6 +39,9 @@ use crate::interest::Interest;
 use crate::objects::chair::Chair;
 use crate::objects::room::{Bounds, Button, Room, Table};
 use crate::objects::slideboard::{Slide, Slideboard};
+
+mod slides;
+pub use slides::{SlideImage, read_image};
 
 /// The conference room a host serves when given no world file.
 pub const CONFERENCE_ROOM: &str = include_str!("../assets/conference_room.toml");
@@ -99,6 +105,9 @@ pub struct World {
     /// The meeting's moderator token (`moderators = "..."`), kept apart
     /// from the room likewise.
     pub moderators: Option<String>,
+    /// The checked images the boards' slides name by hash, for the host to
+    /// keep and serve.
+    pub images: Vec<SlideImage>,
 }
 
 #[derive(Deserialize)]
@@ -176,6 +185,9 @@ struct FileBoard {
     ranges: BTreeMap<String, f32>,
     #[serde(default)]
     slide: Vec<Slide>,
+    /// Image files, one slide each (`slides`).
+    #[serde(default)]
+    slides: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -364,15 +376,23 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
             },
         );
     }
+    let base = std::path::Path::new(file)
+        .parent()
+        .unwrap_or(std::path::Path::new(""));
+    let mut images = Vec::new();
     for b in raw.slideboard {
         let position = inside("slideboard", &b.id, b.position)?;
         let id = claim(&b.id)?;
-        if b.slide.is_empty() {
+        if b.slide.is_empty() && b.slides.is_empty() {
             return Err(err(
                 Some(b.id.span()),
-                format!("slideboard '{id}' has no slides; add [[slideboard.slide]] tables"),
+                format!(
+                    "slideboard '{id}' has no slides; add [[slideboard.slide]] tables or slides = [\"file.png\", …]"
+                ),
             ));
         }
+        let deck = slides::board_slides(base, b.slide, &b.slides, &mut images)
+            .map_err(|why| err(Some(b.id.span()), format!("slideboard '{id}': {why}")))?;
         if b.size.iter().any(|x| !(x.is_finite() && *x > 0.0))
             || !(b.button_range.is_finite() && b.button_range > 0.0)
         {
@@ -386,7 +406,7 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
             yaw(b.heading_deg),
             Vec2::from(b.size),
             b.bottom,
-            b.slide,
+            deck,
         );
         board.button_range = b.button_range;
         for (name, range) in &b.ranges {
@@ -445,6 +465,7 @@ pub fn parse_world(text: &str, file: &str) -> Result<World, SceneError> {
         interest,
         password: secret(raw.password, "password")?,
         moderators: secret(raw.moderators, "moderators (the moderator token)")?,
+        images,
     })
 }
 

@@ -24,6 +24,7 @@ pub(crate) mod connect;
 pub(crate) mod meet;
 pub mod pilot;
 pub mod report;
+pub mod slides;
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};

@@ -12,6 +12,11 @@
 //! ([`crate::avatars::check`]) before its drone wears the body. The store
 //! outlives the host that put the file in, so a member resuming on
 //! another host after its own died keeps its avatar too.
+//!
+//! Slide images are shared the same way, in their own bucket
+//! ([`SLIDES_BUCKET`], [`Avatars::open_slides`]): the host a deck was
+//! uploaded to puts its images there, and every host serves
+//! `GET /slides/HASH` from its own store or, failing that, from there.
 
 use std::time::Duration;
 
@@ -21,14 +26,18 @@ use crate::cluster::error::ClusterError;
 
 /// The JetStream object store of avatar files, by content hash.
 pub const BUCKET: &str = "livingspace-avatars";
+/// The JetStream object store of slide images, by content hash.
+pub const SLIDES_BUCKET: &str = "livingspace-slides";
 
 /// How long a host waits for a file another host is still putting in.
 const FETCH_PATIENCE: Duration = Duration::from_secs(5);
 
-/// The zone's avatar files in the object store.
+/// The zone's avatar files (or slide images) in the object store.
 #[derive(Clone)]
 pub struct Avatars {
     store: async_nats::jetstream::object_store::ObjectStore,
+    /// Largest file believed, bytes.
+    max: usize,
 }
 
 impl std::fmt::Debug for Avatars {
@@ -41,7 +50,7 @@ impl std::fmt::Debug for Avatars {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum FetchError {
-    #[error("no avatar file {0} in the cluster's store")]
+    #[error("no file {0} in the cluster's store")]
     Missing(String),
     #[error("the cluster's store holds {size} bytes under {hash}, over the limit of {max}")]
     TooLarge {
@@ -66,7 +75,26 @@ impl Avatars {
             url,
         )
         .await?;
-        Ok(Self { store })
+        Ok(Self {
+            store,
+            max: net::MAX_AVATAR_BYTES,
+        })
+    }
+
+    /// Opens (or makes) the object store of slide images.
+    pub async fn open_slides(client: &async_nats::Client, url: &str) -> Result<Self, ClusterError> {
+        let js = async_nats::jetstream::new(client.clone());
+        let store = crate::cluster::nats::object_bucket(
+            &js,
+            SLIDES_BUCKET,
+            "livingspace: slide images by content hash",
+            url,
+        )
+        .await?;
+        Ok(Self {
+            store,
+            max: world::objects::picture::MAX_IMAGE_BYTES,
+        })
     }
 
     /// Puts an accepted file under its content `hash`, unless it is there.
@@ -100,7 +128,7 @@ impl Avatars {
 
     async fn try_get(&self, hash: &str) -> Result<Vec<u8>, FetchError> {
         use async_nats::jetstream::object_store::InfoErrorKind;
-        let max = net::MAX_AVATAR_BYTES;
+        let max = self.max;
         match self.store.info(hash).await {
             Ok(i) if i.deleted => return Err(FetchError::Missing(hash.to_string())),
             Ok(i) if i.size > max => {
@@ -128,18 +156,18 @@ impl Avatars {
             .read_to_end(&mut bytes)
             .await
             .map_err(|e| FetchError::Store(e.to_string()))?;
-        check(hash, bytes)
+        check_within(hash, bytes, max)
     }
 }
 
 /// Believes `bytes` as the file named `hash` only if they are that file
-/// and within the wire's bound.
-pub fn check(hash: &str, bytes: Vec<u8>) -> Result<Vec<u8>, FetchError> {
-    if bytes.len() > net::MAX_AVATAR_BYTES {
+/// and no larger than `max`.
+pub fn check_within(hash: &str, bytes: Vec<u8>, max: usize) -> Result<Vec<u8>, FetchError> {
+    if bytes.len() > max {
         return Err(FetchError::TooLarge {
             hash: hash.to_string(),
             size: bytes.len(),
-            max: net::MAX_AVATAR_BYTES,
+            max,
         });
     }
     let got = crate::avatars::content_hash(&bytes);
@@ -160,15 +188,23 @@ mod tests {
     fn a_file_is_believed_only_under_its_own_hash_and_bound() {
         let file = world::hanim::DEFAULT_AVATAR_X3D.to_vec();
         let hash = crate::avatars::content_hash(&file);
-        assert_eq!(check(&hash, file.clone()).unwrap(), file);
+        assert_eq!(
+            check_within(&hash, file.clone(), net::MAX_AVATAR_BYTES).unwrap(),
+            file
+        );
         let mut other = file.clone();
         other[0] ^= 1;
         assert!(matches!(
-            check(&hash, other),
+            check_within(&hash, other, net::MAX_AVATAR_BYTES),
             Err(FetchError::WrongHash { .. })
         ));
         let big = vec![b' '; net::MAX_AVATAR_BYTES + 1];
-        let e = check(&crate::avatars::content_hash(&big), big).unwrap_err();
+        let e = check_within(
+            &crate::avatars::content_hash(&big),
+            big,
+            net::MAX_AVATAR_BYTES,
+        )
+        .unwrap_err();
         assert!(matches!(e, FetchError::TooLarge { .. }), "{e}");
     }
 }

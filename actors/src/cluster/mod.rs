@@ -83,6 +83,8 @@ pub struct ZoneLink {
     pub members: crate::cluster::members::Members,
     /// The zone's avatar files, so that a member wears its own on every host.
     pub avatars: crate::cluster::avatars::Avatars,
+    /// The zone's slide images, so that every host serves an uploaded deck.
+    pub slides: crate::cluster::avatars::Avatars,
     /// How often this host beats (a third of the timeout).
     pub beat_every: Duration,
     /// Every membership record of the zone, kept up to date by the
@@ -207,6 +209,7 @@ impl ClusterLink {
         let members = crate::cluster::members::Members::open(&client, &cfg.zone, &cfg.url).await?;
         let (records, watching) = members.mirror(&cfg.url).await?;
         let avatars = crate::cluster::avatars::Avatars::open(&client, &cfg.url).await?;
+        let slides = crate::cluster::avatars::Avatars::open_slides(&client, &cfg.url).await?;
         let world = crate::cluster::log::WorldId::of(&base, &cfg.world);
         let opened =
             crate::cluster::log::open(&client, &cfg.zone, &cfg.url, base, &world, resume_window)
@@ -229,6 +232,7 @@ impl ClusterLink {
             peers: Peers::new(&cfg.host_id, cfg.timeout),
             members,
             avatars,
+            slides,
             beat_every: cfg.timeout / 3,
             records,
         };

@@ -182,6 +182,18 @@ impl Meeting {
         self.moderators.contains(&id)
     }
 
+    /// May `id` change a board's deck (upload slides)? A moderator may,
+    /// and the presenter: the member who has the floor. In a meeting
+    /// without a moderator token nobody moderates, so anyone may, as anyone
+    /// may turn the slides. The refusal says whom to ask.
+    pub fn may_present(&self, id: AvatarId) -> Result<(), String> {
+        if self.moderator_token.is_none() || self.is_moderator(id) || self.floor == Some(id) {
+            Ok(())
+        } else {
+            Err("only a moderator or the presenter (the member who has the floor) may change the slides; raise your hand and ask a moderator for the floor".into())
+        }
+    }
+
     /// Muted by a moderator (nobody hears them).
     #[must_use]
     pub fn muted(&self) -> Vec<AvatarId> {

@@ -13,6 +13,7 @@ pub mod poses;
 pub mod procstat;
 pub mod roster;
 pub mod session;
+mod slides;
 pub mod stats;
 pub mod store;
 pub mod zone;
@@ -58,6 +59,9 @@ pub struct HostConfig {
     pub reckoning: world::reckon::Policy,
     /// The zone's contents (`--world FILE`, else the conference room).
     pub room: world::objects::Room,
+    /// The checked images the room's slides name (the world file's), kept
+    /// in the store at start and served at `/slides/HASH`.
+    pub slide_images: Vec<world::scene::SlideImage>,
     /// Who hears of whom (the world file's `[interest]`).
     pub interest: world::interest::Interest,
     /// The zone's password (`--password`, or the world file's), if any.
@@ -114,6 +118,7 @@ impl Default for HostConfig {
             capacity: 256,
             reckoning: world::reckon::Policy::default(),
             room: world::scene::conference_room(),
+            slide_images: Vec::new(),
             interest: world::interest::Interest::default(),
             password: None,
             resume_window: Duration::from_secs(30),
@@ -185,6 +190,8 @@ struct App {
     avatars: Option<crate::cluster::avatars::Avatars>,
     /// Each avatar's body as glTF, made once.
     bodies: Arc<bodies::Bodies>,
+    /// In a cluster, the zone's slide images (one uploaded to another host).
+    slides: Option<crate::cluster::avatars::Avatars>,
 }
 
 /// A running host. Dropping it without [`Host::shutdown`] leaves the server
@@ -209,6 +216,12 @@ impl Host {
     /// system (`actix_rt::System` or `#[actix_rt::test]`).
     pub async fn start(cfg: HostConfig) -> Result<Host, HostError> {
         let store = Store::open(cfg.data.as_deref())?;
+        let images = || {
+            cfg.slide_images
+                .iter()
+                .map(|i| (i.hash.as_str(), &*i.bytes))
+        };
+        store.put_slides(images())?;
         let listener =
             listen(cfg.bind, cfg.socket_send_buffer).map_err(|source| HostError::Bind {
                 addr: cfg.bind,
@@ -286,6 +299,14 @@ impl Host {
             .with_poses(poses.clone())
             .with_avatar_threads(own.clone());
         let shared_avatars = link.as_ref().map(|(_, z)| z.avatars.clone());
+        let shared_slides = link.as_ref().map(|(_, z)| z.slides.clone());
+        if let Some(shared) = &shared_slides {
+            for (hash, bytes) in images() {
+                if let Err(e) = shared.put(hash, bytes).await {
+                    tracing::warn!(error = %e, hash, "cannot share a slide image");
+                }
+            }
+        }
         let bus = link.as_ref().map(|(l, _)| l.bus_probe());
         let (zone, link) = match link {
             Some((link, zone_side)) => (zone.with_cluster(zone_side), Some(link)),
@@ -316,6 +337,7 @@ impl Host {
             drain_asked: drain_asked.clone(),
             nearby,
             avatars: shared_avatars,
+            slides: shared_slides,
             bodies: Arc::default(),
             zone: zone.clone(),
             audio: audio.clone(),
@@ -341,6 +363,8 @@ impl Host {
             .route("/ws", get(ws_upgrade))
             .route("/avatars/{hash}", get(bodies::avatar_file))
             .route("/avatars/{hash}/body.glb", get(bodies::body_glb))
+            .route("/slides", axum::routing::post(slides::upload))
+            .route("/slides/{hash}", get(slides::image))
             .route("/stats", get(stats_json))
             .route("/metrics", get(metrics_text))
             .route("/healthz", get(healthz))

@@ -187,6 +187,18 @@ impl<H> Roster<H> {
         }
     }
 
+    /// The member connected here whose resume token is `token` (compared
+    /// in constant time): how an HTTP request shows whose it is.
+    #[must_use]
+    pub fn by_resume_token(&self, token: &str) -> Option<AvatarId> {
+        self.members.iter().find_map(|(id, m)| match &m.presence {
+            Presence::Here { resume, away, .. } if !*away && same_secret(token, resume) => {
+                Some(*id)
+            }
+            _ => None,
+        })
+    }
+
     /// A member of another host comes back here (with its resume token):
     /// connected here now, on `conn`, resumable with `token`. False if it
     /// is not a member elsewhere.

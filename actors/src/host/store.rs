@@ -1,7 +1,8 @@
 //! The host's embedded store (redb): what must outlive the process.
 //!
 //! The avatar id counter (an id never names two people, even across
-//! restarts), the room's changes, the avatar files, and the chat: the
+//! restarts), the room's changes, the avatar files, the slide images, and
+//! the chat: the
 //! room's latest messages and the private ones among them, each durable
 //! once stored. Without `--data` the store lives in memory.
 
@@ -21,6 +22,8 @@ pub const STORE_FORMAT: u64 = 1;
 const ROOM_LOG: TableDefinition<u64, &[u8]> = TableDefinition::new("room_log");
 /// Accepted avatar files by content hash (hex SHA-256).
 const AVATARS: TableDefinition<&str, &[u8]> = TableDefinition::new("avatars");
+/// Checked slide images (`world::objects::picture`) by content hash.
+const SLIDES: TableDefinition<&str, &[u8]> = TableDefinition::new("slides");
 
 /// The room's chat, by the host's number: JSON of `net::ChatMessage`, the
 /// latest [`net::meeting::CHAT_HISTORY`] kept.
@@ -460,8 +463,48 @@ impl Store {
 
     /// An avatar file by content hash.
     pub fn avatar(&self, hash: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        self.get_file(AVATARS, hash)
+    }
+
+    /// Keeps checked slide images under their content hashes, durably, in
+    /// one transaction (each once: the same hash is the same file).
+    pub fn put_slides<'a>(
+        &self,
+        images: impl IntoIterator<Item = (&'a str, &'a [u8])>,
+    ) -> Result<(), StoreError> {
+        self.write(|tx| {
+            let mut t = tx.open_table(SLIDES).map_err(db_err)?;
+            for (hash, bytes) in images {
+                if t.get(hash).map_err(db_err)?.is_none() {
+                    t.insert(hash, bytes).map_err(db_err)?;
+                }
+            }
+            Ok(())
+        })
+    }
+
+    /// A slide image by content hash.
+    pub fn slide(&self, hash: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        self.get_file(SLIDES, hash)
+    }
+
+    /// Whether the store holds the slide image `hash`.
+    pub fn has_slide(&self, hash: &str) -> Result<bool, StoreError> {
         let tx = self.begin_read()?;
-        match tx.open_table(AVATARS) {
+        match tx.open_table(SLIDES) {
+            Ok(t) => Ok(t.get(hash).map_err(db_err)?.is_some()),
+            Err(redb::TableError::TableDoesNotExist(_)) => Ok(false),
+            Err(e) => Err(db_err(e)),
+        }
+    }
+
+    fn get_file(
+        &self,
+        table: TableDefinition<&str, &[u8]>,
+        hash: &str,
+    ) -> Result<Option<Vec<u8>>, StoreError> {
+        let tx = self.begin_read()?;
+        match tx.open_table(table) {
             Ok(t) => Ok(t.get(hash).map_err(db_err)?.map(|g| g.value().to_vec())),
             Err(redb::TableError::TableDoesNotExist(_)) => Ok(None),
             Err(e) => Err(db_err(e)),
@@ -595,6 +638,22 @@ mod tests {
         }
         let s = Store::open(Some(dir.path())).unwrap();
         assert_eq!(s.avatar("abc").unwrap().as_deref(), Some(&b"file"[..]));
+    }
+
+    #[test]
+    fn slide_images_are_kept_by_hash_across_a_restart_apart_from_avatars() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(Some(dir.path())).unwrap();
+            assert!(!s.has_slide("h1").unwrap());
+            s.put_slides([("h1", &b"one"[..]), ("h2", &b"two"[..])])
+                .unwrap();
+            s.put_slides([("h1", &b"one"[..])]).unwrap();
+        }
+        let s = Store::open(Some(dir.path())).unwrap();
+        assert!(s.has_slide("h1").unwrap() && s.has_slide("h2").unwrap());
+        assert_eq!(s.slide("h2").unwrap().as_deref(), Some(&b"two"[..]));
+        assert_eq!(s.avatar("h1").unwrap(), None);
     }
 
     #[test]

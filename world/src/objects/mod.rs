@@ -1,8 +1,11 @@
 //! Shared objects and their affordances: what an avatar can do with a thing
 //! (sit on a chair, advance and draw on a slideboard, touch a sensor), and
-//! the rules by which the zone applies intents to them.
+//! the rules by which the zone applies intents to them; slide images and
+//! decks.
 
 pub mod chair;
+pub mod deck;
+pub mod picture;
 pub mod room;
 pub mod slideboard;
 

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::chair::Chair;
 use super::slideboard::{
-    BoardAction, MAX_STROKE_POINTS, MAX_STROKES_PER_SLIDE, STROKE_WIDTH, Slideboard, Stroke,
+    BoardAction, MAX_STROKE_POINTS, MAX_STROKES_PER_SLIDE, STROKE_WIDTH, Slide, Slideboard, Stroke,
 };
 use crate::state::AvatarId;
 
@@ -157,6 +157,11 @@ pub enum Intent {
     Express {
         gesture: Expression,
     },
+    /// Replace the board's slides (a moderator's or the presenter's).
+    Deck {
+        board: String,
+        slides: Vec<Slide>,
+    },
 }
 
 /// Gestures of one's own, for everyone to see.
@@ -213,6 +218,11 @@ pub enum Change {
         board: String,
         slide: u32,
         author: AvatarId,
+    },
+    /// The board's slides replaced; the first shown, no strokes.
+    Deck {
+        board: String,
+        slides: Vec<Slide>,
     },
 }
 
@@ -300,6 +310,10 @@ pub enum Refusal {
     /// the same intent sent again after `retry_after_ms` would pass it.
     #[error("{limit}; send it again in {retry_after_ms} ms or later")]
     RateLimited { limit: String, retry_after_ms: u64 },
+    #[error("bad deck: {0}")]
+    BadDeck(String),
+    #[error("{0}")]
+    NotPresenter(String),
 }
 
 /// Who may clear a slide's strokes (the world file's `[strokes] clear`).
@@ -459,6 +473,7 @@ impl Room {
                 (board.clone(), self.stroke(board, stroke)?, None)
             }
             Intent::ClearStrokes { board } => (board.clone(), self.clear(board, actor.id)?, None),
+            Intent::Deck { board, slides } => (board.clone(), self.deck(board, slides)?, None),
             Intent::Sit { chair } => {
                 if let Some(on) = self.seat_of(actor.id) {
                     return Err(Refusal::AlreadySitting { chair: on.into() });
@@ -594,6 +609,7 @@ impl Room {
                 .slide_strokes(board, *slide)
                 .map(|s| s.retain(|k| k.author != *author))
                 .is_some(),
+            Change::Deck { board, slides } => self.redo_deck(board, slides),
         };
         if ok && applied.version > 0 {
             self.versions

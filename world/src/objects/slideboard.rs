@@ -24,7 +24,9 @@ pub struct Slide {
     pub title: String,
     #[serde(default)]
     pub bullets: Vec<String>,
-    /// An image file (relative to the world file) shown instead of text.
+    /// The image shown instead of the text: the hex SHA-256 of a checked
+    /// PNG or JPEG (`super::picture`) the host serves at `/slides/HASH`.
+    /// In the world file, a path relative to it, read and checked at start.
     #[serde(default)]
     pub image: Option<String>,
 }

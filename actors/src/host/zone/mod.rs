@@ -33,6 +33,7 @@ mod messages;
 mod orphans;
 mod relay;
 mod remote;
+mod slides;
 mod stop;
 
 pub use crate::host::avatar::Animation;
@@ -40,6 +41,7 @@ pub use messages::{
     Admissible, ApplyIntent, Close, Drain, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave,
     Look, Meet, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
+pub use slides::{GetSlide, KeepSlide, MayUpload, UploadRefused};
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -637,6 +639,14 @@ impl Handler<ApplyIntent> for Zone {
         }
         let actor = self.actor(msg.id);
         let net::IntentMsg { seq, intent } = msg.msg;
+        if let Some(why) = self.deck_refusal(msg.id, &intent) {
+            let (member, result) = (msg.id, Err(why));
+            return self.answer(Answer {
+                member,
+                seq,
+                result,
+            });
+        }
         if let Some(link) = &self.cluster
             && !matches!(intent, Intent::Express { .. })
         {
