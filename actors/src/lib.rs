@@ -13,11 +13,12 @@
 //! - `host` — `livingspace host`: the HTTP/WebSocket front door, a Session
 //!   per connection, the Zone, an Avatar per member (its drone and
 //!   animation) publishing in the host's one pose source, the mixer,
-//!   roster, store, the meeting's rules (chat, hands, moderation, each
+//!   roster, store, slide images (POST /slides, GET /slides/HASH), the
+//!   meeting's rules (chat, hands, moderation, each
 //!   listener's mix) and the process's figures for /stats (procstat). Uses
 //!   `conn`, `avatars` and `cluster`.
 //! - `cluster` — hosts of one zone over NATS/JetStream: the bus, the
-//!   membership records, the zone's log, shared avatar files. Uses
+//!   membership records, the zone's log, shared avatar files and slide images. Uses
 //!   `avatars` only; never `host` (it reaches the host's actors through the
 //!   `Recipient`s it defines).
 //! - `client` — `livingspace join`: connecting, the Client actor, the

@@ -19,8 +19,10 @@
 //! - `hanim` — H-Anim files (VRML97, X3D) reduced to a body, their geometry
 //!   kept, and the skinned glTF body (`hanim::glb`); uses body.
 //! - `interest` — who hears of whom, and how often; uses state.
-//! - `objects` — shared objects (chairs, slideboards, sensors, the room); uses state.
-//! - `scene` — the TOML world file and the built-in room; uses interest, objects.
+//! - `objects` — shared objects (chairs, slideboards, sensors, the room; slide images
+//!   checked, decks); uses state.
+//! - `scene` — the TOML world file (its slide images read and checked) and the built-in
+//!   room; uses interest, objects.
 //! - `anim` — motion computed for a body, layered; uses angle, body, bvh, ik, objects, state.
 //! - `reckon` — dead reckoning: estimator, predictors, pilot, drone; uses angle, anim, bvh, state.
 //! - `drive` — scripted drivers (still, line, circle, a BVH clip); uses angle, bvh, reckon, state.
