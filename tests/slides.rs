@@ -106,11 +106,18 @@ fn request(
         "{method} {path} HTTP/1.1\r\nHost: {addr}\r\n{auth}Content-Length: {}\r\nConnection: close\r\n\r\n",
         body.len()
     );
-    let _ = s
-        .write_all(head.as_bytes())
-        .and_then(|()| s.write_all(body));
+    // Read beside the sending, so that an early answer is had before the
+    // host's close cuts the connection.
+    let mut w = s.try_clone().unwrap();
+    let body = body.to_vec();
+    let sender = std::thread::spawn(move || {
+        let _ = w
+            .write_all(head.as_bytes())
+            .and_then(|()| w.write_all(&body));
+    });
     let mut all = Vec::new();
     let _ = s.read_to_end(&mut all);
+    let _ = sender.join();
     let split = all
         .windows(4)
         .position(|w| w == b"\r\n\r\n")
@@ -490,4 +497,65 @@ async fn an_uploaded_deck_survives_sigkill_of_the_host_after_its_ack() {
     );
     let titles: Vec<&str> = b.slides.iter().map(|s| s.title.as_str()).collect();
     assert_eq!(titles, ["one", "two"]);
+}
+
+#[actix_rt::test]
+async fn a_deck_uploaded_to_one_host_of_a_cluster_is_shown_and_served_by_another() {
+    let Some(nats) = common::nats::nats_server() else {
+        return;
+    };
+    let host = |id: &str| {
+        start_host(&[
+            "--cluster",
+            &nats.url,
+            "--host-id",
+            id,
+            "--cluster-timeout",
+            "2",
+            "--heartbeat",
+            "0.2",
+        ])
+    };
+    let (_a, url_a) = host("a");
+    let (_b, url_b) = host("b");
+    let up = actors::join(actors::JoinOptions::new(url_a.clone(), "Uploader"))
+        .await
+        .expect("joins a");
+    let seer = actors::join(actors::JoinOptions::new(url_b.clone(), "Seer"))
+        .await
+        .expect("joins b");
+    let image = png(64, 36, BLUE);
+    let h = actors::upload_slide(&url_a, &up.welcome().resume_token, &image)
+        .await
+        .expect("uploaded");
+    assert_eq!(h, hash(&image));
+    let deck = world::objects::Intent::Deck {
+        board: "board".into(),
+        slides: vec![world::objects::Slide {
+            title: "from a".into(),
+            bullets: Vec::new(),
+            image: Some(h.clone()),
+        }],
+    };
+    match up.acts().act(deck).await {
+        Some(net::Outcome::Applied { .. }) => {}
+        other => panic!("the deck: {other:?}"),
+    }
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while seer.acts().room().boards["board"].slides[0]
+        .image
+        .as_deref()
+        != Some(h.as_str())
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "host b's member never saw the deck"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    // Host b never got the upload: it serves the image from the zone's
+    // object store.
+    let (status, kind, body) = request("GET", &url_b, &format!("/slides/{h}"), None, b"");
+    assert_eq!((status, kind.as_str()), (200, "image/png"));
+    assert_eq!(body, image);
 }

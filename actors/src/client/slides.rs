@@ -42,14 +42,14 @@ pub async fn upload_slide(
         bytes.len()
     );
     // A host that refuses before reading the body may close while it is
-    // still being sent: its answer is read all the same.
-    let sent = async {
-        tcp.write_all(head.as_bytes()).await?;
-        tcp.write_all(bytes).await
-    }
-    .await;
+    // still being sent: its answer is read as it comes, beside the sending.
+    let (mut rx, mut tx) = tcp.split();
+    let sending = async {
+        tx.write_all(head.as_bytes()).await?;
+        tx.write_all(bytes).await
+    };
     let mut answer = Vec::new();
-    let read = tcp.read_to_end(&mut answer).await;
+    let (sent, read) = tokio::join!(sending, rx.read_to_end(&mut answer));
     let text = String::from_utf8_lossy(&answer);
     let Some((status_line, rest)) = text.split_once("\r\n") else {
         return Err(match (sent, read) {
