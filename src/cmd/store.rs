@@ -37,7 +37,7 @@ fn data_dir(data: Option<&PathBuf>) -> Result<PathBuf> {
 
 fn say(what: &str, c: &actors::StoreChecked) {
     println!(
-        "{what} {}: {}, format {}, {} changes in the room's log, {} avatar files",
+        "{what} {}: {}, format {}, {} changes in the room's log, {} avatar files, {} slide images",
         c.path.display(),
         if c.intact {
             "intact"
@@ -46,7 +46,8 @@ fn say(what: &str, c: &actors::StoreChecked) {
         },
         c.format,
         c.changes,
-        c.avatars
+        c.avatars,
+        c.slides
     );
 }
 

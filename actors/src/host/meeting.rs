@@ -542,6 +542,22 @@ mod tests {
     }
 
     #[test]
+    fn a_moderator_or_the_presenter_may_change_the_slides_and_anyone_where_none_moderates() {
+        let mut m = meeting();
+        assert!(m.may_present(1).is_ok(), "the moderator");
+        let e = m.may_present(3).unwrap_err();
+        assert!(e.contains("only a moderator or the presenter"), "{e}");
+        act(&mut m, 3, MeetingAct::Hand { up: true }).unwrap();
+        act(&mut m, 1, MeetingAct::Next).unwrap();
+        assert!(m.may_present(3).is_ok(), "the member with the floor");
+        assert!(m.may_present(2).is_err());
+        m.leave(3);
+        assert!(m.may_present(3).is_err(), "gone, the floor with it");
+        let open = Meeting::new(MeetingConfig::default());
+        assert!(open.may_present(2).is_ok(), "nobody moderates");
+    }
+
+    #[test]
     fn hands_queue_in_order_and_next_gives_the_first_the_floor() {
         let mut m = meeting();
         for by in [3, 2, 1] {

@@ -83,9 +83,10 @@ pub struct Checked {
     /// redb's integrity check passed as the file was (it was not repaired).
     pub intact: bool,
     pub format: u64,
-    /// Entries of the room's log, and avatar files kept.
+    /// Entries of the room's log, and avatar files and slide images kept.
     pub changes: u64,
     pub avatars: u64,
+    pub slides: u64,
 }
 
 /// An existing store file opened for writing, or why it cannot be: a file
@@ -304,12 +305,18 @@ impl Store {
             Err(redb::TableError::TableDoesNotExist(_)) => 0,
             Err(e) => return Err(db_err(e)),
         };
+        let slides = match tx.open_table(SLIDES) {
+            Ok(t) => count(t.len())?,
+            Err(redb::TableError::TableDoesNotExist(_)) => 0,
+            Err(e) => return Err(db_err(e)),
+        };
         Ok(Checked {
             path,
             intact,
             format,
             changes,
             avatars,
+            slides,
         })
     }
 
@@ -550,6 +557,7 @@ mod tests {
             s.append_change(&slide_change(i)).unwrap();
         }
         s.put_avatar("abc", &[7u8; 20_000]).unwrap();
+        s.put_slides([("def", &[8u8; 20_000][..])]).unwrap();
     }
 
     #[test]
@@ -589,7 +597,10 @@ mod tests {
         filled(dir.path());
         let c = Store::check(dir.path()).unwrap();
         assert!(c.intact);
-        assert_eq!((c.format, c.changes, c.avatars), (STORE_FORMAT, 40, 1));
+        assert_eq!(
+            (c.format, c.changes, c.avatars, c.slides),
+            (STORE_FORMAT, 40, 1, 1)
+        );
         let to = dir.path().join("backup");
         let b = Store::backup(dir.path(), &to).unwrap();
         assert_eq!((b.changes, b.avatars), (40, 1));
