@@ -116,9 +116,10 @@ function slide() {
   const b = Object.values(st.room.boards)[0];
   if (!b) { el.style.display = 'none'; return; }
   // The slide itself is drawn on the board; here its title, and its
-  // bullets too when there is no 3D view to show them.
+  // bullets (or its image) too when there is no 3D view to show them.
   const s = b.slides[b.current];
-  el.innerHTML = `<h2>${esc(s.title)}</h2>` + (ls.webgl ? '' : `<ul>${(s.bullets || []).map(x => `<li>${esc(x)}</li>`).join('')}</ul>`) +
+  const flat = s.image ? `<img src="slides/${esc(s.image)}" alt="${esc(s.title)}" style="max-width:100%">` : `<ul>${(s.bullets || []).map(x => `<li>${esc(x)}</li>`).join('')}</ul>`;
+  el.innerHTML = `<h2>${esc(s.title)}</h2>` + (ls.webgl ? '' : flat) +
     `<small>slide ${b.current + 1} of ${b.slides.length}, ${b.strokes[b.current].length} stroke(s)</small>`;
 }
 

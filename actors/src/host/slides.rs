@@ -19,7 +19,7 @@ use axum::response::{IntoResponse, Response};
 use world::objects::picture::{self, Format, MAX_IMAGE_BYTES, PictureError};
 
 use super::App;
-use crate::host::zone::{GetSlide, KeepSlide, MayUpload, UploadRefused};
+use crate::host::zone::{GetSlide, KeepSlide, MayUpload};
 
 fn refuse(status: StatusCode, why: impl std::fmt::Display) -> Response {
     (status, format!("refused: {why}\n")).into_response()
@@ -49,24 +49,15 @@ pub(super) async fn upload(State(app): State<App>, headers: HeaderMap, body: Bod
             "an upload carries the resume token of your welcome (Authorization: Bearer TOKEN)",
         );
     };
-    let by = match app
+    let asked = app
         .zone
         .send(MayUpload {
             token: token.to_string(),
         })
-        .await
-    {
+        .await;
+    let by = match asked {
         Ok(Ok(id)) => id,
-        Ok(Err(UploadRefused::NotAMember)) => {
-            return refuse(
-                StatusCode::UNAUTHORIZED,
-                "no member connected to this host has that resume token; join first",
-            );
-        }
-        Ok(Err(UploadRefused::NotPresenter(why))) => return refuse(StatusCode::FORBIDDEN, why),
-        Ok(Err(UploadRefused::Store(why))) => {
-            return refuse(StatusCode::SERVICE_UNAVAILABLE, why);
-        }
+        Ok(Err(e)) => return refuse(e.status(), e),
         Err(e) => return refuse(StatusCode::SERVICE_UNAVAILABLE, e),
     };
     let declared = headers
@@ -104,13 +95,7 @@ pub(super) async fn upload(State(app): State<App>, headers: HeaderMap, body: Bod
     };
     match app.zone.send(keep).await {
         Ok(Ok(())) => {}
-        Ok(Err(UploadRefused::Store(why))) => {
-            return refuse(
-                StatusCode::SERVICE_UNAVAILABLE,
-                format!("the host cannot keep it now ({why}); try again later"),
-            );
-        }
-        Ok(Err(other)) => return refuse(StatusCode::FORBIDDEN, format!("{other:?}")),
+        Ok(Err(e)) => return refuse(e.status(), e),
         Err(e) => return refuse(StatusCode::SERVICE_UNAVAILABLE, e),
     }
     let answer = serde_json::json!({

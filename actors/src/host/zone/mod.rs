@@ -41,7 +41,7 @@ pub use messages::{
     Admissible, ApplyIntent, Close, Drain, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave,
     Look, Meet, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
-pub use slides::{GetSlide, KeepSlide, MayUpload, UploadRefused};
+pub use slides::{GetSlide, KeepSlide, MayUpload};
 
 use std::collections::HashMap;
 use std::sync::Arc;

@@ -15,14 +15,30 @@ use world::objects::{Intent, Refusal};
 use crate::host::zone::Zone;
 
 /// Why an upload is not taken.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum UploadRefused {
     /// No member connected here has that resume token (HTTP 401).
+    #[error("no member connected to this host has that resume token; join first")]
     NotAMember,
     /// The member may not change the slides (HTTP 403): why, in words.
+    #[error("{0}")]
     NotPresenter(String),
     /// The store could not keep it (HTTP 503).
+    #[error("the host cannot keep it now ({0}); try again later")]
     Store(String),
+}
+
+impl UploadRefused {
+    /// The HTTP status it is answered with.
+    #[must_use]
+    pub fn status(&self) -> axum::http::StatusCode {
+        use axum::http::StatusCode;
+        match self {
+            UploadRefused::NotAMember => StatusCode::UNAUTHORIZED,
+            UploadRefused::NotPresenter(_) => StatusCode::FORBIDDEN,
+            UploadRefused::Store(_) => StatusCode::SERVICE_UNAVAILABLE,
+        }
+    }
 }
 
 /// Which member here an upload's resume token names, if that member may
