@@ -267,16 +267,27 @@ async fn a_deck_dropped_on_the_page_is_uploaded_and_shown() {
         30,
     )
     .await;
-    // Two files as a drop hands them over: a green and a blue PNG, made
-    // by the page's own canvas.
+    // Two files dropped on the board (given in the wrong order: the page
+    // sorts them by name): a green and a blue PNG, made by the page's own
+    // canvas, in a drop event at the board's middle on screen.
+    page.eval(AIM).await;
     page.eval(
         "(async () => {
+           const ls = window.livingspace, b = ls.room().boards.board;
            const file = (name, colour) => new Promise(ok => {
              const c = document.createElement('canvas'); c.width = 320; c.height = 180;
              const g = c.getContext('2d'); g.fillStyle = colour; g.fillRect(0, 0, 320, 180);
              c.toBlob(b => ok(new File([b], name, { type: 'image/png' })), 'image/png');
            });
-           window.__deck = await window.livingspace.uploadDeck('board', [await file('a.png', '#20d020'), await file('b.png', '#2040e0')]);
+           const dt = new DataTransfer();
+           dt.items.add(await file('02.png', '#2040e0'));
+           dt.items.add(await file('01.png', '#20d020'));
+           dt.items.add(new File(['notes'], 'notes.txt', { type: 'text/plain' }));
+           ls.render();
+           const [x, y] = ls.project(ls.onBoardAt(b, [0.5, 0.5]));
+           const view = document.getElementById('view');
+           view.dispatchEvent(new DragEvent('dragover', { dataTransfer: dt, clientX: x, clientY: y, bubbles: true, cancelable: true }));
+           view.dispatchEvent(new DragEvent('drop', { dataTransfer: dt, clientX: x, clientY: y, bubbles: true, cancelable: true }));
          })()",
     )
     .await;
@@ -288,6 +299,10 @@ async fn a_deck_dropped_on_the_page_is_uploaded_and_shown() {
     .await;
     let uploads = page.eval("window.livingspace.uploads").await;
     assert_eq!(uploads.as_array().unwrap().len(), 2, "{uploads}");
+    assert_eq!(
+        (uploads[0]["file"].as_str(), uploads[1]["file"].as_str()),
+        (Some("01.png"), Some("02.png"))
+    );
     for u in uploads.as_array().unwrap() {
         assert_eq!(u["status"], 200, "{uploads}");
         let (status, kind, _) = request(

@@ -246,7 +246,10 @@ async function dropped(items) {
       }
     }
   };
-  for (const e of items.map(i => i.webkitGetAsEntry && i.webkitGetAsEntry()).filter(Boolean)) await walk(e);
+  // Taken from the items at once (they empty once the drop event is
+  // over): a folder's entry to walk, else the file itself.
+  const picked = items.filter(i => i.kind === 'file').map(i => ({ entry: i.webkitGetAsEntry ? i.webkitGetAsEntry() : null, file: i.getAsFile() }));
+  for (const p of picked) { if (p.entry) await walk(p.entry); else if (p.file) files.push(p.file); }
   return files.filter(f => IMAGE.test(f.name)).sort((a, b) => a.name.localeCompare(b.name, undefined, { numeric: true }));
 }
 export async function uploadDeck(board, files) {
