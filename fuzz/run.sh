@@ -12,7 +12,7 @@ cd "$root/fuzz"
 secs="${1:-600}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(decode_client decode_server voice_frame avatar_vrml avatar_x3d bvh world_file)
+[ ${#targets[@]} -eq 0 ] && targets=(decode_client decode_server voice_frame avatar_vrml avatar_x3d bvh world_file slide_image)
 ok=()
 failed=()
 for t in "${targets[@]}"; do

@@ -6,6 +6,7 @@
 //! the slide then names its image by hash and the bytes go to the host to
 //! keep and serve. Reads files; uses `crate::objects` only.
 
+use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -27,18 +28,20 @@ pub struct SlideImage {
 pub fn read_image(base: &Path, name: &str) -> Result<SlideImage, String> {
     let path = base.join(name);
     let say = |why: String| format!("slide image '{name}' ({}): {why}", path.display());
-    let len = std::fs::metadata(&path)
-        .map_err(|e| say(format!("cannot read it: {e}")))?
-        .len();
-    if len > MAX_IMAGE_BYTES as u64 {
-        // Refused from its length, unread.
+    // Read with a bound: a file that says nothing of its length (a
+    // device, a pipe) is cut one byte over the limit, not read forever.
+    let mut bytes = Vec::new();
+    std::fs::File::open(&path)
+        .and_then(|f| f.take(MAX_IMAGE_BYTES as u64 + 1).read_to_end(&mut bytes))
+        .map_err(|e| say(format!("cannot read it: {e}")))?;
+    if bytes.len() > MAX_IMAGE_BYTES {
+        let len = std::fs::metadata(&path).map_or(0, |m| m.len());
         return Err(say(PictureError::TooManyBytes {
-            bytes: usize::try_from(len).unwrap_or(usize::MAX),
+            bytes: usize::try_from(len).unwrap_or(usize::MAX).max(bytes.len()),
             max: MAX_IMAGE_BYTES,
         }
         .to_string()));
     }
-    let bytes = std::fs::read(&path).map_err(|e| say(format!("cannot read it: {e}")))?;
     let p = picture::check(&bytes).map_err(|e| say(e.to_string()))?;
     Ok(SlideImage {
         hash: p.hash,
@@ -124,6 +127,12 @@ mod tests {
             assert_eq!(crate::objects::picture::content_hash(&img.bytes), img.hash);
         }
         let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_file_without_a_length_is_read_only_up_to_the_limit() {
+        let e = super::read_image(std::path::Path::new("/"), "dev/zero").unwrap_err();
+        assert!(e.contains("'dev/zero'") && e.contains("8 MiB"), "{e}");
     }
 
     #[test]
