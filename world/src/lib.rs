@@ -21,8 +21,10 @@
 //!   glTF body (`hanim::glb`); uses body.
 //! - `interest` — who hears of whom, and how often; uses state.
 //! - `places` — acoustic places (booth, table, stage, quiet) on the floor; uses nothing.
-//! - `objects` — shared objects (chairs, slideboards, sensors, the room); uses places, state.
-//! - `scene` — the TOML world file and the built-in room; uses interest, objects, places.
+//! - `objects` — shared objects (chairs, slideboards, sensors, the room; slide images
+//!   checked, decks); uses places, state.
+//! - `scene` — the TOML world file (its slide images read and checked) and the built-in
+//!   room; uses interest, objects, places.
 //! - `anim` — motion computed for a body, layered; uses angle, body, bvh, ik, objects, state.
 //! - `reckon` — dead reckoning: estimator, predictors, pilot, drone; uses angle, anim, bvh, state.
 //! - `drive` — scripted drivers (still, line, circle, a BVH clip); uses angle, bvh, reckon, state.

@@ -182,6 +182,18 @@ impl Meeting {
         self.moderators.contains(&id)
     }
 
+    /// May `id` change a board's deck (upload slides)? A moderator may,
+    /// and the presenter: the member who has the floor. In a meeting
+    /// without a moderator token nobody moderates, so anyone may, as anyone
+    /// may turn the slides. The refusal says whom to ask.
+    pub fn may_present(&self, id: AvatarId) -> Result<(), String> {
+        if self.moderator_token.is_none() || self.is_moderator(id) || self.floor == Some(id) {
+            Ok(())
+        } else {
+            Err("only a moderator or the presenter (the member who has the floor) may change the slides; raise your hand and ask a moderator for the floor".into())
+        }
+    }
+
     /// Muted by a moderator (nobody hears them).
     #[must_use]
     pub fn muted(&self) -> Vec<AvatarId> {
@@ -527,6 +539,22 @@ mod tests {
             Meeting::new(MeetingConfig::default()).moderator_hello(Some("x")),
             Err(())
         );
+    }
+
+    #[test]
+    fn a_moderator_or_the_presenter_may_change_the_slides_and_anyone_where_none_moderates() {
+        let mut m = meeting();
+        assert!(m.may_present(1).is_ok(), "the moderator");
+        let e = m.may_present(3).unwrap_err();
+        assert!(e.contains("only a moderator or the presenter"), "{e}");
+        act(&mut m, 3, MeetingAct::Hand { up: true }).unwrap();
+        act(&mut m, 1, MeetingAct::Next).unwrap();
+        assert!(m.may_present(3).is_ok(), "the member with the floor");
+        assert!(m.may_present(2).is_err());
+        m.leave(3);
+        assert!(m.may_present(3).is_err(), "gone, the floor with it");
+        let open = Meeting::new(MeetingConfig::default());
+        assert!(open.may_present(2).is_ok(), "nobody moderates");
     }
 
     #[test]
