@@ -74,34 +74,6 @@ pub enum BusEvent {
     /// membership's record says so first (the membership records), so of two
     /// hosts only one ever says this of a member at a time.
     Took(Member),
-    /// A chat message one of my members sent, stored here: every host
-    /// stores it too and gives it to its own members (the room's, or the
-    /// one it is for).
-    Chat(net::ChatMessage),
-    /// A moderator of mine removed a member: every host keeps its name and
-    /// its resume token out from now on, and the member's own host closes
-    /// its connection with the reason.
-    Removed {
-        id: AvatarId,
-        name: String,
-        reason: String,
-    },
-    /// A moderator of mine muted a member (or lifted it): every host drops
-    /// (or mixes again) its voice in its own mixes.
-    Muted {
-        id: AvatarId,
-        muted: bool,
-    },
-    /// The meeting as my members changed it: a member of mine raised or
-    /// lowered a hand (`hand`), my moderator gave someone the floor
-    /// (`floor`, its hand lowered), locked or unlocked the room
-    /// (`locked`), or a moderator of mine joined (`moderator`).
-    Meeting {
-        hand: Option<(AvatarId, bool)>,
-        floor: Option<AvatarId>,
-        locked: Option<bool>,
-        moderator: Option<AvatarId>,
-    },
 }
 
 /// One bus message: who says it, in which format.
@@ -177,19 +149,9 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
             }
             Vec::new()
         }
-        BusEvent::Chat(m) => {
-            net::meeting::check_chat(&m.text).map_err(|e| ClusterError::BadValue {
-                host: env.host.clone(),
-                reason: format!("a chat message: {e}"),
-            })?;
-            Vec::new()
-        }
         BusEvent::Left(_)
         | BusEvent::Gesture(_)
-        | BusEvent::Bye
-        | BusEvent::Removed { .. }
-        | BusEvent::Muted { .. }
-        | BusEvent::Meeting { .. } => Vec::new(),
+        | BusEvent::Bye => Vec::new(),
     };
     for s in states {
         ServerMsg::State(s)
@@ -256,17 +218,6 @@ pub(crate) mod tests {
         }
     }
 
-    fn chat(text: &str) -> net::ChatMessage {
-        net::ChatMessage {
-            seq: 1,
-            time_ms: 2,
-            from: 5,
-            name: "ada".into(),
-            to: None,
-            text: text.into(),
-        }
-    }
-
     pub(crate) fn env(host: &str, event: BusEvent) -> Envelope {
         Envelope {
             format: CLUSTER_FORMAT,
@@ -314,19 +265,6 @@ pub(crate) mod tests {
                 timestamp: 960,
                 packet: vec![1, 2, 3],
             },
-            BusEvent::Chat(chat("hello")),
-            BusEvent::Muted { id: 5, muted: true },
-            BusEvent::Removed {
-                id: 5,
-                name: "ada".into(),
-                reason: "removed by bob".into(),
-            },
-            BusEvent::Meeting {
-                hand: Some((5, true)),
-                floor: None,
-                locked: Some(true),
-                moderator: None,
-            },
         ] {
             let bytes = encode("h1", &event);
             assert_eq!(decode(&bytes).unwrap(), env("h1", event));
@@ -344,9 +282,6 @@ pub(crate) mod tests {
             decode(&vec![0; MAX_BUS_BYTES + 1]),
             Err(ClusterError::TooLarge(_))
         ));
-        // A chat message as the wire's rules have it.
-        let long = encode("h1", &BusEvent::Chat(chat(&"x".repeat(2001))));
-        assert!(matches!(decode(&long), Err(ClusterError::BadValue { .. })));
         // Values are checked as the wire checks them.
         let mut nan = m.state.unwrap();
         nan.pos_world.x = f32::NAN;

@@ -4,12 +4,12 @@
 
 /// The version of the bus envelope's shape; hosts of
 /// another version are ignored (with a warning), not misread.
-pub const CLUSTER_FORMAT: u16 = 4;
+pub const CLUSTER_FORMAT: u16 = 5;
 
 /// The version of the zone log's entries' and snapshots' shape. A log
 /// entry of another format is skipped by every host alike (so rooms stay
 /// alike), with a warning naming the fix.
-pub const LOG_FORMAT: u16 = 1;
+pub const LOG_FORMAT: u16 = 2;
 
 /// Largest bus message read, bytes (a beat lists every member of a host).
 pub const MAX_BUS_BYTES: usize = 1 << 20;

@@ -87,12 +87,7 @@ impl Peers {
                     out.push(Change::State(s));
                 }
             }
-            BusEvent::Gesture(_)
-            | BusEvent::Voice { .. }
-            | BusEvent::Chat(_)
-            | BusEvent::Removed { .. }
-            | BusEvent::Muted { .. }
-            | BusEvent::Meeting { .. } => {}
+            BusEvent::Gesture(_) | BusEvent::Voice { .. } => {}
             BusEvent::Bye => {
                 out.extend(self.drop_host(&host, net::LeaveReason::Disconnected));
             }

@@ -3,8 +3,11 @@
 //! themselves), the lock, who was removed, each listener's own mix, and
 //! each member's chat rate. [`Meeting::decide`] takes a member's act and
 //! says what it changes ([`Effect`]) or why it is refused; the zone
-//! (`host::zone::meeting`) does the rest (stores, tells, mixes). Uses the
-//! `net` crate's meeting types only.
+//! (`host::zone::meeting`) does the rest (stores, tells, mixes). An act is
+//! checked by its member's host ([`Meeting::check`]) and applied
+//! ([`Meeting::apply`]) apart, so that in a cluster every host applies
+//! the zone log's acts alike. Uses the `net` crate's meeting types and the
+//! log's snapshot of the meeting.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 
@@ -12,6 +15,7 @@ use net::meeting::{MAX_VOLUME_PERCENT, check_chat};
 use net::{MeetingAct, MeetingRefusal, MeetingState, MixSettings};
 use world::AvatarId;
 
+use crate::cluster::log::MeetingSnapshot;
 use crate::host::roster::same_secret;
 
 /// How many chat messages a member may send: a burst, and how many a
@@ -236,49 +240,43 @@ impl Meeting {
         self.acts.iter().cloned().collect()
     }
 
-    /// A member another host's moderator removed: kept out here too.
-    pub fn removed_elsewhere(&mut self, id: AvatarId, name: &str, reason: &str) {
+    /// The shared part of the meeting, for a snapshot of the zone's log
+    /// (`chat`: the kept chat, which the store holds).
+    #[must_use]
+    pub fn snapshot(&self, chat: Vec<net::ChatMessage>) -> MeetingSnapshot {
+        let mut removed_names: Vec<(String, String)> = self
+            .removed_names
+            .iter()
+            .map(|(n, w)| (n.clone(), w.clone()))
+            .collect();
+        removed_names.sort();
+        let mut removed_ids: Vec<AvatarId> = self.removed_ids.iter().copied().collect();
+        removed_ids.sort_unstable();
+        MeetingSnapshot {
+            chat,
+            hands: self.hands.clone(),
+            floor: self.floor,
+            moderators: self.moderators.iter().copied().collect(),
+            muted: self.muted(),
+            locked: self.locked,
+            ended: self.ended,
+            removed_names,
+            removed_ids,
+        }
+    }
+
+    /// Takes the shared part of the meeting from a snapshot of the zone's
+    /// log (as a host of a cluster starts).
+    pub fn restore(&mut self, s: &MeetingSnapshot) {
+        self.hands.clone_from(&s.hands);
+        self.floor = s.floor;
+        self.moderators = s.moderators.iter().copied().collect();
+        self.muted = s.muted.iter().copied().collect();
+        self.locked = s.locked;
+        self.ended = s.ended;
+        self.removed_ids.extend(s.removed_ids.iter().copied());
         self.removed_names
-            .insert(name.to_string(), reason.to_string());
-        self.removed_ids.insert(id);
-        self.leave(id);
-    }
-
-    /// Member `id` muted (or not) by another host's moderator.
-    pub fn muted_elsewhere(&mut self, id: AvatarId, muted: bool) {
-        if muted {
-            self.muted.insert(id);
-        } else {
-            self.muted.remove(&id);
-        }
-    }
-
-    /// What another host's members did to the meeting: a hand raised or
-    /// lowered, the floor given (that hand lowered), the room locked or
-    /// unlocked, a moderator come in.
-    pub fn changed_elsewhere(
-        &mut self,
-        hand: Option<(AvatarId, bool)>,
-        floor: Option<AvatarId>,
-        locked: Option<bool>,
-        moderator: Option<AvatarId>,
-    ) {
-        match hand {
-            Some((id, true)) if !self.hands.contains(&id) => self.hands.push(id),
-            Some((id, false)) => self.hands.retain(|h| *h != id),
-            _ => {}
-        }
-        if let Some(id) = floor {
-            self.hands.retain(|h| *h != id);
-            self.floor = Some(id);
-        }
-        if let Some(l) = locked {
-            self.locked = l;
-        }
-        if let Some(id) = moderator {
-            self.moderators.insert(id);
-        }
-        self.notice = None;
+            .extend(s.removed_names.iter().map(|(n, w)| (n.clone(), w.clone())));
     }
 
     /// Was member `id` removed?
@@ -303,29 +301,75 @@ impl Meeting {
         now_s: f64,
         time_ms: u64,
     ) -> Result<Effect, MeetingRefusal> {
+        let (me, their) = self.check(by, act, name, now_s)?;
+        self.apply(by, act, (&me, their.as_deref()), name, time_ms)
+    }
+
+    /// What the actor's own host checks of an act before it is carried out
+    /// (or, in a cluster, put in the zone's log): that a moderator's act
+    /// comes from a moderator, that the member it is done to is here, the
+    /// chat's text and rate, the values. Answers with the actor's name and
+    /// the target's.
+    pub fn check(
+        &mut self,
+        by: AvatarId,
+        act: &MeetingAct,
+        name: &dyn Fn(AvatarId) -> Option<String>,
+        now_s: f64,
+    ) -> Result<(String, Option<String>), MeetingRefusal> {
         if act.moderators_only() && !self.is_moderator(by) {
             return Err(MeetingRefusal::NotModerator {
                 act: act.name().replace('_', " "),
             });
         }
-        let target = match act.target() {
-            Some(who) => Some((
-                who,
-                name(who).ok_or(MeetingRefusal::UnknownMember { id: who })?,
-            )),
+        let their = match act.target() {
+            Some(who) => Some(name(who).ok_or(MeetingRefusal::UnknownMember { id: who })?),
             None => None,
         };
         let me = name(by).unwrap_or_else(|| format!("member {by}"));
-        let their = target.as_ref().map_or(String::new(), |(_, n)| n.clone());
-        let effect = match act {
+        match act {
             MeetingAct::Say { text } | MeetingAct::Tell { text, .. } => {
                 check_chat(text)?;
                 self.take_chat(by, now_s)?;
-                Effect::Chat {
-                    to: target.map(|(id, _)| id),
-                    text: text.clone(),
-                }
             }
+            MeetingAct::Remove { who, .. } if *who == by => {
+                return Err(MeetingRefusal::BadValue(
+                    "a moderator cannot remove themself; leave instead".into(),
+                ));
+            }
+            MeetingAct::Volume { who, percent } => {
+                if !percent.is_finite() || !(0.0..=MAX_VOLUME_PERCENT).contains(percent) {
+                    return Err(MeetingRefusal::BadValue(format!(
+                        "a volume of {percent} %; use 0 to {MAX_VOLUME_PERCENT} %"
+                    )));
+                }
+                self.not_self(by, *who)?;
+            }
+            MeetingAct::Ignore { who } => self.not_self(by, *who)?,
+            _ => {}
+        }
+        Ok((me, their))
+    }
+
+    /// Carries out an act [`Meeting::check`] let through: `me` is the
+    /// actor's name, `their` the target's (`name` names the member given
+    /// the floor, in its notice). In a cluster every host applies the
+    /// log's acts so, in the log's order, with the names the entry
+    /// carries, so every host's meeting goes through the same changes.
+    pub fn apply(
+        &mut self,
+        by: AvatarId,
+        act: &MeetingAct,
+        (me, their): (&str, Option<&str>),
+        name: &dyn Fn(AvatarId) -> Option<String>,
+        time_ms: u64,
+    ) -> Result<Effect, MeetingRefusal> {
+        let their = their.unwrap_or_default();
+        let effect = match act {
+            MeetingAct::Say { text } | MeetingAct::Tell { text, .. } => Effect::Chat {
+                to: act.target(),
+                text: text.clone(),
+            },
             MeetingAct::Hand { up } => {
                 let raised = self.hands.contains(&by);
                 match (up, raised) {
@@ -361,11 +405,6 @@ impl Meeting {
                 Effect::State { voice: true }
             }
             MeetingAct::Remove { who, reason } => {
-                if *who == by {
-                    return Err(MeetingRefusal::BadValue(
-                        "a moderator cannot remove themself; leave instead".into(),
-                    ));
-                }
                 let reason = if reason.trim().is_empty() {
                     format!("removed by {me}")
                 } else {
@@ -392,12 +431,6 @@ impl Meeting {
                 Effect::End
             }
             MeetingAct::Volume { who, percent } => {
-                if !percent.is_finite() || !(0.0..=MAX_VOLUME_PERCENT).contains(percent) {
-                    return Err(MeetingRefusal::BadValue(format!(
-                        "a volume of {percent} %; use 0 to {MAX_VOLUME_PERCENT} %"
-                    )));
-                }
-                self.not_self(by, *who)?;
                 let v = self.volumes.entry(by).or_default();
                 if (*percent - 100.0).abs() < 1e-3 {
                     v.remove(who);
@@ -407,7 +440,6 @@ impl Meeting {
                 Effect::Mix
             }
             MeetingAct::Ignore { who } => {
-                self.not_self(by, *who)?;
                 self.ignored.entry(by).or_default().insert(*who);
                 Effect::Mix
             }
@@ -468,6 +500,20 @@ impl Meeting {
         b.tokens -= 1.0;
         Ok(())
     }
+}
+
+/// Does `act` go through the zone's log in a cluster? Those the other
+/// hosts' members see (chat, hands, the moderator's acts) do; a listener's
+/// own mix and microphone stay on its host.
+#[must_use]
+pub fn logged(act: &MeetingAct) -> bool {
+    !matches!(
+        act,
+        MeetingAct::Volume { .. }
+            | MeetingAct::Ignore { .. }
+            | MeetingAct::Unignore { .. }
+            | MeetingAct::SelfMute { .. }
+    )
 }
 
 /// Why a hello is refused by the meeting.

@@ -375,33 +375,40 @@ impl Store {
                 .map_or(1, |g| g.value());
             meta.insert(NEXT_CHAT, seq + 1).map_err(db_err)?;
             msg.seq = seq;
-            let bytes = serde_json::to_vec(&msg).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-            let mut room = tx.open_table(CHAT_ROOM).map_err(db_err)?;
-            let mut private = tx.open_table(CHAT_PRIVATE).map_err(db_err)?;
-            if msg.to.is_some() {
-                private.insert(seq, bytes.as_slice()).map_err(db_err)?;
-            } else {
-                room.insert(seq, bytes.as_slice()).map_err(db_err)?;
-            }
-            while room.len().map_err(db_err)? > net::meeting::CHAT_HISTORY as u64 {
-                room.pop_first().map_err(db_err)?;
-            }
-            let oldest = room
-                .first()
-                .map_err(db_err)?
-                .map_or(seq, |(k, _)| k.value());
-            loop {
-                let Some(k) = private.first().map_err(db_err)?.map(|(k, _)| k.value()) else {
-                    break;
-                };
-                if k >= oldest && private.len().map_err(db_err)? <= PRIVATE_KEPT {
-                    break;
-                }
-                private.remove(k).map_err(db_err)?;
-            }
-            Ok(())
+            put_chat(tx, &msg)
         })?;
         Ok(msg)
+    }
+
+    /// Stores a chat message numbered elsewhere (a cluster's by its entry
+    /// in the zone's log), durably, as [`Store::append_chat`] does; one
+    /// whose number it holds already is kept once. With `replace`, the
+    /// chat kept so far is forgotten first (a host of a cluster starting,
+    /// given the log's chat).
+    pub fn keep_chat(&self, msgs: &[net::ChatMessage], replace: bool) -> Result<(), StoreError> {
+        self.write(|tx| {
+            if replace {
+                for table in [CHAT_ROOM, CHAT_PRIVATE] {
+                    match tx.delete_table(table) {
+                        Ok(_) | Err(redb::TableError::TableDoesNotExist(_)) => {}
+                        Err(e) => return Err(db_err(e)),
+                    }
+                }
+            }
+            let mut meta = tx.open_table(META).map_err(db_err)?;
+            let next = meta
+                .get(NEXT_CHAT)
+                .map_err(db_err)?
+                .map_or(1, |g| g.value());
+            let last = msgs.iter().map(|m| m.seq + 1).max().unwrap_or(1);
+            meta.insert(NEXT_CHAT, if replace { last } else { next.max(last) })
+                .map_err(db_err)?;
+            drop(meta);
+            for m in msgs {
+                put_chat(tx, m)?;
+            }
+            Ok(())
+        })
     }
 
     /// The chat kept: the room's latest messages and the private ones
@@ -480,6 +487,39 @@ impl Store {
             Err(e) => Err(db_err(e)),
         }
     }
+}
+
+/// Writes one numbered chat message in `tx`, forgetting what falls out of
+/// the kept history (the room's oldest beyond [`net::meeting::CHAT_HISTORY`],
+/// and private ones older than the oldest room message kept or beyond
+/// [`PRIVATE_KEPT`]).
+fn put_chat(tx: &redb::WriteTransaction, msg: &net::ChatMessage) -> Result<(), StoreError> {
+    let seq = msg.seq;
+    let bytes = serde_json::to_vec(msg).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+    let mut room = tx.open_table(CHAT_ROOM).map_err(db_err)?;
+    let mut private = tx.open_table(CHAT_PRIVATE).map_err(db_err)?;
+    if msg.to.is_some() {
+        private.insert(seq, bytes.as_slice()).map_err(db_err)?;
+    } else {
+        room.insert(seq, bytes.as_slice()).map_err(db_err)?;
+    }
+    while room.len().map_err(db_err)? > net::meeting::CHAT_HISTORY as u64 {
+        room.pop_first().map_err(db_err)?;
+    }
+    let oldest = room
+        .first()
+        .map_err(db_err)?
+        .map_or(seq, |(k, _)| k.value());
+    loop {
+        let Some(k) = private.first().map_err(db_err)?.map(|(k, _)| k.value()) else {
+            break;
+        };
+        if k >= oldest && private.len().map_err(db_err)? <= PRIVATE_KEPT {
+            break;
+        }
+        private.remove(k).map_err(db_err)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

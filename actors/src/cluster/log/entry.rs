@@ -1,8 +1,11 @@
 //! The entries and snapshots of the zone's log, as plain code: their
 //! formats (postcard, the log's format number first, bounded and checked
-//! when decoded) and what every host does with an entry, in the log's order
-//! ([`apply_entry`]). Touches the room and the cluster's errors and limits;
-//! no JetStream, no actors.
+//! when decoded) and what every host does with a room entry, in the log's
+//! order ([`apply_entry`]). An entry is a room intent or a meeting act
+//! ([`Logged`]); a snapshot holds the room and the meeting's shared state
+//! ([`MeetingSnapshot`]: the kept chat, hands, floor, lock, moderators,
+//! mutes, removals). Touches the room, the wire's meeting types and the
+//! cluster's errors and limits; no JetStream, no actors.
 
 use serde::{Deserialize, Serialize};
 use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
@@ -27,14 +30,59 @@ pub struct LogEntry {
     /// Who acts, from where, as the member's host saw it: every host
     /// applies the entry with this actor.
     pub actor: RoomActor,
-    pub intent: Intent,
+    pub act: Logged,
 }
 
-/// The room after the log's entries up to `seq` (a stream sequence).
+/// What an entry asks: a change to the room, or to the meeting.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Logged {
+    Room(Intent),
+    Meeting(MeetingEntry),
+}
+
+/// A meeting act in the zone's log, with what every host needs to apply
+/// it alike: the names its host knew them by, and when it took it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum MeetingEntry {
+    /// A member's act (chat, a hand, a moderator's act).
+    Act {
+        act: net::MeetingAct,
+        /// The actor's name.
+        name: String,
+        /// The name of the member it is done to, if any.
+        target: Option<String>,
+        /// Milliseconds since the Unix epoch, on the actor's host.
+        time_ms: u64,
+    },
+    /// The actor came in with the moderator token.
+    Moderator,
+}
+
+/// The meeting's shared state, as of a snapshot's entry.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeetingSnapshot {
+    /// The room's kept chat and the private messages among it, in order
+    /// (numbered by their entries in the log).
+    pub chat: Vec<net::ChatMessage>,
+    pub hands: Vec<world::AvatarId>,
+    pub floor: Option<world::AvatarId>,
+    pub moderators: Vec<world::AvatarId>,
+    pub muted: Vec<world::AvatarId>,
+    pub locked: bool,
+    pub ended: bool,
+    /// Removed members' names (lower case), with the reason.
+    pub removed_names: Vec<(String, String)>,
+    /// Removed members.
+    pub removed_ids: Vec<world::AvatarId>,
+}
+
+/// The room and the meeting after the log's entries up to `seq` (a stream
+/// sequence).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Snapshot {
     pub seq: u64,
     pub room: Room,
+    pub meeting: MeetingSnapshot,
 }
 
 /// Encodes a log entry (its format first).
@@ -59,6 +107,17 @@ pub fn decode_entry(bytes: &[u8]) -> Result<LogEntry, ClusterError> {
         return Err(ClusterError::BadValue {
             host: entry.host,
             reason: "a non-finite number in a log entry's actor".to_string(),
+        });
+    }
+    if let Logged::Meeting(MeetingEntry::Act {
+        act: net::MeetingAct::Say { text } | net::MeetingAct::Tell { text, .. },
+        ..
+    }) = &entry.act
+        && let Err(e) = net::meeting::check_chat(text)
+    {
+        return Err(ClusterError::BadValue {
+            host: entry.host,
+            reason: format!("a chat message: {e}"),
         });
     }
     Ok(entry)
@@ -87,16 +146,20 @@ fn check_format(bytes: &[u8], max: usize) -> Result<&[u8], ClusterError> {
     Ok(rest)
 }
 
-/// What every host does with every entry, in the log's order. Gestures
-/// (`express`) do not go through the log; one found there is refused, the
-/// same way everywhere.
-pub fn apply_entry(room: &mut Room, entry: &LogEntry) -> Result<Applied, Refusal> {
-    if matches!(entry.intent, Intent::Express { .. }) {
+/// What every host does with every room entry (`actor`'s `intent`), in
+/// the log's order. Gestures (`express`) do not go through the log; one
+/// found there is refused, the same way everywhere.
+pub fn apply_entry(
+    room: &mut Room,
+    actor: &RoomActor,
+    intent: &Intent,
+) -> Result<Applied, Refusal> {
+    if matches!(intent, Intent::Express { .. }) {
         return Err(Refusal::HostFailure(
             "gestures do not go through the zone's log".to_string(),
         ));
     }
-    room.apply(&entry.actor, &entry.intent)
+    room.apply(actor, intent)
 }
 
 #[cfg(test)]
@@ -111,8 +174,15 @@ mod tests {
             run: 3,
             seq,
             actor: RoomActor::average(id, Vec3::new(0.0, 0.0, 1.0), 0.0),
-            intent,
+            act: Logged::Room(intent),
         }
+    }
+
+    fn room_entry(room: &mut Room, e: &LogEntry) -> Result<Applied, Refusal> {
+        let Logged::Room(intent) = &e.act else {
+            panic!("not a room entry: {e:?}");
+        };
+        apply_entry(room, &e.actor, intent)
     }
 
     fn stroke(y: f32) -> Intent {
@@ -131,8 +201,40 @@ mod tests {
         let s = Snapshot {
             seq: 40,
             room: world::scene::conference_room(),
+            meeting: MeetingSnapshot {
+                hands: vec![3, 1],
+                locked: true,
+                moderators: vec![2],
+                removed_names: vec![("eve".into(), "removed by ada".into())],
+                removed_ids: vec![4],
+                ..MeetingSnapshot::default()
+            },
         };
         assert_eq!(decode_snapshot(&encode_snapshot(&s)).unwrap(), s);
+        let said = LogEntry {
+            act: Logged::Meeting(MeetingEntry::Act {
+                act: net::MeetingAct::Tell {
+                    to: 2,
+                    text: "hi".into(),
+                },
+                name: "ada".into(),
+                target: Some("bob".into()),
+                time_ms: 7,
+            }),
+            ..e.clone()
+        };
+        assert_eq!(decode_entry(&encode_entry(&said)).unwrap(), said);
+        // A chat message as the wire's rules have it.
+        let mut long = said.clone();
+        if let Logged::Meeting(MeetingEntry::Act { act, .. }) = &mut long.act {
+            *act = net::MeetingAct::Say {
+                text: "x".repeat(2001),
+            };
+        }
+        assert!(matches!(
+            decode_entry(&encode_entry(&long)),
+            Err(ClusterError::BadValue { .. })
+        ));
         let mut bad = e.clone();
         bad.actor.pos_world.x = f32::NAN;
         assert!(matches!(
@@ -150,7 +252,7 @@ mod tests {
             "{err}"
         );
         assert!(matches!(
-            decode_entry(&[1]),
+            decode_entry(&[u8::try_from(LOG_FORMAT).unwrap()]),
             Err(ClusterError::Malformed(_))
         ));
         assert!(matches!(
@@ -183,8 +285,14 @@ mod tests {
             entry(2, 3, stroke(0.6)),
         ];
         let (mut a, mut b) = (base.clone(), base);
-        let ra: Vec<bool> = log.iter().map(|e| apply_entry(&mut a, e).is_ok()).collect();
-        let rb: Vec<bool> = log.iter().map(|e| apply_entry(&mut b, e).is_ok()).collect();
+        let ra: Vec<bool> = log
+            .iter()
+            .map(|e| room_entry(&mut a, e).is_ok())
+            .collect();
+        let rb: Vec<bool> = log
+            .iter()
+            .map(|e| room_entry(&mut b, e).is_ok())
+            .collect();
         assert_eq!(a, b);
         assert_eq!(ra, rb);
         // The first sitter in the log's order has the chair; the second is
@@ -200,7 +308,7 @@ mod tests {
                 gesture: world::objects::Expression::Wave,
             },
         );
-        assert!(apply_entry(&mut a, &wave).is_err());
+        assert!(room_entry(&mut a, &wave).is_err());
         assert_eq!(a, b);
     }
 }

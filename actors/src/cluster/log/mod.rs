@@ -1,6 +1,6 @@
 //! The zone's log, when several hosts serve one zone (docs/cluster.md,
 //! "Shared objects"): a JetStream stream per zone that orders every host's
-//! shared-object intents.
+//! shared-object intents and the meeting's shared acts.
 //!
 //! A host puts its members' intents in the log, each with the actor as that
 //! host saw it (where its drone stood, the reach of its arms); every host
@@ -32,8 +32,10 @@ mod side;
 mod tasks;
 
 pub use crate::cluster::log::checks::WorldId;
-pub use crate::cluster::log::entry::apply_entry;
-pub use crate::cluster::log::ledger::Answer;
+pub use crate::cluster::log::entry::{
+    LogEntry, Logged, MeetingEntry, MeetingSnapshot, apply_entry,
+};
+pub use crate::cluster::log::ledger::{Answer, Outcome, Ticket};
 pub use crate::cluster::log::open::open;
 pub use crate::cluster::log::side::{FromLog, LogSide, SNAPSHOT_EVERY};
 pub use crate::cluster::log::tasks::{LogTasks, split};

@@ -1,7 +1,8 @@
 //! Opening the zone's log at start ([`open`]): its JetStream stream (made
 //! by the zone's first host), the start-up checks, the latest room snapshot
 //! (from the object store, or the KV record of an older build) and the
-//! replay of the entries after it, up to the log's end as it stands.
+//! replay of the entries after it, up to the log's end as it stands (room
+//! entries applied here, the meeting's handed on to the Zone).
 //! Touches JetStream, the checks and the plain entry code; the running
 //! tasks are `tasks`'.
 
@@ -14,7 +15,9 @@ use world::objects::Room;
 use crate::cluster::error::ClusterError;
 use crate::cluster::limits::MAX_BUS_BYTES;
 use crate::cluster::log::checks::{WorldId, check_resume_window, check_world};
-use crate::cluster::log::entry::{MAX_SNAPSHOT_BYTES, apply_entry, decode_entry, decode_snapshot};
+use crate::cluster::log::entry::{
+    LogEntry, Logged, MAX_SNAPSHOT_BYTES, MeetingSnapshot, apply_entry, decode_entry, decode_snapshot,
+};
 use crate::cluster::nats::kv_bucket;
 
 /// The JetStream KV bucket holding each zone's latest room snapshot (key:
@@ -41,6 +44,10 @@ fn names(zone: &str) -> (String, String) {
 pub struct Opened {
     pub room: Room,
     pub seq: u64,
+    /// The meeting as of the snapshot, and the meeting entries after it
+    /// (with their stream sequences), for the Zone to apply in order.
+    pub meeting: MeetingSnapshot,
+    pub meeting_entries: Vec<(u64, LogEntry)>,
     pub(super) js: jetstream::Context,
     pub(super) subject: String,
     pub(super) zone: String,
@@ -101,6 +108,7 @@ pub async fn open(
     let state = stream.get_info().await.map_err(|e| js_err(&e))?.state;
     let (first, last) = (state.first_sequence, state.last_sequence);
     let (mut seq, mut room) = (0, base.clone());
+    let mut meeting = MeetingSnapshot::default();
     let latest = match read_snapshot(&snapshots, zone).await {
         Ok(Some(bytes)) => Ok(Some(bytes)),
         // A zone snapshotted by an older build: its room is in the KV.
@@ -113,7 +121,7 @@ pub async fn open(
     };
     match latest {
         Ok(Some(bytes)) => match decode_snapshot(&bytes) {
-            Ok(s) if s.seq <= last => (seq, room) = (s.seq, s.room),
+            Ok(s) if s.seq <= last => (seq, room, meeting) = (s.seq, s.room, s.meeting),
             Ok(s) => tracing::warn!(
                 snapshot = s.seq,
                 last,
@@ -148,6 +156,7 @@ pub async fn open(
         .await
         .map_err(|e| js_err(&e))?;
     let mut messages = consumer.messages().await.map_err(|e| js_err(&e))?;
+    let mut meeting_entries = Vec::new();
     while seq < last {
         let msg = match tokio::time::timeout(CATCH_UP_WAIT, messages.next()).await {
             Ok(Some(Ok(m))) => m,
@@ -162,9 +171,12 @@ pub async fn open(
         };
         let stream_seq = msg.info().map_err(|e| js_err(&e))?.stream_sequence;
         match decode_entry(&msg.payload) {
-            Ok(entry) => {
-                let _ = apply_entry(&mut room, &entry);
-            }
+            Ok(entry) => match &entry.act {
+                Logged::Room(intent) => {
+                    let _ = apply_entry(&mut room, &entry.actor, intent);
+                }
+                Logged::Meeting(_) => meeting_entries.push((stream_seq, entry)),
+            },
             Err(e) => tracing::warn!(stream_seq, error = %e, "log entry skipped"),
         }
         seq = stream_seq;
@@ -177,6 +189,8 @@ pub async fn open(
     Ok(Opened {
         room,
         seq,
+        meeting,
+        meeting_entries,
         js,
         subject,
         zone: zone.to_string(),

@@ -8,10 +8,12 @@
 use actix::prelude::*;
 use tokio::sync::mpsc;
 use world::AvatarId;
-use world::objects::{Actor as RoomActor, Intent, Room};
+use world::objects::{Actor as RoomActor, Room};
 
-use crate::cluster::log::entry::{LogEntry, Snapshot, encode_entry, encode_snapshot};
-use crate::cluster::log::ledger::Ledger;
+use crate::cluster::log::entry::{
+    LogEntry, Logged, MeetingSnapshot, Snapshot, encode_entry, encode_snapshot,
+};
+use crate::cluster::log::ledger::{Ledger, Ticket};
 
 /// How often, in log entries, the room is snapshotted by default.
 pub const SNAPSHOT_EVERY: u64 = 200;
@@ -27,12 +29,12 @@ pub enum FromLog {
         msg_id: Option<String>,
     },
     /// JetStream stored this run's entry `n` (this member's intent).
-    Stored { n: u64, member: AvatarId, seq: u32 },
+    Stored { n: u64, member: AvatarId, seq: Ticket },
     /// JetStream did not ack entry `n`: it may be stored all the same.
     Unconfirmed {
         n: u64,
         member: AvatarId,
-        seq: u32,
+        seq: Ticket,
         reason: String,
     },
     /// Entry `n` was not sent: the NATS server cannot be reached now. The
@@ -40,7 +42,7 @@ pub enum FromLog {
     Unreachable {
         n: u64,
         member: AvatarId,
-        seq: u32,
+        seq: Ticket,
         reason: String,
     },
 }
@@ -51,7 +53,7 @@ pub(super) struct ToLog {
     pub(super) n: u64,
     pub(super) msg_id: String,
     pub(super) member: AvatarId,
-    pub(super) seq: u32,
+    pub(super) seq: Ticket,
     pub(super) bytes: Vec<u8>,
 }
 
@@ -70,6 +72,9 @@ pub struct LogSide {
     pub(super) snapshots: mpsc::UnboundedSender<(u64, Vec<u8>)>,
     /// The next entry's number in this run.
     pub(super) next: std::sync::atomic::AtomicU64,
+    /// The meeting as the log had it at start, for the Zone to take once:
+    /// the snapshot's, and the meeting entries replayed after it.
+    pub meeting_at_start: Option<(MeetingSnapshot, Vec<(u64, LogEntry)>)>,
 }
 
 impl LogSide {
@@ -77,13 +82,16 @@ impl LogSide {
     /// `false` once the log's task is gone (the host is shutting down).
     /// Its outcome is answered to the actor when it is one of this host's
     /// members still (a leaver's stand is answered to nobody).
-    pub fn put(&self, actor: RoomActor, seq: u32, intent: Intent) -> bool {
+    pub fn put(&self, actor: RoomActor, seq: Ticket, act: Logged) -> bool {
         let entry = LogEntry {
             host: self.host_id.clone(),
             run: self.run,
-            seq,
+            seq: match seq {
+                Ticket::Intent(s) | Ticket::Meeting(s) => s,
+                Ticket::Own => 0,
+            },
             actor,
-            intent,
+            act,
         };
         let n = self.next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.tx
@@ -95,6 +103,11 @@ impl LogSide {
                 bytes: encode_entry(&entry),
             })
             .is_ok()
+    }
+
+    /// Puts a member's room intent in the log ([`LogSide::put`]).
+    pub fn put_intent(&self, actor: RoomActor, seq: u32, intent: world::objects::Intent) -> bool {
+        self.put(actor, Ticket::Intent(seq), Logged::Room(intent))
     }
 
     /// The message id of this run's entry `n`: unique in the zone, so that
@@ -121,13 +134,21 @@ impl LogSide {
     }
 
     /// After applying entry `stream_seq` (`own`: this run put it in): the
-    /// room is snapshotted when the count is due, by the entry's host only
-    /// (so one host writes each snapshot).
-    pub fn maybe_snapshot(&self, stream_seq: u64, own: bool, room: &Room) {
+    /// room and the meeting (made by `meeting`, only then) are snapshotted
+    /// when the count is due, by the entry's host only (so one host writes
+    /// each snapshot).
+    pub fn maybe_snapshot(
+        &self,
+        stream_seq: u64,
+        own: bool,
+        room: &Room,
+        meeting: impl FnOnce() -> MeetingSnapshot,
+    ) {
         if own && self.snapshot_every > 0 && stream_seq.is_multiple_of(self.snapshot_every) {
             let bytes = encode_snapshot(&Snapshot {
                 seq: stream_seq,
                 room: room.clone(),
+                meeting: meeting(),
             });
             let _ = self.snapshots.send((stream_seq, bytes));
         }

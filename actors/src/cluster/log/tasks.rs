@@ -41,6 +41,7 @@ pub fn split(
             tx,
             snapshots: snap_tx,
             next: std::sync::atomic::AtomicU64::new(0),
+            meeting_at_start: Some((opened.meeting.clone(), opened.meeting_entries.clone())),
         },
         LogTasks {
             opened,

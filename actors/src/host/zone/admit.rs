@@ -186,7 +186,7 @@ impl Zone {
                     link.members.release(id, &link.host_id);
                     if self.room.seat_of(id).is_some() {
                         link.log
-                            .put(self.actor(id), 0, world::objects::Intent::Stand);
+                            .put_intent(self.actor(id), 0, world::objects::Intent::Stand);
                     }
                 }
                 msg.hello.resume = None;

@@ -7,11 +7,10 @@
 //! meeting (removed, locked, ended, moderator token), and a member
 //! welcomed is given what it may read of the chat, the meeting's state and
 //! its own mix; a hand raised or lowered is shown by the member's avatar.
-//! In a cluster, chat messages, mutes, removals, hands, the floor, the lock
-//! and moderators go to the other hosts on the bus (each host stores the
-//! chat it hears, numbered in its own order).
+//! In a cluster, the acts others see are checked here and carried out at
+//! their turn in the zone's log, on every host (`zone::logged`).
 //! Uses the zone, `host::meeting`, `host::mixer`, `host::avatar`, `conn` and
-//! `cluster::{bus, members}` (the bus's events, the wall clock, tokens).
+//! `cluster::members` (the wall clock, tokens).
 
 use actix::prelude::*;
 use net::{
@@ -20,7 +19,6 @@ use net::{
 };
 use world::AvatarId;
 
-use crate::cluster::bus::BusEvent;
 use crate::cluster::members::unix_ms;
 use crate::conn::outgoing::{Conn, Outgoing};
 use crate::host::avatar::RaiseHand;
@@ -72,12 +70,9 @@ impl Zone {
             } else {
                 self.broadcast_except(id, ServerMsg::Meeting(self.meeting.state()));
             }
-            self.say(BusEvent::Meeting {
-                hand: None,
-                floor: None,
-                locked: None,
-                moderator: Some(id),
-            });
+            // The other hosts of a cluster learn it from the zone's log,
+            // after every act it did before.
+            self.log_moderator(id);
         }
     }
 
@@ -113,7 +108,7 @@ impl Zone {
 
     /// Raises or lowers the hands of the avatars whose member's hand went
     /// up or down since `before`.
-    fn show_hands(&self, before: &[AvatarId]) {
+    pub(super) fn show_hands(&self, before: &[AvatarId]) {
         let now = self.meeting.state().hands;
         for (id, up) in before
             .iter()
@@ -131,26 +126,8 @@ impl Zone {
         }
     }
 
-    /// Tells the other hosts of a cluster what `by`'s act changed of the
-    /// meeting's hands, floor and lock.
-    fn say_meeting(&self, by: AvatarId, act: &net::MeetingAct) {
-        let (hand, floor, locked) = match act {
-            net::MeetingAct::Hand { up } => (Some((by, *up)), None, None),
-            net::MeetingAct::Next => (None, self.meeting.state().floor, None),
-            net::MeetingAct::Lock => (None, None, Some(true)),
-            net::MeetingAct::Unlock => (None, None, Some(false)),
-            _ => return,
-        };
-        self.say(BusEvent::Meeting {
-            hand,
-            floor,
-            locked,
-            moderator: None,
-        });
-    }
-
     /// Tells the mixer who is muted.
-    fn tell_voice(&self) {
+    pub(super) fn tell_voice(&self) {
         if let Some(audio) = &self.audio {
             audio.do_send(Muted(self.meeting.muted()));
         }
@@ -183,31 +160,24 @@ impl Zone {
         }
     }
 
-    /// Stores a chat message of `from`, then sends it to the room (or to
-    /// its two members): its number, or why it could not be stored.
-    fn chat(&self, from: AvatarId, to: Option<AvatarId>, text: String) -> Result<u64, String> {
+    /// Stores a chat message, then sends it to the room (or to its two
+    /// members): its number, or why it could not be stored. On a single
+    /// host the store numbers it; in a cluster (`msg.seq` given: its entry
+    /// in the zone's log) it keeps the log's number, the same on every
+    /// host.
+    fn chat(&self, mut msg: ChatMessage, numbered: bool) -> Result<u64, String> {
         let store = self
             .store
             .as_ref()
             .ok_or_else(|| "the host is shutting down".to_string())?;
-        let name = self
-            .roster
-            .names()
-            .find(|(m, _)| *m == from)
-            .map(|(_, n)| n.to_string())
-            .unwrap_or_default();
-        let msg = store
-            .append_chat(ChatMessage {
-                seq: 0,
-                time_ms: unix_ms(),
-                from,
-                name,
-                to,
-                text,
-            })
-            .map_err(|e| e.to_string())?;
+        if numbered {
+            store
+                .keep_chat(std::slice::from_ref(&msg), false)
+                .map_err(|e| e.to_string())?;
+        } else {
+            msg = store.append_chat(msg).map_err(|e| e.to_string())?;
+        }
         let seq = msg.seq;
-        self.say(BusEvent::Chat(msg.clone()));
         self.deliver_chat(msg);
         Ok(seq)
     }
@@ -231,68 +201,17 @@ impl Zone {
         }
     }
 
-    /// What another host of a cluster said of the meeting: a chat message
-    /// of one of its members (stored here too, and given to this host's
-    /// members), or a member its moderator removed (kept out here too;
-    /// closed here if it is connected here).
-    pub(super) fn meeting_from_bus(&mut self, event: BusEvent) {
-        match event {
-            BusEvent::Chat(m) => {
-                let Some(store) = &self.store else { return };
-                match store.append_chat(m) {
-                    Ok(stored) => self.deliver_chat(stored),
-                    Err(e) => {
-                        tracing::error!(error = %e, "cannot store another host's chat message")
-                    }
-                }
-            }
-            BusEvent::Meeting {
-                hand,
-                floor,
-                locked,
-                moderator,
-            } => {
-                let before = self.meeting.state().hands;
-                self.meeting
-                    .changed_elsewhere(hand, floor, locked, moderator);
-                self.show_hands(&before);
-                self.tell_meeting();
-            }
-            BusEvent::Muted { id, muted } => {
-                self.meeting.muted_elsewhere(id, muted);
-                self.tell_voice();
-                self.tell_meeting();
-            }
-            BusEvent::Removed { id, name, reason } => {
-                self.meeting.removed_elsewhere(id, &name, &reason);
-                if let Some(out) = self.local(id) {
-                    out.close(Closing {
-                        reason: format!("you were {reason}"),
-                    });
-                    self.depart(id, LeaveReason::Removed);
-                }
-                self.tell_meeting();
-                self.tell_voice();
-            }
-            _ => {}
-        }
-    }
-
     /// A moderator removed `who`: its connection closed with the reason,
-    /// its resume token refused from now on, everyone told.
+    /// its resume token refused from now on, everyone told. (In a cluster
+    /// every host does this at the removal's turn in the zone's log; a
+    /// member of another host is closed and let go by its own host.)
     fn remove_by_moderator(&mut self, who: AvatarId, reason: &str) {
         if let Some(token) = self.roster.resume_token(who) {
             self.meeting.refuse_token(token);
         }
-        let name = self.roster.member(who).map(|m| m.name).unwrap_or_default();
-        self.say(BusEvent::Removed {
-            id: who,
-            name,
-            reason: reason.to_string(),
-        });
-        // A member of another host: its own host closes it, hearing this.
-        if self.remote(who) {
+        if !self.roster.is_here(who) {
             self.tell_meeting();
+            self.tell_voice();
             return;
         }
         if let Some(out) = self.local(who) {
@@ -307,7 +226,7 @@ impl Zone {
 
     /// A moderator ended the meeting: everyone told and closed, nobody
     /// admitted, and the host told to exit.
-    fn end_meeting(&mut self) {
+    pub(super) fn end_meeting(&mut self) {
         self.closing = true;
         let why = self
             .meeting
@@ -323,7 +242,7 @@ impl Zone {
         self.ended.notify_one();
     }
 
-    fn answer_meeting(&self, id: AvatarId, seq: u32, result: MeetingResult) {
+    pub(super) fn answer_meeting(&self, id: AvatarId, seq: u32, result: MeetingResult) {
         if let Some(out) = self.local(id) {
             out.send(&Outgoing::new(ServerMsg::MeetingOutcome(MeetingOutcome {
                 seq,
@@ -333,55 +252,54 @@ impl Zone {
     }
 }
 
-impl Handler<Meet> for Zone {
-    type Result = ();
-
-    /// Decides a member's act by the meeting's rules and carries it out;
-    /// the sender hears its outcome after the change has gone out (a chat
-    /// message's outcome once it is stored).
-    fn handle(&mut self, msg: Meet, _ctx: &mut Self::Context) {
-        if self.local(msg.id).is_none() || self.closing {
-            return;
-        }
-        let (id, net::MeetingMsg { seq, act }) = (msg.id, msg.msg);
-        let names: std::collections::HashMap<AvatarId, String> = self
-            .roster
-            .names()
-            .map(|(m, n)| (m, n.to_string()))
-            .collect();
-        let hands = self.meeting.state().hands;
-        let decided = self.meeting.decide(
-            id,
-            &act,
-            &|m| names.get(&m).cloned(),
-            self.now_s(),
-            unix_ms(),
-        );
-        if act.moderators_only() {
-            tracing::info!(by = id, act = act.name(), who = ?act.target(), done = decided.is_ok(), "moderation");
-        }
+impl Zone {
+    /// Carries out what the meeting's rules made of `id`'s act (`chat`: a
+    /// chat message's number, time and sender's name in a cluster, from
+    /// the zone's log; `None` on a single host, where the store numbers
+    /// it): the result for its sender, and whether the meeting is over.
+    pub(super) fn carry_out(
+        &mut self,
+        id: AvatarId,
+        act: &net::MeetingAct,
+        decided: Result<Effect, MeetingRefusal>,
+        hands: &[AvatarId],
+        chat: Option<(u64, u64, String)>,
+    ) -> (MeetingResult, bool) {
         let done = MeetingResult::Done { chat: None };
         let result = match decided {
             Err(why) => MeetingResult::refused(why),
-            Ok(Effect::Chat { to, text }) => match self.chat(id, to, text) {
-                Ok(n) => MeetingResult::Done { chat: Some(n) },
-                Err(why) => {
-                    tracing::error!(error = %why, "cannot store a chat message");
-                    MeetingResult::refused(MeetingRefusal::HostFailure(why))
+            Ok(Effect::Chat { to, text }) => {
+                let numbered = chat.is_some();
+                let (seq, time_ms, name) = chat.unwrap_or_else(|| {
+                    let name = self
+                        .roster
+                        .names()
+                        .find(|(m, _)| *m == id)
+                        .map(|(_, n)| n.to_string())
+                        .unwrap_or_default();
+                    (0, unix_ms(), name)
+                });
+                let msg = ChatMessage {
+                    seq,
+                    time_ms,
+                    from: id,
+                    name,
+                    to,
+                    text,
+                };
+                match self.chat(msg, numbered) {
+                    Ok(n) => MeetingResult::Done { chat: Some(n) },
+                    Err(why) => {
+                        tracing::error!(error = %why, "cannot store a chat message");
+                        MeetingResult::refused(MeetingRefusal::HostFailure(why))
+                    }
                 }
-            },
+            }
             Ok(Effect::State { voice }) => {
                 if voice {
                     self.tell_voice();
-                    if let net::MeetingAct::Mute { who } | net::MeetingAct::Unmute { who } = act {
-                        self.say(BusEvent::Muted {
-                            id: who,
-                            muted: matches!(act, net::MeetingAct::Mute { .. }),
-                        });
-                    }
                 }
-                self.show_hands(&hands);
-                self.say_meeting(id, &act);
+                self.show_hands(hands);
                 self.tell_meeting();
                 done
             }
@@ -393,12 +311,49 @@ impl Handler<Meet> for Zone {
                 self.remove_by_moderator(who, &reason);
                 done
             }
-            Ok(Effect::End) => {
-                self.answer_meeting(id, seq, done);
-                self.end_meeting();
-                return;
-            }
+            Ok(Effect::End) => return (done, true),
         };
+        if act.moderators_only() {
+            tracing::info!(by = id, act = act.name(), who = ?act.target(), done = matches!(result, MeetingResult::Done { .. }), "moderation");
+        }
+        (result, false)
+    }
+}
+
+impl Handler<Meet> for Zone {
+    type Result = ();
+
+    /// Decides a member's act by the meeting's rules and carries it out;
+    /// the sender hears its outcome after the change has gone out (a chat
+    /// message's outcome once it is stored). In a cluster, an act others
+    /// see goes into the zone's log once its host has checked it, and is
+    /// carried out on every host at its turn there (`zone::logged`).
+    fn handle(&mut self, msg: Meet, _ctx: &mut Self::Context) {
+        if self.local(msg.id).is_none() || self.closing {
+            return;
+        }
+        let (id, net::MeetingMsg { seq, act }) = (msg.id, msg.msg);
+        let names: std::collections::HashMap<AvatarId, String> = self
+            .roster
+            .names()
+            .map(|(m, n)| (m, n.to_string()))
+            .collect();
+        let name = |m| names.get(&m).cloned();
+        if self.cluster.is_some() && crate::host::meeting::logged(&act) {
+            match self.meeting.check(id, &act, &name, self.now_s()) {
+                Ok((me, their)) => self.log_meeting(id, seq, act, me, their),
+                Err(why) => self.answer_meeting(id, seq, MeetingResult::refused(why)),
+            }
+            return;
+        }
+        let hands = self.meeting.state().hands;
+        let decided = self
+            .meeting
+            .decide(id, &act, &name, self.now_s(), unix_ms());
+        let (result, end) = self.carry_out(id, &act, decided, &hands, None);
         self.answer_meeting(id, seq, result);
+        if end {
+            self.end_meeting();
+        }
     }
 }

@@ -28,6 +28,7 @@
 //! host that died are held here for the resume window, seat kept.
 
 mod admit;
+mod logged;
 mod meeting;
 mod messages;
 mod orphans;
@@ -53,7 +54,7 @@ use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
 
 use crate::cluster::ZoneLink;
 use crate::cluster::bus::BusEvent;
-use crate::cluster::log::Answer;
+use crate::cluster::log::{Answer, Outcome, Ticket};
 use crate::conn::nearby::Nearby;
 use crate::conn::outgoing::{Conn, Outgoing};
 use crate::host::avatar::{AvatarHandle, Did, LookAt};
@@ -326,10 +327,12 @@ impl Zone {
         self.roster.contains(id) && !self.roster.is_here(id)
     }
 
-    /// Serves the zone together with the other hosts of a cluster.
+    /// Serves the zone together with the other hosts of a cluster: the
+    /// meeting as the zone's log has it.
     #[must_use]
     pub fn with_cluster(mut self, link: ZoneLink) -> Self {
         self.cluster = Some(link);
+        self.meeting_caught_up();
         self
     }
 
@@ -378,7 +381,7 @@ impl Zone {
                     }
                 }
                 Some(link) if stand_up => {
-                    link.log.put(actor, 0, Intent::Stand);
+                    link.log.put_intent(actor, 0, Intent::Stand);
                 }
                 Some(_) => {}
             }
@@ -640,13 +643,13 @@ impl Handler<ApplyIntent> for Zone {
         if let Some(link) = &self.cluster
             && !matches!(intent, Intent::Express { .. })
         {
-            if !link.log.put(actor, seq, intent) {
+            if !link.log.put_intent(actor, seq, intent) {
                 self.answer(Answer {
                     member: msg.id,
-                    seq,
-                    result: Err(Refusal::HostFailure(
+                    seq: Ticket::Intent(seq),
+                    result: Outcome::Room(Err(Refusal::HostFailure(
                         "the host is shutting down".to_string(),
-                    )),
+                    ))),
                 });
             }
             return;
@@ -654,8 +657,8 @@ impl Handler<ApplyIntent> for Zone {
         let result = self.apply(&actor, &intent);
         self.answer(Answer {
             member: msg.id,
-            seq,
-            result,
+            seq: Ticket::Intent(seq),
+            result: Outcome::Room(result),
         });
     }
 }

@@ -2,7 +2,7 @@
 //! members (joins, states, departures, hosts fallen silent, members taken
 //! over) applied to the roster, the orphans of dead hosts let go at their
 //! window's end, the records nobody holds tidied, avatar files fetched
-//! from the cluster, and the zone's log answered. Uses `cluster` through
+//! from the cluster. Uses `cluster` through
 //! the Zone's `ZoneLink`, and the zone's own modules.
 
 use actix::prelude::*;
@@ -12,7 +12,6 @@ use world::objects::{Actor as RoomActor, Intent};
 
 use crate::avatars;
 use crate::cluster::bus::{BusEvent, Change, FromBus};
-use crate::cluster::log::{Answer, FromLog};
 use crate::conn::outgoing::Outgoing;
 use crate::host::roster::Presence;
 use crate::host::zone::admit::Entrant;
@@ -91,7 +90,7 @@ impl Zone {
             tracing::info!(id, seated, "forgot a member nobody holds");
             if seated && let Some(link) = &act.cluster {
                 let actor = actor.unwrap_or_else(|| act.actor(id));
-                link.log.put(actor, 0, Intent::Stand);
+                link.log.put_intent(actor, 0, Intent::Stand);
             }
         }));
     }
@@ -305,112 +304,6 @@ impl Zone {
             });
         }
     }
-
-    /// Tells a member what became of its intent.
-    pub(super) fn answer(&self, a: Answer) {
-        match &a.result {
-            Ok(_) => self.metrics.applied(),
-            Err(reason) => self.metrics.refused(reason),
-        }
-        let outcome = match a.result {
-            Ok(applied) => net::Outcome::Applied {
-                object: applied.object,
-                version: applied.version,
-            },
-            Err(reason) => net::Outcome::Refused {
-                message: reason.to_string(),
-                reason,
-            },
-        };
-        if let Some(out) = self.local(a.member) {
-            out.send(&Outgoing::new(ServerMsg::Outcome(net::IntentOutcome {
-                seq: a.seq,
-                outcome,
-            })));
-        }
-    }
-}
-
-impl Handler<FromLog> for Zone {
-    type Result = ();
-
-    /// The zone's log, in its order: each entry applied to the room with
-    /// the actor it names, as every host of the zone does, and told to
-    /// this host's members; this host's own entries answered to their
-    /// members once stored and applied (the log's `Ledger`).
-    fn handle(&mut self, msg: FromLog, _ctx: &mut Self::Context) {
-        let now = self.now_s();
-        let Some(link) = &mut self.cluster else {
-            return;
-        };
-        let answer = match msg {
-            FromLog::Stored { n, member, seq } => link.log.ledger.stored(n, member, seq),
-            FromLog::Unconfirmed {
-                n,
-                member,
-                seq,
-                reason,
-            } => {
-                tracing::debug!(n, member, seq, %reason, "intent not acked; waiting for its entry");
-                link.log.ledger.unconfirmed(n, member, seq, now)
-            }
-            FromLog::Unreachable {
-                n,
-                member,
-                seq,
-                reason,
-            } => {
-                tracing::warn!(n, member, seq, %reason, "intent refused: the zone's log is unreachable");
-                Some(link.log.ledger.unreachable(member, seq, &reason))
-            }
-            FromLog::Entry {
-                stream_seq,
-                entry,
-                msg_id,
-            } => {
-                // Entries before the one caught up with at start are in
-                // the room already.
-                if stream_seq <= link.log.applied_seq {
-                    return;
-                }
-                link.log.applied_seq = stream_seq;
-                let result = crate::cluster::log::apply_entry(&mut self.room, &entry);
-                let own = link.log.ours(&entry);
-                link.log.maybe_snapshot(stream_seq, own, &self.room);
-                let answer = link
-                    .log
-                    .own_number(&entry, msg_id.as_deref())
-                    .and_then(|n| {
-                        link.log.ledger.applied(
-                            n,
-                            Answer {
-                                member: entry.actor.id,
-                                seq: entry.seq,
-                                result: result.clone(),
-                            },
-                        )
-                    });
-                match result {
-                    Ok(applied) => {
-                        if let Some(g) = &applied.gesture {
-                            self.avatar_did(applied.actor, g);
-                        }
-                        let out = Outgoing::new(ServerMsg::Changed(applied));
-                        for h in self.locals() {
-                            h.send(&out);
-                        }
-                    }
-                    Err(why) => {
-                        tracing::debug!(stream_seq, id = entry.actor.id, %why, "logged intent refused");
-                    }
-                }
-                answer
-            }
-        };
-        if let Some(a) = answer {
-            self.answer(a);
-        }
-    }
 }
 
 impl Handler<RemoteAvatar> for Zone {
@@ -471,18 +364,7 @@ impl Handler<FromBus> for Zone {
             _ => None,
         };
         let host = env.host.clone();
-        let meeting = matches!(
-            env.event,
-            BusEvent::Chat(_)
-                | BusEvent::Removed { .. }
-                | BusEvent::Muted { .. }
-                | BusEvent::Meeting { .. }
-        )
-        .then(|| env.event.clone());
         let changes = link.peers.heard(env, now);
-        if let Some(event) = meeting {
-            self.meeting_from_bus(event);
-        }
         if let Some(applied) = gesture {
             if let Some(g) = &applied.gesture {
                 self.avatar_did(applied.actor, g);
