@@ -70,16 +70,23 @@ async fn say(c: &ClientHandle, text: String) {
 }
 
 #[actix_rt::test]
-async fn chat_sent_at_once_on_two_hosts_is_seen_in_one_order_and_a_moved_member_sees_none_twice()
-{
+async fn chat_sent_at_once_on_two_hosts_is_seen_in_one_order_and_a_moved_member_sees_none_twice() {
     let Some(nats) = nats_server() else { return };
     let (_h1, u1) = host(&nats.url, "h1", &[]);
     let (_h2, u2) = host(&nats.url, "h2", &[]);
     let (h3, u3) = host(&nats.url, "h3", &[]);
-    let ada = actors::join(JoinOptions::new(u1.clone(), "ada")).await.unwrap();
-    let dee = actors::join(JoinOptions::new(u1.clone(), "dee")).await.unwrap();
-    let bob = actors::join(JoinOptions::new(u2.clone(), "bob")).await.unwrap();
-    let cy = actors::join(JoinOptions::new(u2.clone(), "cy")).await.unwrap();
+    let ada = actors::join(JoinOptions::new(u1.clone(), "ada"))
+        .await
+        .unwrap();
+    let dee = actors::join(JoinOptions::new(u1.clone(), "dee"))
+        .await
+        .unwrap();
+    let bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
+        .await
+        .unwrap();
+    let cy = actors::join(JoinOptions::new(u2.clone(), "cy"))
+        .await
+        .unwrap();
     // Eve, on h3, moves to h2 when h3 drains.
     let mut eo = JoinOptions::new(u3.clone(), "eve");
     eo.fallback = vec![u2.clone()];
@@ -112,7 +119,10 @@ async fn chat_sent_at_once_on_two_hosts_is_seen_in_one_order_and_a_moved_member_
         assert_eq!(room_chat(c), order, "{name} sees another order than ada");
     }
     let mut numbers: Vec<u64> = order.iter().map(|(n, _)| *n).collect();
-    assert!(numbers.is_sorted(), "numbered in the log's order: {numbers:?}");
+    assert!(
+        numbers.is_sorted(),
+        "numbered in the log's order: {numbers:?}"
+    );
     numbers.dedup();
     assert_eq!(numbers.len(), 16, "one number each: {order:?}");
     let interleaved = order
@@ -162,7 +172,10 @@ async fn chat_sent_at_once_on_two_hosts_is_seen_in_one_order_and_a_moved_member_
     let seen = eve.report().chat_received;
     for (_, text) in &order {
         let times = seen.iter().filter(|m| &m.text == text).count();
-        assert_eq!(times, 1, "eve saw '{text}' {times} times after resuming on h2");
+        assert_eq!(
+            times, 1,
+            "eve saw '{text}' {times} times after resuming on h2"
+        );
     }
     assert!(
         !seen.iter().any(|m| m.text == "just for bob"),
@@ -176,9 +189,18 @@ async fn chat_sent_at_once_on_two_hosts_is_seen_in_one_order_and_a_moved_member_
         "cy got a private message for bob"
     );
     // A newcomer on h1 gets the room's history in the same order.
-    let late = actors::join(JoinOptions::new(u1.clone(), "fay")).await.unwrap();
-    until("fay to get the history", 10, || room_chat(&late).len() == 17).await;
-    assert_eq!(room_chat(&late)[..16], order[..], "the late joiner's history");
+    let late = actors::join(JoinOptions::new(u1.clone(), "fay"))
+        .await
+        .unwrap();
+    until("fay to get the history", 10, || {
+        room_chat(&late).len() == 17
+    })
+    .await;
+    assert_eq!(
+        room_chat(&late)[..16],
+        order[..],
+        "the late joiner's history"
+    );
 }
 
 #[actix_rt::test]
@@ -187,8 +209,12 @@ async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_qu
     let (_h1, u1) = host(&nats.url, "h1", &[]);
     let (_h2, u2) = host(&nats.url, "h2", &[]);
     let m = moderator(&u1, "mod").await;
-    let bob = actors::join(JoinOptions::new(u2.clone(), "bob")).await.unwrap();
-    let cy = actors::join(JoinOptions::new(u1.clone(), "cy")).await.unwrap();
+    let bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
+        .await
+        .unwrap();
+    let cy = actors::join(JoinOptions::new(u1.clone(), "cy"))
+        .await
+        .unwrap();
     until("bob to see the moderator", 10, || {
         bob.report().meeting.moderators == [m.id()]
     })
@@ -198,7 +224,10 @@ async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_qu
         assert!(done(&r), "{r:?}");
     }
     let queue = vec![bob.id(), cy.id()];
-    until("mod to see the queue", 10, || m.report().meeting.hands == queue).await;
+    until("mod to see the queue", 10, || {
+        m.report().meeting.hands == queue
+    })
+    .await;
     // A few messages, so that the log is snapshotted and trimmed past the
     // hands' entries (every 4 entries here).
     for i in 0..6 {
@@ -225,7 +254,10 @@ async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_qu
     let mut dan = None;
     let deadline = Instant::now() + Duration::from_secs(10);
     while dan.is_none() {
-        assert!(Instant::now() < deadline, "h3 never took dan in after the unlock");
+        assert!(
+            Instant::now() < deadline,
+            "h3 never took dan in after the unlock"
+        );
         dan = actors::join(JoinOptions::new(u3.clone(), "dan")).await.ok();
         tokio::time::sleep(Duration::from_millis(50)).await;
     }

@@ -33,6 +33,11 @@ pub const BEHIND: u16 = 4002;
 /// host of the zone (a cluster's; docs/cluster.md, "Draining"). Worth
 /// coming back.
 pub const MOVED: u16 = 4003;
+/// Private range: a single host is stopping to start again (SIGTERM, an
+/// upgrade), keeping its members: come back with the resume token to the
+/// same host once it is up, within the resume window (docs/deploy.md,
+/// "Upgrading"). Worth coming back.
+pub const RESTARTING: u16 = 4004;
 
 /// One close code, for tables (the page's `/protocol.js`, docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,7 +60,7 @@ impl Code {
 }
 
 /// Every code above, with whether to come back.
-pub const ALL: [Code; 8] = [
+pub const ALL: [Code; 9] = [
     Code::new("NORMAL", NORMAL, false),
     Code::new("GOING_AWAY", GOING_AWAY, false),
     Code::new("ABNORMAL", ABNORMAL, true),
@@ -64,12 +69,13 @@ pub const ALL: [Code; 8] = [
     Code::new("REJECTED", REJECTED, false),
     Code::new("BEHIND", BEHIND, true),
     Code::new("MOVED", MOVED, true),
+    Code::new("RESTARTING", RESTARTING, true),
 ];
 
 /// Whether a client whose connection closed with `code` should reconnect:
 /// the network's fault (no close at all, dropped for silence or for
-/// falling behind) or a host drained for an upgrade, not a refusal or a
-/// goodbye.
+/// falling behind) or a host drained or restarting for an upgrade, not a
+/// refusal or a goodbye.
 #[must_use]
 pub fn reconnect(code: u16) -> bool {
     ALL.iter().any(|c| c.code == code && c.reconnect)
@@ -81,10 +87,10 @@ mod tests {
 
     #[test]
     fn only_the_networks_faults_are_worth_coming_back_for() {
-        for code in [ABNORMAL, TIMEOUT, BEHIND, MOVED] {
+        for code in [ABNORMAL, TIMEOUT, BEHIND, MOVED, RESTARTING] {
             assert!(reconnect(code), "{code}");
         }
-        for code in [NORMAL, GOING_AWAY, POLICY, REJECTED, 1005, 4004] {
+        for code in [NORMAL, GOING_AWAY, POLICY, REJECTED, 1005, 4005] {
             assert!(!reconnect(code), "{code}");
         }
         let mut codes: Vec<u16> = ALL.iter().map(|c| c.code).collect();

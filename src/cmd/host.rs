@@ -291,14 +291,16 @@ pub async fn run(a: HostArgs) -> Result<()> {
             )
             .await;
         println!("drained ({moved} members moved); stopped");
+    } else if ended {
+        println!("shutting down: a moderator ended the meeting");
+        host.shutdown("a moderator ended the meeting").await;
     } else {
-        let reason = if ended {
-            "a moderator ended the meeting"
-        } else {
-            "the host was stopped"
-        };
-        println!("shutting down: {reason}");
-        host.shutdown(reason).await;
+        // A single host: its members come back once it is started again.
+        println!("restarting: members resume once the host is back");
+        let kept = host
+            .restart("the host is restarting; come back within the resume window")
+            .await;
+        println!("stopped ({kept} members kept for their resume)");
     }
     Ok(())
 }

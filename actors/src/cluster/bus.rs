@@ -149,9 +149,7 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, ClusterError> {
             }
             Vec::new()
         }
-        BusEvent::Left(_)
-        | BusEvent::Gesture(_)
-        | BusEvent::Bye => Vec::new(),
+        BusEvent::Left(_) | BusEvent::Gesture(_) | BusEvent::Bye => Vec::new(),
     };
     for s in states {
         ServerMsg::State(s)

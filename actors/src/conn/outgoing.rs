@@ -35,6 +35,10 @@ pub enum Outbound {
     /// The host is drained for an upgrade: close with `net::close::MOVED`
     /// and this reason, so the client resumes on another host of the zone.
     Move(String),
+    /// A single host is restarting, keeping its members: close with
+    /// `net::close::RESTARTING` and this reason, so the client resumes
+    /// here once the host is back.
+    Restart(String),
 }
 
 #[derive(Debug)]
@@ -175,6 +179,12 @@ impl Conn {
     /// ([`Outbound::Move`]).
     pub fn move_away(&self, reason: String) {
         self.session.do_send(Outbound::Move(reason));
+    }
+
+    /// Closes the connection so that its client resumes here once the
+    /// host has restarted ([`Outbound::Restart`]).
+    pub fn restarting(&self, reason: String) {
+        self.session.do_send(Outbound::Restart(reason));
     }
 }
 

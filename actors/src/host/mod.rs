@@ -41,7 +41,7 @@ use crate::host::mixer::{Audio, AudioStats, GetAudioStats, VoiceConfig};
 use crate::host::session::{Session, SessionConfig};
 pub use crate::host::stats::{HostStats, VoiceCounters};
 use crate::host::store::{Store, StoreError};
-use crate::host::zone::{Close, Drain, GetStats, Shutdown, Zone, ZoneConfig, ZoneStats};
+use crate::host::zone::{Close, Drain, GetStats, Restart, Shutdown, Zone, ZoneConfig, ZoneStats};
 use audio::clock::MixerClock;
 
 /// Everything `livingspace host` can be told.
@@ -449,7 +449,7 @@ impl Host {
         moved
     }
 
-    pub async fn shutdown(mut self, reason: &str) {
+    pub async fn shutdown(self, reason: &str) {
         let told = self
             .zone
             .send(Shutdown {
@@ -458,6 +458,37 @@ impl Host {
             .await
             .unwrap_or(0);
         tracing::info!(members = told, "host shutting down");
+        self.stop().await;
+    }
+
+    /// Stops a single host to start again on the same `--data`: its members
+    /// kept in the store and told to come back (`net::close::RESTARTING`),
+    /// then the host stops as [`Host::shutdown`] does. Answers with how
+    /// many were kept; if they cannot be kept (said why), the host shuts
+    /// down as without a restart and none are.
+    pub async fn restart(self, reason: &str) -> usize {
+        let msg = Restart {
+            reason: reason.to_string(),
+        };
+        match self.zone.send(msg).await {
+            Ok(Ok(kept)) => {
+                self.stop().await;
+                kept
+            }
+            Ok(Err(why)) => {
+                tracing::error!(%why, "cannot keep the members for a restart; they join afresh");
+                self.shutdown(reason).await;
+                0
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "the zone is gone");
+                0
+            }
+        }
+    }
+
+    /// Waits up to two seconds for the connections to close, then stops.
+    async fn stop(mut self) {
         if let Some(stop) = self.stop.take() {
             let _ = stop.send(());
         }

@@ -195,7 +195,7 @@ mod tests {
         for c in net::close::ALL {
             assert!(js.contains(&format!("{}: {}", c.name, c.code)), "{c:?}");
         }
-        assert!(js.contains("export const RECONNECT = [1006, 4000, 4002, 4003];\n"));
+        assert!(js.contains("export const RECONNECT = [1006, 4000, 4002, 4003, 4004];\n"));
         // The skeleton the page draws: each joint's parent from world.
         assert!(js.contains("export const PARENT = [-1, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9, 10, 11, 2, 13, 14, 15, 2, 17, 18, 19];\n"));
         assert!(js.contains(r#"export const JOINTS = ["pelvis","lower_back","#));

@@ -50,6 +50,20 @@ pub enum Presence<H> {
     /// Connected to another host of the cluster, which holds it (and its
     /// resume); its state comes from the bus.
     Elsewhere,
+    /// A member of this host before it restarted, kept in the store: away,
+    /// with no connection yet, resumable with the token whose SHA-256
+    /// (hex) this is, until the resume window after the start is over.
+    Restored { resume_sha256: String },
+}
+
+/// A resume token's SHA-256, in hex: what the store keeps of it.
+#[must_use]
+pub fn token_sha256(token: &str) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(token.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 impl<H> Presence<H> {
@@ -148,11 +162,15 @@ impl<H> Roster<H> {
     #[must_use]
     pub fn resumable(&self, hello: &Hello) -> Option<AvatarId> {
         let token = hello.resume.as_deref()?;
+        let hashed = token_sha256(token);
         let mut found = None;
         for (id, m) in &self.members {
-            if let Presence::Here { resume, .. } = &m.presence
-                && same_secret(token, resume)
-            {
+            let matches = match &m.presence {
+                Presence::Here { resume, .. } => same_secret(token, resume),
+                Presence::Restored { resume_sha256 } => same_secret(&hashed, resume_sha256),
+                Presence::Elsewhere => false,
+            };
+            if matches {
                 found = Some(*id);
             }
         }
@@ -166,25 +184,52 @@ impl<H> Roster<H> {
     }
 
     /// Puts a member back on a new connection with a new resume token;
-    /// returns the handle it had and whether it was away (if not, that
-    /// connection is still open and should be closed).
+    /// returns the handle it had (none for one restored from the store)
+    /// and whether it was away (if not, that connection is still open and
+    /// should be closed).
     pub fn resume(
         &mut self,
         id: AvatarId,
         handle: H,
         conn: u64,
         token: String,
-    ) -> Option<(H, bool)> {
+    ) -> Option<(Option<H>, bool)> {
         self.generation += 1;
         let m = self.members.get_mut(&id)?;
-        let Presence::Here { away, .. } = m.presence else {
+        if matches!(m.presence, Presence::Elsewhere) {
             return None;
-        };
-        let old = std::mem::replace(&mut m.presence, Presence::here(handle, conn, token));
-        match old {
-            Presence::Here { handle, .. } => Some((handle, away)),
+        }
+        match std::mem::replace(&mut m.presence, Presence::here(handle, conn, token)) {
+            Presence::Here { handle, away, .. } => Some((Some(handle), away)),
+            Presence::Restored { .. } => Some((None, true)),
             Presence::Elsewhere => None,
         }
+    }
+
+    /// Is member `id` one restored from the store, not back yet?
+    #[must_use]
+    pub fn is_restored(&self, id: AvatarId) -> bool {
+        self.members
+            .get(&id)
+            .is_some_and(|m| matches!(m.presence, Presence::Restored { .. }))
+    }
+
+    /// The members of this host (connected, away or restored and not back
+    /// yet) with their resume tokens' SHA-256, for the store to keep over
+    /// a restart.
+    #[must_use]
+    pub fn kept(&self) -> Vec<(Member, String)> {
+        self.members
+            .iter()
+            .filter_map(|(id, m)| {
+                let sha = match &m.presence {
+                    Presence::Here { resume, .. } => token_sha256(resume),
+                    Presence::Restored { resume_sha256 } => resume_sha256.clone(),
+                    Presence::Elsewhere => return None,
+                };
+                Some((self.member(*id)?, sha))
+            })
+            .collect()
     }
 
     /// A member of another host comes back here (with its resume token):
@@ -213,7 +258,7 @@ impl<H> Roster<H> {
         }
         match std::mem::replace(&mut m.presence, Presence::Elsewhere) {
             Presence::Here { handle, away, .. } => Some((handle, away)),
-            Presence::Elsewhere => None,
+            Presence::Elsewhere | Presence::Restored { .. } => None,
         }
     }
 
@@ -270,9 +315,12 @@ impl<H> Roster<H> {
     /// held for a resume), not to another.
     #[must_use]
     pub fn is_here(&self, id: AvatarId) -> bool {
-        self.members
-            .get(&id)
-            .is_some_and(|m| matches!(m.presence, Presence::Here { .. }))
+        self.members.get(&id).is_some_and(|m| {
+            matches!(
+                m.presence,
+                Presence::Here { .. } | Presence::Restored { .. }
+            )
+        })
     }
 
     /// True when `id` is a member, wherever it is connected.
@@ -357,7 +405,7 @@ impl<H> Roster<H> {
     pub fn resume_token(&self, id: AvatarId) -> Option<String> {
         match &self.members.get(&id)?.presence {
             Presence::Here { resume, .. } => Some(resume.clone()),
-            Presence::Elsewhere => None,
+            Presence::Elsewhere | Presence::Restored { .. } => None,
         }
     }
 
@@ -592,7 +640,7 @@ mod tests {
         assert_eq!(r.admit_resume(&back), Ok(()));
         assert_eq!(
             r.resume(7, "second", 3, "secret-7b".into()),
-            Some(("first", true))
+            Some((Some("first"), true))
         );
         assert_eq!(r.handle(7), Some(&"second"));
         // The old connection's end is not the member's any more.
@@ -661,5 +709,40 @@ mod tests {
         h.resume = Some("t".into());
         assert_eq!(r.resumable(&h), None);
         assert_eq!(r.member(2).map(|m| m.name), Some("b".to_string()));
+    }
+
+    #[test]
+    fn a_member_kept_over_a_restart_resumes_with_its_token_and_the_store_keeps_only_its_hash() {
+        let mut r: Roster<u8> = Roster::new(10, None);
+        r.insert(
+            1,
+            "a".into(),
+            None,
+            body(),
+            Presence::here(7, 100, "t1".into()),
+        );
+        let kept = r.kept();
+        assert_eq!(kept.len(), 1);
+        assert_eq!(kept[0].1, token_sha256("t1"));
+        assert_ne!(kept[0].1, "t1", "never the token itself");
+        // After the restart: held, unreachable, resumable with the token.
+        let mut r: Roster<u8> = Roster::new(10, None);
+        let (m, sha) = kept.into_iter().next().unwrap();
+        r.insert(
+            m.id,
+            m.name,
+            None,
+            body(),
+            Presence::Restored { resume_sha256: sha },
+        );
+        assert!(r.is_here(1) && r.is_restored(1) && r.handle(1).is_none());
+        let mut h = hello("a", None);
+        h.resume = Some("t2".into());
+        assert_eq!(r.resumable(&h), None, "another token");
+        h.resume = Some("t1".into());
+        assert_eq!(r.resumable(&h), Some(1));
+        assert_eq!(r.resume(1, 8, 200, "t3".into()), Some((None, true)));
+        assert!(!r.is_restored(1) && r.handle(1) == Some(&8));
+        assert_eq!(r.kept()[0].1, token_sha256("t3"));
     }
 }

@@ -742,6 +742,10 @@ impl Handler<Outbound> for Session {
                 tracing::debug!(peer = %self.peer, "moved: the host is drained");
                 self.close(close_code::MOVED, &reason, ctx);
             }
+            Outbound::Restart(reason) => {
+                tracing::debug!(peer = %self.peer, "the host is restarting");
+                self.close(close_code::RESTARTING, &reason, ctx);
+            }
         }
     }
 }

@@ -3,7 +3,9 @@
 //! The avatar id counter (an id never names two people, even across
 //! restarts), the room's changes, the avatar files, and the chat: the
 //! room's latest messages and the private ones among them, each durable
-//! once stored. Without `--data` the store lives in memory.
+//! once stored; and, over a single host's restart, its members with their
+//! resume tokens' SHA-256 (never the tokens). Without `--data` the store
+//! lives in memory.
 
 use std::path::{Path, PathBuf};
 
@@ -30,8 +32,21 @@ const CHAT_ROOM: TableDefinition<u64, &[u8]> = TableDefinition::new("chat_room")
 /// [`PRIVATE_KEPT`].
 const CHAT_PRIVATE: TableDefinition<u64, &[u8]> = TableDefinition::new("chat_private");
 const NEXT_CHAT: &str = "next_chat";
+/// A single host's members as it stopped to restart, by id: JSON of
+/// [`KeptMember`]. Read once at the next start, and emptied.
+const KEPT_MEMBERS: TableDefinition<u64, &[u8]> = TableDefinition::new("kept_members");
 /// Most private messages kept.
 pub const PRIVATE_KEPT: u64 = 1000;
+
+/// A member kept over a restart: who it is, where it stood, and the
+/// SHA-256 (hex) of the resume token that brings it back.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct KeptMember {
+    pub member: net::Member,
+    pub resume_sha256: String,
+    /// When the host stopped, milliseconds since the Unix epoch.
+    pub stopped_ms: u64,
+}
 
 /// File name of the database inside the `--data` directory.
 pub const DB_FILE: &str = "livingspace.redb";
@@ -411,6 +426,48 @@ impl Store {
         })
     }
 
+    /// Keeps the members of a host stopping to restart, in place of any
+    /// kept before, in one transaction.
+    pub fn keep_members(&self, members: &[KeptMember]) -> Result<(), StoreError> {
+        self.write(|tx| {
+            match tx.delete_table(KEPT_MEMBERS) {
+                Ok(_) | Err(redb::TableError::TableDoesNotExist(_)) => {}
+                Err(e) => return Err(db_err(e)),
+            }
+            let mut t = tx.open_table(KEPT_MEMBERS).map_err(db_err)?;
+            for m in members {
+                let bytes =
+                    serde_json::to_vec(m).map_err(|e| StoreError::Corrupt(e.to_string()))?;
+                t.insert(m.member.id, bytes.as_slice()).map_err(db_err)?;
+            }
+            Ok(())
+        })
+    }
+
+    /// The members kept at the last stop, taken out of the store (a host
+    /// holds them in memory from then on, and keeps them again if it stops
+    /// before they are back).
+    pub fn take_members(&self) -> Result<Vec<KeptMember>, StoreError> {
+        self.write(|tx| {
+            let mut out = Vec::new();
+            {
+                let t = tx.open_table(KEPT_MEMBERS).map_err(db_err)?;
+                for row in t.iter().map_err(db_err)? {
+                    let (_, v) = row.map_err(db_err)?;
+                    out.push(
+                        serde_json::from_slice::<KeptMember>(v.value())
+                            .map_err(|e| StoreError::Corrupt(e.to_string()))?,
+                    );
+                }
+            }
+            match tx.delete_table(KEPT_MEMBERS) {
+                Ok(_) | Err(redb::TableError::TableDoesNotExist(_)) => {}
+                Err(e) => return Err(db_err(e)),
+            }
+            Ok(out)
+        })
+    }
+
     /// The chat kept: the room's latest messages and the private ones
     /// among them, in order.
     pub fn chat(&self) -> Result<Vec<net::ChatMessage>, StoreError> {
@@ -669,6 +726,29 @@ mod tests {
         let s = Store::open(Some(dir.path())).unwrap();
         let got = s.changes().unwrap();
         assert_eq!(got, vec![change(1), change(2), change(3)]);
+    }
+
+    #[test]
+    fn members_kept_for_a_restart_are_read_once_at_the_next_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let kept = KeptMember {
+            member: net::Member {
+                id: 4,
+                name: "ada".into(),
+                state: None,
+                avatar: Some("ab".into()),
+            },
+            resume_sha256: "00ff".into(),
+            stopped_ms: 9,
+        };
+        {
+            let s = Store::open(Some(dir.path())).unwrap();
+            assert!(s.take_members().unwrap().is_empty());
+            s.keep_members(std::slice::from_ref(&kept)).unwrap();
+        }
+        let s = Store::open(Some(dir.path())).unwrap();
+        assert_eq!(s.take_members().unwrap(), vec![kept]);
+        assert!(s.take_members().unwrap().is_empty(), "taken once");
     }
 
     #[test]

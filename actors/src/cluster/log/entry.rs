@@ -285,14 +285,8 @@ mod tests {
             entry(2, 3, stroke(0.6)),
         ];
         let (mut a, mut b) = (base.clone(), base);
-        let ra: Vec<bool> = log
-            .iter()
-            .map(|e| room_entry(&mut a, e).is_ok())
-            .collect();
-        let rb: Vec<bool> = log
-            .iter()
-            .map(|e| room_entry(&mut b, e).is_ok())
-            .collect();
+        let ra: Vec<bool> = log.iter().map(|e| room_entry(&mut a, e).is_ok()).collect();
+        let rb: Vec<bool> = log.iter().map(|e| room_entry(&mut b, e).is_ok()).collect();
         assert_eq!(a, b);
         assert_eq!(ra, rb);
         // The first sitter in the log's order has the chair; the second is

@@ -16,7 +16,8 @@ use crate::cluster::error::ClusterError;
 use crate::cluster::limits::MAX_BUS_BYTES;
 use crate::cluster::log::checks::{WorldId, check_resume_window, check_world};
 use crate::cluster::log::entry::{
-    LogEntry, Logged, MAX_SNAPSHOT_BYTES, MeetingSnapshot, apply_entry, decode_entry, decode_snapshot,
+    LogEntry, Logged, MAX_SNAPSHOT_BYTES, MeetingSnapshot, apply_entry, decode_entry,
+    decode_snapshot,
 };
 use crate::cluster::nats::kv_bucket;
 

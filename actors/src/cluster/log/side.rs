@@ -29,7 +29,11 @@ pub enum FromLog {
         msg_id: Option<String>,
     },
     /// JetStream stored this run's entry `n` (this member's intent).
-    Stored { n: u64, member: AvatarId, seq: Ticket },
+    Stored {
+        n: u64,
+        member: AvatarId,
+        seq: Ticket,
+    },
     /// JetStream did not ack entry `n`: it may be stored all the same.
     Unconfirmed {
         n: u64,

@@ -430,7 +430,9 @@ impl Zone {
             .roster
             .resume(id, msg.out, msg.conn, token.clone())
             .ok_or_else(|| Reject::new(RejectReason::HostFailure("the member vanished".into())))?;
-        if !was_away {
+        if let Some(old) = old
+            && !was_away
+        {
             old.close(Closing {
                 reason: "you reconnected on another connection; this one is closed".into(),
             });

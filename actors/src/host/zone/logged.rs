@@ -149,7 +149,10 @@ impl Zone {
     }
 
     /// The meeting as a snapshot of the zone's log holds it.
-    fn meeting_snapshot(meeting: &crate::host::meeting::Meeting, store: Option<&crate::host::store::Store>) -> MeetingSnapshot {
+    fn meeting_snapshot(
+        meeting: &crate::host::meeting::Meeting,
+        store: Option<&crate::host::store::Store>,
+    ) -> MeetingSnapshot {
         let chat = match store.map(crate::host::store::Store::chat) {
             Some(Ok(chat)) => chat,
             Some(Err(e)) => {
@@ -198,7 +201,12 @@ impl Zone {
     }
 
     /// A room entry's turn: told to this host's members if it applied.
-    fn room_from_log(&mut self, stream_seq: u64, entry: &LogEntry, intent: &world::objects::Intent) -> Outcome {
+    fn room_from_log(
+        &mut self,
+        stream_seq: u64,
+        entry: &LogEntry,
+        intent: &world::objects::Intent,
+    ) -> Outcome {
         let result = apply_entry(&mut self.room, &entry.actor, intent);
         match &result {
             Ok(applied) => {

@@ -138,6 +138,18 @@ pub struct Drain {
     pub reason: String,
 }
 
+/// A single host stopping to start again: its members kept in the store
+/// (each with its resume token's SHA-256, where it stood, its avatar) and
+/// closed with `net::close::RESTARTING`, nobody told anyone left; on the
+/// next start they are held away for the resume window. Answers with the
+/// number kept, or why they could not be kept (the host then shuts down
+/// as without a restart).
+#[derive(Message, Debug)]
+#[rtype(result = "Result<usize, String>")]
+pub struct Restart {
+    pub reason: String,
+}
+
 /// Release the store and stop: the last step of a host's shutdown, so
 /// that the `--data` directory is free once [`crate::Host::shutdown`]
 /// returns.

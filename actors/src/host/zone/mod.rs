@@ -34,12 +34,13 @@ mod messages;
 mod orphans;
 mod relay;
 mod remote;
+mod restart;
 mod stop;
 
 pub use crate::host::avatar::Animation;
 pub use messages::{
     Admissible, ApplyIntent, Close, Drain, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave,
-    Look, Meet, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
+    Look, Meet, RemoteAvatar, Restart, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
 
 use std::collections::HashMap;
@@ -132,6 +133,9 @@ pub struct Zone {
     cfg: ZoneConfig,
     /// Drained ([`Drain`]): newcomers are refused, members moved away.
     draining: bool,
+    /// Restarting ([`Restart`]): the members are kept in the store, and
+    /// their connections' ends change nothing.
+    restarting: bool,
     /// What `/metrics` counts of intents (the store counts its commits).
     metrics: crate::host::metrics::Metrics,
     /// `None` once closed.
@@ -213,6 +217,7 @@ impl Zone {
             me: None,
             metrics: crate::host::metrics::Metrics::default(),
             draining: false,
+            restarting: false,
         }
     }
 
@@ -508,6 +513,7 @@ impl Actor for Zone {
 
     fn started(&mut self, ctx: &mut Self::Context) {
         self.me = Some(ctx.address());
+        self.restore_members(ctx);
         ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
         ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
@@ -588,7 +594,7 @@ impl Handler<Leave> for Zone {
     /// others told (and the other hosts of a cluster, which go on seeing it
     /// in this host's beats meanwhile).
     fn handle(&mut self, msg: Leave, ctx: &mut Self::Context) {
-        if !self.roster.is_current(msg.id, msg.conn) {
+        if self.restarting || !self.roster.is_current(msg.id, msg.conn) {
             // A connection the member has since replaced by resuming (or
             // not a member of this host at all).
             return;
