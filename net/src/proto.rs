@@ -8,7 +8,7 @@ use world::reckon::Policy;
 use world::{AvatarId, AvatarState};
 
 /// The protocol this build speaks. Bump it when a message changes shape.
-pub const PROTOCOL_VERSION: u16 = 15;
+pub const PROTOCOL_VERSION: u16 = 16;
 
 /// Largest avatar file a hello may carry, bytes. Real H-Anim avatars are
 /// 40–150 KB (gzip makes them a third of that); textured or finely meshed
