@@ -25,7 +25,8 @@
 //! token works on any host ([`crate::cluster::members`]): a member of another host may
 //! come back here (taken over, with nobody told), one of this host's may
 //! come back on another (then it is elsewhere here), and the members of a
-//! host that died are held here for the resume window, seat kept.
+//! host that died are held here for the resume window, seat kept. A single
+//! host keeps its members in the store over a restart (`restart`).
 
 mod admit;
 mod logged;
