@@ -102,6 +102,10 @@ pub struct Meeting {
     volumes: BTreeMap<AvatarId, BTreeMap<AvatarId, f32>>,
     ignored: BTreeMap<AvatarId, BTreeSet<AvatarId>>,
     chat: HashMap<AvatarId, Bucket>,
+    /// Members gone for good (until one comes back under its id, as a
+    /// dead host's member may): an act of theirs still on its way through
+    /// a cluster's log changes nothing.
+    gone: HashSet<AvatarId>,
     notice: Option<String>,
     acts: std::collections::VecDeque<ModerationAct>,
 }
@@ -153,13 +157,43 @@ impl Meeting {
 
     /// A member came in (a moderator or not).
     pub fn enter(&mut self, id: AvatarId, moderator: bool) {
-        if moderator {
+        if moderator && !self.gone.contains(&id) {
             self.moderators.insert(id);
         }
     }
 
+    /// A member came in (again): its acts count.
+    pub fn back(&mut self, id: AvatarId) {
+        self.gone.remove(&id);
+    }
+
+    /// Takes out of the hands, the floor, the moderators and the mutes
+    /// everyone `present` says is not a member (a host of a cluster that
+    /// started later replays acts of members who left before it heard of
+    /// them). Answers whether anything changed.
+    pub fn keep_present(&mut self, present: &dyn Fn(AvatarId) -> bool) -> bool {
+        let before = (
+            self.hands.len(),
+            self.floor,
+            self.moderators.len(),
+            self.muted.len(),
+        );
+        self.hands.retain(|h| present(*h));
+        self.floor = self.floor.filter(|f| present(*f));
+        self.moderators.retain(|m| present(*m));
+        self.muted.retain(|m| present(*m));
+        before
+            != (
+                self.hands.len(),
+                self.floor,
+                self.moderators.len(),
+                self.muted.len(),
+            )
+    }
+
     /// A member left for good: out of every list and every mix.
     pub fn leave(&mut self, id: AvatarId) -> bool {
+        self.gone.insert(id);
         let had = self.moderators.remove(&id)
             | self.muted.remove(&id)
             | self.self_muted.remove(&id)
@@ -364,6 +398,17 @@ impl Meeting {
         name: &dyn Fn(AvatarId) -> Option<String>,
         time_ms: u64,
     ) -> Result<Effect, MeetingRefusal> {
+        // In a cluster the act of a member that has left since may still
+        // come round in the log: its chat is delivered, nothing else done.
+        let chat = matches!(act, MeetingAct::Say { .. } | MeetingAct::Tell { .. });
+        if self.gone.contains(&by) && !chat {
+            return Err(MeetingRefusal::UnknownMember { id: by });
+        }
+        if let MeetingAct::Mute { who } | MeetingAct::Unmute { who } = act
+            && self.gone.contains(who)
+        {
+            return Err(MeetingRefusal::UnknownMember { id: *who });
+        }
         let their = their.unwrap_or_default();
         let effect = match act {
             MeetingAct::Say { text } | MeetingAct::Tell { text, .. } => Effect::Chat {
@@ -558,6 +603,35 @@ mod tests {
 
     fn act(m: &mut Meeting, by: AvatarId, a: MeetingAct) -> Result<Effect, MeetingRefusal> {
         m.decide(by, &a, &names, 0.0, 0)
+    }
+
+    #[test]
+    fn a_gone_members_act_still_in_a_log_changes_nothing_and_absent_members_are_pruned() {
+        let mut m = meeting();
+        assert!(act(&mut m, 2, MeetingAct::Hand { up: true }).is_ok());
+        m.leave(2);
+        let late = m.apply(2, &MeetingAct::Hand { up: true }, ("bob", None), &names, 0);
+        assert_eq!(late, Err(MeetingRefusal::UnknownMember { id: 2 }));
+        let mute = m.apply(
+            1,
+            &MeetingAct::Mute { who: 2 },
+            ("ada", Some("bob")),
+            &names,
+            0,
+        );
+        assert!(mute.is_err());
+        assert!(m.state().hands.is_empty() && m.muted().is_empty());
+        // A chat message of theirs is still delivered.
+        let said = MeetingAct::Say { text: "bye".into() };
+        assert!(m.apply(2, &said, ("bob", None), &names, 0).is_ok());
+        // Back under its id (a dead host's member resuming): its acts count.
+        m.back(2);
+        assert!(act(&mut m, 2, MeetingAct::Hand { up: true }).is_ok());
+        assert!(act(&mut m, 3, MeetingAct::Hand { up: true }).is_ok());
+        assert!(m.keep_present(&|id| id != 2));
+        assert_eq!(m.state().hands, vec![3]);
+        assert_eq!(m.state().moderators, vec![1]);
+        assert!(!m.keep_present(&|_| true));
     }
 
     #[test]

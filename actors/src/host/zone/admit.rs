@@ -126,6 +126,7 @@ impl Zone {
     /// avatar fetched if it must be, the others told, its state taken.
     /// Answers with the member as the roster holds it.
     pub(super) fn enter(&mut self, e: Entrant) -> Member {
+        self.meeting.back(e.id);
         self.start_avatar(e.id, &e.body);
         self.relay.join(e.id);
         let member = self

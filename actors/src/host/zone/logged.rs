@@ -148,6 +148,25 @@ impl Zone {
         );
     }
 
+    /// Once this host has heard every live host (the cluster's timeout
+    /// after it started), takes out of the meeting's lists the members the
+    /// log's replay named but that left before this host heard of them.
+    pub(super) fn prune_meeting(&mut self, now: f64) {
+        let settled = self.cluster.as_ref().is_some_and(|l| now >= l.settled_s());
+        if !settled || self.meeting_pruned {
+            return;
+        }
+        self.meeting_pruned = true;
+        let roster = &self.roster;
+        if self.meeting.keep_present(&|id| roster.contains(id)) {
+            tracing::info!(
+                "meeting: members who left before this host started taken out of its lists"
+            );
+            self.tell_meeting();
+            self.tell_voice();
+        }
+    }
+
     /// The meeting as a snapshot of the zone's log holds it.
     fn meeting_snapshot(
         meeting: &crate::host::meeting::Meeting,

@@ -184,6 +184,9 @@ pub struct Zone {
     meeting: crate::host::meeting::Meeting,
     /// Told once a moderator ends the meeting (the host then exits).
     ended: Arc<tokio::sync::Notify>,
+    /// The meeting's lists were checked against the roster once the
+    /// cluster settled (`zone::logged`).
+    meeting_pruned: bool,
 }
 
 impl Zone {
@@ -195,6 +198,7 @@ impl Zone {
         Self {
             meeting: crate::host::meeting::Meeting::new(cfg.meeting.clone()),
             ended: Arc::new(tokio::sync::Notify::new()),
+            meeting_pruned: false,
             nearby: Arc::new(Nearby::new(cfg.interest.near_m)),
             nearby_generation: None,
             relay: Relay::new(cfg.interest),

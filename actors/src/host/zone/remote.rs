@@ -105,6 +105,7 @@ impl Zone {
     /// room still seats it.
     pub(super) fn tidy_records(&mut self, ctx: &mut Context<Self>) {
         let now = self.now_s();
+        self.prune_meeting(now);
         let window = self.cfg.resume_window;
         let (roster, orphans) = (&self.roster, &self.orphans);
         let Some(link) = &mut self.cluster else {
