@@ -242,3 +242,57 @@ async fn a_member_that_does_not_come_back_after_a_restart_is_gone_once_the_windo
     let e = actors::join(JoinOptions::new(url.clone(), "eve")).await;
     assert!(e.is_ok(), "her name is free again: {:?}", e.err());
 }
+
+#[actix_rt::test]
+async fn a_page_and_a_native_join_come_back_to_a_restarted_single_host_as_themselves() {
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
+    let Some(chrome) = common::cdp::chromium() else {
+        return;
+    };
+    let data = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let (h, url) = host(port, data.path());
+    let ada = Proc::spawn(&["join", &url, "--name", "Ada", "--duration", "60"]);
+    let joined = ada.line_with("joined ", 20);
+    let ada_id = joined
+        .split("(avatar ")
+        .nth(1)
+        .and_then(|r| r.split(')').next())
+        .expect("join prints its avatar id")
+        .to_string();
+    let page_url = url.replace("ws://", "http://").replace("/ws", "/?name=Pat");
+    let mut page = common::cdp::Chrome::open(chrome, &page_url).await;
+    page.wait_for("window.livingspace.joined", "the page to join", 20)
+        .await;
+    let me = page.eval("window.livingspace.me()").await;
+    assert!(me.as_u64().is_some(), "{me}");
+
+    sigterm(&h);
+    h.line_with("stopped (2 members kept for their resume)", 20);
+    let (status, _) = h.wait(20);
+    assert!(status.success());
+    let (_h2, _) = host(port, data.path());
+    let back = ada.line_with("reconnected", 20);
+    assert_eq!(
+        back,
+        format!("reconnected as avatar {ada_id}"),
+        "join comes back as itself"
+    );
+    page.wait_for(
+        "window.livingspace.reconnects >= 1 && window.livingspace.joined",
+        "the page back",
+        20,
+    )
+    .await;
+    assert_eq!(page.eval("window.livingspace.resumed").await, true);
+    assert_eq!(
+        page.eval("window.livingspace.me()").await,
+        me,
+        "the page comes back as itself"
+    );
+    assert_eq!(
+        page.eval("document.getElementById('status').textContent")
+            .await,
+        "back as Pat"
+    );
+}
