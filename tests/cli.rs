@@ -69,9 +69,10 @@ fn two_joins_report_each_other_and_the_host_stops_cleanly() {
         assert!(drone["echoes"].as_u64().unwrap() >= 2, "{report}");
         assert!(drone["pos_p95_m"].as_f64().unwrap() < 0.05, "{report}");
     }
+    // Both said goodbye: the host stopping to restart keeps nobody.
     host.interrupt();
-    let out = host.line_with("shutting down", 10);
-    assert!(!out.is_empty());
+    host.line_with("restarting: members resume once the host is back", 10);
+    host.line_with("stopped (0 members kept for their resume)", 10);
     let (status, err) = host.wait(10);
     assert!(status.success(), "host exit: {err}");
 }
