@@ -126,6 +126,7 @@ impl Zone {
     /// avatar fetched if it must be, the others told, its state taken.
     /// Answers with the member as the roster holds it.
     pub(super) fn enter(&mut self, e: Entrant) -> Member {
+        self.meeting.back(e.id);
         self.start_avatar(e.id, &e.body);
         self.relay.join(e.id);
         let member = self
@@ -186,7 +187,7 @@ impl Zone {
                     link.members.release(id, &link.host_id);
                     if self.room.seat_of(id).is_some() {
                         link.log
-                            .put(self.actor(id), 0, world::objects::Intent::Stand);
+                            .put_intent(self.actor(id), 0, world::objects::Intent::Stand);
                     }
                 }
                 msg.hello.resume = None;
@@ -430,7 +431,9 @@ impl Zone {
             .roster
             .resume(id, msg.out, msg.conn, token.clone())
             .ok_or_else(|| Reject::new(RejectReason::HostFailure("the member vanished".into())))?;
-        if !was_away {
+        if let Some(old) = old
+            && !was_away
+        {
             old.close(Closing {
                 reason: "you reconnected on another connection; this one is closed".into(),
             });

@@ -25,14 +25,17 @@
 //! token works on any host ([`crate::cluster::members`]): a member of another host may
 //! come back here (taken over, with nobody told), one of this host's may
 //! come back on another (then it is elsewhere here), and the members of a
-//! host that died are held here for the resume window, seat kept.
+//! host that died are held here for the resume window, seat kept. A single
+//! host keeps its members in the store over a restart (`restart`).
 
 mod admit;
+mod logged;
 mod meeting;
 mod messages;
 mod orphans;
 mod relay;
 mod remote;
+mod restart;
 mod slides;
 mod stop;
 mod talking;
@@ -40,7 +43,7 @@ mod talking;
 pub use crate::host::avatar::Animation;
 pub use messages::{
     Admissible, ApplyIntent, Close, Drain, GetAnimation, GetAvatar, GetBody, GetStats, Join, Leave,
-    Look, Meet, RemoteAvatar, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
+    Look, Meet, RemoteAvatar, Restart, Rtt, Shutdown, UpdateState, Wears, ZoneConfig, ZoneStats,
 };
 pub use slides::{GetSlide, KeepSlide, MayUpload};
 
@@ -56,7 +59,7 @@ use world::objects::{Actor as RoomActor, Applied, Intent, Refusal, Room};
 
 use crate::cluster::ZoneLink;
 use crate::cluster::bus::BusEvent;
-use crate::cluster::log::Answer;
+use crate::cluster::log::{Answer, Outcome, Ticket};
 use crate::conn::nearby::Nearby;
 use crate::conn::outgoing::{Conn, Outgoing};
 use crate::host::avatar::{AvatarHandle, Did, LookAt};
@@ -134,6 +137,9 @@ pub struct Zone {
     cfg: ZoneConfig,
     /// Drained ([`Drain`]): newcomers are refused, members moved away.
     draining: bool,
+    /// Restarting ([`Restart`]): the members are kept in the store, and
+    /// their connections' ends change nothing.
+    restarting: bool,
     /// What `/metrics` counts of intents (the store counts its commits).
     metrics: crate::host::metrics::Metrics,
     /// `None` once closed.
@@ -181,6 +187,9 @@ pub struct Zone {
     meeting: crate::host::meeting::Meeting,
     /// Told once a moderator ends the meeting (the host then exits).
     ended: Arc<tokio::sync::Notify>,
+    /// The meeting's lists were checked against the roster once the
+    /// cluster settled (`zone::logged`).
+    meeting_pruned: bool,
 }
 
 impl Zone {
@@ -192,6 +201,7 @@ impl Zone {
         Self {
             meeting: crate::host::meeting::Meeting::new(cfg.meeting.clone()),
             ended: Arc::new(tokio::sync::Notify::new()),
+            meeting_pruned: false,
             nearby: Arc::new(Nearby::new(cfg.interest.near_m)),
             nearby_generation: None,
             relay: Relay::new(cfg.interest),
@@ -215,6 +225,7 @@ impl Zone {
             me: None,
             metrics: crate::host::metrics::Metrics::default(),
             draining: false,
+            restarting: false,
         }
     }
 
@@ -329,10 +340,12 @@ impl Zone {
         self.roster.contains(id) && !self.roster.is_here(id)
     }
 
-    /// Serves the zone together with the other hosts of a cluster.
+    /// Serves the zone together with the other hosts of a cluster: the
+    /// meeting as the zone's log has it.
     #[must_use]
     pub fn with_cluster(mut self, link: ZoneLink) -> Self {
         self.cluster = Some(link);
+        self.meeting_caught_up();
         self
     }
 
@@ -381,7 +394,7 @@ impl Zone {
                     }
                 }
                 Some(link) if stand_up => {
-                    link.log.put(actor, 0, Intent::Stand);
+                    link.log.put_intent(actor, 0, Intent::Stand);
                 }
                 Some(_) => {}
             }
@@ -508,6 +521,7 @@ impl Actor for Zone {
 
     fn started(&mut self, ctx: &mut Self::Context) {
         self.me = Some(ctx.address());
+        self.restore_members(ctx);
         ctx.run_interval(ECHO_EVERY, |act, _| act.echo());
         ctx.run_interval(POSES_EVERY, |act, _| act.send_poses());
         ctx.run_interval(INTEREST_EVERY, |act, _| act.interest_tick());
@@ -588,7 +602,7 @@ impl Handler<Leave> for Zone {
     /// others told (and the other hosts of a cluster, which go on seeing it
     /// in this host's beats meanwhile).
     fn handle(&mut self, msg: Leave, ctx: &mut Self::Context) {
-        if !self.roster.is_current(msg.id, msg.conn) {
+        if self.restarting || !self.roster.is_current(msg.id, msg.conn) {
             // A connection the member has since replaced by resuming (or
             // not a member of this host at all).
             return;
@@ -651,13 +665,13 @@ impl Handler<ApplyIntent> for Zone {
         if let Some(link) = &self.cluster
             && !matches!(intent, Intent::Express { .. })
         {
-            if !link.log.put(actor, seq, intent) {
+            if !link.log.put_intent(actor, seq, intent) {
                 self.answer(Answer {
                     member: msg.id,
-                    seq,
-                    result: Err(Refusal::HostFailure(
+                    seq: Ticket::Intent(seq),
+                    result: Outcome::Room(Err(Refusal::HostFailure(
                         "the host is shutting down".to_string(),
-                    )),
+                    ))),
                 });
             }
             return;
@@ -665,8 +679,8 @@ impl Handler<ApplyIntent> for Zone {
         let result = self.apply(&actor, &intent);
         self.answer(Answer {
             member: msg.id,
-            seq,
-            result,
+            seq: Ticket::Intent(seq),
+            result: Outcome::Room(result),
         });
     }
 }
