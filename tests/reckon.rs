@@ -107,31 +107,71 @@ fn a_bad_link_keeps_the_locomotion_close_and_never_jumps() {
     }
 }
 
-/// The motion-capture walks, at (5 cm, 3°) and no latency.
+/// One clip's figures: `ours` and the best DIS model on it, at (5 cm, 3°)
+/// and no latency; `body` false gives the pilot the root alone.
+fn clip_row(f: &std::path::Path, body: bool) -> (String, Metrics, Metrics) {
+    let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+    let mut traj = Trajectory::from_clip(&clip, 60.0);
+    if !body {
+        traj.feet.clear();
+    }
+    let ours = run(&traj, Model::Ours, Link::default());
+    let best = best_dis(&traj);
+    let name = f.file_name().unwrap().to_string_lossy().into_owned();
+    println!(
+        "{name:50} ours {:5.2}/s {:5.0} B/s pos95 {:.3} head95 {:5.2} | best DIS {} {:5.2}/s {:5.0} B/s | ratio {:.2} / {:.2}",
+        ours.updates_per_s,
+        ours.bytes_per_s,
+        ours.pos_err_p95_m,
+        ours.heading_err_p95_deg,
+        best.model,
+        best.updates_per_s,
+        best.bytes_per_s,
+        ours.updates_per_s / best.updates_per_s,
+        ours.bytes_per_s / best.bytes_per_s
+    );
+    (name, ours, best)
+}
+
+/// The mean ratios of `ours` to the best DIS model, updates and bytes.
+fn mean_ratios(rows: &[(String, Metrics, Metrics)]) -> (f64, f64) {
+    let n = rows.len() as f64;
+    let mean =
+        |f: &dyn Fn(&Metrics) -> f64| rows.iter().map(|(_, o, b)| f(o) / f(b)).sum::<f64>() / n;
+    (mean(&|m| m.updates_per_s), mean(&|m| m.bytes_per_s))
+}
+
+/// The motion-capture walks, at (5 cm, 3°) and no latency, the pilot seeing
+/// the whole body.
 fn clip_table() -> Option<Vec<(String, Metrics, Metrics)>> {
     let files = world::testdata::walking_clips()?;
-    let mut rows = Vec::new();
-    for f in files {
-        let clip = world::bvh::Clip::load(&f, world::bvh::Units::Auto).unwrap();
-        let traj = Trajectory::from_clip(&clip, 60.0);
-        let ours = run(&traj, Model::Ours, Link::default());
-        let best = best_dis(&traj);
-        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+    Some(files.iter().map(|f| clip_row(f, true)).collect())
+}
+
+/// The table on the training walks (bvh-train), the pilot seeing the root
+/// alone and then the whole body: what the feet buy, on walks no test
+/// measures (`--ignored --nocapture` prints it; it asserts only that every
+/// clip was run).
+#[test]
+#[ignore = "a table for the docs: cargo test --test reckon training -- --ignored --nocapture"]
+fn the_training_walks_table() {
+    let Some(files) = world::testdata::files("bvh-train", &[".bvh"]) else {
+        return;
+    };
+    for body in [false, true] {
         println!(
-            "{name:45} ours {:5.2}/s {:5.0} B/s pos95 {:.3} head95 {:5.2} | best DIS {} {:5.2}/s {:5.0} B/s | ratio {:.2} / {:.2}",
-            ours.updates_per_s,
-            ours.bytes_per_s,
-            ours.pos_err_p95_m,
-            ours.heading_err_p95_deg,
-            best.model,
-            best.updates_per_s,
-            best.bytes_per_s,
-            ours.updates_per_s / best.updates_per_s,
-            ours.bytes_per_s / best.bytes_per_s
+            "the pilot sees {}",
+            if body {
+                "the whole body"
+            } else {
+                "the root alone"
+            }
         );
-        rows.push((name, ours, best));
+        let rows: Vec<_> = files.iter().map(|f| clip_row(f, body)).collect();
+        let (upd, bytes) = mean_ratios(&rows);
+        println!("mean ratio: updates {upd:.3}, bytes {bytes:.3}");
+        assert_eq!(rows.len(), files.len());
     }
-    Some(rows)
 }
 
 #[test]
@@ -178,17 +218,7 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
 #[ignore = "issue 4's goal is not met yet; this prints the table and fails"]
 fn on_the_mocap_walks_ours_sends_half_the_updates_of_the_best_dis_model() {
     let Some(rows) = clip_table() else { return };
-    let n = rows.len() as f64;
-    let upd: f64 = rows
-        .iter()
-        .map(|(_, o, b)| o.updates_per_s / b.updates_per_s)
-        .sum::<f64>()
-        / n;
-    let bytes: f64 = rows
-        .iter()
-        .map(|(_, o, b)| o.bytes_per_s / b.bytes_per_s)
-        .sum::<f64>()
-        / n;
+    let (upd, bytes) = mean_ratios(&rows);
     println!("mean ratio: updates {upd:.2}, bytes {bytes:.2}");
     assert!(
         upd <= 0.5 && bytes <= 0.5,

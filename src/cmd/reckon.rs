@@ -156,5 +156,5 @@ fn looped(path: &str, secs: f64) -> Result<Trajectory> {
             }
         })
         .collect();
-    Ok(Trajectory { samples })
+    Ok(Trajectory::of_root(samples))
 }

@@ -61,7 +61,7 @@ impl ClipPath {
         let last = *samples.last()?;
         Some(Self {
             end: Viewpoint::new(last.pos, last.heading),
-            traj: Trajectory { samples },
+            traj: Trajectory::of_root(samples),
         })
     }
 

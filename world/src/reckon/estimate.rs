@@ -14,7 +14,9 @@
 //! least residual (measured in units of the update thresholds; the same
 //! search on the path-frame fit sent more on the clips). Evaluated at the newest sample the fit has no
 //! lag: the trend is the locomotion, the harmonics are the sway (see
-//! [`crate::state::Gait`]).
+//! [`crate::state::Gait`]). When the pilot sees the body's feet, the period
+//! is read from them instead (the time between the left ankle's passing the
+//! right one going forward, averaged over two strides).
 
 use std::collections::VecDeque;
 
@@ -116,6 +118,56 @@ pub struct Estimator {
     hist: VecDeque<Row>,
     period: Option<f64>,
     searched_at: f64,
+    feet: StrideClock,
+}
+
+/// The stride measured from the feet: the times the left ankle passed the
+/// right one going forward (along the facing), one a stride.
+#[derive(Debug, Clone, Default)]
+struct StrideClock {
+    /// The last sample's time and the ankles' fore-aft separation then
+    /// (left minus right, metres).
+    last: Option<(f64, f64)>,
+    /// The newest crossings, oldest first.
+    crossings: VecDeque<f64>,
+}
+
+/// Crossings the stride clock averages its period over (two strides).
+const CLOCK_CROSSINGS: usize = 3;
+
+impl StrideClock {
+    fn push(&mut self, t: f64, separation: f64) {
+        if let Some((t0, d0)) = self.last
+            && t > t0
+            && d0 < 0.0
+            && separation >= 0.0
+        {
+            let u = -d0 / (separation - d0).max(1e-12);
+            self.crossings.push_back(t0 + u * (t - t0));
+            while self.crossings.len() > CLOCK_CROSSINGS {
+                self.crossings.pop_front();
+            }
+        }
+        self.last = Some((t, separation));
+    }
+
+    /// The stride period, seconds, if the feet have been striding steadily
+    /// up to `now`: two strides seen, each in the walking range, and the
+    /// last crossing no older than one and a half of them.
+    fn period(&self, now: f64) -> Option<f64> {
+        let n = self.crossings.len();
+        if n < 2 {
+            return None;
+        }
+        let span = self.crossings[n - 1] - self.crossings[0];
+        let period = span / (n - 1) as f64;
+        let steady = self
+            .crossings
+            .iter()
+            .zip(self.crossings.iter().skip(1))
+            .all(|(a, b)| (MIN_PERIOD_S..=MAX_PERIOD_S).contains(&(b - a)));
+        (steady && now - self.crossings[n - 1] <= 1.5 * period).then_some(period)
+    }
 }
 
 /// The fit's weights: how many radians and metres are worth one unit of
@@ -149,6 +201,20 @@ impl Estimator {
         while self.hist.front().is_some_and(|r| s.t_s - r.t > KEEP_S) {
             self.hist.pop_front();
         }
+    }
+
+    /// The ankles (world) at the newest sample's time `t_s`, facing
+    /// `heading`: the stride clock reads the period from them.
+    pub fn push_feet(&mut self, t_s: f64, heading: f32, left: Vec3, right: Vec3) {
+        let (s, c) = heading.sin_cos();
+        let d = left - right;
+        self.feet.push(t_s, f64::from(d.x * s + d.z * c));
+    }
+
+    /// The stride period the feet show now, if they stride steadily.
+    #[must_use]
+    pub fn feet_period(&self) -> Option<f64> {
+        self.feet.period(self.hist.back()?.t)
     }
 
     #[must_use]
@@ -267,7 +333,11 @@ impl Estimator {
         if self.hist.front().is_none_or(|f| last.t - f.t < prior) {
             return None;
         }
-        if self.period.is_none() || last.t - self.searched_at >= RESEARCH_S {
+        if let Some(p) = self.feet_period() {
+            // The feet say the period: no search in the root's sway.
+            self.period = Some(p);
+            self.searched_at = last.t;
+        } else if self.period.is_none() || last.t - self.searched_at >= RESEARCH_S {
             self.searched_at = last.t;
             self.period = self.search_period(prior);
         }
@@ -611,6 +681,39 @@ mod tests {
             let (dp, dh) = ((p - want_p).length(), (h - want_h).abs().to_degrees());
             assert!(dp < 0.01 && dh < 1.0, "{ahead} stride ahead: {dp} m, {dh}°");
         }
+    }
+
+    #[test]
+    fn the_feet_give_the_stride_period_and_stop_giving_it_when_they_stop() {
+        let mut e = Estimator::new();
+        let period = 1.1;
+        for k in 0..=300 {
+            let t = f64::from(k) / 60.0;
+            // Facing +X; the ankles swing ±0.3 m fore and aft in antiphase
+            // for 3 s, then stand side by side.
+            let swing = if t < 3.0 {
+                0.3 * (std::f64::consts::TAU * t / period).sin() as f32
+            } else {
+                0.0
+            };
+            let heading = std::f32::consts::FRAC_PI_2;
+            e.push_feet(
+                t,
+                heading,
+                Vec3::new(swing, 0.1, 0.1),
+                Vec3::new(-swing, 0.1, -0.1),
+            );
+            e.push(Sample {
+                t_s: t,
+                pos: Vec3::new(1.2 * t as f32, 0.9, 0.0),
+                heading,
+            });
+            if (2.5..3.0).contains(&t) {
+                let p = e.feet_period().expect("two strides seen");
+                assert!((p - period).abs() < 0.01, "{p} at {t}");
+            }
+        }
+        assert_eq!(e.feet_period(), None, "standing feet give no stride");
     }
 
     #[test]

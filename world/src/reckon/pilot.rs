@@ -303,6 +303,24 @@ impl PilotReckoner {
         Update { state, reason }
     }
 
+    /// A sample of a tracked body: the root as for [`Self::sample`], and
+    /// the left and right ankles (world), from which the pilot reads the
+    /// stride.
+    pub fn sample_body(
+        &mut self,
+        t_us: u64,
+        pos: Vec3,
+        heading: f32,
+        feet: Option<[Vec3; 2]>,
+    ) -> Option<Update> {
+        if let Some([l, r]) = feet
+            && self.last_sample.is_none_or(|(t, _, _)| t_us > t)
+        {
+            self.est.push_feet(us_to_s(t_us), heading, l, r);
+        }
+        self.sample(t_us, pos, heading)
+    }
+
     /// A viewpoint sample from a driver or tracker, at any rate.
     pub fn sample(&mut self, t_us: u64, pos: Vec3, heading: f32) -> Option<Update> {
         if self.last_sample.is_some_and(|(t, _, _)| t_us <= t) {

@@ -134,7 +134,7 @@ pub fn simulate_with(
     for (k, s) in traj.samples.iter().enumerate() {
         let t = s.t_s;
         let t_us = (t * 1e6).round() as u64;
-        if let Some(u) = pilot.sample(t_us, s.pos, s.heading) {
+        if let Some(u) = pilot.sample_body(t_us, s.pos, s.heading, traj.feet_at(k)) {
             updates += 1;
             bytes += encoded_len(&u.state) as u64;
             *reasons

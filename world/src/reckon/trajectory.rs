@@ -1,5 +1,6 @@
 //! Trajectories to measure dead reckoning on: motion capture (the root of a
-//! BVH clip: position and facing, resampled), and generated paths.
+//! BVH clip: position and facing, and the feet the pilot also sees,
+//! resampled), and generated paths.
 
 use glam::Vec3;
 
@@ -7,10 +8,14 @@ use super::estimate::Sample;
 use crate::angle::wrap_angle;
 use crate::bvh::Clip;
 
-/// A trajectory sampled at a fixed rate: root position and facing.
+/// A trajectory sampled at a fixed rate: root position and facing, and
+/// where the body's whole skeleton is known (motion capture), the ankles.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     pub samples: Vec<Sample>,
+    /// Per sample, the left and right ankle (world, metres); empty when
+    /// only the root is known.
+    pub feet: Vec<[Vec3; 2]>,
 }
 
 impl Trajectory {
@@ -18,9 +23,21 @@ impl Trajectory {
     /// interpolation (headings the short way round).
     #[must_use]
     pub fn resample(points: &[Sample], hz: f64) -> Trajectory {
+        Self::resample_with(points, &[], hz)
+    }
+
+    /// [`Self::resample`], with the ankles at each point (`feet` empty, or
+    /// one pair per point) resampled alike.
+    #[must_use]
+    pub fn resample_with(points: &[Sample], feet: &[[Vec3; 2]], hz: f64) -> Trajectory {
         let mut samples = Vec::new();
+        let mut out_feet = Vec::new();
+        let with_feet = feet.len() == points.len();
         let (Some(first), Some(last)) = (points.first(), points.last()) else {
-            return Trajectory { samples };
+            return Trajectory {
+                samples,
+                feet: out_feet,
+            };
         };
         let mut i = 0;
         let mut k = 0u64;
@@ -44,13 +61,36 @@ impl Trajectory {
                 pos: a.pos.lerp(b.pos, u),
                 heading: a.heading + wrap_angle(b.heading - a.heading) * u,
             });
+            if with_feet {
+                let (fa, fb) = (feet[i], feet[(i + 1).min(feet.len() - 1)]);
+                out_feet.push([fa[0].lerp(fb[0], u), fa[1].lerp(fb[1], u)]);
+            }
             k += 1;
         }
-        Trajectory { samples }
+        Trajectory {
+            samples,
+            feet: out_feet,
+        }
+    }
+
+    /// A trajectory of the root alone.
+    #[must_use]
+    pub fn of_root(samples: Vec<Sample>) -> Trajectory {
+        Trajectory {
+            samples,
+            feet: Vec::new(),
+        }
+    }
+
+    /// The ankles at sample `k`, if known.
+    #[must_use]
+    pub fn feet_at(&self, k: usize) -> Option<[Vec3; 2]> {
+        self.feet.get(k).copied()
     }
 
     /// The root of a BVH clip (its trajectory joint, and the facing from
-    /// the hips), resampled at `hz`.
+    /// the hips) and its ankles (the third joint of each leg chain, when
+    /// the clip has legs), resampled at `hz`.
     #[must_use]
     pub fn from_clip(clip: &Clip, hz: f64) -> Trajectory {
         let points: Vec<Sample> = clip
@@ -62,7 +102,17 @@ impl Trajectory {
                 heading,
             })
             .collect();
-        Trajectory::resample(&points, hz)
+        let (l, r) = (clip.leg_chain(true), clip.leg_chain(false));
+        let feet: Vec<[Vec3; 2]> = match (l.get(2), r.get(2)) {
+            (Some(&la), Some(&ra)) => (0..clip.frame_count())
+                .map(|f| {
+                    let p = clip.joint_world_positions(f);
+                    [p[la], p[ra]]
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        Trajectory::resample_with(&points, &feet, hz)
     }
 
     #[must_use]
@@ -96,6 +146,7 @@ impl Trajectory {
         let zs = chan(&|i| f64::from(self.samples[i].pos.z));
         let hs = chan(&|i| unwrapped[i]);
         Trajectory {
+            feet: self.feet.clone(),
             samples: self
                 .samples
                 .iter()
@@ -164,7 +215,7 @@ impl Trajectory {
                 }
             })
             .collect();
-        Ok(Trajectory { samples })
+        Ok(Trajectory::of_root(samples))
     }
 }
 

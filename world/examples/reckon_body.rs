@@ -1,0 +1,173 @@
+//! Scratch: does the whole body say where the heading goes? A linear
+//! forecast of the next 0.6 s of heading, trained on bvh-train only,
+//! measured on the four walking clips of bvh/ as the mean seconds it holds
+//! within 3°, from the root's past alone and with the feet added.
+//!
+//!     cargo run --release -p world --example reckon_body
+//!
+//! Measured 2026-12-21 (mean seconds held; rpw, root alone, with the feet):
+//! Bandai 0.152 0.150 0.213, 02_01 0.135 0.145 0.115, 102_01 0.063 0.097
+//! 0.089, 131_01 0.165 0.158 0.123. The feet help on the Bandai clip (the
+//! skeleton of the training walks) and hurt on the CMU ones: a linear map
+//! of where the feet stand does not carry across skeletons, and nowhere
+//! does it hold twice as long as RPW.
+use world::reckon::sim::Trajectory;
+
+#[allow(dead_code)]
+#[path = "support/study.rs"]
+mod study;
+
+const LIM: f64 = 3.0 * std::f64::consts::PI / 180.0;
+const TAPS: [usize; 12] = [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30];
+const AHEAD: usize = 36;
+const FIRST: usize = 60;
+
+struct Clip {
+    name: String,
+    t: Vec<f64>,
+    h: Vec<f64>,
+    pos: Vec<glam::Vec3>,
+    /// Per sample: left ankle, left toe, right ankle, right toe.
+    feet: Vec<[glam::Vec3; 4]>,
+    leg: f64,
+}
+
+fn load(f: &std::path::Path) -> Clip {
+    let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+    let s = Trajectory::from_clip(&clip, 60.0).samples;
+    let l = clip.leg_chain(true);
+    let r = clip.leg_chain(false);
+    let ft = f64::from(clip.frame_time());
+    let n = clip.frame_count();
+    let at = |fr: usize| {
+        let p = clip.joint_world_positions(fr);
+        [p[l[2]], p[l[3]], p[r[2]], p[r[3]]]
+    };
+    let frames: Vec<[glam::Vec3; 4]> = (0..n).map(at).collect();
+    let feet = s
+        .iter()
+        .map(|x| {
+            let u = x.t_s / ft;
+            let i = (u.floor() as usize).min(n - 1);
+            let j = (i + 1).min(n - 1);
+            let w = (u - i as f64).clamp(0.0, 1.0) as f32;
+            std::array::from_fn(|q| frames[i][q].lerp(frames[j][q], w))
+        })
+        .collect();
+    let mut ys: Vec<f64> = s.iter().map(|x| f64::from(x.pos.y)).collect();
+    ys.sort_by(f64::total_cmp);
+    Clip {
+        name: f.file_name().unwrap().to_string_lossy().into_owned(),
+        t: s.iter().map(|x| x.t_s).collect(),
+        h: study::unwrapped_heading(&s),
+        pos: s.iter().map(|x| x.pos).collect(),
+        feet,
+        leg: ys[ys.len() / 2],
+    }
+}
+
+fn features(c: &Clip, k: usize, body: bool) -> Vec<f64> {
+    let mut x = vec![1.0];
+    x.extend(TAPS.iter().map(|&j| c.h[k] - c.h[k - j]));
+    if body {
+        let h = c.h[k];
+        let (s, co) = h.sin_cos();
+        // Left and front of the walker at k, (x, z).
+        let rel = |v: glam::Vec3, at: usize| {
+            let d = v - c.pos[at];
+            let (dx, dz) = (f64::from(d.x), f64::from(d.z));
+            ((dx * co - dz * s) / c.leg, (dx * s + dz * co) / c.leg)
+        };
+        for back in [0usize, 6] {
+            for q in [0, 2] {
+                let (a, b) = rel(c.feet[k - back][q], k - back);
+                x.push(a);
+                x.push(b);
+            }
+        }
+        for q in [0, 2] {
+            let d = c.feet[k][q + 1] - c.feet[k][q];
+            let yaw = f64::from(d.x).atan2(f64::from(d.z));
+            x.push(world::angle::wrap_angle((yaw - h) as f32) as f64);
+        }
+    }
+    x
+}
+
+fn learn(clips: &[Clip], body: bool) -> Vec<Vec<f64>> {
+    let inputs: Vec<(Vec<f64>, &Clip, usize)> = clips
+        .iter()
+        .flat_map(|c| {
+            (FIRST..c.h.len().saturating_sub(AHEAD)).map(move |k| (features(c, k, body), c, k))
+        })
+        .collect();
+    let n = inputs[0].0.len();
+    let ridge = (1e-4 * inputs.len() as f64).sqrt();
+    (0..AHEAD)
+        .map(|m| {
+            let rows: Vec<(Vec<f64>, f64)> = inputs
+                .iter()
+                .map(|(x, c, k)| (x.clone(), c.h[k + m + 1] - c.h[*k]))
+                .chain((0..n).map(|p| {
+                    let mut e = vec![0.0; n];
+                    e[p] = ridge;
+                    (e, 0.0)
+                }))
+                .collect();
+            study::solve(&rows).expect("ridged")
+        })
+        .collect()
+}
+
+fn held(c: &Clip, k: usize, f: impl Fn(usize) -> f64) -> usize {
+    (1..c.h.len() - k)
+        .take_while(|&m| (c.h[k] + f(m) - c.h[k + m]).abs() <= LIM)
+        .count()
+}
+
+fn learnt(c: &Clip, k: usize, w: &[Vec<f64>], body: bool) -> impl Fn(usize) -> f64 {
+    let x = features(c, k, body);
+    let out: Vec<f64> = w
+        .iter()
+        .map(|row| row.iter().zip(&x).map(|(a, b)| a * b).sum())
+        .collect();
+    move |m| {
+        if m <= AHEAD {
+            out[m - 1]
+        } else {
+            out[AHEAD - 1] + (out[AHEAD - 1] - out[AHEAD - 2]) * (m - AHEAD) as f64
+        }
+    }
+}
+
+fn main() {
+    let train: Vec<Clip> = world::testdata::files("bvh-train", &[".bvh"])
+        .expect("bvh-train")
+        .iter()
+        .map(|f| load(f))
+        .collect();
+    let test: Vec<Clip> = world::testdata::walking_clips()
+        .expect("bvh")
+        .iter()
+        .map(|f| load(f))
+        .collect();
+    let root = learn(&train, false);
+    let body = learn(&train, true);
+    let dt = 1.0 / 60.0;
+    println!("clip                                   rpw   root  body (s held at 3°)");
+    for c in test.iter().chain(train.iter().take(0)) {
+        let rate: Vec<f64> = (0..c.h.len())
+            .map(|k| study::quadratic(&c.t, &c.h, k, 0.2).map_or(0.0, |q| q.0))
+            .collect();
+        let ks = FIRST..c.h.len();
+        let n = ks.len() as f64;
+        let mean = |f: &dyn Fn(usize) -> usize| ks.clone().map(f).sum::<usize>() as f64 * dt / n;
+        println!(
+            "{:38} {:.3} {:.3} {:.3}",
+            c.name,
+            mean(&|k| held(c, k, |m| rate[k] * m as f64 * dt)),
+            mean(&|k| held(c, k, learnt(c, k, &root, false))),
+            mean(&|k| held(c, k, learnt(c, k, &body, true))),
+        );
+    }
+}
