@@ -150,8 +150,11 @@ fn clip_table() -> Option<Vec<(String, Metrics, Metrics)>> {
 
 /// The table on the training walks (bvh-train), the pilot seeing the root
 /// alone and then the whole body: what the feet buy, on walks no test
-/// measures (`--ignored --nocapture` prints it; it asserts only that every
-/// clip was run).
+/// measures; and the span of the gait fit when the feet give the period,
+/// swept on these walks alone (1.5 strides sends least here, 0.785 / 0.872,
+/// against 0.829 / 0.883 at the 2 strides kept: on the Bandai test clip
+/// 1.5 sends one update more than RPW, which the plain test above
+/// forbids). `--ignored --nocapture` prints it all.
 #[test]
 #[ignore = "a table for the docs: cargo test --test reckon training -- --ignored --nocapture"]
 fn the_training_walks_table() {
@@ -171,6 +174,32 @@ fn the_training_walks_table() {
         let (upd, bytes) = mean_ratios(&rows);
         println!("mean ratio: updates {upd:.3}, bytes {bytes:.3}");
         assert_eq!(rows.len(), files.len());
+    }
+    let trajs: Vec<Trajectory> = files
+        .iter()
+        .map(|f| {
+            let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+            Trajectory::from_clip(&clip, 60.0)
+        })
+        .collect();
+    let bests: Vec<Metrics> = trajs.iter().map(best_dis).collect();
+    for strides in [1.0, 1.25, 1.5, 1.75, 2.0, 2.5] {
+        let (mut upd, mut bytes) = (0.0, 0.0);
+        for (traj, best) in trajs.iter().zip(&bests) {
+            let pilot = world::reckon::PilotReckoner::new(Model::Ours, Policy::default())
+                .with_feet_fit_strides(strides);
+            let ours = world::reckon::sim::simulate_with(
+                traj,
+                pilot,
+                world::reckon::Drone::new(Model::Ours),
+                Link::default(),
+                &actors::wire_len,
+            );
+            upd += ours.updates_per_s / best.updates_per_s / trajs.len() as f64;
+            bytes += ours.bytes_per_s / best.bytes_per_s / trajs.len() as f64;
+        }
+        println!("gait fit over {strides} strides: mean ratio updates {upd:.3}, bytes {bytes:.3}");
+        assert!(upd > 0.0 && bytes > 0.0);
     }
 }
 

@@ -119,6 +119,9 @@ pub struct Estimator {
     period: Option<f64>,
     searched_at: f64,
     feet: StrideClock,
+    /// The gait fit's span when the feet give the period, strides
+    /// ([`FIT_STRIDES`] unless set otherwise, for the study of it).
+    feet_fit_strides: Option<f64>,
 }
 
 /// The stride measured from the feet: the times the left ankle passed the
@@ -209,6 +212,13 @@ impl Estimator {
         let (s, c) = heading.sin_cos();
         let d = left - right;
         self.feet.push(t_s, f64::from(d.x * s + d.z * c));
+    }
+
+    /// This estimator with the gait fit spanning `strides` strides when the
+    /// feet give the period (the training walks' study of the span:
+    /// tests/reckon.rs `the_training_walks_table`).
+    pub fn set_feet_fit_strides(&mut self, strides: f64) {
+        self.feet_fit_strides = Some(strides);
     }
 
     /// The stride period the feet show now, if they stride steadily.
@@ -403,7 +413,12 @@ impl Estimator {
     /// [`FIT_STRIDES`] strides, or `None` with too few for its unknowns.
     fn stride_rows(&self, period: f64) -> Option<Vec<&Row>> {
         let last = self.hist.back()?;
-        let window = FIT_STRIDES * period;
+        let strides = if self.feet_period().is_some() {
+            self.feet_fit_strides.unwrap_or(FIT_STRIDES)
+        } else {
+            FIT_STRIDES
+        };
+        let window = strides * period;
         let rows: Vec<&Row> = self
             .hist
             .iter()

@@ -198,6 +198,14 @@ impl PilotReckoner {
         self
     }
 
+    /// This pilot with its gait fit spanning `strides` strides when the
+    /// feet give the period (the study of the span on the training walks).
+    #[must_use]
+    pub fn with_feet_fit_strides(mut self, strides: f64) -> Self {
+        self.est.set_feet_fit_strides(strides);
+        self
+    }
+
     /// Drift of (`p`, `h`) from (`pos`, `heading`), in thresholds.
     fn off(&self, p: Vec3, h: f32, pos: Vec3, heading: f32) -> (f32, f32) {
         (
