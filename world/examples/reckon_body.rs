@@ -1,16 +1,27 @@
-//! Scratch: does the whole body say where the heading goes? A linear
-//! forecast of the next 0.6 s of heading, trained on bvh-train only,
-//! measured on the four walking clips of bvh/ as the mean seconds it holds
-//! within 3°, from the root's past alone and with the feet added.
+//! Scratch: does the whole body say where the heading goes? Forecasts of
+//! the heading fitted on bvh-train only, measured as the mean seconds each
+//! holds within 3° from every sample after the first second, on the four
+//! walking clips of bvh/ (and, in-sample, on bvh-train):
+//! - `root`: a linear forecast of the next 0.6 s from the root's past;
+//! - `body`: the same with the ankles (where they stand about the root, now
+//!   and 0.1 s ago, and which way each foot points);
+//! - `phasor`: the sway as a fixed linear function of the ankles' fore-aft
+//!   separation and its rate (a sinusoid at the stride frequency the feet
+//!   give, forecast from its phasor), about the de-swayed heading's trend
+//!   (its 0.3 s slope; `TW=S` sets the window).
 //!
 //!     cargo run --release -p world --example reckon_body
 //!
-//! Measured 2026-12-21 (mean seconds held; rpw, root alone, with the feet):
-//! Bandai 0.152 0.150 0.213, 02_01 0.135 0.145 0.115, 102_01 0.063 0.097
-//! 0.089, 131_01 0.165 0.158 0.123. The feet help on the Bandai clip (the
-//! skeleton of the training walks) and hurt on the CMU ones: a linear map
-//! of where the feet stand does not carry across skeletons, and nowhere
-//! does it hold twice as long as RPW.
+//! Measured 2026-12-21 (mean seconds held; rpw, root, body, phasor):
+//! Bandai 0.152 0.150 0.213 0.126, 02_01 0.135 0.145 0.115 0.102, 102_01
+//! 0.063 0.097 0.089 0.036, 131_01 0.165 0.158 0.123 0.127. The feet help
+//! on the Bandai clip (the skeleton of the training walks) and hurt on the
+//! CMU ones: a linear map of where the feet stand does not carry across
+//! skeletons, and nowhere does it hold twice as long as RPW. The phasor
+//! explains 58% of the sway's variance on bvh-train (sway = −0.171 d +
+//! 0.049 d′/ω, d in leg lengths) and holds less than RPW everywhere: the
+//! rest of the sway, and the trend's slope under it, cost more than the
+//! phasor forecasts.
 use world::reckon::sim::Trajectory;
 
 #[allow(dead_code)]
@@ -24,6 +35,8 @@ const FIRST: usize = 60;
 
 struct Clip {
     name: String,
+    /// The heading's sway: less its zero-phase 0.5 Hz low-pass.
+    sway: Vec<f64>,
     t: Vec<f64>,
     h: Vec<f64>,
     pos: Vec<glam::Vec3>,
@@ -34,7 +47,9 @@ struct Clip {
 
 fn load(f: &std::path::Path) -> Clip {
     let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
-    let s = Trajectory::from_clip(&clip, 60.0).samples;
+    let traj = Trajectory::from_clip(&clip, 60.0);
+    let lp = study::unwrapped_heading(&traj.lowpass(0.5).samples);
+    let s = traj.samples;
     let l = clip.leg_chain(true);
     let r = clip.leg_chain(false);
     let ft = f64::from(clip.frame_time());
@@ -56,10 +71,12 @@ fn load(f: &std::path::Path) -> Clip {
         .collect();
     let mut ys: Vec<f64> = s.iter().map(|x| f64::from(x.pos.y)).collect();
     ys.sort_by(f64::total_cmp);
+    let h = study::unwrapped_heading(&s);
     Clip {
         name: f.file_name().unwrap().to_string_lossy().into_owned(),
+        sway: h.iter().zip(&lp).map(|(a, b)| a - b).collect(),
         t: s.iter().map(|x| x.t_s).collect(),
-        h: study::unwrapped_heading(&s),
+        h,
         pos: s.iter().map(|x| x.pos).collect(),
         feet,
         leg: ys[ys.len() / 2],
@@ -140,6 +157,49 @@ fn learnt(c: &Clip, k: usize, w: &[Vec<f64>], body: bool) -> impl Fn(usize) -> f
     }
 }
 
+/// Per sample: the ankles' fore-aft separation along the facing (left
+/// minus right, in leg lengths), its rate (0.1 s causal fit) over ω, and ω
+/// (the stride's angular frequency: from the last two upward crossings of
+/// the separation, else the cadence prior).
+fn phasor(c: &Clip) -> Vec<(f64, f64, f64)> {
+    let d: Vec<f64> = (0..c.h.len())
+        .map(|k| {
+            let (s, co) = c.h[k].sin_cos();
+            let v = c.feet[k][0] - c.feet[k][2];
+            (f64::from(v.x) * s + f64::from(v.z) * co) / c.leg
+        })
+        .collect();
+    let samples: Vec<world::reckon::estimate::Sample> = (0..c.h.len())
+        .map(|k| world::reckon::estimate::Sample {
+            t_s: c.t[k],
+            pos: c.pos[k],
+            heading: c.h[k] as f32,
+        })
+        .collect();
+    let prior = study::cadence_period(&samples);
+    let mut crossings: Vec<f64> = Vec::new();
+    (0..c.h.len())
+        .map(|k| {
+            if k > 0 && d[k - 1] < 0.0 && d[k] >= 0.0 {
+                let u = -d[k - 1] / (d[k] - d[k - 1]);
+                crossings.push(c.t[k - 1] + u * (c.t[k] - c.t[k - 1]));
+            }
+            let n = crossings.len();
+            let period = if n >= 2
+                && (0.6..2.0).contains(&(crossings[n - 1] - crossings[n - 2]))
+                && c.t[k] - crossings[n - 1] < 1.5 * (crossings[n - 1] - crossings[n - 2])
+            {
+                crossings[n - 1] - crossings[n - 2]
+            } else {
+                prior[k]
+            };
+            let w = std::f64::consts::TAU / period;
+            let rate = study::quadratic(&c.t, &d, k, 0.1).map_or(0.0, |q| q.0);
+            (d[k], rate / w, w)
+        })
+        .collect()
+}
+
 fn main() {
     let train: Vec<Clip> = world::testdata::files("bvh-train", &[".bvh"])
         .expect("bvh-train")
@@ -153,9 +213,43 @@ fn main() {
         .collect();
     let root = learn(&train, false);
     let body = learn(&train, true);
+    // The sway on the feet's phasor, fitted on the training walks.
+    let rows: Vec<(Vec<f64>, f64)> = train
+        .iter()
+        .flat_map(|c| {
+            let ph = phasor(c);
+            (FIRST..c.h.len()).map(move |k| (vec![ph[k].0, ph[k].1], c.sway[k]))
+        })
+        .collect();
+    let ab = study::solve(&rows).unwrap();
+    let var: f64 = rows.iter().map(|r| r.1 * r.1).sum();
+    let res: f64 = rows
+        .iter()
+        .map(|r| (r.1 - ab[0] * r.0[0] - ab[1] * r.0[1]).powi(2))
+        .sum();
+    println!(
+        "sway = {:.4} d + {:.4} d'/w (R2 {:.3})",
+        ab[0],
+        ab[1],
+        1.0 - res / var
+    );
+    let tw: f64 = std::env::var("TW")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.3);
     let dt = 1.0 / 60.0;
-    println!("clip                                   rpw   root  body (s held at 3°)");
-    for c in test.iter().chain(train.iter().take(0)) {
+    println!("clip                                   rpw   root  body  phasor (s held at 3°)");
+    for c in test.iter().chain(train.iter()) {
+        let ph = phasor(c);
+        let sway_at = |k: usize, tau: f64| {
+            let (d, q, w) = ph[k];
+            let (sn, cs) = (w * tau).sin_cos();
+            ab[0] * (d * cs + q * sn) + ab[1] * (-d * sn + q * cs)
+        };
+        let trend: Vec<f64> = (0..c.h.len()).map(|k| c.h[k] - sway_at(k, 0.0)).collect();
+        let trate: Vec<f64> = (0..c.h.len())
+            .map(|k| study::quadratic(&c.t, &trend, k, tw).map_or(0.0, |q| q.0))
+            .collect();
         let rate: Vec<f64> = (0..c.h.len())
             .map(|k| study::quadratic(&c.t, &c.h, k, 0.2).map_or(0.0, |q| q.0))
             .collect();
@@ -163,11 +257,15 @@ fn main() {
         let n = ks.len() as f64;
         let mean = |f: &dyn Fn(usize) -> usize| ks.clone().map(f).sum::<usize>() as f64 * dt / n;
         println!(
-            "{:38} {:.3} {:.3} {:.3}",
+            "{:38} {:.3} {:.3} {:.3} {:.3}",
             c.name,
             mean(&|k| held(c, k, |m| rate[k] * m as f64 * dt)),
             mean(&|k| held(c, k, learnt(c, k, &root, false))),
             mean(&|k| held(c, k, learnt(c, k, &body, true))),
+            mean(&|k| held(c, k, |m| {
+                let tau = m as f64 * dt;
+                trend[k] - c.h[k] + trate[k] * tau + sway_at(k, tau)
+            })),
         );
     }
 }
