@@ -608,3 +608,38 @@ fn every_acknowledged_change_survives_sigkill_at_random_moments_under_load() {
     seen.dedup();
     assert_eq!(seen.len(), acknowledged.len(), "{acknowledged:?}");
 }
+
+/// `reckon` says what each update was sent for: the stop-start path's two
+/// starts and two stops, in their own columns.
+#[test]
+fn reckon_prints_what_each_update_was_sent_for() {
+    let out = Command::new(BIN)
+        .args([
+            "reckon",
+            "--trajectory",
+            "synthetic:stopstart",
+            "--model",
+            "ours",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let header = text
+        .lines()
+        .find(|l| l.starts_with("sent"))
+        .unwrap_or_else(|| panic!("no reasons table: {text}"));
+    let row = text
+        .lines()
+        .skip_while(|l| !l.starts_with("sent"))
+        .find(|l| l.starts_with("ours"))
+        .unwrap_or_else(|| panic!("no row for ours: {text}"));
+    let cols: Vec<&str> = header.split_whitespace().collect();
+    let vals: Vec<&str> = row.split_whitespace().collect();
+    let get = |name: &str| vals[cols.iter().position(|c| *c == name).unwrap()];
+    assert_eq!((get("start"), get("stop")), ("2", "2"), "{text}");
+}

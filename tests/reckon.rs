@@ -107,6 +107,55 @@ fn a_bad_link_keeps_the_locomotion_close_and_never_jumps() {
     }
 }
 
+/// Every clip of bvh/ and bvh-train/ under 100 ms latency, 20 ms jitter
+/// and 2% loss, on three seeds: the drones keep the locomotion within
+/// twice the position threshold at p95 and never jump a centimetre in a
+/// frame. Not met: 72 of the 87 runs are over, the worst at loco p95
+/// 0.268 m (102_01, a run) and a jump of 0.0154 m (turn-right_youthful);
+/// only the wave, the elderly walks and a few seeds stay within. The
+/// locomotion (the 0.5 Hz zero-phase low-pass) is itself far from the
+/// raw walk on these clips: with no latency at all `ours` is at loco p95
+/// 0.050–0.156 m on the four walks of bvh/, and every DIS model is
+/// alike (docs/reckoning.md has the tables); its jumps without latency
+/// are 0.009–0.012 m, as RPW's are.
+#[test]
+#[ignore = "not met on the mocap clips: cargo test --test reckon every_clip -- --ignored --nocapture"]
+fn a_bad_link_keeps_every_clip_close_and_never_jumps() {
+    let (Some(test), Some(train)) = (
+        world::testdata::files("bvh", &[".bvh"]),
+        world::testdata::files("bvh-train", &[".bvh"]),
+    ) else {
+        return;
+    };
+    let mut worst = (0.0f64, 0.0f64);
+    let mut failed: Vec<String> = Vec::new();
+    for f in test.iter().chain(&train) {
+        let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+        let traj = Trajectory::from_clip(&clip, 60.0);
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        for seed in [0x5eed, 1, 2] {
+            let link = Link {
+                latency_s: 0.1,
+                jitter_s: 0.02,
+                loss: 0.02,
+                seed,
+            };
+            let m = run(&traj, Model::Ours, link);
+            println!(
+                "{name:50} seed {seed:5}: {:5.2}/s loco p95 {:.3} m, jump {:.4} m",
+                m.updates_per_s, m.loco_err_p95_m, m.max_jump_per_frame_m
+            );
+            worst.0 = worst.0.max(m.loco_err_p95_m);
+            worst.1 = worst.1.max(m.max_jump_per_frame_m);
+            if m.loco_err_p95_m > 2.0 * 0.05 || m.max_jump_per_frame_m > 0.01 {
+                failed.push(format!("{name} seed {seed}"));
+            }
+        }
+    }
+    println!("worst: loco p95 {:.3} m, jump {:.4} m", worst.0, worst.1);
+    assert!(failed.is_empty(), "over: {failed:?}");
+}
+
 /// One clip's figures: `ours` and the best DIS model on it, at (5 cm, 3°)
 /// and no latency; `body` false gives the pilot the root alone.
 fn clip_row(f: &std::path::Path, body: bool) -> (String, Metrics, Metrics) {

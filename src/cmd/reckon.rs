@@ -1,7 +1,7 @@
 //! `livingspace reckon`: measures dead reckoning on a trajectory (a BVH
 //! clip's root or a synthetic path) over a simulated link: for each
-//! prediction model, the updates a pilot sends and the drones' error, as a
-//! table or JSON. Pure computation through `world::reckon::sim`; it reads
+//! prediction model, the updates a pilot sends and the drones' error, and
+//! what each update was sent for, as tables or JSON. Pure computation through `world::reckon::sim`; it reads
 //! the trajectory file and prints, nothing more.
 
 use std::path::Path;
@@ -104,7 +104,46 @@ pub fn run(a: &ReckonArgs) -> Result<()> {
         return Ok(());
     }
     print_table(&results);
+    println!();
+    print_reasons(&results);
     Ok(())
+}
+
+/// One row per model: what each update was sent for (threshold updates by
+/// the threshold that sent them), and how many changed the drones' stride.
+fn print_reasons(results: &[Metrics]) {
+    println!(
+        "{:7} {:>6} {:>6} {:>6} {:>9} {:>8} {:>6} {:>10} {:>7} {:>7} {:>5}",
+        "sent",
+        "first",
+        "start",
+        "stop",
+        "position",
+        "heading",
+        "both",
+        "heartbeat",
+        "input",
+        "repair",
+        "gait"
+    );
+    for m in results {
+        let r = |k: &str| m.updates_by_reason.get(k).copied().unwrap_or(0);
+        let c = |k: &str| m.threshold_by_cause.get(k).copied().unwrap_or(0);
+        println!(
+            "{:7} {:6} {:6} {:6} {:9} {:8} {:6} {:10} {:7} {:7} {:5}",
+            m.model,
+            r("first"),
+            r("start"),
+            r("stop"),
+            c("position"),
+            c("heading"),
+            c("both"),
+            r("heartbeat"),
+            r("input"),
+            r("repair"),
+            m.gait_changes
+        );
+    }
 }
 
 /// One row per model: updates, bytes, and the drones' errors.

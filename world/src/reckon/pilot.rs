@@ -89,10 +89,42 @@ impl Reason {
     }
 }
 
+/// Which threshold a [`Reason::Threshold`] update was sent for: the
+/// position, the heading, or both (now, or at the next sample for an
+/// update sent a sample early).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Over {
+    Position,
+    Heading,
+    Both,
+}
+
+impl Over {
+    fn of(pos: bool, heading: bool) -> Option<Over> {
+        match (pos, heading) {
+            (true, true) => Some(Over::Both),
+            (true, false) => Some(Over::Position),
+            (false, true) => Some(Over::Heading),
+            (false, false) => None,
+        }
+    }
+
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Over::Position => "position",
+            Over::Heading => "heading",
+            Over::Both => "both",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Update {
     pub state: AvatarState,
     pub reason: Reason,
+    /// For a threshold update, which threshold.
+    pub over: Option<Over>,
 }
 
 /// One avatar's pilot-side dead reckoning.
@@ -261,17 +293,17 @@ impl PilotReckoner {
         self.sent.as_ref()
     }
 
-    fn drift(&self, t_us: u64, pos: Vec3, heading: f32) -> Option<Reason> {
+    fn drift(&self, t_us: u64, pos: Vec3, heading: f32) -> Option<(Reason, Option<Over>)> {
         let Some((p, h)) = self.predicted(t_us) else {
-            return Some(Reason::First);
+            return Some((Reason::First, None));
         };
         let (sp, sh) = self.scales();
-        let over = |e: (f32, f32)| e.0 > sp || e.1 > sh;
-        if over(self.off(p, h, pos, heading)) {
-            return Some(Reason::Threshold);
+        let over = |e: (f32, f32)| Over::of(e.0 > sp, e.1 > sh);
+        if let Some(o) = over(self.off(p, h, pos, heading)) {
+            return Some((Reason::Threshold, Some(o)));
         }
         if self.resend {
-            return Some(Reason::Heartbeat);
+            return Some((Reason::Heartbeat, None));
         }
         // Send a sample early rather than a sample late: if the drift will
         // pass the threshold by the next sample (the walker carried on at
@@ -282,12 +314,13 @@ impl PilotReckoner {
         ) && let Some((pn, hn)) = self.predicted(t_us + dt_us)
         {
             let dt = dt_us as f32 * 1e-6;
-            if over(self.off(pn, hn, pos + kin.vel * dt, heading + kin.yaw_rate * dt)) {
-                return Some(Reason::Threshold);
+            if let Some(o) = over(self.off(pn, hn, pos + kin.vel * dt, heading + kin.yaw_rate * dt))
+            {
+                return Some((Reason::Threshold, Some(o)));
             }
         }
         (us_to_s(t_us - self.last_sent_us.min(t_us)) >= f64::from(self.policy.heartbeat_s))
-            .then_some(Reason::Heartbeat)
+            .then_some((Reason::Heartbeat, None))
     }
 
     /// The interval between the last two samples, µs.
@@ -308,7 +341,11 @@ impl PilotReckoner {
         self.mirror.receive(state, us_to_s(state.time_us));
         self.last_sent_us = state.time_us;
         self.resend = false;
-        Update { state, reason }
+        Update {
+            state,
+            reason,
+            over: None,
+        }
     }
 
     /// A sample of a tracked body: the root as for [`Self::sample`], and
@@ -365,9 +402,12 @@ impl PilotReckoner {
             let state = self.still(t_us, pos, heading, Vec3::ZERO, MotionState::Still);
             return Some(self.commit(state, Reason::Stop));
         }
-        let reason = self.drift(t_us, pos, heading)?;
+        let (reason, over) = self.drift(t_us, pos, heading)?;
         let state = self.estimate(t_us, pos, heading);
-        Some(self.commit(state, reason))
+        Some(Update {
+            over,
+            ..self.commit(state, reason)
+        })
     }
 
     /// The host's drone of this avatar stood at (`pos`, `heading`) at
@@ -435,7 +475,7 @@ impl PilotReckoner {
         } else if changed && self.sent.is_some() {
             Reason::Input
         } else {
-            self.drift(t_us, pos, heading)?
+            self.drift(t_us, pos, heading)?.0
         };
         self.moving = moving;
         self.last_sample = Some((t_us, pos, heading));

@@ -70,6 +70,12 @@ pub struct Metrics {
     pub updates_per_s: f64,
     pub bytes_per_s: f64,
     pub updates_by_reason: BTreeMap<String, u64>,
+    /// The threshold updates by which threshold sent them: position,
+    /// heading or both.
+    pub threshold_by_cause: BTreeMap<String, u64>,
+    /// Updates that changed the stride the drones forecast (a new gait, or
+    /// one cleared).
+    pub gait_changes: u64,
     pub pos_err_p95_m: f64,
     pub pos_err_max_m: f64,
     pub heading_err_p95_deg: f64,
@@ -123,6 +129,8 @@ pub fn simulate_with(
     let mut rng = Rng((z ^ (z >> 31)) | 1);
     let mut in_flight: Vec<(f64, AvatarState)> = Vec::new();
     let mut reasons = BTreeMap::new();
+    let mut causes = BTreeMap::new();
+    let mut gait_changes = 0u64;
     let (mut updates, mut bytes) = (0u64, 0u64);
     let (mut pos_err, mut head_err, mut loco_err, mut loco_head) = (vec![], vec![], vec![], vec![]);
     let mut max_jump = 0.0f64;
@@ -140,6 +148,10 @@ pub fn simulate_with(
             *reasons
                 .entry(format!("{:?}", u.reason).to_lowercase())
                 .or_insert(0) += 1;
+            if let Some(o) = u.over {
+                *causes.entry(o.name().to_string()).or_insert(0) += 1;
+            }
+            gait_changes += u64::from(u.state.gait.is_some() || u.state.gait_cleared);
             if rng.next_f64() >= link.loss {
                 let jitter = link.jitter_s * (2.0 * rng.next_f64() - 1.0);
                 in_flight.push(((t + link.latency_s + jitter).max(t), u.state));
@@ -206,6 +218,8 @@ pub fn simulate_with(
         updates_per_s: updates as f64 / duration_s,
         bytes_per_s: bytes as f64 / duration_s,
         updates_by_reason: reasons,
+        threshold_by_cause: causes,
+        gait_changes,
         pos_err_max_m: max(&pos_err),
         heading_err_max_deg: max(&head_err),
         pos_err_p95_m: p95(&mut pos_err),
