@@ -8,13 +8,17 @@
 //! - `phasor`: the sway as a fixed linear function of the ankles' fore-aft
 //!   separation and its rate (a sinusoid at the stride frequency the feet
 //!   give, forecast from its phasor), about the de-swayed heading's trend
-//!   (its 0.3 s slope; `TW=S` sets the window).
+//!   (its 0.3 s slope; `TW=S` sets the window);
+//! - `adaptive`: the same phasor with the walker's own coefficients, fitted
+//!   with the trend over the last 0.7 s at every sample (`AW=S`).
 //!
 //!     cargo run --release -p world --example reckon_body
 //!
-//! Measured 2026-12-21 (mean seconds held; rpw, root, body, phasor):
-//! Bandai 0.152 0.150 0.213 0.126, 02_01 0.135 0.145 0.115 0.102, 102_01
-//! 0.063 0.097 0.089 0.036, 131_01 0.165 0.158 0.123 0.127. The feet help
+//! Measured 2026-12-21 (mean seconds held; rpw, root, body, phasor,
+//! adaptive): Bandai 0.152 0.150 0.213 0.126 0.093, 02_01 0.135 0.145
+//! 0.115 0.102 0.136, 102_01 0.063 0.097 0.089 0.036 0.034, 131_01 0.165
+//! 0.158 0.123 0.127 0.047 (adaptive beats RPW only on the slow straight
+//! training walks: elderly 0.69 and 0.50 against 0.31 and 0.33). The feet help
 //! on the Bandai clip (the skeleton of the training walks) and hurt on the
 //! CMU ones: a linear map of where the feet stand does not carry across
 //! skeletons, and nowhere does it hold twice as long as RPW. The phasor
@@ -246,6 +250,29 @@ fn main() {
             let (sn, cs) = (w * tau).sin_cos();
             ab[0] * (d * cs + q * sn) + ab[1] * (-d * sn + q * cs)
         };
+        // Adaptive: over the last `AW` s, heading = c0 + c1 τ + a d + b q
+        // fitted per sample (the walker's own sway on the feet's phasor).
+        let aw: f64 = std::env::var("AW")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.7);
+        let adapt: Vec<Option<Vec<f64>>> = (0..c.h.len())
+            .map(|k| {
+                let lo = (0..=k).find(|&i| c.t[k] - c.t[i] <= aw + 1e-9)?;
+                let rows: Vec<(Vec<f64>, f64)> = (lo..=k)
+                    .map(|i| (vec![1.0, c.t[i] - c.t[k], ph[i].0, ph[i].1], c.h[i]))
+                    .collect();
+                study::solve(&rows)
+            })
+            .collect();
+        let adaptive = |k: usize, m: usize| -> f64 {
+            let Some(x) = &adapt[k] else { return 0.0 };
+            let (d, q, w) = ph[k];
+            let tau = m as f64 * dt;
+            let (sn, cs) = (w * tau).sin_cos();
+            let (dd, qq) = (d * cs + q * sn, -d * sn + q * cs);
+            x[0] + x[1] * tau + x[2] * dd + x[3] * qq - c.h[k]
+        };
         let trend: Vec<f64> = (0..c.h.len()).map(|k| c.h[k] - sway_at(k, 0.0)).collect();
         let trate: Vec<f64> = (0..c.h.len())
             .map(|k| study::quadratic(&c.t, &trend, k, tw).map_or(0.0, |q| q.0))
@@ -257,7 +284,7 @@ fn main() {
         let n = ks.len() as f64;
         let mean = |f: &dyn Fn(usize) -> usize| ks.clone().map(f).sum::<usize>() as f64 * dt / n;
         println!(
-            "{:38} {:.3} {:.3} {:.3} {:.3}",
+            "{:38} {:.3} {:.3} {:.3} {:.3} {:.3}",
             c.name,
             mean(&|k| held(c, k, |m| rate[k] * m as f64 * dt)),
             mean(&|k| held(c, k, learnt(c, k, &root, false))),
@@ -266,6 +293,7 @@ fn main() {
                 let tau = m as f64 * dt;
                 trend[k] - c.h[k] + trate[k] * tau + sway_at(k, tau)
             })),
+            mean(&|k| held(c, k, |m| adaptive(k, m))),
         );
     }
 }
