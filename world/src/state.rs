@@ -61,7 +61,11 @@ pub struct AvatarState {
 /// Each series is a Fourier pair per harmonic of the stride frequency
 /// `f = 1 / period_s`: `[cos f, sin f, cos 2f, sin 2f]`, with phase zero at
 /// `t_ref_us` (sender time). Offsets are in the walking frame (rotated with
-/// the locomotion heading), so the forecast turns with the walker.
+/// the locomotion heading), so the forecast turns with the walker. Phase
+/// zero is the left foot passing the right one in its swing (the right
+/// foot's mid-stance): where the pilot sees the feet, the moment they
+/// cross; else the moment the hips sway furthest right. So a drone's walk
+/// cycle can run in step with the walker ([`Gait::stride_phase`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Gait {
     pub t_ref_us: u64,
@@ -99,6 +103,14 @@ impl Gait {
     #[must_use]
     pub fn period_s(&self) -> f32 {
         f32::from(self.period_ms) / 1000.0
+    }
+
+    /// The stride phase at sender time `t_us`, 0..1: 0 when the left foot
+    /// passes the right one.
+    #[must_use]
+    pub fn stride_phase(&self, t_us: u64) -> f32 {
+        let dt = (t_us as f64 - self.t_ref_us as f64) * 1e-6;
+        (dt / f64::from(self.period_s().max(1e-3))).rem_euclid(1.0) as f32
     }
 
     /// The harmonic basis at sender time `t_us`: `[cos, sin, cos 2, sin 2]`.

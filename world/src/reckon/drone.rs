@@ -192,6 +192,15 @@ impl Drone {
         self.state.as_ref()
     }
 
+    /// The walker's stride at `local_s`, as the gait the drone holds says:
+    /// period (s) and phase (0..1, 0 when the left foot passes the right);
+    /// `None` without a gait. A host's walk cycle runs on it.
+    #[must_use]
+    pub fn stride(&self, local_s: f64) -> Option<(f32, f32)> {
+        let g = self.gait.as_ref()?;
+        Some((g.period_s(), g.stride_phase(self.sender_time_us(local_s))))
+    }
+
     /// The sender's clock as this drone estimates it at `local_s`, µs.
     #[must_use]
     pub fn sender_time_us(&self, local_s: f64) -> u64 {

@@ -84,6 +84,18 @@ fn harmonics(w: f64, tau: f64) -> [f64; 4] {
     ]
 }
 
+/// Harmonic coefficients `[cos, sin, cos 2, sin 2]` in `τ = t − t₀` as the
+/// same series in `τ′ = t − t₁`, where `delta = ω (t₁ − t₀)`.
+fn rereferenced(c: [f64; 4], delta: f64) -> [f64; 4] {
+    let turn = |a: f64, b: f64, d: f64| {
+        let (s, co) = d.sin_cos();
+        (a * co + b * s, b * co - a * s)
+    };
+    let (c1, s1) = turn(c[0], c[1], delta);
+    let (c2, s2) = turn(c[2], c[3], 2.0 * delta);
+    [c1, s1, c2, s2]
+}
+
 /// A stride fit's basis in time: a quadratic trend and [`harmonics`].
 fn time_basis(w: f64, tau: f64) -> [f64; 7] {
     let h = harmonics(w, tau);
@@ -152,6 +164,11 @@ impl StrideClock {
             }
         }
         self.last = Some((t, separation));
+    }
+
+    /// The newest crossing, seconds.
+    fn last_crossing(&self) -> Option<f64> {
+        self.crossings.back().copied()
     }
 
     /// The stride period, seconds, if the feet have been striding steadily
@@ -394,7 +411,25 @@ impl Estimator {
             fit[axis][1] = v;
             fit[axis][2] = a / 2.0;
         }
-        let yaw = [fit[3][3], fit[3][4], fit[3][5], fit[3][6]].map(|c| c as f32);
+        // Phase zero where the left foot passes the right (see Gait): the
+        // feet's last crossing, else the hips' furthest sway to the right
+        // (the lateral sway's first harmonic at its least).
+        let w = std::f64::consts::TAU / period;
+        let t_ref = match self.feet_period().and(self.feet.last_crossing()) {
+            Some(c) => c,
+            None => {
+                let l = path.lateral;
+                let at = (l[1].atan2(l[0]) + std::f64::consts::PI) / w;
+                last.t + (at.rem_euclid(period) - period)
+            }
+        }
+        .max(0.0);
+        let delta = w * (t_ref - last.t);
+        let yaw =
+            rereferenced([fit[3][3], fit[3][4], fit[3][5], fit[3][6]], delta).map(|c| c as f32);
+        for axis in &mut sway {
+            *axis = rereferenced(axis.map(f64::from), delta).map(|c| c as f32);
+        }
         Some(GaitFit {
             loco: Kinematics {
                 t_s: last.t,
@@ -405,7 +440,7 @@ impl Estimator {
                 yaw_rate: fit[3][1] as f32,
                 yaw_acc: (2.0 * fit[3][2]) as f32,
             },
-            gait: Gait::new((last.t * 1e6).round() as u64, period as f32, yaw, sway),
+            gait: Gait::new((t_ref * 1e6).round() as u64, period as f32, yaw, sway),
         })
     }
 
@@ -729,6 +764,52 @@ mod tests {
             }
         }
         assert_eq!(e.feet_period(), None, "standing feet give no stride");
+    }
+
+    #[test]
+    fn a_gait_is_the_same_series_from_its_new_phase_zero() {
+        let c = [0.3, -0.2, 0.05, 0.1];
+        let (w, t0, t1) = (5.0, 2.0, 1.7);
+        let d = rereferenced(c, w * (t1 - t0));
+        for k in 0..20 {
+            let t = 1.0 + 0.1 * f64::from(k);
+            let at = |c: [f64; 4], r: f64| {
+                let h = harmonics(w, t - r);
+                c.iter().zip(h).map(|(a, b)| a * b).sum::<f64>()
+            };
+            assert!((at(c, t0) - at(d, t1)).abs() < 1e-12, "{t}");
+        }
+    }
+
+    #[test]
+    fn with_feet_the_gaits_phase_zero_is_the_left_foot_passing_the_right() {
+        let period = 1.1;
+        let mut e = Estimator::new();
+        let mut fit = None;
+        for k in 0..=240 {
+            let t = f64::from(k) / 60.0;
+            let w = std::f64::consts::TAU * t / period;
+            let swing = 0.3 * w.sin() as f32;
+            // Walking +Z, the heading swaying with the stride.
+            let heading = 0.1 * w.sin() as f32;
+            e.push_feet(
+                t,
+                heading,
+                Vec3::new(0.1, 0.1, swing),
+                Vec3::new(-0.1, 0.1, -swing),
+            );
+            e.push(Sample {
+                t_s: t,
+                pos: Vec3::new(0.02 * w.cos() as f32, 0.9, 1.2 * t as f32),
+                heading,
+            });
+            fit = e.gait().or(fit);
+        }
+        let g = fit.expect("a gait").gait;
+        // The last upward crossing of left − right before 4 s is at 3.3 s.
+        assert!((g.t_ref_us as f64 * 1e-6 - 3.3).abs() < 0.01, "{g:?}");
+        assert!((g.period_s() - 1.1).abs() < 0.002, "{g:?}");
+        assert!((g.stride_phase(g.t_ref_us + 550_000) - 0.5).abs() < 1e-3);
     }
 
     #[test]
