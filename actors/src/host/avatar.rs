@@ -319,6 +319,8 @@ impl Avatar {
             }
             return;
         }
+        // The walk cycle runs at the stride the member's gait sends.
+        f.character.set_stride_clock(self.slot.stride(now));
         f.step(place, now);
         let frame = f.frame(self.id);
         self.slot.lock().frame = frame;

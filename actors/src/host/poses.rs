@@ -54,6 +54,13 @@ impl Slot {
     pub fn place(&self, now_s: f64) -> Option<(Vec3, f32)> {
         self.lock().drone.pose(now_s)
     }
+
+    /// The walker's stride at `now_s` as the drone's gait gives it: period
+    /// (s) and phase (0..1); `None` without a gait.
+    #[must_use]
+    pub fn stride(&self, now_s: f64) -> Option<(f32, f32)> {
+        self.lock().drone.stride(now_s)
+    }
 }
 
 impl Default for Slot {
@@ -188,5 +195,26 @@ mod tests {
         poses.remove(1);
         assert!(poses.get(1).is_none());
         assert!(poses.frames().is_empty());
+    }
+
+    #[test]
+    fn the_stride_is_the_gait_the_member_sent() {
+        let slot = Slot::new();
+        assert_eq!(slot.stride(0.0), None, "no state, no stride");
+        let walking = AvatarState {
+            velocity_world: Vec3::Z,
+            motion: world::MotionState::Walking,
+            gait: Some(world::state::Gait::new(
+                0,
+                1.2,
+                [0.05, 0.0, 0.0, 0.0],
+                [[0.0; 4]; 3],
+            )),
+            ..AvatarState::default()
+        };
+        slot.lock().drone.receive(walking, 0.0);
+        let (period, phase) = slot.stride(0.3).expect("a stride");
+        assert!((period - 1.2).abs() < 1e-3, "{period}");
+        assert!((phase - 0.25).abs() < 0.02, "{phase}");
     }
 }

@@ -354,6 +354,14 @@ impl Character {
             || turning
     }
 
+    /// Walks in step with a stride clock (period, s, and phase, 0..1 with 0
+    /// when the left foot passes the right: a drone's
+    /// `world::reckon::Drone::stride`), or at the gait relation's cadence
+    /// (`None`).
+    pub fn set_stride_clock(&mut self, clock: Option<(f32, f32)>) {
+        self.loco.set_stride_clock(clock);
+    }
+
     /// Advances by `dt` seconds with the body's floor position, heading,
     /// velocity and turn rate given from outside (a drone's prediction),
     /// and gives the pose: the feet lock and step to keep up, gestures and

@@ -101,7 +101,14 @@ pub struct Locomotion {
     reach_missed: bool,
     pelvis_y: Option<f32>,
     last_dt: f32,
+    /// The walker's own stride, when a drone's gait gives it: period (s)
+    /// and phase (0..1, 0 when the left foot passes the right).
+    clock: Option<(f32, f32)>,
 }
+
+/// How fast the walk cycle is pulled onto a given stride clock: the phase
+/// error left after `t` seconds is `exp(−t / PHASE_LOCK_S)`.
+const PHASE_LOCK_S: f32 = 0.25;
 
 impl Locomotion {
     /// Standing at `root` (on the floor) facing `heading`.
@@ -124,6 +131,7 @@ impl Locomotion {
             reach_missed: false,
             pelvis_y: None,
             last_dt: 0.0,
+            clock: None,
         };
         for (i, side) in SIDES.into_iter().enumerate() {
             l.feet[i].print = l.rest_print(rig, side, l.root, heading);
@@ -135,6 +143,14 @@ impl Locomotion {
     pub fn set_velocity(&mut self, velocity: Vec3) {
         let v = Vec3::new(velocity.x, 0.0, velocity.z);
         self.target_velocity = if v.is_finite() { v } else { Vec3::ZERO };
+    }
+
+    /// Walk in step with a stride clock — period (s) and phase (0..1, 0 when
+    /// the left foot passes the right), as a drone's gait gives them — or
+    /// (`None`, or a period outside 0.6–2 s) at the gait relation's own
+    /// cadence.
+    pub fn set_stride_clock(&mut self, clock: Option<(f32, f32)>) {
+        self.clock = clock.filter(|(p, ph)| ph.is_finite() && (0.6..=2.0).contains(p));
     }
 
     /// Turn at `rate` rad/s (positive: left).
@@ -321,9 +337,17 @@ impl Locomotion {
     }
 
     fn advance_gait(&mut self, rig: &Rig, dt: f32) {
-        let (_, period) = self.stride(rig);
+        let (_, own) = self.stride(rig);
         let duty = self.duty();
+        let period = self.clock.map_or(own, |c| c.0);
         self.phase = (self.phase + dt / period).rem_euclid(1.0);
+        if let Some((_, at)) = self.clock {
+            // The left foot is mid-swing when it passes the right.
+            let target = (1.0 + duty) / 2.0 + at;
+            let err = (target - self.phase + 0.5).rem_euclid(1.0) - 0.5;
+            let pull = 1.0 - (-dt / PHASE_LOCK_S).exp();
+            self.phase = (self.phase + err * pull).rem_euclid(1.0);
+        }
         let moving = self.velocity != Vec3::ZERO;
         for (i, side) in SIDES.into_iter().enumerate() {
             let psi = (self.phase + 0.5 * i as f32).rem_euclid(1.0);

@@ -8,7 +8,7 @@ use glam::Vec3;
 use super::gait::MOCAP;
 use super::reference::reference_body;
 use super::render::{self, Motion, Spec};
-use crate::body::{Body, Part};
+use crate::body::{Body, Part, Side};
 
 /// Bodies to test on: a short, a middling and a tall adult, one with only
 /// the 17 joints of a VRML-era LOA 1 humanoid like Nancy (no upper back,
@@ -272,4 +272,43 @@ fn tracking_a_drones_path_keeps_the_feet_planted() {
         ch.locomotion().settled(&rig),
         "settles once the drone stops"
     );
+}
+
+#[test]
+fn a_drones_stride_clock_sets_the_feet_in_step() {
+    // Walking +Z at 1.3 m/s, the drone's gait saying a stride of 1.2 s
+    // (not the gait relation's) whose phase zero, the left foot passing
+    // the right, falls at t = 0.3 s + k·1.2 s.
+    let mut ch = super::Character::new(reference_body(1.75)).expect("character");
+    let rig = ch.rig().clone();
+    let dt = 1.0 / 60.0;
+    let (v, period) = (1.3f32, 1.2f32);
+    let mut worlds = Vec::new();
+    let (mut checked, mut in_step) = (0, 0);
+    for f in 0..(8 * 60) {
+        let t = f as f32 * dt;
+        let phase = ((t - 0.3) / period).rem_euclid(1.0);
+        ch.set_stride_clock(Some((period, phase)));
+        let root = Vec3::new(0.0, 0.0, v * t);
+        let p = ch.track(root, 0.0, Vec3::Z * v, 0.0, dt);
+        worlds.push(rig.world(&p));
+        let loco = ch.locomotion();
+        let (left, right) = (loco.foot(Side::Left), loco.foot(Side::Right));
+        // After two seconds to fall in step: the left foot swings round
+        // phase zero and stands half a stride later; the right the other
+        // way round.
+        let near = |c: f32| (phase - c + 0.5).rem_euclid(1.0) - 0.5;
+        if t > 2.0 && near(0.0).abs() < 0.05 {
+            checked += 1;
+            in_step += usize::from(!left.planted && right.planted);
+        }
+        if t > 2.0 && near(0.5).abs() < 0.05 {
+            checked += 1;
+            in_step += usize::from(left.planted && !right.planted);
+        }
+    }
+    assert!(checked > 20, "{checked}");
+    assert_eq!(in_step, checked, "{in_step} of {checked} frames in step");
+    let m = super::measure::feet(&rig, &worlds, dt);
+    assert!(m.foot_slide_mm_max <= 2.0, "slide {}", m.foot_slide_mm_max);
 }
