@@ -195,5 +195,10 @@ fn looped(path: &str, secs: f64) -> Result<Trajectory> {
             }
         })
         .collect();
-    Ok(Trajectory::of_root(samples))
+    // The clip's ankles too, as the driver gives them to `join`'s pilot.
+    let feet = (0..=n)
+        .map(|k| driver.feet_at(start, k as f32 / 60.0))
+        .collect::<Option<Vec<_>>>()
+        .unwrap_or_default();
+    Ok(Trajectory { samples, feet })
 }

@@ -28,7 +28,8 @@ pub enum Driver {
     /// positive radius turns left, a negative one right.
     Circle { radius: f32, speed: f32 },
     /// Walk the root trajectory of a BVH clip (resampled at 60 Hz), looped:
-    /// each pass starts where the last one ended, facing the way it faced.
+    /// each pass starts where the last one ended, facing the way it faced;
+    /// the clip's ankles go with it (the pilot of a tracked body sees them).
     Bvh { path: PathBuf, clip: Arc<ClipPath> },
 }
 
@@ -36,6 +37,8 @@ pub enum Driver {
 /// origin facing +Z), and the transform one pass makes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClipPath {
+    /// The root's samples, and the ankles on the floor (when the clip has
+    /// legs), in the frame of the first sample.
     traj: Trajectory,
     /// Where one pass ends, relative to where it started.
     end: Viewpoint,
@@ -58,10 +61,15 @@ impl ClipPath {
                 }
             })
             .collect::<Vec<_>>();
+        let feet = traj
+            .feet
+            .iter()
+            .map(|f| f.map(|a| origin.to_local(Vec3::new(a.x, 0.0, a.z))))
+            .collect();
         let last = *samples.last()?;
         Some(Self {
             end: Viewpoint::new(last.pos, last.heading),
-            traj: Trajectory::of_root(samples),
+            traj: Trajectory { samples, feet },
         })
     }
 
@@ -72,6 +80,34 @@ impl ClipPath {
 
     /// The viewpoint `t_s` after starting at `start`, looping.
     fn at(&self, start: Viewpoint, t_s: f32) -> Viewpoint {
+        let (base, k, u) = self.locate(start, t_s);
+        let (a, b) = (
+            self.traj.samples[k],
+            self.traj.samples[(k + 1).min(self.last())],
+        );
+        let heading = a.heading + crate::angle::wrap_angle(b.heading - a.heading) * u;
+        base.compose(Viewpoint::new(a.pos.lerp(b.pos, u), heading))
+    }
+
+    /// The left and right ankles on the floor `t_s` after starting at
+    /// `start`, looping, if the clip has legs.
+    fn feet(&self, start: Viewpoint, t_s: f32) -> Option<[Vec3; 2]> {
+        let (base, k, u) = self.locate(start, t_s);
+        let a = self.traj.feet_at(k)?;
+        let b = self.traj.feet_at((k + 1).min(self.last())).unwrap_or(a);
+        Some(std::array::from_fn(|i| {
+            base.compose(Viewpoint::new(a[i].lerp(b[i], u), 0.0))
+                .pos_world
+        }))
+    }
+
+    fn last(&self) -> usize {
+        self.traj.samples.len() - 1
+    }
+
+    /// Where pass of `t_s` starts, the sample before `t_s` within it, and
+    /// how far on to the next.
+    fn locate(&self, start: Viewpoint, t_s: f32) -> (Viewpoint, usize, f32) {
         let d = self.duration_s().max(1.0 / 60.0);
         let t = f64::from(t_s.max(0.0));
         let passes = (t / d).floor() as u32;
@@ -82,13 +118,10 @@ impl ClipPath {
         // Between samples, interpolate: a pilot's timer never ticks exactly
         // on the clip's frames, and a repeated frame would look like a stop.
         let within = t - f64::from(passes) * d;
-        let n = self.traj.samples.len();
         let x = within * 60.0;
-        let k = (x.floor() as usize).min(n - 1);
-        let (a, b) = (self.traj.samples[k], self.traj.samples[(k + 1).min(n - 1)]);
+        let k = (x.floor() as usize).min(self.last());
         let u = (x - k as f64).clamp(0.0, 1.0) as f32;
-        let heading = a.heading + crate::angle::wrap_angle(b.heading - a.heading) * u;
-        base.compose(Viewpoint::new(a.pos.lerp(b.pos, u), heading))
+        (base, k, u)
     }
 }
 
@@ -118,6 +151,17 @@ impl Driver {
                 Some((vp.forward() * speed, speed / radius))
             }
             Driver::Bvh { .. } => None,
+        }
+    }
+
+    /// Where a driven body's ankles stand `t_s` seconds after starting at
+    /// `start` (on the floor): a BVH clip's, when it has legs; `None` for
+    /// the scripted walks, which have no body.
+    #[must_use]
+    pub fn feet_at(&self, start: Viewpoint, t_s: f32) -> Option<[Vec3; 2]> {
+        match self {
+            Driver::Bvh { clip, .. } => clip.feet(start, t_s),
+            _ => None,
         }
     }
 
@@ -291,6 +335,20 @@ mod tests {
         assert!((one - start.pos_world).length() > 3.0, "{one}");
         assert!((two - start.pos_world).length() > 6.0, "{two}");
         assert!(d.rates_at(start, 1.0).is_none());
+        // The ankles come along, on every pass: under the walker, taking
+        // turns to lead.
+        let mut leads = [0, 0];
+        for k in 0..(2.0 * dur * 60.0) as u32 {
+            let t = k as f32 / 60.0;
+            let vp = d.viewpoint_at(start, t);
+            let [l, r] = d.feet_at(start, t).expect("the clip has legs");
+            for f in [l, r] {
+                assert!((f - vp.pos_world).with_y(0.0).length() < 0.8, "{f} at {t}");
+            }
+            leads[usize::from((l - r).dot(vp.forward()) < 0.0)] += 1;
+        }
+        assert!(leads.iter().all(|&n| n > 60), "{leads:?}");
+        assert_eq!(Driver::Still.feet_at(start, 1.0), None);
         assert!(
             "bvh:/no/such.bvh"
                 .parse::<Driver>()

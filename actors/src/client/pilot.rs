@@ -91,7 +91,12 @@ impl Pilot {
             Some((v, w)) => self
                 .reckoner
                 .direct(time_us, vp.pos_world, vp.heading, v, w),
-            None => self.reckoner.sample(time_us, vp.pos_world, vp.heading),
+            None => self.reckoner.sample_body(
+                time_us,
+                vp.pos_world,
+                vp.heading,
+                self.driver.feet_at(self.start, t_s),
+            ),
         };
         if let Some(u) = update
             && self.client.try_send(PilotState(u.state)).is_err()
