@@ -1,6 +1,6 @@
-//! Dead reckoning against its goals (issue 4), with the real wire encoding
-//! counting the bytes: synthetic paths, a bad link, the motion-capture walks,
-//! and the running system's report.
+//! Dead reckoning against its goals, with the real wire encoding counting
+//! the bytes: synthetic paths, a bad link, the motion-capture walks (the
+//! pilot seeing the whole body), and the training walks' table.
 
 use world::reckon::sim::{Metrics, Network as Link, Trajectory, simulate};
 use world::reckon::{Model, Policy};
@@ -274,26 +274,22 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
     }
 }
 
-/// Issue 4's goals on the motion capture: at most half the updates and
-/// bytes of the best DIS model, on average over the clips, within the
-/// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
-/// locomotion error within twice the threshold. Not met yet: on these clips
-/// `ours` sends 0.57–0.97 × the best DIS model's updates (0.84 on average,
-/// 0.87 of the bytes) and is within both thresholds on two of them (02_01
-/// and Bandai; 131_01 is 0.3 mm over in position, 102_01, a run at
-/// 3–3.8 m/s, 3 cm and 0.45° over); even a perfect choice among its forecasts would
-/// leave 131_01, 102_01 and Bandai at about 0.75–0.8, and an error budget
-/// (the goal being on a p95) saves nothing: its 5% is 3 frames a second
-/// (docs/reckoning.md, "The error budget"; the perfect choice:
-/// docs/runs/reckoning.md, "How far this family of forecasts can go").
-/// On average a heading
-/// line that holds 2.2–3.5 × as long as RPW's exists, but no causal
-/// forecast finds it: the best linear predictor from the last 0.5 s holds
-/// 0.89–1.52 × (docs/reckoning.md, "Bounds"; each way in full in
-/// docs/runs/reckoning.md, "Bounds: the four ways"). Run with `--ignored
-/// --nocapture` for the table.
+/// The goal on the motion capture: at most half the updates and bytes of
+/// the best DIS model, on average over the four walks, within the
+/// thresholds at p95, the pilot seeing the whole body. Not met (2026-12-21,
+/// the feet giving the stride period): mean 0.84 of the updates and 0.87
+/// of the bytes; per clip, updates / bytes against RPW (the best DIS model
+/// on each) and p95 errors: 02_01 0.57 / 0.65, 0.043 m, 2.80°; 131_01
+/// 0.91 / 0.91, 0.050 m, 2.97°; 102_01 0.92 / 0.93, 0.080 m, 3.45°;
+/// Bandai 0.97 / 1.00, 0.048 m, 2.62°. The clips are 2.3–8.3 s long and
+/// the stride forecast needs two strides of history, so the feet change
+/// nothing here; on the 24 training walks they take the mean from 0.883
+/// to 0.829 (`the_training_walks_table`). Heading forecasts from the feet
+/// hold no longer than RPW's on the CMU walks (world/examples/reckon_body.rs);
+/// the root-only bounds are in docs/reckoning.md, "Bounds". Run with
+/// `--ignored --nocapture` for the table.
 #[test]
-#[ignore = "issue 4's goal is not met yet; this prints the table and fails"]
+#[ignore = "the goal is not met yet; this prints the table and fails"]
 fn on_the_mocap_walks_ours_sends_half_the_updates_of_the_best_dis_model() {
     let Some(rows) = clip_table() else { return };
     let (upd, bytes) = mean_ratios(&rows);
