@@ -1,6 +1,6 @@
-//! Dead reckoning against its goals (issue 4), with the real wire encoding
-//! counting the bytes: synthetic paths, a bad link, the motion-capture walks,
-//! and the running system's report.
+//! Dead reckoning against its goals, with the real wire encoding counting
+//! the bytes: synthetic paths, a bad link, the motion-capture walks (the
+//! pilot seeing the whole body), and the training walks' table.
 
 use world::reckon::sim::{Metrics, Network as Link, Trajectory, simulate};
 use world::reckon::{Model, Policy};
@@ -107,31 +107,149 @@ fn a_bad_link_keeps_the_locomotion_close_and_never_jumps() {
     }
 }
 
-/// The motion-capture walks, at (5 cm, 3°) and no latency.
+/// Every clip of bvh/ and bvh-train/ under 100 ms latency, 20 ms jitter
+/// and 2% loss, on three seeds: the drones keep the locomotion within
+/// twice the position threshold at p95 and never jump a centimetre in a
+/// frame. Not met: 72 of the 87 runs are over, the worst at loco p95
+/// 0.268 m (102_01, a run) and a jump of 0.0154 m (turn-right_youthful);
+/// only the wave, the elderly walks and a few seeds stay within. The
+/// locomotion (the 0.5 Hz zero-phase low-pass) is itself far from the
+/// raw walk on these clips: with no latency at all `ours` is at loco p95
+/// 0.050–0.156 m on the four walks of bvh/, and every DIS model is
+/// alike (docs/reckoning.md has the tables); its jumps without latency
+/// are 0.009–0.012 m, as RPW's are.
+#[test]
+#[ignore = "not met on the mocap clips: cargo test --test reckon every_clip -- --ignored --nocapture"]
+fn a_bad_link_keeps_every_clip_close_and_never_jumps() {
+    let (Some(test), Some(train)) = (
+        world::testdata::files("bvh", &[".bvh"]),
+        world::testdata::files("bvh-train", &[".bvh"]),
+    ) else {
+        return;
+    };
+    let mut worst = (0.0f64, 0.0f64);
+    let mut failed: Vec<String> = Vec::new();
+    for f in test.iter().chain(&train) {
+        let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+        let traj = Trajectory::from_clip(&clip, 60.0);
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        for seed in [0x5eed, 1, 2] {
+            let link = Link {
+                latency_s: 0.1,
+                jitter_s: 0.02,
+                loss: 0.02,
+                seed,
+            };
+            let m = run(&traj, Model::Ours, link);
+            println!(
+                "{name:50} seed {seed:5}: {:5.2}/s loco p95 {:.3} m, jump {:.4} m",
+                m.updates_per_s, m.loco_err_p95_m, m.max_jump_per_frame_m
+            );
+            worst.0 = worst.0.max(m.loco_err_p95_m);
+            worst.1 = worst.1.max(m.max_jump_per_frame_m);
+            if m.loco_err_p95_m > 2.0 * 0.05 || m.max_jump_per_frame_m > 0.01 {
+                failed.push(format!("{name} seed {seed}"));
+            }
+        }
+    }
+    println!("worst: loco p95 {:.3} m, jump {:.4} m", worst.0, worst.1);
+    assert!(failed.is_empty(), "over: {failed:?}");
+}
+
+/// One clip's figures: `ours` and the best DIS model on it, at (5 cm, 3°)
+/// and no latency; `body` false gives the pilot the root alone.
+fn clip_row(f: &std::path::Path, body: bool) -> (String, Metrics, Metrics) {
+    let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+    let mut traj = Trajectory::from_clip(&clip, 60.0);
+    if !body {
+        traj.feet.clear();
+    }
+    let ours = run(&traj, Model::Ours, Link::default());
+    let best = best_dis(&traj);
+    let name = f.file_name().unwrap().to_string_lossy().into_owned();
+    println!(
+        "{name:50} ours {:5.2}/s {:5.0} B/s pos95 {:.3} head95 {:5.2} | best DIS {} {:5.2}/s {:5.0} B/s | ratio {:.2} / {:.2}",
+        ours.updates_per_s,
+        ours.bytes_per_s,
+        ours.pos_err_p95_m,
+        ours.heading_err_p95_deg,
+        best.model,
+        best.updates_per_s,
+        best.bytes_per_s,
+        ours.updates_per_s / best.updates_per_s,
+        ours.bytes_per_s / best.bytes_per_s
+    );
+    (name, ours, best)
+}
+
+/// The mean ratios of `ours` to the best DIS model, updates and bytes.
+fn mean_ratios(rows: &[(String, Metrics, Metrics)]) -> (f64, f64) {
+    let n = rows.len() as f64;
+    let mean =
+        |f: &dyn Fn(&Metrics) -> f64| rows.iter().map(|(_, o, b)| f(o) / f(b)).sum::<f64>() / n;
+    (mean(&|m| m.updates_per_s), mean(&|m| m.bytes_per_s))
+}
+
+/// The motion-capture walks, at (5 cm, 3°) and no latency, the pilot seeing
+/// the whole body.
 fn clip_table() -> Option<Vec<(String, Metrics, Metrics)>> {
     let files = world::testdata::walking_clips()?;
-    let mut rows = Vec::new();
-    for f in files {
-        let clip = world::bvh::Clip::load(&f, world::bvh::Units::Auto).unwrap();
-        let traj = Trajectory::from_clip(&clip, 60.0);
-        let ours = run(&traj, Model::Ours, Link::default());
-        let best = best_dis(&traj);
-        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+    Some(files.iter().map(|f| clip_row(f, true)).collect())
+}
+
+/// The table on the training walks (bvh-train), the pilot seeing the root
+/// alone and then the whole body: what the feet buy, on walks no test
+/// measures; and the span of the gait fit when the feet give the period,
+/// swept on these walks alone (1.5 strides sends least here, 0.785 / 0.872,
+/// against 0.829 / 0.883 at the 2 strides kept: on the Bandai test clip
+/// 1.5 sends one update more than RPW, which the plain test above
+/// forbids). `--ignored --nocapture` prints it all.
+#[test]
+#[ignore = "a table for the docs: cargo test --test reckon training -- --ignored --nocapture"]
+fn the_training_walks_table() {
+    let Some(files) = world::testdata::files("bvh-train", &[".bvh"]) else {
+        return;
+    };
+    for body in [false, true] {
         println!(
-            "{name:45} ours {:5.2}/s {:5.0} B/s pos95 {:.3} head95 {:5.2} | best DIS {} {:5.2}/s {:5.0} B/s | ratio {:.2} / {:.2}",
-            ours.updates_per_s,
-            ours.bytes_per_s,
-            ours.pos_err_p95_m,
-            ours.heading_err_p95_deg,
-            best.model,
-            best.updates_per_s,
-            best.bytes_per_s,
-            ours.updates_per_s / best.updates_per_s,
-            ours.bytes_per_s / best.bytes_per_s
+            "the pilot sees {}",
+            if body {
+                "the whole body"
+            } else {
+                "the root alone"
+            }
         );
-        rows.push((name, ours, best));
+        let rows: Vec<_> = files.iter().map(|f| clip_row(f, body)).collect();
+        let (upd, bytes) = mean_ratios(&rows);
+        println!("mean ratio: updates {upd:.3}, bytes {bytes:.3}");
+        assert_eq!(rows.len(), files.len());
     }
-    Some(rows)
+    let trajs: Vec<Trajectory> = files
+        .iter()
+        .map(|f| {
+            let clip = world::bvh::Clip::load(f, world::bvh::Units::Auto).unwrap();
+            Trajectory::from_clip(&clip, 60.0)
+        })
+        .collect();
+    let bests: Vec<Metrics> = trajs.iter().map(best_dis).collect();
+    for strides in [1.0, 1.25, 1.5, 1.75, 2.0, 2.5] {
+        let (mut upd, mut bytes) = (0.0, 0.0);
+        for (traj, best) in trajs.iter().zip(&bests) {
+            let pilot = world::reckon::PilotReckoner::new(Model::Ours, Policy::default())
+                .with_feet_fit_strides(strides);
+            let ours = world::reckon::sim::simulate_with(
+                traj,
+                pilot,
+                world::reckon::Drone::new(Model::Ours),
+                Link::default(),
+                &actors::wire_len,
+            );
+            upd += ours.updates_per_s / best.updates_per_s / trajs.len() as f64;
+            bytes += ours.bytes_per_s / best.bytes_per_s / trajs.len() as f64;
+        }
+        println!("gait fit over {strides} strides: mean ratio updates {upd:.3}, bytes {bytes:.3}");
+        assert!(upd > 0.0 && bytes > 0.0);
+    }
 }
 
 #[test]
@@ -156,39 +274,25 @@ fn on_the_mocap_walks_ours_never_sends_more_than_the_best_dis_model() {
     }
 }
 
-/// Issue 4's goals on the motion capture: at most half the updates and
-/// bytes of the best DIS model, on average over the clips, within the
-/// thresholds; and under 100 ms latency, 20 ms jitter and 2% loss, the
-/// locomotion error within twice the threshold. Not met yet: on these clips
-/// `ours` sends 0.57–0.97 × the best DIS model's updates (0.84 on average,
-/// 0.87 of the bytes) and is within both thresholds on two of them (02_01
-/// and Bandai; 131_01 is 0.3 mm over in position, 102_01, a run at
-/// 3–3.8 m/s, 3 cm and 0.45° over); even a perfect choice among its forecasts would
-/// leave 131_01, 102_01 and Bandai at about 0.75–0.8, and an error budget
-/// (the goal being on a p95) saves nothing: its 5% is 3 frames a second
-/// (docs/reckoning.md, "The error budget"; the perfect choice:
-/// docs/runs/reckoning.md, "How far this family of forecasts can go").
-/// On average a heading
-/// line that holds 2.2–3.5 × as long as RPW's exists, but no causal
-/// forecast finds it: the best linear predictor from the last 0.5 s holds
-/// 0.89–1.52 × (docs/reckoning.md, "Bounds"; each way in full in
-/// docs/runs/reckoning.md, "Bounds: the four ways"). Run with `--ignored
-/// --nocapture` for the table.
+/// The goal on the motion capture: at most half the updates and bytes of
+/// the best DIS model, on average over the four walks, within the
+/// thresholds at p95, the pilot seeing the whole body. Not met (2026-12-21,
+/// the feet giving the stride period): mean 0.84 of the updates and 0.87
+/// of the bytes; per clip, updates / bytes against RPW (the best DIS model
+/// on each) and p95 errors: 02_01 0.57 / 0.65, 0.043 m, 2.80°; 131_01
+/// 0.91 / 0.91, 0.050 m, 2.97°; 102_01 0.92 / 0.93, 0.080 m, 3.45°;
+/// Bandai 0.97 / 1.00, 0.048 m, 2.62°. The clips are 2.3–8.3 s long and
+/// the stride forecast needs two strides of history, so the feet change
+/// nothing here; on the 24 training walks they take the mean from 0.883
+/// to 0.829 (`the_training_walks_table`). Heading forecasts from the feet
+/// hold no longer than RPW's on the CMU walks (world/examples/reckon_body.rs);
+/// the root-only bounds are in docs/reckoning.md, "Bounds". Run with
+/// `--ignored --nocapture` for the table.
 #[test]
-#[ignore = "issue 4's goal is not met yet; this prints the table and fails"]
+#[ignore = "the goal is not met yet; this prints the table and fails"]
 fn on_the_mocap_walks_ours_sends_half_the_updates_of_the_best_dis_model() {
     let Some(rows) = clip_table() else { return };
-    let n = rows.len() as f64;
-    let upd: f64 = rows
-        .iter()
-        .map(|(_, o, b)| o.updates_per_s / b.updates_per_s)
-        .sum::<f64>()
-        / n;
-    let bytes: f64 = rows
-        .iter()
-        .map(|(_, o, b)| o.bytes_per_s / b.bytes_per_s)
-        .sum::<f64>()
-        / n;
+    let (upd, bytes) = mean_ratios(&rows);
     println!("mean ratio: updates {upd:.2}, bytes {bytes:.2}");
     assert!(
         upd <= 0.5 && bytes <= 0.5,

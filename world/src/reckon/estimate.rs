@@ -14,7 +14,9 @@
 //! least residual (measured in units of the update thresholds; the same
 //! search on the path-frame fit sent more on the clips). Evaluated at the newest sample the fit has no
 //! lag: the trend is the locomotion, the harmonics are the sway (see
-//! [`crate::state::Gait`]).
+//! [`crate::state::Gait`]). When the pilot sees the body's feet, the period
+//! is read from them instead (the time between the left ankle's passing the
+//! right one going forward, averaged over two strides).
 
 use std::collections::VecDeque;
 
@@ -82,6 +84,18 @@ fn harmonics(w: f64, tau: f64) -> [f64; 4] {
     ]
 }
 
+/// Harmonic coefficients `[cos, sin, cos 2, sin 2]` in `τ = t − t₀` as the
+/// same series in `τ′ = t − t₁`, where `delta = ω (t₁ − t₀)`.
+fn rereferenced(c: [f64; 4], delta: f64) -> [f64; 4] {
+    let turn = |a: f64, b: f64, d: f64| {
+        let (s, co) = d.sin_cos();
+        (a * co + b * s, b * co - a * s)
+    };
+    let (c1, s1) = turn(c[0], c[1], delta);
+    let (c2, s2) = turn(c[2], c[3], 2.0 * delta);
+    [c1, s1, c2, s2]
+}
+
 /// A stride fit's basis in time: a quadratic trend and [`harmonics`].
 fn time_basis(w: f64, tau: f64) -> [f64; 7] {
     let h = harmonics(w, tau);
@@ -116,6 +130,64 @@ pub struct Estimator {
     hist: VecDeque<Row>,
     period: Option<f64>,
     searched_at: f64,
+    feet: StrideClock,
+    /// The gait fit's span when the feet give the period, strides
+    /// ([`FIT_STRIDES`] unless set otherwise, for the study of it).
+    feet_fit_strides: Option<f64>,
+}
+
+/// The stride measured from the feet: the times the left ankle passed the
+/// right one going forward (along the facing), one a stride.
+#[derive(Debug, Clone, Default)]
+struct StrideClock {
+    /// The last sample's time and the ankles' fore-aft separation then
+    /// (left minus right, metres).
+    last: Option<(f64, f64)>,
+    /// The newest crossings, oldest first.
+    crossings: VecDeque<f64>,
+}
+
+/// Crossings the stride clock averages its period over (two strides).
+const CLOCK_CROSSINGS: usize = 3;
+
+impl StrideClock {
+    fn push(&mut self, t: f64, separation: f64) {
+        if let Some((t0, d0)) = self.last
+            && t > t0
+            && d0 < 0.0
+            && separation >= 0.0
+        {
+            let u = -d0 / (separation - d0).max(1e-12);
+            self.crossings.push_back(t0 + u * (t - t0));
+            while self.crossings.len() > CLOCK_CROSSINGS {
+                self.crossings.pop_front();
+            }
+        }
+        self.last = Some((t, separation));
+    }
+
+    /// The newest crossing, seconds.
+    fn last_crossing(&self) -> Option<f64> {
+        self.crossings.back().copied()
+    }
+
+    /// The stride period, seconds, if the feet have been striding steadily
+    /// up to `now`: two strides seen, each in the walking range, and the
+    /// last crossing no older than one and a half of them.
+    fn period(&self, now: f64) -> Option<f64> {
+        let n = self.crossings.len();
+        if n < 2 {
+            return None;
+        }
+        let span = self.crossings[n - 1] - self.crossings[0];
+        let period = span / (n - 1) as f64;
+        let steady = self
+            .crossings
+            .iter()
+            .zip(self.crossings.iter().skip(1))
+            .all(|(a, b)| (MIN_PERIOD_S..=MAX_PERIOD_S).contains(&(b - a)));
+        (steady && now - self.crossings[n - 1] <= 1.5 * period).then_some(period)
+    }
 }
 
 /// The fit's weights: how many radians and metres are worth one unit of
@@ -149,6 +221,27 @@ impl Estimator {
         while self.hist.front().is_some_and(|r| s.t_s - r.t > KEEP_S) {
             self.hist.pop_front();
         }
+    }
+
+    /// The ankles (world) at the newest sample's time `t_s`, facing
+    /// `heading`: the stride clock reads the period from them.
+    pub fn push_feet(&mut self, t_s: f64, heading: f32, left: Vec3, right: Vec3) {
+        let (s, c) = heading.sin_cos();
+        let d = left - right;
+        self.feet.push(t_s, f64::from(d.x * s + d.z * c));
+    }
+
+    /// This estimator with the gait fit spanning `strides` strides when the
+    /// feet give the period (the training walks' study of the span:
+    /// tests/reckon.rs `the_training_walks_table`).
+    pub fn set_feet_fit_strides(&mut self, strides: f64) {
+        self.feet_fit_strides = Some(strides);
+    }
+
+    /// The stride period the feet show now, if they stride steadily.
+    #[must_use]
+    pub fn feet_period(&self) -> Option<f64> {
+        self.feet.period(self.hist.back()?.t)
     }
 
     #[must_use]
@@ -267,7 +360,11 @@ impl Estimator {
         if self.hist.front().is_none_or(|f| last.t - f.t < prior) {
             return None;
         }
-        if self.period.is_none() || last.t - self.searched_at >= RESEARCH_S {
+        if let Some(p) = self.feet_period() {
+            // The feet say the period: no search in the root's sway.
+            self.period = Some(p);
+            self.searched_at = last.t;
+        } else if self.period.is_none() || last.t - self.searched_at >= RESEARCH_S {
             self.searched_at = last.t;
             self.period = self.search_period(prior);
         }
@@ -314,7 +411,25 @@ impl Estimator {
             fit[axis][1] = v;
             fit[axis][2] = a / 2.0;
         }
-        let yaw = [fit[3][3], fit[3][4], fit[3][5], fit[3][6]].map(|c| c as f32);
+        // Phase zero where the left foot passes the right (see Gait): the
+        // feet's last crossing, else the hips' furthest sway to the right
+        // (the lateral sway's first harmonic at its least).
+        let w = std::f64::consts::TAU / period;
+        let t_ref = match self.feet_period().and(self.feet.last_crossing()) {
+            Some(c) => c,
+            None => {
+                let l = path.lateral;
+                let at = (l[1].atan2(l[0]) + std::f64::consts::PI) / w;
+                last.t + (at.rem_euclid(period) - period)
+            }
+        }
+        .max(0.0);
+        let delta = w * (t_ref - last.t);
+        let yaw =
+            rereferenced([fit[3][3], fit[3][4], fit[3][5], fit[3][6]], delta).map(|c| c as f32);
+        for axis in &mut sway {
+            *axis = rereferenced(axis.map(f64::from), delta).map(|c| c as f32);
+        }
         Some(GaitFit {
             loco: Kinematics {
                 t_s: last.t,
@@ -325,7 +440,7 @@ impl Estimator {
                 yaw_rate: fit[3][1] as f32,
                 yaw_acc: (2.0 * fit[3][2]) as f32,
             },
-            gait: Gait::new((last.t * 1e6).round() as u64, period as f32, yaw, sway),
+            gait: Gait::new((t_ref * 1e6).round() as u64, period as f32, yaw, sway),
         })
     }
 
@@ -333,7 +448,12 @@ impl Estimator {
     /// [`FIT_STRIDES`] strides, or `None` with too few for its unknowns.
     fn stride_rows(&self, period: f64) -> Option<Vec<&Row>> {
         let last = self.hist.back()?;
-        let window = FIT_STRIDES * period;
+        let strides = if self.feet_period().is_some() {
+            self.feet_fit_strides.unwrap_or(FIT_STRIDES)
+        } else {
+            FIT_STRIDES
+        };
+        let window = strides * period;
         let rows: Vec<&Row> = self
             .hist
             .iter()
@@ -611,6 +731,85 @@ mod tests {
             let (dp, dh) = ((p - want_p).length(), (h - want_h).abs().to_degrees());
             assert!(dp < 0.01 && dh < 1.0, "{ahead} stride ahead: {dp} m, {dh}°");
         }
+    }
+
+    #[test]
+    fn the_feet_give_the_stride_period_and_stop_giving_it_when_they_stop() {
+        let mut e = Estimator::new();
+        let period = 1.1;
+        for k in 0..=300 {
+            let t = f64::from(k) / 60.0;
+            // Facing +X; the ankles swing ±0.3 m fore and aft in antiphase
+            // for 3 s, then stand side by side.
+            let swing = if t < 3.0 {
+                0.3 * (std::f64::consts::TAU * t / period).sin() as f32
+            } else {
+                0.0
+            };
+            let heading = std::f32::consts::FRAC_PI_2;
+            e.push_feet(
+                t,
+                heading,
+                Vec3::new(swing, 0.1, 0.1),
+                Vec3::new(-swing, 0.1, -0.1),
+            );
+            e.push(Sample {
+                t_s: t,
+                pos: Vec3::new(1.2 * t as f32, 0.9, 0.0),
+                heading,
+            });
+            if (2.5..3.0).contains(&t) {
+                let p = e.feet_period().expect("two strides seen");
+                assert!((p - period).abs() < 0.01, "{p} at {t}");
+            }
+        }
+        assert_eq!(e.feet_period(), None, "standing feet give no stride");
+    }
+
+    #[test]
+    fn a_gait_is_the_same_series_from_its_new_phase_zero() {
+        let c = [0.3, -0.2, 0.05, 0.1];
+        let (w, t0, t1) = (5.0, 2.0, 1.7);
+        let d = rereferenced(c, w * (t1 - t0));
+        for k in 0..20 {
+            let t = 1.0 + 0.1 * f64::from(k);
+            let at = |c: [f64; 4], r: f64| {
+                let h = harmonics(w, t - r);
+                c.iter().zip(h).map(|(a, b)| a * b).sum::<f64>()
+            };
+            assert!((at(c, t0) - at(d, t1)).abs() < 1e-12, "{t}");
+        }
+    }
+
+    #[test]
+    fn with_feet_the_gaits_phase_zero_is_the_left_foot_passing_the_right() {
+        let period = 1.1;
+        let mut e = Estimator::new();
+        let mut fit = None;
+        for k in 0..=240 {
+            let t = f64::from(k) / 60.0;
+            let w = std::f64::consts::TAU * t / period;
+            let swing = 0.3 * w.sin() as f32;
+            // Walking +Z, the heading swaying with the stride.
+            let heading = 0.1 * w.sin() as f32;
+            e.push_feet(
+                t,
+                heading,
+                Vec3::new(0.1, 0.1, swing),
+                Vec3::new(-0.1, 0.1, -swing),
+            );
+            e.push(Sample {
+                t_s: t,
+                pos: Vec3::new(0.02 * w.cos() as f32, 0.9, 1.2 * t as f32),
+                heading,
+            });
+            fit = e.gait().or(fit);
+        }
+        let g = fit.expect("a gait").gait;
+        // The last upward crossing of left − right before 4 s is at 3.3 s.
+        assert!((g.t_ref_us as f64 * 1e-6 - 3.3).abs() < 0.01, "{g:?}");
+        assert!((g.period_s() - 1.1).abs() < 0.002, "{g:?}");
+        assert!((g.stride_phase(g.t_ref_us + 550_000) - 0.5).abs() < 1e-3);
     }
 
     #[test]
