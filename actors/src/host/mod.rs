@@ -303,11 +303,7 @@ impl Host {
         let shared_avatars = link.as_ref().map(|(_, z)| z.avatars.clone());
         let shared_slides = link.as_ref().map(|(_, z)| z.slides.clone());
         if let Some(shared) = &shared_slides {
-            for (hash, bytes) in images() {
-                if let Err(e) = shared.put(hash, bytes).await {
-                    tracing::warn!(error = %e, hash, "cannot share a slide image");
-                }
-            }
+            slides::share(shared, &cfg.slide_images).await;
         }
         let bus = link.as_ref().map(|(l, _)| l.bus_probe());
         let (zone, link) = match link {

@@ -35,6 +35,21 @@ fn too_many(bytes: usize) -> Response {
     )
 }
 
+/// Puts the world file's slide images in the zone's object store, so the
+/// zone's other hosts serve them too. A failure is logged: this host still
+/// serves them from its own store.
+pub(super) async fn share(
+    shared: &crate::cluster::avatars::Avatars,
+    images: &[world::scene::SlideImage],
+) {
+    for image in images {
+        let hash = image.hash.as_str();
+        if let Err(e) = shared.put(hash, &image.bytes).await {
+            tracing::warn!(error = %e, hash, "cannot share a slide image");
+        }
+    }
+}
+
 /// `POST /slides`: one slide image, answered with
 /// `{"hash", "type", "width", "height"}` once it is kept.
 pub(super) async fn upload(State(app): State<App>, headers: HeaderMap, body: Body) -> Response {

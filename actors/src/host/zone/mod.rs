@@ -655,11 +655,10 @@ impl Handler<ApplyIntent> for Zone {
         let actor = self.actor(msg.id);
         let net::IntentMsg { seq, intent } = msg.msg;
         if let Some(why) = self.deck_refusal(msg.id, &intent) {
-            let (member, result) = (msg.id, Err(why));
             return self.answer(Answer {
-                member,
-                seq,
-                result,
+                member: msg.id,
+                seq: Ticket::Intent(seq),
+                result: Outcome::Room(Err(why)),
             });
         }
         if let Some(link) = &self.cluster
