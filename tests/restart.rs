@@ -1,9 +1,9 @@
 //! A single host (no cluster) restarted on SIGTERM (docs/deploy.md,
 //! "Upgrading"): its members are told it is restarting (close code
 //! `RESTARTING`), kept in the store, and resume on the host started again
-//! on the same `--data` — same id, seat and avatar, nobody told anyone
-//! left; a member that does not come back is gone once the resume window
-//! is over.
+//! on the same `--data` — same id, seat and avatar, the meeting's hands
+//! and each listener's own mix, nobody told anyone left; a member that
+//! does not come back is gone once the resume window is over.
 
 mod common;
 
@@ -119,6 +119,24 @@ async fn a_single_hosts_members_resume_on_it_after_a_restart_and_nobody_is_told_
         file_given,
         "bob's avatar as the host took it"
     );
+    // The meeting goes with them: bob's raised hand, and bob at 50 % in
+    // ada's own mix.
+    let up = bob.acts().meet(net::MeetingAct::Hand { up: true }).await;
+    assert!(
+        matches!(up, Some(net::MeetingResult::Done { .. })),
+        "{up:?}"
+    );
+    let half = ada
+        .acts()
+        .meet(net::MeetingAct::Volume {
+            who: bob_id,
+            percent: 50.0,
+        })
+        .await;
+    assert!(
+        matches!(half, Some(net::MeetingResult::Done { .. })),
+        "{half:?}"
+    );
     drain(&mut ada).await;
     drain(&mut bob).await;
 
@@ -151,6 +169,20 @@ async fn a_single_hosts_members_resume_on_it_after_a_restart_and_nobody_is_told_
         "both back {:.2} s after the SIGTERM",
         stopped.elapsed().as_secs_f64()
     );
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let r = ada.report();
+        if r.meeting.hands == [bob_id] && r.mix.volumes == [(bob_id, 50.0)] {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "ada's meeting after the restart: {:?}, her mix {:?}",
+            r.meeting,
+            r.mix
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     // Seats and the avatar kept, as a newcomer and each other see them.
     let cy = actors::join(JoinOptions::new(url.clone(), "cy"))
         .await

@@ -74,6 +74,18 @@ pub struct ModerationAct {
     pub who: Option<AvatarId>,
 }
 
+/// The meeting as a single host keeps it over a restart: the shared part
+/// (as a cluster's snapshot has it, without the chat, which the store
+/// keeps anyway), who muted themselves, and each listener's own mix.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct KeptMeeting {
+    pub shared: MeetingSnapshot,
+    pub self_muted: Vec<AvatarId>,
+    /// Each listener's speakers not at 100 %, as fractions.
+    pub volumes: Vec<(AvatarId, Vec<(AvatarId, f32)>)>,
+    pub ignored: Vec<(AvatarId, Vec<AvatarId>)>,
+}
+
 /// A member's chat allowance: a token bucket.
 #[derive(Debug, Clone, Copy)]
 struct Bucket {
@@ -297,6 +309,49 @@ impl Meeting {
             removed_names,
             removed_ids,
         }
+    }
+
+    /// What a single host keeps of the meeting over a restart.
+    #[must_use]
+    pub fn kept(&self) -> KeptMeeting {
+        KeptMeeting {
+            shared: self.snapshot(Vec::new()),
+            self_muted: self.self_muted.iter().copied().collect(),
+            volumes: self
+                .volumes
+                .iter()
+                .map(|(l, v)| (*l, v.iter().map(|(s, g)| (*s, *g)).collect()))
+                .collect(),
+            ignored: self
+                .ignored
+                .iter()
+                .map(|(l, i)| (*l, i.iter().copied().collect()))
+                .collect(),
+        }
+    }
+
+    /// Takes back what [`Meeting::kept`] kept, as the host starts again.
+    pub fn restore_kept(&mut self, k: &KeptMeeting) {
+        self.restore(&k.shared);
+        self.self_muted = k.self_muted.iter().copied().collect();
+        self.volumes = k
+            .volumes
+            .iter()
+            .map(|(l, v)| (*l, v.iter().copied().collect()))
+            .collect();
+        self.ignored = k
+            .ignored
+            .iter()
+            .map(|(l, i)| (*l, i.iter().copied().collect()))
+            .collect();
+    }
+
+    /// Every listener with a mix of its own.
+    #[must_use]
+    pub fn listeners(&self) -> Vec<AvatarId> {
+        let mut l: BTreeSet<AvatarId> = self.volumes.keys().copied().collect();
+        l.extend(self.ignored.keys().copied());
+        l.into_iter().collect()
     }
 
     /// Takes the shared part of the meeting from a snapshot of the zone's
@@ -632,6 +687,37 @@ mod tests {
         assert_eq!(m.state().hands, vec![3]);
         assert_eq!(m.state().moderators, vec![1]);
         assert!(!m.keep_present(&|_| true));
+    }
+
+    #[test]
+    fn what_a_single_host_keeps_of_the_meeting_over_a_restart_is_what_it_had() {
+        let mut m = meeting();
+        act(&mut m, 2, MeetingAct::Hand { up: true }).unwrap();
+        act(&mut m, 1, MeetingAct::Mute { who: 3 }).unwrap();
+        act(&mut m, 1, MeetingAct::Lock).unwrap();
+        act(&mut m, 3, MeetingAct::SelfMute { muted: true }).unwrap();
+        act(
+            &mut m,
+            2,
+            MeetingAct::Volume {
+                who: 1,
+                percent: 50.0,
+            },
+        )
+        .unwrap();
+        act(&mut m, 2, MeetingAct::Ignore { who: 3 }).unwrap();
+        let kept = m.kept();
+        let json = serde_json::to_vec(&kept).unwrap();
+        let mut again = Meeting::new(MeetingConfig::default());
+        again.restore_kept(&serde_json::from_slice(&json).unwrap());
+        let (a, b) = (m.state(), again.state());
+        assert_eq!(
+            (a.hands, a.moderators, a.muted, a.self_muted, a.locked),
+            (b.hands, b.moderators, b.muted, b.self_muted, b.locked)
+        );
+        assert_eq!(again.mix(2), m.mix(2));
+        assert_eq!(again.gains(2), m.gains(2));
+        assert_eq!(again.listeners(), vec![2]);
     }
 
     #[test]

@@ -35,6 +35,11 @@ const NEXT_CHAT: &str = "next_chat";
 /// A single host's members as it stopped to restart, by id: JSON of
 /// [`KeptMember`]. Read once at the next start, and emptied.
 const KEPT_MEMBERS: TableDefinition<u64, &[u8]> = TableDefinition::new("kept_members");
+/// The meeting as that host stopped (JSON of
+/// `host::meeting::KeptMeeting`, key [`KEPT_MEETING`]), read and emptied
+/// with the members.
+const KEPT: TableDefinition<&str, &[u8]> = TableDefinition::new("kept");
+const KEPT_MEETING: &str = "meeting";
 /// Most private messages kept.
 pub const PRIVATE_KEPT: u64 = 1000;
 
@@ -426,14 +431,18 @@ impl Store {
         })
     }
 
-    /// Keeps the members of a host stopping to restart, in place of any
-    /// kept before, in one transaction.
-    pub fn keep_members(&self, members: &[KeptMember]) -> Result<(), StoreError> {
+    /// Keeps the members of a host stopping to restart, and its meeting
+    /// (`meeting`, JSON), in place of any kept before, in one transaction.
+    pub fn keep_members(&self, members: &[KeptMember], meeting: &[u8]) -> Result<(), StoreError> {
         self.write(|tx| {
             match tx.delete_table(KEPT_MEMBERS) {
                 Ok(_) | Err(redb::TableError::TableDoesNotExist(_)) => {}
                 Err(e) => return Err(db_err(e)),
             }
+            tx.open_table(KEPT)
+                .map_err(db_err)?
+                .insert(KEPT_MEETING, meeting)
+                .map_err(db_err)?;
             let mut t = tx.open_table(KEPT_MEMBERS).map_err(db_err)?;
             for m in members {
                 let bytes =
@@ -444,12 +453,18 @@ impl Store {
         })
     }
 
-    /// The members kept at the last stop, taken out of the store (a host
-    /// holds them in memory from then on, and keeps them again if it stops
-    /// before they are back).
-    pub fn take_members(&self) -> Result<Vec<KeptMember>, StoreError> {
+    /// The members kept at the last stop, and the meeting's JSON if one
+    /// was kept, taken out of the store (a host holds them in memory from
+    /// then on, and keeps them again if it stops before they are back).
+    pub fn take_members(&self) -> Result<(Vec<KeptMember>, Option<Vec<u8>>), StoreError> {
         self.write(|tx| {
             let mut out = Vec::new();
+            let meeting = tx
+                .open_table(KEPT)
+                .map_err(db_err)?
+                .remove(KEPT_MEETING)
+                .map_err(db_err)?
+                .map(|v| v.value().to_vec());
             {
                 let t = tx.open_table(KEPT_MEMBERS).map_err(db_err)?;
                 for row in t.iter().map_err(db_err)? {
@@ -464,7 +479,7 @@ impl Store {
                 Ok(_) | Err(redb::TableError::TableDoesNotExist(_)) => {}
                 Err(e) => return Err(db_err(e)),
             }
-            Ok(out)
+            Ok((out, meeting))
         })
     }
 
@@ -743,12 +758,15 @@ mod tests {
         };
         {
             let s = Store::open(Some(dir.path())).unwrap();
-            assert!(s.take_members().unwrap().is_empty());
-            s.keep_members(std::slice::from_ref(&kept)).unwrap();
+            assert_eq!(s.take_members().unwrap(), (Vec::new(), None));
+            s.keep_members(std::slice::from_ref(&kept), b"{}").unwrap();
         }
         let s = Store::open(Some(dir.path())).unwrap();
-        assert_eq!(s.take_members().unwrap(), vec![kept]);
-        assert!(s.take_members().unwrap().is_empty(), "taken once");
+        assert_eq!(
+            s.take_members().unwrap(),
+            (vec![kept], Some(b"{}".to_vec()))
+        );
+        assert_eq!(s.take_members().unwrap(), (Vec::new(), None), "taken once");
     }
 
     #[test]

@@ -5,7 +5,9 @@
 //! the kept members back in the roster as away, resumable with their
 //! tokens for what is left of the resume window since the stop, on their
 //! seats (the room's changes are in the store), and gone for good after
-//! it. Uses the zone, the roster, the store and the crate's `avatars`.
+//! it. The meeting goes with them (hands, the floor, the lock, mutes,
+//! each listener's own mix). Uses the zone, the roster, the store, the
+//! meeting and the crate's `avatars`.
 
 use std::time::Duration;
 
@@ -14,6 +16,7 @@ use net::LeaveReason;
 
 use crate::cluster::members::unix_ms;
 use crate::host::avatar::AvatarHandle;
+use crate::host::meeting::KeptMeeting;
 use crate::host::roster::Presence;
 use crate::host::store::KeptMember;
 use crate::host::zone::admit::Entrant;
@@ -30,13 +33,20 @@ impl Zone {
         let Some(store) = &self.store else {
             return;
         };
-        let kept = match store.take_members() {
+        let (kept, meeting) = match store.take_members() {
             Ok(kept) => kept,
             Err(e) => {
                 tracing::error!(error = %e, "cannot read the members kept over the restart; they join afresh");
                 return;
             }
         };
+        match meeting.map(|m| serde_json::from_slice::<KeptMeeting>(&m)) {
+            Some(Ok(m)) => self.meeting.restore_kept(&m),
+            Some(Err(e)) => {
+                tracing::error!(error = %e, "the meeting kept over the restart is unreadable; it starts afresh")
+            }
+            None => {}
+        }
         if kept.is_empty() {
             return;
         }
@@ -92,6 +102,18 @@ impl Zone {
                 }
             });
         }
+        // Raised hands shown by the avatars; the mixer hears who is muted
+        // and each listener's own gains.
+        self.show_hands(&[]);
+        self.tell_voice();
+        if let Some(audio) = &self.audio {
+            for listener in self.meeting.listeners() {
+                audio.do_send(crate::host::mixer::Gains {
+                    listener,
+                    gains: self.meeting.gains(listener),
+                });
+            }
+        }
         tracing::info!(
             members = held,
             "members kept over the restart, held for their resume"
@@ -127,7 +149,10 @@ impl Handler<Restart> for Zone {
                 }
             })
             .collect();
-        store.keep_members(&kept).map_err(|e| e.to_string())?;
+        let meeting = serde_json::to_vec(&self.meeting.kept()).map_err(|e| e.to_string())?;
+        store
+            .keep_members(&kept, &meeting)
+            .map_err(|e| e.to_string())?;
         self.closing = true;
         self.restarting = true;
         for out in self.locals() {
