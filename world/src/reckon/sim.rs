@@ -1,7 +1,8 @@
 //! A pilot, a link and a drone run over a trajectory, and measured: the
 //! engine of `livingspace reckon` and of the dead-reckoning tests.
 //!
-//! The pilot samples the trajectory at its own rate (60 Hz), its updates
+//! The pilot samples the trajectory at its own rate (60 Hz), with the
+//! body's ankles where the trajectory has them (motion capture), its updates
 //! cross a simulated link (latency, jitter, loss; seeded, so runs repeat),
 //! and the drone draws a frame at every sample, in a clock 1000 s ahead of
 //! the sender's. Errors are taken against the raw trajectory and against
