@@ -228,6 +228,16 @@ async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_qu
         m.report().meeting.hands == queue
     })
     .await;
+    // Bob on h2 turns his microphone off: the moderator on h1 sees it.
+    let r = bob
+        .acts()
+        .meet(net::MeetingAct::SelfMute { muted: true })
+        .await;
+    assert!(done(&r), "{r:?}");
+    until("mod to see bob's microphone off", 10, || {
+        m.report().meeting.self_muted == [bob.id()]
+    })
+    .await;
     // A few messages, so that the log is snapshotted and trimmed past the
     // hands' entries (every 4 entries here).
     for i in 0..6 {
@@ -264,7 +274,7 @@ async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_qu
     let dan = dan.unwrap();
     until("dan to get h3's meeting", 10, || {
         let s = dan.report().meeting;
-        s.hands == queue && s.moderators == [m.id()] && !s.locked
+        s.hands == queue && s.moderators == [m.id()] && !s.locked && s.self_muted == [bob.id()]
     })
     .await;
     // The history on h3 is everyone's, in the log's order.

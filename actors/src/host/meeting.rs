@@ -76,11 +76,10 @@ pub struct ModerationAct {
 
 /// The meeting as a single host keeps it over a restart: the shared part
 /// (as a cluster's snapshot has it, without the chat, which the store
-/// keeps anyway), who muted themselves, and each listener's own mix.
+/// keeps anyway) and each listener's own mix.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KeptMeeting {
     pub shared: MeetingSnapshot,
-    pub self_muted: Vec<AvatarId>,
     /// Each listener's speakers not at 100 %, as fractions.
     pub volumes: Vec<(AvatarId, Vec<(AvatarId, f32)>)>,
     pub ignored: Vec<(AvatarId, Vec<AvatarId>)>,
@@ -316,6 +315,7 @@ impl Meeting {
             floor: self.floor,
             moderators: self.moderators.iter().copied().collect(),
             muted: self.muted(),
+            self_muted: self.self_muted.iter().copied().collect(),
             locked: self.locked,
             ended: self.ended,
             removed_names,
@@ -328,7 +328,6 @@ impl Meeting {
     pub fn kept(&self) -> KeptMeeting {
         KeptMeeting {
             shared: self.snapshot(Vec::new()),
-            self_muted: self.self_muted.iter().copied().collect(),
             volumes: self
                 .volumes
                 .iter()
@@ -345,7 +344,6 @@ impl Meeting {
     /// Takes back what [`Meeting::kept`] kept, as the host starts again.
     pub fn restore_kept(&mut self, k: &KeptMeeting) {
         self.restore(&k.shared);
-        self.self_muted = k.self_muted.iter().copied().collect();
         self.volumes = k
             .volumes
             .iter()
@@ -373,6 +371,7 @@ impl Meeting {
         self.floor = s.floor;
         self.moderators = s.moderators.iter().copied().collect();
         self.muted = s.muted.iter().copied().collect();
+        self.self_muted = s.self_muted.iter().copied().collect();
         self.locked = s.locked;
         self.ended = s.ended;
         self.removed_ids.extend(s.removed_ids.iter().copied());
@@ -615,16 +614,13 @@ impl Meeting {
 }
 
 /// Does `act` go through the zone's log in a cluster? Those the other
-/// hosts' members see (chat, hands, the moderator's acts) do; a listener's
-/// own mix and microphone stay on its host.
+/// hosts' members see (chat, hands, the moderator's acts, a member's own
+/// microphone off) do; a listener's own mix stays on its host.
 #[must_use]
 pub fn logged(act: &MeetingAct) -> bool {
     !matches!(
         act,
-        MeetingAct::Volume { .. }
-            | MeetingAct::Ignore { .. }
-            | MeetingAct::Unignore { .. }
-            | MeetingAct::SelfMute { .. }
+        MeetingAct::Volume { .. } | MeetingAct::Ignore { .. } | MeetingAct::Unignore { .. }
     )
 }
 

@@ -68,6 +68,8 @@ pub struct MeetingSnapshot {
     pub floor: Option<world::AvatarId>,
     pub moderators: Vec<world::AvatarId>,
     pub muted: Vec<world::AvatarId>,
+    /// Members with their own microphone off.
+    pub self_muted: Vec<world::AvatarId>,
     pub locked: bool,
     pub ended: bool,
     /// Removed members' names (lower case), with the reason.
@@ -205,6 +207,7 @@ mod tests {
                 hands: vec![3, 1],
                 locked: true,
                 moderators: vec![2],
+                self_muted: vec![3],
                 removed_names: vec![("eve".into(), "removed by ada".into())],
                 removed_ids: vec![4],
                 ..MeetingSnapshot::default()
