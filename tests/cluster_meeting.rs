@@ -328,3 +328,66 @@ async fn a_moderators_end_on_one_host_ends_the_meeting_on_every_host() {
     let (status, err) = h2.wait(20);
     assert!(status.success(), "h2 exits cleanly: {status:?}\n{err}");
 }
+
+#[actix_rt::test]
+async fn a_leavers_hand_comes_down_at_one_turn_on_every_host_so_next_gives_the_same_floor() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = host(&nats.url, "h1", &[]);
+    let (_h2, u2) = host(&nats.url, "h2", &[]);
+    let m = moderator(&u1, "mod").await;
+    let bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
+        .await
+        .unwrap();
+    let cy = actors::join(JoinOptions::new(u1.clone(), "cy"))
+        .await
+        .unwrap();
+    let dan = actors::join(JoinOptions::new(u2.clone(), "dan"))
+        .await
+        .unwrap();
+    until("dan to see the moderator", 10, || {
+        dan.report().meeting.moderators == [m.id()]
+    })
+    .await;
+    for c in [&bob, &cy] {
+        let r = c.acts().meet(net::MeetingAct::Hand { up: true }).await;
+        assert!(done(&r), "{r:?}");
+    }
+    let queue = vec![bob.id(), cy.id()];
+    for c in [&m, &dan] {
+        until("everyone to see the queue", 10, || {
+            c.report().meeting.hands == queue
+        })
+        .await;
+    }
+    // Bob (first in the queue, on h2) leaves, and the moderator on h1 says
+    // "next" at once: whichever comes first in the log, both hosts agree.
+    let cy_id = cy.id();
+    let acts = m.acts();
+    let (left, next) = tokio::join!(bob.leave("bye"), acts.meet(net::MeetingAct::Next));
+    drop(left);
+    let r = next;
+    assert!(done(&r), "{r:?}");
+    for c in [&m, &dan, &cy] {
+        until("the queue to settle without bob", 10, || {
+            let s = c.report().meeting;
+            !s.hands.contains(&queue[0]) && s.floor != Some(queue[0])
+        })
+        .await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let seen: Vec<_> = [&m, &dan, &cy]
+        .iter()
+        .map(|c| {
+            let s = c.report().meeting;
+            (s.hands, s.floor)
+        })
+        .collect();
+    assert!(
+        seen.iter().all(|s| *s == seen[0]),
+        "every host shows one queue and floor: {seen:?}"
+    );
+    assert!(
+        seen[0] == (vec![], Some(cy_id)) || seen[0] == (vec![cy_id], None),
+        "{seen:?}"
+    );
+}

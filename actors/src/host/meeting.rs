@@ -202,6 +202,21 @@ impl Meeting {
             )
     }
 
+    /// A member left, as its listener's own mix knows it: its volumes and
+    /// ignores, and what others set for it, dropped; its chat allowance
+    /// too. In a cluster the lists wait for its `Left` turn in the log.
+    pub fn drop_mix(&mut self, id: AvatarId) {
+        self.volumes.remove(&id);
+        self.ignored.remove(&id);
+        for v in self.volumes.values_mut() {
+            v.remove(&id);
+        }
+        for i in self.ignored.values_mut() {
+            i.remove(&id);
+        }
+        self.chat.remove(&id);
+    }
+
     /// A member left for good: out of every list and every mix.
     pub fn leave(&mut self, id: AvatarId) -> bool {
         self.gone.insert(id);
@@ -214,15 +229,7 @@ impl Meeting {
         if self.floor == Some(id) {
             self.floor = None;
         }
-        self.volumes.remove(&id);
-        self.ignored.remove(&id);
-        for v in self.volumes.values_mut() {
-            v.remove(&id);
-        }
-        for i in self.ignored.values_mut() {
-            i.remove(&id);
-        }
-        self.chat.remove(&id);
+        self.drop_mix(id);
         had
     }
 

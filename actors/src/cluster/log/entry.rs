@@ -56,6 +56,10 @@ pub enum MeetingEntry {
     },
     /// The actor came in with the moderator token.
     Moderator,
+    /// The actor left the zone for good: out of the meeting's hands, floor,
+    /// moderators and mutes at this turn on every host, so an act after it
+    /// (a `next`) finds the same lists everywhere.
+    Left,
 }
 
 /// The meeting's shared state, as of a snapshot's entry.

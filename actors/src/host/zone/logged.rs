@@ -87,6 +87,13 @@ impl Zone {
                 }
                 (MeetingResult::Done { chat: None }, false)
             }
+            MeetingEntry::Left => {
+                if self.meeting.leave(by) {
+                    self.tell_meeting();
+                    self.tell_voice();
+                }
+                (MeetingResult::Done { chat: None }, false)
+            }
             MeetingEntry::Act {
                 act,
                 name,
@@ -299,7 +306,7 @@ impl Handler<FromLog> for Zone {
                     Logged::Meeting(m) => {
                         let (r, end) = self.meeting_from_log(stream_seq, &entry, m);
                         let ticket = match m {
-                            MeetingEntry::Moderator => Ticket::Own,
+                            MeetingEntry::Moderator | MeetingEntry::Left => Ticket::Own,
                             MeetingEntry::Act { .. } => Ticket::Meeting(entry.seq),
                         };
                         (Outcome::Meeting(r), ticket, end)

@@ -146,11 +146,27 @@ impl Zone {
         }
     }
 
-    /// A member left for good: out of the meeting's lists and every mix.
-    pub(super) fn meeting_gone(&mut self, id: AvatarId) {
-        if self.meeting.leave(id) {
-            self.tell_meeting();
-            self.tell_voice();
+    /// A member left for good: out of every mix, and out of the meeting's
+    /// lists — on a single host at once; in a cluster at the `Left` entry's
+    /// turn in the zone's log, which one host puts in (`put_in`: this one).
+    pub(super) fn meeting_gone(&mut self, id: AvatarId, put_in: bool) {
+        match &self.cluster {
+            None => {
+                if self.meeting.leave(id) {
+                    self.tell_meeting();
+                    self.tell_voice();
+                }
+            }
+            Some(link) => {
+                self.meeting.drop_mix(id);
+                if put_in {
+                    let left = crate::cluster::log::Logged::Meeting(
+                        crate::cluster::log::MeetingEntry::Left,
+                    );
+                    link.log
+                        .put(self.actor(id), crate::cluster::log::Ticket::Own, left);
+                }
+            }
         }
         if let Some(audio) = &self.audio {
             audio.do_send(Gains {

@@ -410,7 +410,7 @@ impl Zone {
         }
         self.watchers.remove(&id);
         self.relay.leave(id);
-        self.meeting_gone(id);
+        self.meeting_gone(id, stand_up);
         if let Some(entry) = self.roster.remove(id) {
             tracing::info!(id, name = %entry.name, reason = ?reason, "member left");
             self.broadcast_except(id, ServerMsg::MemberLeft(MemberLeft { id, reason }));
