@@ -129,6 +129,26 @@ pub(super) fn read(bytes: &[u8]) -> Result<Container, LoadError> {
         .map_err(|e| bad(format!("its JSON does not parse: {e}")))?;
     let root = gltf::json::Root::from_slice(json_bytes)
         .map_err(|e| bad(format!("its JSON is not a glTF 2.0 document: {e}")))?;
+    // gltf-json 1.4's validation indexes a primitive's POSITION accessor
+    // before it checks the index: check every attribute's first.
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for p in &mesh.primitives {
+            for (semantic, a) in &p.attributes {
+                let semantic = match semantic {
+                    gltf::json::validation::Checked::Valid(s) => s.to_string(),
+                    gltf::json::validation::Checked::Invalid => "(unknown)".to_string(),
+                };
+                if a.value() >= root.accessors.len() {
+                    return Err(bad(format!(
+                        "mesh {m}'s attribute {semantic} names accessor {}, but the file has {} \
+                         accessors",
+                        a.value(),
+                        root.accessors.len()
+                    )));
+                }
+            }
+        }
+    }
     let doc = gltf::Document::from_json(root)
         .map_err(|e| bad(format!("the document is invalid: {e}")))?;
     let mut buffers = Vec::new();

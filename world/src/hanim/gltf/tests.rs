@@ -130,6 +130,12 @@ fn bad_gltf_files_are_typed_errors() {
         matches!(&e, LoadError::NotHumanoid { lacking } if lacking.contains("VRM humanoid lacks")),
         "{e}"
     );
+    // A primitive naming an accessor the file lacks (found by the fuzzer:
+    // gltf-json's own validation indexed it and panicked).
+    let missing =
+        r#"{"asset":{"version":"2.0"},"meshes":[{"primitives":[{"attributes":{"POSITION":5}}]}]}"#;
+    let e = parse(missing.as_bytes(), "x").unwrap_err();
+    assert!(e.to_string().contains("names accessor 5"), "{e}");
     // A buffer outside the file.
     let ext =
         r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"../../etc/passwd","byteLength":4}]}"#;
