@@ -624,6 +624,10 @@ pub fn weights(mut w: Vec<(Part, f32)>, fallback: impl FnOnce() -> Part) -> Vec<
 pub fn resolve_textures(g: &mut Geometry, dir: &Path) -> Vec<String> {
     let mut notes = Vec::new();
     for t in &mut g.textures {
+        // A glTF's images came with the file.
+        if t.image.is_some() {
+            continue;
+        }
         let mut tried = Vec::new();
         for url in &t.urls {
             let rel = url.trim();
