@@ -203,16 +203,22 @@ async fn chat_sent_at_once_on_two_hosts_is_seen_in_one_order_and_a_moved_member_
     );
 }
 
-#[actix_rt::test]
-async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_queue_and_the_lock() {
-    let Some(nats) = nats_server() else { return };
-    let (_h1, u1) = host(&nats.url, "h1", &[]);
-    let (_h2, u2) = host(&nats.url, "h2", &[]);
-    let m = moderator(&u1, "mod").await;
-    let bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
+/// A moderator and cy on `u1`, bob on `u2`, and bob's then cy's hands up,
+/// as the moderator sees them: (the moderator, bob, cy, the queue).
+async fn hands_up_on_two_hosts(
+    u1: &str,
+    u2: &str,
+) -> (
+    ClientHandle,
+    ClientHandle,
+    ClientHandle,
+    Vec<world::AvatarId>,
+) {
+    let m = moderator(u1, "mod").await;
+    let bob = actors::join(JoinOptions::new(u2.to_string(), "bob"))
         .await
         .unwrap();
-    let cy = actors::join(JoinOptions::new(u1.clone(), "cy"))
+    let cy = actors::join(JoinOptions::new(u1.to_string(), "cy"))
         .await
         .unwrap();
     until("bob to see the moderator", 10, || {
@@ -228,6 +234,15 @@ async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_qu
         m.report().meeting.hands == queue
     })
     .await;
+    (m, bob, cy, queue)
+}
+
+#[actix_rt::test]
+async fn a_host_started_after_hands_went_up_and_the_room_was_locked_knows_the_queue_and_the_lock() {
+    let Some(nats) = nats_server() else { return };
+    let (_h1, u1) = host(&nats.url, "h1", &[]);
+    let (_h2, u2) = host(&nats.url, "h2", &[]);
+    let (m, bob, cy, queue) = hands_up_on_two_hosts(&u1, &u2).await;
     // Bob on h2 turns his microphone off: the moderator on h1 sees it.
     let r = bob
         .acts()
@@ -334,31 +349,14 @@ async fn a_leavers_hand_comes_down_at_one_turn_on_every_host_so_next_gives_the_s
     let Some(nats) = nats_server() else { return };
     let (_h1, u1) = host(&nats.url, "h1", &[]);
     let (_h2, u2) = host(&nats.url, "h2", &[]);
-    let m = moderator(&u1, "mod").await;
-    let bob = actors::join(JoinOptions::new(u2.clone(), "bob"))
-        .await
-        .unwrap();
-    let cy = actors::join(JoinOptions::new(u1.clone(), "cy"))
-        .await
-        .unwrap();
+    let (m, bob, cy, queue) = hands_up_on_two_hosts(&u1, &u2).await;
     let dan = actors::join(JoinOptions::new(u2.clone(), "dan"))
         .await
         .unwrap();
-    until("dan to see the moderator", 10, || {
-        dan.report().meeting.moderators == [m.id()]
+    until("dan to see the queue", 10, || {
+        dan.report().meeting.hands == queue
     })
     .await;
-    for c in [&bob, &cy] {
-        let r = c.acts().meet(net::MeetingAct::Hand { up: true }).await;
-        assert!(done(&r), "{r:?}");
-    }
-    let queue = vec![bob.id(), cy.id()];
-    for c in [&m, &dan] {
-        until("everyone to see the queue", 10, || {
-            c.report().meeting.hands == queue
-        })
-        .await;
-    }
     // Bob (first in the queue, on h2) leaves, and the moderator on h1 says
     // "next" at once: whichever comes first in the log, both hosts agree.
     let cy_id = cy.id();

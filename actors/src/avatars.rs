@@ -5,7 +5,6 @@
 use std::sync::Arc;
 
 use net::MAX_AVATAR_BYTES;
-use sha2::{Digest, Sha256};
 use world::body::Body;
 
 /// An avatar file the host accepted.
@@ -18,22 +17,9 @@ pub struct Accepted {
     pub warnings: Vec<String>,
 }
 
-/// The content hash avatar files are kept under.
-#[must_use]
-pub fn content_hash(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
-
-/// True for something shaped like a [`content_hash`].
-#[must_use]
-pub fn is_hash(s: &str) -> bool {
-    s.len() == 64
-        && s.bytes()
-            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
-}
+/// Avatar files are kept under their content hash, as slide images are:
+/// one hex SHA-256 for both.
+pub use world::objects::picture::{content_hash, is_hash};
 
 /// Checks an uploaded avatar file; the error is the reason in words.
 pub fn check(bytes: &[u8]) -> Result<Accepted, String> {
