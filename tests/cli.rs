@@ -608,3 +608,26 @@ fn every_acknowledged_change_survives_sigkill_at_random_moments_under_load() {
     seen.dedup();
     assert_eq!(seen.len(), acknowledged.len(), "{acknowledged:?}");
 }
+
+#[test]
+fn join_prints_each_acoustic_place_it_walks_into() {
+    let (_host, url) = start_host(&[]);
+    // From the conference room's table towards its board, at 1.5 m/s: at
+    // the table, between the two, then on the stage.
+    let join = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "walker",
+        "--start",
+        "0,0,180",
+        "--drive",
+        "line:1.5",
+        "--duration",
+        "3.5",
+    ]);
+    assert_eq!(join.line_with("now in", 10), "now in place at_table");
+    assert_eq!(join.line_with("now in", 10), "now in no place");
+    assert_eq!(join.line_with("now in", 10), "now in place stage");
+    assert!(join.wait(20).0.success());
+}
