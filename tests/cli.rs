@@ -644,3 +644,26 @@ fn reckon_prints_what_each_update_was_sent_for() {
     let get = |name: &str| vals[cols.iter().position(|c| *c == name).unwrap()];
     assert_eq!((get("start"), get("stop")), ("2", "2"), "{text}");
 }
+
+#[test]
+fn join_prints_each_acoustic_place_it_walks_into() {
+    let (_host, url) = start_host(&[]);
+    // From the conference room's table towards its board, at 1.5 m/s: at
+    // the table, between the two, then on the stage.
+    let join = Proc::spawn(&[
+        "join",
+        &url,
+        "--name",
+        "walker",
+        "--start",
+        "0,0,180",
+        "--drive",
+        "line:1.5",
+        "--duration",
+        "3.5",
+    ]);
+    assert_eq!(join.line_with("now in", 10), "now in place at_table");
+    assert_eq!(join.line_with("now in", 10), "now in no place");
+    assert_eq!(join.line_with("now in", 10), "now in place stage");
+    assert!(join.wait(20).0.success());
+}
