@@ -15,7 +15,7 @@
 import { connect, send, setModerator } from './net.js';
 import { isIgnored, onMeeting, people as meetingPeople, selfMuted, showMarks, startMeeting, welcomed } from './meeting.js';
 import { makeView } from './view.js';
-import { onBoard, seatOf, buttons, onBoardAt, placeKind } from './room.js';
+import { onBoard, seatOf, buttons, onBoardAt, placeAt, placeKind } from './room.js';
 import { JOINTS } from './protocol.js';
 import { heard, heardLevel, hostPong, startVoice, voice, voicePing, voiceStatus } from './voice.js';
 
@@ -28,12 +28,18 @@ let keys = {}, seq = 0, pending = new Map();
 // For tests and the curious: the page's state, read-only.
 const ls = window.livingspace = { outcomes: [], hideAvatars: false, joined: false, place: null, talking: new Map(), me: () => st.me, room: () => st.room, names: () => st.names,
   frames: () => st.frames };
-// The acoustic place one stands in, as the view finds it (the host mixes
-// by the same rule).
-st.placed = (p) => {
+// The acoustic place one stands in (the host mixes by the same rule),
+// told as it changes: from the host's frames as they come, so it is said
+// whether or not the view is drawing.
+function placeFrom(frame) {
+  const mine = (frame.avatars || []).find(a => a.id === st.me);
+  if (!mine || !st.room) return;
+  const p = placeAt(st.room, mine.root[0], mine.root[2]);
+  if (st.place !== undefined && (p && p.id) === (st.place && st.place.id)) return;
+  st.place = p;
   ls.place = p ? p.id : null;
   document.getElementById('place').textContent = p ? `you are in ${p.id} (${placeKind(p)})` : 'you are in no place';
-};
+}
 const drawn = makeView(st, ls);
 Object.assign(ls, { avatars: drawn.avatars, project: drawn.project, buttons, cam: st.cam, seatOf, onBoardAt, pick: drawn.pick,
   // The 3D view: a joint as drawn (its bone's world position), each
@@ -59,7 +65,7 @@ ls.reconnects = 0; ls.resumed = false;
 ls.voice = voice; ls.heardLevel = heardLevel;
 // What net.js hands on: a new connection forgets the last one's state.
 const on = {
-  connecting(participant) { st.participant = participant; st.me = null; ls.joined = false; st.frames = []; },
+  connecting(participant) { st.participant = participant; st.me = null; st.place = undefined; ls.joined = false; st.frames = []; },
   message: control, voice: heard, status,
 };
 connect(params.get('name'), params.get('token'), on);
@@ -87,7 +93,7 @@ function control(msg, again) {
   else if (kind === 'member_joined') { st.names.set(m.id, m.name); st.avatarOf.set(m.id, m.avatar || null); people(); }
   else if (kind === 'member_left') { st.names.delete(m.id); st.avatarOf.delete(m.id); people(); }
   else if (kind === 'pong') hostPong(m);
-  else if (kind === 'poses') { st.frames.push({ at: performance.now(), f: m }); if (st.frames.length > 3) st.frames.shift(); }
+  else if (kind === 'poses') { st.frames.push({ at: performance.now(), f: m }); if (st.frames.length > 3) st.frames.shift(); placeFrom(m); }
   else if (kind === 'changed') apply(m);
   else if (kind === 'outcome') outcome(m);
   else if (kind === 'error') notice(`the host says: ${m.message}`);

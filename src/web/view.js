@@ -10,7 +10,7 @@
 // only its canvases, the #noview notice, st.gestures (expired ones
 // dropped) and window.livingspace's talking, webgl, gpu and antialias.
 import * as THREE from 'three';
-import { makeRoom, placeAt } from './room.js';
+import { makeRoom } from './room.js';
 import { makeBodies, unpack } from './bodies.js';
 
 // The vertical field of view: the focal length is the view's height / 1.2,
@@ -182,9 +182,6 @@ export function makeView(st, ls) {
     const talking = new Map(st.frames.length ? (st.frames[st.frames.length - 1].f.speaking || []).map(s => [s.id, s.level]) : []);
     ls.talking = talking;
     const list = avatars();
-    // The acoustic place one stands in, told as it changes.
-    const mine = list.find(a => a.id === st.me), here = mine ? placeAt(st.room, mine.root[0], mine.root[2]) : null;
-    if (mine && (here && here.id) !== (st.place && st.place.id) && st.placed) { st.place = here; st.placed(here); }
     bodies.update(list, { me: st.me, names: st.names, talking, gestures: st.gestures, hide: ls.hideAvatars,
       avatarOf: (id) => st.avatarOf.get(id) || null, greyed: (id) => st.ignored(id) });
     if (renderer && !compiling) { renderer.render(scene, camera); times.calls = renderer.info.render.calls; }
@@ -194,7 +191,8 @@ export function makeView(st, ls) {
     if (lastFrame !== null) keep(times.interval, now - lastFrame);
     lastFrame = now;
     const t0 = performance.now();
-    render();
+    // One bad frame is said (and kept for the curious), never the view's end.
+    try { render(); } catch (e) { ls.viewError = String(e && e.stack || e); console.error('view', e); }
     keep(times.work, performance.now() - t0);
     requestAnimationFrame(frame);
   }
