@@ -2,8 +2,9 @@
 //! SwiftShader): each member drawn in its own avatar's body, in that
 //! file's colours, its skinned knees bending as it walks; the slide legible
 //! on the board itself; a VRM member in its own textured body; the frame
-//! time with fifty walking members; and, without WebGL2, the page saying
-//! so and still listing who is there.
+//! time with fifty walking members; the acoustic places drawn and the one
+//! you are in said; and, without WebGL2, the page saying so and still
+//! listing who is there.
 
 mod common;
 
@@ -497,4 +498,74 @@ async fn without_webgl2_the_page_says_so_and_lists_who_is_there() {
         slide.as_str().unwrap().contains("Walk with W A S D"),
         "the bullets beside the view: {slide}"
     );
+}
+
+#[actix_rt::test]
+async fn the_page_draws_the_places_and_says_which_one_you_are_in() {
+    let Some(chrome) = chromium() else { return };
+    let _alone = common::cdp::ONE_BROWSER.lock().await;
+    let (_host, ws_url) = start_host(&[]);
+    let http = ws_url.replace("ws://", "http://").replace("/ws", "/");
+    let mut page = Chrome::open(chrome, &format!("{http}?name=Walker")).await;
+    page.wait_for(
+        "window.livingspace && window.livingspace.joined",
+        "joined",
+        30,
+    )
+    .await;
+    // Both places are drawn on the floor (and on the map).
+    let drawn = page
+        .eval("window.livingspace.room().places.map(p => p.id).join(',')")
+        .await;
+    assert_eq!(drawn, "at_table,stage");
+    // A participant starts 3 m before the board, between the two places.
+    let place =
+        "window.livingspace.place === PLACE && document.getElementById('place').textContent";
+    let none = page
+        .wait_for(
+            &place.replace("PLACE", "null"),
+            "the page saying it is in no place",
+            30,
+        )
+        .await;
+    assert_eq!(none, "you are in no place");
+    // Walking to the board: onto the stage.
+    page.key("KeyW", true).await;
+    let said = page
+        .wait_for(
+            &place.replace("PLACE", "'stage'"),
+            "the page saying it is on the stage",
+            30,
+        )
+        .await;
+    page.key("KeyW", false).await;
+    assert!(
+        said.as_str()
+            .unwrap()
+            .contains("you are in stage (stage, heard by all)"),
+        "{said}"
+    );
+    // Walking backwards, away from the board, off it and to the table.
+    page.key("KeyS", true).await;
+    page.wait_for(
+        &place.replace("PLACE", "null"),
+        "the page saying it left the stage",
+        30,
+    )
+    .await;
+    let at = page
+        .wait_for(
+            &place.replace("PLACE", "'at_table'"),
+            "the page saying it is at the table",
+            30,
+        )
+        .await;
+    page.key("KeyS", false).await;
+    assert!(
+        at.as_str()
+            .unwrap()
+            .contains("you are in at_table (table, everyone at -3 dB)"),
+        "{at}"
+    );
+    page.screenshot(&screenshot_dir().join("places.png")).await;
 }

@@ -238,13 +238,19 @@ impl Chrome {
         r["result"]["value"].clone()
     }
 
-    /// Polls `expr` until it is truthy, an empty list counting as false
+    /// Polls `expr` until it is truthy (as JavaScript has it: not null,
+    /// false, 0 or ""), an empty list counting as false too
     /// (its value), or panics naming `what`.
     pub async fn wait_for(&mut self, expr: &str, what: &str, secs: u64) -> Value {
         let deadline = std::time::Instant::now() + Duration::from_secs(secs);
         loop {
             let v = self.eval(expr).await;
-            if !(v.is_null() || v == json!(false) || v == json!(0) || v == json!([])) {
+            if !(v.is_null()
+                || v == json!(false)
+                || v == json!(0)
+                || v == json!("")
+                || v == json!([]))
+            {
                 return v;
             }
             assert!(
