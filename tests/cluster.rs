@@ -54,19 +54,7 @@ fn cluster_host_with(nats: &str, id: &str, extra: &[&str]) -> (Proc, String) {
 async fn seated_for_good(url: &str, name: &str, chair: &str) -> ClientHandle {
     let mut o = JoinOptions::new(url.to_string(), name);
     o.reconnect = false;
-    o.start = Viewpoint::new(
-        world::scene::conference_room().chairs[chair].position + Vec3::Z * 0.6,
-        std::f32::consts::PI,
-    );
-    let c = actors::join(o).await.expect("join");
-    let sat = c
-        .acts()
-        .act(Intent::Sit {
-            chair: Some(chair.into()),
-        })
-        .await;
-    assert!(applied(&sat), "{name} sits: {sat:?}");
-    c
+    common::seated(o, chair).await
 }
 
 async fn walker(url: &str, name: &str, x: f32) -> ClientHandle {

@@ -56,25 +56,9 @@ fn sigterm(p: &Proc) {
 }
 
 async fn seated(url: &str, name: &str, chair: &str, avatar: Option<Vec<u8>>) -> ClientHandle {
-    let room = world::scene::conference_room();
     let mut o = JoinOptions::new(url.to_string(), name);
     o.avatar = avatar;
-    o.start = Viewpoint::new(
-        room.chairs[chair].position + Vec3::Z * 0.6,
-        std::f32::consts::PI,
-    );
-    let c = actors::join(o).await.expect("join");
-    let sat = c
-        .acts()
-        .act(Intent::Sit {
-            chair: Some(chair.into()),
-        })
-        .await;
-    assert!(
-        matches!(sat, Some(net::Outcome::Applied { .. })),
-        "{name} sits: {sat:?}"
-    );
-    c
+    common::seated(o, chair).await
 }
 
 /// What a newcomer to `url` is told member `id` wears (it says goodbye

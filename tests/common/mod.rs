@@ -271,3 +271,25 @@ impl Cutter {
         self.cut.send_modify(|n| *n += 1);
     }
 }
+
+/// A member joined with `o`, started 0.6 m in front of the conference
+/// room's `chair`, facing it, and sat on it (acknowledged).
+pub async fn seated(mut o: JoinOptions, chair: &str) -> ClientHandle {
+    o.start = Viewpoint::new(
+        world::scene::conference_room().chairs[chair].position + glam::Vec3::Z * 0.6,
+        std::f32::consts::PI,
+    );
+    let name = o.name.clone();
+    let c = actors::join(o).await.expect("join");
+    let sat = c
+        .acts()
+        .act(world::objects::Intent::Sit {
+            chair: Some(chair.into()),
+        })
+        .await;
+    assert!(
+        matches!(sat, Some(net::Outcome::Applied { .. })),
+        "{name} sits: {sat:?}"
+    );
+    c
+}
